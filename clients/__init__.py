@@ -1,0 +1,1 @@
+"""Sheepdog robot-side executor (UR3 over RTDE, twin dry-run backend)."""

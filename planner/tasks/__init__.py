@@ -1,0 +1,1 @@
+"""The symbolic task planner: action vocabulary, scene knowledge graph, rule and LLM backends."""

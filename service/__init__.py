@@ -1,0 +1,1 @@
+"""Sheepdog HTTP planning service (FastAPI)."""

@@ -1,0 +1,1 @@
+"""The ``sheepdog`` command line: a thin layer over planner/, twin/, service/ and clients/."""
