@@ -8,7 +8,7 @@ left, ``release`` puts the tool back and sends the arm home.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -17,6 +17,10 @@ from planner.geometry import as_points
 
 Arm = Literal["left", "right"]
 ARMS: tuple[str, ...] = ("left", "right")
+ACTION_KINDS: tuple[str, ...] = ("grasp", "herd", "push", "check", "release")
+"""The paper's Table II motion functions, in the order of a typical episode."""
+ARM_ACTIONS: frozenset[str] = frozenset({"grasp", "herd", "push", "release"})
+"""The kinds that name the arm that performs them (``check`` only observes)."""
 
 
 def _check_arm(arm: str) -> None:
@@ -62,6 +66,10 @@ class _PathAction:
 
     def __post_init__(self) -> None:
         _check_arm(self.arm)
+        index = self.trajectory_index
+        if isinstance(index, bool) or not isinstance(index, int | np.integer) or index < 0:
+            raise InvalidAction(f"trajectory_index must be an integer >= 0, got {index!r}")
+        object.__setattr__(self, "trajectory_index", int(index))
         try:
             pts = as_points(self.path, "path", min_points=2)
         except ValueError as exc:
@@ -91,3 +99,52 @@ class Push(_PathAction):
 
 
 Action = Grasp | Herd | Push | Check | Release
+
+
+def action_to_dict(action: Action) -> dict[str, Any]:
+    """JSON-ready dict of an action: ``{"action", "arm"?, "path"?, "headings"?, ...}``.
+
+    Paths are lists of ``[x, y]`` in metres (table frame), headings in radians.
+    """
+    if isinstance(action, Check):
+        return {"action": "check"}
+    if isinstance(action, Grasp | Release):
+        return {"action": action.name, "arm": action.arm}
+    if isinstance(action, Herd | Push):
+        return {
+            "action": action.name,
+            "arm": action.arm,
+            "path": action.path.tolist(),
+            "headings": None if action.headings is None else action.headings.tolist(),
+            "trajectory_index": action.trajectory_index,
+        }
+    raise InvalidAction(f"not an action value: {type(action).__name__}")
+
+
+def action_from_dict(data: object) -> Action:
+    """Rebuild an action from :func:`action_to_dict` output (e.g. parsed JSON).
+
+    Raises:
+        InvalidAction: not a dict, unknown ``action``, missing or ill-typed fields.
+    """
+    if not isinstance(data, dict):
+        raise InvalidAction(f"an action must be a JSON object, got {type(data).__name__}")
+    kind = data.get("action")
+    if kind not in ACTION_KINDS:
+        raise InvalidAction(f"action must be one of {ACTION_KINDS}, got {kind!r}")
+    if kind == "check":
+        return Check()
+    arm = data.get("arm")
+    if not isinstance(arm, str):
+        raise InvalidAction(f"{kind} needs an arm in {ARMS}, got {arm!r}")
+    if kind == "grasp":
+        return Grasp(arm)
+    if kind == "release":
+        return Release(arm)
+    if "path" not in data:
+        raise InvalidAction(f"{kind} needs a path of [x, y] waypoints (metres)")
+    index = data.get("trajectory_index", 0)
+    if isinstance(index, bool) or not isinstance(index, int) or index < 0:
+        raise InvalidAction(f"trajectory_index must be an integer >= 0, got {index!r}")
+    cls = Herd if kind == "herd" else Push
+    return cls(arm, data["path"], data.get("headings"), index)

@@ -1,0 +1,133 @@
+"""The LLM task planner: the paper's description-based planner over a chat-completions model.
+
+Each decision: build the versioned few-shot prompt from the knowledge graph's grounding,
+ask the model (or the replay file), validate the JSON answer against the schema and the
+preconditions, retry on failure, and fall back to the rules when every attempt fails.
+``decide`` never raises for a well-formed graph. Every prompt and decision is logged.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+from planner.errors import PlannerError
+from planner.tasks.base import Decision, TaskPlanner
+from planner.tasks.chat import LLMSettings, complete
+from planner.tasks.errors import BackendError, NoRecordedReplyError
+from planner.tasks.knowledge_graph import SceneGraph
+from planner.tasks.prompt import PROMPT_VERSION, build_messages
+from planner.tasks.recorder import Recorder, request_key
+from planner.tasks.rules import RulePlanner, RuleSettings
+from planner.tasks.state import TaskPolicy
+from planner.tasks.validation import parse_decision
+
+log = logging.getLogger(__name__)
+
+
+def ask(
+    settings: LLMSettings,
+    recorder: Recorder,
+    messages: list[dict[str, Any]],
+    *,
+    kind: str,
+    prompt_version: str,
+) -> str:
+    """One answer for ``messages``: from the replay file, or the endpoint (then recorded).
+
+    Raises:
+        BackendError: transport/HTTP failure, timeout, oversized reply, or nothing recorded.
+    """
+    key = request_key(settings.model, messages)
+    if recorder.mode == "replay":
+        return recorder.replay(key)
+    try:
+        content = complete(settings, messages)
+    except BackendError as exc:
+        recorder.record(
+            key, kind=kind, model=settings.model, prompt_version=prompt_version, error=str(exc)
+        )
+        raise
+    recorder.record(
+        key, kind=kind, model=settings.model, prompt_version=prompt_version, content=content
+    )
+    return content
+
+
+class LLMPlanner:
+    """A :class:`~planner.tasks.base.TaskPlanner` asking an OpenAI-compatible model.
+
+    Args:
+        settings: endpoint, model, key, timeout and retries.
+        rules: thresholds quoted in the prompt and used by the fallback rules.
+        policy: precondition policy the answers are validated against.
+        recorder: record/replay of responses (off by default).
+        fallback: planner used when the model fails; the rules by default.
+        sleep: pause function for the retry backoff (injectable for tests).
+    """
+
+    def __init__(
+        self,
+        settings: LLMSettings,
+        *,
+        rules: RuleSettings | None = None,
+        policy: TaskPolicy | None = None,
+        recorder: Recorder | None = None,
+        fallback: TaskPlanner | None = None,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.settings = settings
+        self.rules = rules or RuleSettings()
+        self.policy = policy or TaskPolicy()
+        self.recorder = recorder or Recorder()
+        self.fallback = fallback or RulePlanner(self.rules)
+        self._sleep = sleep
+
+    def decide(self, graph: SceneGraph) -> Decision:
+        """The model's next decision for ``graph``, or the fallback's when the model fails."""
+        messages = build_messages(graph, self.rules)
+        key = request_key(self.settings.model, messages)
+        log.info(
+            "LLM prompt %s (request %s, model %s):\n%s",
+            PROMPT_VERSION,
+            key[:12],
+            self.settings.model,
+            messages[-1]["content"],
+        )
+        log.debug("LLM messages: %s", messages)
+        source = "replay" if self.recorder.mode == "replay" else "llm"
+        failure = "no attempt made"
+        for attempt in range(1 + self.settings.retries):
+            if attempt:
+                self._sleep(self.settings.retry_backoff_s)
+            try:
+                content = ask(
+                    self.settings,
+                    self.recorder,
+                    messages,
+                    kind="task",
+                    prompt_version=PROMPT_VERSION,
+                )
+                log.info("LLM reply (attempt %d): %.500s", attempt + 1, content)
+                decision = parse_decision(content, graph, self.policy, source=source)
+            except NoRecordedReplyError as exc:
+                failure = str(exc)
+                log.warning("LLM replay: %s", exc)
+                break
+            except PlannerError as exc:
+                failure = str(exc)
+                log.warning("LLM attempt %d failed: %s", attempt + 1, exc)
+                continue
+            except Exception as exc:  # never let a backend bug stop the loop
+                failure = f"{type(exc).__name__}: {exc}"
+                log.exception("LLM attempt %d failed unexpectedly", attempt + 1)
+                continue
+            log.info("LLM decision: %s", decision.to_dict())
+            return decision
+        fb = self.fallback.decide(graph)
+        decision = replace(fb, source="fallback", reason=f"{fb.reason} [LLM failed: {failure}]")
+        log.warning("LLM fallback decision: %s", decision.to_dict())
+        return decision

@@ -1,0 +1,155 @@
+"""The rule-based task planner: the paper's description-based planner as explicit rules.
+
+Deterministic and offline: the default of the twin loop and CI, and the fallback of the LLM
+planner. Rules, first match wins (the paper's sequence "grasp, herd, check, push, check,
+release"):
+
+1. the task is done -> ``done``;
+2. the last check found no particle on the table -> ``release`` a held tool, else ``done``;
+3. no tool held -> ``grasp`` with the configured arm, else the arm on the target group's side;
+4. a push since the last check, ``check_every_herds`` herds since it, or (vision check,
+   paper's "group size smaller than a certain size") few particles left after a motion ->
+   ``check``;
+5. no group visible -> ``check`` (re-observe; the check's sensitive pass finds stragglers);
+6. target: with several groups of ``min_group_particles`` or more, the outlying one (the
+   farthest from the main group) first, else the main group; ``herd`` it while it is far
+   from the gate or loose (cohesiveness below the threshold), ``push`` it when it is close
+   and compact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.errors import InvalidInput
+from planner.tasks.actions import ARMS
+from planner.tasks.base import Decision
+from planner.tasks.knowledge_graph import GroupNode, SceneGraph
+from planner.tasks.state import DONE, TaskState
+
+
+@dataclass(frozen=True)
+class RuleSettings:
+    """Thresholds of the rules (our choices; the paper gives no numbers).
+
+    Attributes:
+        near_gate_m: a group whose centroid is within this distance of the gate may be
+            pushed; 0.15 m is about 1.5 pile radii of 140 particles of 6.5 mm radius.
+        cohesion_threshold: cohesiveness (fraction) at or above which a group counts as
+            compact; 0.5 sits between the scattered start and the paper's herded 0.68.
+        min_group_particles: groups smaller than this are stragglers, not subgroups to
+            herd first (the spec counts clusters of 3 or more).
+        few_particles: at or below this many particles on the table a motion is followed
+            by a check (the paper's vision verification when the group gets small).
+        check_every_herds: also check after this many herds in a row (0: only after pushes).
+        default_arm: arm to grasp with and herd with; None picks the target group's side.
+    """
+
+    near_gate_m: float = 0.15
+    cohesion_threshold: float = 0.5
+    min_group_particles: int = 3
+    few_particles: int = 10
+    check_every_herds: int = 0
+    default_arm: str | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.near_gate_m) and self.near_gate_m > 0):
+            raise InvalidInput(f"near_gate_m must be > 0 metres, got {self.near_gate_m}")
+        if not (0.0 <= self.cohesion_threshold <= 1.0):
+            raise InvalidInput(
+                f"cohesion_threshold must be in [0, 1], got {self.cohesion_threshold}"
+            )
+        for name in ("min_group_particles", "few_particles", "check_every_herds"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise InvalidInput(f"{name} must be an integer >= 0, got {v!r}")
+        if self.min_group_particles < 1:
+            raise InvalidInput("min_group_particles must be >= 1")
+        if self.default_arm is not None and self.default_arm not in ARMS:
+            raise InvalidInput(
+                f"default_arm must be one of {ARMS} or None, got {self.default_arm!r}"
+            )
+
+
+def target_group(groups: tuple[GroupNode, ...], settings: RuleSettings) -> GroupNode | None:
+    """The group to work on: the outlying subgroup when there are several, else the main one."""
+    if not groups:
+        return None
+    main = groups[0]
+    others = [g for g in groups[1:] if g.particle_count >= settings.min_group_particles]
+    if main.particle_count < settings.min_group_particles or not others:
+        return main
+    c = np.array(main.centroid)
+    return max(others, key=lambda g: (float(np.linalg.norm(np.array(g.centroid) - c)), -g.index))
+
+
+def _arm_for(group: GroupNode | None, state: TaskState, settings: RuleSettings) -> str:
+    """The arm for a motion: the only holder, else the configured arm, else the group's side."""
+    candidates = state.holding or ARMS
+    if len(candidates) == 1:
+        return candidates[0]
+    if settings.default_arm is not None:
+        return settings.default_arm
+    return group.side if group is not None else ARMS[0]
+
+
+class RulePlanner:
+    """The deterministic default :class:`~planner.tasks.base.TaskPlanner`."""
+
+    def __init__(self, settings: RuleSettings | None = None) -> None:
+        self.settings = settings or RuleSettings()
+
+    def decide(self, graph: SceneGraph) -> Decision:
+        """The next decision for ``graph`` (see the module docstring for the rules)."""
+        opts, state = self.settings, graph.state
+        groups = graph.groups
+        if state.done:
+            return Decision(DONE, reason="task complete")
+        if state.checked_on_table == 0:
+            if state.holding:
+                return Decision("release", state.holding[0], reason="check found no particle left")
+            return Decision(DONE, reason="no particle left and every tool is back")
+        target = target_group(groups, opts)
+        if not state.holding:
+            if not groups and state.checked_on_table is None:
+                return Decision("check", reason="no group visible: count what is left")
+            arm = _arm_for(target, state, opts)
+            return Decision("grasp", arm, reason=f"no tool held: grasp the {arm} tool")
+        unchecked = state.checked_on_table is None
+        if unchecked and state.last_action == "push":
+            return Decision("check", reason="check the progress after a push")
+        if (
+            unchecked
+            and opts.check_every_herds
+            and state.herds_since_check >= opts.check_every_herds
+        ):
+            return Decision("check", reason=f"{state.herds_since_check} herds since the last check")
+        few = graph.particles_on_table <= opts.few_particles
+        if unchecked and few and state.last_action in ("herd", "push"):
+            return Decision(
+                "check", reason=f"only {graph.particles_on_table} particles left: verify"
+            )
+        if target is None:
+            return Decision("check", reason="no group visible but particles remain: re-observe")
+        arm = _arm_for(target, state, opts)
+        near = target.distance_to_gate_m <= opts.near_gate_m
+        compact = target.cohesiveness >= opts.cohesion_threshold
+        which = "main group" if target.index == 0 else f"outlying group {target.index}"
+        if near and compact:
+            return Decision(
+                "push",
+                arm,
+                group_index=target.index,
+                reason=f"{which} is near the gate and compact "
+                f"({target.distance_to_gate_m:.2f} m, cohesiveness {target.cohesiveness:.2f})",
+            )
+        why = "far from the gate" if not near else "loose"
+        return Decision(
+            "herd",
+            arm,
+            group_index=target.index,
+            reason=f"{which} is {why} ({target.distance_to_gate_m:.2f} m, "
+            f"cohesiveness {target.cohesiveness:.2f})",
+        )
