@@ -1,0 +1,173 @@
+"""Aggregates of episode rows per strategy and parameter set: mean, std and 95 % intervals.
+
+Means of continuous metrics get a Student-t interval (``mean +- t(0.975, n-1) s / sqrt(n)``);
+the success rate, a proportion, gets the Wilson score interval (Wilson 1927), which stays
+inside [0, 1] and is sensible at 0 % or 100 %. No SciPy: the t quantiles for 1..30 degrees of
+freedom are the standard table values and beyond that the Cornish-Fisher expansion
+(Abramowitz & Stegun 26.7.5), which is within 1e-3 of the table from 30 on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+_Z975 = 1.959963984540054
+_T975 = (
+    12.706,
+    4.303,
+    3.182,
+    2.776,
+    2.571,
+    2.447,
+    2.365,
+    2.306,
+    2.262,
+    2.228,
+    2.201,
+    2.179,
+    2.160,
+    2.145,
+    2.131,
+    2.120,
+    2.110,
+    2.101,
+    2.093,
+    2.086,
+    2.080,
+    2.074,
+    2.069,
+    2.064,
+    2.060,
+    2.056,
+    2.052,
+    2.048,
+    2.045,
+    2.042,
+)
+
+
+def t_quantile_975(df: int) -> float:
+    """Two-sided 95 % Student-t critical value ``t(0.975, df)`` for ``df >= 1``."""
+    if df < 1:
+        raise ValueError(f"degrees of freedom must be >= 1, got {df}")
+    if df <= len(_T975):
+        return _T975[df - 1]
+    z = _Z975
+    return (
+        z
+        + (z**3 + z) / (4 * df)
+        + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
+        + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * df**3)
+    )
+
+
+def summarize(values: Iterable[float]) -> dict[str, Any]:
+    """``{"n", "mean", "std", "ci95": [lo, hi]}`` (sample std, ddof=1; None when undefined)."""
+    xs = [float(v) for v in values]
+    n = len(xs)
+    if n == 0:
+        return {"n": 0, "mean": None, "std": None, "ci95": None}
+    mean = math.fsum(xs) / n
+    if n == 1:
+        return {"n": 1, "mean": mean, "std": 0.0, "ci95": None}
+    std = math.sqrt(math.fsum((x - mean) ** 2 for x in xs) / (n - 1))
+    half = t_quantile_975(n - 1) * std / math.sqrt(n)
+    return {"n": n, "mean": mean, "std": std, "ci95": [mean - half, mean + half]}
+
+
+def summarize_proportion(successes: Iterable[bool]) -> dict[str, Any]:
+    """Like :func:`summarize` for 0/1 outcomes, with the Wilson score interval."""
+    out = summarize(1.0 if s else 0.0 for s in successes)
+    n = out["n"]
+    if n == 0:
+        return out
+    p, z2 = out["mean"], _Z975**2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = _Z975 / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    out["ci95"] = [max(0.0, centre - half), min(1.0, centre + half)]
+    return out
+
+
+def _get(row: Mapping[str, Any], *paths: str) -> float | None:
+    """First numeric value found at one of the dotted ``paths`` (None if none)."""
+    for path in paths:
+        v: Any = row
+        for part in path.split("."):
+            v = v.get(part) if isinstance(v, Mapping) else None
+        if isinstance(v, bool):
+            return float(v)
+        if isinstance(v, int | float) and math.isfinite(v):
+            return float(v)
+    return None
+
+
+def _delivered(row: Mapping[str, Any]) -> float | None:
+    n, k = _get(row, "particles_total"), _get(row, "particles_in_box")
+    return k / n if n and k is not None else None
+
+
+METRICS: dict[str, Callable[[Mapping[str, Any]], float | None]] = {
+    "particles_in_box": lambda r: _get(r, "particles_in_box"),
+    "particles_total": lambda r: _get(r, "particles_total"),
+    "delivered_fraction": _delivered,
+    "actions": lambda r: _get(r, "actions"),
+    "sim_time_s": lambda r: _get(r, "sim_time_s"),
+    "wall_time_s": lambda r: _get(r, "wall_time_s"),
+    "density": lambda r: _get(r, "density.mean", "density_mean", "density", "cohesion.density"),
+    "regularity": lambda r: _get(
+        r, "regularity.mean", "regularity_mean", "regularity", "cohesion.regularity"
+    ),
+    "cohesiveness": lambda r: _get(r, "cohesion.mean"),
+    "cohesion_initial": lambda r: _get(r, "cohesion.initial"),
+    "cohesion_final": lambda r: _get(r, "cohesion.final"),
+    "cohesion_min": lambda r: _get(r, "cohesion.min"),
+    "cohesion_peak": lambda r: _get(r, "cohesion.peak"),
+    "clusters_max": lambda r: _get(r, "clusters_max"),
+}
+"""Metric name -> extractor from an episode row (spec report.json fields)."""
+
+
+def group_label(strategy: str, params: Mapping[str, Any], single_set: bool) -> str:
+    """Aggregate key: the strategy name, plus ``[k=v,...]`` when the job sweeps parameters."""
+    if single_set or not params:
+        return strategy
+    return f"{strategy}[{','.join(f'{k}={v}' for k, v in params.items())}]"
+
+
+def aggregate(
+    episodes: Sequence[Mapping[str, Any]],
+    failures: Sequence[Mapping[str, Any]] = (),
+    single_set: bool = True,
+) -> dict[str, dict[str, Any]]:
+    """Aggregates per strategy (and parameter set).
+
+    Args:
+        episodes: finished rows (each with ``strategy`` and ``params``).
+        failures: failed tasks (each with ``strategy`` and ``params``), counted per group.
+        single_set: the job has one parameter set, so groups are keyed by strategy only.
+
+    Returns:
+        ``{label: {"strategy", "params", "episodes", "failed", "success_rate": stats,
+        metric: stats, ...}}`` with ``stats`` from :func:`summarize`, in first-seen order.
+    """
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    meta: dict[str, dict[str, Any]] = {}
+    for item, is_failure in [(e, False) for e in episodes] + [(f, True) for f in failures]:
+        params = dict(item.get("params") or {})
+        label = group_label(str(item.get("strategy")), params, single_set)
+        meta.setdefault(label, {"strategy": item.get("strategy"), "params": params, "failed": 0})
+        groups.setdefault(label, [])
+        if is_failure:
+            meta[label]["failed"] += 1
+        else:
+            groups[label].append(item)
+    out: dict[str, dict[str, Any]] = {}
+    for label, rows in groups.items():
+        agg: dict[str, Any] = dict(meta[label], episodes=len(rows))
+        agg["success_rate"] = summarize_proportion(bool(r.get("success")) for r in rows)
+        for name, fn in METRICS.items():
+            agg[name] = summarize(v for v in (fn(r) for r in rows) if v is not None)
+        out[label] = agg
+    return out
