@@ -1,0 +1,136 @@
+"""Pixel <-> table-plane homography (the spec's ``H_table_pixel``).
+
+``H_table_pixel`` (3, 3) maps homogeneous pixel coordinates (u, v, 1) (u right, v down,
+origin at the top-left pixel centre) to homogeneous table-plane coordinates (x, y, w),
+metres in the table frame. It is fitted from four or more marker correspondences with the
+normalised direct linear transform (Hartley & Zisserman, *Multiple View Geometry*, 2nd ed.,
+Alg. 4.2): each set of points is translated to its centroid and scaled to mean distance
+sqrt(2) before the SVD, which keeps the fit well conditioned for pixel-sized numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.errors import InvalidInput
+from planner.geometry import as_points
+
+
+def _normaliser(pts: np.ndarray) -> np.ndarray:
+    """Similarity T (3, 3) moving pts to centroid 0 and mean distance sqrt(2)."""
+    centre = pts.mean(axis=0)
+    spread = float(np.mean(np.linalg.norm(pts - centre, axis=1)))
+    s = np.sqrt(2.0) / spread
+    return np.array([[s, 0.0, -s * centre[0]], [0.0, s, -s * centre[1]], [0.0, 0.0, 1.0]])
+
+
+def _check_general_position(pts: np.ndarray, name: str) -> None:
+    """At least 4 points, not all on one line (and not all coincident)."""
+    centred = pts - pts.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    if sv[0] == 0.0 or sv[1] <= 1e-9 * sv[0]:
+        raise InvalidInput(f"{name} are collinear or coincident: a homography needs them spread")
+
+
+def fit_homography(pixel_pts: object, table_pts: object) -> np.ndarray:
+    """Fit ``H_table_pixel`` from n >= 4 correspondences (least squares for n > 4).
+
+    Args:
+        pixel_pts: (n, 2) marker positions in the image, pixels.
+        table_pts: (n, 2) the same markers on the table, metres, table frame.
+
+    Returns:
+        H (3, 3) with H[2, 2] = 1, mapping pixels to the table plane.
+
+    Raises:
+        InvalidInput: shapes differ, fewer than 4 points, NaN/inf, collinear or otherwise
+            degenerate points (no unique homography).
+    """
+    px = as_points(pixel_pts, "pixel_pts", min_points=4)
+    tb = as_points(table_pts, "table_pts", min_points=4)
+    if px.shape != tb.shape:
+        raise InvalidInput(
+            f"pixel_pts and table_pts must have the same shape, got {px.shape} and {tb.shape}"
+        )
+    _check_general_position(px, "pixel_pts")
+    _check_general_position(tb, "table_pts")
+    Tp, Tt = _normaliser(px), _normaliser(tb)
+    a = np.column_stack([px, np.ones(len(px))]) @ Tp.T
+    b = np.column_stack([tb, np.ones(len(tb))]) @ Tt.T
+    rows = []
+    for (u, v, _), (x, y, _) in zip(a, b, strict=True):
+        rows.append([-u, -v, -1.0, 0.0, 0.0, 0.0, x * u, x * v, x])
+        rows.append([0.0, 0.0, 0.0, -u, -v, -1.0, y * u, y * v, y])
+    _, sv, vt = np.linalg.svd(np.array(rows))
+    if sv.size >= 8 and sv[7] <= 1e-10 * sv[0]:
+        raise InvalidInput(
+            "correspondences are degenerate (three or more of four points on one line?)"
+        )
+    Hn = vt[-1].reshape(3, 3)
+    H = np.linalg.inv(Tt) @ Hn @ Tp
+    if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12 * np.abs(H).max():
+        raise InvalidInput("correspondences give no usable homography")
+    return check_homography(H / H[2, 2], "fitted homography")
+
+
+def check_homography(H: object, name: str = "H_table_pixel") -> np.ndarray:
+    """Validate a (3, 3) finite, invertible homography and return it as float array.
+
+    Raises:
+        InvalidInput: wrong shape, NaN/inf or singular.
+    """
+    try:
+        arr = np.array(H, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInput(f"{name} must be a (3, 3) numeric array") from None
+    if arr.shape != (3, 3):
+        raise InvalidInput(f"{name} must have shape (3, 3), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInput(f"{name} holds NaN or inf")
+    if abs(np.linalg.det(arr)) <= 1e-12 * float(np.abs(arr).max()) ** 3:
+        raise InvalidInput(f"{name} is singular")
+    return arr
+
+
+def _apply(H: np.ndarray, pts: np.ndarray, name: str) -> np.ndarray:
+    hom = np.column_stack([pts, np.ones(len(pts))]) @ H.T
+    w = hom[:, 2]
+    if np.any(np.abs(w) <= 1e-12 * np.abs(hom[:, :2]).max(initial=1.0)):
+        raise InvalidInput(f"{name}: a point maps to infinity (on the homography's horizon)")
+    return hom[:, :2] / w[:, None]
+
+
+def pixels_to_table(H_table_pixel: object, pts: object) -> np.ndarray:
+    """Map (n, 2) pixel points to the table frame (metres).
+
+    Raises:
+        InvalidInput: bad homography or points, or a point on the horizon line.
+    """
+    H = check_homography(H_table_pixel)
+    return _apply(H, as_points(pts, "pixel points"), "pixels_to_table")
+
+
+def table_to_pixels(H_table_pixel: object, pts: object) -> np.ndarray:
+    """Map (n, 2) table points (metres) to pixels with the inverse of ``H_table_pixel``.
+
+    Raises:
+        InvalidInput: bad homography or points, or a point on the horizon line.
+    """
+    H = check_homography(H_table_pixel)
+    return _apply(np.linalg.inv(H), as_points(pts, "table points"), "table_to_pixels")
+
+
+def area_scale(H_table_pixel: np.ndarray, pixel: np.ndarray) -> float:
+    """|det J| of the pixel -> table map at ``pixel`` (2,): table m^2 per pixel^2 there."""
+    H = H_table_pixel
+    u, v = float(pixel[0]), float(pixel[1])
+    w = H[2, 0] * u + H[2, 1] * v + H[2, 2]
+    x = (H[0, 0] * u + H[0, 1] * v + H[0, 2]) / w
+    y = (H[1, 0] * u + H[1, 1] * v + H[1, 2]) / w
+    J = np.array(
+        [
+            [(H[0, 0] - x * H[2, 0]) / w, (H[0, 1] - x * H[2, 1]) / w],
+            [(H[1, 0] - y * H[2, 0]) / w, (H[1, 1] - y * H[2, 1]) / w],
+        ]
+    )
+    return float(abs(np.linalg.det(J)))

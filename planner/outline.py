@@ -1,0 +1,283 @@
+"""Group outlines: the spec's "expanded outline" of particle groups, computed on a raster.
+
+Spec (fixed): two particles are in one group when the gap between their edges is less than
+one particle diameter (centre distance < 4 r); a group's contour is the outer boundary of
+the morphological closing of its particles' discs with a disc of radius r.
+
+Both the image path (the segmentation mask) and the sim-state path (discs rasterised at a
+fine resolution, ``rasterise_discs``) go through ``outline_groups``, so they give the same
+contour up to the raster resolution.
+
+One subtlety, documented here because the two rules of the spec disagree slightly: a
+closing with a disc of radius r only bridges two discs of radius r when their gap is below
+2 (sqrt(3) - 1) r ~= 1.46 r (a radius-r disc sitting on the gap's mid-line touches both
+discs beyond that). For linked pairs with a gap between 1.46 r and 2 r the closing leaves
+two pieces; there we add the pair's convex hull (a stadium of width 2 r) to the mask before
+closing, so each group (by the gap rule) has exactly one outline. Pairs the closing joins
+anyway are not touched, so the outline is the plain closing wherever the two rules agree.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from planner.errors import InvalidInput, NoParticlesFound
+from planner.geometry import as_points, signed_area
+
+_CHUNK = 512
+
+
+@dataclass(frozen=True, eq=False)
+class Outline:
+    """The outline of one group on a raster.
+
+    Attributes:
+        contour: (m, 2) float, raster coordinates (pixel centres at integers), positive
+            shoelace area in (u, v), first point not repeated; moved half a pixel outward
+            from the boundary pixel centres so it runs along the region's edge.
+        members: int (k,) indices of the group's particles in the centres given.
+        occupied_px: number of mask pixels in the group's region.
+    """
+
+    contour: np.ndarray
+    members: np.ndarray
+    occupied_px: float
+
+
+def link_pairs(centres: np.ndarray, radius: float) -> np.ndarray:
+    """Pairs (k, 2) of indices i < j whose edge gap is below one diameter (distance < 4 r).
+
+    Args:
+        centres: (n, 2) finite floats, any units.
+        radius: particle radius in the same units.
+    """
+    n = centres.shape[0]
+    limit2 = (4.0 * radius) ** 2
+    out = []
+    for start in range(0, n, _CHUNK):
+        block = centres[start : start + _CHUNK]
+        d2 = np.sum((block[:, None, :] - centres[None, :, :]) ** 2, axis=2)
+        i, j = np.nonzero(d2 < limit2)
+        i = i + start
+        keep = i < j
+        out.append(np.column_stack([i[keep], j[keep]]))
+    if not out:
+        return np.zeros((0, 2), dtype=int)
+    return np.vstack(out).astype(int)
+
+
+def close_disc(mask: np.ndarray, radius_px: float) -> np.ndarray:
+    """Morphological closing of a uint8 mask with a Euclidean disc of radius ``radius_px``.
+
+    Done with two distance transforms (dilate: distance to the set <= r; erode: distance to
+    the complement > r), which is exact for a disc and much faster than a large elliptical
+    kernel (see NOTES.md). Pixels outside the raster count as foreground for the erosion, so
+    a group cut by the image border is not eaten from the border.
+    """
+    inverse = np.where(mask > 0, 0, 255).astype(np.uint8)
+    d_out = cv2.distanceTransform(inverse, cv2.DIST_L2, cv2.DIST_MASK_5)
+    dilated = np.where(d_out <= radius_px, 255, 0).astype(np.uint8)
+    d_in = cv2.distanceTransform(dilated, cv2.DIST_L2, cv2.DIST_MASK_5)
+    return np.where(d_in > radius_px, 255, 0).astype(np.uint8) | mask
+
+
+def rasterise_discs(
+    centres: np.ndarray, radius: float, resolution: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Draw filled discs on a fresh raster that holds them all with room for the closing.
+
+    A pixel is set when its centre lies within ``radius`` of a disc centre, so a disc covers
+    pi r^2 pixels on average (cv2.circle draws about 0.3 px wider).
+
+    Args:
+        centres: (n, 2) finite floats (e.g. metres in the table frame).
+        radius: disc radius, same units.
+        resolution: size of one raster pixel, same units.
+
+    Returns:
+        (mask uint8 (H, W), origin (2,)): pixel (u, v) has its centre at
+        ``origin + resolution * (u, v)`` (no axis flip).
+    """
+    margin = 3.0 * radius + 4.0 * resolution
+    origin = centres.min(axis=0) - margin
+    size = np.ceil((centres.max(axis=0) + margin - origin) / resolution).astype(int) + 1
+    mask = np.zeros((int(size[1]), int(size[0])), dtype=np.uint8)
+    px = (centres - origin) / resolution
+    r_px = radius / resolution
+    reach = int(math.ceil(r_px)) + 1
+    off = np.arange(-reach, reach + 1)
+    du, dv = np.meshgrid(off, off)
+    base = np.floor(px).astype(np.int64)
+    u = base[:, 0, None] + du.ravel()[None, :]
+    v = base[:, 1, None] + dv.ravel()[None, :]
+    inside = (u - px[:, 0, None]) ** 2 + (v - px[:, 1, None]) ** 2 <= r_px * r_px
+    mask[v[inside], u[inside]] = 255
+    return mask, origin
+
+
+def _labels_at(labels: np.ndarray, centres: np.ndarray, radius_px: float) -> np.ndarray:
+    """Component label under each centre (searching the disc's footprint if the centre is 0)."""
+    h, w = labels.shape
+    u = np.clip(np.rint(centres[:, 0]).astype(int), 0, w - 1)
+    v = np.clip(np.rint(centres[:, 1]).astype(int), 0, h - 1)
+    lab = labels[v, u].copy()
+    reach = max(1, int(math.ceil(radius_px)))
+    for k in np.nonzero(lab == 0)[0]:
+        win = labels[
+            max(0, v[k] - reach) : v[k] + reach + 1, max(0, u[k] - reach) : u[k] + reach + 1
+        ]
+        hits = win[win > 0]
+        if hits.size:
+            lab[k] = int(np.bincount(hits).argmax())
+    return lab
+
+
+def _offset_outward(contour: np.ndarray, distance: float) -> np.ndarray:
+    """Move each vertex of a positive-area polygon ``distance`` along its outward normal."""
+    if contour.shape[0] < 5:
+        return contour
+    tangent = np.roll(contour, -2, axis=0) - np.roll(contour, 2, axis=0)
+    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    norm[norm == 0] = 1.0
+    normal = np.column_stack([tangent[:, 1], -tangent[:, 0]]) / norm
+    return contour + distance * normal
+
+
+def _polygon(raw: np.ndarray, simplify_px: float) -> np.ndarray:
+    """findContours output -> (m, 2) float, positive area, edge-aligned, simplified."""
+    pts = raw.reshape(-1, 2).astype(float)
+    if pts.shape[0] < 3:  # a tiny blob: use its pixel box
+        lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
+        return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    if signed_area(pts) < 0:
+        pts = pts[::-1]
+    pts = _offset_outward(pts, 0.5)
+    if simplify_px > 0:
+        approx = cv2.approxPolyDP(pts.astype(np.float32).reshape(-1, 1, 2), simplify_px, True)
+        if approx.shape[0] >= 3:
+            pts = approx.reshape(-1, 2).astype(float)
+    return pts
+
+
+def outline_groups(
+    mask: np.ndarray, centres_px: np.ndarray, radius_px: float, simplify_px: float = 0.25
+) -> list[Outline]:
+    """Split particles into groups and outline each one (largest group first).
+
+    Args:
+        mask: uint8 (H, W), non-zero where particles are (the image mask, or rasterised discs).
+        centres_px: (n, 2) particle centres in raster coordinates (u, v), n >= 1.
+        radius_px: particle radius in raster pixels (>= 1).
+        simplify_px: Douglas-Peucker tolerance for the returned polygons (0 keeps all).
+
+    Returns:
+        One Outline per group, sorted by particle count then occupied pixels, descending.
+
+    Raises:
+        InvalidInput: radius below one pixel or mask/centres of the wrong shape.
+    """
+    if mask.ndim != 2 or mask.dtype != np.uint8:
+        raise InvalidInput(f"mask must be a 2-D uint8 array, got {mask.dtype} {mask.shape}")
+    if not (math.isfinite(radius_px) and radius_px >= 1.0):
+        raise InvalidInput(f"radius_px must be at least 1 pixel, got {radius_px}")
+    pairs = link_pairs(centres_px, radius_px)
+    work = mask
+    for _ in range(2):
+        closed = close_disc(work, radius_px)
+        count, labels = cv2.connectedComponents(closed, connectivity=8)
+        lab = _labels_at(labels, centres_px, radius_px)
+        split = pairs[lab[pairs[:, 0]] != lab[pairs[:, 1]]] if pairs.size else pairs
+        if split.shape[0] == 0:
+            break
+        work = work.copy()
+        thickness = max(1, int(round(2.0 * radius_px)))
+        for i, j in split:
+            a = tuple(int(x) for x in np.rint(centres_px[i]))
+            b = tuple(int(x) for x in np.rint(centres_px[j]))
+            cv2.line(work, a, b, 255, thickness, cv2.LINE_8)
+    occupied = np.bincount(labels[mask > 0], minlength=count)
+    wanted = {int(x) for x in np.unique(lab) if x > 0}
+    contours: dict[int, np.ndarray] = {}
+    found, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    for raw in found:
+        u, v = raw[0, 0]
+        label = int(labels[v, u])
+        if label in wanted and label not in contours:
+            contours[label] = raw
+    for label in wanted - contours.keys():  # a group inside another group's hole
+        x, y, w, h = cv2.boundingRect((labels == label).astype(np.uint8))
+        sub = (labels[y : y + h, x : x + w] == label).astype(np.uint8)
+        inner, _ = cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        contours[label] = max(inner, key=len) + np.array([x, y])
+    outlines = [
+        Outline(
+            contour=_polygon(contours[label], simplify_px),
+            members=np.nonzero(lab == label)[0],
+            occupied_px=float(occupied[label]),
+        )
+        for label in wanted
+    ]
+    outlines.sort(key=lambda o: (o.members.size, o.occupied_px), reverse=True)
+    return outlines
+
+
+def check_radius(radius: object, name: str = "radius") -> float:
+    """Validate a positive, finite particle radius and return it as ``float``.
+
+    Raises:
+        InvalidInput: not a positive finite number.
+    """
+    if isinstance(radius, bool):
+        raise InvalidInput(f"{name} must be a positive number, got {radius!r}")
+    try:
+        r = float(radius)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise InvalidInput(f"{name} must be a positive number, got {radius!r}") from None
+    if not (math.isfinite(r) and r > 0):
+        raise InvalidInput(f"{name} must be finite and > 0, got {r}")
+    return r
+
+
+def check_centres(centres: object, min_particles: int = 3) -> np.ndarray:
+    """Validate particle centres (n, 2) and require at least ``min_particles`` of them.
+
+    Raises:
+        InvalidInput: wrong shape, non-numeric, NaN/inf.
+        NoParticlesFound: fewer than ``min_particles`` centres (an empty list included).
+    """
+    empty = (isinstance(centres, list | tuple) and len(centres) == 0) or (
+        isinstance(centres, np.ndarray) and centres.size == 0
+    )
+    pts = np.zeros((0, 2)) if empty else as_points(centres, "centres")
+    if pts.shape[0] < min_particles:
+        raise NoParticlesFound(
+            f"need at least {min_particles} particles to form a group, got {pts.shape[0]}"
+        )
+    return pts
+
+
+def outlines_from_particles(
+    centres: np.ndarray, radius: float, pixels_per_radius: float = 8.0
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Group outlines from particle centres without an image (the sim-state path).
+
+    The discs are rasterised with ``pixels_per_radius`` pixels per radius (coarser if the
+    particles spread over more than 4096 pixels) and outlined exactly like an image mask.
+
+    Args:
+        centres: (n >= 1, 2) finite centres (e.g. metres, table frame), trusted.
+        radius: particle radius, same units, > 0.
+
+    Returns:
+        [(contour (m, 2) in the centres' units and frame, positive area; members (k,)), ...],
+        largest group first.
+    """
+    extent = float(np.max(np.ptp(centres, axis=0))) + 8.0 * radius
+    resolution = max(radius / pixels_per_radius, extent / 4096.0)
+    mask, origin = rasterise_discs(centres, radius, resolution)
+    outlines = outline_groups(mask, (centres - origin) / resolution, radius / resolution)
+    return [(origin + o.contour * resolution, o.members) for o in outlines]

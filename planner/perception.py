@@ -1,0 +1,234 @@
+"""Particles from a top-down RGB image: colour segmentation, centres, radius, occupied area.
+
+Default (spec): particles are saturated colours of any hue (HSV saturation above about a
+third of full scale) on an unsaturated table (grey, white or black). Several hue ranges can
+be given at once, as with multi-coloured candies; a pixel is a particle pixel when it falls
+in any of them.
+
+Touching particles must not merge: the centres are the peaks of the mask's distance
+transform (each disc's centre is the point farthest from the background, at distance r;
+two touching discs are separated by a saddle of depth r), found by non-maximum suppression
+over a square window of half-width 0.8 r, which spans less than the 2 r between touching
+centres (Chebyshev distance >= sqrt(2) r). The radius, when not configured, is the median
+distance-transform value at the provisional 3x3 peaks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from planner.errors import InvalidInput, NoParticlesFound
+
+
+@dataclass(frozen=True)
+class HueRange:
+    """One colour class in HSV, with hue in degrees and saturation/value as fractions.
+
+    Attributes:
+        hue_min_deg: start of the hue interval, degrees in [0, 360].
+        hue_max_deg: end of the interval; when smaller than the start the interval wraps
+            through 0 (e.g. 340..20 for red). 0..360 means any hue.
+        saturation_min: minimum HSV saturation, 0..1.
+        value_min: minimum HSV value (brightness), 0..1; keeps dark noise out.
+    """
+
+    hue_min_deg: float = 0.0
+    hue_max_deg: float = 360.0
+    saturation_min: float = 1.0 / 3.0
+    value_min: float = 0.15
+
+    def __post_init__(self) -> None:
+        for name in ("hue_min_deg", "hue_max_deg"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= 360.0):
+                raise InvalidInput(f"{name} must be in 0..360 degrees, got {v}")
+        for name in ("saturation_min", "value_min"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise InvalidInput(f"{name} must be a fraction in 0..1, got {v}")
+
+    def bounds(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """cv2.inRange bounds on OpenCV's 8-bit HSV (hue 0..179), one or two intervals."""
+        s = int(math.ceil(self.saturation_min * 255))
+        v = int(math.ceil(self.value_min * 255))
+        h0, h1 = self.hue_min_deg / 2.0, self.hue_max_deg / 2.0
+        if h1 - h0 >= 179.5 or (h0 == 0 and h1 >= 179.5):
+            spans = [(0, 179)]
+        elif h0 <= h1:
+            spans = [(int(math.floor(h0)), int(math.ceil(h1)))]
+        else:
+            spans = [(int(math.floor(h0)), 179), (0, int(math.ceil(h1)))]
+        return [
+            (np.array([a, s, v], np.uint8), np.array([min(b, 179), 255, 255], np.uint8))
+            for a, b in spans
+        ]
+
+
+@dataclass(frozen=True)
+class SegmentationSettings:
+    """How particles are told from the table.
+
+    Attributes:
+        colours: the particle colour classes (any of them counts).
+        particle_radius_px: particle radius in pixels; None estimates it from the image.
+        min_area_fraction: connected blobs smaller than this fraction of one particle's
+            area are noise and dropped.
+        min_radius_px: smallest particle radius the detector accepts (pixels).
+    """
+
+    colours: tuple[HueRange, ...] = field(default=(HueRange(),))
+    particle_radius_px: float | None = None
+    min_area_fraction: float = 0.25
+    min_radius_px: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not self.colours or not all(isinstance(c, HueRange) for c in self.colours):
+            raise InvalidInput("colours must be a non-empty tuple of HueRange")
+        r = self.particle_radius_px
+        if r is not None and not (math.isfinite(r) and r >= self.min_radius_px):
+            raise InvalidInput(
+                f"particle_radius_px must be None or >= {self.min_radius_px}, got {r}"
+            )
+        if not 0.0 <= self.min_area_fraction < 1.0:
+            raise InvalidInput(f"min_area_fraction must be in [0, 1), got {self.min_area_fraction}")
+        if not (math.isfinite(self.min_radius_px) and self.min_radius_px >= 1.0):
+            raise InvalidInput(f"min_radius_px must be >= 1, got {self.min_radius_px}")
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """Particles found in one image (pixel frame: u right, v down).
+
+    Attributes:
+        centres_px: (n, 2) float particle centres (u, v), pixels.
+        radius_px: particle radius, pixels (configured or estimated).
+        occupied_area_px: particle pixels in the mask (after noise removal), pixels^2.
+        mask: uint8 (H, W), 255 on particle pixels.
+        roi: (x, y, w, h) of the image region holding the mask plus a 2 r margin, where the
+            group closing has room; pixels outside it are background.
+    """
+
+    centres_px: np.ndarray
+    radius_px: float
+    occupied_area_px: float
+    mask: np.ndarray
+    roi: tuple[int, int, int, int] = (0, 0, 0, 0)
+
+
+def check_image(image: object) -> np.ndarray:
+    """Validate an RGB image: uint8 numpy array (H, W, 3) with H, W >= 8.
+
+    Raises:
+        InvalidInput: anything else (with what was received).
+    """
+    if not isinstance(image, np.ndarray):
+        raise InvalidInput(f"image must be a numpy array, got {type(image).__name__}")
+    if image.dtype != np.uint8:
+        raise InvalidInput(f"image must be uint8 RGB, got dtype {image.dtype}")
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise InvalidInput(f"image must have shape (H, W, 3) RGB, got {image.shape}")
+    if image.shape[0] < 8 or image.shape[1] < 8:
+        raise InvalidInput(f"image must be at least 8x8 pixels, got {image.shape[:2]}")
+    return image
+
+
+def colour_mask(image_rgb: np.ndarray, settings: SegmentationSettings) -> np.ndarray:
+    """uint8 (H, W) mask, 255 where a pixel is in any of the settings' colour classes."""
+    hsv = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2HSV)
+    mask: np.ndarray = np.zeros(image_rgb.shape[:2], dtype=np.uint8)
+    for colour in settings.colours:
+        for lo, hi in colour.bounds():
+            mask = cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi))
+    return mask
+
+
+def _peaks(dt: np.ndarray, half: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centroids (k, 2) and peak values (k,) of distance-transform maxima above ``floor``."""
+    size = 2 * half + 1
+    local_max = cv2.dilate(dt, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
+    peak = ((dt >= local_max) & (dt >= floor)).astype(np.uint8)
+    count, labels, stats, centroids = cv2.connectedComponentsWithStats(peak, connectivity=8)
+    if count <= 1:
+        return np.zeros((0, 2)), np.zeros(0)
+    cen = centroids[1:]
+    u = np.clip(np.rint(cen[:, 0]).astype(int), 0, dt.shape[1] - 1)
+    v = np.clip(np.rint(cen[:, 1]).astype(int), 0, dt.shape[0] - 1)
+    return cen, dt[v, u]
+
+
+def detect_particles(
+    image_rgb: np.ndarray, settings: SegmentationSettings | None = None
+) -> Detection:
+    """Find the particles in a top-down RGB image.
+
+    Args:
+        image_rgb: uint8 (H, W, 3), RGB channel order.
+        settings: colour classes and radius (defaults: any saturated hue, radius estimated).
+
+    Returns:
+        The Detection, pixel frame.
+
+    Raises:
+        InvalidInput: not a uint8 (H, W, 3) array.
+        NoParticlesFound: no particle pixels (e.g. an empty table or a black image), or the
+            blobs are smaller than ``settings.min_radius_px``.
+    """
+    settings = settings or SegmentationSettings()
+    image = check_image(image_rgb)
+    mask = colour_mask(image, settings)
+    if cv2.countNonZero(mask) == 0:
+        raise NoParticlesFound(
+            "no particle-coloured pixels in the image (empty table, black or unsaturated image?)"
+        )
+    H, W = mask.shape
+    x, y, w, h = cv2.boundingRect(mask)
+    x0, y0 = max(0, x - 1), max(0, y - 1)
+    x1, y1 = min(W, x + w + 1), min(H, y + h + 1)
+    roi = mask[y0:y1, x0:x1]
+    dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
+    radius = settings.particle_radius_px
+    if radius is None:
+        _, values = _peaks(dt, 1, settings.min_radius_px)
+        if values.size == 0:
+            raise NoParticlesFound(
+                f"no blob is thicker than min_radius_px={settings.min_radius_px} pixels"
+            )
+        radius = float(np.median(values))
+    radius = max(radius, settings.min_radius_px)
+    if settings.min_area_fraction > 0:
+        roi = _drop_small_blobs(roi, settings.min_area_fraction * math.pi * radius * radius)
+    centres, _ = _peaks(dt, max(1, int(0.8 * radius)), 0.5 * radius)
+    if centres.shape[0]:  # peaks of dropped noise blobs go too
+        cu = np.clip(np.rint(centres[:, 0]).astype(int), 0, roi.shape[1] - 1)
+        cv = np.clip(np.rint(centres[:, 1]).astype(int), 0, roi.shape[0] - 1)
+        centres = centres[roi[cv, cu] > 0]
+    if centres.shape[0] == 0:
+        raise NoParticlesFound(f"no particle of radius about {radius:.1f} px found")
+    full = np.zeros_like(mask)
+    full[y0:y1, x0:x1] = roi
+    margin = int(math.ceil(2 * radius)) + 3
+    rx0, ry0 = max(0, x - margin), max(0, y - margin)
+    rx1, ry1 = min(W, x + w + margin), min(H, y + h + margin)
+    return Detection(
+        centres_px=centres + np.array([x0, y0], dtype=float),
+        radius_px=float(radius),
+        occupied_area_px=float(cv2.countNonZero(roi)),
+        mask=full,
+        roi=(rx0, ry0, rx1 - rx0, ry1 - ry0),
+    )
+
+
+def _drop_small_blobs(mask: np.ndarray, min_area_px: float) -> np.ndarray:
+    """The mask without connected blobs of fewer than ``min_area_px`` pixels."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    small = stats[:, cv2.CC_STAT_AREA] < min_area_px
+    small[0] = False
+    if not np.any(small):
+        return mask
+    keep = np.where(small, 0, 255).astype(np.uint8)
+    keep[0] = 0
+    return keep[labels]
