@@ -1,0 +1,101 @@
+"""Reading the two request forms of ``/v1/analyze`` and ``/v1/plan``: JSON or multipart.
+
+FastAPI cannot declare one body that is either JSON or a multipart upload, so these routes
+read the body here and validate it with the pydantic models of :mod:`service.schemas`; the
+OpenAPI document declares both media types (see :mod:`service.openapi`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from fastapi import Request
+from pydantic import BaseModel
+from starlette.datastructures import UploadFile
+
+from service.errors import BadRequestError, InvalidRequestError, UnsupportedMediaError
+
+M = TypeVar("M", bound=BaseModel)
+J = TypeVar("J", bound=BaseModel)
+
+#: Form fields accepted next to the image (a bound for the multipart parser).
+MAX_FORM_FIELDS = 32
+
+
+@dataclass(frozen=True)
+class ImageUpload:
+    """A multipart upload: the raw image bytes, its declared type, and the other fields."""
+
+    data: bytes
+    content_type: str | None
+    options: Any
+
+
+def media_type(request: Request) -> str:
+    """The request's media type, lower case, without parameters."""
+    return request.headers.get("content-type", "").split(";")[0].strip().lower()
+
+
+def parse_json(body: bytes) -> Any:
+    """Parse a JSON body.
+
+    Raises:
+        BadRequestError: empty, not UTF-8, not JSON, or nested too deeply.
+    """
+    if not body.strip():
+        raise BadRequestError("the request body is empty; send a JSON object")
+    try:
+        return json.loads(body)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BadRequestError(f"the request body is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise BadRequestError("the request body's JSON is nested too deeply") from None
+
+
+async def read_json_or_image(
+    request: Request, json_model: type[J], form_model: type[M], max_part_bytes: int
+) -> J | ImageUpload:
+    """Validate a JSON body with ``json_model`` or a multipart form with ``form_model``.
+
+    Multipart: the file part ``image`` plus optional fields, each holding a JSON value
+    (``harmonics=7``, ``gate=[0.2, 0]``), validated together as ``form_model``.
+
+    Raises:
+        BadRequestError: malformed JSON or multipart, no ``image`` part.
+        UnsupportedMediaError: neither ``application/json`` nor ``multipart/form-data``.
+        pydantic.ValidationError: values the model rejects (rendered as 422).
+    """
+    mt = media_type(request)
+    if mt == "application/json" or mt.endswith("+json"):
+        return json_model.model_validate(parse_json(await request.body()))
+    if mt != "multipart/form-data":
+        raise UnsupportedMediaError(
+            f"send application/json or multipart/form-data, got {mt or 'no content type'!r}"
+        )
+    form = await request.form(max_files=1, max_fields=MAX_FORM_FIELDS, max_part_size=max_part_bytes)
+    try:
+        image = form.get("image")
+        if not isinstance(image, UploadFile):
+            raise BadRequestError("the multipart form needs a file part named 'image'")
+        fields: dict[str, Any] = {}
+        for key, value in form.multi_items():
+            if key == "image":
+                continue
+            if key in fields:
+                raise InvalidRequestError(f"form field {key!r} is given more than once")
+            if not isinstance(value, str):
+                raise InvalidRequestError(f"form field {key!r} must be a value, not a file")
+            try:
+                fields[key] = json.loads(value)
+            except (json.JSONDecodeError, RecursionError):
+                raise InvalidRequestError(
+                    f"form field {key!r} must hold a JSON value (e.g. 5 or [0.2, 0]), "
+                    f"got {value[:40]!r}"
+                ) from None
+        options = form_model.model_validate(fields)
+        data = await image.read()
+        return ImageUpload(data=data, content_type=image.content_type, options=options)
+    finally:
+        await form.close()

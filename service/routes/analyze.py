@@ -1,0 +1,121 @@
+"""``POST /v1/analyze`` and ``POST /v1/analyze:batch``: groups, contours and cohesion.
+
+Input is a JSON sim state (particle centres in the table frame, metres) or a multipart
+``image`` (PNG/JPEG). Image results are in pixels unless a homography is given in the form
+(``H_table_pixel``) or configured (``SHEEPDOG_H_TABLE_PIXEL``); then in the table frame.
+Decoding and the scene computation run on the worker pool, under the outer deadline.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from fastapi import APIRouter, Depends, Request
+
+from service.bodies import ImageUpload, read_json_or_image
+from service.deps import get_pool, get_settings
+from service.errors import DeadlineExceededError
+from service.images import decode_image
+from service.planner_access import require
+from service.schemas import (
+    AnalyzeBatchRequest,
+    AnalyzeBatchResponse,
+    AnalyzeRequest,
+    AnalyzeResponse,
+    ImageOptions,
+)
+from service.settings import ServiceSettings
+from service.workers import JobTimeout, WorkerPool
+
+router = APIRouter(tags=["analyze"])
+
+
+def scene_from_request(body: AnalyzeRequest | ImageUpload, settings: ServiceSettings) -> Any:
+    """Build a ``planner.scene.Scene`` from either request form (runs on a worker)."""
+    scene_mod = require("planner.scene")
+    if isinstance(body, ImageUpload):
+        opts: ImageOptions = body.options
+        rgb = decode_image(body.data, settings.max_image_pixels, body.content_type)
+        H = opts.H_table_pixel if opts.H_table_pixel is not None else settings.H_table_pixel
+        perception = require("planner.perception")
+        return scene_mod.scene_from_image(
+            rgb,
+            settings=perception.SegmentationSettings(),
+            H_table_pixel=None if H is None else np.array(H, dtype=float),
+            harmonics=opts.harmonics,
+            samples=opts.samples,
+        )
+    return scene_mod.scene_from_particles(
+        np.array(body.particles, dtype=float),
+        body.particle_radius,
+        harmonics=body.harmonics,
+        samples=body.samples,
+    )
+
+
+def scene_response(scene: Any) -> AnalyzeResponse:
+    """The spec's analyze JSON, via the planner's own ``scene_to_dict``."""
+    return AnalyzeResponse.model_validate(require("planner.scene").scene_to_dict(scene))
+
+
+def _analyze_job(body: AnalyzeRequest | ImageUpload, settings: ServiceSettings) -> AnalyzeResponse:
+    return scene_response(scene_from_request(body, settings))
+
+
+def _batch_job(req: AnalyzeBatchRequest) -> AnalyzeBatchResponse:
+    scene_mod = require("planner.scene")
+    # One array for every scene: a single conversion and finiteness check (pydantic already
+    # refused NaN/inf; this guards the planner's contract), then one scene per slice.
+    sizes = np.array([len(s.particles) for s in req.scenes])
+    allpts = np.array([p for s in req.scenes for p in s.particles], dtype=float)
+    bounds = np.concatenate([[0], np.cumsum(sizes)])
+    results = []
+    for i, s in enumerate(req.scenes):
+        scene = scene_mod.scene_from_particles(
+            allpts[bounds[i] : bounds[i + 1]],
+            s.particle_radius,
+            harmonics=s.harmonics if "harmonics" in s.model_fields_set else req.harmonics,
+            samples=s.samples if "samples" in s.model_fields_set else req.samples,
+        )
+        results.append(scene_response(scene))
+    return AnalyzeBatchResponse(results=results)
+
+
+@router.post("/v1/analyze", response_model=AnalyzeResponse)
+async def analyze(
+    request: Request,
+    settings: ServiceSettings = Depends(get_settings),
+    pool: WorkerPool = Depends(get_pool),
+) -> AnalyzeResponse:
+    """Groups (largest first), each with contour, Fourier coefficients, areas and cohesion.
+
+    Body: JSON ``{"particles": [[x, y], ...], "particle_radius": r, "harmonics": 5,
+    "samples": 64}`` or multipart ``image`` (+ optional ``harmonics``, ``samples``,
+    ``H_table_pixel`` fields, each a JSON value).
+    """
+    body = await read_json_or_image(request, AnalyzeRequest, ImageOptions, settings.max_body_bytes)
+    try:
+        return await pool.run(_analyze_job, body, settings, timeout_s=settings.solve_deadline_s)
+    except JobTimeout:
+        raise DeadlineExceededError(
+            f"the analysis did not finish within {settings.solve_deadline_s} s"
+        ) from None
+
+
+@router.post("/v1/analyze:batch", response_model=AnalyzeBatchResponse)
+async def analyze_batch(
+    req: AnalyzeBatchRequest,
+    settings: ServiceSettings = Depends(get_settings),
+    pool: WorkerPool = Depends(get_pool),
+) -> AnalyzeBatchResponse:
+    """Many particle scenes in one request and one worker job; results in request order.
+
+    Options given on a scene override the request-level ``harmonics``/``samples``.
+    """
+    try:
+        return await pool.run(_batch_job, req, timeout_s=settings.solve_deadline_s)
+    except JobTimeout:
+        raise DeadlineExceededError(
+            f"the batch did not finish within {settings.solve_deadline_s} s"
+        ) from None

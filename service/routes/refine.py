@@ -1,0 +1,79 @@
+"""``POST /v1/refine``: MPC refinement of a waypoint path (the paper's Sec. IV-C).
+
+Each worker thread keeps its own ``MPCRefiner`` per problem shape (horizon, tool length,
+wall slots): CasADi solvers are built once and reused, never shared between threads. The
+outer deadline turns a solve that overruns into ``status: "timeout"``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from fastapi import APIRouter, Depends
+
+from service.deps import get_pool, get_settings
+from service.planner_access import require
+from service.schemas import RefinedOut, RefineRequest, refined_out, timeout_refined
+from service.settings import ServiceSettings
+from service.workers import JobTimeout, WorkerPool
+
+router = APIRouter(tags=["refine"])
+
+#: Wall slots of the built problems; a request with more walls uses the next size up.
+WALL_SLOTS = (6, 16, 64)
+
+
+def wall_slots(n_walls: int) -> int:
+    """Smallest prebuilt wall-slot count that holds ``n_walls``."""
+    return next(s for s in WALL_SLOTS if n_walls <= s)
+
+
+def thread_refiner(
+    pool: WorkerPool,
+    settings: ServiceSettings,
+    horizon: int,
+    n_walls: int,
+    tool_length_m: float | None = None,
+) -> Any:
+    """The calling worker thread's ``MPCRefiner`` for this problem shape (built once)."""
+    mpc = require("planner.mpc")
+    overrides: dict[str, Any] = {
+        "horizon": horizon,
+        "max_walls": wall_slots(n_walls),
+        "deadline_s": settings.mpc_deadline_s,
+    }
+    if tool_length_m is not None:
+        overrides["tool_length_m"] = tool_length_m
+    key = ("mpc", tuple(sorted(overrides.items())))
+    return pool.thread_local(key, lambda: mpc.MPCRefiner(mpc.MPCSettings(**overrides)))
+
+
+def _refine_job(req: RefineRequest, pool: WorkerPool, settings: ServiceSettings) -> RefinedOut:
+    refiner = thread_refiner(pool, settings, req.horizon, len(req.walls))
+    walls = np.array(req.walls, dtype=float).reshape(-1, 2, 2)
+    result = refiner.refine(
+        np.array(req.waypoints, dtype=float),
+        np.array(req.start, dtype=float),
+        walls,
+        clearance_m=req.clearance,
+    )
+    return refined_out(result)
+
+
+@router.post("/v1/refine", response_model=RefinedOut)
+async def refine(
+    req: RefineRequest,
+    settings: ServiceSettings = Depends(get_settings),
+    pool: WorkerPool = Depends(get_pool),
+) -> RefinedOut:
+    """Refine ``waypoints`` from ``start`` [x, y, theta] past ``walls`` keeping ``clearance``.
+
+    ``status`` is ``optimal``, ``infeasible`` (no safe trajectory; states are the unrefined
+    path when ``fallback``), or ``timeout`` (the solver's or the service's deadline passed;
+    then ``states`` may be empty).
+    """
+    try:
+        return await pool.run(_refine_job, req, pool, settings, timeout_s=settings.solve_deadline_s)
+    except JobTimeout:
+        return timeout_refined(settings.solve_deadline_s)

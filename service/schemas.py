@@ -1,0 +1,268 @@
+"""Pydantic models of the HTTP API (the spec's field names) and their planner conversions.
+
+This module is the only place pydantic meets the planner: requests validate here (strict
+finite floats — ``false`` is not ``0.0`` and NaN/Infinity are refused — and hard caps on
+sizes), and the planner's frozen dataclasses are converted to response models here.
+Units are SI; coordinates in the table frame unless a response says ``"frame": "pixel"``.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, StrictInt
+
+#: Hard caps, published in the OpenAPI schema.
+MAX_PARTICLES = 5000
+MAX_HARMONICS = 32
+MIN_SAMPLES, MAX_SAMPLES = 8, 1024
+MAX_CONTOUR_POINTS = 4096
+MAX_WAYPOINTS = 256
+MIN_HORIZON, MAX_HORIZON = 5, 200
+MAX_WALLS = 64
+MAX_FARTHEST_POINTS = 20
+MAX_BATCH_SCENES = 64
+#: Coordinates beyond this magnitude (metres, or pixels for image results) are refused.
+MAX_COORD = 1.0e6
+
+Float = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_COORD, le=MAX_COORD)]
+PositiveFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0, le=MAX_COORD)]
+NonNegFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, le=MAX_COORD)]
+Point = tuple[Float, Float]
+Pose = tuple[Float, Float, Float]
+Segment = tuple[Point, Point]
+Harmonics = Annotated[StrictInt, Field(ge=1, le=MAX_HARMONICS)]
+Samples = Annotated[StrictInt, Field(ge=MIN_SAMPLES, le=MAX_SAMPLES)]
+Horizon = Annotated[StrictInt, Field(ge=MIN_HORIZON, le=MAX_HORIZON)]
+Homography = tuple[
+    tuple[Float, Float, Float], tuple[Float, Float, Float], tuple[Float, Float, Float]
+]
+
+_STRICT = ConfigDict(extra="forbid", frozen=True)
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details (``application/problem+json``)."""
+
+    type: str = Field(description="URI naming the kind of problem")
+    title: str
+    status: int
+    detail: str
+    instance: str | None = None
+    errors: list[dict[str, Any]] | None = Field(
+        default=None, description="validation errors: loc, msg, type"
+    )
+
+
+# ---------------------------------------------------------------- requests
+
+
+class AnalyzeOptions(BaseModel):
+    """Contour options shared by every scene request."""
+
+    model_config = _STRICT
+    harmonics: Harmonics = Field(default=5, description="Fourier harmonics N (n = -N..N)")
+    samples: Samples = Field(default=64, description="contour points sampled per group")
+
+
+class ParticlesScene(AnalyzeOptions):
+    """A sim-state scene: particle centres (table frame, metres) and their radius."""
+
+    particles: list[Point] = Field(
+        min_length=3, max_length=MAX_PARTICLES, description="centres, table frame, metres"
+    )
+    particle_radius: PositiveFloat = Field(description="metres")
+
+
+class AnalyzeRequest(ParticlesScene):
+    """JSON form of ``POST /v1/analyze`` (the multipart form carries ``image`` instead)."""
+
+
+class ImageOptions(AnalyzeOptions):
+    """Form fields allowed next to a multipart ``image`` (each a JSON value)."""
+
+    H_table_pixel: Homography | None = Field(
+        default=None, description="3x3 homography pixels -> table (overrides the configured one)"
+    )
+
+
+class AnalyzeBatchRequest(AnalyzeOptions):
+    """``POST /v1/analyze:batch``: many particle scenes with one set of options."""
+
+    scenes: list[ParticlesScene] = Field(min_length=1, max_length=MAX_BATCH_SCENES)
+
+
+class CohesionRequest(BaseModel):
+    """``POST /v1/cohesion``: a closed contour (first point not repeated) and alpha."""
+
+    model_config = _STRICT
+    contour: list[Point] = Field(min_length=3, max_length=MAX_CONTOUR_POINTS)
+    occupied_area: NonNegFloat = Field(description="area covered by particles, m^2")
+
+
+class CellGeometry(BaseModel):
+    """Gate, walls and tool of a planning request (table frame, metres)."""
+
+    model_config = _STRICT
+    gate: Point
+    walls: list[Segment] = Field(default_factory=list, max_length=MAX_WALLS)
+    tool_length: PositiveFloat | None = Field(default=None, description="T-tool crossbar, m")
+    farthest_points: StrictInt = Field(default=5, ge=1, le=MAX_FARTHEST_POINTS)
+    horizon: Horizon = 50
+    start: Pose | None = Field(default=None, description="tool pose [x, y, theta]")
+
+
+class PlanRequest(CellGeometry, ParticlesScene):
+    """JSON form of ``POST /v1/plan`` (the multipart form carries ``image`` instead)."""
+
+
+class PlanImageOptions(CellGeometry, ImageOptions):
+    """Form fields allowed next to a multipart ``image`` on ``/v1/plan``."""
+
+
+class RefineRequest(BaseModel):
+    """``POST /v1/refine``: MPC-refine a waypoint path."""
+
+    model_config = _STRICT
+    waypoints: list[Point] = Field(min_length=2, max_length=MAX_WAYPOINTS)
+    start: Pose
+    walls: list[Segment] = Field(default_factory=list, max_length=MAX_WALLS)
+    clearance: NonNegFloat | None = Field(default=None, description="metres")
+    horizon: Horizon = 50
+
+
+Strategy = Literal["herd", "direct", "mpc-direct", "landmark", "strombom"]
+
+
+def _default_strategies() -> list[Strategy]:
+    return ["herd"]
+
+
+class EvaluationRequest(BaseModel):
+    """``POST /v1/evaluations``: seeds [a, b) for each strategy."""
+
+    model_config = _STRICT
+    seeds: tuple[
+        Annotated[StrictInt, Field(ge=0, le=2**31)], Annotated[StrictInt, Field(ge=0, le=2**31)]
+    ]
+    strategies: list[Strategy] = Field(
+        default_factory=_default_strategies, min_length=1, max_length=5
+    )
+    particles: tuple[
+        Annotated[StrictInt, Field(ge=1, le=2000)], Annotated[StrictInt, Field(ge=1, le=2000)]
+    ] = (140, 140)
+
+
+# ---------------------------------------------------------------- responses
+
+
+class CohesionOut(BaseModel):
+    """The spec's metric (fractions in [0, 1])."""
+
+    density: float
+    regularity: float
+    cohesiveness: float
+
+
+class FourierOut(BaseModel):
+    harmonics: int
+    coefficients: list[tuple[float, float]] = Field(description="[re, im] for n = -N..N")
+
+
+class GroupOut(BaseModel):
+    particle_count: int
+    contour: list[tuple[float, float]]
+    fourier: FourierOut
+    area: float
+    occupied_area: float
+    centroid: tuple[float, float]
+    cohesion: CohesionOut
+
+
+class AnalyzeResponse(BaseModel):
+    groups: list[GroupOut]
+    main_group: int | None = Field(description="index of the main (largest) group in groups")
+    frame: Literal["table", "pixel"] = "table"
+    particle_radius: float | None = None
+
+
+class AnalyzeBatchResponse(BaseModel):
+    results: list[AnalyzeResponse]
+
+
+class RefinedOut(BaseModel):
+    states: list[tuple[float, float, float]] = Field(description="[x, y, theta] per step")
+    controls: list[tuple[float, float]] = Field(description="[v, omega] per step")
+    status: Literal["optimal", "infeasible", "timeout"]
+    min_clearance: float | None = Field(description="metres; null when unknown")
+    solve_time_s: float | None = None
+    fallback: bool = False
+
+
+class PlanResponse(BaseModel):
+    action: Literal["herd", "push"]
+    cohesion: CohesionOut
+    candidates: list[list[tuple[float, float]]]
+    selected: int | None
+    refined: RefinedOut
+
+
+class EvaluationCreated(BaseModel):
+    id: str
+    status: str
+
+
+class Progress(BaseModel):
+    done: int
+    total: int
+
+
+class EvaluationStatus(BaseModel):
+    id: str
+    status: Literal["queued", "running", "completed", "partial", "failed", "cancelled"]
+    progress: Progress
+    results: dict[str, Any] | None = None
+
+
+class Health(BaseModel):
+    status: str
+
+
+class Readiness(BaseModel):
+    status: str
+    checks: dict[str, str]
+
+
+# ---------------------------------------------------------------- conversions
+
+
+def finite_or_none(x: float | None) -> float | None:
+    """JSON has no NaN/inf: map them to null."""
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def cohesion_out(c: Any) -> CohesionOut:
+    """From ``planner.cohesion.Cohesion``."""
+    return CohesionOut(
+        density=float(c.density), regularity=float(c.regularity), cohesiveness=float(c.cohesiveness)
+    )
+
+
+def refined_out(r: Any) -> RefinedOut:
+    """From ``planner.mpc.RefinedTrajectory``."""
+    return RefinedOut(
+        states=[(a, b, c) for a, b, c in np.asarray(r.states, dtype=float).reshape(-1, 3).tolist()],
+        controls=[(a, b) for a, b in np.asarray(r.controls, dtype=float).reshape(-1, 2).tolist()],
+        status=r.status,
+        min_clearance=finite_or_none(r.min_clearance),
+        solve_time_s=finite_or_none(getattr(r, "solve_time_s", None)),
+        fallback=bool(getattr(r, "fallback", False)),
+    )
+
+
+def timeout_refined(deadline_s: float) -> RefinedOut:
+    """The answer when a solve ran past the service's outer deadline."""
+    return RefinedOut(
+        states=[], controls=[], status="timeout", min_clearance=None, solve_time_s=deadline_s
+    )
