@@ -1,0 +1,319 @@
+"""``HerdingCell``: the Gymnasium-style digital twin of the dual-UR3 herding cell.
+
+One instance owns one headless PyBullet client (``p.DIRECT``) and one
+``numpy.random.Generator``; nothing is global. ``reset`` rebuilds the world from ``urdf/``
+with a seeded layout, ``step`` executes one of the planner's action values
+(``planner.tasks.actions``): ``Grasp``, ``Herd``, ``Push``, ``Check``, ``Release``. Every
+action is validated completely before anything moves, so bad input raises a
+``twin.errors.TwinError`` and leaves the world unchanged.
+
+Modes: ``"kinematic"`` drives each tool body directly (a force-limited constraint, for batch
+runs); ``"arms"`` moves the tool held by a UR3 through analytic IK (``twin.arms``). Both use the
+same strokes (``twin.motion.stroke``).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pybullet
+from pybullet_utils import bullet_client
+
+from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
+from planner.workspace import Workspace, default_workspace
+from twin import world
+from twin.camera import CameraSpec, TopDownCamera
+from twin.errors import InvalidConfig, InvalidOption, NotReset, UnknownAction, UnknownArm
+from twin.motion import MotionSettings, stroke, validate_path
+from twin.physics import PhysicsSettings
+from twin.scenarios import LAYOUTS, make_layout
+from twin.tools import KinematicRig
+
+log = logging.getLogger(__name__)
+
+MODES = ("kinematic", "arms")
+PARTICLE_RANGE = (74, 500)
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """Everything that defines one cell.
+
+    Attributes:
+        workspace: geometry (must be the geometry ``urdf/`` models).
+        mode: ``"kinematic"`` or ``"arms"``.
+        physics: solver and material settings.
+        camera: the top-down camera's intrinsics and mounting.
+        motion: heights and clearances of a stroke.
+        render_observations: put an RGB image in every ``Observation``.
+        particles: default particle count for ``reset``.
+        layout: default layout for ``reset``.
+        reset_settle_s: physics time the particles settle for in ``reset``.
+    """
+
+    workspace: Workspace = field(default_factory=default_workspace)
+    mode: str = "kinematic"
+    physics: PhysicsSettings = field(default_factory=PhysicsSettings)
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    motion: MotionSettings = field(default_factory=MotionSettings)
+    render_observations: bool = False
+    particles: int = 140
+    layout: str = "blob"
+    reset_settle_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise InvalidConfig(f"mode must be one of {MODES}, got {self.mode!r}")
+        world.check_geometry(self.workspace)
+        _check_count(self.particles, InvalidConfig)
+        if self.layout not in LAYOUTS:
+            raise InvalidConfig(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
+        if not 0 <= self.reset_settle_s <= 5:
+            raise InvalidConfig(f"reset_settle_s must be in [0, 5] s, got {self.reset_settle_s}")
+
+
+def _check_count(n: object, exc: type[Exception]) -> None:
+    lo, hi = PARTICLE_RANGE
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or not lo <= n <= hi:
+        raise exc(f"particle count must be an int in {lo}..{hi}, got {n!r}")
+
+
+@dataclass(frozen=True)
+class Observation:
+    """True state (and optionally the camera image) after ``reset`` or ``step``.
+
+    Attributes:
+        particles: (n, 3) particle centres, table frame, metres.
+        in_box: (n,) delivered: inside the box footprint and below the table top.
+        on_table: (n,) resting over the table top (neither delivered nor fallen off).
+        sim_time_s: physics time since ``reset``.
+        holding: {arm: whether it holds its tool}.
+        tool_poses: {arm: (4,) tooltip ``(x, y, z, yaw)``, table frame}.
+        image: (480, 640, 3) uint8 RGB top-down image, or None.
+    """
+
+    particles: np.ndarray
+    in_box: np.ndarray
+    on_table: np.ndarray
+    sim_time_s: float
+    holding: dict[str, bool]
+    tool_poses: dict[str, np.ndarray]
+    image: np.ndarray | None = None
+
+
+class HerdingCell:
+    """The twin. Use as a context manager or call ``close()``.
+
+    Args:
+        config: the cell's configuration.
+    """
+
+    def __init__(self, config: CellConfig | None = None):
+        self.config = config if config is not None else CellConfig()
+        if not isinstance(self.config, CellConfig):
+            raise InvalidConfig(f"config must be a CellConfig, got {type(config).__name__}")
+        self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._rng = np.random.default_rng()
+        self.camera = TopDownCamera(self.config.camera, self.config.workspace.particle_radius_m)
+        self._world: world.World | None = None
+        self._rig: Any = None
+        self._steps = 0
+        self._closed = False
+
+    # -- properties -----------------------------------------------------------------------
+    @property
+    def workspace(self) -> Workspace:
+        """The cell geometry (table frame, metres)."""
+        return self.config.workspace
+
+    @property
+    def client_id(self) -> int:
+        """This cell's PyBullet physics client id."""
+        return self._client._client
+
+    @property
+    def client(self) -> bullet_client.BulletClient:
+        """This cell's PyBullet client (for tests and tools; do not share between cells)."""
+        return self._client
+
+    @property
+    def sim_time_s(self) -> float:
+        """Physics time since the last ``reset``, seconds."""
+        return self._steps * self.config.physics.time_step_s
+
+    # -- Gymnasium API --------------------------------------------------------------------
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Observation, dict[str, Any]]:
+        """Rebuild the world with a new layout.
+
+        Args:
+            seed: seeds this cell's generator (None keeps the current stream).
+            options: ``{"particles": 74..500, "layout": one of twin.scenarios.LAYOUTS}``.
+
+        Returns:
+            (observation, info) with info ``{"particles", "layout", "seed"}``.
+        """
+        self._check_open()
+        opts = dict(options or {})
+        unknown = set(opts) - {"particles", "layout"}
+        if unknown:
+            raise InvalidOption(
+                f"unknown reset options {sorted(unknown)}; valid: particles, layout"
+            )
+        n = opts.get("particles", self.config.particles)
+        _check_count(n, InvalidOption)
+        layout = opts.get("layout", self.config.layout)
+        if layout not in LAYOUTS:
+            raise InvalidOption(f"layout must be one of {LAYOUTS}, got {layout!r}")
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+                raise InvalidOption(f"seed must be a non-negative int or None, got {seed!r}")
+            self._rng = np.random.default_rng(int(seed))
+        cfg, c = self.config, self._client
+        centres = make_layout(self._rng, int(n), layout, cfg.workspace)
+        c.resetSimulation()
+        world.configure(c, cfg.physics)
+        table, gate, box, racks = world.build_static(c, cfg.workspace, cfg.physics)
+        tools, com = world.load_tools(c, cfg.physics, table, racks)
+        particles = world.load_particles(c, self._rng, centres, cfg.workspace, cfg.physics)
+        self._world = world.World(table, gate, box, racks, tools, particles, com)
+        if cfg.mode == "kinematic":
+            self._rig = KinematicRig(c, self._world, cfg, self._step_physics)
+        else:
+            from twin.arms import ArmRig
+
+            self._rig = ArmRig(c, self._world, cfg, self._step_physics)
+        for _ in range(int(round(cfg.reset_settle_s / cfg.physics.time_step_s))):
+            c.stepSimulation()
+        self._steps = 0
+        self._delivered = 0
+        info = {"particles": int(n), "layout": layout, "seed": seed}
+        return self._observe(), info
+
+    def step(self, action: object) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
+        """Execute one action; returns (obs, reward, terminated, truncated, info).
+
+        reward: particles newly delivered into the box by this action. terminated: no
+        particle is left on the table. info: ``sim_time_s`` (physics time this action took),
+        ``action``, ``in_box`` (count), ``tool_lag_m`` (largest tooltip tracking error).
+        """
+        self._check_ready()
+        rig = self._rig
+        assert rig is not None  # _check_ready
+        t0 = self._steps
+        lag = 0.0
+        if isinstance(action, Grasp | Release):
+            arm = self._arm(action.arm)
+            rig.grasp(arm) if isinstance(action, Grasp) else rig.release(arm)
+        elif isinstance(action, Herd | Push):
+            lag = self._stroke(action)
+        elif isinstance(action, Check):
+            pass
+        else:
+            raise UnknownAction(
+                f"action must be Grasp, Herd, Push, Check or Release, got {type(action).__name__}"
+            )
+        obs = self._observe()
+        delivered = int(obs.in_box.sum())
+        reward = float(delivered - self._delivered)
+        self._delivered = delivered
+        terminated = not bool(obs.on_table.any())
+        info = {
+            "sim_time_s": (self._steps - t0) * self.config.physics.time_step_s,
+            "action": getattr(action, "name", type(action).__name__),
+            "in_box": delivered,
+            "tool_lag_m": lag,
+        }
+        return obs, reward, terminated, False, info
+
+    def render(self) -> np.ndarray:
+        """The top-down camera image (height, width, 3) uint8 RGB."""
+        self._check_ready()
+        return self.camera.render(self._client)
+
+    def observe(self, render: bool | None = None) -> Observation:
+        """The current observation without acting (image if ``render`` or the config says)."""
+        self._check_ready()
+        return self._observe(render)
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            self._client.disconnect()
+
+    def __enter__(self) -> HerdingCell:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- internals ------------------------------------------------------------------------
+    def _check_open(self) -> None:
+        if self._closed:
+            raise NotReset("the cell is closed")
+
+    def _check_ready(self) -> None:
+        self._check_open()
+        if self._world is None:
+            raise NotReset("call reset() before step()/render()/observe()")
+
+    @staticmethod
+    def _arm(arm: object) -> str:
+        if arm not in ARMS:
+            raise UnknownArm(f"arm must be one of {ARMS}, got {arm!r}")
+        return str(arm)
+
+    def _step_physics(self, n: int = 1) -> None:
+        for _ in range(n):
+            self._client.stepSimulation()
+        self._steps += n
+
+    def _stroke(self, action: Herd | Push) -> float:
+        cfg, rig = self.config, self._rig
+        assert rig is not None
+        arm = self._arm(action.arm)
+        path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
+        rig.require_tool(arm)
+        ph = cfg.physics
+        poses = stroke(
+            path, headings, ph.tool_speed_mps, ph.lower_speed_mps, ph.time_step_s, cfg.motion
+        )
+        rig.check_reachable(arm, poses)
+        lag = rig.follow(arm, poses)
+        rig.park(arm)
+        self._settle()
+        return lag
+
+    def _settle(self) -> None:
+        ph = self.config.physics
+        assert self._world is not None
+        every = max(1, int(round(ph.settle_check_s / ph.time_step_s)))
+        limit = int(round(ph.settle_max_s / ph.time_step_s))
+        done = 0
+        while done < limit:
+            self._step_physics(every)
+            done += every
+            if world.particle_max_speed(self._client, self._world.particles) < ph.settle_speed_mps:
+                break
+
+    def _observe(self, render: bool | None = None) -> Observation:
+        assert self._world is not None and self._rig is not None
+        ws = self.config.workspace
+        pos = world.particle_positions(self._client, self._world.particles)
+        in_box = ws.in_box(pos[:, :2]) & (pos[:, 2] < 0.0)
+        on_table = ws.on_table(pos[:, :2]) & (pos[:, 2] > 0.0) & ~in_box
+        want = self.config.render_observations if render is None else render
+        return Observation(
+            particles=pos,
+            in_box=in_box,
+            on_table=on_table,
+            sim_time_s=self.sim_time_s,
+            holding={arm: self._rig.holding[arm] for arm in ARMS},
+            tool_poses={arm: self._rig.pose(arm) for arm in ARMS},
+            image=self.camera.render(self._client) if want else None,
+        )

@@ -1,0 +1,126 @@
+"""Physics settings of the twin: solver, contact and material parameters (SI units).
+
+The tuned values come from measurements on the 2-core project machine (see ``NOTES.md`` and
+``benchmarks/bench_twin.py``): maximal coordinates for the particles and 10 solver iterations
+give most of the speed without changing the coarse outcome of a push. ``pybullet_defaults()``
+is the baseline the benchmark compares against (PyBullet 3.2.7 defaults: 240 Hz, 50 solver
+iterations, reduced coordinates).
+
+Material values (candies: sugar-coated discs on a laminated table, about 1.5 g each):
+lateral friction 0.4 (sugar shell on laminate slides, but a pushed pile does not flow like
+liquid), rolling friction 2e-4 m and spinning friction 2e-4 m so the spherical collision shape
+stops within a few millimetres instead of rolling away like a marble, restitution 0.05 (candies
+barely bounce), linear damping 0.04 and angular damping 0.04 (air drag is negligible; this only
+bleeds off solver jitter).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from twin.errors import InvalidConfig
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    """Solver and material settings of one cell.
+
+    Attributes:
+        time_step_s: physics time step, seconds.
+        solver_iterations: constraint-solver iterations per step (PyBullet default 50).
+        maximal_coordinates: create particles and tools with ``useMaximalCoordinates``.
+        enable_sleeping: let resting particles sleep (PyBullet's activation states).
+        particle_shape: ``"sphere"`` or ``"cylinder"`` (a short disc, costs ~2x).
+        particle_density_kgpm3: particle density (sugar candy ~1300 kg/m^3).
+        particle_friction: lateral (Coulomb) friction coefficient of the particles.
+        particle_rolling_friction_m: rolling friction of the particles.
+        particle_spinning_friction_m: spinning friction of the particles.
+        particle_restitution: coefficient of restitution of the particles.
+        particle_linear_damping: linear velocity damping, 1/s-like PyBullet factor.
+        particle_angular_damping: angular velocity damping.
+        table_friction: lateral friction of table, walls, box.
+        tool_friction: lateral friction of the T-tool.
+        tool_max_force_n: force limit of the constraint that drives a tool (kinematic mode).
+        tool_speed_mps: tooltip speed along a herd/push path.
+        lower_speed_mps: vertical speed when lowering or lifting the tool.
+        settle_speed_mps: particles count as settled when all move slower than this.
+        settle_max_s: upper bound on the settling time after an action.
+        settle_check_s: interval between settle checks.
+    """
+
+    time_step_s: float = 1.0 / 240.0
+    solver_iterations: int = 10
+    maximal_coordinates: bool = True
+    enable_sleeping: bool = False
+    particle_shape: str = "sphere"
+    particle_density_kgpm3: float = 1300.0
+    particle_friction: float = 0.4
+    particle_rolling_friction_m: float = 2e-4
+    particle_spinning_friction_m: float = 2e-4
+    particle_restitution: float = 0.05
+    particle_linear_damping: float = 0.04
+    particle_angular_damping: float = 0.04
+    table_friction: float = 0.4
+    tool_friction: float = 0.3
+    tool_max_force_n: float = 200.0
+    tool_speed_mps: float = 0.05
+    lower_speed_mps: float = 0.10
+    settle_speed_mps: float = 0.005
+    settle_max_s: float = 1.5
+    settle_check_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        positive = (
+            "time_step_s",
+            "particle_density_kgpm3",
+            "tool_max_force_n",
+            "tool_speed_mps",
+            "lower_speed_mps",
+            "settle_speed_mps",
+            "settle_check_s",
+        )
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise InvalidConfig(f"{name} must be a positive finite number, got {v!r}")
+        nonneg = (
+            "particle_friction",
+            "particle_rolling_friction_m",
+            "particle_spinning_friction_m",
+            "particle_restitution",
+            "particle_linear_damping",
+            "particle_angular_damping",
+            "table_friction",
+            "tool_friction",
+            "settle_max_s",
+        )
+        for name in nonneg:
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise InvalidConfig(f"{name} must be a finite number >= 0, got {v!r}")
+        if not 1e-4 <= self.time_step_s <= 0.02:
+            raise InvalidConfig(f"time_step_s must be in [1e-4, 0.02] s, got {self.time_step_s}")
+        if not (isinstance(self.solver_iterations, int) and 1 <= self.solver_iterations <= 500):
+            raise InvalidConfig(
+                f"solver_iterations must be an int in 1..500, got {self.solver_iterations!r}"
+            )
+        if self.particle_shape not in ("sphere", "cylinder"):
+            raise InvalidConfig(
+                f"particle_shape must be 'sphere' or 'cylinder', got {self.particle_shape!r}"
+            )
+        if self.particle_restitution > 1:
+            raise InvalidConfig(
+                f"particle_restitution must be in [0, 1], got {self.particle_restitution}"
+            )
+        if self.tool_speed_mps > 1.0:
+            raise InvalidConfig(f"tool_speed_mps must be <= 1.0 m/s, got {self.tool_speed_mps}")
+
+    @classmethod
+    def pybullet_defaults(cls) -> PhysicsSettings:
+        """The same scene with PyBullet's default solver settings (the benchmark baseline)."""
+        return cls(solver_iterations=50, maximal_coordinates=False, enable_sleeping=False)
+
+    def with_changes(self, **changes: object) -> PhysicsSettings:
+        """A copy with some fields replaced (validated again)."""
+        return replace(self, **changes)  # type: ignore[arg-type]
