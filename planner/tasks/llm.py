@@ -12,12 +12,10 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
 
-from planner.errors import PlannerError
 from planner.tasks.base import Decision, TaskPlanner
-from planner.tasks.chat import LLMSettings, complete
-from planner.tasks.errors import BackendError, NoRecordedReplyError
+from planner.tasks.chat import LLMSettings
+from planner.tasks.exchange import ask_validated
 from planner.tasks.knowledge_graph import SceneGraph
 from planner.tasks.prompt import PROMPT_VERSION, build_messages
 from planner.tasks.recorder import Recorder, request_key
@@ -26,35 +24,6 @@ from planner.tasks.state import TaskPolicy
 from planner.tasks.validation import parse_decision
 
 log = logging.getLogger(__name__)
-
-
-def ask(
-    settings: LLMSettings,
-    recorder: Recorder,
-    messages: list[dict[str, Any]],
-    *,
-    kind: str,
-    prompt_version: str,
-) -> str:
-    """One answer for ``messages``: from the replay file, or the endpoint (then recorded).
-
-    Raises:
-        BackendError: transport/HTTP failure, timeout, oversized reply, or nothing recorded.
-    """
-    key = request_key(settings.model, messages)
-    if recorder.mode == "replay":
-        return recorder.replay(key)
-    try:
-        content = complete(settings, messages)
-    except BackendError as exc:
-        recorder.record(
-            key, kind=kind, model=settings.model, prompt_version=prompt_version, error=str(exc)
-        )
-        raise
-    recorder.record(
-        key, kind=kind, model=settings.model, prompt_version=prompt_version, content=content
-    )
-    return content
 
 
 class LLMPlanner:
@@ -99,32 +68,16 @@ class LLMPlanner:
         )
         log.debug("LLM messages: %s", messages)
         source = "replay" if self.recorder.mode == "replay" else "llm"
-        failure = "no attempt made"
-        for attempt in range(1 + self.settings.retries):
-            if attempt:
-                self._sleep(self.settings.retry_backoff_s)
-            try:
-                content = ask(
-                    self.settings,
-                    self.recorder,
-                    messages,
-                    kind="task",
-                    prompt_version=PROMPT_VERSION,
-                )
-                log.info("LLM reply (attempt %d): %.500s", attempt + 1, content)
-                decision = parse_decision(content, graph, self.policy, source=source)
-            except NoRecordedReplyError as exc:
-                failure = str(exc)
-                log.warning("LLM replay: %s", exc)
-                break
-            except PlannerError as exc:
-                failure = str(exc)
-                log.warning("LLM attempt %d failed: %s", attempt + 1, exc)
-                continue
-            except Exception as exc:  # never let a backend bug stop the loop
-                failure = f"{type(exc).__name__}: {exc}"
-                log.exception("LLM attempt %d failed unexpectedly", attempt + 1)
-                continue
+        decision, failure = ask_validated(
+            self.settings,
+            self.recorder,
+            messages,
+            lambda content: parse_decision(content, graph, self.policy, source=source),
+            kind="task",
+            prompt_version=PROMPT_VERSION,
+            sleep=self._sleep,
+        )
+        if decision is not None:
             log.info("LLM decision: %s", decision.to_dict())
             return decision
         fb = self.fallback.decide(graph)
