@@ -1,0 +1,90 @@
+"""The ``RobotBackend`` Protocol: what the executor needs from a pair of arms.
+
+Implemented by :class:`clients.ur_rtde_backend.UrRtdeBackend` (real UR3 arms over RTDE) and
+:class:`clients.twin_backend.TwinBackend` (the PyBullet twin: the dry run). Poses are UR pose
+vectors ``[x, y, z, rx, ry, rz]`` in the named arm's base frame (metres, rotation vector).
+A backend is a context manager whose exit always stops every arm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+#: UR safety modes (``getSafetyMode``) that allow motion: 1 NORMAL, 2 REDUCED. Others include
+#: 3 PROTECTIVE_STOP, 5 SAFEGUARD_STOP, 6/7 SYSTEM/ROBOT_EMERGENCY_STOP, 8 VIOLATION, 9 FAULT.
+SAFETY_MODES_OK = (1, 2)
+
+
+@dataclass(frozen=True)
+class ArmStatus:
+    """A snapshot of one arm's safety state."""
+
+    arm: str
+    connected: bool
+    safety_mode: int
+    protective_stop: bool
+    emergency_stop: bool
+
+    @property
+    def ok(self) -> bool:
+        """True when the arm may move: connected, no stop, safety mode normal or reduced."""
+        return (
+            self.connected
+            and not self.protective_stop
+            and not self.emergency_stop
+            and self.safety_mode in SAFETY_MODES_OK
+        )
+
+    def describe(self) -> str:
+        """A short human-readable reason when not ok."""
+        if not self.connected:
+            return f"{self.arm} arm disconnected"
+        if self.emergency_stop:
+            return f"{self.arm} arm emergency-stopped"
+        if self.protective_stop:
+            return f"{self.arm} arm protective-stopped"
+        if self.safety_mode not in SAFETY_MODES_OK:
+            return f"{self.arm} arm in safety mode {self.safety_mode}"
+        return f"{self.arm} arm ok"
+
+
+@runtime_checkable
+class RobotBackend(Protocol):
+    """Two (or one) arms that execute approved TCP paths and rack moves."""
+
+    live: bool  # True when commands move real hardware
+
+    def connect(self) -> None:
+        """Connect every arm within our deadline; raise DeadlineExceeded or RobotFault."""
+
+    def close(self) -> None:
+        """Stop every arm and disconnect. Never raises."""
+
+    def __enter__(self) -> RobotBackend: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+    def status(self, arm: str) -> ArmStatus:
+        """The arm's current safety state."""
+
+    def execute_path(
+        self, arm: str, poses_base: np.ndarray, speed_mps: float, accel_mps2: float
+    ) -> None:
+        """Move the TCP through ``poses_base`` (n, 6) as one blended linear path.
+
+        The backend re-checks every pose with the safety guard before sending it, and stops
+        the arm (and the other arm) on any fault, raising RobotFault, DeadlineExceeded or
+        SafetyViolation.
+        """
+
+    def move_rack(self, arm: str, grasp: bool) -> None:
+        """Take the tool from (``grasp``) or return it to the arm's rack."""
+
+    def stop_all(self, reason: str) -> None:
+        """Stop every arm now (best effort, never raises)."""
+
+    def keepalive(self) -> None:
+        """Kick controller-side watchdogs (called while the executor loop is alive)."""

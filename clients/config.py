@@ -1,0 +1,345 @@
+"""The cell config: a TOML file read with ``tomllib`` into frozen, validated dataclasses.
+
+Every value is checked once here; an error names the dotted key (``arms.left.model``) and
+says what was received and what is valid. Unknown keys are errors too, so typos surface.
+Frames: ``T_base_table`` takes table-frame points (spec) into an arm's base frame; rack poses
+are UR pose vectors ``[x, y, z, rx, ry, rz]`` in that arm's base frame (as taught on the
+pendant); the envelope is in the table frame.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from clients.config_reader import Reader
+from clients.errors import ConfigError
+from planner.workspace import Workspace
+
+#: RTDE rate of each supported model: CB-series 125 Hz, e-Series 500 Hz.
+MODEL_RATE_HZ = {"UR3": 125.0, "UR3e": 500.0}
+ARM_NAMES = ("left", "right")
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """One arm. ``T_base_table`` (4, 4) maps table-frame points into this arm's base frame."""
+
+    name: str
+    host: str
+    model: str
+    T_base_table: np.ndarray
+    rack_pose: tuple[float, ...]
+    rack_approach_m: float
+    reach_min_m: float
+    reach_max_m: float
+
+    @property
+    def rate_hz(self) -> float:
+        """RTDE control rate of the controller, Hz."""
+        return MODEL_RATE_HZ[self.model]
+
+
+@dataclass(frozen=True)
+class ToolConfig:
+    """T-tool geometry. ``tcp`` is the flange-to-TCP pose sent with ``setTcp``."""
+
+    tcp: tuple[float, ...]
+    crossbar_length_m: float
+    height_m: float
+    lift_m: float
+    yaw_offset_rad: float
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """How paths are executed and how fast (TCP speed m/s, acceleration m/s^2)."""
+
+    mode: str  # "movel_path" | "servol"
+    speed_mps: float
+    accel_mps2: float
+    blend_m: float
+    servo_lookahead_s: float
+    servo_gain: float
+    min_step_m: float
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Hard limits and our own deadlines (seconds)."""
+
+    max_speed_mps: float
+    max_accel_mps2: float
+    connect_timeout_s: float
+    motion_timeout_min_s: float
+    motion_timeout_factor: float
+    call_timeout_s: float
+    watchdog_timeout_s: float
+    rtde_watchdog_hz: float
+    poll_period_s: float
+
+
+@dataclass(frozen=True)
+class EnvelopeConfig:
+    """The box every commanded TCP position must lie in (table frame, metres)."""
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    z: tuple[float, float]
+    max_tilt_rad: float
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """Planning service: ``url`` ``"in-process"`` runs the service inside the executor."""
+
+    url: str
+    api_key: str
+    api_key_env: str
+    timeout_s: float
+    scene: str  # "image" | "particles"
+    horizon: int
+    farthest_points: int
+
+    def resolved_api_key(self, environ: dict[str, str]) -> str:
+        """The key itself, or the value of the ``api_key_env`` variable when that is set."""
+        if self.api_key_env:
+            return environ.get(self.api_key_env, "")
+        return self.api_key
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Camera source and its pixel-to-table homography (None: the source supplies it)."""
+
+    source: str  # "twin" | "directory" | "opencv" | "realsense"
+    path: str
+    device: int
+    width: int
+    height: int
+    H_table_pixel: np.ndarray | None
+    timeout_s: float
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    """The dry-run twin."""
+
+    mode: str  # "kinematic" | "arms"
+    particles: int
+    seed: int
+    layout: str
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """The whole robot cell (see ``clients/cell.example.toml``)."""
+
+    arms: dict[str, ArmConfig]
+    tool: ToolConfig
+    motion: MotionConfig
+    safety: SafetyConfig
+    envelope: EnvelopeConfig
+    service: ServiceConfig
+    camera: CameraConfig
+    twin: TwinConfig
+    workspace: Workspace
+
+
+def _rigid(value: Any, key: str) -> np.ndarray:
+    try:
+        T = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"must be a 4x4 matrix of numbers, got {value!r}") from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ConfigError(key, f"must be a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or abs(np.linalg.det(R) - 1) > 1e-4:
+        raise ConfigError(key, "rotation block must be orthonormal with determinant +1")
+    if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
+        raise ConfigError(key, f"last row must be [0, 0, 0, 1], got {T[3].tolist()}")
+    return T
+
+
+def _arm(r: Reader, name: str) -> ArmConfig:
+    model = r.choice("model", tuple(MODEL_RATE_HZ))
+    arm = ArmConfig(
+        name=name,
+        host=r.string("host"),
+        model=model,
+        T_base_table=_rigid(r.raw("T_base_table"), r.key("T_base_table")),
+        rack_pose=r.vector("rack_pose", 6),
+        rack_approach_m=r.number("rack_approach_m", 0.0, 0.3, default=0.05),
+        reach_min_m=r.number("reach_min_m", 0.0, 1.0, default=0.12),
+        reach_max_m=r.number("reach_max_m", 0.05, 1.5, default=0.50),
+    )
+    if arm.reach_min_m >= arm.reach_max_m:
+        raise ConfigError(r.key("reach_min_m"), "must be less than reach_max_m")
+    if not arm.host:
+        raise ConfigError(r.key("host"), "must be a host name or IP address, got ''")
+    r.done()
+    return arm
+
+
+def _band(r: Reader, name: str) -> tuple[float, float]:
+    lo, hi = r.vector(name, 2)
+    if not lo < hi:
+        raise ConfigError(r.key(name), f"must be [min, max] with min < max, got {[lo, hi]}")
+    return lo, hi
+
+
+def parse_config(data: dict[str, Any]) -> CellConfig:
+    """Validate a parsed TOML document into a :class:`CellConfig`.
+
+    Raises:
+        ConfigError: naming the first bad key.
+    """
+    root = Reader(data, "")
+    arms_r = root.table("arms")
+    arms = {}
+    for name in arms_r.keys():  # noqa: SIM118 (Reader is not a dict)
+        if name not in ARM_NAMES:
+            raise ConfigError(arms_r.key(name), f"arm names are {ARM_NAMES}, got {name!r}")
+        arms[name] = _arm(arms_r.table(name), name)
+    if not arms:
+        raise ConfigError("arms", f"needs at least one of {ARM_NAMES}")
+    arms_r.done()
+
+    t = root.table("tool")
+    tool = ToolConfig(
+        tcp=t.vector("tcp", 6),
+        crossbar_length_m=t.number("crossbar_length_m", 0.01, 0.5),
+        height_m=t.number("height_m", 0.0, 0.1),
+        lift_m=t.number("lift_m", 0.005, 0.3, default=0.05),
+        yaw_offset_rad=t.number("yaw_offset_rad", -math.pi, math.pi, default=0.0),
+    )
+    t.done()
+
+    s = root.table("safety")
+    safety = SafetyConfig(
+        max_speed_mps=s.number("max_speed_mps", 0.001, 1.0),
+        max_accel_mps2=s.number("max_accel_mps2", 0.01, 5.0),
+        connect_timeout_s=s.number("connect_timeout_s", 0.1, 120.0, default=10.0),
+        motion_timeout_min_s=s.number("motion_timeout_min_s", 0.1, 600.0, default=5.0),
+        motion_timeout_factor=s.number("motion_timeout_factor", 1.0, 20.0, default=2.0),
+        call_timeout_s=s.number("call_timeout_s", 0.01, 30.0, default=1.0),
+        watchdog_timeout_s=s.number("watchdog_timeout_s", 0.05, 60.0, default=2.0),
+        rtde_watchdog_hz=s.number("rtde_watchdog_hz", 0.0, 100.0, default=5.0),
+        poll_period_s=s.number("poll_period_s", 0.001, 1.0, default=0.01),
+    )
+    s.done()
+
+    m = root.table("motion")
+    motion = MotionConfig(
+        mode=m.choice("mode", ("movel_path", "servol"), default="movel_path"),
+        speed_mps=m.number("speed_mps", 0.001, safety.max_speed_mps, hint="[safety] max_speed_mps"),
+        accel_mps2=m.number(
+            "accel_mps2", 0.01, safety.max_accel_mps2, hint="[safety] max_accel_mps2"
+        ),
+        blend_m=m.number("blend_m", 0.0, 0.05, default=0.005),
+        servo_lookahead_s=m.number("servo_lookahead_s", 0.03, 0.2, default=0.1),
+        servo_gain=m.number("servo_gain", 100.0, 2000.0, default=300.0),
+        min_step_m=m.number("min_step_m", 0.0, 0.05, default=0.001),
+    )
+    m.done()
+
+    e = root.table("envelope")
+    envelope = EnvelopeConfig(
+        x=_band(e, "x"),
+        y=_band(e, "y"),
+        z=_band(e, "z"),
+        max_tilt_rad=e.number("max_tilt_rad", 0.0, 0.5, default=0.02),
+    )
+    e.done()
+    for name in ("height_m",):
+        z = getattr(tool, name)
+        if not envelope.z[0] <= z <= envelope.z[1]:
+            raise ConfigError(f"tool.{name}", f"{z} lies outside envelope.z {envelope.z}")
+
+    v = root.table("service")
+    service = ServiceConfig(
+        url=v.string("url"),
+        api_key=v.string("api_key", default=""),
+        api_key_env=v.string("api_key_env", default=""),
+        timeout_s=v.number("timeout_s", 0.1, 120.0, default=10.0),
+        scene=v.choice("scene", ("image", "particles"), default="image"),
+        horizon=int(v.number("horizon", 5, 200, default=50)),
+        farthest_points=int(v.number("farthest_points", 1, 20, default=5)),
+    )
+    if service.url != "in-process" and not service.url.startswith(("http://", "https://")):
+        raise ConfigError(
+            "service.url", f"must be http(s)://... or 'in-process', got {service.url!r}"
+        )
+    v.done()
+
+    c = root.table("camera")
+    H = c.raw("H_table_pixel", default=None)
+    camera = CameraConfig(
+        source=c.choice("source", ("twin", "directory", "opencv", "realsense")),
+        path=c.string("path", default=""),
+        device=int(c.number("device", 0, 64, default=0)),
+        width=int(c.number("width", 16, 8192, default=640)),
+        height=int(c.number("height", 16, 8192, default=480)),
+        H_table_pixel=None if H is None else _homography(H, "camera.H_table_pixel"),
+        timeout_s=c.number("timeout_s", 0.05, 60.0, default=2.0),
+    )
+    if camera.source == "directory" and not camera.path:
+        raise ConfigError("camera.path", "is required when camera.source = 'directory'")
+    if camera.source != "twin" and camera.H_table_pixel is None:
+        raise ConfigError("camera.H_table_pixel", f"is required for source {camera.source!r}")
+    c.done()
+
+    w = root.table("twin", optional=True)
+    twin = TwinConfig(
+        mode=w.choice("mode", ("kinematic", "arms"), default="kinematic"),
+        particles=int(w.number("particles", 1, 2000, default=20)),
+        seed=int(w.number("seed", 0, 2**31 - 1, default=0)),
+        layout=w.string("layout", default="scattered"),
+    )
+    w.done()
+
+    ws_r = root.table("workspace", optional=True)
+    ws_kwargs = ws_r.all_items()
+    try:
+        workspace = Workspace(
+            **{k: tuple(x) if isinstance(x, list) else x for k, x in ws_kwargs.items()}
+        )
+    except TypeError as exc:
+        raise ConfigError("workspace", f"unknown or bad field: {exc}") from None
+    except ValueError as exc:
+        raise ConfigError("workspace", str(exc)) from None
+    root.done()
+    return CellConfig(arms, tool, motion, safety, envelope, service, camera, twin, workspace)
+
+
+def _homography(value: Any, key: str) -> np.ndarray:
+    try:
+        H = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"must be a 3x3 matrix of numbers, got {value!r}") from None
+    if H.shape != (3, 3) or not np.all(np.isfinite(H)) or abs(np.linalg.det(H)) < 1e-15:
+        raise ConfigError(key, "must be a finite, invertible 3x3 matrix")
+    return H
+
+
+def load_config(path: str | Path) -> CellConfig:
+    """Read and validate a cell config file.
+
+    Raises:
+        ConfigError: the file is missing, not TOML, or holds a bad key (named in the message).
+    """
+    p = Path(path)
+    try:
+        text = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError("<file>", f"cannot read {p}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError("<file>", f"{p} is not valid TOML: {exc}") from None
+    return parse_config(data)

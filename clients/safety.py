@@ -1,0 +1,180 @@
+"""Safety checks on everything sent to an arm, and the latched stop state.
+
+:class:`SafetyGuard` approves TCP poses before any backend sends them: the position must lie
+inside the envelope (table frame: work area and table-height band), within the arm's radial
+reach, with the tool pointing down; speeds and accelerations must be within the limits.
+:class:`StopLatch` holds the stopped state after a fault; only an explicit operator reset
+clears it, and never while an arm still reports a protective stop or e-stop.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from clients.config import ArmConfig, CellConfig
+from clients.errors import SafetyViolation, StoppedLatched
+from clients.poses import invert_transform, rotvec_to_matrix, transform_points
+
+log = logging.getLogger(__name__)
+
+
+class SafetyGuard:
+    """Approves motions against the config's envelope and limits.
+
+    Args:
+        config: the validated cell config.
+    """
+
+    def __init__(self, config: CellConfig) -> None:
+        self._cfg = config
+        self._T_table_base = {
+            name: invert_transform(arm.T_base_table) for name, arm in config.arms.items()
+        }
+
+    def check_speed(self, speed_mps: float, accel_mps2: float) -> None:
+        """Raise SafetyViolation unless 0 < speed <= max and 0 < accel <= max."""
+        s = self._cfg.safety
+        if not (np.isfinite(speed_mps) and 0 < speed_mps <= s.max_speed_mps):
+            raise SafetyViolation(
+                f"speed {speed_mps} m/s outside (0, {s.max_speed_mps}] (safety.max_speed_mps)"
+            )
+        if not (np.isfinite(accel_mps2) and 0 < accel_mps2 <= s.max_accel_mps2):
+            raise SafetyViolation(
+                f"acceleration {accel_mps2} m/s^2 outside (0, {s.max_accel_mps2}]"
+                " (safety.max_accel_mps2)"
+            )
+
+    def check_poses(self, arm: str, poses_base: np.ndarray) -> None:
+        """Raise SafetyViolation unless every pose (n, 6) in ``arm``'s base frame is allowed.
+
+        Checks: finite; position within the envelope (table frame) and the arm's reach
+        annulus (horizontal distance from the base axis); tool z axis within
+        ``envelope.max_tilt_rad`` of straight down.
+        """
+        if arm not in self._cfg.arms:
+            raise SafetyViolation(f"unknown arm {arm!r}; configured: {sorted(self._cfg.arms)}")
+        p = np.asarray(poses_base, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 6 or p.shape[0] == 0:
+            raise SafetyViolation(f"poses must have shape (n, 6) with n >= 1, got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise SafetyViolation("poses hold NaN or inf")
+        env = self._cfg.envelope
+        arm_cfg: ArmConfig = self._cfg.arms[arm]
+        T_tb = self._T_table_base[arm]
+        xyz = transform_points(T_tb, p[:, :3])
+        for i, (x, y, z) in enumerate(xyz):
+            for axis, v, (lo, hi) in (("x", x, env.x), ("y", y, env.y), ("z", z, env.z)):
+                if not lo <= v <= hi:
+                    raise SafetyViolation(
+                        f"{arm} pose {i}: table {axis} = {v:.4f} m outside envelope [{lo}, {hi}]"
+                    )
+        radial = np.hypot(p[:, 0], p[:, 1])
+        bad = np.flatnonzero((radial < arm_cfg.reach_min_m) | (radial > arm_cfg.reach_max_m))
+        if bad.size:
+            i = int(bad[0])
+            raise SafetyViolation(
+                f"{arm} pose {i}: {radial[i]:.3f} m from the base axis, outside reach "
+                f"[{arm_cfg.reach_min_m}, {arm_cfg.reach_max_m}]"
+            )
+        down = np.array([0.0, 0.0, -1.0])
+        for i in range(p.shape[0]):
+            z_axis = T_tb[:3, :3] @ rotvec_to_matrix(p[i, 3:])[:, 2]
+            tilt = float(np.arccos(np.clip(z_axis @ down, -1.0, 1.0)))
+            if tilt > env.max_tilt_rad:
+                raise SafetyViolation(
+                    f"{arm} pose {i}: tool tilted {tilt:.3f} rad from straight down "
+                    f"(max {env.max_tilt_rad})"
+                )
+
+    def rack_poses(self, arm: str) -> np.ndarray:
+        """The two taught rack poses (2, 6) of ``arm``: approach (above), then the rack itself."""
+        a = self._cfg.arms[arm]
+        rack = np.array(a.rack_pose)
+        above = rack.copy()
+        above[2] += a.rack_approach_m
+        return np.stack([above, rack])
+
+    def check_rack(self, arm: str, poses_base: np.ndarray) -> None:
+        """Raise SafetyViolation unless every pose is one of ``arm``'s taught rack poses."""
+        allowed = self.rack_poses(arm)
+        for i, pose in enumerate(np.asarray(poses_base, dtype=float)):
+            if not np.any(np.all(np.abs(allowed - pose) < 1e-9, axis=1)):
+                raise SafetyViolation(f"{arm} rack move {i}: {pose.tolist()} is not a taught pose")
+
+
+@dataclass(frozen=True)
+class StopRecord:
+    """Why and when the cell stopped (``time.time()`` seconds)."""
+
+    reason: str
+    at_s: float
+
+
+class StopLatch:
+    """The latched stop state. Thread-safe; once tripped it stays tripped until reset.
+
+    Args:
+        on_trip: callbacks run (once per trip) when the latch trips, e.g. to stop the arms.
+    """
+
+    def __init__(self, on_trip: Iterable[Callable[[str], None]] = ()) -> None:
+        self._lock = threading.Lock()
+        self._record: StopRecord | None = None
+        self._on_trip = list(on_trip)
+
+    def add_callback(self, fn: Callable[[str], None]) -> None:
+        """Run ``fn(reason)`` whenever the latch trips."""
+        self._on_trip.append(fn)
+
+    @property
+    def tripped(self) -> bool:
+        return self._record is not None
+
+    @property
+    def record(self) -> StopRecord | None:
+        return self._record
+
+    def trip(self, reason: str) -> None:
+        """Enter the stopped state (the first reason is kept) and run the callbacks."""
+        with self._lock:
+            first = self._record is None
+            if first:
+                self._record = StopRecord(reason, time.time())
+        if first:
+            log.error("STOP latched: %s", reason)
+            for fn in self._on_trip:
+                try:
+                    fn(reason)
+                except Exception:  # a stop callback must never hide the stop itself
+                    log.exception("stop callback failed")
+
+    def check(self) -> None:
+        """Raise StoppedLatched when tripped."""
+        rec = self._record
+        if rec is not None:
+            raise StoppedLatched(f"cell is stopped ({rec.reason}); an operator must reset it")
+
+    def reset(self, operator: str, acknowledge: bool, arms_clear: bool) -> None:
+        """Clear the stop. Needs a named operator, an explicit acknowledgement, and arms that
+        no longer report a protective stop or e-stop (cleared on the pendant, never by us).
+
+        Raises:
+            StoppedLatched: any of the three conditions is not met.
+        """
+        if not operator.strip():
+            raise StoppedLatched("reset needs the operator's name")
+        if acknowledge is not True:
+            raise StoppedLatched("reset needs an explicit acknowledgement that the cell is clear")
+        if not arms_clear:
+            raise StoppedLatched(
+                "an arm still reports a protective stop or e-stop: clear it on the pendant first"
+            )
+        with self._lock:
+            log.warning("stop reset by operator %r (was: %s)", operator, self._record)
+            self._record = None

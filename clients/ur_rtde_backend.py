@@ -1,0 +1,366 @@
+"""UR3 / UR3e arms over RTDE with ``ur_rtde`` (imported lazily, only when connecting).
+
+Every call to an arm runs on that arm's :class:`~clients.deadline.CallWorker` with our own
+deadline. Paths are sent as an asynchronous blended ``moveL`` path list (or streamed with
+``servoL`` at the controller rate, timed with ``initPeriod``/``waitPeriod``, then
+``servoStop``) and supervised: while an arm moves, the caller polls every arm's safety state
+and stops both arms on a protective stop, e-stop, disconnect, refused command or overrun.
+A fault trips the stop latch; we never unlock a protective stop ourselves.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from typing import Any
+
+import numpy as np
+
+from clients.backend import ArmStatus
+from clients.config import CellConfig
+from clients.deadline import CallWorker
+from clients.errors import ClientError, DeadlineExceeded, RobotFault
+from clients.safety import SafetyGuard, StopLatch
+from clients.ur_motion import blend_radii, expected_duration_s, servo_samples
+
+log = logging.getLogger(__name__)
+
+Factory = Callable[[str, float], Any]
+
+
+def _default_factories() -> tuple[Factory, Factory]:
+    try:
+        import rtde_control
+        import rtde_receive
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise RobotFault("ur_rtde is not installed: pip install 'sheepdog[robot]'") from exc
+    return rtde_control.RTDEControlInterface, rtde_receive.RTDEReceiveInterface
+
+
+class _Arm:
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.worker = CallWorker(name)
+        self.control: Any = None
+        self.receive: Any = None
+        self.abort = threading.Event()
+        self.servoing = False
+        self.ready = False  # connected, TCP and watchdog set
+        self.busy = False  # a motion job runs on the worker (it kicks the RTDE watchdog itself)
+
+
+class UrRtdeBackend:
+    """The real arms. Use as a context manager: exit stops both arms and disconnects.
+
+    Args:
+        config: the validated cell config.
+        guard: approves every pose before it is sent.
+        latch: tripped on any fault; while tripped nothing but stops is sent.
+        control_factory, receive_factory: ``(host, frequency_hz) -> interface``; default the
+            ``rtde_control``/``rtde_receive`` classes (tests pass fakes).
+    """
+
+    live = True
+    heartbeat: Callable[[], None] | None = None  # set by the executor: kicks its watchdog
+
+    def __init__(
+        self,
+        config: CellConfig,
+        guard: SafetyGuard,
+        latch: StopLatch,
+        control_factory: Factory | None = None,
+        receive_factory: Factory | None = None,
+    ) -> None:
+        self._cfg = config
+        self._guard = guard
+        self._latch = latch
+        self._factories = (control_factory, receive_factory)
+        self._arms = {name: _Arm(name) for name in config.arms}
+        latch.add_callback(self.stop_all)
+
+    # -- connection ---------------------------------------------------------------------
+    def connect(self) -> None:
+        """Connect every arm, set the TCP and the controller watchdog, check safety."""
+        control_f, receive_f = self._factories
+        if control_f is None or receive_f is None:
+            control_f, receive_f = _default_factories()
+        s = self._cfg.safety
+        try:
+            for name, arm in self._arms.items():
+                a_cfg = self._cfg.arms[name]
+                host, rate = a_cfg.host, a_cfg.rate_hz
+                if arm.ready and self.status(name).ok:
+                    continue  # already connected (a reconnect after an operator reset)
+                arm.receive = arm.worker.call(
+                    lambda h=host, r=rate: receive_f(h, r), s.connect_timeout_s, "connect receive"
+                )
+                arm.control = arm.worker.call(
+                    lambda h=host, r=rate: control_f(h, r), s.connect_timeout_s, "connect control"
+                )
+                st = self.status(name)
+                if not st.ok:
+                    raise RobotFault(f"on connect: {st.describe()}")
+                self._cmd(arm, lambda c: c.setTcp(list(self._cfg.tool.tcp)), "setTcp")
+                if s.rtde_watchdog_hz > 0:
+                    self._cmd(arm, lambda c: c.setWatchdog(s.rtde_watchdog_hz), "setWatchdog")
+                arm.ready = True
+                log.info("connected %s arm at %s (%s, %g Hz)", name, host, a_cfg.model, rate)
+        except ClientError as exc:
+            self._latch.trip(f"connect failed: {exc}")
+            raise
+
+    def __enter__(self) -> UrRtdeBackend:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop both arms, then disconnect (never raises)."""
+        self.stop_all("backend closing")
+        for arm in self._arms.values():
+            for iface, what in ((arm.control, "stopScript"), (arm.receive, None)):
+                if iface is None or arm.worker.wedged:
+                    continue
+                try:
+                    if what:
+                        arm.worker.call(iface.stopScript, self._cfg.safety.call_timeout_s, what)
+                    arm.worker.call(iface.disconnect, self._cfg.safety.call_timeout_s, "disconnect")
+                except Exception as exc:
+                    log.warning("%s arm: disconnect failed: %s", arm.name, exc)
+            arm.worker.close()
+
+    # -- primitive calls ----------------------------------------------------------------
+    def _cmd(self, arm: _Arm, fn: Callable[[Any], Any], what: str) -> Any:
+        """Run a control command; False (refused: stopped or not running) is a fault."""
+        if arm.control is None:
+            raise RobotFault(f"{arm.name} arm is not connected")
+        out = arm.worker.call(lambda: fn(arm.control), self._cfg.safety.call_timeout_s, what)
+        if out is False:
+            raise RobotFault(f"{arm.name} arm refused {what} (returned False)")
+        return out
+
+    def status(self, arm: str) -> ArmStatus:
+        """Poll one arm's safety state through its worker (our deadline applies)."""
+        a = self._arms[arm]
+        if a.receive is None or a.control is None:
+            return ArmStatus(arm, False, 0, False, False)
+        r, c = a.receive, a.control
+
+        def poll() -> ArmStatus:
+            connected = bool(r.isConnected()) and bool(c.isConnected())
+            return ArmStatus(
+                arm,
+                connected,
+                int(r.getSafetyMode()),
+                bool(r.isProtectiveStopped()),
+                bool(r.isEmergencyStopped()),
+            )
+
+        return a.worker.call(poll, self._cfg.safety.call_timeout_s, "safety poll")
+
+    def _require_ok(self) -> None:
+        for name in self._arms:
+            st = self.status(name)
+            if not st.ok:
+                raise RobotFault(st.describe())
+
+    # -- motion -------------------------------------------------------------------------
+    def execute_path(
+        self, arm: str, poses_base: np.ndarray, speed_mps: float, accel_mps2: float
+    ) -> None:
+        """Approve, send and supervise one path (see the module docstring)."""
+        self._latch.check()
+        poses = np.asarray(poses_base, dtype=float)
+        self._guard.check_speed(speed_mps, accel_mps2)
+        self._guard.check_poses(arm, poses)
+        self._run_motion(arm, poses, speed_mps, accel_mps2, "path")
+
+    def move_rack(self, arm: str, grasp: bool) -> None:
+        """Go above the rack, down onto it, and back up (taught base-frame poses only)."""
+        self._latch.check()
+        rack = self._guard.rack_poses(arm)
+        poses = np.concatenate([rack, rack[:1]])
+        self._guard.check_rack(arm, poses)
+        m = self._cfg.motion
+        self._run_motion(arm, poses, m.speed_mps, m.accel_mps2, "grasp" if grasp else "release")
+
+    def _run_motion(
+        self, arm: str, poses: np.ndarray, speed: float, accel: float, what: str
+    ) -> None:
+        a = self._arms[arm]
+        s, m = self._cfg.safety, self._cfg.motion
+        duration = expected_duration_s(poses, speed, accel)
+        deadline_s = max(s.motion_timeout_min_s, s.motion_timeout_factor * duration)
+        try:
+            self._require_ok()
+            a.abort.clear()
+            if m.mode == "servol" and what == "path":
+                job = self._servo_job(a, poses, speed, deadline_s)
+            else:
+                job = self._movel_job(a, poses, speed, accel, deadline_s)
+            fut = a.worker.submit(job)
+            self._supervise(a, fut, deadline_s, what)
+        except ClientError as exc:
+            self._latch.trip(f"{arm} {what}: {exc}")
+            raise
+        except BaseException as exc:
+            self._latch.trip(f"{arm} {what}: unexpected {type(exc).__name__}: {exc}")
+            raise
+
+    def _supervise(self, a: _Arm, fut: Future[None], deadline_s: float, what: str) -> None:
+        """Poll every arm's safety state until the motion job ends, within the deadline."""
+        end = time.monotonic() + deadline_s + self._cfg.safety.call_timeout_s
+        while not fut.done():
+            if time.monotonic() > end:
+                raise DeadlineExceeded(f"{a.name} arm: {what} overran {deadline_s:.2f} s")
+            for name, other in self._arms.items():
+                if other is a:
+                    continue  # the moving arm's job polls its own state
+                st = self.status(name)
+                if not st.ok:
+                    raise RobotFault(st.describe())
+            if self.heartbeat is not None:
+                self.heartbeat()
+            time.sleep(self._cfg.safety.poll_period_s)
+        fut.result()
+
+    def _movel_job(
+        self, a: _Arm, poses: np.ndarray, speed: float, accel: float, deadline_s: float
+    ) -> Callable[[], None]:
+        radii = blend_radii(poses, self._cfg.motion.blend_m)
+        path = [
+            list(map(float, p)) + [speed, accel, float(r)]
+            for p, r in zip(poses, radii, strict=True)
+        ]
+        poll_s = self._cfg.safety.poll_period_s
+        name = a.name
+        kick = self._kicker()
+
+        def job() -> None:
+            c, r = a.control, a.receive
+            start = time.monotonic()
+            a.busy = True
+            try:
+                before = c.getAsyncOperationProgress()
+                if not c.moveL(path, True):
+                    raise RobotFault(f"{name} arm refused moveL path (returned False)")
+                started = False
+                while True:
+                    _check_receive(name, r, c)
+                    if a.abort.is_set():
+                        raise RobotFault(f"{name} arm: motion aborted")
+                    progress = c.getAsyncOperationProgress()
+                    if progress >= 0:
+                        started = True
+                    elif started or progress != before:
+                        break  # an async operation ended (ur_rtde toggles -1/-2 at each end)
+                    if time.monotonic() - start > deadline_s:
+                        c.stopL(self._cfg.safety.max_accel_mps2, False)
+                        raise DeadlineExceeded(f"{name} arm: path overran {deadline_s:.2f} s")
+                    kick(c)
+                    time.sleep(poll_s)
+                _check_receive(name, r, c)
+            finally:
+                a.busy = False
+
+        return job
+
+    def _servo_job(
+        self, a: _Arm, poses: np.ndarray, speed: float, deadline_s: float
+    ) -> Callable[[], None]:
+        rate = self._cfg.arms[a.name].rate_hz
+        dt = 1.0 / rate
+        samples = servo_samples(poses, speed, dt)
+        m = self._cfg.motion
+        name = a.name
+        kick = self._kicker()
+
+        def job() -> None:
+            c, r = a.control, a.receive
+            start = time.monotonic()
+            a.servoing = True
+            a.busy = True
+            try:
+                for pose in samples:
+                    t0 = c.initPeriod()
+                    if a.abort.is_set():
+                        raise RobotFault(f"{name} arm: motion aborted")
+                    if not c.servoL(
+                        list(map(float, pose)), 0.0, 0.0, dt, m.servo_lookahead_s, m.servo_gain
+                    ):
+                        raise RobotFault(f"{name} arm refused servoL (returned False)")
+                    _check_receive(name, r, c)
+                    if time.monotonic() - start > deadline_s:
+                        raise DeadlineExceeded(f"{name} arm: servo path overran {deadline_s:.2f} s")
+                    kick(c)
+                    c.waitPeriod(t0)
+            finally:
+                c.servoStop(self._cfg.safety.max_accel_mps2)  # required before any move command
+                a.servoing = False
+                a.busy = False
+
+        return job
+
+    # -- stopping -----------------------------------------------------------------------
+    def stop_all(self, reason: str = "") -> None:
+        """Abort every job and decelerate every arm (best effort, never raises)."""
+        if reason:
+            log.warning("stopping all arms: %s", reason)
+        for a in self._arms.values():
+            a.abort.set()
+        for a in self._arms.values():
+            if a.control is None or a.worker.wedged:
+                continue
+            c = a.control
+            decel = self._cfg.safety.max_accel_mps2
+            try:
+                fut = a.worker.submit(
+                    lambda c=c, servo=a.servoing, decel=decel: (
+                        c.servoStop(decel) if servo else c.stopL(decel, False)
+                    )
+                )
+                a.worker.wait(fut, self._cfg.safety.call_timeout_s + 1.0, "stop")
+            except Exception as exc:
+                log.error("%s arm: stop failed: %s", a.name, exc)
+
+    def _kicker(self) -> Callable[[Any], None]:
+        """A function kicking the RTDE watchdog from inside a job, at most at 4x its rate."""
+        hz = self._cfg.safety.rtde_watchdog_hz
+        last = [0.0]
+
+        def kick(c: Any) -> None:
+            now = time.monotonic()
+            if hz > 0 and now - last[0] > 0.25 / hz:
+                last[0] = now
+                c.kickWatchdog()
+
+        return kick
+
+    def keepalive(self) -> None:
+        """Kick each idle arm's controller-side RTDE watchdog (a moving arm's job kicks it)."""
+        if self._cfg.safety.rtde_watchdog_hz <= 0 or self._latch.tripped:
+            return
+        for a in self._arms.values():
+            if a.control is None or a.worker.wedged or a.busy:
+                continue
+            try:
+                a.worker.call(a.control.kickWatchdog, self._cfg.safety.call_timeout_s, "kick")
+            except Exception as exc:
+                self._latch.trip(f"{a.name} arm: watchdog kick failed: {exc}")
+
+
+def _check_receive(name: str, r: Any, c: Any) -> None:
+    if not (r.isConnected() and c.isConnected()):
+        raise RobotFault(f"{name} arm disconnected")
+    if r.isEmergencyStopped():
+        raise RobotFault(f"{name} arm emergency-stopped")
+    if r.isProtectiveStopped():
+        raise RobotFault(f"{name} arm protective-stopped")
+    mode = int(r.getSafetyMode())
+    if mode not in (1, 2):
+        raise RobotFault(f"{name} arm in safety mode {mode}")

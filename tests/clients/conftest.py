@@ -1,0 +1,221 @@
+"""Shared fixtures: the example config as a dict, and a stateful fake of ur_rtde's interfaces.
+
+The fake models what the executor relies on (ur_rtde 1.6.5 behaviour, NOTES.md): commands
+return False while protective-stopped or e-stopped, async operations report progress >= 0
+while running and toggle -1/-2 when one ends, the constructor can hang (as it waits up to
+60 s for its script on a real controller).
+"""
+
+from __future__ import annotations
+
+import copy
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from clients.config import CellConfig, parse_config
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "clients" / "cell.example.toml"
+
+#: Commands that make an arm move (or change what it would do); never allowed after a fault.
+MOTION_COMMANDS = {"moveL", "movePath", "moveJ", "servoL", "speedL", "setTcp"}
+STOP_COMMANDS = {"stopL", "servoStop", "stopScript"}
+
+
+@pytest.fixture
+def example_dict() -> dict:
+    return tomllib.loads(EXAMPLE.read_text())
+
+
+def fast_config(data: dict) -> CellConfig:
+    """The example config with short deadlines for tests."""
+    d = copy.deepcopy(data)
+    d["safety"].update(
+        connect_timeout_s=0.3,
+        call_timeout_s=0.3,
+        motion_timeout_min_s=1.0,
+        poll_period_s=0.002,
+        watchdog_timeout_s=0.5,
+    )
+    return parse_config(d)
+
+
+class FakeRobot:
+    """State of one simulated controller (shared by its control and receive interfaces)."""
+
+    def __init__(self, host: str, log: list) -> None:
+        self.host = host
+        self.log = log
+        self.connected = True
+        self.safety_mode = 1
+        self.protective = False
+        self.estop = False
+        self.connect_hang: threading.Event | None = None
+        self.refuse: set[str] = set()
+        self.hang_calls: set[str] = set()
+        self.fault_after_polls: tuple[int, str] | None = None  # (polls, "protective"|"estop"|...)
+        self.polls = 0
+        self.path: list = []
+        self.index = -1
+        self.last_end = -1
+        self.release = threading.Event()
+
+    def record(self, name: str, *args: object) -> None:
+        self.log.append((time.monotonic(), self.host, name, args))
+
+    def stopped(self) -> bool:
+        return self.protective or self.estop or self.safety_mode not in (1, 2)
+
+    def inject(self, kind: str) -> None:
+        if kind == "protective":
+            self.protective, self.safety_mode = True, 3
+        elif kind == "estop":
+            self.estop, self.safety_mode = True, 7
+        elif kind == "disconnect":
+            self.connected = False
+        self.path, self.index = [], -1
+
+
+class FakeControl:
+    def __init__(self, robot: FakeRobot) -> None:
+        self.r = robot
+
+    def _cmd(self, name: str, *args: object) -> bool:
+        self.r.record(name, *args)
+        if name in self.r.hang_calls:
+            self.r.release.wait(30)
+        return not (not self.r.connected or self.r.stopped() or name in self.r.refuse)
+
+    def setTcp(self, pose):
+        return self._cmd("setTcp", list(pose))
+
+    def setWatchdog(self, hz):
+        return self._cmd("setWatchdog", hz)
+
+    def kickWatchdog(self):
+        return self._cmd("kickWatchdog")
+
+    def moveL(self, path, asynchronous=False):
+        ok = self._cmd("moveL", [list(p) for p in path], asynchronous)
+        if ok:
+            self.r.path, self.r.index = list(path), 0
+        return ok
+
+    def getAsyncOperationProgress(self):
+        r = self.r
+        r.polls += 1
+        if r.fault_after_polls and r.polls >= r.fault_after_polls[0]:
+            r.inject(r.fault_after_polls[1])
+            r.fault_after_polls = None
+        if r.index < 0 or not r.path:
+            return r.last_end
+        if r.index >= len(r.path):
+            r.path, r.index = [], -1
+            r.last_end = -2 if r.last_end == -1 else -1
+            return r.last_end
+        out = r.index
+        r.index += 1
+        return out
+
+    def servoL(self, pose, v, a, t, lookahead, gain):
+        r = self.r
+        r.polls += 1
+        if r.fault_after_polls and r.polls >= r.fault_after_polls[0]:
+            r.inject(r.fault_after_polls[1])
+            r.fault_after_polls = None
+        return self._cmd("servoL", list(pose), t, lookahead, gain)
+
+    def servoStop(self, a=10.0):
+        self.r.record("servoStop", a)
+        return True
+
+    def stopL(self, a=10.0, asynchronous=False):
+        self.r.record("stopL", a)
+        self.r.path, self.r.index = [], -1
+
+    def initPeriod(self):
+        return time.monotonic()
+
+    def waitPeriod(self, t0):
+        pass
+
+    def isConnected(self):
+        return self.r.connected
+
+    def stopScript(self):
+        self.r.record("stopScript")
+
+    def disconnect(self):
+        self.r.record("disconnect")
+
+
+class FakeReceive:
+    def __init__(self, robot: FakeRobot) -> None:
+        self.r = robot
+
+    def isConnected(self):
+        return self.r.connected
+
+    def getSafetyMode(self):
+        return self.r.safety_mode
+
+    def isProtectiveStopped(self):
+        return self.r.protective
+
+    def isEmergencyStopped(self):
+        return self.r.estop
+
+    def disconnect(self):
+        self.r.record("receive.disconnect")
+
+
+class FakeCell:
+    """Both controllers plus factories for UrRtdeBackend."""
+
+    MOTION_COMMANDS = MOTION_COMMANDS
+
+    def __init__(self, hosts: list[str]) -> None:
+        self.log: list = []
+        self.robots = {h: FakeRobot(h, self.log) for h in hosts}
+
+    def control_factory(self, host: str, rate: float) -> FakeControl:
+        r = self.robots[host]
+        r.record("connect_control", rate)
+        if r.connect_hang is not None:
+            r.connect_hang.wait(30)
+        return FakeControl(r)
+
+    def receive_factory(self, host: str, rate: float) -> FakeReceive:
+        r = self.robots[host]
+        r.record("connect_receive", rate)
+        return FakeReceive(r)
+
+    def calls(self, host: str | None = None, names: set[str] | None = None) -> list:
+        return [
+            e
+            for e in self.log
+            if (host is None or e[1] == host) and (names is None or e[2] in names)
+        ]
+
+    def release_all(self) -> None:
+        for r in self.robots.values():
+            r.release.set()
+            if r.connect_hang is not None:
+                r.connect_hang.set()
+
+
+@pytest.fixture
+def fake_cell(example_dict):
+    hosts = [a["host"] for a in example_dict["arms"].values()]
+    cell = FakeCell(hosts)
+    yield cell
+    cell.release_all()
+
+
+@pytest.fixture
+def make_config():
+    """``make_config(dict) -> CellConfig`` with short test deadlines."""
+    return fast_config

@@ -1,0 +1,261 @@
+"""UrRtdeBackend against the stateful fake of rtde_control/rtde_receive (conftest.py).
+
+Poses are built here independently of clients.poses: table points mapped by the example
+config's matrices, orientations from cv2.Rodrigues.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from clients.errors import DeadlineExceeded, RobotFault, SafetyViolation, StoppedLatched
+from clients.safety import SafetyGuard, StopLatch
+from clients.ur_rtde_backend import UrRtdeBackend
+
+LEFT, RIGHT = "192.0.2.11", "192.0.2.12"
+
+
+def base_poses(cfg, arm: str, table_xyz: np.ndarray, heading: float = 0.0) -> np.ndarray:
+    T = cfg.arms[arm].T_base_table
+    out = []
+    for p in np.atleast_2d(table_xyz):
+        pos = T[:3, :3] @ p + T[:3, 3]
+        c, s = np.cos(heading), np.sin(heading)
+        R_table_tool = np.array([[c, s, 0], [s, -c, 0], [0, 0, -1.0]])  # Rz(h) Rx(pi)
+        rv, _ = cv2.Rodrigues(T[:3, :3] @ R_table_tool)
+        out.append(np.concatenate([pos, rv.ravel()]))
+    return np.array(out)
+
+
+def line(cfg, arm="left", n=5, y=0.1):
+    xs = np.linspace(-0.2, 0.0, n)
+    pts = np.column_stack([xs, np.full(n, y), np.full(n, cfg.tool.height_m)])
+    return base_poses(cfg, arm, pts)
+
+
+def make(cfg, fake):
+    latch = StopLatch()
+    be = UrRtdeBackend(cfg, SafetyGuard(cfg), latch, fake.control_factory, fake.receive_factory)
+    return be, latch
+
+
+def moves_after(fake, t0):
+    return [e for e in fake.log if e[0] > t0 and e[2] in fake.MOTION_COMMANDS]
+
+
+def test_normal_path_is_one_blended_movel(example_dict, fake_cell, make_config):
+    cfg = make_config(example_dict)
+    be, latch = make(cfg, fake_cell)
+    poses = line(cfg)
+    with be:
+        be.execute_path("left", poses, 0.05, 0.3)
+    (call,) = fake_cell.calls(LEFT, {"moveL"})
+    path, asynchronous = call[3]
+    assert asynchronous is True
+    assert len(path) == 5 and all(len(p) == 9 for p in path)
+    np.testing.assert_allclose(np.array(path)[:, :6], poses, atol=1e-12)
+    speeds = np.array(path)[:, 6:8]
+    np.testing.assert_allclose(speeds, [[0.05, 0.3]] * 5)
+    blends = np.array(path)[:, 8]
+    assert blends[0] == 0 and blends[-1] == 0 and np.all(blends[1:-1] <= 0.005 + 1e-12)
+    assert fake_cell.calls(LEFT, {"setTcp"})[0][3][0] == list(cfg.tool.tcp)
+    assert fake_cell.calls(LEFT, {"stopL"}) and fake_cell.calls(RIGHT, {"stopL"})
+    assert not latch.tripped
+
+
+def test_connect_hang_hits_our_deadline(example_dict, fake_cell, make_config):
+    cfg = make_config(example_dict)
+    fake_cell.robots[RIGHT].connect_hang = __import__("threading").Event()
+    be, latch = make(cfg, fake_cell)
+    with pytest.raises(DeadlineExceeded, match="right arm: connect control"):
+        be.connect()
+    assert latch.tripped
+    assert fake_cell.calls(LEFT, {"stopL"}), "the connected arm must be stopped"
+    with pytest.raises(StoppedLatched):
+        be.execute_path("left", line(cfg), 0.05, 0.3)
+    assert not fake_cell.calls(None, {"moveL"})
+    be.close()
+
+
+@pytest.mark.parametrize("kind", ["protective", "estop", "disconnect"])
+@pytest.mark.parametrize("where", [LEFT, RIGHT])
+def test_fault_mid_path_stops_both_and_sends_nothing_more(
+    example_dict, fake_cell, make_config, kind, where
+):
+    cfg = make_config(example_dict)
+    be, latch = make(cfg, fake_cell)
+    be.connect()
+    if where == LEFT:
+        fake_cell.robots[LEFT].fault_after_polls = (3, kind)
+    else:
+        fake_cell.robots[LEFT].hang_calls = set()
+        # the idle right arm faults while the left one moves
+        fake_cell.robots[LEFT].fault_after_polls = None
+        orig = fake_cell.robots[LEFT].record
+
+        def record(name, *args, _orig=orig):
+            _orig(name, *args)
+            if name == "moveL":
+                fake_cell.robots[RIGHT].inject(kind)
+
+        fake_cell.robots[LEFT].record = record
+    with pytest.raises(RobotFault):
+        be.execute_path("left", line(cfg, n=8), 0.05, 0.3)
+    assert latch.tripped
+    t_fault = latch.record.at_s
+    for host in (LEFT, RIGHT):
+        if fake_cell.robots[host].connected:
+            assert fake_cell.calls(host, {"stopL", "servoStop"}), f"{host} not stopped"
+    t0 = fake_cell.log[-1][0]
+    with pytest.raises(StoppedLatched):
+        be.execute_path("left", line(cfg), 0.05, 0.3)
+    with pytest.raises(StoppedLatched):
+        be.move_rack("right", grasp=True)
+    be.close()
+    assert not moves_after(fake_cell, t0)
+    assert len(fake_cell.calls(None, {"moveL"})) == 1
+    assert t_fault > 0
+
+
+def test_refused_command_is_a_fault(example_dict, fake_cell, make_config):
+    cfg = make_config(example_dict)
+    fake_cell.robots[LEFT].refuse = {"moveL"}
+    be, latch = make(cfg, fake_cell)
+    with be, pytest.raises(RobotFault, match="refused moveL"):
+        be.execute_path("left", line(cfg), 0.05, 0.3)
+    assert latch.tripped
+    assert fake_cell.calls(RIGHT, {"stopL"})
+
+
+def test_refused_settcp_fails_connect(example_dict, fake_cell, make_config):
+    cfg = make_config(example_dict)
+    fake_cell.robots[RIGHT].refuse = {"setTcp"}
+    be, latch = make(cfg, fake_cell)
+    with pytest.raises(RobotFault, match="right arm refused setTcp"):
+        be.connect()
+    assert latch.tripped
+    be.close()
+
+
+def test_hung_call_wedges_the_arm(example_dict, fake_cell, make_config):
+    cfg = make_config(example_dict)
+    be, latch = make(cfg, fake_cell)
+    be.connect()
+    fake_cell.robots[LEFT].hang_calls = {"moveL"}
+    with pytest.raises(DeadlineExceeded):
+        be.execute_path("left", line(cfg), 0.05, 0.3)
+    assert latch.tripped
+    assert fake_cell.calls(RIGHT, {"stopL"})
+    fake_cell.robots[LEFT].release.set()
+    be.close()
+
+
+def test_protective_stop_on_connect_is_not_unlocked(example_dict, fake_cell, make_config):
+    cfg = make_config(example_dict)
+    fake_cell.robots[LEFT].inject("protective")
+    be, latch = make(cfg, fake_cell)
+    with pytest.raises(RobotFault, match="protective"):
+        be.connect()
+    names = {e[2] for e in fake_cell.log}
+    assert not any("unlock" in n.lower() for n in names)
+    # the arm is cleared on the pendant; still nothing moves until an operator resets
+    fake_cell.robots[LEFT].protective, fake_cell.robots[LEFT].safety_mode = False, 1
+    with pytest.raises(StoppedLatched):
+        be.execute_path("left", line(cfg), 0.05, 0.3)
+    with pytest.raises(StoppedLatched, match="acknowledgement"):
+        latch.reset("ada", acknowledge=False, arms_clear=True)
+    latch.reset("ada", acknowledge=True, arms_clear=be.status("left").ok)
+    be.connect()
+    be.execute_path("left", line(cfg), 0.05, 0.3)
+    assert len(fake_cell.calls(LEFT, {"moveL"})) == 1
+    be.close()
+
+
+def test_servol_streams_then_servostop(example_dict, fake_cell, make_config):
+    d = copy.deepcopy(example_dict)
+    d["motion"]["mode"] = "servol"
+    cfg = make_config(d)
+    be, latch = make(cfg, fake_cell)
+    poses = line(cfg, n=3)
+    with be:
+        be.execute_path("left", poses, 0.2, 0.3)
+    servo = fake_cell.calls(LEFT, {"servoL"})
+    length = 0.2  # the line spans 0.2 m of table x
+    assert len(servo) == int(np.ceil(length / (0.2 / 125))) + 1
+    assert all(abs(e[3][1] - 1 / 125) < 1e-12 for e in servo)  # time = one controller period
+    np.testing.assert_allclose(servo[-1][3][0], poses[-1], atol=1e-12)
+    stop_idx = [i for i, e in enumerate(fake_cell.log) if e[2] == "servoStop" and e[1] == LEFT]
+    last_servo = max(i for i, e in enumerate(fake_cell.log) if e[2] == "servoL")
+    assert stop_idx and stop_idx[0] > last_servo
+    assert not latch.tripped
+
+
+def test_servol_protective_stop_mid_stream(example_dict, fake_cell, make_config):
+    d = copy.deepcopy(example_dict)
+    d["motion"]["mode"] = "servol"
+    cfg = make_config(d)
+    be, latch = make(cfg, fake_cell)
+    be.connect()
+    fake_cell.robots[LEFT].fault_after_polls = (10, "protective")
+    with pytest.raises(RobotFault):
+        be.execute_path("left", line(cfg, n=3), 0.2, 0.3)
+    assert latch.tripped
+    n_servo = len(fake_cell.calls(LEFT, {"servoL"}))
+    assert n_servo == 10  # the refused one is the last ever sent
+    assert fake_cell.calls(LEFT, {"servoStop"}) and fake_cell.calls(RIGHT, {"stopL"})
+    be.close()
+
+
+def test_unsafe_speed_and_pose_are_refused_before_sending(example_dict, fake_cell, make_config):
+    cfg = make_config(example_dict)
+    be, latch = make(cfg, fake_cell)
+    be.connect()
+    with pytest.raises(SafetyViolation, match="max_speed_mps"):
+        be.execute_path("left", line(cfg), 1.0, 0.3)
+    high = line(cfg)
+    high[2, 2] += 0.5
+    with pytest.raises(SafetyViolation, match="envelope"):
+        be.execute_path("left", high, 0.05, 0.3)
+    assert not fake_cell.calls(None, {"moveL"})
+    be.close()
+
+
+table_pt = st.tuples(
+    st.floats(-0.6, 0.5), st.floats(-0.5, 0.5), st.floats(-0.05, 0.2), st.floats(-3.2, 3.2)
+)
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(pts=st.lists(table_pt, min_size=2, max_size=6), arm=st.sampled_from(["left", "right"]))
+def test_no_pose_outside_the_envelope_is_ever_sent(example_dict, fake_cell, make_config, pts, arm):
+    cfg = make_config(example_dict)
+    fake_cell.log.clear()
+    be, latch = make(cfg, fake_cell)
+    be.connect()
+    poses = np.vstack([base_poses(cfg, arm, np.array(p[:3]), p[3]) for p in pts])
+    with contextlib.suppress(SafetyViolation, RobotFault):
+        be.execute_path(arm, poses, 0.05, 0.3)
+    be.close()
+    env = example_dict["envelope"]
+    T = np.array(example_dict["arms"][arm]["T_base_table"])
+    T_inv = np.linalg.inv(T)
+    for e in fake_cell.calls(None, {"moveL", "servoL"}):
+        sent = np.array(e[3][0])[:, :6] if e[2] == "moveL" else np.array([e[3][0]])
+        host_arm = "left" if e[1] == LEFT else "right"
+        T_inv = np.linalg.inv(np.array(example_dict["arms"][host_arm]["T_base_table"]))
+        xyz = sent[:, :3] @ T_inv[:3, :3].T + T_inv[:3, 3]
+        assert np.all((xyz[:, 0] >= env["x"][0]) & (xyz[:, 0] <= env["x"][1]))
+        assert np.all((xyz[:, 1] >= env["y"][0]) & (xyz[:, 1] <= env["y"][1]))
+        assert np.all((xyz[:, 2] >= env["z"][0]) & (xyz[:, 2] <= env["z"][1]))
+        radial = np.hypot(sent[:, 0], sent[:, 1])
+        a = example_dict["arms"][host_arm]
+        assert np.all((radial >= a["reach_min_m"]) & (radial <= a["reach_max_m"]))
