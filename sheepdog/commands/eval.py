@@ -1,16 +1,176 @@
-"""`sheepdog eval` (see the spec)."""
+"""`sheepdog eval`: batch evaluation of seeds x strategies (see the spec and ``twin.batch``).
+
+Writes ``--out`` (JSON ``{"episodes", "aggregates", ...}``) plus the Markdown table and the CSV
+with the same stem, and one sweep plot per parameter given with several values (``--param``).
+The jobs live in a SQLite store next to the output (``--store``); ``--job-id`` names the job,
+so running the same command again after an interruption resumes it instead of starting over.
+Exit 0 when every rollout finished, 1 when some failed (or the job was cancelled), 2 on bad
+arguments.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+from pathlib import Path
 
-from sheepdog.commands import not_available
+from sheepdog.commands import CommandError, parse_range
+
+STRATEGIES = ("herd", "direct", "mpc-direct", "landmark", "strombom")  # the spec's names
+
+
+def _seeds(text: str) -> tuple[int, int]:
+    a, b = parse_range(text, "--seeds")
+    if a < 0 or a == b:
+        raise argparse.ArgumentTypeError(f"--seeds A:B needs 0 <= A < B, got {text!r}")
+    return a, b
+
+
+def _particles(text: str) -> tuple[int, int]:
+    lo, hi = parse_range(text, "--particles")
+    if lo < 1:
+        raise argparse.ArgumentTypeError(f"--particles needs MIN >= 1, got {text!r}")
+    return lo, hi
+
+
+def _positive(text: str) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return k
+
+
+def _param(text: str) -> tuple[str, list]:
+    name, sep, values = text.partition("=")
+    if not sep or not name or not values:
+        raise argparse.ArgumentTypeError(f"--param must look like NAME=V1,V2,..., got {text!r}")
+    out = []
+    for v in values.split(","):
+        try:
+            out.append(json.loads(v))
+        except json.JSONDecodeError:
+            out.append(v)
+    return name, out
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("eval", help="eval (not available yet)")
+    p = sub.add_parser("eval", help="batch evaluation of seeds x strategies in parallel workers")
+    p.add_argument("--seeds", type=_seeds, required=True, metavar="A:B", help="seeds A..B-1")
+    p.add_argument(
+        "--particles",
+        type=_particles,
+        default=(74, 140),
+        metavar="MIN:MAX",
+        help="particle counts drawn per seed from MIN..MAX (default 74:140)",
+    )
+    p.add_argument(
+        "--strategy",
+        action="append",
+        choices=STRATEGIES,
+        dest="strategies",
+        metavar="NAME",
+        help=f"strategy (repeatable; default herd): {STRATEGIES}",
+    )
+    p.add_argument(
+        "--workers",
+        type=_positive,
+        default=None,
+        metavar="K",
+        help="local worker processes (default: one per core)",
+    )
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="HOST:PORT",
+        help="Ray cluster to use with --backend ray (default: RAY_ADDRESS or local)",
+    )
+    p.add_argument("--out", type=Path, default=Path("out/eval.json"), metavar="FILE")
+    p.add_argument(
+        "--param",
+        type=_param,
+        action="append",
+        default=[],
+        metavar="NAME=V1,V2",
+        help="sweep a rollout parameter over values (repeatable; makes a grid)",
+    )
+    p.add_argument(
+        "--store",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="SQLite job store (default: FILE with suffix .sqlite)",
+    )
+    p.add_argument("--job-id", default=None, help="name the job; the same id resumes it")
+    p.add_argument(
+        "--task",
+        default="twin.rollout:run_episode",
+        metavar="MODULE:FUNCTION",
+        help="rollout function (default twin.rollout:run_episode)",
+    )
+    p.add_argument("--lease-s", type=float, default=60.0, help="task lease in seconds")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise not_available("sheepdog eval")
+    from twin.batch import BatchError, EvaluationEngine, JobSpec
+    from twin.batch.export import markdown_table, write_all
+    from twin.batch.plots import plot_sweeps
+
+    strategies = tuple(args.strategies or ["herd"])
+    params = dict(args.param)
+    if len(params) != len(args.param):
+        raise CommandError("each --param NAME may be given once")
+    store = args.store or args.out.with_suffix(".sqlite")
+    try:
+        spec = JobSpec(
+            seeds=args.seeds,
+            strategies=strategies,
+            particles=args.particles,
+            params=params,
+            job_id=args.job_id,
+            task=args.task,
+        )
+        with EvaluationEngine(
+            store,
+            backend=args.backend,
+            workers=args.workers,
+            lease_s=args.lease_s,
+            ray_address=args.ray_address,
+        ) as engine:
+            info = engine.submit(spec)
+            status = engine.run(info.id, progress=_progress_bar(spec.total, args.no_progress))
+    except BatchError as exc:
+        raise CommandError(str(exc)) from exc
+    results = dict(
+        status.results or {},
+        job={"id": status.id, "status": status.status, "spec": spec.to_dict(), "store": str(store)},
+    )
+    paths = write_all(results, args.out)
+    plots = plot_sweeps(results["episodes"], args.out.parent, stem=args.out.stem)
+    print(markdown_table(results["aggregates"]), end="")
+    written = [*paths.values(), *plots]
+    print(
+        f"job {status.id}: {status.status}, {status.done}/{status.total} done, "
+        f"{status.failed} failed; wrote {', '.join(str(p) for p in written)}"
+    )
+    return 0 if status.status == "completed" else 1
+
+
+def _progress_bar(total: int, disabled: bool):
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="rollout", file=sys.stderr, disable=disabled, dynamic_ncols=True)
+
+    def update(st) -> None:
+        bar.update(st.done + st.failed - bar.n)
+        bar.set_postfix(failed=st.failed, running=st.running, refresh=False)
+        if st.results is not None:
+            bar.close()
+
+    return update

@@ -1,0 +1,92 @@
+"""Plots of cohesion and success rate against each swept parameter (matplotlib, Agg canvas).
+
+One PNG per parameter with more than one value in the job's grid: left, the mean herding-phase
+cohesiveness (``cohesion.mean``) with its 95 % t interval; right, the success rate with its
+Wilson interval; one line per strategy. Episodes are pooled over the other parameters.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from twin.batch.aggregate import METRICS, summarize, summarize_proportion
+
+
+def swept_parameters(episodes: Sequence[Mapping[str, Any]]) -> dict[str, list[Any]]:
+    """Parameters taking more than one value over the episodes, values in first-seen order."""
+    seen: dict[str, dict[str, Any]] = {}
+    for e in episodes:
+        for k, v in (e.get("params") or {}).items():
+            seen.setdefault(k, {})[json.dumps(v)] = v
+    return {k: list(vs.values()) for k, vs in seen.items() if len(vs) > 1}
+
+
+def sweep_series(
+    episodes: Sequence[Mapping[str, Any]], key: str
+) -> dict[str, list[tuple[Any, dict, dict]]]:
+    """``{strategy: [(value, cohesion stats, success stats), ...]}`` for parameter ``key``."""
+    values = swept_parameters(episodes).get(key, [])
+    out: dict[str, list[tuple[Any, dict, dict]]] = {}
+    for strategy in dict.fromkeys(str(e.get("strategy")) for e in episodes):
+        series = []
+        for v in values:
+            rows = [
+                e
+                for e in episodes
+                if str(e.get("strategy")) == strategy and (e.get("params") or {}).get(key) == v
+            ]
+            coh = [c for c in (METRICS["cohesiveness"](r) for r in rows) if c is not None]
+            series.append(
+                (v, summarize(coh), summarize_proportion(bool(r.get("success")) for r in rows))
+            )
+        out[strategy] = series
+    return out
+
+
+def plot_sweeps(
+    episodes: Sequence[Mapping[str, Any]], out_dir: str | Path, stem: str = "sweep"
+) -> list[Path]:
+    """Write ``{stem}_{param}.png`` for every swept parameter; returns the paths written."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for key, values in swept_parameters(episodes).items():
+        numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+        fig = Figure(figsize=(9, 3.6), dpi=100)
+        FigureCanvasAgg(fig)
+        ax_c, ax_s = fig.subplots(1, 2)
+        for strategy, series in sweep_series(episodes, key).items():
+            xs = [v if numeric else i for i, (v, _, _) in enumerate(series)]
+            for ax, idx in ((ax_c, 1), (ax_s, 2)):
+                pts = [
+                    (x, s[idx])
+                    for x, s in zip(xs, series, strict=True)
+                    if s[idx]["mean"] is not None
+                ]
+                if not pts:
+                    continue
+                px = [p[0] for p in pts]
+                py = [p[1]["mean"] for p in pts]
+                lo = [m - (st["ci95"] or [m, m])[0] for m, (_, st) in zip(py, pts, strict=True)]
+                hi = [(st["ci95"] or [m, m])[1] - m for m, (_, st) in zip(py, pts, strict=True)]
+                ax.errorbar(px, py, yerr=[lo, hi], marker="o", capsize=3, label=strategy)
+        for ax, title in ((ax_c, "cohesiveness (herding phase)"), (ax_s, "success rate")):
+            ax.set_xlabel(key)
+            ax.set_title(title)
+            ax.set_ylim(0, 1.05)
+            ax.grid(alpha=0.3)
+            if not numeric:
+                ax.set_xticks(range(len(values)), [str(v) for v in values])
+        ax_s.legend(loc="best", fontsize="small")
+        fig.tight_layout()
+        safe = "".join(c if c.isalnum() or c in "_-" else "_" for c in key)
+        path = out_dir / f"{stem}_{safe}.png"
+        fig.savefig(path)
+        written.append(path)
+    return written
