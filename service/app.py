@@ -8,6 +8,7 @@ twin extra is installed, the evaluation engine. Routes reach them through
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -21,6 +22,7 @@ from service.limits import BodySizeLimit
 from service.metrics import Metrics, MetricsMiddleware
 from service.openapi import install_openapi
 from service.routes import analyze, cohesion, evaluations, health, plan, refine
+from service.routes.refine import warm_up_refiner
 from service.schemas import (
     AnalyzeRequest,
     ImageOptions,
@@ -53,6 +55,10 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         metrics.gauge(
             "job_timeouts", "Jobs past the outer deadline (cumulative).", lambda: pool.timeouts
         )
+        if settings.warm_up:
+            await asyncio.to_thread(
+                pool.run_on_every_thread, lambda: warm_up_refiner(pool, settings)
+            )
         app.state.engine, app.state.engine_error = evaluations.start_engine(settings)
         try:
             yield

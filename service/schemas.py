@@ -8,10 +8,13 @@ Units are SI; coordinates in the table frame unless a response says ``"frame": "
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, StrictInt
+
+from planner.workspace import Workspace
 
 #: Hard caps, published in the OpenAPI schema.
 MAX_PARTICLES = 5000
@@ -235,6 +238,37 @@ class Readiness(BaseModel):
 
 
 # ---------------------------------------------------------------- conversions
+
+
+@dataclass(frozen=True)
+class RequestCell(Workspace):
+    """The default cell with a request's gate point and wall segments (table frame, m).
+
+    ``Workspace`` derives its gate from the table edge and its walls from the gate
+    opening; a planning request states both explicitly, so they override those
+    properties here and everything else keeps the default cell's values.
+    """
+
+    gate_point: tuple[float, float] = (0.20, 0.0)
+    wall_segments: tuple[tuple[tuple[float, float], tuple[float, float]], ...] = field(default=())
+
+    @property
+    def gate(self) -> np.ndarray:
+        """The request's gate point (2,)."""
+        return np.array(self.gate_point, dtype=float)
+
+    @property
+    def walls(self) -> np.ndarray:
+        """The request's wall segments (k, 2, 2)."""
+        return np.array(self.wall_segments, dtype=float).reshape(-1, 2, 2)
+
+
+def workspace_from_request(geom: CellGeometry) -> RequestCell:
+    """The planner ``Workspace`` of a plan request."""
+    extra: dict[str, Any] = {}
+    if geom.tool_length is not None:
+        extra["tool_length_m"] = geom.tool_length
+    return RequestCell(gate_point=geom.gate, wall_segments=tuple(geom.walls), **extra)
 
 
 def finite_or_none(x: float | None) -> float | None:

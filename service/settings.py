@@ -31,6 +31,9 @@ class ServiceSettings(BaseSettings):
         mpc_deadline_s: the MPC refiner's own deadline per solve (``MPCSettings.deadline_s``).
         H_table_pixel: optional 3x3 homography pixels -> table plane (metres); when set,
             image results come back in the table frame.
+        warm_up: build each worker thread's default MPC solver before serving (about 1-3 s
+            per thread) so the first planning request does not pay for it.
+        evaluations: start the evaluation engine (worker processes) with the app.
         evaluations_db: SQLite file of the evaluation job store (None: the engine's default).
         evaluation_workers: worker processes of the evaluation engine.
     """
@@ -50,6 +53,8 @@ class ServiceSettings(BaseSettings):
         tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
         | None
     ) = None
+    warm_up: bool = True
+    evaluations: bool = True
     evaluations_db: str | None = None
     evaluation_workers: int = Field(default=1, ge=1, le=64)
 

@@ -120,6 +120,25 @@ class WorkerPool:
         with self._lock:
             self._in_flight -= 1
 
+    def run_on_every_thread(self, fn: Callable[[], object], timeout_s: float = 120.0) -> None:
+        """Run ``fn()`` once on each worker thread (e.g. to build its solvers), blocking.
+
+        A barrier holds every job until all threads have one, so each thread runs exactly
+        one. Call before serving, outside the event loop.
+
+        Raises:
+            Exception: whatever ``fn`` raised on any thread.
+        """
+        barrier = threading.Barrier(self.workers, timeout=timeout_s)
+
+        def job() -> None:
+            barrier.wait()
+            fn()
+
+        futures = [self._executor.submit(job) for _ in range(self.workers)]
+        for fut in futures:
+            fut.result(timeout=timeout_s)
+
     def shutdown(self) -> None:
         """Refuse new jobs, cancel queued ones; running ones finish in the background."""
         with self._lock:

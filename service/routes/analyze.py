@@ -24,6 +24,7 @@ from service.schemas import (
     AnalyzeRequest,
     AnalyzeResponse,
     ImageOptions,
+    ParticlesScene,
 )
 from service.settings import ServiceSettings
 from service.workers import JobTimeout, WorkerPool

@@ -23,6 +23,8 @@ router = APIRouter(tags=["evaluations"])
 
 def start_engine(settings: ServiceSettings) -> tuple[Any, str]:
     """Create and start the evaluation engine; ``(None, reason)`` when it cannot run."""
+    if not settings.evaluations:
+        return None, "disabled by configuration (SHEEPDOG_EVALUATIONS=false)"
     try:
         from twin.batch import EvaluationEngine
     except ImportError as exc:

@@ -1,16 +1,94 @@
-"""``POST /v1/plan``: scene -> action (herd/push), candidates and the refined trajectory."""
+"""``POST /v1/plan``: scene -> action (herd/push), candidate trajectories, MPC refinement.
+
+Two worker jobs under the outer deadline: (1) the scene and the rule-based task decision
+(``planner.tasks``: herd while the target group is far or loose, push when it is near the
+gate and compact); (2) ``planner.pipeline.plan_motion`` (action tree + MPC). When (2) runs
+past the deadline the answer still carries the action and cohesion, with no candidates and
+``refined.status == "timeout"``.
+"""
 
 from __future__ import annotations
 
+from typing import Any, Literal
+
+import numpy as np
 from fastapi import APIRouter, Depends, Request
 
+from service.bodies import ImageUpload, read_json_or_image
 from service.deps import get_pool, get_settings
-from service.errors import NotAvailableError
-from service.schemas import PlanResponse
+from service.errors import DeadlineExceededError, InvalidRequestError
+from service.planner_access import require
+from service.routes.analyze import scene_from_request
+from service.routes.refine import thread_refiner
+from service.schemas import (
+    CellGeometry,
+    PlanImageOptions,
+    PlanRequest,
+    PlanResponse,
+    cohesion_out,
+    refined_out,
+    timeout_refined,
+    workspace_from_request,
+)
 from service.settings import ServiceSettings
-from service.workers import WorkerPool
+from service.workers import JobTimeout, WorkerPool
 
 router = APIRouter(tags=["plan"])
+
+
+def decide(scene: Any, workspace: Any) -> tuple[Literal["herd", "push"], int]:
+    """The rule planner's herd/push choice and target group index for ``scene``.
+
+    The service plans one motion: both tools count as held, so the rules pick between
+    ``herd`` and ``push`` (anything else, e.g. a ``check``, falls back to herding the main
+    group).
+    """
+    kg = require("planner.tasks.knowledge_graph")
+    rules = require("planner.tasks.rules")
+    state_mod = require("planner.tasks.state")
+    actions = require("planner.tasks.actions")
+    graph = kg.observe(scene, workspace, state_mod.TaskState(holding=tuple(actions.ARMS)))
+    decision = rules.RulePlanner().decide(graph)
+    index = decision.group_index or 0
+    if index >= len(scene.groups):
+        index = 0
+    if decision.action == "push":
+        return "push", index
+    if decision.action == "herd":
+        return "herd", index
+    return "herd", 0
+
+
+def _scene_job(
+    body: PlanRequest | ImageUpload, settings: ServiceSettings
+) -> tuple[Any, Any, Literal["herd", "push"], Any]:
+    scene = scene_from_request(body, settings)
+    if scene.frame != "table":
+        raise InvalidRequestError(
+            "planning needs the table frame: give H_table_pixel with the image or configure "
+            "SHEEPDOG_H_TABLE_PIXEL"
+        )
+    geom: CellGeometry = body.options if isinstance(body, ImageUpload) else body
+    workspace = workspace_from_request(geom)
+    action, index = decide(scene, workspace)
+    return geom, workspace, action, scene.groups[index]
+
+
+def _motion_job(
+    geom: CellGeometry,
+    workspace: Any,
+    action: str,
+    group: Any,
+    pool: WorkerPool,
+    settings: ServiceSettings,
+) -> Any:
+    pipeline = require("planner.pipeline")
+    tree = require("planner.action_tree")
+    refiner = thread_refiner(pool, settings, geom.horizon, len(geom.walls), geom.tool_length)
+    start = None if geom.start is None else np.array(geom.start, dtype=float)
+    return pipeline.plan_motion(
+        group, workspace, action, tree.TreeSettings(k=geom.farthest_points), refiner, start=start
+    )
 
 
 @router.post("/v1/plan", response_model=PlanResponse)
@@ -19,5 +97,40 @@ async def plan(
     settings: ServiceSettings = Depends(get_settings),
     pool: WorkerPool = Depends(get_pool),
 ) -> PlanResponse:
-    """Not wired yet."""
-    raise NotAvailableError("planning is not available yet")
+    """Plan the next motion for a scene in a cell.
+
+    Body: JSON ``{"particles", "particle_radius", "gate": [x, y], "walls": [[[x1, y1],
+    [x2, y2]], ...], "tool_length", "farthest_points": 5, "horizon": 50, "start": [x, y,
+    theta]}`` or multipart ``image`` plus those fields (each a JSON value; the image needs a
+    homography, given as ``H_table_pixel`` or configured).
+    """
+    body = await read_json_or_image(request, PlanRequest, PlanImageOptions, settings.max_body_bytes)
+    deadline = settings.solve_deadline_s
+    try:
+        geom, workspace, action, group = await pool.run(
+            _scene_job, body, settings, timeout_s=deadline
+        )
+    except JobTimeout:
+        raise DeadlineExceededError(f"the scene did not finish within {deadline} s") from None
+    cohesion = cohesion_out(group.cohesion)
+    try:
+        motion = await pool.run(
+            _motion_job, geom, workspace, action, group, pool, settings, timeout_s=deadline
+        )
+    except JobTimeout:
+        return PlanResponse(
+            action=action,
+            cohesion=cohesion,
+            candidates=[],
+            selected=None,
+            refined=timeout_refined(deadline),
+        )
+    return PlanResponse(
+        action=action,
+        cohesion=cohesion,
+        candidates=[
+            [(float(x), float(y)) for x, y in np.asarray(c, dtype=float)] for c in motion.candidates
+        ],
+        selected=None if motion.selected is None else int(motion.selected),
+        refined=refined_out(motion.refined),
+    )

@@ -7,18 +7,24 @@ outer deadline turns a solve that overruns into ``status: "timeout"``.
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import numpy as np
 from fastapi import APIRouter, Depends
 
 from service.deps import get_pool, get_settings
+from service.errors import NotAvailableError
 from service.planner_access import require
 from service.schemas import RefinedOut, RefineRequest, refined_out, timeout_refined
 from service.settings import ServiceSettings
 from service.workers import JobTimeout, WorkerPool
 
+logger = logging.getLogger(__name__)
 router = APIRouter(tags=["refine"])
+
+#: The horizon of requests that do not give one (the spec's default).
+DEFAULT_HORIZON = 50
 
 #: Wall slots of the built problems; a request with more walls uses the next size up.
 WALL_SLOTS = (6, 16, 64)
@@ -47,6 +53,17 @@ def thread_refiner(
         overrides["tool_length_m"] = tool_length_m
     key = ("mpc", tuple(sorted(overrides.items())))
     return pool.thread_local(key, lambda: mpc.MPCRefiner(mpc.MPCSettings(**overrides)))
+
+
+def warm_up_refiner(pool: WorkerPool, settings: ServiceSettings) -> None:
+    """Build the calling worker thread's refiner for the default request shape.
+
+    A missing ``planner.mpc`` is not an error here (the routes answer 503 then).
+    """
+    try:
+        thread_refiner(pool, settings, DEFAULT_HORIZON, 0).warm_up()
+    except NotAvailableError as exc:
+        logger.warning("MPC warm-up skipped: %s", exc.detail)
 
 
 def _refine_job(req: RefineRequest, pool: WorkerPool, settings: ServiceSettings) -> RefinedOut:
