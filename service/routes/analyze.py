@@ -32,7 +32,7 @@ from service.workers import JobTimeout, WorkerPool
 router = APIRouter(tags=["analyze"])
 
 
-def scene_from_request(body: AnalyzeRequest | ImageUpload, settings: ServiceSettings) -> Any:
+def scene_from_request(body: ParticlesScene | ImageUpload, settings: ServiceSettings) -> Any:
     """Build a ``planner.scene.Scene`` from either request form (runs on a worker)."""
     scene_mod = require("planner.scene")
     if isinstance(body, ImageUpload):
