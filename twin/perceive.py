@@ -1,0 +1,61 @@
+"""The loop's eyes: camera image (or the true state) -> table-frame ``Scene`` of the particles
+left on the table. Particles already in the box are visible to the camera too; they are
+dropped by their table-frame position, so the planner only sees the pile it must herd."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.calibration import pixels_to_table
+from planner.errors import NoParticlesFound
+from planner.perception import SegmentationSettings, detect_particles
+from planner.scene import Scene, scene_from_particles
+from planner.workspace import Workspace
+
+TABLE_MARGIN_M = 0.002
+
+
+@dataclass(frozen=True)
+class Perceived:
+    """One perception result: the scene (None when nothing is on the table) and the centres."""
+
+    scene: Scene | None
+    centres: np.ndarray  # (n, 2) table frame, metres, particles seen on the table
+
+
+def centres_from_image(
+    image: np.ndarray,
+    H_table_pixel: np.ndarray,
+    workspace: Workspace,
+    settings: SegmentationSettings | None = None,
+) -> np.ndarray:
+    """Particle centres (n, 2) seen on the table in a top-down image, table frame, metres."""
+    try:
+        det = detect_particles(image, settings or SegmentationSettings())
+    except NoParticlesFound:
+        return np.zeros((0, 2))
+    if det.centres_px.shape[0] == 0:
+        return np.zeros((0, 2))
+    xy = pixels_to_table(H_table_pixel, det.centres_px)
+    return xy[workspace.on_table(xy, margin_m=-TABLE_MARGIN_M) & ~workspace.in_box(xy)]
+
+
+def perceive(
+    centres: np.ndarray, workspace: Workspace, harmonics: int, samples: int = 64
+) -> Perceived:
+    """Group the centres on the table into a scene (None when there are none)."""
+    if centres.shape[0] == 0:
+        return Perceived(None, centres)
+    try:
+        scene = scene_from_particles(
+            centres,
+            workspace.particle_radius_m,
+            harmonics=harmonics,
+            samples=samples,
+            min_particles=1,
+        )
+    except NoParticlesFound:
+        return Perceived(None, centres)
+    return Perceived(scene, centres)

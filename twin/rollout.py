@@ -1,0 +1,265 @@
+"""The closed loop in the twin: observe -> perceive -> task planner -> strategy -> MPC -> act.
+
+Each iteration renders the top-down image, finds the particles on the table (from the image,
+or the true state with ``ground_truth``), builds the scene and its knowledge graph, asks the
+task planner for the next decision (rule-based by default), lets the strategy turn herd/push
+decisions into a refined tool path, executes it in the twin and records what happened. It
+ends when the task planner is done (a check found the table empty and the tool is back) or a
+budget (actions, sim time) is spent.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from planner.action_tree import TreeSettings
+
+from planner.errors import PlannerError
+from planner.mpc import MPCRefiner, MPCSettings
+from planner.tasks.base import Decision, TaskPlanner, decision_to_action
+from planner.tasks.knowledge_graph import observe
+from planner.tasks.rules import RulePlanner
+from planner.tasks.state import DONE, TaskState, apply_action
+from twin.cell import CellConfig, HerdingCell
+from twin.episode import (
+    CLUSTER_MIN_PARTICLES,
+    ActionRecord,
+    EpisodeConfig,
+    ObservationRecord,
+    report_row,
+)
+from twin.perceive import Perceived, centres_from_image, perceive
+from twin.scenarios import LAYOUTS
+from twin.strategies import make_strategy
+from twin.strategies.base import MotionRequest, StrategyContext
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Everything one episode produced: the report row and the records behind it."""
+
+    row: dict[str, Any]
+    observations: tuple[ObservationRecord, ...]
+    actions: tuple[ActionRecord, ...]
+    gate: np.ndarray
+    H_table_pixel: np.ndarray
+
+
+def choose_layout(seed: int, layout: str | None) -> str:
+    """The scenario layout: the given one, else one drawn from the seed."""
+    if layout is not None:
+        return layout
+    return LAYOUTS[int(np.random.default_rng([seed, 7]).integers(len(LAYOUTS)))]
+
+
+def _record(cell: HerdingCell, obs: Any, seen: Perceived, keep_image: bool) -> ObservationRecord:
+    scene = seen.scene
+    image = obs.image if keep_image else None
+    if scene is None or not scene.groups:
+        nan = float("nan")
+        return ObservationRecord(
+            obs.sim_time_s, int(np.sum(obs.on_table)), int(np.sum(obs.in_box)),
+            int(seen.centres.shape[0]), 0, 0, nan, nan, nan, nan, image=image,
+        )  # fmt: skip
+    main = scene.main_group
+    c = main.cohesion
+    return ObservationRecord(
+        sim_time_s=obs.sim_time_s,
+        on_table=int(np.sum(obs.on_table)),
+        in_box=int(np.sum(obs.in_box)),
+        seen=int(seen.centres.shape[0]),
+        clusters=sum(1 for g in scene.groups if g.particle_count >= CLUSTER_MIN_PARTICLES),
+        main_count=int(main.particle_count),
+        density=float(c.density),
+        regularity=float(c.regularity),
+        cohesiveness=float(c.cohesiveness),
+        centroid_gate_m=float(np.linalg.norm(main.centroid - cell.workspace.gate)),
+        contour=np.asarray(main.contour),
+        fourier=main.fourier.sample(64),
+        particles=seen.centres,
+        image=image,
+    )
+
+
+def _task_planner(config: EpisodeConfig) -> TaskPlanner:
+    if config.planner == "rules":
+        return RulePlanner()
+    from planner.tasks import factory
+
+    return factory.make_task_planner(config.planner, dict(config.params))
+
+
+class EpisodeRunner:
+    """Runs one episode; owns the twin, the refiner and the strategy for its duration."""
+
+    def __init__(self, config: EpisodeConfig, cell_config: CellConfig | None = None) -> None:
+        self.config = config
+        self.layout = choose_layout(config.seed, config.layout)
+        base = cell_config or CellConfig()
+        self.cell_config = replace(base, mode=config.mode)
+        ws = self.cell_config.workspace
+        params = dict(config.params)
+        self.tree = TreeSettings(k=config.farthest_points, max_spacing_m=ws.tool_length_m)
+        self.refiner = MPCRefiner(MPCSettings(tool_length_m=ws.tool_length_m))
+        self.rng = np.random.default_rng([config.seed, 11])
+        ctx = StrategyContext(ws, self.refiner, self.tree, params, self.rng)
+        self.strategy = make_strategy(config.strategy, ctx)
+        self.task_planner = _task_planner(config)
+
+    def _see(self, cell: HerdingCell, obs: Any) -> Perceived:
+        ws = cell.workspace
+        if self.config.ground_truth:
+            centres = obs.particles[obs.on_table, :2]
+        else:
+            centres = centres_from_image(obs.image, cell.camera.H_table_pixel, ws)
+        return perceive(centres, ws, self.config.harmonics)
+
+    def run(self, progress: Callable[[int, int], None] | None = None) -> EpisodeResult:
+        """Run the episode to the end and return its result.
+
+        Args:
+            progress: called with (particles in box, particles total) after each action.
+        """
+        cfg = self.config
+        t0 = time.perf_counter()
+        observations: list[ObservationRecord] = []
+        actions: list[ActionRecord] = []
+        stop_reason = "budget: actions"
+        with HerdingCell(self.cell_config) as cell:
+            obs, _ = cell.reset(
+                seed=cfg.seed, options={"particles": cfg.particles, "layout": self.layout}
+            )
+            total = int(obs.particles.shape[0])
+            state = TaskState()
+            obs = cell.observe(render=True)
+            for _ in range(cfg.max_actions):
+                seen = self._see(cell, obs)
+                observations.append(_record(cell, obs, seen, cfg.record_frames))
+                if cell.sim_time_s >= cfg.max_sim_time_s:
+                    stop_reason = "budget: sim time"
+                    break
+                decision, state, record, obs = self._act(cell, obs, seen, state, total)
+                if decision.action == DONE:
+                    stop_reason = "done"
+                    break
+                if record is not None:
+                    actions.append(record)
+                if progress is not None:
+                    progress(int(np.sum(obs.in_box)), total)
+            else:
+                seen = self._see(cell, obs)
+                observations.append(_record(cell, obs, seen, cfg.record_frames))
+            in_box = int(np.sum(obs.in_box))
+            sim_time = float(cell.sim_time_s)
+            gate, H = cell.workspace.gate, np.asarray(cell.camera.H_table_pixel)
+        row = report_row(
+            cfg,
+            observations,
+            actions,
+            particles_total=total,
+            particles_in_box=in_box,
+            sim_time_s=sim_time,
+            wall_time_s=time.perf_counter() - t0,
+            layout=self.layout,
+            stop_reason=stop_reason,
+        )
+        return EpisodeResult(row, tuple(observations), tuple(actions), gate, H)
+
+    def _act(
+        self, cell: HerdingCell, obs: Any, seen: Perceived, state: TaskState, total: int
+    ) -> tuple[Decision, TaskState, ActionRecord | None, Any]:
+        """Decide, plan and execute one action; returns the new observation."""
+        ws = cell.workspace
+        in_box = int(np.sum(obs.in_box))
+        scene = seen.scene
+        graph = observe(
+            scene if scene is not None else _EMPTY,
+            ws,
+            state,
+            on_table=int(seen.centres.shape[0]),
+            in_box=in_box,
+        )
+        decision = self.task_planner.decide(graph)
+        state = graph.state
+        if decision.action == DONE:
+            return decision, state, None, obs
+        motion = None
+        if decision.action in ("herd", "push"):
+            assert scene is not None  # the rules only herd/push a visible group
+            gi = decision.group_index or 0
+            group = scene.groups[min(gi, len(scene.groups) - 1)]
+            request = MotionRequest(
+                decision.action,
+                str(decision.arm),
+                scene,
+                group,
+                None,
+                len([a for a in state_motions(state)]),
+            )
+            try:
+                motion = self.strategy.plan(request)
+            except PlannerError as exc:
+                log.warning("no motion for %s: %s", decision.action, exc)
+                decision = Decision("check", reason=f"planning failed: {exc}", source="rules")
+        action = motion.action if motion is not None else decision_to_action(decision)
+        check_count = None
+        if action.name == "check":
+            check_count = int(seen.centres.shape[0])
+        state = apply_action(action, state, check_count=check_count)
+        before_sim = cell.sim_time_s
+        obs, _, _, _, _ = cell.step(action)
+        obs = cell.observe(render=True)
+        record = ActionRecord(
+            action=action.name,
+            arm=getattr(action, "arm", None),
+            reason=decision.reason,
+            source=decision.source,
+            sim_time_s=cell.sim_time_s - before_sim,
+            on_table_before=total - in_box,
+            delivered=int(np.sum(obs.in_box)) - in_box,
+            path=None if motion is None else np.asarray(motion.action.path),
+            candidates=() if motion is None else motion.candidates,
+            selected=None if motion is None else motion.selected,
+            mpc_status=None if motion is None or motion.refined is None else motion.refined.status,
+            mpc_solve_s=None
+            if motion is None or motion.refined is None
+            else float(motion.refined.solve_time_s),
+        )
+        return decision, state, record, obs
+
+
+class _EmptyScene:
+    """A table-frame scene with no group (nothing seen on the table)."""
+
+    groups: tuple = ()
+    frame = "table"
+
+
+_EMPTY = _EmptyScene()
+
+
+def run_episode(
+    seed: int,
+    strategy: str = "herd",
+    particles: int = 140,
+    params: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """One episode's report row (the batch engine's task function).
+
+    ``params`` may hold the ``EpisodeConfig`` fields (``layout``, ``mode``, ``harmonics``,
+    ``farthest_points``, ``max_actions``, ``max_sim_time_s``, ``ground_truth``, ``planner``)
+    and strategy parameters.
+    """
+    params = dict(params or {})
+    fields = set(EpisodeConfig.__dataclass_fields__) - {"seed", "strategy", "particles", "params"}
+    known = {k: params.pop(k) for k in list(params) if k in fields}
+    config = EpisodeConfig(seed=seed, strategy=strategy, particles=particles, params=params,
+                           **known)  # fmt: skip
+    return EpisodeRunner(config).run().row

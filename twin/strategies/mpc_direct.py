@@ -1,0 +1,223 @@
+"""``mpc-direct``: the "MPC" column of the paper's Table I, after Gold et al. 2022.
+
+Source: Gold, Nguyen, Liu, Hauser, Toussaint et al., "Model predictive interaction control
+for aggregating particles" (2022), the paper's reference [gold2022model]. The paper describes
+it as focusing "on efficiently aggregating the particles rather than maintaining an optimal
+shape" (Sec. III-B). What is kept here: a model-predictive controller (this project's MPC,
+``ctx.refiner.refine(..., reference="path")``, tracked in receding-horizon chunks) drives the
+tool along a straight push toward the gate, in repeated passes, with no action tree and no
+herding steps. Each pass starts behind the group's far side, seen from the gate; when the
+group is spread (its farthest-from-gate particle lies more than ``spread_factor`` compact-pile
+radii from the centroid) the pass starts behind that particle instead, so stragglers are swept
+in first.
+
+Simplified: Gold et al. optimise the tool motion against a learned/physical particle model;
+here the MPC only tracks a geometric reference (the particle dynamics are not in the
+controller), which is what "the same MPC" in the issue asks for.
+
+Parameters (``params``): ``spread_factor`` (1.5), ``behind_m`` (0.02) gap between the anchor
+particle's edge and the touch-down point, ``pre_gate_m`` (0.05) the push is aligned with the
+gate this far before it, ``through_m`` (0.02) how far beyond the gate plane it ends,
+``mpc_chunks`` (4) receding-horizon calls per pass, ``approach_m`` (see ``paths``).
+
+The path helpers here (:func:`gate_points`, :func:`straight_push`, :func:`track_with_mpc`)
+are shared by the other baselines.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from planner.errors import NoParticlesFound, PlannerError
+from planner.mpc import RefinedTrajectory
+from planner.scene import Scene
+from planner.workspace import Workspace
+from twin.motion import MotionSettings, allowed_region
+from twin.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
+from twin.strategies.paths import make_motion
+
+PACKING = 0.8  # area fraction of a compact pile of discs (random close packing ~0.82)
+TABLE_MARGIN_M = 0.01  # tool start points stay this far inside the table edges
+REACHED_M = 0.005  # an MPC chunk whose last state is this close to the path end finishes it
+
+
+def compact_radius(n: int, radius_m: float) -> float:
+    """Radius (m) of a compact round pile of ``n`` discs of radius ``radius_m``."""
+    return radius_m * math.sqrt(max(n, 1) / PACKING)
+
+
+def unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """``v / |v|``, or ``fallback`` when ``v`` is (nearly) zero."""
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-9 else np.asarray(fallback, dtype=float)
+
+
+def scene_points(scene: Scene) -> np.ndarray:
+    """Every particle centre of the scene (n, 2), all groups together.
+
+    Raises:
+        NoParticlesFound: the scene holds no particle.
+    """
+    groups = [g.particles for g in scene.groups if g.particle_count]
+    if not groups:
+        raise NoParticlesFound("the scene has no particle to work on")
+    return np.vstack(groups)
+
+
+def gate_points(ws: Workspace, pre_gate_m: float = 0.05, through_m: float = 0.02) -> np.ndarray:
+    """(2, 2): the aligned approach point before the gate and the end point beyond it."""
+    g = ws.gate
+    return np.array([[g[0] - pre_gate_m, g[1]], [g[0] + through_m, g[1]]])
+
+
+def clamp_to_table(p: np.ndarray, ws: Workspace, margin_m: float = TABLE_MARGIN_M) -> np.ndarray:
+    """``p`` (2,) moved inside the table top shrunk by ``margin_m``."""
+    lo = np.array([ws.table_x[0], ws.table_y[0]]) + margin_m
+    hi = np.array([ws.table_x[1], ws.table_y[1]]) - margin_m
+    return np.clip(p, lo, hi)
+
+
+def straight_push(start: np.ndarray, ws: Workspace, pre_gate_m: float, through_m: float):
+    """A straight push from ``start`` toward the gate, aligned with it and through it (m, 2).
+
+    The path runs start -> the point ``pre_gate_m`` before the gate -> ``through_m`` beyond
+    it; a start already in the gate corridor goes straight to the end point.
+    """
+    pre, end = gate_points(ws, pre_gate_m, through_m)
+    start = np.asarray(start, dtype=float)
+    if start[0] > pre[0] - 0.005:
+        return np.vstack([start, end])
+    return np.vstack([start, pre, end])
+
+
+def behind(point: np.ndarray, aim: np.ndarray, distance_m: float) -> np.ndarray:
+    """The point ``distance_m`` behind ``point`` on the line from ``aim`` through it."""
+    return point + distance_m * unit(point - aim, np.array([-1.0, 0.0]))
+
+
+def push_start(
+    points: np.ndarray,
+    ws: Workspace,
+    radius_m: float,
+    spread_factor: float = 1.5,
+    behind_m: float = 0.02,
+    pre_gate_m: float = 0.05,
+) -> tuple[np.ndarray, str]:
+    """Where a direct pass starts and why (``"spread"`` or ``"compact"``).
+
+    Spread (the particle farthest from the gate lies more than ``spread_factor`` compact
+    radii from the centroid): just behind that particle, on the line from the aligned gate
+    approach point through it. Compact: behind the group's far edge on the line from that
+    point through the centroid.
+    """
+    aim = gate_points(ws, pre_gate_m)[0]
+    c = points.mean(axis=0)
+    d_aim = np.linalg.norm(points - aim, axis=1)
+    far = points[int(np.argmax(d_aim))]
+    gap = radius_m + behind_m
+    if np.linalg.norm(far - c) > spread_factor * compact_radius(points.shape[0], radius_m):
+        return clamp_to_table(behind(far, aim, gap), ws), "spread"
+    u = unit(c - aim, np.array([-1.0, 0.0]))
+    extent = float(np.max((points - c) @ u))
+    return clamp_to_table(c + (extent + gap) * u, ws), "compact"
+
+
+def _combine(parts: list[RefinedTrajectory], status: str, fallback: bool) -> RefinedTrajectory:
+    states = np.vstack([parts[0].states[:1]] + [p.states[1:] for p in parts])
+    return RefinedTrajectory(
+        states=states,
+        controls=np.vstack([p.controls for p in parts]),
+        status=status,
+        min_clearance=min(p.min_clearance for p in parts),
+        solve_time_s=sum(p.solve_time_s for p in parts),
+        fallback=fallback,
+        solver=parts[-1].solver,
+        iterations=sum(p.iterations for p in parts),
+    )
+
+
+def track_with_mpc(
+    ctx: StrategyContext, path: np.ndarray, chunks: int = 4
+) -> tuple[np.ndarray, np.ndarray | None, RefinedTrajectory | None]:
+    """The MPC tracking ``path`` (m, 2) with a time-indexed reference, chunk after chunk.
+
+    Each call covers one horizon (about 0.4 m at the nominal speed); the next starts from its
+    last state (the refiner warm-starts from the shifted solution). Returns (tooltip path,
+    headings, combined result). When a call is not ``optimal``, the path does not reach the
+    end within ``chunks`` calls, or the result leaves the region the tool may visit, the raw
+    path is returned (headings None) with the result marked ``fallback`` and its status.
+    """
+    ws = ctx.workspace
+    first = path[1] - path[0]
+    start = np.array([path[0, 0], path[0, 1], math.atan2(first[1], first[0])])
+    parts: list[RefinedTrajectory] = []
+    u_prev = np.zeros(2)
+    reached = False
+    for _ in range(max(1, chunks)):
+        try:
+            out = ctx.refiner.refine(path, start, ws.walls, reference="path", u_prev=u_prev)
+        except PlannerError:
+            break
+        parts.append(out)
+        if out.status != "optimal" or out.fallback:
+            return path, None, _combine(parts, out.status, True)
+        if np.linalg.norm(out.states[-1, :2] - path[-1]) < REACHED_M:
+            reached = True
+            break
+        start, u_prev = out.states[-1].copy(), out.controls[-1].copy()
+    if not parts:
+        return path, None, None
+    xy = parts[0].states[:1, :2]
+    xy = np.vstack([xy] + [p.states[1:, :2] for p in parts])
+    inside = bool(np.all(allowed_region(xy, ws, MotionSettings())))
+    if not (reached and inside):
+        return path, None, _combine(parts, "infeasible", True)
+    combined = _combine(parts, "optimal", False)
+    return combined.states[:, :2], combined.states[:, 2], combined
+
+
+def tracked_motion(
+    kind: str, arm: str, path: np.ndarray, ctx: StrategyContext, chunks: int = 4
+) -> Motion:
+    """A ``Motion`` along ``path``, refined by the MPC when it can be trusted."""
+    xy, headings, refined = track_with_mpc(ctx, path, chunks)
+    return make_motion(kind, arm, xy, ctx, headings=headings, candidates=(path,), selected=0,
+                       refined=refined)  # fmt: skip
+
+
+def param(ctx: StrategyContext, name: str, default: float) -> Any:
+    """A strategy parameter from ``ctx.params`` (a finite number), else ``default``.
+
+    Raises:
+        PlannerError: the parameter is not a finite number.
+    """
+    v = ctx.params.get(name, default)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise PlannerError(f"strategy parameter {name} must be a finite number, got {v!r}")
+    return v
+
+
+class MpcDirectStrategy(Strategy):
+    """Repeated MPC-tracked straight passes toward the gate (no action tree)."""
+
+    name: ClassVar[str] = "mpc-direct"
+
+    def plan(self, request: MotionRequest) -> Motion:
+        ctx = self.ctx
+        pts = np.asarray(request.group.particles, dtype=float)
+        if pts.shape[0] == 0:
+            raise NoParticlesFound("the target group has no particle")
+        pre_m = param(ctx, "pre_gate_m", 0.05)
+        start, _ = push_start(
+            pts,
+            ctx.workspace,
+            float(request.scene.particle_radius),
+            param(ctx, "spread_factor", 1.5),
+            param(ctx, "behind_m", 0.02),
+            pre_m,
+        )
+        path = straight_push(start, ctx.workspace, pre_m, param(ctx, "through_m", 0.02))
+        return tracked_motion("push", request.arm, path, ctx, int(param(ctx, "mpc_chunks", 4)))
