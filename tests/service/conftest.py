@@ -38,7 +38,9 @@ def make_client() -> Iterator[Callable[..., TestClient]]:
     clients: list[TestClient] = []
 
     def make(**overrides: object) -> TestClient:
-        client = TestClient(create_app(service_settings(**overrides)), raise_server_exceptions=False)
+        client = TestClient(
+            create_app(service_settings(**overrides)), raise_server_exceptions=False
+        )
         client.__enter__()
         clients.append(client)
         return client

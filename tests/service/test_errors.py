@@ -31,14 +31,16 @@ def test_nan_in_analyze_json_is_422(client, h):
 
 @pytest.mark.parametrize("value", ["false", "true", '"0.5"', "null", "[0.5]"])
 def test_floats_are_strict(client, h, value):
-    body = '{"contour": [[0, 0], [1, 0], [1, 1], [0, 1]], "occupied_area": %s}' % value
+    body = '{"contour": [[0, 0], [1, 0], [1, 1], [0, 1]], "occupied_area": ' + value + "}"
     r = client.post("/v1/cohesion", content=body, headers={"content-type": "application/json"})
     assert r.status_code == 422, r.text
     h.problem_of(r)
 
 
 def test_bool_coordinate_is_not_a_number(client, h):
-    r = client.post("/v1/cohesion", json={"contour": [[0, 0], [1, False], [1, 1]], "occupied_area": 0})
+    r = client.post(
+        "/v1/cohesion", json={"contour": [[0, 0], [1, False], [1, 1]], "occupied_area": 0}
+    )
     assert r.status_code == 422
     h.problem_of(r)
 
