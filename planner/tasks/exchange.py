@@ -35,7 +35,7 @@ def ask(
     Raises:
         BackendError: transport/HTTP failure, timeout, oversized reply, or nothing recorded.
     """
-    key = request_key(settings.model, messages)
+    key = request_key(messages)
     if recorder.mode == "replay":
         return recorder.replay(key)
     try:

@@ -58,7 +58,7 @@ class LLMPlanner:
     def decide(self, graph: SceneGraph) -> Decision:
         """The model's next decision for ``graph``, or the fallback's when the model fails."""
         messages = build_messages(graph, self.rules)
-        key = request_key(self.settings.model, messages)
+        key = request_key(messages)
         log.info(
             "LLM prompt %s (request %s, model %s):\n%s",
             PROMPT_VERSION,

@@ -2,7 +2,7 @@
 
 Each line: ``{"key", "kind", "model", "prompt_version", "content"}`` for an answer or
 ``{..., "error"}`` for a failed request. The key is the SHA-256 of the canonical JSON of
-model and messages. Replay serves, per key, the recorded outcomes in their recorded order,
+the messages. Replay serves, per key, the recorded outcomes in their recorded order,
 so a run's retries and fallbacks repeat exactly.
 """
 
@@ -24,11 +24,10 @@ log = logging.getLogger(__name__)
 MODES = ("off", "record", "replay")
 
 
-def request_key(model: str, messages: list[dict[str, Any]]) -> str:
-    """SHA-256 hex of the canonical JSON of ``model`` and ``messages``."""
-    canon = json.dumps(
-        {"model": model, "messages": messages}, sort_keys=True, separators=(",", ":")
-    )
+def request_key(messages: list[dict[str, Any]]) -> str:
+    """SHA-256 hex of the canonical JSON of ``messages`` (the model name is not part of it,
+    so a recording replays whatever model settings the replaying run has)."""
+    canon = json.dumps(messages, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canon.encode()).hexdigest()
 
 
