@@ -111,8 +111,13 @@ class FourierContour:
             InvalidInput: n is not an integer in 3..MAX_SAMPLES.
         """
         n = check_samples(n, "n")
-        tau = np.arange(n) * (2.0 * math.pi / n)
-        z = np.exp(1j * np.outer(tau, self.orders)) @ self.coefficients
+        if n > 2 * self.harmonics:  # exact: z_j = n * ifft(c placed at n mod n)
+            spectrum = np.zeros(n, dtype=complex)
+            spectrum[self.orders % n] = self.coefficients
+            z = np.fft.ifft(spectrum) * n
+        else:
+            tau = np.arange(n) * (2.0 * math.pi / n)
+            z = np.exp(1j * np.outer(tau, self.orders)) @ self.coefficients
         return np.column_stack([z.real, z.imag])
 
     def sample_uniform(self, n: int = 64) -> np.ndarray:
@@ -126,7 +131,7 @@ class FourierContour:
             InvalidInput: n is not an integer in 3..MAX_SAMPLES.
         """
         n = check_samples(n, "n")
-        dense = self.sample(max(1024, 8 * n, 32 * self.harmonics))
+        dense = self.sample(max(512, 8 * n, 32 * self.harmonics))
         return resample_closed(dense, n)
 
     @property
@@ -146,15 +151,13 @@ class FourierContour:
         """
         area = self.area
         c = self.coefficients
-        L = c.size
-        total = 0j
-        for k in range(1, self.harmonics + 1):  # m = +k and m = -k
-            m = k
-            total += m * c[m + self.harmonics] * np.sum(c[0 : L - k] * np.conj(c[k:L]))
-            total += -m * c[-m + self.harmonics] * np.sum(c[k:L] * np.conj(c[0 : L - k]))
         scale = math.pi * float(np.sum(np.abs(self.orders) * np.abs(c) ** 2))
         if not area > 1e-12 * scale:
             raise DegenerateContour(f"Fourier contour encloses no area (area {area:g})")
+        # lag[k] = sum_q c[q + k - (L - 1)] conj(c[q]); R(m) = sum_p c_p conj(c_{p+m}) = lag at -m
+        lag = np.correlate(c, c, mode="full")
+        m = self.orders
+        total = complex(np.sum(m * c * lag[(c.size - 1) - m]))
         z = math.pi * total / area
         return np.array([z.real, z.imag])
 

@@ -8,9 +8,10 @@ in any of them.
 Touching particles must not merge: the centres are the peaks of the mask's distance
 transform (each disc's centre is the point farthest from the background, at distance r;
 two touching discs are separated by a saddle of depth r), found by non-maximum suppression
-over a square window of half-width 0.8 r, which spans less than the 2 r between touching
-centres (Chebyshev distance >= sqrt(2) r). The radius, when not configured, is the median
-distance-transform value at the provisional 3x3 peaks.
+over a square window of half-width 0.6 r, which spans less than the 2 r between touching
+centres (Chebyshev distance >= sqrt(2) r); peaks closer than 1.5 r to two others (the
+filled junction of three touching discs) are dropped. The radius, when not configured, is
+the median distance-transform value at the provisional 3x3 peaks.
 """
 
 from __future__ import annotations
@@ -147,17 +148,35 @@ def colour_mask(image_rgb: np.ndarray, settings: SegmentationSettings) -> np.nda
 
 
 def _peaks(dt: np.ndarray, half: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
-    """Centroids (k, 2) and peak values (k,) of distance-transform maxima above ``floor``."""
+    """Distance-transform maxima above ``floor``: sub-pixel centres (k, 2) and values (k,).
+
+    A pixel is a maximum when no pixel in the (2 half + 1)^2 window around it is larger.
+    Ties (plateaus) are resolved among the few candidates: the candidate with the larger
+    value, then the larger linear index, within the window wins. Each centre is refined to
+    the DT-weighted mean of its 3x3 neighbourhood (weights: DT minus peak value plus 1).
+    """
     size = 2 * half + 1
     local_max = cv2.dilate(dt, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
-    peak = ((dt >= local_max) & (dt >= floor)).astype(np.uint8)
-    count, labels, stats, centroids = cv2.connectedComponentsWithStats(peak, connectivity=8)
-    if count <= 1:
+    v, u = np.nonzero((dt >= local_max) & (dt >= floor))
+    if u.size == 0:
         return np.zeros((0, 2)), np.zeros(0)
-    cen = centroids[1:]
-    u = np.clip(np.rint(cen[:, 0]).astype(int), 0, dt.shape[1] - 1)
-    v = np.clip(np.rint(cen[:, 1]).astype(int), 0, dt.shape[0] - 1)
-    return cen, dt[v, u]
+    val = dt[v, u]
+    if u.size > 1:
+        near = (np.abs(u[:, None] - u[None, :]) <= half) & (np.abs(v[:, None] - v[None, :]) <= half)
+        order = np.arange(u.size)  # np.nonzero is row-major: order follows the linear index
+        beats = (val[None, :] > val[:, None]) | (
+            (val[None, :] == val[:, None]) & (order[None, :] > order[:, None])
+        )
+        keep = ~np.any(near & beats, axis=1)
+        u, v, val = u[keep], v[keep], val[keep]
+    h, w = dt.shape
+    du, dv = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2))
+    uu = np.clip(u[:, None] + du.ravel()[None, :], 0, w - 1)
+    vv = np.clip(v[:, None] + dv.ravel()[None, :], 0, h - 1)
+    weight = np.maximum(dt[vv, uu] - (val[:, None] - 1.0), 0.0)
+    total = weight.sum(axis=1)
+    centres = np.column_stack([(weight * uu).sum(axis=1), (weight * vv).sum(axis=1)])
+    return centres / total[:, None], val
 
 
 def detect_particles(
@@ -201,7 +220,8 @@ def detect_particles(
     radius = max(radius, settings.min_radius_px)
     if settings.min_area_fraction > 0:
         roi = _drop_small_blobs(roi, settings.min_area_fraction * math.pi * radius * radius)
-    centres, _ = _peaks(dt, max(1, int(0.8 * radius)), 0.5 * radius)
+    centres, values = _peaks(dt, max(1, int(0.6 * radius)), 0.5 * radius)
+    centres = _drop_junctions(centres, values, radius)
     if centres.shape[0]:  # peaks of dropped noise blobs go too
         cu = np.clip(np.rint(centres[:, 0]).astype(int), 0, roi.shape[1] - 1)
         cv = np.clip(np.rint(centres[:, 1]).astype(int), 0, roi.shape[0] - 1)
@@ -220,6 +240,30 @@ def detect_particles(
         mask=full,
         roi=(rx0, ry0, rx1 - rx0, ry1 - ry0),
     )
+
+
+def _drop_junctions(centres: np.ndarray, values: np.ndarray, radius: float) -> np.ndarray:
+    """Remove distance-transform peaks that are not particle centres.
+
+    Distinct particles' centres are at least 2 r apart, so two peaks closer than 1.5 r
+    cannot both be centres. The common impostor is the junction of three mutually touching
+    discs, whose filled interstice makes a DT peak about 1.15 r from each of the three
+    centres: a peak with two or more such close neighbours is dropped first; of any pair
+    still too close, the lower peak goes.
+    """
+    if centres.shape[0] < 2:
+        return centres
+    d2 = np.sum((centres[:, None, :] - centres[None, :, :]) ** 2, axis=2)
+    close = d2 < (1.5 * radius) ** 2
+    np.fill_diagonal(close, False)
+    if not np.any(close):
+        return centres
+    keep = close.sum(axis=1) < 2
+    close &= keep[:, None] & keep[None, :]
+    lower = close & (values[:, None] < values[None, :])
+    tie = close & (values[:, None] == values[None, :])
+    keep &= ~np.any(lower | np.triu(tie), axis=1)
+    return centres[keep]
 
 
 def _drop_small_blobs(mask: np.ndarray, min_area_px: float) -> np.ndarray:
