@@ -24,6 +24,7 @@ from planner.workspace import Workspace
 #: RTDE rate of each supported model: CB-series 125 Hz, e-Series 500 Hz.
 MODEL_RATE_HZ = {"UR3": 125.0, "UR3e": 500.0}
 ARM_NAMES = ("left", "right")
+TWIN_LAYOUTS = ("blob", "string", "subgroups", "near_wall", "random")
 
 
 @dataclass(frozen=True)
@@ -105,6 +106,7 @@ class ServiceConfig:
     scene: str  # "image" | "particles"
     horizon: int
     farthest_points: int
+    accept_status: tuple[str, ...]
 
     def resolved_api_key(self, environ: dict[str, str]) -> str:
         """The key itself, or the value of the ``api_key_env`` variable when that is set."""
@@ -270,6 +272,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         scene=v.choice("scene", ("image", "particles"), default="image"),
         horizon=int(v.number("horizon", 5, 200, default=50)),
         farthest_points=int(v.number("farthest_points", 1, 20, default=5)),
+        accept_status=_statuses(v),
     )
     if service.url != "in-process" and not service.url.startswith(("http://", "https://")):
         raise ConfigError(
@@ -297,9 +300,10 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
     w = root.table("twin", optional=True)
     twin = TwinConfig(
         mode=w.choice("mode", ("kinematic", "arms"), default="kinematic"),
-        particles=int(w.number("particles", 1, 2000, default=20)),
+        # the twin's particle range and layouts (twin.cell.PARTICLE_RANGE, twin.scenarios)
+        particles=int(w.number("particles", 74, 500, default=74)),
         seed=int(w.number("seed", 0, 2**31 - 1, default=0)),
-        layout=w.string("layout", default="scattered"),
+        layout=w.choice("layout", TWIN_LAYOUTS, default="blob"),
     )
     w.done()
 
@@ -315,6 +319,16 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         raise ConfigError("workspace", str(exc)) from None
     root.done()
     return CellConfig(arms, tool, motion, safety, envelope, service, camera, twin, workspace)
+
+
+def _statuses(r: Reader) -> tuple[str, ...]:
+    value = r.raw("accept_status", default=["optimal"])
+    valid = ("optimal", "timeout")
+    if not isinstance(value, list) or not value or any(x not in valid for x in value):
+        raise ConfigError(
+            r.key("accept_status"), f"must be a non-empty list of {valid}, got {value!r}"
+        )
+    return tuple(value)
 
 
 def _homography(value: Any, key: str) -> np.ndarray:

@@ -173,10 +173,21 @@ class UrRtdeBackend:
     def execute_path(
         self, arm: str, poses_base: np.ndarray, speed_mps: float, accel_mps2: float
     ) -> None:
-        """Approve, send and supervise one path (see the module docstring)."""
+        """Approve, send and supervise one stroke (see the module docstring).
+
+        ``poses_base`` (n, 6) is the stroke at working height; the arm comes down onto its
+        first pose from ``tool.lift_m`` above and goes back up after the last one (along the
+        table normal). Every pose, the lifted ones included, is checked before sending.
+        """
         self._latch.check()
-        poses = np.asarray(poses_base, dtype=float)
         self._guard.check_speed(speed_mps, accel_mps2)
+        stroke = np.asarray(poses_base, dtype=float)
+        self._guard.check_poses(arm, stroke)
+        up = self._cfg.arms[arm].T_base_table[:3, 2] * self._cfg.tool.lift_m
+        first, last = stroke[:1].copy(), stroke[-1:].copy()
+        first[:, :3] += up
+        last[:, :3] += up
+        poses = np.concatenate([first, stroke, last])
         self._guard.check_poses(arm, poses)
         self._run_motion(arm, poses, speed_mps, accel_mps2, "path")
 
@@ -232,7 +243,10 @@ class UrRtdeBackend:
     def _movel_job(
         self, a: _Arm, poses: np.ndarray, speed: float, accel: float, deadline_s: float
     ) -> Callable[[], None]:
-        radii = blend_radii(poses, self._cfg.motion.blend_m)
+        # blend inside the stroke only: touch down and lift off exactly (radius 0 there)
+        radii = np.zeros(poses.shape[0])
+        if poses.shape[0] > 4:
+            radii[1:-1] = blend_radii(poses[1:-1], self._cfg.motion.blend_m)
         path = [
             list(map(float, p)) + [speed, accel, float(r)]
             for p, r in zip(poses, radii, strict=True)

@@ -11,7 +11,8 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +41,7 @@ class Watchdog:
         self._on_alive = on_alive
         self._period_s = period_s or min(0.1, timeout_s / 10)
         self._last = time.monotonic()
+        self._budget_s = timeout_s
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.expired = False
@@ -47,6 +49,21 @@ class Watchdog:
     def kick(self) -> None:
         """Record that the loop is alive."""
         self._last = time.monotonic()
+
+    @contextmanager
+    def allow(self, seconds: float) -> Iterator[None]:
+        """Allow one bounded blocking call (one with its own timeout) to take ``seconds``.
+
+        The loop is still considered stalled if the call overruns ``seconds`` plus the normal
+        timeout, so a call that ignores its own timeout still stops the arms.
+        """
+        self.kick()
+        self._budget_s = self.timeout_s + seconds
+        try:
+            yield
+        finally:
+            self._budget_s = self.timeout_s
+            self.kick()
 
     def start(self) -> Watchdog:
         self.kick()
@@ -68,7 +85,7 @@ class Watchdog:
     def _run(self) -> None:
         while not self._stop.wait(self._period_s):
             gap = time.monotonic() - self._last
-            if gap > self.timeout_s:
+            if gap > self._budget_s:
                 if not self.expired:
                     self.expired = True
                     self._on_expire(f"watchdog: executor loop stalled for {gap:.2f} s")

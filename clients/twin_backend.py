@@ -1,0 +1,144 @@
+"""The dry-run backend: the PyBullet twin (``twin.cell.HerdingCell``) stands in for the arms.
+
+It receives exactly what the real arms would (base-frame TCP poses, approved by the same
+safety guard), maps them back to the table frame with the same transforms, and executes them
+as twin actions, so a dry run exercises the whole conversion chain. ``twin`` (and pybullet)
+is imported only when the backend connects.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+
+from clients.backend import ArmStatus
+from clients.config import CellConfig
+from clients.errors import RobotFault
+from clients.poses import tcp_poses_to_tool_path
+from clients.safety import SafetyGuard, StopLatch
+
+log = logging.getLogger(__name__)
+
+
+class TwinBackend:
+    """Both arms simulated by one twin cell. Context manager; exit closes the twin.
+
+    Args:
+        config: the validated cell config (its ``[twin]`` table picks mode, particles, seed).
+        guard: approves every pose, as for the real arms.
+        latch: tripped on any fault.
+    """
+
+    live = False
+    heartbeat = None
+
+    def __init__(self, config: CellConfig, guard: SafetyGuard, latch: StopLatch) -> None:
+        self._cfg = config
+        self._guard = guard
+        self._latch = latch
+        self.cell: Any = None
+        self.last_observation: Any = None
+        self.last_info: dict[str, Any] = {}
+        self.stops: list[str] = []
+        self._faults: dict[str, ArmStatus] = {}
+        latch.add_callback(self.stop_all)
+
+    def connect(self) -> None:
+        """Build and reset the twin (kinematic or arms mode, from ``[twin]``)."""
+        from twin.cell import CellConfig as TwinCellConfig
+        from twin.cell import HerdingCell
+
+        t = self._cfg.twin
+        self.cell = HerdingCell(
+            TwinCellConfig(
+                workspace=self._cfg.workspace, mode=t.mode, particles=t.particles, layout=t.layout
+            )
+        )
+        self.last_observation, _ = self.cell.reset(seed=t.seed)
+        log.info("twin ready: %s mode, %d particles, seed %d", t.mode, t.particles, t.seed)
+
+    def __enter__(self) -> TwinBackend:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.stop_all("backend closing")
+        if self.cell is not None:
+            self.cell.close()
+            self.cell = None
+
+    def inject_fault(self, arm: str, status: ArmStatus) -> None:
+        """Make ``status(arm)`` report ``status`` (tests and rehearsals)."""
+        self._faults[arm] = status
+
+    def status(self, arm: str) -> ArmStatus:
+        if arm in self._faults:
+            return self._faults[arm]
+        return ArmStatus(arm, self.cell is not None, 1, False, False)
+
+    def _require_ok(self) -> None:
+        for arm in self._cfg.arms:
+            st = self.status(arm)
+            if not st.ok:
+                raise RobotFault(st.describe())
+
+    def _step(self, action: object, what: str) -> None:
+        from twin.errors import TwinError
+
+        try:
+            self._require_ok()
+            obs, _, _, _, info = self.cell.step(action)
+        except TwinError as exc:
+            self._latch.trip(f"twin refused {what}: {exc}")
+            raise RobotFault(f"twin refused {what}: {exc}") from exc
+        except RobotFault as exc:
+            self._latch.trip(f"{what}: {exc}")
+            raise
+        self.last_observation, self.last_info = obs, info
+
+    def execute_path(
+        self, arm: str, poses_base: np.ndarray, speed_mps: float, accel_mps2: float
+    ) -> None:
+        """Approve the poses, map them to a table-frame path and run it as a twin Push."""
+        from planner.tasks.actions import Push
+
+        self._latch.check()
+        self._guard.check_speed(speed_mps, accel_mps2)
+        self._guard.check_poses(arm, poses_base)
+        xyz, headings = tcp_poses_to_tool_path(
+            poses_base, self._cfg.arms[arm].T_base_table, self._cfg.tool.yaw_offset_rad
+        )
+        path = xyz[:, :2]
+        self._step(Push(arm, path, _travel_sense(path, headings)), f"{arm} path")
+
+    def move_rack(self, arm: str, grasp: bool) -> None:
+        """Grasp or release the arm's tool in the twin."""
+        from planner.tasks.actions import Grasp, Release
+
+        self._latch.check()
+        self._step(
+            Grasp(arm) if grasp else Release(arm), f"{arm} {'grasp' if grasp else 'release'}"
+        )
+
+    def stop_all(self, reason: str = "") -> None:
+        self.stops.append(reason)
+
+    def keepalive(self) -> None:
+        pass
+
+
+def _travel_sense(path: np.ndarray, headings: np.ndarray) -> np.ndarray:
+    """Headings shifted by multiples of pi to point along the direction of travel.
+
+    A tool yaw and the yaw plus pi are the same crossbar (the arm may turn either way), but
+    the twin reads the heading as the direction of travel (``twin.motion``).
+    """
+    seg = np.diff(path, axis=0)
+    travel = np.arctan2(seg[:, 1], seg[:, 0])
+    travel = np.append(travel, travel[-1])
+    return headings - np.pi * np.round((headings - travel) / np.pi)
