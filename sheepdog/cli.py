@@ -6,9 +6,9 @@ import argparse
 import logging
 import sys
 
-from sheepdog.commands import CommandError, analyze, demo, eval, robot, serve
+from sheepdog.commands import CommandError, analyze, demo, eval, robot, serve, table1
 
-COMMANDS = (demo, eval, analyze, serve, robot)
+COMMANDS = (demo, eval, analyze, serve, robot, table1)
 
 
 def build_parser() -> argparse.ArgumentParser:

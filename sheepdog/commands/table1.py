@@ -1,0 +1,112 @@
+"""`sheepdog table1`: the paper's Table I regenerated in the twin (see ``twin.table1``).
+
+Runs seeds x strategies through the batch engine (``--in-process`` runs them here, one after
+another, for tiny runs), then the ``herd`` sweep of harmonics N and farthest points k, and
+writes ``table1.md``, ``table1.csv``, ``outcomes.csv``, the cohesion-evolution figures,
+``sweep.png`` and ``episodes.json`` into ``--out``. Exit 0 when every rollout produced a row,
+1 when some are missing, 2 on bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from sheepdog.commands import CommandError, parse_range
+
+STRATEGIES = ("herd", "direct", "mpc-direct", "landmark", "strombom")
+
+
+def _seeds(text: str) -> tuple[int, int]:
+    a, b = parse_range(text, "seeds")
+    if a < 0 or a == b:
+        raise argparse.ArgumentTypeError(f"seeds A:B needs 0 <= A < B, got {text!r}")
+    return a, b
+
+
+def _particles(text: str) -> tuple[int, int]:
+    lo, hi = parse_range(text, "--particles")
+    if lo < 1:
+        raise argparse.ArgumentTypeError(f"--particles needs MIN >= 1, got {text!r}")
+    return lo, hi
+
+
+def _positive(text: str) -> int:
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return k
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("table1", help="regenerate the paper's Table I (all strategies, sweep)")
+    p.add_argument("--seeds", type=_seeds, default=(0, 50), metavar="A:B", help="default 0:50")
+    p.add_argument("--particles", type=_particles, default=(74, 140), metavar="MIN:MAX")
+    p.add_argument("--strategy", action="append", choices=STRATEGIES, dest="strategies",
+                   metavar="NAME", help=f"repeatable; default all of {STRATEGIES}")  # fmt: skip
+    p.add_argument("--sweep-seeds", type=_seeds, default=None, metavar="A:B",
+                   help="seeds of the herd sweep (default: the first 10 of --seeds)")  # fmt: skip
+    p.add_argument("--no-sweep", action="store_true", help="skip the N / k sweep")
+    p.add_argument("--max-actions", type=_positive, default=None, help="action budget")
+    p.add_argument("--ground-truth", action="store_true", help="plan on the true state")
+    p.add_argument("--workers", type=_positive, default=None, metavar="K")
+    p.add_argument("--in-process", action="store_true", help="no worker processes")
+    p.add_argument("--task", default="twin.rollout:run_episode", metavar="MODULE:FUNCTION")
+    p.add_argument("--out", type=Path, default=Path("out/table1"), metavar="DIR")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def _progress(enabled: bool, label: str):  # type: ignore[no-untyped-def]
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    bar = tqdm(desc=label, unit="episode", file=sys.stderr)
+
+    def update(status) -> None:  # type: ignore[no-untyped-def]
+        bar.total = status.total
+        bar.n = status.done + status.failed
+        bar.refresh()
+
+    return update
+
+
+def run(args: argparse.Namespace) -> int:
+    from twin.batch import BatchError
+    from twin.table1 import SWEEPS, generate, run_rows
+
+    strategies = tuple(args.strategies or STRATEGIES)
+    fixed: dict[str, list] = {}
+    if args.max_actions is not None:
+        fixed["max_actions"] = [args.max_actions]
+    if args.ground_truth:
+        fixed["ground_truth"] = [True]
+    out: Path = args.out
+    store = None if args.in_process else out / "table1.sqlite"
+    a, b = args.seeds
+    sweep_seeds = args.sweep_seeds or (a, min(b, a + 10))
+    expected = (b - a) * len(strategies)
+    try:
+        rows = run_rows(args.seeds, strategies, args.particles, fixed, store=store,
+                        workers=args.workers, task=args.task,
+                        progress=_progress(not args.no_progress, "table1"))  # fmt: skip
+        sweep_rows: list = []
+        if not args.no_sweep:
+            for key, values in SWEEPS.items():
+                sweep_rows += run_rows(sweep_seeds, ("herd",), args.particles,
+                                       {**fixed, key: list(values)}, store=store,
+                                       workers=args.workers, task=args.task,
+                                       progress=_progress(not args.no_progress, key))  # fmt: skip
+                expected += (sweep_seeds[1] - sweep_seeds[0]) * len(values)
+    except BatchError as exc:
+        raise CommandError(str(exc)) from exc
+    paths = generate(rows, sweep_rows, out)
+    print((out / "table1.md").read_text())
+    for name, path in paths.items():
+        print(f"{name}: {path}")
+    return 0 if len(rows) + len(sweep_rows) == expected else 1

@@ -1,0 +1,172 @@
+"""``landmark``: orbital construction around the gate landmark, after Vardy 2019.
+
+Source: Vardy, "Landmark-guided shape formation by a swarm of robots", DARS 2016 / Springer
+Proc. Adv. Robotics 6 (2018; the paper's reference [vardy2019landmark]) - "orbital
+construction": a scalar field is computed from a landmark, each robot follows the field's
+iso-contour at a level tau, and its plough nudges objects lying outside the contour inward,
+so the objects are moulded into the shape of the contour.
+
+Here the field is the distance to the gate, so its iso-contours are arcs around the gate.
+Each motion is one orbit segment: the tooltip sweeps the arc of radius tau (plus the plough's
+reach) across the angular extent of the particles seen from the gate, with the crossbar
+turned ``plough_deg`` inward from the direction of travel, so particles it meets are
+deflected toward the gate. Orbits alternate direction; tau shrinks by ``shrink_m`` after each
+orbit (and never exceeds what the particles need), and once it is at ``tau_min_m`` the group
+is pushed through the gate by a straight MPC-tracked pass (``mpc_direct``), after which the
+orbits start again from the particles left.
+
+Simplified: one tool instead of a swarm, one orbit per motion instead of continuous
+circling, and a tilted T-bar as the plough. The orbits are not refined by the MPC - its
+unicycle model ties the crossbar to the direction of travel, which the tilted plough breaks
+- so they keep ``wall_gap_m`` from the gate walls' plane instead (``refined`` is None); the
+final pushes are refined.
+
+Parameters (``params``): ``plough_deg`` (45), ``shrink_m`` (0.03), ``tau_min_m`` (0.10),
+``wall_gap_m`` (0.07), ``arc_step_m`` (0.01), plus the push parameters of ``mpc_direct``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from planner.errors import InvalidInput
+from planner.workspace import Workspace
+from twin.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
+from twin.strategies.mpc_direct import (
+    clamp_to_table,
+    param,
+    push_start,
+    scene_points,
+    straight_push,
+    tracked_motion,
+)
+from twin.strategies.paths import make_motion
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """One orbit segment around the gate.
+
+    Attributes:
+        tau: iso-contour level (m from the gate) the plough's inner end follows.
+        path: (m, 2) tooltip path, table frame, metres.
+        headings: (m,) tool headings (radians): the crossbar lies perpendicular to them.
+        angles: (start, end) polar angles of the sweep about the gate (radians).
+    """
+
+    tau: float
+    path: np.ndarray
+    headings: np.ndarray
+    angles: tuple[float, float]
+
+
+def polar_about(points: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(radii, angles in [0, 2 pi)) of ``points`` (n, 2) about ``centre`` (2,)."""
+    d = points - centre
+    return np.linalg.norm(d, axis=1), np.mod(np.arctan2(d[:, 1], d[:, 0]), 2 * math.pi)
+
+
+def feasible_angles(radius_m: float, ws: Workspace, wall_gap_m: float) -> tuple[float, float]:
+    """Polar angles (about the gate) where a point at ``radius_m`` stays ``wall_gap_m`` short of
+    the gate plane: x <= gate_x - wall_gap_m, i.e. |angle - pi| <= arccos(wall_gap / r).
+
+    Raises:
+        InvalidInput: the radius does not reach past ``wall_gap_m``.
+    """
+    if radius_m <= wall_gap_m:
+        raise InvalidInput(f"orbit radius {radius_m:.3f} m must exceed wall_gap_m {wall_gap_m}")
+    half = math.acos(wall_gap_m / radius_m)
+    return math.pi - half, math.pi + half
+
+
+def orbit_path(
+    points: np.ndarray,
+    ws: Workspace,
+    tau: float,
+    clockwise: bool,
+    plough_deg: float = 45.0,
+    wall_gap_m: float = 0.07,
+    arc_step_m: float = 0.01,
+) -> Orbit:
+    """The orbit segment at level ``tau`` over the angular extent of ``points`` (n, 2).
+
+    The tooltip runs on the arc of radius tau + (L/2) cos(plough) about the gate, so the
+    crossbar's inner end follows the iso-contour tau and the bar reaches L cos(plough)
+    outward. The sweep covers the particles' polar angles plus half a bar length each side,
+    within the feasible angles; ``clockwise`` picks the direction.
+    """
+    g = ws.gate
+    beta = math.radians(plough_deg)
+    half_bar = ws.tool_length_m / 2
+    r_tip = tau + half_bar * math.cos(beta)
+    lo, hi = feasible_angles(r_tip, ws, wall_gap_m)
+    _, ang = polar_about(points, g)
+    margin = half_bar / r_tip
+    a0 = float(np.clip(ang.min() - margin, lo, hi))
+    a1 = float(np.clip(ang.max() + margin, lo, hi))
+    if a1 - a0 < 2 * margin:  # a narrow group still gets a full bar-width sweep
+        mid = float(np.clip(0.5 * (a0 + a1), lo + margin, hi - margin))
+        a0, a1 = max(lo, mid - margin), min(hi, mid + margin)
+    if clockwise:
+        a0, a1 = a1, a0
+    steps = max(2, int(math.ceil(abs(a1 - a0) * r_tip / arc_step_m)) + 1)
+    a = np.linspace(a0, a1, steps)
+    path = g + r_tip * np.column_stack([np.cos(a), np.sin(a)])
+    path = np.array([clamp_to_table(p, ws) for p in path])
+    travel = a + (-math.pi / 2 if clockwise else math.pi / 2)  # tangent direction
+    inward = -1.0 if clockwise else 1.0  # turning toward the gate
+    headings = travel + inward * beta
+    return Orbit(tau, path, headings, (a0, a1))
+
+
+def initial_tau(points: np.ndarray, ws: Workspace, plough_deg: float) -> float:
+    """The first level: the bar's outer end reaches the farthest particle."""
+    radii, _ = polar_about(points, ws.gate)
+    reach = ws.tool_length_m * math.cos(math.radians(plough_deg))
+    return float(radii.max()) - reach + ws.particle_radius_m
+
+
+class LandmarkStrategy(Strategy):
+    """Orbits of shrinking iso-contours of the distance to the gate, then a push through."""
+
+    name: ClassVar[str] = "landmark"
+
+    def __init__(self, ctx: StrategyContext) -> None:
+        super().__init__(ctx)
+        self.tau: float | None = None
+        self.orbits = 0
+
+    def plan(self, request: MotionRequest) -> Motion:
+        ctx, ws = self.ctx, self.ctx.workspace
+        pts = scene_points(request.scene)
+        plough = param(ctx, "plough_deg", 45.0)
+        tau_min = param(ctx, "tau_min_m", 0.10)
+        wall_gap = param(ctx, "wall_gap_m", 0.07)
+        needed = initial_tau(pts, ws, plough)
+        self.tau = needed if self.tau is None else min(self.tau, needed)
+        if self.tau <= tau_min:
+            self.tau = None  # the next motion starts a new round of orbits
+            pre = param(ctx, "pre_gate_m", 0.05)
+            group = np.asarray(request.group.particles, dtype=float)
+            start, _ = push_start(group, ws, float(request.scene.particle_radius),
+                                  param(ctx, "spread_factor", 1.5), param(ctx, "behind_m", 0.02),
+                                  pre)  # fmt: skip
+            path = straight_push(start, ws, pre, param(ctx, "through_m", 0.02))
+            return tracked_motion("push", request.arm, path, ctx, int(param(ctx, "mpc_chunks", 4)))
+        orbit = orbit_path(
+            pts,
+            ws,
+            max(self.tau, tau_min),
+            clockwise=self.orbits % 2 == 1,
+            plough_deg=plough,
+            wall_gap_m=wall_gap,
+            arc_step_m=param(ctx, "arc_step_m", 0.01),
+        )
+        self.orbits += 1
+        self.tau = max(self.tau - param(ctx, "shrink_m", 0.03), tau_min)
+        return make_motion("herd", request.arm, orbit.path, ctx, headings=orbit.headings,
+                           candidates=(orbit.path,), selected=0)  # fmt: skip
