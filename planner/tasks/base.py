@@ -7,6 +7,7 @@ closed loop turns it into an action value with a path from the motion pipeline
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -123,16 +124,24 @@ class TaskPlanner(Protocol):
         ...
 
 
-def decision_to_action(decision: Decision, path: object = None, headings: object = None) -> Action:
+def decision_to_action(
+    decision: Decision,
+    path: object = None,
+    headings: object = None,
+    candidates: Sequence[object] | None = None,
+) -> Action:
     """The action value of a decision; herd/push take the path the pipeline planned.
 
     Args:
         decision: the planner's decision.
         path: (m, 2) tooltip waypoints, metres, table frame (herd/push only).
         headings: optional (m,) tool headings, radians.
+        candidates: when ``path`` is None, the candidate trajectories (each (m, 2)) to take
+            ``candidates[decision.trajectory_index or 0]`` from.
 
     Raises:
-        InvalidAction: ``done`` (no action), a missing arm, or a missing/invalid path.
+        InvalidAction: ``done`` (no action), a missing arm, a missing/invalid path, or a
+            trajectory index out of the candidates' range.
     """
     kind, arm = decision.action, decision.arm
     if kind == DONE:
@@ -145,6 +154,13 @@ def decision_to_action(decision: Decision, path: object = None, headings: object
         return Grasp(arm)
     if kind == "release":
         return Release(arm)
+    if path is None and candidates is not None:
+        index = decision.trajectory_index or 0
+        if index >= len(candidates):
+            raise InvalidAction(
+                f"trajectory_index {index} out of range: {len(candidates)} candidate trajectories"
+            )
+        path = candidates[index]
     if path is None:
         raise InvalidAction(f"{kind} needs the path planned for it")
     cls = Herd if kind == "herd" else Push

@@ -84,6 +84,13 @@ class LLMSettings:
         return self.base_url.rstrip("/") + "/chat/completions"
 
 
+class _NoRedirect(urllib.request.HTTPRedirectHandler):
+    """Refuse redirects: they would carry the Authorization header to another URL."""
+
+    def redirect_request(self, *args: Any, **kwargs: Any) -> None:
+        return None
+
+
 def _read_capped(resp: Any, limit: int, deadline: float) -> bytes:
     chunks: list[bytes] = []
     size = 0
@@ -121,7 +128,8 @@ def complete(settings: LLMSettings, messages: list[Message]) -> str:
     req = urllib.request.Request(settings.endpoint, data=body, headers=headers, method="POST")
     deadline = time.monotonic() + settings.timeout_s
     try:
-        with urllib.request.urlopen(req, timeout=settings.timeout_s) as resp:  # noqa: S310
+        opener = urllib.request.build_opener(_NoRedirect)
+        with opener.open(req, timeout=settings.timeout_s) as resp:
             raw = _read_capped(resp, settings.max_reply_bytes, deadline)
     except urllib.error.HTTPError as exc:
         raise BackendError(f"HTTP {exc.code} from {settings.endpoint}") from None

@@ -60,10 +60,18 @@ class _Handler(BaseHTTPRequestHandler):
             self.send_response(code)
             self.send_header("Content-Type", "application/json")
             self.send_header("Content-Length", str(len(payload)))
+            if 300 <= code < 400:  # send the client back to the endpoint itself
+                self.send_header("Location", self.server.fake.url + "/chat/completions")
             self.end_headers()
             self.wfile.write(payload)
         except (BrokenPipeError, ConnectionResetError):
             pass  # the client gave up (oversized or timed out)
+
+    def do_GET(self) -> None:  # noqa: N802 - http.server API; only a followed redirect GETs
+        self.server.fake.requests.append(
+            {"path": self.path, "headers": dict(self.headers), "json": None}
+        )
+        self._send(405, b'{"error": {"message": "POST only"}}')
 
     def do_POST(self) -> None:  # noqa: N802 - http.server API
         fake = self.server.fake

@@ -195,3 +195,39 @@ def test_bad_settings_and_replay_files(tmp_path):
         Recorder(RecorderSettings("replay", str(bad)))
     with pytest.raises(InvalidInput, match="cannot read"):
         Recorder(RecorderSettings("replay", str(tmp_path / "missing.jsonl")))
+
+
+def test_redirects_are_not_followed(fake_chat, far_group_held):
+    """urllib would follow a 302 (as a GET, bearer token included): it is a failure here."""
+    fake_chat.status(302)
+    d = LLMPlanner(settings_for(fake_chat)).decide(far_group_held)
+    assert d.source == "fallback" and len(fake_chat.requests) == 1
+
+
+def test_a_dead_model_still_finishes_the_episode(fake_chat, cell):
+    """Toy world (herd moves the pile 6 cm toward the gate, push empties the table); the
+    server answers 503 to everything: every decision is the fallback, the loop ends done."""
+    import numpy as np
+
+    from planner.tasks.state import DONE, apply
+
+    gate = np.array([0.2, 0.0])
+    centre, coh, on_table = np.array([-0.2, -0.05]), 0.35, 80
+    planner = LLMPlanner(settings_for(fake_chat))
+    state, trace = TaskState(), []
+    for _ in range(30):
+        groups = [cell.group(on_table, centre, coh)] if on_table else []
+        graph = cell.graph(groups, state)
+        d = planner.decide(graph)
+        assert d.source == "fallback" and decision_violations(d, graph) == ()
+        trace.append(d.action)
+        if d.action == DONE:
+            break
+        if d.action == "herd":
+            centre = centre + 0.06 * (gate - centre) / np.linalg.norm(gate - centre)
+            coh = min(0.9, coh + 0.1)
+        if d.action == "push":
+            on_table = 0
+        state = apply(d.action, d.arm, graph.state, check_count=on_table)
+    assert trace[0] == "grasp" and trace[-1] == DONE
+    assert len(fake_chat.requests) == len(trace)

@@ -208,3 +208,11 @@ def test_random_sequences_keep_the_invariants(steps, allow):
         if before.done and kind != DONE:
             pytest.fail("an action ran after done")
         assert set(s.holding) <= set(ARMS)
+
+
+def test_decision_to_action_takes_the_chosen_candidate():
+    cands = [np.array([[0.0, 0.0], [0.1, 0.0]]), np.array([[0.0, 0.1], [0.2, 0.0]])]
+    a = decision_to_action(Decision("push", "left", trajectory_index=1), candidates=cands)
+    np.testing.assert_array_equal(a.path, cands[1])
+    with pytest.raises(InvalidAction, match="out of range"):
+        decision_to_action(Decision("push", "left", trajectory_index=2), candidates=cands)
