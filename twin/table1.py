@@ -4,11 +4,12 @@ Table I of the paper compares the cohesion (density, regularity, cohesiveness) o
 shapes at density 0.5 with four real trials: Ours 0.846 / 0.811 / 68.5 %, MPC [Gold et al.
 2022] 0.917 / 0.685 / 62.4 %, Landmark [Vardy] 0.698 / 0.828 / 57.8 %, Manual 0.866 / 0.809 /
 70.1 %. Here the regular shapes are computed by the project's metric code (circles of radius
-2, 4, 8 sampled at 256 points (regularity 1.000 to three decimals); squares 4x4, 8x8 and the 8x2 rectangle as the spec's 8-point
-polygons, corners and edge midpoints), and every strategy is run over many seeds; a
-strategy's figure is the mean over episodes of the herding-phase means (the spec's
-``cohesion.mean``, ``cohesion.density_mean``, ``cohesion.regularity_mean``) with its 95 %
-Student-t interval. Manual aggregation is not simulated: its column is the paper's figure.
+2, 4, 8 sampled at 256 points, regularity 1.000 to three decimals; squares 4x4, 8x8 and the
+8x2 rectangle as the spec's 8-point polygons, corners and edge midpoints), and every
+strategy is run over many seeds. A strategy's figure is the mean over episodes of the
+herding-phase means (the spec's ``cohesion.mean``, ``cohesion.density_mean``,
+``cohesion.regularity_mean``) with its 95 % Student-t interval. Manual aggregation is not
+simulated: its column is the paper's figure.
 
 ``generate(rows, sweep_rows, out_dir)`` writes ``table1.md``, ``table1.csv``,
 ``outcomes.csv``, ``cohesion_evolution_seed.png``, ``cohesion_evolution_mean.png``,
