@@ -1,0 +1,350 @@
+"""MPC refinement of a waypoint path: the paper's micro-scale shape manipulation.
+
+The tooltip follows the action tree's waypoints as a unicycle while the tooltip and both ends
+of the T-tool's crossbar keep ``clearance`` from the walls (smooth constraints). The NLP is
+built once per ``MPCRefiner`` (``planner.mpc_problem``) and solved many times with warm starts
+(``planner.mpc_solver`` holds the solver comparison). Every answer is verified by an independent
+dense geometric check (``planner.mpc_reference.min_clearance``): a trajectory that violates the
+clearance is never reported ``optimal``; when the solver fails, the unrefined path is returned
+as a marked fallback.
+
+Usage::
+
+    refiner = MPCRefiner(MPCSettings())
+    out = refiner.refine(waypoints, start=[x, y, theta], walls=workspace.walls)
+    if out.status == "optimal": ...
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from planner.errors import InvalidInput
+from planner.geometry import as_points
+from planner.mpc_problem import NX, MPCProblem, build_problem, tightened_radii
+from planner.mpc_reference import (
+    dedupe_path,
+    fallback_states,
+    hold_before_walls,
+    initial_guess,
+    min_clearance,
+    reference_states,
+)
+from planner.mpc_settings import MPCSettings, RefinedTrajectory
+from planner.mpc_solver import DeadlineCallback, build_solver, solver_succeeded
+
+__all__ = ["MPCRefiner", "MPCSettings", "RefinedTrajectory", "check_walls"]
+
+_log = logging.getLogger(__name__)
+CHECK_TOL_M = 1e-6  # numerical slack of the verification (the tests allow 1e-4)
+REFERENCES = ("segment", "path")
+
+
+def check_walls(walls: object, max_walls: int) -> np.ndarray:
+    """Validate wall segments: (k, 2, 2) finite, k <= max_walls, each of positive length.
+
+    Raises:
+        InvalidInput: on a bad shape, NaN/inf, too many walls or a zero-length wall.
+    """
+    try:
+        arr = np.array(walls, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(f"walls must be numeric (k, 2, 2) segments: {exc}") from None
+    if arr.size == 0:
+        return np.zeros((0, 2, 2))
+    if arr.ndim != 3 or arr.shape[1:] != (2, 2):
+        raise InvalidInput(f"walls must have shape (k, 2, 2), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInput("walls hold NaN or inf")
+    if arr.shape[0] > max_walls:
+        raise InvalidInput(f"at most {max_walls} walls (MPCSettings.max_walls), got {arr.shape[0]}")
+    lengths = np.linalg.norm(arr[:, 1] - arr[:, 0], axis=1)
+    if np.any(lengths < 1e-6):
+        raise InvalidInput(f"every wall needs a length >= 1e-6 m, got lengths {lengths.tolist()}")
+    return arr
+
+
+def _check_start(start: object) -> np.ndarray:
+    try:
+        arr = np.array(start, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(f"start must be [x, y, theta]: {exc}") from None
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise InvalidInput(f"start must be 3 finite numbers [x, y, theta], got {start!r}")
+    return arr
+
+
+@dataclass
+class _Warm:
+    """Last solution, kept to warm-start the next call."""
+
+    w: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    states: np.ndarray
+    walls: np.ndarray
+    solver: str
+
+
+class MPCRefiner:
+    """Builds the MPC once and refines waypoint paths with it (thread-safe by a lock).
+
+    Args:
+        settings: the MPC settings; the problem and solvers are built lazily on first use
+            (never at import), so constructing a refiner is cheap.
+    """
+
+    def __init__(self, settings: MPCSettings | None = None) -> None:
+        self.settings = settings if settings is not None else MPCSettings()
+        self._problem: MPCProblem | None = None
+        self._solvers: dict[str, ca.Function] = {}
+        self._callback: DeadlineCallback | None = None
+        self._warm: _Warm | None = None
+        self._lock = threading.Lock()
+        self._guess_radius = self.settings.clearance_m
+
+    @property
+    def problem(self) -> MPCProblem:
+        """The built NLP (built on first access)."""
+        if self._problem is None:
+            self._problem = build_problem(self.settings)
+            p = self._problem
+            self._callback = DeadlineCallback("mpc_deadline", p.n_w, p.n_g, p.n_p)
+        return self._problem
+
+    def _solver(self, name: str) -> ca.Function:
+        if name not in self._solvers:
+            problem = self.problem
+            assert self._callback is not None  # set together with the problem
+            self._solvers[name] = build_solver(name, problem, self._callback)
+        return self._solvers[name]
+
+    def reset(self) -> None:
+        """Forget the warm start (the next call starts from the path)."""
+        with self._lock:
+            self._warm = None
+
+    def refine(
+        self,
+        waypoints: object,
+        start: object,
+        walls: object = (),
+        clearance_m: float | None = None,
+        reference: str = "segment",
+        u_prev: object = (0.0, 0.0),
+    ) -> RefinedTrajectory:
+        """Refine ``waypoints`` into H steps of tooltip motion that keep clear of ``walls``.
+
+        Args:
+            waypoints: (m, 2) tooltip waypoints, metres, table frame (m >= 1; a single point is
+                approached straight from the start).
+            start: [x, y, theta] start pose of the tooltip (theta: direction of travel).
+            walls: (k, 2, 2) wall segments (e.g. ``Workspace.walls``), k <= ``max_walls``.
+            clearance_m: minimum distance of the tooltip and crossbar ends to every wall;
+                ``settings.clearance_m`` when None.
+            reference: ``"segment"`` (constant reference per segment, the paper's) or
+                ``"path"`` (time-indexed reference moving along the path at v_nominal).
+            u_prev: [v, omega] applied before the horizon (for the input-rate cost).
+
+        Returns:
+            RefinedTrajectory; ``status`` is ``optimal`` only when the solver converged and
+            the independent dense clearance check passed.
+
+        Raises:
+            InvalidInput: NaN/inf, wrong shapes, too many or zero-length walls, a negative
+                clearance, an unknown reference mode, or all waypoints at the start.
+        """
+        s = self.settings
+        pts = as_points(waypoints, "waypoints", min_points=1)
+        x0 = _check_start(start)
+        wl = check_walls(walls, s.max_walls)
+        c = s.clearance_m if clearance_m is None else clearance_m
+        if not (isinstance(c, int | float) and math.isfinite(c) and c >= 0):
+            raise InvalidInput(f"clearance_m must be a finite number >= 0, got {c!r}")
+        if reference not in REFERENCES:
+            raise InvalidInput(f"reference must be one of {REFERENCES}, got {reference!r}")
+        up = np.array(u_prev, dtype=float).reshape(-1)
+        if up.shape != (2,) or not np.all(np.isfinite(up)):
+            raise InvalidInput(f"u_prev must be 2 finite numbers [v, omega], got {u_prev!r}")
+        path = dedupe_path(pts)
+        if path.shape[0] == 1:
+            if np.linalg.norm(path[0] - x0[:2]) < 1e-9:
+                raise InvalidInput("waypoints coincide with the start: nothing to refine")
+            path = np.vstack([x0[:2], path])
+        with self._lock:
+            self._build_all()
+            r_tip, r_end = tightened_radii(s, float(c))
+            self._guess_radius = float(max(r_tip, r_end))
+            return self._refine_locked(path, x0, wl, float(c), reference, up, time.monotonic())
+
+    def warm_up(self) -> None:
+        """Build the problem and solvers now (about 0.5-1 s) instead of on the first call."""
+        with self._lock:
+            self._build_all()
+
+    def _build_all(self) -> None:
+        for name in self._solver_names():
+            self._solver(name)
+
+    def _solver_names(self) -> list[str]:
+        s = self.settings
+        names = [s.solver]
+        if s.fallback_solver is not None and s.fallback_solver != s.solver:
+            names.append(s.fallback_solver)
+        return names
+
+    def _refine_locked(
+        self,
+        path: np.ndarray,
+        x0: np.ndarray,
+        walls: np.ndarray,
+        clearance: float,
+        mode: str,
+        u_prev: np.ndarray,
+        t0: float,
+    ) -> RefinedTrajectory:
+        s = self.settings
+        prob = self.problem
+        assert self._callback is not None
+        H = s.horizon
+        ref = reference_states(path, x0, H, s.dt_s, s.v_nominal_mps, mode)
+        # unwrap the reference headings near the start heading (cost is wrap-free anyway)
+        params = prob.pack_params(x0, u_prev, ref, walls, clearance)
+        warm_from = self._warm.solver if self._warm is not None else ""
+        w0, lam_g0, lam_x0 = self._start_point(path, x0, walls)
+        deadline = t0 + s.deadline_s
+        names = self._solver_names()
+        timed_out = False
+        iterations = 0
+        for attempt, name in enumerate(names):
+            if time.monotonic() >= deadline:
+                timed_out = True
+                break
+            solver = self._solver(name)
+            self._callback.arm(deadline)
+            kwargs: dict[str, Any] = {
+                "x0": w0,
+                "p": params,
+                "lbx": prob.lbw,
+                "ubx": prob.ubw,
+                "lbg": prob.lbg,
+                "ubg": prob.ubg,
+            }
+            if lam_g0 is not None and lam_x0 is not None and attempt == 0 and warm_from == name:
+                kwargs["lam_g0"] = lam_g0
+                kwargs["lam_x0"] = lam_x0
+            sol = solver(**kwargs)
+            stats = solver.stats()
+            iterations = int(stats.get("iter_count", 0))
+            if self._callback.stopped or time.monotonic() > deadline:
+                timed_out = True
+                break
+            if not solver_succeeded(name, stats):
+                _log.debug("MPC %s failed: %s", name, stats.get("return_status"))
+                continue
+            w = np.array(sol["x"]).reshape(-1)
+            states, controls = prob.unpack(w)
+            clear = min_clearance(states, walls, s.tool_length_m)
+            if clear < clearance - CHECK_TOL_M:
+                _log.info("MPC %s converged but clearance %.5f < %.5f", name, clear, clearance)
+                continue
+            self._warm = _Warm(
+                w=w,
+                lam_g=np.array(sol["lam_g"]).reshape(-1),
+                lam_x=np.array(sol["lam_x"]).reshape(-1),
+                states=states,
+                walls=walls.copy(),
+                solver=name,
+            )
+            return RefinedTrajectory(
+                states=states,
+                controls=controls,
+                status="optimal",
+                min_clearance=clear,
+                solve_time_s=time.monotonic() - t0,
+                fallback=False,
+                solver=name,
+                iterations=iterations,
+            )
+        self._warm = None
+        states = fallback_states(path, x0, H)
+        return RefinedTrajectory(
+            states=states,
+            controls=np.zeros((H, 2)),
+            status="timeout" if timed_out else "infeasible",
+            min_clearance=min_clearance(states, walls, s.tool_length_m),
+            solve_time_s=time.monotonic() - t0,
+            fallback=True,
+            iterations=iterations,
+        )
+
+    def _start_point(
+        self, path: np.ndarray, x0: np.ndarray, walls: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Initial primal (and dual) guess: the shifted last solution when this call
+        continues it (start at its second state, same walls), its unshifted copy when the
+        start is the same, else a guess that follows the path."""
+        s = self.settings
+        prob = self.problem
+        warm = self._warm
+        if warm is not None and warm.walls.shape == walls.shape and np.allclose(warm.walls, walls):
+            for shift in (1, 0):
+                if _same_pose(warm.states[shift], x0):
+                    return self._shifted(warm, shift)
+        states, controls = initial_guess(
+            x0,
+            path,
+            s.horizon,
+            s.dt_s,
+            s.v_nominal_mps,
+            (s.v_min_mps, s.v_max_mps),
+            s.omega_max_rps,
+        )
+        states, controls = hold_before_walls(
+            states, controls, walls, s.tool_length_m, self._guess_radius
+        )
+        return prob.pack(states, controls), None, None
+
+    def _shifted(
+        self, warm: _Warm, shift: int
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        prob = self.problem
+        if shift == 0:
+            return warm.w, warm.lam_g, warm.lam_x
+        X, U = prob.unpack(warm.w)
+        w = prob.pack(np.vstack([X[1:], X[-1:]]), np.vstack([U[1:], U[-1:]]))
+        LX, LU = prob.unpack(warm.lam_x)
+        lam_x = prob.pack(np.vstack([LX[1:], LX[-1:]]), np.vstack([LU[1:], LU[-1:]]))
+        return w, shift_constraint_duals(prob, warm.lam_g), lam_x
+
+
+def shift_constraint_duals(prob: MPCProblem, lam_g: np.ndarray) -> np.ndarray:
+    """Shift the constraint multipliers one stage forward (stage k gets stage k+1's).
+
+    Layout (see ``mpc_problem``): stage 0 = dynamics_0 (3) + start (3); stages 1..H-1 =
+    dynamics (3) + walls; stage H = walls only. The last stage's multipliers are repeated.
+    """
+    H = prob.settings.horizon
+    gps = prob.g_per_stage
+    if H == 1:
+        return lam_g.copy()
+    mid = lam_g[2 * NX : 2 * NX + gps * (H - 1)].reshape(H - 1, gps)
+    fin = lam_g[2 * NX + gps * (H - 1) :]
+    new_mid = np.vstack([mid[1:], np.concatenate([mid[-1, :NX], fin])[None]])
+    head = np.concatenate([mid[0, :NX], lam_g[NX : 2 * NX]])
+    return np.concatenate([head, new_mid.reshape(-1), fin])
+
+
+def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(
+        np.linalg.norm(a[:2] - b[:2]) < 1e-4
+        and abs(math.remainder(a[2] - b[2], 2 * math.pi)) < 1e-3
+    )

@@ -1,0 +1,258 @@
+"""The MPC's nonlinear program, built once as a parametric CasADi NLP (table frame, SI units).
+
+Sections, in the order of the casadi race-car example: variables, parameters, dynamics,
+objective, constraints. The problem is
+
+    min_u  sum_k ||p_k - p_ref,k||^2 q_pos + q_theta (2 sin((theta_k - theta_ref,k)/2))^2
+                 + ||u_k||_R^2 + ||u_k - u_{k-1}||_Rd^2            (x q_terminal at k = H)
+    s.t.   x_{k+1} = f(x_k, u_k)   (unicycle, midpoint heading, straight chord per step)
+           x_0 = start,  v_min <= v <= v_max,  |omega| <= omega_max
+           d(point, wall) >= r  for the tooltip and both crossbar ends at every k >= 1,
+
+which is the paper's cost ||chi - chi_ref||_Q^2 + ||u||_R^2 with g(chi) >= 0, plus input-rate
+smoothing. Decision variables are stage-ordered ``[x_0, u_0, x_1, u_1, ..., x_H]`` and the
+constraints ``[(dynamics_0, x_0 - start), (dynamics_k, walls(x_k)) for 0 < k < H, walls(x_H)]``
+so that structure-exploiting solvers (fatrop) can detect the stages.
+
+Smooth wall distance (valid, not approximate): for a wall a-b with unit direction u and length
+L, the along-wall coordinate s = (p - a).u is clamped by ``s + sp(-s) - sp(s - L)`` with the
+softplus ``sp(z) = delta ln(1 + e^(z/delta))``. That differs from the exact clamp by less than
+``delta ln 2``, so the distance to the clamped point over-estimates the true distance by less
+than ``delta ln 2`` (triangle inequality); the constraint therefore asks for
+``r + delta ln 2``. ``r`` itself covers the straight chords between samples: a point moving
+a chord of length l between two samples both at distance >= sqrt(c^2 + (l/2)^2) from a
+segment stays at distance >= c (the worst case is a wall end at the chord's middle), and l is
+bounded by ``dt v_max`` for the tooltip and ``dt (v_max + omega_max L_tool / 2)`` for a
+crossbar end.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from planner.mpc_settings import MPCSettings
+
+NX = 3  # state [x, y, theta]
+NU = 2  # input [v, omega]
+G_SCALE_M = 0.01  # wall constraints are in units of this length (1 cm), to be O(1)
+DIST_EPS_M = 1e-5  # regularisation of sqrt in the distance; added to the margin
+
+
+@dataclass(frozen=True, eq=False)
+class MPCProblem:
+    """A built NLP and what is needed to feed it.
+
+    Attributes:
+        nlp: ``{"x", "p", "f", "g"}`` SX expressions for ``casadi.nlpsol``.
+        n_w, n_p, n_g: sizes of decision vector, parameter vector, constraint vector.
+        lbw, ubw: (n_w,) bounds on the decision vector.
+        lbg, ubg: (n_g,) constraint bounds.
+        equality: (n_g,) bool, True for equality constraints (fatrop needs it).
+        g_per_stage: constraints per stage k = 1..H-1 (dynamics then walls); stage 0 holds
+            dynamics then ``x_0 = start`` and stage H only walls (for shifting duals).
+        gn_hessian: Gauss-Newton Hessian of the Lagrangian (upper triangle) for sqpmethod.
+    """
+
+    settings: MPCSettings
+    nlp: dict
+    n_w: int
+    n_p: int
+    n_g: int
+    lbw: np.ndarray
+    ubw: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    equality: np.ndarray
+    g_per_stage: int
+    gn_hessian: ca.Function
+
+    def pack_params(
+        self,
+        start: np.ndarray,
+        u_prev: np.ndarray,
+        reference: np.ndarray,
+        walls: np.ndarray,
+        clearance_m: float,
+    ) -> np.ndarray:
+        """Parameter vector (n_p,).
+
+        Args:
+            start: (3,) start state.
+            u_prev: (2,) input applied before the horizon (rate-smoothing anchor).
+            reference: (H, 3) reference states for k = 1..H.
+            walls: (k, 2, 2) wall segments, k <= max_walls.
+            clearance_m: requested clearance.
+        """
+        s = self.settings
+        w = np.zeros((s.max_walls, 4))
+        w[:, 2] = 1.0  # a harmless unit segment in unused slots
+        active = np.zeros(s.max_walls)
+        k = walls.shape[0]
+        w[:k] = walls.reshape(k, 4)
+        active[:k] = 1.0
+        return np.concatenate(
+            [start, u_prev, reference.reshape(-1), w.reshape(-1), active, [clearance_m]]
+        )
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Split a decision vector into states (H+1, 3) and controls (H, 2)."""
+        H = self.settings.horizon
+        body = w[: H * (NX + NU)].reshape(H, NX + NU)
+        states = np.vstack([body[:, :NX], w[H * (NX + NU) :].reshape(1, NX)])
+        return states, body[:, NX:].copy()
+
+    def pack(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`unpack`."""
+        body = np.hstack([states[:-1], controls]).reshape(-1)
+        return np.concatenate([body, states[-1]])
+
+
+def _softplus(z: ca.SX, delta: float) -> ca.SX:
+    """Numerically safe ``delta * ln(1 + exp(z / delta))`` (smooth, exact identity)."""
+    return ca.fmax(z, 0) + delta * ca.log1p(ca.exp(-ca.fabs(z) / delta))
+
+
+def smooth_wall_distance_sq(p: ca.SX, wall: ca.SX, delta: float) -> ca.SX:
+    """Squared distance from ``p`` (2,) to a smoothly clamped point of ``wall`` (4,) = a, b."""
+    a, b = wall[0:2], wall[2:4]
+    ab = b - a
+    length = ca.sqrt(ca.dot(ab, ab))
+    u = ab / length
+    s = ca.dot(p - a, u)
+    sc = s + _softplus(-s, delta) - _softplus(s - length, delta)
+    q = a + sc * u
+    return ca.sumsqr(p - q)
+
+
+def tightened_radii(settings: MPCSettings, clearance: ca.SX | float) -> tuple:
+    """Radii (tooltip, crossbar end) the constraints ask for, given the requested clearance."""
+    s = settings
+    v_bound = max(abs(s.v_min_mps), s.v_max_mps)
+    chord_tip = s.dt_s * v_bound
+    chord_end = s.dt_s * (v_bound + s.omega_max_rps * s.tool_length_m / 2)
+    smooth = s.smoothing_m * math.log(2.0) * 1.001 + DIST_EPS_M
+    r_tip = ca.sqrt(clearance**2 + (chord_tip / 2) ** 2) + smooth
+    r_end = ca.sqrt(clearance**2 + (chord_end / 2) ** 2) + smooth
+    return r_tip, r_end
+
+
+def step(x: ca.SX, u: ca.SX, dt: float) -> ca.SX:
+    """Unicycle step with midpoint heading: the tooltip moves on a straight chord."""
+    th_mid = x[2] + 0.5 * dt * u[1]
+    return ca.vertcat(
+        x[0] + dt * u[0] * ca.cos(th_mid), x[1] + dt * u[0] * ca.sin(th_mid), x[2] + dt * u[1]
+    )
+
+
+def build_problem(settings: MPCSettings) -> MPCProblem:
+    """Build the parametric NLP for ``settings`` (no solver yet; see ``planner.mpc_solver``)."""
+    s = settings
+    H, nw_slots = s.horizon, s.max_walls
+    half = s.tool_length_m / 2
+
+    # --- variables -------------------------------------------------------------------------
+    X = [ca.SX.sym(f"x{k}", NX) for k in range(H + 1)]
+    U = [ca.SX.sym(f"u{k}", NU) for k in range(H)]
+    w_parts: list[ca.SX] = []
+    for k in range(H):
+        w_parts += [X[k], U[k]]
+    w_parts.append(X[H])
+    w = ca.vertcat(*w_parts)
+
+    # --- parameters ------------------------------------------------------------------------
+    p_start = ca.SX.sym("start", NX)
+    p_uprev = ca.SX.sym("u_prev", NU)
+    p_ref = ca.SX.sym("ref", NX * H)
+    p_walls = ca.SX.sym("walls", 4 * nw_slots)
+    p_active = ca.SX.sym("active", nw_slots)
+    p_clear = ca.SX.sym("clearance")
+    p = ca.vertcat(p_start, p_uprev, p_ref, p_walls, p_active, p_clear)
+
+    # --- objective (as residuals r, f = |r|^2, for a Gauss-Newton Hessian) ----------------
+    res: list[ca.SX] = []
+    u_last = p_uprev
+    for k in range(H):
+        ref = p_ref[NX * k : NX * (k + 1)]
+        x = X[k + 1]
+        scale = math.sqrt(s.q_terminal if k == H - 1 else 1.0)
+        res.append(scale * math.sqrt(s.q_pos) * (x[0:2] - ref[0:2]))
+        res.append(scale * math.sqrt(s.q_theta) * 2 * ca.sin((x[2] - ref[2]) / 2))
+        res.append(ca.vertcat(math.sqrt(s.r_v) * U[k][0], math.sqrt(s.r_omega) * U[k][1]))
+        du = U[k] - u_last
+        res.append(ca.vertcat(math.sqrt(s.r_dv) * du[0], math.sqrt(s.r_domega) * du[1]))
+        u_last = U[k]
+    r = ca.vertcat(*res)
+    f = ca.sumsqr(r)
+
+    # --- dynamics and wall constraints, stage ordered: (dynamics_k, path_k) ----------------
+    r_tip, r_end = tightened_radii(s, p_clear)
+
+    def wall_terms(x: ca.SX) -> list[ca.SX]:
+        normal = ca.vertcat(-ca.sin(x[2]), ca.cos(x[2]))
+        points = [(x[0:2], r_tip), (x[0:2] + half * normal, r_end), (x[0:2] - half * normal, r_end)]
+        out = []
+        for j in range(nw_slots):
+            wall = p_walls[4 * j : 4 * (j + 1)]
+            for pt, rad in points:
+                d2 = smooth_wall_distance_sq(pt, wall, s.smoothing_m)
+                dist = ca.sqrt(d2 + DIST_EPS_M**2)  # smooth at d = 0, over-estimates by < eps
+                out.append(p_active[j] * (dist - rad) / G_SCALE_M)
+        return out
+
+    n_path = 3 * nw_slots
+    g_parts: list[ca.SX] = []
+    lbg: list[float] = []
+    ubg: list[float] = []
+    eq: list[bool] = []
+    for k in range(H + 1):
+        if k < H:
+            g_parts.append(X[k + 1] - step(X[k], U[k], s.dt_s))
+            lbg += [0.0] * NX
+            ubg += [0.0] * NX
+            eq += [True] * NX
+        if k == 0:
+            g_parts.append(X[0] - p_start)
+            lbg += [0.0] * NX
+            ubg += [0.0] * NX
+            eq += [True] * NX
+        else:
+            g_parts += wall_terms(X[k])
+            lbg += [0.0] * n_path
+            ubg += [math.inf] * n_path
+            eq += [False] * n_path
+    g = ca.vertcat(*g_parts)
+
+    # Gauss-Newton Hessian of the Lagrangian: 2 lam_f J_r^T J_r (constraint curvature left out),
+    # positive semidefinite, so the SQP's QPs stay convex.
+    lam_f = ca.SX.sym("lam_f")
+    lam_g = ca.SX.sym("lam_g", g.numel())
+    J = ca.jacobian(r, w)
+    hess = 2 * lam_f * ca.mtimes(J.T, J)
+    hess_fn = ca.Function(
+        "nlp_hess_l", [w, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
+    )
+
+    # --- bounds ----------------------------------------------------------------------------
+    lb_stage = [-math.inf] * NX + [s.v_min_mps, -s.omega_max_rps]
+    ub_stage = [math.inf] * NX + [s.v_max_mps, s.omega_max_rps]
+    lbw = np.array(lb_stage * H + [-math.inf] * NX)
+    ubw = np.array(ub_stage * H + [math.inf] * NX)
+
+    return MPCProblem(
+        settings=s,
+        nlp={"x": w, "p": p, "f": f, "g": g},
+        n_w=int(w.numel()),
+        n_p=int(p.numel()),
+        n_g=int(g.numel()),
+        lbw=lbw,
+        ubw=ubw,
+        lbg=np.array(lbg),
+        ubg=np.array(ubg),
+        equality=np.array(eq, dtype=bool),
+        g_per_stage=NX + n_path,
+        gn_hessian=hess_fn,
+    )

@@ -1,0 +1,196 @@
+"""References, initial guesses and the clearance check of the MPC (table frame, metres).
+
+Kept free of CasADi: the clearance check here is plain numpy geometry, independent of the
+smooth formulation the solver sees, so it can be used to verify (and downgrade) solver output.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.geometry import point_segment_distance
+
+
+def dedupe_path(waypoints: np.ndarray, eps_m: float = 1e-9) -> np.ndarray:
+    """Drop consecutive waypoints closer than ``eps_m`` (a new (m', 2) array)."""
+    keep = [0]
+    for i in range(1, waypoints.shape[0]):
+        if np.linalg.norm(waypoints[i] - waypoints[keep[-1]]) > eps_m:
+            keep.append(i)
+    return waypoints[keep].copy()
+
+
+def project_on_path(path: np.ndarray, point: np.ndarray) -> float:
+    """Arc length (m) of the point of the polyline ``path`` (m, 2) nearest to ``point`` (2,)."""
+    seg = np.diff(path, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    best_d, best_s = np.inf, 0.0
+    for i in range(seg.shape[0]):
+        t = float(np.clip(np.dot(point - path[i], seg[i]) / lengths[i] ** 2, 0.0, 1.0))
+        d = float(np.linalg.norm(path[i] + t * seg[i] - point))
+        if d < best_d - 1e-12:  # ties: the earlier point of the path
+            best_d, best_s = d, cum[i] + t * lengths[i]
+    return best_s
+
+
+def reference_states(
+    path: np.ndarray,
+    start: np.ndarray,
+    horizon: int,
+    dt_s: float,
+    speed_mps: float,
+    mode: str,
+) -> np.ndarray:
+    """Reference states (horizon, 3) for k = 1..H along ``path`` (m >= 2 distinct points).
+
+    Progress starts at the projection of the start onto the path and advances at
+    ``speed_mps``. ``mode="path"``: the reference is the point at that arc length (a
+    time-indexed reference). ``mode="segment"``: the reference is the end waypoint of the
+    segment that point lies on (constant over a segment, the paper's constant reference; for a
+    two-point path it is the end point throughout). The heading is the segment's direction.
+    """
+    seg = np.diff(path, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    s0 = project_on_path(path, start[:2])
+    sk = np.minimum(s0 + speed_mps * dt_s * np.arange(1, horizon + 1), cum[-1])
+    idx = np.clip(np.searchsorted(cum, sk, side="right") - 1, 0, seg.shape[0] - 1)
+    heading = np.arctan2(seg[idx, 1], seg[idx, 0])
+    if mode == "segment":
+        pts = path[idx + 1]
+    else:
+        t = (sk - cum[idx]) / lengths[idx]
+        pts = path[idx] + t[:, None] * seg[idx]
+    return np.column_stack([pts, heading])
+
+
+def initial_guess(
+    start: np.ndarray,
+    path: np.ndarray,
+    horizon: int,
+    dt_s: float,
+    speed_mps: float,
+    v_bounds: tuple[float, float],
+    omega_max: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """States (H+1, 3) and controls (H, 2) following the path at ``speed_mps`` from the start."""
+    ref = reference_states(path, start, horizon, dt_s, speed_mps, "path")
+    states = np.vstack([start, ref])
+    # unwrap headings relative to the start so the guess does not spin
+    dth = np.angle(np.exp(1j * np.diff(states[:, 2])))
+    states[1:, 2] = start[2] + np.cumsum(dth)
+    steps = np.linalg.norm(np.diff(states[:, :2], axis=0), axis=1) / dt_s
+    controls = np.column_stack(
+        [np.clip(steps, v_bounds[0], v_bounds[1]), np.clip(dth / dt_s, -omega_max, omega_max)]
+    )
+    return states, controls
+
+
+def hold_before_walls(
+    states: np.ndarray,
+    controls: np.ndarray,
+    walls: np.ndarray,
+    tool_length_m: float,
+    radius_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cut a guess at its first state whose tool points come within ``radius_m`` of a wall.
+
+    From there on the guess holds the last safe state with zero input, so the solver starts
+    on the near side of the walls rather than straddling one (which IPOPT reports as locally
+    infeasible). Returns new arrays.
+    """
+    states, controls = states.copy(), controls.copy()
+    if walls.shape[0] == 0:
+        return states, controls
+    pts = tool_points(states, tool_length_m)
+    near = np.zeros(states.shape[0], dtype=bool)
+    for a, b in walls:
+        for track in pts:
+            near |= point_segment_distance(track, a, b) < radius_m
+    near[0] = False  # the start is given
+    bad = np.flatnonzero(near)
+    if bad.size:
+        k = int(bad[0])
+        states[k:] = states[k - 1]
+        controls[k - 1 :] = 0.0
+    return states, controls
+
+
+def fallback_states(path: np.ndarray, start: np.ndarray, horizon: int) -> np.ndarray:
+    """The unrefined path from the start, resampled to (H+1, 3) evenly by arc length."""
+    pts = np.vstack([start[:2], path]) if np.linalg.norm(path[0] - start[:2]) > 1e-9 else path
+    pts = dedupe_path(pts)
+    if pts.shape[0] == 1:
+        return np.tile(start, (horizon + 1, 1))
+    seg = np.diff(pts, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    sk = np.linspace(0.0, cum[-1], horizon + 1)
+    idx = np.clip(np.searchsorted(cum, sk, side="right") - 1, 0, seg.shape[0] - 1)
+    t = (sk - cum[idx]) / lengths[idx]
+    xy = pts[idx] + t[:, None] * seg[idx]
+    heading = np.arctan2(seg[idx, 1], seg[idx, 0])
+    heading[0] = start[2]
+    return np.column_stack([xy, heading])
+
+
+def tool_points(states: np.ndarray, tool_length_m: float) -> np.ndarray:
+    """Tooltip and both crossbar ends for each state: (3, n, 2) = tip, left end, right end."""
+    normal = np.column_stack([-np.sin(states[:, 2]), np.cos(states[:, 2])])
+    tip = states[:, :2]
+    half = tool_length_m / 2
+    return np.stack([tip, tip + half * normal, tip - half * normal])
+
+
+def _segments_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance (n,) between segments p0[i]-p1[i] (n, 2) and the segment a-b (2,)."""
+    d = np.minimum.reduce(
+        [
+            point_segment_distance(p0, a, b),
+            point_segment_distance(p1, a, b),
+            _point_to_segments(a, p0, p1),
+            _point_to_segments(b, p0, p1),
+        ]
+    )
+
+    def cross(o: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
+            v[..., 0] - o[..., 0]
+        )
+
+    d1 = cross(a, b, p0)
+    d2 = cross(a, b, p1)
+    d3 = cross(p0, p1, a)
+    d4 = cross(p0, p1, b)
+    crossing = (d1 * d2 < 0) & (d3 * d4 < 0)
+    return np.where(crossing, 0.0, d)
+
+
+def _point_to_segments(q: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """Distance (n,) from the point q (2,) to each segment p0[i]-p1[i]."""
+    ab = p1 - p0
+    denom = np.einsum("ij,ij->i", ab, ab)
+    t = np.where(denom > 0, np.einsum("ij,ij->i", q - p0, ab) / np.where(denom > 0, denom, 1), 0)
+    t = np.clip(t, 0.0, 1.0)
+    return np.linalg.norm(p0 + t[:, None] * ab - q, axis=1)
+
+
+def min_clearance(states: np.ndarray, walls: np.ndarray, tool_length_m: float) -> float:
+    """Smallest distance (m) from the tooltip or a crossbar end to any wall.
+
+    Checked at every state and along the straight chord between consecutive states, for each
+    of the three tool points. ``inf`` without walls.
+    """
+    if walls.shape[0] == 0:
+        return float("inf")
+    pts = tool_points(states, tool_length_m)
+    best = float("inf")
+    for a, b in walls:
+        for track in pts:
+            if track.shape[0] == 1:
+                dist = point_segment_distance(track, a, b)
+            else:
+                dist = _segments_distance(track[:-1], track[1:], a, b)
+            best = min(best, float(dist.min()))
+    return best

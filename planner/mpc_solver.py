@@ -1,0 +1,138 @@
+"""CasADi solver construction for the MPC problem, with an outer deadline and warm starts.
+
+Solver comparison (H = 50, two gate walls, 4 wall slots, tooltip + both crossbar ends,
+receding-horizon warm starts with shifted primal and dual variables; this machine, 2 shared
+cores, medians of 20 steps; measured 2026-12-13 with ``/tmp`` scripts and re-measured by
+``benchmarks/bench_mpc.py``):
+
+| solver                                    | cold    | warm median | warm success |
+|-------------------------------------------|---------|-------------|--------------|
+| ipopt (exact Hessian, mumps)              | 20-166 ms| 48 ms      | 20/20        |
+| ipopt, warm_start_init_point              | 20-131 ms| 26 ms      | 20/20        |
+| sqpmethod + qrqp, exact Hessian           | 891 ms (failed) | 321 ms | 0/20     |
+| sqpmethod + qrqp, Gauss-Newton Hessian    | 6.3 ms  | 3.0 ms      | 20/20        |
+| sqpmethod + osqp, Gauss-Newton            | 49 ms   | 73 ms (max 3.8 s) | 15/20  |
+| sqpmethod + daqp, Gauss-Newton            | 11 ms   | 2.0 ms      | 0/20 (line search) |
+| sqpmethod + hpipm                         | structure detection rejected the problem |
+| fatrop (structure_detection auto)         | 311 ms  | 194 ms      | 0/20         |
+
+The exact Hessian of the non-convex wall constraints makes qrqp's QPs indefinite; the
+Gauss-Newton Hessian (``2 J_r^T J_r`` of the least-squares cost, see ``mpc_problem``) keeps
+them convex, and that is the default (``solver="sqpmethod"``), with ipopt as the fallback.
+
+Outer deadline: IPOPT's ``max_wall_time`` overshoots, so an ``iteration_callback`` checks a
+monotonic clock after every iteration and asks the solver to stop; a single iteration (one QP)
+cannot be interrupted, and the caller re-checks the elapsed time afterwards.
+
+A solver object must not be used by two threads at once: ``MPCRefiner`` holds a lock.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import casadi as ca
+
+from planner.mpc_problem import MPCProblem
+
+# qrqp's default of 1000 active-set iterations let one QP run for 40 s when warm-started from
+# another solver's multipliers; a bounded QP keeps the deadline check responsive.
+QP_MAX_ITER = 150
+
+
+class DeadlineCallback(ca.Callback):
+    """Iteration callback that asks the NLP solver to stop once a deadline has passed."""
+
+    def __init__(self, name: str, n_w: int, n_g: int, n_p: int) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = {"x": n_w, "lam_x": n_w, "g": n_g, "lam_g": n_g, "p": n_p, "lam_p": n_p}
+        self.deadline = float("inf")
+        self.stopped = False
+        self.construct(name, {})
+
+    def arm(self, deadline_monotonic_s: float) -> None:
+        """Set the absolute deadline (``time.monotonic()`` seconds) for the next solve."""
+        self.deadline = deadline_monotonic_s
+        self.stopped = False
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        return ca.Sparsity.dense(self._sizes.get(name, 0))
+
+    def eval(self, arg: Any) -> list[int]:
+        if time.monotonic() > self.deadline:
+            self.stopped = True
+            return [1]
+        return [0]
+
+
+def solver_options(name: str, problem: MPCProblem, callback: DeadlineCallback) -> dict:
+    """nlpsol options for ``name`` ("sqpmethod", "ipopt" or "fatrop"), quiet."""
+    s = problem.settings
+    common: dict[str, Any] = {
+        "print_time": False,
+        "error_on_fail": False,
+        "iteration_callback": callback,
+    }
+    if name == "sqpmethod":
+        return {
+            **common,
+            "hess_lag": problem.gn_hessian,
+            "qpsol": "qrqp",
+            "qpsol_options": {
+                "print_iter": False,
+                "print_header": False,
+                "error_on_fail": False,
+                "max_iter": QP_MAX_ITER,
+            },
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "max_iter": s.max_iter,
+            "tol_du": 1e-4,
+        }
+    if name == "ipopt":
+        return {
+            **common,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": s.max_iter * 5,
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.mu_init": 1e-4,
+            "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_mult_bound_push": 1e-6,
+        }
+    return {
+        **common,
+        "structure_detection": "auto",
+        "equality": problem.equality.tolist(),
+        "fatrop": {"print_level": 0, "max_iter": s.max_iter * 5},
+    }
+
+
+def build_solver(name: str, problem: MPCProblem, callback: DeadlineCallback) -> ca.Function:
+    """Create the nlpsol for ``problem`` (SX functions, no code generation)."""
+    return ca.nlpsol(f"mpc_{name}", name, problem.nlp, solver_options(name, problem, callback))
+
+
+def solver_succeeded(name: str, stats: dict) -> bool:
+    """Whether the solver reports convergence (not just an acceptable stop)."""
+    if not stats.get("success", False):
+        return False
+    status = str(stats.get("return_status", ""))
+    return status not in ("User_Requested_Stop", "Maximum_Iterations_Exceeded")
