@@ -13,6 +13,7 @@ import time
 import urllib.error
 import urllib.parse
 import urllib.request
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,6 +78,30 @@ class LLMSettings:
             raise InvalidInput(f"temperature must be in [0, 2], got {self.temperature}")
         if not 1 <= self.max_tokens <= 100000:
             raise InvalidInput(f"max_tokens must be 1..100000, got {self.max_tokens}")
+
+    @classmethod
+    def from_environ(
+        cls,
+        environ: Mapping[str, str],
+        *,
+        base_url: str | None = None,
+        model: str | None = None,
+        **overrides: Any,
+    ) -> LLMSettings:
+        """Settings with the key (and, unless given, URL and model) from the environment.
+
+        Reads ``SHEEPDOG_LLM_URL``, ``SHEEPDOG_LLM_MODEL`` and ``SHEEPDOG_LLM_API_KEY`` (or
+        ``OPENAI_API_KEY``), so the key never appears on a command line.
+
+        Raises:
+            InvalidInput: no base URL anywhere, or an invalid value.
+        """
+        url = base_url or environ.get("SHEEPDOG_LLM_URL")
+        if not url:
+            raise InvalidInput("no LLM base URL: pass one or set SHEEPDOG_LLM_URL")
+        key = environ.get("SHEEPDOG_LLM_API_KEY") or environ.get("OPENAI_API_KEY") or ""
+        name = model or environ.get("SHEEPDOG_LLM_MODEL") or "gpt-4o"
+        return cls(base_url=url, model=name, api_key=key, **overrides)
 
     @property
     def endpoint(self) -> str:

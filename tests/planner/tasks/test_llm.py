@@ -231,3 +231,18 @@ def test_a_dead_model_still_finishes_the_episode(fake_chat, cell):
         state = apply(d.action, d.arm, graph.state, check_count=on_table)
     assert trace[0] == "grasp" and trace[-1] == DONE
     assert len(fake_chat.requests) == len(trace)
+
+
+def test_settings_from_the_environment():
+    env = {"SHEEPDOG_LLM_URL": "http://127.0.0.1:8080/v1", "OPENAI_API_KEY": KEY}
+    s = LLMSettings.from_environ(env, timeout_s=2.0)
+    assert (s.base_url, s.model, s.api_key, s.timeout_s) == (
+        env["SHEEPDOG_LLM_URL"],
+        "gpt-4o",
+        KEY,
+        2.0,
+    )
+    s = LLMSettings.from_environ({}, base_url="https://llm.example/v1", model="m")
+    assert (s.api_key, s.model, s.endpoint) == ("", "m", "https://llm.example/v1/chat/completions")
+    with pytest.raises(InvalidInput, match="SHEEPDOG_LLM_URL"):
+        LLMSettings.from_environ({})
