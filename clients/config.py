@@ -83,6 +83,7 @@ class SafetyConfig:
     watchdog_timeout_s: float
     rtde_watchdog_hz: float
     poll_period_s: float
+    latch_file: str
 
 
 @dataclass(frozen=True)
@@ -233,6 +234,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         watchdog_timeout_s=s.number("watchdog_timeout_s", 0.05, 60.0, default=2.0),
         rtde_watchdog_hz=s.number("rtde_watchdog_hz", 0.0, 100.0, default=5.0),
         poll_period_s=s.number("poll_period_s", 0.001, 1.0, default=0.01),
+        latch_file=s.string("latch_file", default=""),
     )
     s.done()
 

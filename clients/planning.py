@@ -142,7 +142,7 @@ class PlanningClient:
 
     def _post(self, **kwargs: Any) -> PlanResult:
         try:
-            resp = self._http.post("/v1/plan", timeout=self._cfg.timeout_s, **kwargs)
+            resp = self._http.post("/v1/plan", **kwargs)
         except httpx.TimeoutException as exc:
             raise ServiceFault(f"planning service timed out after {self._cfg.timeout_s} s") from exc
         except httpx.HTTPError as exc:

@@ -9,11 +9,13 @@ clears it, and never while an arm still reports a protective stop or e-stop.
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -121,12 +123,23 @@ class StopLatch:
 
     Args:
         on_trip: callbacks run (once per trip) when the latch trips, e.g. to stop the arms.
+        path: optional file that keeps the stop across processes: a new latch over an
+            existing file starts tripped, so restarting the executor does not clear a stop.
     """
 
-    def __init__(self, on_trip: Iterable[Callable[[str], None]] = ()) -> None:
+    def __init__(
+        self, on_trip: Iterable[Callable[[str], None]] = (), path: str | Path | None = None
+    ) -> None:
         self._lock = threading.Lock()
         self._record: StopRecord | None = None
         self._on_trip = list(on_trip)
+        self._path = Path(path) if path else None
+        if self._path is not None and self._path.exists():
+            try:
+                doc = json.loads(self._path.read_text())
+                self._record = StopRecord(str(doc["reason"]), float(doc["at_s"]))
+            except (OSError, ValueError, KeyError, TypeError):
+                self._record = StopRecord(f"unreadable stop file {self._path}", time.time())
 
     def add_callback(self, fn: Callable[[str], None]) -> None:
         """Run ``fn(reason)`` whenever the latch trips."""
@@ -146,6 +159,7 @@ class StopLatch:
             first = self._record is None
             if first:
                 self._record = StopRecord(reason, time.time())
+                self._persist()
         if first:
             log.error("STOP latched: %s", reason)
             for fn in self._on_trip:
@@ -178,3 +192,15 @@ class StopLatch:
         with self._lock:
             log.warning("stop reset by operator %r (was: %s)", operator, self._record)
             self._record = None
+            if self._path is not None:
+                self._path.unlink(missing_ok=True)
+
+    def _persist(self) -> None:
+        if self._path is None or self._record is None:
+            return
+        try:
+            self._path.parent.mkdir(parents=True, exist_ok=True)
+            doc = {"reason": self._record.reason, "at_s": self._record.at_s}
+            self._path.write_text(json.dumps(doc))
+        except OSError:
+            log.exception("could not write the stop file %s (the stop holds in memory)", self._path)

@@ -1,16 +1,173 @@
-"""`sheepdog robot` (see the spec)."""
+"""`sheepdog robot --config FILE [--live] [--cycles N]`: the robot-side executor (see the spec).
+
+Dry run against the twin unless ``--live``. Exit codes: 0 the run ended normally (N cycles
+done or nothing left to plan), 1 a fault stopped the cell (or it was already stopped), 2 a
+bad config or bad arguments (the message names the bad key).
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
+import os
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
-from sheepdog.commands import not_available
+from sheepdog.commands import CommandError
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {n}")
+    return n
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("robot", help="robot (not available yet)")
+    p = sub.add_parser(
+        "robot",
+        help="robot-side executor (dry run against the twin unless --live)",
+        description="Observe -> plan -> execute cycles on the cell described by --config.",
+    )
+    p.add_argument(
+        "--config", required=True, help="cell config TOML (see clients/cell.example.toml)"
+    )
+    p.add_argument("--live", action="store_true", help="drive the real arms over RTDE")
+    p.add_argument("--cycles", type=_positive_int, help="stop after N cycles")
+    p.add_argument("--report", type=Path, help="write the run report as JSON to this file")
+    p.add_argument("--check", action="store_true", help="only validate the config")
+    p.add_argument(
+        "--reset-stop",
+        metavar="OPERATOR",
+        help="clear a latched stop (needs --confirm-cell-clear); does not move anything",
+    )
+    p.add_argument(
+        "--confirm-cell-clear",
+        action="store_true",
+        help="the operator confirms the cell is inspected and clear",
+    )
     p.set_defaults(run=run)
 
 
+@contextlib.contextmanager
+def _planning_client(cfg: Any) -> Iterator[Any]:
+    from clients.planning import PlanningClient
+
+    key = cfg.service.resolved_api_key(dict(os.environ))
+    if cfg.service.url != "in-process":
+        client = PlanningClient(cfg.service, cfg.workspace, key)
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    import warnings
+
+    with warnings.catch_warnings():  # starlette asks for httpx2; httpx works (NOTES.md)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from fastapi.testclient import TestClient
+
+    from service.app import create_app
+    from service.settings import ServiceSettings
+
+    settings = ServiceSettings(evaluations=False, warm_up=False, api_key=key or None)
+    with TestClient(create_app(settings), raise_server_exceptions=False) as http:
+        yield PlanningClient(cfg.service, cfg.workspace, key, http=http)
+
+
+def _backend(cfg: Any, live: bool, guard: Any, latch: Any) -> Any:
+    if live:
+        from clients.ur_rtde_backend import UrRtdeBackend
+
+        return UrRtdeBackend(cfg, guard, latch)
+    from clients.twin_backend import TwinBackend
+
+    return TwinBackend(cfg, guard, latch)
+
+
 def run(args: argparse.Namespace) -> int:
-    raise not_available("sheepdog robot")
+    from clients.camera import open_camera
+    from clients.config import load_config
+    from clients.errors import ClientError, ConfigError
+    from clients.executor import Executor
+    from clients.safety import SafetyGuard, StopLatch
+
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as exc:
+        raise CommandError(f"bad config {args.config}: {exc}") from None
+    if args.live and cfg.camera.source == "twin":
+        raise CommandError(
+            f"bad config {args.config}: camera.source: 'twin' cannot drive real arms (--live)"
+        )
+    if args.check:
+        print(f"{args.config}: ok ({', '.join(cfg.arms)} arms, camera {cfg.camera.source})")
+        return 0
+    latch = StopLatch(path=cfg.safety.latch_file or None)
+    guard = SafetyGuard(cfg)
+    if args.reset_stop is not None:
+        return _reset(args, cfg, guard, latch)
+    if latch.tripped:
+        print(
+            f"the cell is stopped: {latch.record.reason if latch.record else ''}", file=sys.stderr
+        )
+        print(
+            "inspect it, then: sheepdog robot --config FILE --reset-stop NAME --confirm-cell-clear",
+            file=sys.stderr,
+        )
+        return 1
+    mode = "LIVE: moving the real arms" if args.live else "dry run against the twin"
+    print(f"sheepdog robot: {mode}", file=sys.stderr)
+    try:
+        with _backend(cfg, args.live, guard, latch) as backend, _planning_client(cfg) as planner:
+            camera = open_camera(cfg.camera, getattr(backend, "cell", None))
+            try:
+                report = Executor(cfg, backend, camera, planner, guard, latch).run(args.cycles)
+            finally:
+                camera.close()
+    except ClientError as exc:
+        latch.trip(f"{type(exc).__name__}: {exc}")
+        print(f"stopped: {exc}", file=sys.stderr)
+        return 1
+    for c in report.cycles:
+        box = "" if c.in_box is None else f", {c.in_box} in the box"
+        print(f"cycle {c.cycle}: {c.action} by the {c.arm} arm, {c.waypoints} waypoints{box}")
+    if args.report is not None:
+        args.report.parent.mkdir(parents=True, exist_ok=True)
+        args.report.write_text(json.dumps(report.to_dict(), indent=2))
+    if report.stopped:
+        print(f"STOPPED: {report.stopped}", file=sys.stderr)
+        return 1
+    print(f"finished: {report.finished}")
+    return 0
+
+
+def _reset(args: argparse.Namespace, cfg: Any, guard: Any, latch: Any) -> int:
+    from clients.errors import ClientError, StoppedLatched
+    from clients.safety import StopLatch
+
+    arms_clear = True
+    if args.live:
+        probe = StopLatch()  # a failed probe must not touch the real latch's file
+        backend = _backend(cfg, True, guard, probe)
+        try:
+            backend.connect()
+            arms_clear = all(backend.status(a).ok for a in cfg.arms)
+        except ClientError as exc:
+            print(f"cannot check the arms: {exc}", file=sys.stderr)
+            arms_clear = False
+        finally:
+            backend.close()
+    try:
+        latch.reset(args.reset_stop, acknowledge=args.confirm_cell_clear, arms_clear=arms_clear)
+    except StoppedLatched as exc:
+        print(f"not reset: {exc}", file=sys.stderr)
+        return 1
+    print(f"stop cleared by {args.reset_stop}")
+    return 0

@@ -219,3 +219,9 @@ def fake_cell(example_dict):
 def make_config():
     """``make_config(dict) -> CellConfig`` with short test deadlines."""
     return fast_config
+
+
+@pytest.fixture
+def example_path() -> Path:
+    """Absolute path of ``clients/cell.example.toml``."""
+    return EXAMPLE

@@ -59,12 +59,18 @@ def test_normal_path_is_one_blended_movel(example_dict, fake_cell, make_config):
     (call,) = fake_cell.calls(LEFT, {"moveL"})
     path, asynchronous = call[3]
     assert asynchronous is True
-    assert len(path) == 5 and all(len(p) == 9 for p in path)
-    np.testing.assert_allclose(np.array(path)[:, :6], poses, atol=1e-12)
-    speeds = np.array(path)[:, 6:8]
-    np.testing.assert_allclose(speeds, [[0.05, 0.3]] * 5)
-    blends = np.array(path)[:, 8]
-    assert blends[0] == 0 and blends[-1] == 0 and np.all(blends[1:-1] <= 0.005 + 1e-12)
+    assert len(path) == 7 and all(len(p) == 9 for p in path)
+    sent = np.array(path)
+    np.testing.assert_allclose(sent[1:-1, :6], poses, atol=1e-12)
+    # down onto the first pose from lift_m above (base z is the table normal), up after the last
+    lift = example_dict["tool"]["lift_m"]
+    np.testing.assert_allclose(sent[0, :6], poses[0] + [0, 0, lift, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(sent[-1, :6], poses[-1] + [0, 0, lift, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(sent[:, 6:8], [[0.05, 0.3]] * 7)
+    blends = sent[:, 8]
+    assert np.all(blends[[0, 1, -2, -1]] == 0)
+    step = 0.2 / 4  # the stroke's waypoint spacing
+    assert np.all((blends[2:-2] > 0) & (blends[2:-2] <= min(0.005, 0.45 * step) + 1e-12))
     assert fake_cell.calls(LEFT, {"setTcp"})[0][3][0] == list(cfg.tool.tcp)
     assert fake_cell.calls(LEFT, {"stopL"}) and fake_cell.calls(RIGHT, {"stopL"})
     assert not latch.tripped
@@ -187,10 +193,11 @@ def test_servol_streams_then_servostop(example_dict, fake_cell, make_config):
     with be:
         be.execute_path("left", poses, 0.2, 0.3)
     servo = fake_cell.calls(LEFT, {"servoL"})
-    length = 0.2  # the line spans 0.2 m of table x
+    lift = example_dict["tool"]["lift_m"]
+    length = 0.2 + 2 * lift  # down, 0.2 m along table x, up
     assert len(servo) == int(np.ceil(length / (0.2 / 125))) + 1
     assert all(abs(e[3][1] - 1 / 125) < 1e-12 for e in servo)  # time = one controller period
-    np.testing.assert_allclose(servo[-1][3][0], poses[-1], atol=1e-12)
+    np.testing.assert_allclose(servo[-1][3][0], poses[-1] + [0, 0, lift, 0, 0, 0], atol=1e-12)
     stop_idx = [i for i, e in enumerate(fake_cell.log) if e[2] == "servoStop" and e[1] == LEFT]
     last_servo = max(i for i, e in enumerate(fake_cell.log) if e[2] == "servoL")
     assert stop_idx and stop_idx[0] > last_servo

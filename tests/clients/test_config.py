@@ -1,0 +1,175 @@
+"""Config validation: the example loads; each bad key fails naming it (exit 2 on the CLI)."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+
+import numpy as np
+import pytest
+
+from clients.config import MODEL_RATE_HZ, load_config, parse_config
+from clients.errors import ConfigError
+from sheepdog.cli import main
+
+
+def test_example_config_is_complete(example_dict):
+    cfg = parse_config(example_dict)
+    assert set(cfg.arms) == {"left", "right"}
+    assert cfg.arms["left"].rate_hz == 125.0  # CB-series UR3
+    assert MODEL_RATE_HZ["UR3e"] == 500.0
+    assert cfg.camera.source == "twin" and cfg.service.url == "in-process"
+    # the base of the left arm sits at table (-0.08, 0.38, 0): T maps it to the origin
+    T = cfg.arms["left"].T_base_table
+    np.testing.assert_allclose(T[:3, :3] @ [-0.08, 0.38, 0] + T[:3, 3], 0, atol=1e-12)
+
+
+def _set(d, dotted, value):
+    *path, last = dotted.split(".")
+    for k in path:
+        d = d[k]
+    if value is _DELETE:
+        del d[last]
+    else:
+        d[last] = value
+
+
+_DELETE = object()
+
+BAD = [
+    ("arms.left.model", "UR5"),
+    ("arms.left.model", _DELETE),
+    ("arms.right.host", ""),
+    ("arms.right.host", 12),
+    ("arms.left.T_base_table", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]]),
+    ("arms.left.T_base_table", [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),
+    ("arms.left.T_base_table", [[-1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),
+    ("arms.left.rack_pose", [0.1, 0.2, 0.3]),
+    ("arms.left.rack_pose", [0.1, 0.2, 0.3, 0, 0, float("nan")]),
+    ("arms.left.reach_min_m", 0.6),
+    ("arms.left.colour", "red"),
+    ("tool.height_m", -0.01),
+    ("tool.height_m", "low"),
+    ("tool.tcp", _DELETE),
+    ("motion.mode", "teleport"),
+    ("motion.speed_mps", 0.5),  # above safety.max_speed_mps
+    ("motion.accel_mps2", True),
+    ("safety.max_speed_mps", float("inf")),
+    ("safety.connect_timeout_s", 0),
+    ("envelope.z", [0.1, 0.0]),
+    ("envelope.x", [0.0]),
+    ("service.url", "ftp://example"),
+    ("service.scene", "video"),
+    ("service.accept_status", ["infeasible"]),
+    ("camera.source", "webcam"),
+    ("camera.H_table_pixel", [[1, 0], [0, 1]]),
+    ("twin.particles", 5),
+    ("twin.layout", "scattered"),
+    ("twin.mode", "real"),
+]
+
+
+@pytest.mark.parametrize("key,value", BAD, ids=[f"{k}={v!r}"[:40] for k, v in BAD])
+def test_bad_key_is_named(example_dict, key, value):
+    d = copy.deepcopy(example_dict)
+    _set(d, key, value)
+    with pytest.raises(ConfigError) as exc:
+        parse_config(d)
+    assert exc.value.key == key
+    assert key in str(exc.value)
+
+
+def test_envelope_must_hold_the_tool_height(example_dict):
+    d = copy.deepcopy(example_dict)
+    d["envelope"]["z"] = [0.02, 0.1]
+    with pytest.raises(ConfigError, match="tool.height_m"):
+        parse_config(d)
+
+
+def test_real_camera_needs_a_homography(example_dict):
+    d = copy.deepcopy(example_dict)
+    d["camera"]["source"] = "opencv"
+    with pytest.raises(ConfigError, match="camera.H_table_pixel"):
+        parse_config(d)
+
+
+def test_unknown_table_and_arm_names(example_dict):
+    d = copy.deepcopy(example_dict)
+    d["arms"]["middle"] = d["arms"]["left"]
+    with pytest.raises(ConfigError, match="arms.middle"):
+        parse_config(d)
+    d = copy.deepcopy(example_dict)
+    d["gripper"] = {}
+    with pytest.raises(ConfigError, match="gripper"):
+        parse_config(d)
+    d = copy.deepcopy(example_dict)
+    d["workspace"] = {"table_x": [0.2, -0.3]}
+    with pytest.raises(ConfigError, match="workspace"):
+        parse_config(d)
+
+
+def test_files_that_are_not_configs(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[arms\nleft = 1")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(ConfigError):
+        load_config(binary)
+
+
+def _dump(d: dict) -> str:
+    """A tiny TOML writer for the test's own mutated configs (tables of scalars/lists)."""
+
+    def val(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace('"', '\\"') + '"'
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        if isinstance(v, float) and v != v:
+            return "nan"
+        return repr(v)
+
+    out = []
+
+    def table(prefix, t):
+        scalars = {k: v for k, v in t.items() if not isinstance(v, dict)}
+        if prefix:
+            out.append(f"[{prefix}]")
+        out.extend(f"{k} = {val(v)}" for k, v in scalars.items())
+        for k, v in t.items():
+            if isinstance(v, dict):
+                table(f"{prefix}.{k}" if prefix else k, v)
+
+    table("", d)
+    return "\n".join(out) + "\n"
+
+
+@pytest.mark.parametrize("key,value", BAD[:12:3], ids=[k for k, _ in BAD[:12:3]])
+def test_cli_exits_2_naming_the_key(example_dict, tmp_path, capsys, key, value):
+    d = copy.deepcopy(example_dict)
+    _set(d, key, value)
+    path = tmp_path / "cell.toml"
+    path.write_text(_dump(d))
+    tomllib.loads(path.read_text())  # the test writer produced valid TOML
+    assert main(["robot", "--config", str(path), "--check"]) == 2
+    err = capsys.readouterr().err
+    assert key in err
+
+
+def test_cli_check_accepts_the_example(capsys, example_path):
+    assert main(["robot", "--config", str(example_path), "--check"]) == 0
+    assert "ok" in capsys.readouterr().out
+
+
+def test_cli_bad_arguments_exit_2(tmp_path, example_path):
+    assert main(["robot"]) == 2
+    assert main(["robot", "--config", str(example_path), "--cycles", "0"]) == 2
+    assert main(["robot", "--config", str(tmp_path / "none.toml")]) == 2
+    # the twin's camera cannot drive real arms
+    assert main(["robot", "--config", str(example_path), "--live", "--check"]) == 2

@@ -1,0 +1,128 @@
+"""Safety guard, stop latch (in memory and across processes) and the watchdog thread."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from clients.config import parse_config
+from clients.errors import SafetyViolation, StoppedLatched
+from clients.safety import SafetyGuard, StopLatch
+from clients.watchdog import Watchdog
+
+
+def pose_at(cfg, arm, x, y, z, tilt=0.0):
+    T = cfg.arms[arm].T_base_table
+    R_table_tool = np.diag([1.0, -1.0, -1.0])  # tool down, heading +x
+    tip = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    rv, _ = cv2.Rodrigues(T[:3, :3] @ R_table_tool @ tip)
+    return np.concatenate([T[:3, :3] @ [x, y, z] + T[:3, 3], rv.ravel()])[None, :]
+
+
+def test_guard_accepts_inside_and_names_what_is_outside(example_dict):
+    cfg = parse_config(example_dict)
+    g = SafetyGuard(cfg)
+    g.check_poses("left", pose_at(cfg, "left", -0.1, 0.1, 0.008))
+    with pytest.raises(SafetyViolation, match="table z"):
+        g.check_poses("left", pose_at(cfg, "left", -0.1, 0.1, 0.3))
+    with pytest.raises(SafetyViolation, match="table z"):
+        g.check_poses("left", pose_at(cfg, "left", -0.1, 0.1, -0.01))  # into the table
+    with pytest.raises(SafetyViolation, match="table x"):
+        g.check_poses("left", pose_at(cfg, "left", 0.3, 0.0, 0.008))
+    with pytest.raises(SafetyViolation, match="reach"):
+        g.check_poses("left", pose_at(cfg, "left", 0.15, -0.25, 0.008))  # far from the left base
+    with pytest.raises(SafetyViolation, match="tilted"):
+        g.check_poses("left", pose_at(cfg, "left", -0.1, 0.1, 0.008, tilt=0.2))
+    with pytest.raises(SafetyViolation, match="NaN"):
+        g.check_poses("left", np.full((1, 6), np.nan))
+    with pytest.raises(SafetyViolation, match="shape"):
+        g.check_poses("left", np.zeros((2, 5)))
+    with pytest.raises(SafetyViolation, match="unknown arm"):
+        g.check_poses("middle", pose_at(cfg, "left", -0.1, 0.1, 0.008))
+    with pytest.raises(SafetyViolation, match="max_speed"):
+        g.check_speed(0.3, 0.5)
+    with pytest.raises(SafetyViolation, match="max_accel"):
+        g.check_speed(0.1, float("nan"))
+
+
+def test_rack_moves_only_to_taught_poses(example_dict):
+    cfg = parse_config(example_dict)
+    g = SafetyGuard(cfg)
+    rack = g.rack_poses("right")
+    np.testing.assert_allclose(rack[1], example_dict["arms"]["right"]["rack_pose"])
+    assert rack[0][2] == pytest.approx(
+        rack[1][2] + example_dict["arms"]["right"]["rack_approach_m"]
+    )
+    g.check_rack("right", rack)
+    moved = rack.copy()
+    moved[1, 0] += 0.01
+    with pytest.raises(SafetyViolation, match="not a taught pose"):
+        g.check_rack("right", moved)
+
+
+def test_latch_needs_operator_ack_and_clear_arms():
+    stopped = []
+    latch = StopLatch(on_trip=[stopped.append])
+    latch.check()
+    latch.trip("protective stop")
+    latch.trip("second reason")
+    assert stopped == ["protective stop"] and latch.record.reason == "protective stop"
+    with pytest.raises(StoppedLatched):
+        latch.check()
+    with pytest.raises(StoppedLatched, match="name"):
+        latch.reset("  ", acknowledge=True, arms_clear=True)
+    with pytest.raises(StoppedLatched, match="acknowledgement"):
+        latch.reset("ada", acknowledge="yes", arms_clear=True)  # type: ignore[arg-type]
+    with pytest.raises(StoppedLatched, match="pendant"):
+        latch.reset("ada", acknowledge=True, arms_clear=False)
+    latch.reset("ada", acknowledge=True, arms_clear=True)
+    latch.check()
+
+
+def test_latch_survives_a_restart(tmp_path):
+    f = tmp_path / "stop.json"
+    StopLatch(path=f).trip("e-stop seen")
+    again = StopLatch(path=f)
+    assert again.tripped and "e-stop" in again.record.reason
+    again.reset("ada", acknowledge=True, arms_clear=True)
+    assert not f.exists() and not StopLatch(path=f).tripped
+    f.write_text("{not json")
+    assert StopLatch(path=f).tripped  # a damaged stop file still means stopped
+
+
+def test_a_failing_stop_callback_does_not_hide_the_stop():
+    def boom(reason):
+        raise RuntimeError("stop failed")
+
+    latch = StopLatch(on_trip=[boom])
+    latch.trip("x")
+    assert latch.tripped
+
+
+def test_watchdog_expires_when_not_kicked():
+    fired = threading.Event()
+    reasons = []
+    with Watchdog(0.1, on_expire=lambda r: (reasons.append(r), fired.set())):
+        assert fired.wait(2.0)
+    assert "stalled" in reasons[0] and len(reasons) == 1
+
+
+def test_watchdog_stays_quiet_while_kicked_and_calls_on_alive():
+    fired, alive = [], []
+    with Watchdog(0.2, on_expire=fired.append, on_alive=lambda: alive.append(1)) as wd:
+        end = time.monotonic() + 0.6
+        while time.monotonic() < end:
+            wd.kick()
+            time.sleep(0.01)
+    assert not fired and alive
+
+
+def test_watchdog_allow_is_bounded():
+    fired = threading.Event()
+    with Watchdog(0.1, on_expire=lambda r: fired.set()) as wd, wd.allow(0.3):
+        assert not fired.wait(0.25)  # within the allowance
+        assert fired.wait(2.0)  # overran it: stalled
