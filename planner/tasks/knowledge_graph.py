@@ -53,7 +53,8 @@ class GroupLike(Protocol):
 class SceneLike(Protocol):
     """What the graph reads from a ``planner.scene.Scene`` (groups largest first)."""
 
-    groups: Sequence[Any]
+    @property
+    def groups(self) -> Sequence[Any]: ...
 
 
 @dataclass(frozen=True)

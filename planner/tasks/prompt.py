@@ -2,20 +2,24 @@
 
 System message: the role, the Table II motion functions, their preconditions, the decision
 rules with the configured thresholds, and the JSON answer schema. Then few-shot examples
-(grounding -> answer), then the current grounding. Bump ``PROMPT_VERSION`` whenever the
-text changes: recorded responses are keyed on the exact messages.
+(the grounding of an example cell -> the answer the rules give), then the current
+grounding. Bump ``PROMPT_VERSION`` whenever the text changes: recorded responses are keyed
+on the exact messages.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from typing import Any
 
 from planner.tasks.grounding import grounding_text
-from planner.tasks.knowledge_graph import SceneGraph
+from planner.tasks.knowledge_graph import SceneGraph, observe
 from planner.tasks.rules import RuleSettings
+from planner.tasks.state import TaskState
+from planner.workspace import default_workspace
 
-PROMPT_VERSION = "sheepdog-task/1"
+PROMPT_VERSION = "sheepdog-task/2"
 
 _SYSTEM = """\
 You are the high-level task planner of a dual-arm robot (two UR3 arms, each with a T-shaped \
@@ -45,69 +49,82 @@ Answer with exactly one JSON object and nothing else:
 group_index counts groups as listed (0 is the main group); trajectory_index picks one of the \
 listed candidate trajectories (null lets the motion planner choose)."""
 
-_EXAMPLES: tuple[tuple[str, dict[str, Any]], ...] = (
+
+@dataclass(frozen=True)
+class _Cohesion:
+    density: float
+    regularity: float
+
+    @property
+    def cohesiveness(self) -> float:
+        return self.density * self.regularity
+
+
+@dataclass(frozen=True)
+class _Group:
+    """A few-shot example group (what the knowledge graph reads from a scene group)."""
+
+    particle_count: int
+    centroid: tuple[float, float]
+    cohesion: _Cohesion
+    area: float = 0.01
+    occupied_area: float = 0.005
+
+
+@dataclass(frozen=True)
+class _Scene:
+    groups: tuple[_Group, ...]
+    frame: str = "table"
+
+
+def _g(n: int, x: float, y: float, density: float, regularity: float) -> _Group:
+    return _Group(n, (x, y), _Cohesion(density, regularity))
+
+
+_EXAMPLES: tuple[tuple[_Scene, TaskState, int, dict[str, Any]], ...] = (
     (
-        "The left arm is empty; its T-tool is on the left rack.\n"
-        "The right arm is empty; its T-tool is on the right rack.\n"
-        "Particles: 120 on the table, 0 in the box.\n"
-        "- group 0 (main): 120 particles, centroid (-0.150, +0.060), 0.360 m from the gate, "
-        "cohesiveness 0.31 (density 0.45, regularity 0.69), left side.\n"
-        "Task so far: 0 actions, last action none, 0 herds, 0 pushes; no check yet.",
-        {
-            "action": "grasp",
-            "arm": "left",
-            "group_index": None,
-            "trajectory_index": None,
-            "reason": "no tool held; the main group is on the left side",
-        },
+        _Scene((_g(120, -0.15, 0.06, 0.45, 0.69),)),
+        TaskState(),
+        0,
+        {"action": "grasp", "arm": "left", "reason": "no tool held; the group is on the left"},
     ),
     (
-        "The left arm holds its T-tool.\n"
-        "The right arm is empty; its T-tool is on the right rack.\n"
-        "Particles: 120 on the table, 0 in the box.\n"
-        "- group 0 (main): 120 particles, centroid (-0.150, +0.060), 0.360 m from the gate, "
-        "cohesiveness 0.31 (density 0.45, regularity 0.69), left side.\n"
-        "Task so far: 1 actions, last action grasp, 0 herds, 0 pushes; no check yet.",
-        {
-            "action": "herd",
-            "arm": "left",
-            "group_index": 0,
-            "trajectory_index": None,
-            "reason": "the main group is far from the gate and loose",
-        },
+        _Scene((_g(120, -0.15, 0.06, 0.45, 0.69),)),
+        TaskState(holding=("left",), steps=1, last_action="grasp"),
+        0,
+        {"action": "herd", "arm": "left", "group_index": 0, "reason": "far from the gate, loose"},
     ),
     (
-        "The left arm holds its T-tool.\n"
-        "The right arm is empty; its T-tool is on the right rack.\n"
-        "Particles: 9 on the table, 111 in the box.\n"
-        "- group 0 (main): 9 particles, centroid (+0.120, -0.020), 0.082 m from the gate "
-        "(near the gate), cohesiveness 0.58 (density 0.66, regularity 0.88), right side.\n"
-        "Task so far: 9 actions, last action push, 7 herds, 1 pushes; "
-        "no check since the last herd/push.",
-        {
-            "action": "check",
-            "arm": None,
-            "group_index": None,
-            "trajectory_index": None,
-            "reason": "check the progress after a push",
-        },
+        _Scene((_g(70, 0.02, 0.03, 0.70, 0.90), _g(12, -0.25, -0.18, 0.55, 0.80))),
+        TaskState(holding=("left", "right"), steps=6, last_action="herd", herds=4),
+        38,
+        {"action": "herd", "arm": "right", "group_index": 1, "reason": "outlying group first"},
     ),
     (
-        "The left arm holds its T-tool.\n"
-        "The right arm is empty; its T-tool is on the right rack.\n"
-        "Particles: 0 on the table, 120 in the box.\n"
-        "No particle group is visible on the table.\n"
-        "Task so far: 12 actions, last action check, 8 herds, 2 pushes; "
-        "the last check counted 0 particles on the table.",
-        {
-            "action": "release",
-            "arm": "left",
-            "group_index": None,
-            "trajectory_index": None,
-            "reason": "nothing left on the table",
-        },
+        _Scene((_g(9, 0.12, -0.02, 0.66, 0.88),)),
+        TaskState(holding=("left",), steps=9, last_action="push", herds=7, pushes=1),
+        111,
+        {"action": "check", "reason": "check the progress after a push"},
+    ),
+    (
+        _Scene(()),
+        TaskState(
+            holding=("left",), checked_on_table=0, steps=12, last_action="check", herds=8, pushes=2
+        ),
+        120,
+        {"action": "release", "arm": "left", "reason": "the check counted no particle left"},
     ),
 )
+
+
+def examples() -> list[tuple[SceneGraph, dict[str, Any]]]:
+    """The few-shot examples as (knowledge graph, answer) pairs, in the default cell."""
+    ws = default_workspace()
+    pairs = []
+    for scene, state, in_box, answer in _EXAMPLES:
+        full = {"arm": None, "group_index": None, "trajectory_index": None, **answer}
+        pairs.append((observe(scene, ws, state, in_box=in_box), full))
+    return pairs
 
 
 def system_message(rules: RuleSettings) -> str:
@@ -124,8 +141,8 @@ def build_messages(graph: SceneGraph, rules: RuleSettings | None = None) -> list
     """The chat messages for one decision: system, few-shot pairs, current grounding."""
     rules = rules or RuleSettings()
     messages = [{"role": "system", "content": system_message(rules)}]
-    for grounding, answer in _EXAMPLES:
-        messages.append({"role": "user", "content": grounding})
+    for example, answer in examples():
+        messages.append({"role": "user", "content": grounding_text(example)})
         messages.append({"role": "assistant", "content": json.dumps(answer)})
     messages.append({"role": "user", "content": grounding_text(graph)})
     return messages

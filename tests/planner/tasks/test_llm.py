@@ -246,3 +246,22 @@ def test_settings_from_the_environment():
     assert (s.api_key, s.model, s.endpoint) == ("", "m", "https://llm.example/v1/chat/completions")
     with pytest.raises(InvalidInput, match="SHEEPDOG_LLM_URL"):
         LLMSettings.from_environ({})
+
+
+def test_few_shot_examples_agree_with_the_rules():
+    """Each example's answer is what the rules decide for the example cell, and it is valid."""
+    from planner.tasks.prompt import examples
+
+    pairs = examples()
+    assert len(pairs) >= 4
+    kinds = set()
+    for graph, answer in pairs:
+        d = RulePlanner().decide(graph)
+        assert (d.action, d.arm, d.group_index) == (
+            answer["action"],
+            answer["arm"],
+            answer["group_index"],
+        ), graph.state
+        assert decision_violations(d, graph) == ()
+        kinds.add(d.action)
+    assert {"grasp", "herd", "check", "release"} <= kinds
