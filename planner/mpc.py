@@ -36,6 +36,7 @@ from planner.mpc_reference import (
     hold_before_walls,
     initial_guess,
     min_clearance,
+    project_on_path,
     reference_states,
 )
 from planner.mpc_settings import MPCSettings, RefinedTrajectory
@@ -215,11 +216,12 @@ class MPCRefiner:
         prob = self.problem
         assert self._callback is not None
         H = s.horizon
-        ref = reference_states(path, x0, H, s.dt_s, s.v_nominal_mps, mode)
+        speed = reference_speed(path, x0, s)
+        ref = reference_states(path, x0, H, s.dt_s, speed, mode)
         # unwrap the reference headings near the start heading (cost is wrap-free anyway)
         params = prob.pack_params(x0, u_prev, ref, walls, clearance)
         warm_from = self._warm.solver if self._warm is not None else ""
-        w0, lam_g0, lam_x0 = self._start_point(path, x0, walls)
+        w0, lam_g0, lam_x0 = self._start_point(path, x0, walls, speed)
         deadline = t0 + s.deadline_s
         names = self._solver_names()
         timed_out = False
@@ -287,7 +289,7 @@ class MPCRefiner:
         )
 
     def _start_point(
-        self, path: np.ndarray, x0: np.ndarray, walls: np.ndarray
+        self, path: np.ndarray, x0: np.ndarray, walls: np.ndarray, speed: float
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Initial primal (and dual) guess: the shifted last solution when this call
         continues it (start at its second state, same walls), its unshifted copy when the
@@ -304,7 +306,7 @@ class MPCRefiner:
             path,
             s.horizon,
             s.dt_s,
-            s.v_nominal_mps,
+            speed,
             (s.v_min_mps, s.v_max_mps),
             s.omega_max_rps,
         )
@@ -324,6 +326,17 @@ class MPCRefiner:
         LX, LU = prob.unpack(warm.lam_x)
         lam_x = prob.pack(np.vstack([LX[1:], LX[-1:]]), np.vstack([LU[1:], LU[-1:]]))
         return w, shift_constraint_duals(prob, warm.lam_g), lam_x
+
+
+def reference_speed(path: np.ndarray, x0: np.ndarray, settings: MPCSettings) -> float:
+    """Speed (m/s) of the reference along the path: ``v_nominal_mps``, raised (up to 90 % of
+    ``v_max_mps``) so that the remaining path fits into 90 % of the horizon's duration. A path
+    longer than that is covered in part; the receding-horizon caller continues it."""
+    s = settings
+    remaining = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    remaining -= project_on_path(path, x0[:2])
+    needed = remaining / (0.9 * s.horizon * s.dt_s)
+    return float(min(max(s.v_nominal_mps, needed), 0.9 * s.v_max_mps))
 
 
 def shift_constraint_duals(prob: MPCProblem, lam_g: np.ndarray) -> np.ndarray:

@@ -32,7 +32,8 @@ class MPCSettings:
         r_dv, r_domega: weights on squared input changes (input-rate smoothing).
         v_min_mps, v_max_mps: bounds on v (the tool pushes forward, so v >= 0 by default).
         omega_max_rps: bound on |omega|.
-        v_nominal_mps: speed at which the time-indexed reference advances along the path.
+        v_nominal_mps: least speed at which the reference advances along the path (raised
+            up to 0.9 v_max so that the path fits into the horizon, see ``reference_speed``).
         clearance_m: default minimum distance of the tooltip and both crossbar ends to walls.
         tool_length_m: crossbar length (the paper's T-tool, 0.10 m in the default cell).
         smoothing_m: width of the smooth clamp of the point-to-segment distance; the
