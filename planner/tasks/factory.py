@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from planner.errors import InvalidInput
 from planner.tasks.base import TaskPlanner
 from planner.tasks.chat import LLMSettings
@@ -11,6 +13,9 @@ from planner.tasks.llm import LLMPlanner
 from planner.tasks.recorder import Recorder, RecorderSettings
 from planner.tasks.rules import RulePlanner, RuleSettings
 from planner.tasks.state import TaskPolicy
+from planner.tasks.vision import VisionCheck, VisionSettings
+from planner.tasks.vlm import VLMBackend
+from planner.workspace import Workspace
 
 KINDS = ("rules", "llm")
 
@@ -23,13 +28,17 @@ class TaskPlannerSettings:
         rules: thresholds of the rules (also quoted in the LLM prompt).
         policy: precondition policy.
         llm: endpoint settings; required for ``kind="llm"``.
-        recorder: record/replay of the model's responses.
+        recorder: record/replay of the model's responses (task and VLM exchanges).
+        vision: thresholds of the vision check.
+        vlm: endpoint settings of the optional VLM backend (None: image processing only).
     """
 
     rules: RuleSettings = field(default_factory=RuleSettings)
     policy: TaskPolicy = field(default_factory=TaskPolicy)
     llm: LLMSettings | None = None
     recorder: RecorderSettings = field(default_factory=RecorderSettings)
+    vision: VisionSettings = field(default_factory=VisionSettings)
+    vlm: LLMSettings | None = None
 
 
 def make_task_planner(kind: str, settings: TaskPlannerSettings | None = None) -> TaskPlanner:
@@ -51,3 +60,21 @@ def make_task_planner(kind: str, settings: TaskPlannerSettings | None = None) ->
             llm, rules=settings.rules, policy=settings.policy, recorder=Recorder(settings.recorder)
         )
     raise InvalidInput(f"task planner kind must be one of {KINDS}, got {kind!r}")
+
+
+def make_vision_check(
+    settings: TaskPlannerSettings | None = None,
+    *,
+    H_table_pixel: np.ndarray | None = None,
+    workspace: Workspace | None = None,
+    recorder: Recorder | None = None,
+) -> VisionCheck:
+    """The ``check()`` implementation: image processing, plus the VLM when configured.
+
+    Pass the task planner's ``recorder`` to keep task and VLM exchanges in one file.
+    """
+    settings = settings or TaskPlannerSettings()
+    vlm = None
+    if settings.vlm is not None:
+        vlm = VLMBackend(settings.vlm, recorder or Recorder(settings.recorder))
+    return VisionCheck(settings.vision, vlm=vlm, H_table_pixel=H_table_pixel, workspace=workspace)

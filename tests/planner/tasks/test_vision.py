@@ -179,3 +179,19 @@ def test_image_data_url_downscales_large_images():
     assert cv2.imdecode(png, cv2.IMREAD_COLOR).shape == (200, 300, 3)
     with pytest.raises(InvalidInput):
         image_data_url(np.zeros((4, 4), np.uint8))
+
+
+def test_factory_vision_check_records_and_replays(fake_chat, tmp_path):
+    from planner.tasks.factory import TaskPlannerSettings, make_vision_check
+    from planner.tasks.recorder import RecorderSettings
+
+    path = str(tmp_path / "vlm.jsonl")
+    vlm = LLMSettings(base_url=fake_chat.url, timeout_s=0.5, retries=0)
+    img = table_image([(250, 250)])
+    assert make_vision_check().check(img).method == "image"  # no VLM configured
+    fake_chat.content('{"remaining": 3}')
+    rec = TaskPlannerSettings(vlm=vlm, recorder=RecorderSettings("record", path))
+    assert make_vision_check(rec).check(img).on_table == 3
+    rep = TaskPlannerSettings(vlm=vlm, recorder=RecorderSettings("replay", path))
+    r = make_vision_check(rep).check(img)
+    assert (r.on_table, r.vlm_count, len(fake_chat.requests)) == (3, 3, 1)
