@@ -51,7 +51,8 @@ def grounding_text(graph: SceneGraph) -> str:
         )
     starts = graph.trajectory_starts
     if graph.trajectory_count:
-        lines.append(f"Candidate trajectories for the main group: {graph.trajectory_count}.")
+        gi = int(g.graph.get("trajectories_group", 0))
+        lines.append(f"Candidate trajectories for group {gi}: {graph.trajectory_count}.")
         for j, start in enumerate(starts):
             lines.append(f"- trajectory {j} starts at {_xy(start)} and ends at the gate.")
     if s.checked_on_table is None:

@@ -155,6 +155,7 @@ def observe(
     on_table: int | None = None,
     in_box: int | None = None,
     candidates: Sequence[object] | None = None,
+    candidates_group: int = 0,
     near_m: float = 0.15,
 ) -> SceneGraph:
     """Build the knowledge graph of one observation.
@@ -165,7 +166,8 @@ def observe(
         state: the task state before this observation; its counts are updated.
         on_table: particles on the table; defaults to the scene's particle count.
         in_box: particles in the box, when known.
-        candidates: candidate trajectories (each (m, 2), metres) for the main group.
+        candidates: candidate trajectories (each (m, 2), metres, ending at the gate).
+        candidates_group: index of the group the candidates herd (default the main group).
         near_m: a group is ``near`` the gate when its centroid is within this distance.
 
     Raises:
@@ -238,7 +240,14 @@ def observe(
         if dist <= near_m:
             g.add_edge(node, "gate", relation="near")
     if candidates is not None:
+        if isinstance(candidates_group, bool) or not isinstance(candidates_group, int):
+            raise InvalidInput(f"candidates_group must be a group index, got {candidates_group!r}")
+        if groups and not 0 <= candidates_group < len(groups):
+            raise InvalidInput(
+                f"candidates_group must be in 0..{len(groups) - 1}, got {candidates_group}"
+            )
         g.graph["trajectories"] = len(candidates)
+        g.graph["trajectories_group"] = candidates_group
         for j, traj in enumerate(candidates):
             pts = as_points(traj, f"candidate trajectory {j}", min_points=2)
             node = f"trajectory:{j}"
@@ -252,8 +261,8 @@ def observe(
                 length_m=float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1))),
             )
             g.add_edge(node, "gate", relation="toward")
-            if groups:
-                g.add_edge(node, "group:0", relation="herds")
+            if candidates_group < len(groups):
+                g.add_edge(node, f"group:{candidates_group}", relation="herds")
     return SceneGraph(g)
 
 

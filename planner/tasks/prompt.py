@@ -19,7 +19,7 @@ from planner.tasks.rules import RuleSettings
 from planner.tasks.state import TaskState
 from planner.workspace import default_workspace
 
-PROMPT_VERSION = "sheepdog-task/2"
+PROMPT_VERSION = "sheepdog-task/3"
 
 _SYSTEM = """\
 You are the high-level task planner of a dual-arm robot (two UR3 arms, each with a T-shaped \
@@ -39,8 +39,8 @@ counted no particle on the table.
 Rules of thumb:
 - Herd a group while it is farther than {near:.2f} m from the gate or its cohesiveness is \
 below {coh:.2f}; push it when it is near the gate and compact.
-- With several groups of {min_group} or more particles, herd the outlying group (farthest \
-from the main group) first.
+- With several groups of {min_group} or more particles, work on the outlying group (the one \
+farthest from the gate) first.
 - Check after every push, and after a herd when {few} or fewer particles remain.
 
 Answer with exactly one JSON object and nothing else:

@@ -11,10 +11,11 @@ release"):
    paper's "group size smaller than a certain size") few particles left after a motion ->
    ``check``;
 5. no group visible -> ``check`` (re-observe; the check's sensitive pass finds stragglers);
-6. target: with several groups of ``min_group_particles`` or more, the outlying one (the
-   farthest from the main group) first, else the main group; ``herd`` it while it is far
-   from the gate or loose (cohesiveness below the threshold), ``push`` it when it is close
-   and compact.
+6. target: with several groups of ``min_group_particles`` or more, the outlying one first
+   (centroid farthest from the gate, ties to the larger group: the rearmost group is herded
+   up to the others, as ``planner.pipeline.plan_scene`` orders them), else the main group;
+   ``herd`` it while it is far from the gate or loose (cohesiveness below the threshold),
+   ``push`` it when it is close and compact.
 """
 
 from __future__ import annotations
@@ -74,15 +75,15 @@ class RuleSettings:
 
 
 def target_group(groups: tuple[GroupNode, ...], settings: RuleSettings) -> GroupNode | None:
-    """The group to work on: the outlying subgroup when there are several, else the main one."""
+    """The group to work on: among the groups of ``min_group_particles`` or more, the one
+    farthest from the gate (ties: more particles, then lower index); the main group when no
+    group is that large."""
     if not groups:
         return None
-    main = groups[0]
-    others = [g for g in groups[1:] if g.particle_count >= settings.min_group_particles]
-    if main.particle_count < settings.min_group_particles or not others:
-        return main
-    c = np.array(main.centroid)
-    return max(others, key=lambda g: (float(np.linalg.norm(np.array(g.centroid) - c)), -g.index))
+    big = [g for g in groups if g.particle_count >= settings.min_group_particles]
+    if not big:
+        return groups[0]
+    return min(big, key=lambda g: (-g.distance_to_gate_m, -g.particle_count, g.index))
 
 
 def _arm_for(group: GroupNode | None, state: TaskState, settings: RuleSettings) -> str:

@@ -50,16 +50,22 @@ def test_threshold_edges_follow_the_settings(cell):
     )
 
 
-def test_outlying_subgroup_first(cell):
-    main = cell.group(60, (-0.05, 0.0), 0.7)
-    near_sub = cell.group(8, (-0.05, 0.10), 0.5)  # 0.10 m from the main group
-    far_sub = cell.group(5, (-0.30, -0.20), 0.5)  # 0.32 m from the main group
-    straggler = cell.group(2, (-0.34, 0.26), 0.5)  # too small to be a subgroup
-    d = RulePlanner().decide(
-        cell.graph([main, near_sub, far_sub, straggler], TaskState(holding=("left", "right")))
-    )
+def test_outlying_group_first(cell):
+    """Among groups of 3 or more, the one farthest from the gate (0.20, 0); stragglers wait."""
+    main = cell.group(60, (-0.05, 0.0), 0.7)  # 0.25 m from the gate
+    near_sub = cell.group(8, (-0.05, 0.10), 0.5)  # 0.269 m
+    far_sub = cell.group(5, (-0.30, -0.20), 0.5)  # 0.539 m
+    straggler = cell.group(2, (-0.34, 0.26), 0.5)  # 0.599 m, but too small to count
+    both = TaskState(holding=("left", "right"))
+    d = RulePlanner().decide(cell.graph([main, near_sub, far_sub, straggler], both))
     assert (d.action, d.group_index) == ("herd", 2)
     assert d.arm == "right"  # both arms hold a tool: the one on the target's side (y < 0)
+    rear_main = cell.group(60, (-0.30, 0.05), 0.7)  # 0.502 m: the main group is the rearmost
+    d = RulePlanner().decide(cell.graph([rear_main, near_sub], both))
+    assert (d.action, d.group_index, d.arm) == ("herd", 0, "left")
+    only_stragglers = [cell.group(2, (0.0, 0.0), 0.5), cell.group(1, (-0.3, 0.0), 0.5)]
+    d = RulePlanner().decide(cell.graph(only_stragglers, both))
+    assert d.group_index == 0
 
 
 def test_check_after_push_then_release_then_done(cell):
