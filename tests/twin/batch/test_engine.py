@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from twin.batch import InvalidJobSpec, JobConflict, JobNotFound, JobSpec
+from twin.batch import BackendUnavailable, InvalidJobSpec, JobConflict, JobNotFound, JobSpec
 from twin.batch.engine import TERMINAL
 from twin.batch.worker import WorkerSettings
 
@@ -195,3 +195,14 @@ def test_a_task_function_that_is_missing_fails_the_rollouts_cleanly(make_engine)
     st = engine.run(info.id, timeout_s=60)
     assert st.status == "failed"
     assert "no callable 'no_such_function'" in st.results["failures"][0]["error"]
+
+
+def test_ray_backend_without_ray_installed_is_reported(make_engine, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    engine = make_engine(backend="ray")
+    info = engine.submit(_spec(seeds=(0, 1)))
+    with pytest.raises(BackendUnavailable, match="pip install 'sheepdog\\[ray\\]'"):
+        engine.run(info.id, timeout_s=30)
+    assert engine.status(info.id).status == "queued"
