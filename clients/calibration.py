@@ -142,15 +142,24 @@ def _matrix_toml(name: str, M: np.ndarray) -> str:
 
 
 def _read_csv(path: Path, columns: int) -> np.ndarray:
-    with path.open(newline="") as f:
-        rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith("#")]
+    """Numeric rows of a CSV file; a first row that is not numeric is taken as a header."""
     try:
-        data = np.array([[float(x) for x in r] for r in rows if not r[0].strip().isalpha()])
-    except ValueError as exc:
-        raise CalibrationError(f"{path}: {exc}") from None
-    if data.ndim != 2 or data.shape[1] != columns:
-        raise CalibrationError(f"{path}: expected {columns} numeric columns per row")
-    return data
+        with path.open(newline="") as f:
+            rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith("#")]
+    except OSError as exc:
+        raise CalibrationError(f"cannot read {path}: {exc.strerror}") from None
+    data = []
+    for i, r in enumerate(rows):
+        try:
+            data.append([float(x) for x in r])
+        except ValueError as exc:
+            if i == 0:
+                continue  # header
+            raise CalibrationError(f"{path} row {i + 1}: {exc}") from None
+    arr = np.array(data, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != columns:
+        raise CalibrationError(f"{path}: expected rows of {columns} numbers")
+    return arr
 
 
 def main(argv: list[str] | None = None) -> int:

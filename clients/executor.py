@@ -193,6 +193,7 @@ class Executor:
             with self._allow(budget if self._backend.live else 120.0):
                 self._backend.move_rack(self.holding, grasp=False)
             self.holding = None
+        self._latch.check()
         with self._allow(budget if self._backend.live else 120.0):
             self._backend.move_rack(arm, grasp=True)
         self.holding = arm
@@ -211,7 +212,9 @@ class Executor:
             st = self._backend.status(name)
             if not st.ok:
                 raise RobotFault(st.describe())
+        self._latch.check()  # e.g. the watchdog fired while we waited for the plan
         self._ensure_tool(arm)
+        self._latch.check()
         m = self._cfg.motion
         with self._allow(self._motion_budget_s(poses)):
             self._backend.execute_path(arm, poses, m.speed_mps, m.accel_mps2)

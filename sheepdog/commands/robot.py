@@ -70,7 +70,7 @@ def _planning_client(cfg: Any) -> Iterator[Any]:
     import warnings
 
     with warnings.catch_warnings():  # starlette asks for httpx2; httpx works (NOTES.md)
-        warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore")
         from fastapi.testclient import TestClient
 
     from service.app import create_app
