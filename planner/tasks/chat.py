@@ -122,7 +122,9 @@ def _read_capped(resp: Any, limit: int, deadline: float) -> bytes:
     while True:
         if time.monotonic() > deadline:
             raise BackendTimeoutError("the reply did not arrive within the timeout")
-        chunk = resp.read(8192)
+        # read1 returns after one socket read, so a server trickling bytes cannot hold a
+        # read past the deadline (read(n) would wait for all n bytes)
+        chunk = resp.read1(8192) if hasattr(resp, "read1") else resp.read(8192)
         if not chunk:
             return b"".join(chunks)
         size += len(chunk)

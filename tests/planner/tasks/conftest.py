@@ -48,6 +48,10 @@ class FakeChat:
     def silent(self) -> None:
         self.replies.append(("silent", None))
 
+    def trickle(self, interval_s: float = 0.05) -> None:
+        """Headers at once, then one body byte every ``interval_s`` (never finishing soon)."""
+        self.replies.append(("trickle", interval_s))
+
 
 class _Handler(BaseHTTPRequestHandler):
     server: _Server
@@ -82,6 +86,18 @@ class _Handler(BaseHTTPRequestHandler):
         kind, value = fake.replies.popleft() if fake.replies else ("status", 503)
         if kind == "silent":
             fake.release.wait(20)
+            return
+        if kind == "trickle":
+            try:
+                self.send_response(200)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", "100000")
+                self.end_headers()
+                while not fake.release.wait(float(value)):  # type: ignore[arg-type]
+                    self.wfile.write(b" ")
+                    self.wfile.flush()
+            except (BrokenPipeError, ConnectionResetError):
+                pass
             return
         if kind == "status":
             self._send(int(value), b'{"error": {"message": "scripted failure"}}')  # type: ignore[call-overload]

@@ -74,6 +74,10 @@ def rule_decision(graph):
         lambda f: f.status(500),
         lambda f: f.status(429),
         lambda f: f.silent(),  # timeout
+        lambda f: f.trickle(),  # a byte at a time: the overall deadline ends it
+        lambda f: f.content("[" * 3000 + "]" * 3000),  # nesting deeper than json's recursion
+        lambda f: f.content('{"action": "herd", "arm": "left", "group_index": NaN}'),
+        lambda f: f.content('{"action": "herd", "arm": "left", "reason": 5}'),
     ],
     ids=[
         "prose",
@@ -91,6 +95,10 @@ def rule_decision(graph):
         "http500",
         "http429",
         "silent",
+        "trickle",
+        "deep-nesting",
+        "nan-index",
+        "reason-not-text",
     ],
 )
 def test_bad_replies_fall_back_to_the_rules(fake_chat, far_group_held, script):
