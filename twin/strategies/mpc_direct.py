@@ -80,6 +80,28 @@ def clamp_to_table(p: np.ndarray, ws: Workspace, margin_m: float = TABLE_MARGIN_
     return np.clip(p, lo, hi)
 
 
+def clear_of_walls(
+    start: np.ndarray, toward: np.ndarray, ws: Workspace, clearance_m: float = 0.015
+) -> np.ndarray:
+    """``start`` (2,) moved back in -x until the T-tool's crossbar, heading toward ``toward``,
+    keeps ``clearance_m`` from the gate plane outside the opening (the tool cannot land in a
+    wall), then kept on the table."""
+    p = np.asarray(start, dtype=float).copy()
+    half = ws.tool_length_m / 2
+    opening = ws.gate_opening_m / 2 - clearance_m
+    for _ in range(3):
+        d = unit(np.asarray(toward, dtype=float) - p, np.array([1.0, 0.0]))
+        bar = half * np.array([-d[1], d[0]])
+        ends = np.array([p + bar, p - bar, p])
+        if np.all(np.abs(ends[:, 1]) <= opening):
+            break  # in front of the opening: the gate corridor is free
+        excess = float(ends[:, 0].max()) - (ws.gate_x - clearance_m)
+        if excess <= 0:
+            break
+        p[0] -= excess
+    return clamp_to_table(p, ws)
+
+
 def straight_push(start: np.ndarray, ws: Workspace, pre_gate_m: float, through_m: float):
     """A straight push from ``start`` toward the gate, aligned with it and through it (m, 2).
 
@@ -119,10 +141,10 @@ def push_start(
     far = points[int(np.argmax(d_aim))]
     gap = radius_m + behind_m
     if np.linalg.norm(far - c) > spread_factor * compact_radius(points.shape[0], radius_m):
-        return clamp_to_table(behind(far, aim, gap), ws), "spread"
+        return clear_of_walls(behind(far, aim, gap), aim, ws), "spread"
     u = unit(c - aim, np.array([-1.0, 0.0]))
     extent = float(np.max((points - c) @ u))
-    return clamp_to_table(c + (extent + gap) * u, ws), "compact"
+    return clear_of_walls(c + (extent + gap) * u, aim, ws), "compact"
 
 
 def _combine(parts: list[RefinedTrajectory], status: str, fallback: bool) -> RefinedTrajectory:

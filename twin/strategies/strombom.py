@@ -36,7 +36,7 @@ from planner.workspace import Workspace
 from twin.strategies.base import Motion, MotionRequest, Strategy
 from twin.strategies.mpc_direct import (
     behind,
-    clamp_to_table,
+    clear_of_walls,
     compact_radius,
     gate_points,
     param,
@@ -96,13 +96,13 @@ def strombom_waypoint(
     far_i = int(np.argmax(dist))
     if dist[far_i] > collect_threshold(n, r_a):
         far = pts[far_i]
-        start = clamp_to_table(behind(far, c, radius_m + behind_m), ws)
+        start = clear_of_walls(behind(far, c, radius_m + behind_m), c, ws)
         end = c + compact_radius(n, radius_m) * unit(far - c, np.array([-1.0, 0.0]))
         return Waypoint("collect", np.vstack([start, end]), "herd")
     aim = gate_points(ws, pre_gate_m)[0]
     u = unit(c - aim, np.array([-1.0, 0.0]))
     extent = float(np.max((pts - c) @ u)) + radius_m + behind_m
-    start = clamp_to_table(c + max(drive_offset(n, r_a), extent) * u, ws)
+    start = clear_of_walls(c + max(drive_offset(n, r_a), extent) * u, aim, ws)
     if np.linalg.norm(c - aim) <= drive_stride_m:
         return Waypoint("drive", straight_push(start, ws, pre_gate_m, through_m), "push")
     end = c - drive_stride_m * u
