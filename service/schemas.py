@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt
 from planner.workspace import Workspace
 
 #: Hard caps, published in the OpenAPI schema.
-MAX_PARTICLES = 5000
+MAX_PARTICLES = 2000
 MAX_HARMONICS = 32
 MIN_SAMPLES, MAX_SAMPLES = 8, 1024
 MAX_CONTOUR_POINTS = 4096
@@ -26,6 +26,8 @@ MIN_HORIZON, MAX_HORIZON = 5, 200
 MAX_WALLS = 64
 MAX_FARTHEST_POINTS = 20
 MAX_BATCH_SCENES = 64
+#: Particle radius range, metres (a 10 um grain to a 1 m ball).
+MIN_RADIUS_M, MAX_RADIUS_M = 1.0e-5, 1.0
 #: Coordinates beyond this magnitude (metres, or pixels for image results) are refused.
 MAX_COORD = 1.0e6
 
@@ -75,7 +77,9 @@ class ParticlesScene(AnalyzeOptions):
     particles: list[Point] = Field(
         min_length=3, max_length=MAX_PARTICLES, description="centres, table frame, metres"
     )
-    particle_radius: PositiveFloat = Field(description="metres")
+    particle_radius: Annotated[
+        float, Field(strict=True, allow_inf_nan=False, ge=MIN_RADIUS_M, le=MAX_RADIUS_M)
+    ] = Field(description="metres")
 
 
 class AnalyzeRequest(ParticlesScene):
@@ -159,6 +163,11 @@ class EvaluationRequest(BaseModel):
 
 # ---------------------------------------------------------------- responses
 
+# Response pairs are fixed-length lists rather than tuples: the JSON Schema of a tuple
+# (``prefixItems``) nested in arrays trips schemathesis 4's response validator.
+Pair = Annotated[list[float], Field(min_length=2, max_length=2)]
+Triple = Annotated[list[float], Field(min_length=3, max_length=3)]
+
 
 class CohesionOut(BaseModel):
     """The spec's metric (fractions in [0, 1])."""
@@ -170,16 +179,16 @@ class CohesionOut(BaseModel):
 
 class FourierOut(BaseModel):
     harmonics: int
-    coefficients: list[tuple[float, float]] = Field(description="[re, im] for n = -N..N")
+    coefficients: list[Pair] = Field(description="[re, im] for n = -N..N")
 
 
 class GroupOut(BaseModel):
     particle_count: int
-    contour: list[tuple[float, float]]
+    contour: list[Pair]
     fourier: FourierOut
     area: float
     occupied_area: float
-    centroid: tuple[float, float]
+    centroid: Pair
     cohesion: CohesionOut
 
 
@@ -195,8 +204,8 @@ class AnalyzeBatchResponse(BaseModel):
 
 
 class RefinedOut(BaseModel):
-    states: list[tuple[float, float, float]] = Field(description="[x, y, theta] per step")
-    controls: list[tuple[float, float]] = Field(description="[v, omega] per step")
+    states: list[Triple] = Field(description="[x, y, theta] per step")
+    controls: list[Pair] = Field(description="[v, omega] per step")
     status: Literal["optimal", "infeasible", "timeout"]
     min_clearance: float | None = Field(description="metres; null when unknown")
     solve_time_s: float | None = None
@@ -206,7 +215,7 @@ class RefinedOut(BaseModel):
 class PlanResponse(BaseModel):
     action: Literal["herd", "push"]
     cohesion: CohesionOut
-    candidates: list[list[tuple[float, float]]]
+    candidates: list[list[Pair]]
     selected: int | None
     refined: RefinedOut
 
@@ -286,8 +295,8 @@ def cohesion_out(c: Any) -> CohesionOut:
 def refined_out(r: Any) -> RefinedOut:
     """From ``planner.mpc.RefinedTrajectory``."""
     return RefinedOut(
-        states=[(a, b, c) for a, b, c in np.asarray(r.states, dtype=float).reshape(-1, 3).tolist()],
-        controls=[(a, b) for a, b in np.asarray(r.controls, dtype=float).reshape(-1, 2).tolist()],
+        states=np.asarray(r.states, dtype=float).reshape(-1, 3).tolist(),
+        controls=np.asarray(r.controls, dtype=float).reshape(-1, 2).tolist(),
         status=r.status,
         min_clearance=finite_or_none(r.min_clearance),
         solve_time_s=finite_or_none(getattr(r, "solve_time_s", None)),

@@ -128,9 +128,7 @@ async def plan(
     return PlanResponse(
         action=action,
         cohesion=cohesion,
-        candidates=[
-            [(float(x), float(y)) for x, y in np.asarray(c, dtype=float)] for c in motion.candidates
-        ],
+        candidates=[np.asarray(c, dtype=float).reshape(-1, 2).tolist() for c in motion.candidates],
         selected=None if motion.selected is None else int(motion.selected),
         refined=refined_out(motion.refined),
     )

@@ -82,7 +82,7 @@ def test_unknown_field_is_422(client, h):
     "path,body",
     [
         ("/v1/analyze", {"particles": [], "particle_radius": 0.01}),
-        ("/v1/analyze", {"particles": [[0, 0]] * 5001, "particle_radius": 0.01}),
+        ("/v1/analyze", {"particles": [[0, 0]] * 2001, "particle_radius": 0.01}),
         ("/v1/analyze", {"particles": [[0, 0]] * 3, "particle_radius": 0}),
         ("/v1/analyze", {"particles": [[0, 0]] * 3, "particle_radius": 0.01, "harmonics": 0}),
         ("/v1/analyze", {"particles": [[0, 0]] * 3, "particle_radius": 0.01, "harmonics": 33}),
