@@ -41,7 +41,8 @@ class MPCSettings:
         max_walls: number of wall slots of the built problem (unused slots are switched off).
         solver: ``"sqpmethod"`` (qrqp QPs, default), ``"ipopt"`` or ``"fatrop"``.
         fallback_solver: solver tried when the main one fails and time remains (or None).
-        max_iter: iteration limit of the NLP solver.
+        max_iter: iteration limit of sqpmethod (ipopt and fatrop get 10x: their iterations
+            are cheaper steps of an interior-point method).
         deadline_s: outer wall-clock deadline of one ``refine`` call (all attempts).
         codegen: compile the NLP functions to C with gcc (cached on disk, see mpc_solver).
     """
@@ -65,8 +66,8 @@ class MPCSettings:
     max_walls: int = 6
     solver: str = "sqpmethod"
     fallback_solver: str | None = "ipopt"
-    max_iter: int = 60
-    deadline_s: float = 0.5
+    max_iter: int = 25
+    deadline_s: float = 1.0
     codegen: bool = False
 
     def __post_init__(self) -> None:

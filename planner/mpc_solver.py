@@ -38,7 +38,7 @@ from planner.mpc_problem import MPCProblem
 
 # qrqp's default of 1000 active-set iterations let one QP run for 40 s when warm-started from
 # another solver's multipliers; a bounded QP keeps the deadline check responsive.
-QP_MAX_ITER = 150
+QP_MAX_ITER = 100
 
 
 class DeadlineCallback(ca.Callback):
@@ -111,7 +111,7 @@ def solver_options(name: str, problem: MPCProblem, callback: DeadlineCallback) -
             **common,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
-            "ipopt.max_iter": s.max_iter * 5,
+            "ipopt.max_iter": s.max_iter * 10,
             "ipopt.warm_start_init_point": "yes",
             "ipopt.mu_init": 1e-4,
             "ipopt.warm_start_bound_push": 1e-6,
@@ -121,7 +121,7 @@ def solver_options(name: str, problem: MPCProblem, callback: DeadlineCallback) -
         **common,
         "structure_detection": "auto",
         "equality": problem.equality.tolist(),
-        "fatrop": {"print_level": 0, "max_iter": s.max_iter * 5},
+        "fatrop": {"print_level": 0, "max_iter": s.max_iter * 10},
     }
 
 
