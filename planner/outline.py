@@ -81,11 +81,15 @@ def disc_kernel(radius_px: float) -> np.ndarray:
 def close_disc(mask: np.ndarray, radius_px: float) -> np.ndarray:
     """Morphological closing of a uint8 mask with a Euclidean disc of radius ``radius_px``.
 
-    OpenCV's default border lets pixels outside the raster count as foreground for the
-    erosion, so a group cut by the image border is not eaten from the border. (Measured on
-    a 500x380 mask: 0.6 ms, against 2.4 ms for the same closing by two distance transforms.)
+    The raster is padded with background first, so a group near the border closes as it
+    would in the open (OpenCV's own border would count the outside as foreground for the
+    erosion and glue the group to the border). Measured on a 500x380 mask: 0.6 ms, against
+    2.4 ms for the same closing by two distance transforms.
     """
-    return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, disc_kernel(radius_px))
+    pad = int(math.ceil(radius_px)) + 1
+    padded = cv2.copyMakeBorder(mask, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, disc_kernel(radius_px))
+    return np.ascontiguousarray(closed[pad:-pad, pad:-pad])
 
 
 def rasterise_discs(
@@ -106,7 +110,7 @@ def rasterise_discs(
         ``origin + resolution * (u, v)`` (no axis flip).
     """
     margin = 3.0 * radius + 4.0 * resolution
-    origin = centres.min(axis=0) - margin
+    origin = np.floor((centres.min(axis=0) - margin) / resolution) * resolution  # grid-aligned
     size = np.ceil((centres.max(axis=0) + margin - origin) / resolution).astype(int) + 1
     mask = np.zeros((int(size[1]), int(size[0])), dtype=np.uint8)
     px = (centres - origin) / resolution
@@ -222,7 +226,9 @@ def outline_groups(
         )
         for label in wanted
     ]
-    outlines.sort(key=lambda o: (o.members.size, o.occupied_px), reverse=True)
+    outlines.sort(
+        key=lambda o: (o.members.size, o.occupied_px, -o.contour[:, 0].min()), reverse=True
+    )
     return outlines
 
 

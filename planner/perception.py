@@ -11,7 +11,8 @@ two touching discs are separated by a saddle of depth r), found by non-maximum s
 over a square window of half-width 0.6 r, which spans less than the 2 r between touching
 centres (Chebyshev distance >= sqrt(2) r); peaks closer than 1.5 r to two others (the
 filled junction of three touching discs) are dropped. The radius, when not configured, is
-the median distance-transform value at the provisional 3x3 peaks.
+first guessed as the median distance-transform value at the 3x3 peaks (for the window)
+and then set to sqrt(particle pixels / (count * pi)), the disc the particles' area shares.
 """
 
 from __future__ import annotations
@@ -228,6 +229,9 @@ def detect_particles(
         centres = centres[roi[cv, cu] > 0]
     if centres.shape[0] == 0:
         raise NoParticlesFound(f"no particle of radius about {radius:.1f} px found")
+    area_px = float(cv2.countNonZero(roi))
+    if settings.particle_radius_px is None:  # refine: the disc whose area the blobs share
+        radius = max(math.sqrt(area_px / (centres.shape[0] * math.pi)), settings.min_radius_px)
     full = np.zeros_like(mask)
     full[y0:y1, x0:x1] = roi
     margin = int(math.ceil(2 * radius)) + 3
@@ -236,7 +240,7 @@ def detect_particles(
     return Detection(
         centres_px=centres + np.array([x0, y0], dtype=float),
         radius_px=float(radius),
-        occupied_area_px=float(cv2.countNonZero(roi)),
+        occupied_area_px=area_px,
         mask=full,
         roi=(rx0, ry0, rx1 - rx0, ry1 - ry0),
     )

@@ -3,7 +3,9 @@
 Used by the perception tests, the service's tests and the early demo. Same arguments, same
 image: every random choice comes from ``numpy.random.default_rng(seed)``.
 
-The discs are drawn anti-aliased at sub-pixel centres in saturated colours (HSV saturation
+The discs are drawn anti-aliased at sub-pixel centres (each pixel blends the disc colour by
+its covered fraction, clip(r + 1/2 - d, 0, 1), so a disc covers pi r^2 pixels on average)
+in saturated colours (HSV saturation
 0.75..1, as with mixed candies) on a mid-grey table with a little sensor noise, so they
 pass the default segmentation. Layouts: ``"pile"`` (one loose heap, a share of the discs
 placed touching a neighbour), ``"scatter"`` (uniform over the image), ``"clusters"``
@@ -15,7 +17,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from planner.errors import InvalidInput
@@ -135,23 +136,23 @@ def render_discs(
     if centres.ndim != 2 or centres.shape[1] != 2 or not np.all(np.isfinite(centres)):
         raise InvalidInput(f"centres_px must be finite (n, 2), got shape {centres.shape}")
     rng = np.random.default_rng(seed)
-    image = np.full((H, W, 3), table_grey, dtype=np.uint8)
-    scale = 16
+    canvas = np.full((H, W, 3), float(table_grey))
+    reach = int(math.ceil(radius_px)) + 2
+    off = np.arange(-reach, reach + 1)
     for u, v in centres:
         h, s, val = PALETTE_HSV[int(rng.integers(len(PALETTE_HSV)))]
-        colour = _hsv_to_rgb(h + rng.uniform(-5, 5), s, val * rng.uniform(0.9, 1.0))
-        cv2.circle(
-            image,
-            (int(round(u * scale)), int(round(v * scale))),
-            int(round(radius_px * scale)),
-            colour,
-            -1,
-            cv2.LINE_AA,
-            4,
-        )
+        colour = np.array(_hsv_to_rgb(h + rng.uniform(-5, 5), s, val * rng.uniform(0.9, 1.0)))
+        us = np.clip(int(round(u)) + off, 0, W - 1)
+        vs = np.clip(int(round(v)) + off, 0, H - 1)
+        dist = np.hypot(us[None, :] - u, vs[:, None] - v)
+        cover = np.clip(radius_px + 0.5 - dist, 0.0, 1.0)[..., None]  # pixel-area coverage
+        patch = canvas[vs[:, None], us[None, :]]
+        canvas[vs[:, None], us[None, :]] = patch * (1.0 - cover) + colour * cover
+    image = canvas
     if noise > 0:
         jitter = rng.normal(0.0, noise, image.shape)
-        image = np.clip(image + jitter, 0, 255).astype(np.uint8)
+        image = image + jitter
+    image = np.clip(np.rint(image), 0, 255).astype(np.uint8)
     return SyntheticImage(image=image, centres_px=centres, radius_px=float(radius_px))
 
 
