@@ -24,7 +24,7 @@ from clients.config import CellConfig
 from clients.deadline import CallWorker
 from clients.errors import ClientError, DeadlineExceeded, RobotFault
 from clients.safety import SafetyGuard, StopLatch
-from clients.ur_motion import blend_radii, expected_duration_s, servo_samples
+from clients.ur_motion import expected_duration_s, movel_path_list, servo_samples, with_transit
 
 log = logging.getLogger(__name__)
 
@@ -184,10 +184,7 @@ class UrRtdeBackend:
         stroke = np.asarray(poses_base, dtype=float)
         self._guard.check_poses(arm, stroke)
         up = self._cfg.arms[arm].T_base_table[:3, 2] * self._cfg.tool.lift_m
-        first, last = stroke[:1].copy(), stroke[-1:].copy()
-        first[:, :3] += up
-        last[:, :3] += up
-        poses = np.concatenate([first, stroke, last])
+        poses = with_transit(stroke, up)
         self._guard.check_poses(arm, poses)
         self._run_motion(arm, poses, speed_mps, accel_mps2, "path")
 
@@ -243,14 +240,7 @@ class UrRtdeBackend:
     def _movel_job(
         self, a: _Arm, poses: np.ndarray, speed: float, accel: float, deadline_s: float
     ) -> Callable[[], None]:
-        # blend inside the stroke only: touch down and lift off exactly (radius 0 there)
-        radii = np.zeros(poses.shape[0])
-        if poses.shape[0] > 4:
-            radii[1:-1] = blend_radii(poses[1:-1], self._cfg.motion.blend_m)
-        path = [
-            list(map(float, p)) + [speed, accel, float(r)]
-            for p, r in zip(poses, radii, strict=True)
-        ]
+        path = movel_path_list(poses, speed, accel, self._cfg.motion.blend_m)
         poll_s = self._cfg.safety.poll_period_s
         name = a.name
         kick = self._kicker()
