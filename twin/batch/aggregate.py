@@ -115,9 +115,11 @@ METRICS: dict[str, Callable[[Mapping[str, Any]], float | None]] = {
     "actions": lambda r: _get(r, "actions"),
     "sim_time_s": lambda r: _get(r, "sim_time_s"),
     "wall_time_s": lambda r: _get(r, "wall_time_s"),
-    "density": lambda r: _get(r, "density.mean", "density_mean", "density", "cohesion.density"),
+    "density": lambda r: _get(
+        r, "cohesion.density_mean", "density.mean", "density_mean", "density"
+    ),
     "regularity": lambda r: _get(
-        r, "regularity.mean", "regularity_mean", "regularity", "cohesion.regularity"
+        r, "cohesion.regularity_mean", "regularity.mean", "regularity_mean", "regularity"
     ),
     "cohesiveness": lambda r: _get(r, "cohesion.mean"),
     "cohesion_initial": lambda r: _get(r, "cohesion.initial"),

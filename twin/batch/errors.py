@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+from twin.errors import TwinError
+
 
 class BatchError(Exception):
     """Base class of every error the batch evaluation engine raises."""
 
 
-class InvalidJobSpec(BatchError, ValueError):  # noqa: N818 (domain names, as planner.errors)
-    """A job specification has a bad field (range, type, unknown name, bad dotted path)."""
+class InvalidJobSpec(BatchError, TwinError):  # noqa: N818 (domain names, as planner.errors)
+    """A job specification has a bad field (range, type, unknown name, bad dotted path).
+
+    Also a :class:`twin.errors.TwinError` (hence a ``ValueError``), like the twin's input checks.
+    """
 
 
 class JobNotFound(BatchError, KeyError):  # noqa: N818 (domain names, as planner.errors)
