@@ -174,8 +174,8 @@ def test_image_path_matches_sim_path_within_a_pixel(seed):
         assert d.max() <= 2.0
         assert signed_area(gi.contour) > 0 and signed_area(gs.contour) > 0
         # mask pixels vs n pi r^2: an anti-aliased edge pixel passes the saturation threshold
-        # at about 30 % coverage, widening each disc by ~0.2 px (+6 % area at r = 6.5 px)
-        assert gi.occupied_area == pytest.approx(gs.occupied_area, rel=0.09)
+        # at 25-35 % coverage (by colour), widening each disc by 0.2-0.3 px: +6-10 % area
+        assert gi.occupied_area == pytest.approx(gs.occupied_area, rel=0.12)
 
 
 def test_pixel_frame_scene_without_homography():
