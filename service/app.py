@@ -59,13 +59,15 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
             await asyncio.to_thread(
                 pool.run_on_every_thread, lambda: warm_up_refiner(pool, settings)
             )
-        app.state.engine, app.state.engine_error = evaluations.start_engine(settings)
+        app.state.engine, app.state.engine_error = await asyncio.to_thread(
+            evaluations.start_engine, settings
+        )
         try:
             yield
         finally:
             pool.shutdown()
             app.state.pool = None
-            evaluations.stop_engine(app.state.engine)
+            await asyncio.to_thread(evaluations.stop_engine, app.state.engine)
             app.state.engine = None
 
     app = FastAPI(
@@ -100,9 +102,9 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         ("POST", "/v1/cohesion"): (*_BODY, *auth),
         ("POST", "/v1/plan"): (*_BODY, *auth, 503),
         ("POST", "/v1/refine"): (*_BODY, *auth, 503),
-        ("POST", "/v1/evaluations"): (*_BODY, *auth, 503),
-        ("GET", "/v1/evaluations/{id}"): (*auth, 404, 503),
-        ("DELETE", "/v1/evaluations/{id}"): (*auth, 404, 503),
+        ("POST", "/v1/evaluations"): (*_BODY, *auth, 409, 503),
+        ("GET", "/v1/evaluations/{id}"): (*auth, 404, 422, 503),
+        ("DELETE", "/v1/evaluations/{id}"): (*auth, 404, 422, 503),
     }
     install_openapi(
         app,

@@ -32,6 +32,7 @@ _HTTP_TITLES = {
     404: "Not Found",
     405: "Method Not Allowed",
     406: "Not Acceptable",
+    409: "Conflict",
     413: "Content Too Large",
     415: "Unsupported Media Type",
     422: "Unprocessable Content",
@@ -97,6 +98,13 @@ class NotFoundError(ServiceError):
 
     status = 404
     slug = "not-found"
+
+
+class ConflictError(ServiceError):
+    """The request conflicts with an existing resource (e.g. an idempotency key)."""
+
+    status = 409
+    slug = "conflict"
 
 
 class OverloadedError(ServiceError):

@@ -24,6 +24,7 @@ _DESCRIPTIONS = {
     "401": "Missing or wrong bearer token",
     "404": "No such resource",
     "405": "Method not allowed",
+    "409": "Conflicts with an existing resource",
     "413": "Request body too large",
     "415": "Unsupported media type",
     "422": "Invalid values",

@@ -150,6 +150,7 @@ class EvaluationRequest(BaseModel):
     """``POST /v1/evaluations``: seeds [a, b) for each strategy."""
 
     model_config = _STRICT
+    idempotency_key: str | None = Field(default=None, min_length=1, max_length=200)
     seeds: tuple[
         Annotated[StrictInt, Field(ge=0, le=2**31)], Annotated[StrictInt, Field(ge=0, le=2**31)]
     ]
@@ -234,7 +235,13 @@ class EvaluationStatus(BaseModel):
     id: str
     status: Literal["queued", "running", "completed", "partial", "failed", "cancelled"]
     progress: Progress
-    results: dict[str, Any] | None = None
+    results: dict[str, Any] | None = Field(
+        default=None, description='{"episodes": [...], "aggregates": {...}} once finished'
+    )
+    failed: int = 0
+    running: int = 0
+    rollouts_per_s: float | None = None
+    eta_s: float | None = None
 
 
 class Health(BaseModel):

@@ -34,8 +34,10 @@ class ServiceSettings(BaseSettings):
         warm_up: build each worker thread's default MPC solver before serving (about 1-3 s
             per thread) so the first planning request does not pay for it.
         evaluations: start the evaluation engine (worker processes) with the app.
-        evaluations_db: SQLite file of the evaluation job store (None: the engine's default).
+        evaluations_db: SQLite file of the evaluation job store (None:
+            ``$XDG_STATE_HOME/sheepdog/evaluations.sqlite``).
         evaluation_workers: worker processes of the evaluation engine.
+        evaluation_task: ``module:function`` of the rollout each evaluation task runs.
     """
 
     model_config = SettingsConfigDict(env_prefix="SHEEPDOG_", frozen=True, extra="ignore")
@@ -57,6 +59,7 @@ class ServiceSettings(BaseSettings):
     evaluations: bool = True
     evaluations_db: str | None = None
     evaluation_workers: int = Field(default=1, ge=1, le=64)
+    evaluation_task: str = "twin.rollout:run_episode"
 
     @field_validator("api_key")
     @classmethod
