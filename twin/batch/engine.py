@@ -55,6 +55,7 @@ class EvaluationEngine:
         heartbeat_s: lease renewal interval (None: ``lease_s / 4``).
         max_attempts: attempts per rollout before it is marked failed.
         poll_s: polling interval of workers and of :meth:`run`.
+        task_timeout_s: longest one rollout may run before its attempt fails (None: no limit).
         ray_address: Ray cluster address (None: ``RAY_ADDRESS`` or a local instance).
         ray_num_cpus: CPUs of a local Ray instance (None: all).
         check_task: on submit, check that the task function's module can be found.
@@ -70,6 +71,7 @@ class EvaluationEngine:
         heartbeat_s: float | None = None,
         max_attempts: int = 3,
         poll_s: float = 0.2,
+        task_timeout_s: float | None = None,
         ray_address: str | None = None,
         ray_num_cpus: int | None = None,
         check_task: bool = True,
@@ -83,7 +85,7 @@ class EvaluationEngine:
         self.store = JobStore(store_path)
         self.backend = backend
         self.workers = workers or default_workers()
-        self.settings = WorkerSettings(lease_s, heartbeat_s, max_attempts, poll_s)
+        self.settings = WorkerSettings(lease_s, heartbeat_s, max_attempts, poll_s, task_timeout_s)
         self._ray_address, self._ray_num_cpus = ray_address, ray_num_cpus
         self._check_task = check_task
         self._pool: WorkerPool | None = None

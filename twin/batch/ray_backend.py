@@ -109,6 +109,7 @@ class RayRunner:
         self._init()
         ray, s = self._ray, self._s
         inflight: dict[Any, ClaimedTask] = {}
+        started: dict[Any, float] = {}
         last_beat = time.time()
         cap = self.capacity()
         while True:
@@ -117,7 +118,8 @@ class RayRunner:
                 claimed = self._store.claim(self._owner, s.lease_s, s.max_attempts, job_id)
                 if claimed is None:
                     break
-                inflight[self._remote.remote(claimed)] = claimed
+                ref = self._remote.remote(claimed)
+                inflight[ref], started[ref] = claimed, time.monotonic()
             if not inflight:
                 if stopping or (job_id is not None and self._job_open(job_id) == 0):
                     return
@@ -126,7 +128,17 @@ class RayRunner:
                 continue
             ready, _ = ray.wait(list(inflight), num_returns=1, timeout=s.poll_s)
             for ref in ready:
+                started.pop(ref, None)
                 self._finish(ref, inflight.pop(ref))
+            if s.task_timeout_s is not None:
+                for ref in [
+                    r for r, t0 in started.items() if time.monotonic() - t0 > s.task_timeout_s
+                ]:
+                    ray.cancel(ref, force=True)
+                    c = inflight.pop(ref)
+                    del started[ref]
+                    msg = f"TimeoutError: rollout exceeded task_timeout_s={s.task_timeout_s} s"
+                    self._store.fail(self._owner, c.job_id, c.task.task_id, msg, s.max_attempts)
             if time.time() - last_beat >= s.heartbeat_interval_s:
                 last_beat = time.time()
                 for c in inflight.values():

@@ -41,12 +41,16 @@ class WorkerSettings:
         heartbeat_s: interval of lease renewals (default: a quarter of the lease).
         max_attempts: attempts per task before it is marked failed.
         poll_s: sleep between claims when no task is ready.
+        task_timeout_s: longest a rollout may run (None: no limit). A local worker past it
+            records the failed attempt and ends its own process (the supervisor starts a new
+            one); the Ray backend cancels the Ray task.
     """
 
     lease_s: float = 30.0
     heartbeat_s: float | None = None
     max_attempts: int = 3
     poll_s: float = 0.2
+    task_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.lease_s) and self.lease_s > 0):
@@ -58,6 +62,9 @@ class WorkerSettings:
             raise InvalidJobSpec(f"max_attempts must be 1..100, got {self.max_attempts}")
         if not (math.isfinite(self.poll_s) and 0 < self.poll_s <= 60):
             raise InvalidJobSpec(f"poll_s must be in (0, 60], got {self.poll_s}")
+        to = self.task_timeout_s
+        if to is not None and not (math.isfinite(to) and to > 0):
+            raise InvalidJobSpec(f"task_timeout_s must be > 0 or None, got {to}")
 
     @property
     def heartbeat_interval_s(self) -> float:
@@ -128,8 +135,17 @@ class _Heartbeat(threading.Thread):
         self.lost = False
 
     def run(self) -> None:
-        c = self._claimed
-        while not self._stop_evt.wait(self._s.heartbeat_interval_s):
+        c, s = self._claimed, self._s
+        deadline = None if s.task_timeout_s is None else time.monotonic() + s.task_timeout_s
+        interval = s.heartbeat_interval_s
+        if deadline is not None:
+            interval = min(interval, s.task_timeout_s / 4)
+        while not self._stop_evt.wait(interval):
+            if deadline is not None and time.monotonic() > deadline:
+                msg = f"TimeoutError: rollout exceeded task_timeout_s={s.task_timeout_s} s"
+                log.error("task %s: %s; ending worker %d", c.task.task_id, msg, os.getpid())
+                self._store.fail(self._owner, c.job_id, c.task.task_id, msg, s.max_attempts)
+                os._exit(75)  # the rollout cannot be interrupted in-process; the pool restarts us
             try:
                 if not self._store.heartbeat(
                     self._owner, c.job_id, c.task.task_id, self._s.lease_s

@@ -206,3 +206,19 @@ def test_ray_backend_without_ray_installed_is_reported(make_engine, monkeypatch)
     with pytest.raises(BackendUnavailable, match="pip install 'sheepdog\\[ray\\]'"):
         engine.run(info.id, timeout_s=30)
     assert engine.status(info.id).status == "queued"
+
+
+def test_a_hung_rollout_times_out_and_the_job_still_finishes(make_engine):
+    engine = make_engine(workers=1, max_attempts=2, task_timeout_s=0.6, heartbeat_s=0.1)
+    info = engine.submit(
+        _spec(
+            seeds=(0, 2),
+            strategies=("herd",),
+            task="twin.batch.testing:sleepy_rollout",
+            params={"sleep_s": [30.0]},
+        )
+    )
+    st = engine.run(info.id, timeout_s=60)
+    assert st.status == "failed" and st.failed == 2
+    for f in st.results["failures"]:
+        assert f["attempts"] == 2 and "task_timeout_s=0.6" in f["error"]
