@@ -15,6 +15,7 @@ placed touching a neighbour), ``"scatter"`` (uniform over the image), ``"cluster
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,8 +126,12 @@ def render_discs(
     seed: int = 0,
     table_grey: int = 140,
     noise: float = 2.0,
+    colours_hsv: Sequence[tuple[float, float, float]] | None = None,
 ) -> SyntheticImage:
-    """Draw discs at the given centres (pixels) on a grey table; colours drawn from the palette.
+    """Draw discs at the given centres (pixels) on a grey table.
+
+    Colours come from ``colours_hsv`` (one (hue degrees, saturation, value) per disc) or,
+    when None, at random from ``PALETTE_HSV``.
 
     Raises:
         InvalidInput: bad size or centres.
@@ -139,9 +144,15 @@ def render_discs(
     canvas = np.full((H, W, 3), float(table_grey))
     reach = int(math.ceil(radius_px)) + 2
     off = np.arange(-reach, reach + 1)
-    for u, v in centres:
-        h, s, val = PALETTE_HSV[int(rng.integers(len(PALETTE_HSV)))]
-        colour = np.array(_hsv_to_rgb(h + rng.uniform(-5, 5), s, val * rng.uniform(0.9, 1.0)))
+    if colours_hsv is not None and len(colours_hsv) != len(centres):
+        raise InvalidInput(f"colours_hsv needs {len(centres)} entries, got {len(colours_hsv)}")
+    for k, (u, v) in enumerate(centres):
+        if colours_hsv is None:
+            h, s, val = PALETTE_HSV[int(rng.integers(len(PALETTE_HSV)))]
+            h, val = h + rng.uniform(-5, 5), val * rng.uniform(0.9, 1.0)
+        else:
+            h, s, val = colours_hsv[k]
+        colour = np.array(_hsv_to_rgb(h, s, val))
         us = np.clip(int(round(u)) + off, 0, W - 1)
         vs = np.clip(int(round(v)) + off, 0, H - 1)
         dist = np.hypot(us[None, :] - u, vs[:, None] - v)

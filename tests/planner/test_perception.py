@@ -1,0 +1,154 @@
+"""Particle detection on synthetic images with known centres, and hostile images."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+
+from planner.errors import InvalidInput, NoParticlesFound
+from planner.perception import HueRange, SegmentationSettings, detect_particles
+from planner.scene import scene_from_image
+from planner.synthetic import PALETTE_HSV, make_scene_image, render_discs
+
+
+@pytest.mark.parametrize("n", [74, 95, 128, 140, 500])
+def test_count_within_two_percent(n, pile_images):
+    synthetic = pile_images[n]
+    truth = synthetic.centres_px
+    gaps = np.linalg.norm(truth[:, None] - truth[None, :], axis=2) + np.eye(n) * 1e9
+    touching = int(np.sum(gaps.min(axis=1) < 2 * synthetic.radius_px + 0.5))
+    assert touching >= 0.2 * n  # the images do hold touching discs
+    detection = detect_particles(synthetic.image)
+    assert abs(detection.centres_px.shape[0] - n) <= 0.02 * n
+    # each true centre has a detection within 1.5 px (98 % of them at least)
+    d = np.linalg.norm(truth[:, None] - detection.centres_px[None, :], axis=2).min(axis=1)
+    assert np.mean(d < 1.5) >= 0.98
+    assert detection.radius_px == pytest.approx(synthetic.radius_px, rel=0.1)
+
+
+@pytest.mark.parametrize("n", [74, 140, 500])
+def test_contours_enclose_every_particle_centre(n, pile_images):
+    synthetic = pile_images[n]
+    scene = scene_from_image(synthetic.image)
+    outlines = [shapely.Polygon(g.contour) for g in scene.groups]
+    for centre in synthetic.centres_px:
+        p = shapely.Point(centre)
+        assert any(o.contains(p) for o in outlines), centre
+    assert abs(scene.particle_count - n) <= 0.02 * n
+    counts = [g.particle_count for g in scene.groups]
+    assert counts == sorted(counts, reverse=True)
+
+
+def test_configured_radius_and_occupied_area():
+    synthetic = make_scene_image(40, seed=4, layout="scatter", touching_fraction=0.0)
+    detection = detect_particles(synthetic.image, SegmentationSettings(particle_radius_px=6.0))
+    assert detection.radius_px == 6.0
+    assert detection.centres_px.shape[0] == 40
+    per_disc = detection.occupied_area_px / 40
+    assert np.pi * 6.0**2 * 0.95 < per_disc < np.pi * 6.6**2
+    assert detection.mask.shape == synthetic.image.shape[:2]
+    assert detection.mask.dtype == np.uint8
+
+
+def test_several_hue_ranges_select_colours():
+    centres = np.array([[40.0 + 45 * k, 60.0] for k in range(7)])
+    synthetic = render_discs(centres, 8.0, size=(120, 360), seed=0, colours_hsv=PALETTE_HSV)
+    red_and_pink = HueRange(320.0, 15.0)  # wraps through 0: red (0) and pink (330)
+    blue = HueRange(190.0, 230.0)
+    only = detect_particles(synthetic.image, SegmentationSettings(colours=(red_and_pink, blue)))
+    found = sorted(round(u) for u in only.centres_px[:, 0])
+    hues = [h for h, _, _ in PALETTE_HSV]
+    expected = sorted(round(centres[k, 0]) for k, h in enumerate(hues) if h in (0.0, 210.0, 330.0))
+    assert found == expected
+    assert detect_particles(synthetic.image).centres_px.shape[0] == 7
+    # a saturation threshold above every palette colour finds nothing
+    with pytest.raises(NoParticlesFound):
+        detect_particles(
+            synthetic.image, SegmentationSettings(colours=(HueRange(saturation_min=0.99),))
+        )
+
+
+def test_any_hue_range_has_one_interval_and_wrap_has_two():
+    assert len(HueRange().bounds()) == 1
+    assert len(HueRange(340.0, 20.0).bounds()) == 2
+    lo, hi = HueRange(100.0, 140.0, 0.5, 0.2).bounds()[0]
+    assert (lo[0], hi[0], lo[1], lo[2]) == (50, 70, 128, 51)
+
+
+def test_empty_and_black_images():
+    grey = np.full((120, 160, 3), 128, np.uint8)
+    for image in (grey, np.zeros((120, 160, 3), np.uint8), np.full((120, 160, 3), 255, np.uint8)):
+        with pytest.raises(NoParticlesFound):
+            detect_particles(image)
+        with pytest.raises(NoParticlesFound):
+            scene_from_image(image)
+
+
+@pytest.mark.parametrize("count", [1, 2])
+def test_one_or_two_particles_are_too_few_for_a_scene(count):
+    synthetic = render_discs(np.array([[50.0, 60.0], [120.0, 60.0]])[:count], 7.0)
+    assert detect_particles(synthetic.image).centres_px.shape[0] == count
+    with pytest.raises(NoParticlesFound, match="at least 3"):
+        scene_from_image(synthetic.image)
+    scene = scene_from_image(synthetic.image, min_particles=1)
+    assert scene.particle_count == count
+
+
+@pytest.mark.parametrize(
+    "image",
+    [
+        np.zeros((120, 160, 3), np.float32),
+        np.zeros((120, 160, 3), np.uint16),
+        np.zeros((120, 160), np.uint8),
+        np.zeros((120, 160, 4), np.uint8),
+        np.zeros((120, 160, 1), np.uint8),
+        np.zeros((4, 4, 3), np.uint8),
+        np.zeros((0, 0, 3), np.uint8),
+        [[[0, 0, 0]]],
+        "image.png",
+        None,
+    ],
+)
+def test_wrong_image_types(image):
+    with pytest.raises(InvalidInput, match="image"):
+        detect_particles(image)  # type: ignore[arg-type]
+
+
+def test_tiny_specks_are_not_particles():
+    image = np.full((100, 100, 3), 128, np.uint8)
+    image[50, 50] = (255, 0, 0)  # one saturated pixel
+    with pytest.raises(NoParticlesFound):
+        detect_particles(image)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"colours": ()},
+        {"colours": ("red",)},
+        {"particle_radius_px": 0.5},
+        {"particle_radius_px": float("nan")},
+        {"min_area_fraction": 1.5},
+        {"min_radius_px": 0.0},
+    ],
+)
+def test_bad_settings(kwargs):
+    with pytest.raises(InvalidInput):
+        SegmentationSettings(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"hue_min_deg": -1.0}, {"hue_max_deg": 400.0}, {"saturation_min": 2.0}, {"value_min": -0.1}],
+)
+def test_bad_hue_ranges(kwargs):
+    with pytest.raises(InvalidInput):
+        HueRange(**kwargs)
+
+
+def test_detection_does_not_modify_the_image():
+    synthetic = make_scene_image(30, seed=9)
+    before = synthetic.image.copy()
+    detect_particles(synthetic.image)
+    np.testing.assert_array_equal(before, synthetic.image)
