@@ -27,6 +27,7 @@ class ArmStatus:
     safety_mode: int
     protective_stop: bool
     emergency_stop: bool
+    program_running: bool = True  # the RTDE control script runs on the controller
 
     @property
     def ok(self) -> bool:
@@ -36,6 +37,7 @@ class ArmStatus:
             and not self.protective_stop
             and not self.emergency_stop
             and self.safety_mode in SAFETY_MODES_OK
+            and self.program_running
         )
 
     def describe(self) -> str:
@@ -48,6 +50,8 @@ class ArmStatus:
             return f"{self.arm} arm protective-stopped"
         if self.safety_mode not in SAFETY_MODES_OK:
             return f"{self.arm} arm in safety mode {self.safety_mode}"
+        if not self.program_running:
+            return f"{self.arm} arm: the RTDE control script is not running (stopped?)"
         return f"{self.arm} arm ok"
 
 

@@ -159,6 +159,7 @@ class UrRtdeBackend:
                 int(r.getSafetyMode()),
                 bool(r.isProtectiveStopped()),
                 bool(r.isEmergencyStopped()),
+                bool(c.isProgramRunning()) if connected else False,
             )
 
         return a.worker.call(poll, self._cfg.safety.call_timeout_s, "safety poll")
@@ -361,6 +362,8 @@ class UrRtdeBackend:
 def _check_receive(name: str, r: Any, c: Any) -> None:
     if not (r.isConnected() and c.isConnected()):
         raise RobotFault(f"{name} arm disconnected")
+    if not c.isProgramRunning():
+        raise RobotFault(f"{name} arm: the RTDE control script is not running (stopped?)")
     if r.isEmergencyStopped():
         raise RobotFault(f"{name} arm emergency-stopped")
     if r.isProtectiveStopped():

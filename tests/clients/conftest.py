@@ -58,6 +58,7 @@ class FakeRobot:
         self.hang_calls: set[str] = set()
         self.fault_after_polls: tuple[int, str] | None = None  # (polls, "protective"|"estop"|...)
         self.polls = 0
+        self.program_stopped = False
         self.path: list = []
         self.index = -1
         self.last_end = -1
@@ -76,6 +77,8 @@ class FakeRobot:
             self.estop, self.safety_mode = True, 7
         elif kind == "disconnect":
             self.connected = False
+        elif kind == "program":
+            self.program_stopped = True
         self.path, self.index = [], -1
 
 
@@ -144,6 +147,9 @@ class FakeControl:
 
     def isConnected(self):
         return self.r.connected
+
+    def isProgramRunning(self):
+        return self.r.connected and not self.r.program_stopped
 
     def stopScript(self):
         self.r.record("stopScript")

@@ -90,7 +90,7 @@ def test_connect_hang_hits_our_deadline(example_dict, fake_cell, make_config):
     be.close()
 
 
-@pytest.mark.parametrize("kind", ["protective", "estop", "disconnect"])
+@pytest.mark.parametrize("kind", ["protective", "estop", "disconnect", "program"])
 @pytest.mark.parametrize("where", [LEFT, RIGHT])
 def test_fault_mid_path_stops_both_and_sends_nothing_more(
     example_dict, fake_cell, make_config, kind, where
