@@ -1,0 +1,91 @@
+"""`sheepdog analyze`: JSON with the spec's fields, the overlay, and bad files exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from planner.synthetic import make_scene_image
+from sheepdog.cli import main
+
+
+@pytest.fixture(scope="module")
+def pile_png(tmp_path_factory):
+    synthetic = make_scene_image(60, seed=21)
+    path = tmp_path_factory.mktemp("img") / "pile.png"
+    assert cv2.imwrite(str(path), cv2.cvtColor(synthetic.image, cv2.COLOR_RGB2BGR))
+    return path, synthetic
+
+
+def test_json_output_has_spec_fields(pile_png, capsys):
+    path, synthetic = pile_png
+    assert main(["analyze", str(path), "--json", "--harmonics", "7"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["main_group"] == 0
+    total = sum(g["particle_count"] for g in data["groups"])
+    assert abs(total - 60) <= 1
+    g = data["groups"][0]
+    assert g["fourier"]["harmonics"] == 7
+    assert len(g["fourier"]["coefficients"]) == 15
+    assert set(g["cohesion"]) == {"density", "regularity", "cohesiveness"}
+    for key in ("contour", "area", "occupied_area", "centroid"):
+        assert key in g
+    assert 0.0 <= g["cohesion"]["cohesiveness"] <= 1.0
+
+
+def test_summary_and_overlay(pile_png, tmp_path, capsys):
+    path, synthetic = pile_png
+    out = tmp_path / "sub" / "overlay.png"
+    assert main(["analyze", str(path), "--overlay", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "group 0 (main)" in text and "cohesiveness" in text
+    overlay = cv2.imread(str(out))
+    assert overlay is not None and overlay.shape == synthetic.image.shape
+    blue = (overlay[:, :, 0] > 200) & (overlay[:, :, 1] < 80) & (overlay[:, :, 2] < 80)
+    assert blue.sum() > 100  # the expanded contour is drawn in blue
+
+
+def test_missing_file_exits_two(tmp_path, capsys):
+    assert main(["analyze", str(tmp_path / "nope.png")]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("content", [b"", b"\x89PNG\r\n\x1a\n garbage", b"hello world" * 10])
+def test_corrupt_file_exits_two(tmp_path, content, capsys):
+    path = tmp_path / "bad.png"
+    path.write_bytes(content)
+    assert main(["analyze", str(path)]) == 2
+    assert "bad.png" in capsys.readouterr().err
+
+
+def test_directory_exits_two(tmp_path):
+    assert main(["analyze", str(tmp_path)]) == 2
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--harmonics", "0"],
+        ["--harmonics", "65"],
+        ["--samples", "2"],
+        ["--harmonics", "x"],
+        ["--radius-px", "-3"],
+        ["--overlay", "out.gif"],
+    ],
+)
+def test_bad_options_exit_two(pile_png, extra, capsys):
+    path, _ = pile_png
+    assert main(["analyze", str(path), *extra]) == 2
+    assert capsys.readouterr().err
+
+
+def test_empty_table_exits_one(tmp_path, capsys):
+    path = tmp_path / "grey.png"
+    cv2.imwrite(str(path), np.full((120, 160, 3), 128, np.uint8))
+    assert main(["analyze", str(path), "--json"]) == 1
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == {"groups": [], "main_group": None}
+    assert "no particle" in captured.err
