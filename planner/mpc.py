@@ -21,7 +21,7 @@ import logging
 import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import casadi as ca
@@ -84,6 +84,15 @@ def _check_start(start: object) -> np.ndarray:
 
 
 @dataclass
+class _Built:
+    """One built problem size: the NLP, its deadline callback and its solvers by name."""
+
+    problem: MPCProblem
+    callback: DeadlineCallback
+    solvers: dict[str, ca.Function]
+
+
+@dataclass
 class _Warm:
     """Last solution, kept to warm-start the next call."""
 
@@ -105,28 +114,35 @@ class MPCRefiner:
 
     def __init__(self, settings: MPCSettings | None = None) -> None:
         self.settings = settings if settings is not None else MPCSettings()
-        self._problem: MPCProblem | None = None
-        self._solvers: dict[str, ca.Function] = {}
-        self._callback: DeadlineCallback | None = None
+        self._built: dict[int, _Built] = {}
         self._warm: _Warm | None = None
         self._lock = threading.Lock()
         self._guess_radius = self.settings.clearance_m
 
+    def wall_slots(self, n_walls: int) -> int:
+        """Wall slots of the problem used for ``n_walls`` walls: 2, 4, 8, ... up to
+        ``max_walls`` (each size is built once, on first use; unused slots are switched off)."""
+        slots = 2
+        while slots < n_walls:
+            slots *= 2
+        return min(slots, self.settings.max_walls) if n_walls <= self.settings.max_walls else slots
+
+    def _get(self, slots: int) -> _Built:
+        if slots not in self._built:
+            prob = build_problem(replace(self.settings, max_walls=slots))
+            cb = DeadlineCallback(f"mpc_deadline_{slots}", prob.n_w, prob.n_g, prob.n_p)
+            self._built[slots] = _Built(prob, cb, {})
+        built = self._built[slots]
+        for name in self._solver_names():
+            if name not in built.solvers:
+                built.solvers[name] = build_solver(name, built.problem, built.callback)
+        return built
+
     @property
     def problem(self) -> MPCProblem:
-        """The built NLP (built on first access)."""
-        if self._problem is None:
-            self._problem = build_problem(self.settings)
-            p = self._problem
-            self._callback = DeadlineCallback("mpc_deadline", p.n_w, p.n_g, p.n_p)
-        return self._problem
-
-    def _solver(self, name: str) -> ca.Function:
-        if name not in self._solvers:
-            problem = self.problem
-            assert self._callback is not None  # set together with the problem
-            self._solvers[name] = build_solver(name, problem, self._callback)
-        return self._solvers[name]
+        """The NLP for the default cell's two walls (built on first access)."""
+        with self._lock:
+            return self._get(self.wall_slots(2)).problem
 
     def reset(self) -> None:
         """Forget the warm start (the next call starts from the path)."""
@@ -181,19 +197,18 @@ class MPCRefiner:
                 raise InvalidInput("waypoints coincide with the start: nothing to refine")
             path = np.vstack([x0[:2], path])
         with self._lock:
-            self._build_all()
+            built = self._get(self.wall_slots(wl.shape[0]))
             r_tip, r_end = tightened_radii(s, float(c))
             self._guess_radius = float(max(r_tip, r_end))
-            return self._refine_locked(path, x0, wl, float(c), reference, up, time.monotonic())
+            return self._refine_locked(
+                built, path, x0, wl, float(c), reference, up, time.monotonic()
+            )
 
-    def warm_up(self) -> None:
-        """Build the problem and solvers now (about 0.5-1 s) instead of on the first call."""
+    def warm_up(self, n_walls: int = 2) -> None:
+        """Build the problem and solvers for ``n_walls`` walls now (about 0.5-1 s) instead of
+        on the first call."""
         with self._lock:
-            self._build_all()
-
-    def _build_all(self) -> None:
-        for name in self._solver_names():
-            self._solver(name)
+            self._get(self.wall_slots(n_walls))
 
     def _solver_names(self) -> list[str]:
         s = self.settings
@@ -204,6 +219,7 @@ class MPCRefiner:
 
     def _refine_locked(
         self,
+        built: _Built,
         path: np.ndarray,
         x0: np.ndarray,
         walls: np.ndarray,
@@ -213,15 +229,14 @@ class MPCRefiner:
         t0: float,
     ) -> RefinedTrajectory:
         s = self.settings
-        prob = self.problem
-        assert self._callback is not None
+        prob = built.problem
         H = s.horizon
         speed = reference_speed(path, x0, s)
         ref = reference_states(path, x0, H, s.dt_s, speed, mode)
         # unwrap the reference headings near the start heading (cost is wrap-free anyway)
         params = prob.pack_params(x0, u_prev, ref, walls, clearance)
         warm_from = self._warm.solver if self._warm is not None else ""
-        w0, lam_g0, lam_x0 = self._start_point(path, x0, walls, speed)
+        w0, lam_g0, lam_x0 = self._start_point(prob, path, x0, walls, speed)
         deadline = t0 + s.deadline_s
         names = self._solver_names()
         timed_out = False
@@ -230,8 +245,8 @@ class MPCRefiner:
             if time.monotonic() >= deadline:
                 timed_out = True
                 break
-            solver = self._solver(name)
-            self._callback.arm(deadline)
+            solver = built.solvers[name]
+            built.callback.arm(deadline)
             kwargs: dict[str, Any] = {
                 "x0": w0,
                 "p": params,
@@ -246,7 +261,7 @@ class MPCRefiner:
             sol = solver(**kwargs)
             stats = solver.stats()
             iterations = int(stats.get("iter_count", 0))
-            if self._callback.stopped or time.monotonic() > deadline:
+            if built.callback.stopped or time.monotonic() > deadline:
                 timed_out = True
                 break
             if not solver_succeeded(name, stats):
@@ -289,18 +304,17 @@ class MPCRefiner:
         )
 
     def _start_point(
-        self, path: np.ndarray, x0: np.ndarray, walls: np.ndarray, speed: float
+        self, prob: MPCProblem, path: np.ndarray, x0: np.ndarray, walls: np.ndarray, speed: float
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Initial primal (and dual) guess: the shifted last solution when this call
         continues it (start at its second state, same walls), its unshifted copy when the
         start is the same, else a guess that follows the path."""
         s = self.settings
-        prob = self.problem
         warm = self._warm
         if warm is not None and warm.walls.shape == walls.shape and np.allclose(warm.walls, walls):
             for shift in (1, 0):
                 if _same_pose(warm.states[shift], x0):
-                    return self._shifted(warm, shift)
+                    return _shifted(prob, warm, shift)
         states, controls = initial_guess(
             x0,
             path,
@@ -315,17 +329,18 @@ class MPCRefiner:
         )
         return prob.pack(states, controls), None, None
 
-    def _shifted(
-        self, warm: _Warm, shift: int
-    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        prob = self.problem
-        if shift == 0:
-            return warm.w, warm.lam_g, warm.lam_x
-        X, U = prob.unpack(warm.w)
-        w = prob.pack(np.vstack([X[1:], X[-1:]]), np.vstack([U[1:], U[-1:]]))
-        LX, LU = prob.unpack(warm.lam_x)
-        lam_x = prob.pack(np.vstack([LX[1:], LX[-1:]]), np.vstack([LU[1:], LU[-1:]]))
-        return w, shift_constraint_duals(prob, warm.lam_g), lam_x
+
+def _shifted(
+    prob: MPCProblem, warm: _Warm, shift: int
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """The last solution as a start point, shifted by ``shift`` (0 or 1) stages."""
+    if shift == 0:
+        return warm.w, warm.lam_g, warm.lam_x
+    X, U = prob.unpack(warm.w)
+    w = prob.pack(np.vstack([X[1:], X[-1:]]), np.vstack([U[1:], U[-1:]]))
+    LX, LU = prob.unpack(warm.lam_x)
+    lam_x = prob.pack(np.vstack([LX[1:], LX[-1:]]), np.vstack([LU[1:], LU[-1:]]))
+    return w, shift_constraint_duals(prob, warm.lam_g), lam_x
 
 
 def reference_speed(path: np.ndarray, x0: np.ndarray, settings: MPCSettings) -> float:

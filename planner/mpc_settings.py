@@ -38,7 +38,8 @@ class MPCSettings:
         tool_length_m: crossbar length (the paper's T-tool, 0.10 m in the default cell).
         smoothing_m: width of the smooth clamp of the point-to-segment distance; the
             constraint is tightened by ``smoothing_m * ln 2`` so the true distance still holds.
-        max_walls: number of wall slots of the built problem (unused slots are switched off).
+        max_walls: most walls one call may pass; the refiner builds problems with 2, 4, 8, ...
+            wall slots on demand (unused slots are switched off), see ``wall_slots``.
         solver: ``"sqpmethod"`` (qrqp QPs, default), ``"ipopt"`` or ``"fatrop"``.
         fallback_solver: solver tried when the main one fails and time remains (or None).
         max_iter: iteration limit of sqpmethod (ipopt and fatrop get 10x: their iterations
@@ -63,7 +64,7 @@ class MPCSettings:
     clearance_m: float = 0.01
     tool_length_m: float = 0.10
     smoothing_m: float = 0.002
-    max_walls: int = 6
+    max_walls: int = 16
     solver: str = "sqpmethod"
     fallback_solver: str | None = "ipopt"
     max_iter: int = 25

@@ -210,7 +210,7 @@ def test_bad_input(refiner):
     with pytest.raises(InvalidInput, match="shape"):
         refiner.refine(ok_path, [0, 0, 0], np.zeros((2, 3)))
     with pytest.raises(InvalidInput, match="at most"):
-        refiner.refine(ok_path, [0, 0, 0], np.tile(WALLS, (5, 1, 1)))
+        refiner.refine(ok_path, [0, 0, 0], np.tile(WALLS, (9, 1, 1)))
     with pytest.raises(InvalidInput, match="length"):
         refiner.refine(ok_path, [0, 0, 0], [[[0.2, 0.1], [0.2, 0.1]]])
     with pytest.raises(InvalidInput, match="clearance"):
