@@ -89,16 +89,16 @@ def clear_of_walls(
     p = np.asarray(start, dtype=float).copy()
     half = ws.tool_length_m / 2
     opening = ws.gate_opening_m / 2 - clearance_m
-    for _ in range(3):
+    for _ in range(20):  # the heading turns as p moves back: iterate to a fixed point
         d = unit(np.asarray(toward, dtype=float) - p, np.array([1.0, 0.0]))
         bar = half * np.array([-d[1], d[0]])
         ends = np.array([p + bar, p - bar, p])
         if np.all(np.abs(ends[:, 1]) <= opening):
             break  # in front of the opening: the gate corridor is free
         excess = float(ends[:, 0].max()) - (ws.gate_x - clearance_m)
-        if excess <= 0:
+        if excess <= 1e-7:
             break
-        p[0] -= excess
+        p[0] -= excess + 1e-6
     return clamp_to_table(p, ws)
 
 
