@@ -279,9 +279,9 @@ class RequestCell(Workspace):
         return np.array(self.wall_segments, dtype=float).reshape(-1, 2, 2)
 
 
-def workspace_from_request(geom: CellGeometry) -> RequestCell:
-    """The planner ``Workspace`` of a plan request."""
-    extra: dict[str, Any] = {}
+def workspace_from_request(geom: CellGeometry, particle_radius_m: float) -> RequestCell:
+    """The planner ``Workspace`` of a plan request whose particles have this radius."""
+    extra: dict[str, Any] = {"particle_radius_m": particle_radius_m}
     if geom.tool_length is not None:
         extra["tool_length_m"] = geom.tool_length
     return RequestCell(gate_point=geom.gate, wall_segments=tuple(geom.walls), **extra)

@@ -65,11 +65,12 @@ def _scene_job(
     scene = scene_from_request(body, settings)
     if scene.frame != "table":
         raise InvalidRequestError(
-            "planning needs the table frame: give H_table_pixel with the image or configure "
+            "planning needs the table frame: give the homography H_table_pixel with the image "
+            "or configure "
             "SHEEPDOG_H_TABLE_PIXEL"
         )
     geom: CellGeometry = body.options if isinstance(body, ImageUpload) else body
-    workspace = workspace_from_request(geom)
+    workspace = workspace_from_request(geom, float(scene.particle_radius))
     action, index = decide(scene, workspace)
     return geom, workspace, action, scene.groups[index]
 

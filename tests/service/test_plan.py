@@ -1,0 +1,128 @@
+"""``POST /v1/plan``: action choice, candidates that end at the gate, a wall-safe refinement."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Point
+
+GATE = [0.2, 0.0]
+
+
+def _body(h, centre, n=140, **extra):
+    pts = h.pile(n, 0.0065) - h.pile(n, 0.0065).mean(axis=0) + centre
+    return {
+        "particles": pts.tolist(),
+        "particle_radius": 0.0065,
+        "gate": GATE,
+        "walls": h.GATE_WALLS,
+        **extra,
+    }, pts
+
+
+@pytest.fixture(scope="module")
+def plan_client():
+    from starlette.testclient import TestClient
+
+    from service.app import create_app
+    from service.settings import ServiceSettings
+
+    app = create_app(ServiceSettings(evaluations=False, workers=2))  # with solver warm-up
+    with TestClient(app, raise_server_exceptions=False) as c:
+        yield c
+
+
+def test_far_pile_is_herded_near_compact_pile_is_pushed(plan_client, h):
+    body, pts = _body(h, [-0.15, 0.05])
+    r = plan_client.post("/v1/plan", json=body)
+    assert r.status_code == 200, r.text
+    d = r.json()
+    assert np.linalg.norm(pts.mean(axis=0) - GATE) > 0.3
+    assert d["action"] == "herd"
+    body, pts = _body(h, [0.09, 0.0], n=60)
+    r = plan_client.post("/v1/plan", json=body)
+    assert r.status_code == 200, r.text
+    d = r.json()
+    assert np.linalg.norm(pts.mean(axis=0) - GATE) < 0.15  # the rules' near_gate_m
+    assert d["cohesion"]["cohesiveness"] > 0.5  # a hexagonal pile is compact
+    assert d["action"] == "push"
+
+
+def test_candidates_end_at_the_gate_and_refinement_clears_walls(plan_client, h):
+    body, pts = _body(h, [-0.1, -0.05], farthest_points=4, horizon=40)
+    r = plan_client.post("/v1/plan", json=body)
+    assert r.status_code == 200, r.text
+    d = r.json()
+    assert 1 <= len(d["candidates"]) <= 4
+    assert 0 <= d["selected"] < len(d["candidates"])
+    for cand in d["candidates"]:
+        np.testing.assert_allclose(cand[-1], GATE, atol=1e-9)
+    ref = d["refined"]
+    assert ref["status"] == "optimal"
+    assert len(ref["states"]) == 41 and len(ref["controls"]) == 40
+    walls = [LineString(w) for w in h.GATE_WALLS]
+    clearance = min(w.distance(Point(s[:2])) for s in ref["states"] for w in walls)
+    assert clearance > 0.0
+    assert ref["min_clearance"] <= clearance + 1e-6
+
+
+def test_start_pose_is_respected(plan_client, h):
+    body, _ = _body(h, [-0.15, 0.0], start=[-0.3, 0.1, 0.0])
+    d = plan_client.post("/v1/plan", json=body).json()
+    np.testing.assert_allclose(d["refined"]["states"][0], [-0.3, 0.1, 0.0], atol=1e-6)
+
+
+def test_plan_from_an_image_needs_a_homography(plan_client, h):
+    r_px = 9.0
+    centres = h.pile(40, r_px) + [300.05, 240]
+    png = h.encode(h.disc_image(centres, r_px))
+    form = {"gate": "[0.2, 0.0]", "walls": str(h.GATE_WALLS)}
+    files = {"image": ("s.png", png, "image/png")}
+    r = plan_client.post("/v1/plan", files=files, data=form)
+    assert r.status_code == 422
+    assert "homography" in h.problem_of(r)["detail"]
+    H = [[0.001, 0.0, -0.4], [0.0, -0.001, 0.24], [0.0, 0.0, 1.0]]  # 1 mm / px
+    r = plan_client.post("/v1/plan", files=files, data={**form, "H_table_pixel": str(H)})
+    assert r.status_code == 200, r.text
+    assert r.json()["action"] in ("herd", "push")
+
+
+def test_plan_bad_requests(plan_client, h):
+    body, _ = _body(h, [-0.1, 0.0])
+    for bad in (
+        {**body, "gate": [0.2]},
+        {**body, "walls": [[[0, 0], [0, 0], [1, 1]]]},
+        {**body, "horizon": 1000},
+        {**body, "farthest_points": 0},
+        {**body, "tool_length": -0.1},
+        {**body, "start": [0, 0, "NaN"]},
+    ):
+        text = json.dumps(bad).replace('"NaN"', "NaN")
+        r = plan_client.post("/v1/plan", content=text, headers={"content-type": "application/json"})
+        assert r.status_code == 422, r.text
+        h.problem_of(r)
+    no_gate = {k: v for k, v in body.items() if k != "gate"}
+    assert plan_client.post("/v1/plan", json=no_gate).status_code == 422
+
+
+def test_motion_past_the_deadline_reports_timeout(make_client, h, monkeypatch):
+    from service.routes import plan as plan_route
+
+    real = plan_route._motion_job
+
+    def slow(*args):
+        time.sleep(1.0)
+        return real(*args)
+
+    monkeypatch.setattr(plan_route, "_motion_job", slow)
+    client = make_client(solve_deadline_s=0.5)
+    body, _ = _body(h, [-0.1, 0.0], n=30)
+    r = client.post("/v1/plan", json=body)
+    assert r.status_code == 200, r.text
+    d = r.json()
+    assert d["refined"]["status"] == "timeout"
+    assert d["candidates"] == [] and d["selected"] is None
+    assert d["action"] in ("herd", "push")
