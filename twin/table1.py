@@ -274,6 +274,8 @@ def evolution_figure(rows: Sequence[Row], path: Path, averaged: bool) -> Path:
             ax.set_ylim(0, 1.05)
             ax.set_xlabel("episode progress" if averaged else "observation")
     axes[0][0].legend(fontsize=7)
+    how = "mean over seeds" if averaged else "one seed per strategy"
+    fig.suptitle(f"Cohesion over the episode (paper's Fig. 6), {how}")
     fig.tight_layout()
     fig.savefig(path)
     return path
@@ -300,6 +302,7 @@ def sweep_figure(rows: Sequence[Row], path: Path) -> Path:
             ax.set_xlabel(key)
             ax.set_ylabel(label)
             ax.set_ylim(0, 1.05)
+    fig.suptitle("herd: sweep of harmonics N (k = 5) and farthest points k (N = 5), 95 % intervals")
     fig.tight_layout()
     fig.savefig(path)
     return path
