@@ -116,17 +116,19 @@ def main() -> None:
 
     s = MPCSettings()
     handles = build_opti(s, walls, s.clearance_m)
-    once, per_call = [], []
+    once, per_call, ok_once, ok_call = [], [], 0, 0
     for st_, up in starts[: args.baseline_calls * 2]:
         ref = reference_states(path, st_, s.horizon, s.dt_s, 0.9 * s.v_max_mps, "path")
         guess = np.vstack([st_, ref])
         t = time.perf_counter()
-        opti_solve(handles, st_, up, ref, guess)
+        ok_once += opti_solve(handles, st_, up, ref, guess)
         once.append(time.perf_counter() - t)
     for st_, up in starts[: args.baseline_calls]:
         ref = reference_states(path, st_, s.horizon, s.dt_s, 0.9 * s.v_max_mps, "path")
         t = time.perf_counter()
-        opti_solve(build_opti(s, walls, s.clearance_m), st_, up, ref, np.vstack([st_, ref]))
+        ok_call += opti_solve(
+            build_opti(s, walls, s.clearance_m), st_, up, ref, np.vstack([st_, ref])
+        )
         per_call.append(time.perf_counter() - t)
     base_call = statistics.median(per_call)
     base_cold = statistics.median(once)
@@ -140,8 +142,11 @@ def main() -> None:
             f"{'MPCRefiner ' + solver:34s} {build:8.2f} {cold * 1e3:9.1f} {med * 1e3:12.2f} "
             f"{mx * 1e3:8.1f} {ok}/{args.steps}"
         )
-    print(f"{'Opti + ipopt, built once, cold':34s} {'':8s} {'':9s} {base_cold * 1e3:12.2f}")
-    print(f"{'Opti + ipopt, built per call':34s} {'':8s} {'':9s} {base_call * 1e3:12.2f}")
+    for label, med, ok, n in (
+        ("Opti + ipopt, built once, cold", base_cold, ok_once, len(once)),
+        ("Opti + ipopt, built per call", base_call, ok_call, len(per_call)),
+    ):
+        print(f"{label:34s} {'':18s} {med * 1e3:12.2f} {'':8s} {ok}/{n}")
     warm = rows[0][3]
     print(f"warm sqpmethod median: {warm * 1e3:.2f} ms (target <= 5 ms)")
     print(f"ratio vs Opti built per call: {base_call / warm:.1f}x (target >= 10x)")

@@ -29,9 +29,12 @@ All coordinates are metres in the table frame. Choices the paper leaves open, fi
   (the root). Weights are Euclidean lengths. Edges only go gate-wards, so every path visits
   exactly one node per level.
 * **Search and ties**: Dijkstra from each farthest point to the gate (one reverse single-source
-  run from the gate gives them all). A tiny hand-written Dijkstra over the same graph data is
-  used for speed (networkx's costs ~10x more on 15 nodes); ties between equal-length paths go
-  to the lower centroid index (nodes are relaxed in index order with a strict ``<``).
+  run from the gate over the networkx graph's own adjacency gives them all, with a tie rule we
+  control): ties between equal-length paths go to the node added to the graph first (lower
+  level, then lower index; heap ties break on insertion order, relaxation uses a strict
+  ``<``). The tests check every path length against ``networkx.dijkstra_path_length``;
+  ``benchmarks/bench_action_tree.py`` measured networkx's per-point ``dijkstra_path`` 1.2x
+  slower on k = 5, so the speed gain is small and the tie rule is the main reason.
 """
 
 from __future__ import annotations
