@@ -1,0 +1,55 @@
+"""docker/: the files are consistent (no Docker engine runs here, so nothing is built)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from sheepdog.cli import main
+
+DOCKER = Path(__file__).resolve().parents[2] / "docker"
+
+
+def test_dockerfile_is_slim_non_root_with_a_healthcheck():
+    text = (DOCKER / "Dockerfile").read_text()
+    assert "FROM python:3.11-slim" in text
+    assert "USER sheepdog" in text and "useradd" in text
+    assert "HEALTHCHECK" in text and "/healthz" in text
+    for target in ("AS service", "AS executor"):
+        assert target in text
+
+
+def test_compose_has_service_executor_and_ursim():
+    yaml = pytest.importorskip("yaml")
+    doc = yaml.safe_load((DOCKER / "compose.yaml").read_text())
+    services = doc["services"]
+    assert set(services) == {"service", "executor", "ursim"}
+    assert services["ursim"]["image"] == "universalrobots/ursim_cb3"
+    assert services["ursim"]["environment"]["ROBOT_MODEL"] == "UR3"
+    assert services["executor"]["depends_on"]["service"]["condition"] == "service_healthy"
+    for vol in services["executor"]["volumes"]:
+        assert (DOCKER / vol.split(":")[0]).exists()
+
+
+def test_rehearsal_config_validates_for_live(capsys):
+    assert main(["robot", "--config", str(DOCKER / "cell.ursim.toml"), "--live", "--check"]) == 0
+
+
+@pytest.mark.slow
+def test_rehearsal_config_dry_runs_on_the_replayed_frame(tmp_path, capsys):
+    """The rehearsal config with the in-process service: the twin executes the plan made
+    from the replayed frame, then the directory is exhausted and the run stops (exit 1)."""
+    pytest.importorskip("planner.pipeline")
+    text = (DOCKER / "cell.ursim.toml").read_text()
+    text = text.replace('url = "http://service:8000"', 'url = "in-process"')
+    text = text.replace('"/data/frames"', json.dumps(str(DOCKER / "frames")))
+    text = text.replace('latch_file = "/home/sheepdog/stop.json"', 'latch_file = ""')
+    cfg = tmp_path / "cell.toml"
+    cfg.write_text(text)
+    report = tmp_path / "r.json"
+    code = main(["robot", "--config", str(cfg), "--cycles", "2", "--report", str(report)])
+    err = capsys.readouterr().err
+    assert code == 1 and "exhausted" in err
+    assert json.loads(report.read_text())["cycles"][0]["arm"] == "left"
