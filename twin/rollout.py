@@ -40,6 +40,8 @@ from twin.strategies.base import MotionRequest, StrategyContext
 
 log = logging.getLogger(__name__)
 
+MPC_DEADLINE_S = 0.3  # outer deadline of one refinement; past it the unrefined path is used
+
 
 @dataclass(frozen=True)
 class EpisodeResult:
@@ -107,7 +109,9 @@ class EpisodeRunner:
         ws = self.cell_config.workspace
         params = dict(config.params)
         self.tree = TreeSettings(k=config.farthest_points, max_spacing_m=ws.tool_length_m)
-        self.refiner = MPCRefiner(MPCSettings(tool_length_m=ws.tool_length_m))
+        self.refiner = MPCRefiner(
+            MPCSettings(tool_length_m=ws.tool_length_m, deadline_s=MPC_DEADLINE_S)
+        )
         self.rng = np.random.default_rng([config.seed, 11])
         ctx = StrategyContext(ws, self.refiner, self.tree, params, self.rng)
         self.strategy = make_strategy(config.strategy, ctx)
@@ -201,7 +205,7 @@ class EpisodeRunner:
                 scene,
                 group,
                 None,
-                len([a for a in state_motions(state)]),
+                state.herds + state.pushes,
             )
             try:
                 motion = self.strategy.plan(request)

@@ -4,9 +4,6 @@ push when the group is close and compact, every motion refined by the MPC.
 The task planner decides between herd and push; this strategy follows it. A herd moves the
 tooltip between two consecutive waypoints of the chosen candidate ("the tool moves between
 two waypoints at a time"); a push follows the whole candidate to the gate and through it.
-
-Parameters (``params``): ``approach_m`` (0.012) how far behind the first waypoint the tool
-touches down, so it lands behind the outlying particle instead of on it.
 """
 
 from __future__ import annotations

@@ -7,10 +7,13 @@ from typing import Any
 import numpy as np
 
 from planner.tasks.actions import Herd, Push
+from planner.geometry import point_segment_distance
 from planner.workspace import Workspace
 from twin.strategies.base import Motion, StrategyContext
 
 MIN_STEP_M = 1e-3
+CROSSBAR_SAMPLES = 21
+DENSIFY_STEP_M = 0.01
 EDGE_M = 0.005  # keep the tooltip this far inside the table's edges
 BEYOND_GATE_M = 0.025  # how far past the gate plane a push may go (twin allows 0.03)
 
@@ -33,15 +36,46 @@ def drop_short_steps(path: np.ndarray, headings: np.ndarray) -> tuple[np.ndarray
     return path[keep], headings[keep]
 
 
-def with_approach(
-    path: np.ndarray, headings: np.ndarray, approach_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Prepend a touch-down point ``approach_m`` behind the first point, along its heading."""
-    if approach_m <= 0:
-        return path, headings
-    h = headings[0]
-    back = path[0] - approach_m * np.array([np.cos(h), np.sin(h)])
-    return np.vstack([back, path]), np.concatenate([[h], headings])
+def densify(path: np.ndarray, step_m: float) -> np.ndarray:
+    """The polyline (m, 2) resampled with points at most ``step_m`` apart (corners kept)."""
+    pts = [path[:1]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        k = max(1, int(np.ceil(np.linalg.norm(b - a) / step_m)))
+        pts.append(a + np.linspace(0, 1, k + 1)[1:, None] * (b - a))
+    return np.vstack(pts)
+
+
+def crossbar_clearance(
+    point: np.ndarray, heading: float, walls: np.ndarray, tool_length_m: float
+) -> float:
+    """Smallest distance (m) from the T-tool's crossbar at ``point``/``heading`` to any wall
+    segment (k, 2, 2); the crossbar is perpendicular to the heading, centred on the point."""
+    n = np.array([-np.sin(heading), np.cos(heading)])
+    bar = point + np.linspace(-0.5, 0.5, CROSSBAR_SAMPLES)[:, None] * tool_length_m * n
+    return min(float(point_segment_distance(bar, w[0], w[1]).min()) for w in walls)
+
+
+def keep_crossbar_clear(
+    path: np.ndarray,
+    headings: np.ndarray,
+    walls: np.ndarray,
+    tool_length_m: float,
+    clearance_m: float,
+) -> np.ndarray:
+    """Shift each path point sideways (along the crossbar) by the least amount that keeps the
+    whole crossbar ``clearance_m`` from every wall, so a sweep along a wall runs with the
+    crossbar's end at the wall instead of through it. Points already clear stay put; a point
+    no shift up to one tool length can clear stays put too (the MPC status says why)."""
+    out = path.copy()
+    shifts = np.concatenate([[0.0], np.repeat(np.arange(1, 41) * tool_length_m / 40, 2)])
+    shifts[2::2] *= -1
+    for i, (p, h) in enumerate(zip(path, headings, strict=True)):
+        n = np.array([-np.sin(h), np.cos(h)])
+        for s in shifts:
+            if crossbar_clearance(p + s * n, h, walls, tool_length_m) >= clearance_m:
+                out[i] = p + s * n
+                break
+    return out
 
 
 def clip_to_reach(path: np.ndarray, ws: Workspace) -> np.ndarray:
@@ -67,7 +101,10 @@ def make_motion(
     selected: int | None = None,
     refined: Any = None,
 ) -> Motion:
-    """A ``Motion`` for a tooltip path, with headings and the touch-down approach added."""
+    """A ``Motion`` for a tooltip path, with headings, clipped to where the tool may go.
+
+    The twin (and the robot client) touch down a little behind ``path[0]``.
+    """
     path = np.asarray(path, dtype=float)
     headings = path_headings(path) if headings is None else np.asarray(headings, dtype=float)
     path, headings = drop_short_steps(path, headings)
@@ -76,8 +113,6 @@ def make_motion(
         h = headings[0]
         path = np.vstack([path[0], path[0] + 0.02 * np.array([np.cos(h), np.sin(h)])])
         headings = np.array([h, h])
-    approach = float(ctx.params.get("approach_m", 0.012))
-    path, headings = with_approach(path, headings, approach)
     path = clip_to_reach(path, ctx.workspace)
     cls = Herd if kind == "herd" else Push
     action = cls(arm, path, headings, selected or 0)
@@ -91,7 +126,10 @@ def motion_from_plan(plan: Any, kind: str, arm: str, ctx: StrategyContext) -> Mo
     if refined is not None and refined.status == "optimal" and not refined.fallback:
         path, headings = refined.states[:, :2], refined.states[:, 2]
     else:
-        path, headings = np.asarray(plan.path, dtype=float), None
+        path = densify(np.asarray(plan.path, dtype=float), DENSIFY_STEP_M)
+        headings = path_headings(path)
+        ws, settings = ctx.workspace, ctx.refiner.settings
+        path = keep_crossbar_clear(path, headings, ws.walls, ws.tool_length_m, settings.clearance_m)
     return make_motion(
         kind,
         arm,
