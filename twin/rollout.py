@@ -17,8 +17,8 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from planner.action_tree import TreeSettings
 
+from planner.action_tree import TreeSettings
 from planner.errors import PlannerError
 from planner.mpc import MPCRefiner, MPCSettings
 from planner.tasks.base import Decision, TaskPlanner, decision_to_action

@@ -84,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
     row = result.row
     print(
         f"{row['particles_in_box']}/{row['particles_total']} particles in the box after "
-        f"{row['actions']} actions, {row['sim_time_s']:.1f} s sim, {row['wall_time_s']:.1f} s wall; "
+        f"{row['actions']} actions, {row['sim_time_s']:.1f} s sim, "
+        f"{row['wall_time_s']:.1f} s wall; "
         f"cohesiveness mean {_fmt(row['cohesion']['mean'])}, clusters max {row['clusters_max']}"
     )
     for name, path in paths.items():

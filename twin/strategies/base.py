@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from planner.action_tree import TreeSettings
 
+from planner.action_tree import TreeSettings
 from planner.mpc import MPCRefiner, RefinedTrajectory
 from planner.scene import Group, Scene
 from planner.tasks.actions import Herd, Push

@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import ClassVar
 
 from planner.pipeline import plan_motion
-
 from twin.strategies.base import Motion, MotionRequest, Strategy
 from twin.strategies.paths import motion_from_plan
 

@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from planner.tasks.actions import Herd, Push
 from planner.geometry import point_segment_distance
+from planner.tasks.actions import Herd, Push
 from planner.workspace import Workspace
 from twin.strategies.base import Motion, StrategyContext
 
