@@ -140,9 +140,9 @@ class JobSpec:
             raise InvalidJobSpec(
                 f"job_id must match [A-Za-z0-9][A-Za-z0-9_.-]{{0,63}}, got {self.job_id!r}"
             )
-        key = self.idempotency_key
-        if key is not None and (not isinstance(key, str) or not 1 <= len(key) <= 200):
-            raise InvalidJobSpec(f"idempotency_key must be 1..200 characters, got {key!r}")
+        idem = self.idempotency_key
+        if idem is not None and (not isinstance(idem, str) or not 1 <= len(idem) <= 200):
+            raise InvalidJobSpec(f"idempotency_key must be 1..200 characters, got {idem!r}")
         if not isinstance(self.task, str) or not _TASK_RE.match(self.task):
             raise InvalidJobSpec(
                 f"task must be a dotted path 'package.module:function', got {self.task!r}"
@@ -187,6 +187,19 @@ class JobSpec:
         if "seeds" not in data:
             raise InvalidJobSpec("a job needs 'seeds' [a, b]")
         return cls(**dict(data))
+
+    @classmethod
+    def from_request(cls, data: Mapping[str, Any]) -> JobSpec:
+        """A job from an untrusted client (HTTP body): only ``seeds``, ``strategies``,
+        ``particles``, ``params``, ``job_id`` and ``idempotency_key``; ``task`` and ``entropy``
+        are server-side choices and raise :class:`InvalidJobSpec` like any unknown field."""
+        if not isinstance(data, Mapping):
+            raise InvalidJobSpec(f"an evaluation request must be a JSON object, got {data!r}")
+        allowed = {"seeds", "strategies", "particles", "params", "job_id", "idempotency_key"}
+        unknown = set(data) - allowed
+        if unknown:
+            raise InvalidJobSpec(f"unknown job fields {sorted(unknown)}; valid: {sorted(allowed)}")
+        return cls.from_dict(data)
 
     def fingerprint(self) -> str:
         """SHA-256 of what the job computes (everything but ``job_id``/``idempotency_key``)."""

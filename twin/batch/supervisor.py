@@ -13,6 +13,7 @@ import os
 import uuid
 from multiprocessing.process import BaseProcess
 from pathlib import Path
+from typing import Any
 
 from twin.batch.errors import InvalidJobSpec
 from twin.batch.worker import WorkerSettings, worker_main
@@ -51,7 +52,7 @@ class WorkerPool:
             raise InvalidJobSpec(f"workers must be an integer 1..256, got {n!r}")
         if start_method not in ("spawn", "forkserver"):
             raise InvalidJobSpec(f"start_method must be spawn or forkserver, got {start_method!r}")
-        self._ctx = multiprocessing.get_context(start_method)
+        self._ctx: Any = multiprocessing.get_context(start_method)
         self._store_path = str(store_path)
         self._settings = settings
         self._job_id = job_id

@@ -136,10 +136,11 @@ class _Heartbeat(threading.Thread):
 
     def run(self) -> None:
         c, s = self._claimed, self._s
-        deadline = None if s.task_timeout_s is None else time.monotonic() + s.task_timeout_s
-        interval = s.heartbeat_interval_s
-        if deadline is not None:
-            interval = min(interval, s.task_timeout_s / 4)
+        timeout = s.task_timeout_s
+        deadline = None if timeout is None else time.monotonic() + timeout
+        interval = (
+            s.heartbeat_interval_s if timeout is None else min(s.heartbeat_interval_s, timeout / 4)
+        )
         while not self._stop_evt.wait(interval):
             if deadline is not None and time.monotonic() > deadline:
                 msg = f"TimeoutError: rollout exceeded task_timeout_s={s.task_timeout_s} s"

@@ -120,3 +120,13 @@ def test_expansion_is_independent_of_pythonhashseed(tmp_path):
         )
         outs.append(res.stdout)
     assert outs[0] == outs[1]
+
+
+def test_from_request_accepts_the_http_body_and_refuses_server_side_fields():
+    spec = JobSpec.from_request({"seeds": [0, 3], "strategies": ["herd"], "particles": [74, 80]})
+    assert spec.seeds == (0, 3) and spec.task == "twin.rollout:run_episode"
+    for bad in ({"seeds": [0, 3], "task": "os:system"}, {"seeds": [0, 3], "entropy": 1}):
+        with pytest.raises(InvalidJobSpec, match="unknown job fields"):
+            JobSpec.from_request(bad)
+    with pytest.raises(InvalidJobSpec, match="JSON object"):
+        JobSpec.from_request([0, 3])
