@@ -30,6 +30,8 @@ class CallWorker:
         self.name = name
         self._q: queue.Queue[tuple[Callable[[], Any], Future[Any]] | None] = queue.Queue()
         self.wedged = False
+        self._pending = 0
+        self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._run, name=f"rtde-{name}", daemon=True)
         self._thread.start()
 
@@ -39,20 +41,31 @@ class CallWorker:
             if item is None:
                 return
             fn, fut = item
-            if not fut.set_running_or_notify_cancel():
-                continue
             try:
-                fut.set_result(fn())
-            except BaseException as exc:  # handed to the caller
-                fut.set_exception(exc)
+                if not fut.set_running_or_notify_cancel():
+                    continue
+                try:
+                    fut.set_result(fn())
+                except BaseException as exc:  # handed to the caller
+                    fut.set_exception(exc)
+            finally:
+                with self._lock:
+                    self._pending -= 1
 
     def submit(self, fn: Callable[[], T]) -> Future[T]:
         """Queue ``fn``; raise RobotFault when the worker is wedged by an earlier overrun."""
         if self.wedged:
             raise RobotFault(f"{self.name} arm: an earlier call never returned; not sending more")
         fut: Future[T] = Future()
+        with self._lock:
+            self._pending += 1
         self._q.put((fn, fut))
         return fut
+
+    @property
+    def idle(self) -> bool:
+        """True when no call is queued or running."""
+        return self._pending == 0
 
     def wait(self, fut: Future[T], timeout_s: float, what: str) -> T:
         """Wait for a submitted call; on overrun mark wedged and raise DeadlineExceeded."""

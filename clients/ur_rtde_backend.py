@@ -48,7 +48,9 @@ class _Arm:
         self.receive: Any = None
         self.abort = threading.Event()
         self.servoing = False
-        self.ready = False  # connected, TCP and watchdog set
+        self.ready = False  # connected and TCP set
+        self.watchdog_armed = False
+        self.watchdog_error = ""
         self.busy = False  # a motion job runs on the worker (it kicks the RTDE watchdog itself)
 
 
@@ -104,9 +106,7 @@ class UrRtdeBackend:
                 if not st.ok:
                     raise RobotFault(f"on connect: {st.describe()}")
                 self._cmd(arm, lambda c: c.setTcp(list(self._cfg.tool.tcp)), "setTcp")
-                if s.rtde_watchdog_hz > 0:
-                    self._cmd(arm, lambda c: c.setWatchdog(s.rtde_watchdog_hz), "setWatchdog")
-                arm.ready = True
+                arm.ready = True  # the RTDE watchdog is armed by the first keepalive
                 log.info("connected %s arm at %s (%s, %g Hz)", name, host, a_cfg.model, rate)
         except ClientError as exc:
             self._latch.trip(f"connect failed: {exc}")
@@ -212,7 +212,12 @@ class UrRtdeBackend:
                 job = self._servo_job(a, poses, speed, deadline_s)
             else:
                 job = self._movel_job(a, poses, speed, accel, deadline_s)
-            fut = a.worker.submit(job)
+            a.busy = True  # before queueing: keepalive must not queue kicks behind the job
+            try:
+                fut = a.worker.submit(job)
+            except ClientError:
+                a.busy = False
+                raise
             self._supervise(a, fut, deadline_s, what)
         except ClientError as exc:
             self._latch.trip(f"{arm} {what}: {exc}")
@@ -249,7 +254,6 @@ class UrRtdeBackend:
         def job() -> None:
             c, r = a.control, a.receive
             start = time.monotonic()
-            a.busy = True
             try:
                 before = c.getAsyncOperationProgress()
                 if not c.moveL(path, True):
@@ -289,7 +293,6 @@ class UrRtdeBackend:
             c, r = a.control, a.receive
             start = time.monotonic()
             a.servoing = True
-            a.busy = True
             try:
                 for pose in samples:
                     t0 = c.initPeriod()
@@ -347,16 +350,35 @@ class UrRtdeBackend:
         return kick
 
     def keepalive(self) -> None:
-        """Kick each idle arm's controller-side RTDE watchdog (a moving arm's job kicks it)."""
-        if self._cfg.safety.rtde_watchdog_hz <= 0 or self._latch.tripped:
+        """Arm (first call) and kick each idle arm's controller-side RTDE watchdog.
+
+        Called from the executor's watchdog thread while the loop is alive; never blocks: a
+        kick is queued only on an idle worker (a moving arm's job kicks it itself). Arming it
+        here rather than on connect means the controller stops the script as soon as the
+        loop stops calling this, and not before the loop has started.
+        """
+        hz = self._cfg.safety.rtde_watchdog_hz
+        if hz <= 0 or self._latch.tripped:
             return
         for a in self._arms.values():
-            if a.control is None or a.worker.wedged or a.busy:
+            if a.watchdog_error:
+                self._latch.trip(a.watchdog_error)
+                return
+            if a.control is None or not a.ready or a.worker.wedged or a.busy or not a.worker.idle:
                 continue
-            try:
-                a.worker.call(a.control.kickWatchdog, self._cfg.safety.call_timeout_s, "kick")
-            except Exception as exc:
-                self._latch.trip(f"{a.name} arm: watchdog kick failed: {exc}")
+            c, arm = a.control, a
+
+            def kick(c: Any = c, arm: _Arm = arm) -> None:
+                if self._latch.tripped:
+                    return  # stopped: let the controller's watchdog end the script
+                if not arm.watchdog_armed:
+                    if not c.setWatchdog(hz):
+                        arm.watchdog_error = f"{arm.name} arm refused setWatchdog (returned False)"
+                        return
+                    arm.watchdog_armed = True
+                c.kickWatchdog()
+
+            a.worker.submit(kick)
 
 
 def _check_receive(name: str, r: Any, c: Any) -> None:

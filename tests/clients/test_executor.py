@@ -173,10 +173,11 @@ def test_stalled_loop_trips_the_watchdog(example_dict, make_config):
 
 def test_whole_loop_over_fake_rtde_with_a_protective_stop(example_dict, fake_cell, make_config):
     cfg = make_config(example_dict)
-    latch = StopLatch()
+    tripped_at = []
+    latch = StopLatch(on_trip=[lambda reason: tripped_at.append(time.monotonic())])
     guard = SafetyGuard(cfg)
     be = UrRtdeBackend(cfg, guard, latch, fake_cell.control_factory, fake_cell.receive_factory)
-    plans = Plans([straight(0.15), straight(0.12), straight(0.1)])
+    plans = Plans([straight(0.15), straight(0.12), straight(0.1)], delay_s=0.3)
     left = fake_cell.robots["192.0.2.11"]
     with be:
         ex = Executor(cfg, be, Cam(), plans, guard, latch)
@@ -196,3 +197,9 @@ def test_whole_loop_over_fake_rtde_with_a_protective_stop(example_dict, fake_cel
     assert len(report.cycles) == 1
     assert len(fake_cell.calls(None, {"moveL"})) == 3  # rack, stroke 1, stroke 2: no more
     assert fake_cell.calls("192.0.2.12", {"stopL"})
+    # the controller-side watchdog: armed once per arm by the loop, kicked while it runs,
+    # and no longer kicked after the stop (so the controller ends the script by itself)
+    for host in ("192.0.2.11", "192.0.2.12"):
+        assert len(fake_cell.calls(host, {"setWatchdog"})) == 1
+    kicks = fake_cell.calls("192.0.2.12", {"kickWatchdog"})
+    assert kicks and all(e[0] < tripped_at[0] for e in kicks)
