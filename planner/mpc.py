@@ -29,6 +29,7 @@ import numpy as np
 
 from planner.errors import InvalidInput
 from planner.geometry import as_points
+from planner.mpc_codegen import build_codegen_solver
 from planner.mpc_problem import NX, MPCProblem, build_problem, tightened_radii
 from planner.mpc_reference import (
     dedupe_path,
@@ -135,7 +136,11 @@ class MPCRefiner:
         built = self._built[slots]
         for name in self._solver_names():
             if name not in built.solvers:
-                built.solvers[name] = build_solver(name, built.problem, built.callback)
+                if self.settings.codegen and name == "sqpmethod":
+                    solver = build_codegen_solver(built.problem, built.callback)
+                else:
+                    solver = build_solver(name, built.problem, built.callback)
+                built.solvers[name] = solver
         return built
 
     @property

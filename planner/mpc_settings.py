@@ -45,7 +45,9 @@ class MPCSettings:
         max_iter: iteration limit of sqpmethod (ipopt and fatrop get 10x: their iterations
             are cheaper steps of an interior-point method).
         deadline_s: outer wall-clock deadline of one ``refine`` call (all attempts).
-        codegen: compile the NLP functions to C with gcc (cached on disk, see mpc_solver).
+        codegen: evaluate sqpmethod's NLP functions from C compiled with gcc, cached on disk
+            (``planner.mpc_codegen``); the first use of a new problem shape compiles for a
+            minute or so. ipopt/fatrop stay uncompiled.
     """
 
     horizon: int = 50

@@ -233,3 +233,25 @@ def test_bad_input(refiner):
     ):
         with pytest.raises(InvalidInput):
             MPCSettings(**kwargs)
+
+
+@pytest.mark.slow
+def test_codegen_matches_sx_and_is_cached(tmp_path, monkeypatch):
+    """Compiles a small (H = 5) problem with gcc into a private cache, then loads it again."""
+    from planner.mpc_codegen import library_path
+
+    monkeypatch.setenv("SHEEPDOG_CACHE", str(tmp_path))
+    small = {"horizon": 5, "fallback_solver": None, "deadline_s": 60.0}
+    path = np.array([[0.1, 0.05], [0.2, 0.0], [0.25, 0.0]])
+    start = [0.1, 0.05, heading(path[0], path[1])]
+    compiled = MPCRefiner(MPCSettings(codegen=True, **small))
+    out_c = compiled.refine(path, start, WALLS, reference="path")
+    lib = library_path(compiled.problem)
+    assert lib.exists() and lib.parent.parent == tmp_path
+    stamp = lib.stat().st_mtime_ns
+    again = MPCRefiner(MPCSettings(codegen=True, **small))
+    again.warm_up()
+    assert lib.stat().st_mtime_ns == stamp  # loaded from the cache, not recompiled
+    out_sx = MPCRefiner(MPCSettings(**small)).refine(path, start, WALLS, reference="path")
+    assert out_c.status == out_sx.status == "optimal"
+    assert np.allclose(out_c.states, out_sx.states, atol=1e-7)
