@@ -8,6 +8,7 @@ A backend is a context manager whose exit always stops every arm.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -60,6 +61,7 @@ class RobotBackend(Protocol):
     """Two (or one) arms that execute approved TCP paths and rack moves."""
 
     live: bool  # True when commands move real hardware
+    heartbeat: Callable[[], None] | None  # set by the executor; called while a motion runs
 
     def connect(self) -> None:
         """Connect every arm within our deadline; raise DeadlineExceeded or RobotFault."""

@@ -9,6 +9,7 @@ pendant); the envelope is in the table frame.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
@@ -309,18 +310,40 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
     )
     w.done()
 
-    ws_r = root.table("workspace", optional=True)
-    ws_kwargs = ws_r.all_items()
-    try:
-        workspace = Workspace(
-            **{k: tuple(x) if isinstance(x, list) else x for k, x in ws_kwargs.items()}
-        )
-    except TypeError as exc:
-        raise ConfigError("workspace", f"unknown or bad field: {exc}") from None
-    except ValueError as exc:
-        raise ConfigError("workspace", str(exc)) from None
+    workspace = _workspace(root.table("workspace", optional=True))
     root.done()
     return CellConfig(arms, tool, motion, safety, envelope, service, camera, twin, workspace)
+
+
+def _workspace(r: Reader) -> Workspace:
+    """The ``[workspace]`` table over ``planner.workspace.Workspace``'s defaults."""
+    kinds = {f.name: f for f in dataclasses.fields(Workspace)}
+    values: dict[str, Any] = {}
+    for name in r.keys():  # noqa: SIM118 (Reader is not a dict)
+        if name not in kinds:
+            raise ConfigError(r.key(name), f"is not a known key; valid: {sorted(kinds)}")
+        default = getattr(Workspace(), name)
+        if name == "extra_walls":
+            walls = r.raw(name)
+            try:
+                arr = np.array(walls, dtype=float)
+            except (TypeError, ValueError):
+                arr = np.zeros(0)
+            if arr.ndim != 3 or arr.shape[1:] != (2, 2) or not np.all(np.isfinite(arr)):
+                raise ConfigError(
+                    r.key(name), f"must be a list of [[x1, y1], [x2, y2]], got {walls!r}"
+                )
+            values[name] = tuple(tuple(tuple(p) for p in w) for w in arr.tolist())
+        elif isinstance(default, tuple):
+            values[name] = r.vector(name, 2)
+        else:
+            values[name] = r.number(name, 1e-6, 10.0)
+    r.done()
+    try:
+        return Workspace(**values)
+    except ValueError as exc:
+        first = str(exc).split(" ", 1)[0]  # Workspace's messages start with the field name
+        raise ConfigError(r.key(first) if first in kinds else "workspace", str(exc)) from None
 
 
 def _statuses(r: Reader) -> tuple[str, ...]:

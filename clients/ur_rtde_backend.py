@@ -10,6 +10,7 @@ A fault trips the stop latch; we never unlock a protective stop ourselves.
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
@@ -97,10 +98,10 @@ class UrRtdeBackend:
                 if arm.ready and self.status(name).ok:
                     continue  # already connected (a reconnect after an operator reset)
                 arm.receive = arm.worker.call(
-                    lambda h=host, r=rate: receive_f(h, r), s.connect_timeout_s, "connect receive"
+                    functools.partial(receive_f, host, rate), s.connect_timeout_s, "connect receive"
                 )
                 arm.control = arm.worker.call(
-                    lambda h=host, r=rate: control_f(h, r), s.connect_timeout_s, "connect control"
+                    functools.partial(control_f, host, rate), s.connect_timeout_s, "connect control"
                 )
                 st = self.status(name)
                 if not st.ok:
@@ -327,11 +328,12 @@ class UrRtdeBackend:
             c = a.control
             decel = self._cfg.safety.max_accel_mps2
             try:
-                fut = a.worker.submit(
-                    lambda c=c, servo=a.servoing, decel=decel: (
-                        c.servoStop(decel) if servo else c.stopL(decel, False)
-                    )
+                stop = (
+                    functools.partial(c.servoStop, decel)
+                    if a.servoing
+                    else functools.partial(c.stopL, decel, False)
                 )
+                fut = a.worker.submit(stop)
                 a.worker.wait(fut, self._cfg.safety.call_timeout_s + 1.0, "stop")
             except Exception as exc:
                 log.error("%s arm: stop failed: %s", a.name, exc)

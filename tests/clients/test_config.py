@@ -27,7 +27,7 @@ def test_example_config_is_complete(example_dict):
 def _set(d, dotted, value):
     *path, last = dotted.split(".")
     for k in path:
-        d = d[k]
+        d = d.setdefault(k, {})
     if value is _DELETE:
         del d[last]
     else:
@@ -66,6 +66,10 @@ BAD = [
     ("twin.particles", 5),
     ("twin.layout", "scattered"),
     ("twin.mode", "real"),
+    ("workspace.bogus", 1),
+    ("workspace.tool_length_m", "long"),
+    ("workspace.table_x", [0.2, -0.3]),
+    ("workspace.extra_walls", [1, 2]),
 ]
 
 
@@ -103,9 +107,9 @@ def test_unknown_table_and_arm_names(example_dict):
     with pytest.raises(ConfigError, match="gripper"):
         parse_config(d)
     d = copy.deepcopy(example_dict)
-    d["workspace"] = {"table_x": [0.2, -0.3]}
-    with pytest.raises(ConfigError, match="workspace"):
-        parse_config(d)
+    d["workspace"] = {"table_x": [-0.3, 0.25], "extra_walls": [[[0, 0], [0.1, 0]]]}
+    ws = parse_config(d).workspace
+    assert ws.table_x == (-0.3, 0.25) and ws.walls.shape == (3, 2, 2)
 
 
 def test_files_that_are_not_configs(tmp_path):
