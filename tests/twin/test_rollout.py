@@ -1,0 +1,92 @@
+"""The closed loop really herds particles into the box, and its report keeps the spec's schema."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sheepdog.cli import main
+from twin.episode import EpisodeConfig
+from twin.rollout import EpisodeRunner, run_episode
+
+SPEC_FIELDS = {
+    "seed": int,
+    "strategy": str,
+    "particles_total": int,
+    "particles_in_box": int,
+    "success": bool,
+    "actions": int,
+    "sim_time_s": float,
+    "wall_time_s": float,
+    "cohesion": dict,
+    "clusters_max": int,
+    "cohesion_trace": list,
+    "action_trace": list,
+}
+
+
+def check_schema(row: dict) -> None:
+    for key, typ in SPEC_FIELDS.items():
+        assert isinstance(row[key], typ), key
+    assert set(row["cohesion"]) >= {"initial", "final", "mean", "min", "peak"}
+    for entry in row["action_trace"]:
+        assert {"action", "arm"} <= set(entry)
+    json.dumps(row, allow_nan=False)  # strict JSON: no NaN leaks into the report
+
+
+@pytest.mark.slow
+def test_short_episode_moves_particles_into_the_box():
+    result = EpisodeRunner(
+        EpisodeConfig(seed=3, particles=74, layout="blob", max_actions=8)
+    ).run()
+    row = result.row
+    check_schema(row)
+    assert row["particles_in_box"] > 0
+    assert row["actions"] <= 8
+    kinds = [a["action"] for a in row["action_trace"]]
+    assert kinds[0] == "grasp"
+    assert {"herd", "push"} & set(kinds)
+    # Each executed motion's path starts on the table and stays inside the reachable region.
+    for a in result.actions:
+        if a.path is not None:
+            assert np.all(np.isfinite(a.path))
+            assert a.path[:, 0].max() <= 0.20 + 0.03 + 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("strategy", ["herd", "direct"])
+def test_both_strategies_run_an_episode(strategy):
+    row = run_episode(7, strategy, 74, {"max_actions": 3, "ground_truth": True})
+    check_schema(row)
+    assert row["strategy"] == strategy
+    assert row["actions"] == 3
+
+
+def test_run_episode_rejects_unknown_strategy():
+    with pytest.raises(ValueError, match="unknown strategy"):
+        run_episode(0, "teleport", 74, {"max_actions": 1})
+
+
+@pytest.mark.slow
+def test_demo_command_writes_report_summary_and_video(tmp_path):
+    code = main(["demo", "--particles", "74", "--max-actions", "3", "--out", str(tmp_path)])
+    assert code in (0, 1)
+    row = json.loads((tmp_path / "report.json").read_text())
+    check_schema(row)
+    assert code == (0 if row["success"] else 1)
+    assert (tmp_path / "summary.png").stat().st_size > 10_000
+    assert (tmp_path / "episode.gif").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["demo", "--particles", "12"],
+        ["demo", "--strategy", "teleport"],
+        ["demo", "--layout", "spiral"],
+        ["demo", "--max-actions", "0"],
+        ["demo", "--planner", "llm"],
+    ],
+)
+def test_demo_bad_arguments_exit_two(argv, tmp_path):
+    assert main([*argv, "--out", str(tmp_path)]) == 2
