@@ -9,7 +9,6 @@ pendant); the envelope is in the table frame.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
@@ -18,7 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from clients.config_reader import Reader
+from clients.config_reader import (
+    Reader,
+    band,
+    homography_matrix,
+    rigid_matrix,
+    solver_statuses,
+    workspace_table,
+)
 from clients.errors import ConfigError
 from planner.workspace import Workspace
 
@@ -155,28 +161,13 @@ class CellConfig:
     workspace: Workspace
 
 
-def _rigid(value: Any, key: str) -> np.ndarray:
-    try:
-        T = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(key, f"must be a 4x4 matrix of numbers, got {value!r}") from None
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise ConfigError(key, f"must be a finite 4x4 matrix, got shape {T.shape}")
-    R = T[:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or abs(np.linalg.det(R) - 1) > 1e-4:
-        raise ConfigError(key, "rotation block must be orthonormal with determinant +1")
-    if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
-        raise ConfigError(key, f"last row must be [0, 0, 0, 1], got {T[3].tolist()}")
-    return T
-
-
 def _arm(r: Reader, name: str) -> ArmConfig:
     model = r.choice("model", tuple(MODEL_RATE_HZ))
     arm = ArmConfig(
         name=name,
         host=r.string("host"),
         model=model,
-        T_base_table=_rigid(r.raw("T_base_table"), r.key("T_base_table")),
+        T_base_table=rigid_matrix(r.raw("T_base_table"), r.key("T_base_table")),
         rack_pose=r.vector("rack_pose", 6),
         rack_approach_m=r.number("rack_approach_m", 0.0, 0.3, default=0.05),
         reach_min_m=r.number("reach_min_m", 0.0, 1.0, default=0.12),
@@ -188,13 +179,6 @@ def _arm(r: Reader, name: str) -> ArmConfig:
         raise ConfigError(r.key("host"), "must be a host name or IP address, got ''")
     r.done()
     return arm
-
-
-def _band(r: Reader, name: str) -> tuple[float, float]:
-    lo, hi = r.vector(name, 2)
-    if not lo < hi:
-        raise ConfigError(r.key(name), f"must be [min, max] with min < max, got {[lo, hi]}")
-    return lo, hi
 
 
 def parse_config(data: dict[str, Any]) -> CellConfig:
@@ -255,9 +239,9 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
 
     e = root.table("envelope")
     envelope = EnvelopeConfig(
-        x=_band(e, "x"),
-        y=_band(e, "y"),
-        z=_band(e, "z"),
+        x=band(e, "x"),
+        y=band(e, "y"),
+        z=band(e, "z"),
         max_tilt_rad=e.number("max_tilt_rad", 0.0, 0.5, default=0.02),
     )
     e.done()
@@ -275,7 +259,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         scene=v.choice("scene", ("image", "particles"), default="image"),
         horizon=int(v.number("horizon", 5, 200, default=50)),
         farthest_points=int(v.number("farthest_points", 1, 20, default=5)),
-        accept_status=_statuses(v),
+        accept_status=solver_statuses(v),
     )
     if service.url != "in-process" and not service.url.startswith(("http://", "https://")):
         raise ConfigError(
@@ -291,7 +275,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         device=int(c.number("device", 0, 64, default=0)),
         width=int(c.number("width", 16, 8192, default=640)),
         height=int(c.number("height", 16, 8192, default=480)),
-        H_table_pixel=None if H is None else _homography(H, "camera.H_table_pixel"),
+        H_table_pixel=None if H is None else homography_matrix(H, "camera.H_table_pixel"),
         timeout_s=c.number("timeout_s", 0.05, 60.0, default=2.0),
     )
     if camera.source == "directory" and not camera.path:
@@ -310,60 +294,9 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
     )
     w.done()
 
-    workspace = _workspace(root.table("workspace", optional=True))
+    workspace = workspace_table(root.table("workspace", optional=True))
     root.done()
     return CellConfig(arms, tool, motion, safety, envelope, service, camera, twin, workspace)
-
-
-def _workspace(r: Reader) -> Workspace:
-    """The ``[workspace]`` table over ``planner.workspace.Workspace``'s defaults."""
-    kinds = {f.name: f for f in dataclasses.fields(Workspace)}
-    values: dict[str, Any] = {}
-    for name in r.keys():  # noqa: SIM118 (Reader is not a dict)
-        if name not in kinds:
-            raise ConfigError(r.key(name), f"is not a known key; valid: {sorted(kinds)}")
-        default = getattr(Workspace(), name)
-        if name == "extra_walls":
-            walls = r.raw(name)
-            try:
-                arr = np.array(walls, dtype=float)
-            except (TypeError, ValueError):
-                arr = np.zeros(0)
-            if arr.ndim != 3 or arr.shape[1:] != (2, 2) or not np.all(np.isfinite(arr)):
-                raise ConfigError(
-                    r.key(name), f"must be a list of [[x1, y1], [x2, y2]], got {walls!r}"
-                )
-            values[name] = tuple(tuple(tuple(p) for p in w) for w in arr.tolist())
-        elif isinstance(default, tuple):
-            values[name] = r.vector(name, 2)
-        else:
-            values[name] = r.number(name, 1e-6, 10.0)
-    r.done()
-    try:
-        return Workspace(**values)
-    except ValueError as exc:
-        first = str(exc).split(" ", 1)[0]  # Workspace's messages start with the field name
-        raise ConfigError(r.key(first) if first in kinds else "workspace", str(exc)) from None
-
-
-def _statuses(r: Reader) -> tuple[str, ...]:
-    value = r.raw("accept_status", default=["optimal"])
-    valid = ("optimal", "timeout")
-    if not isinstance(value, list) or not value or any(x not in valid for x in value):
-        raise ConfigError(
-            r.key("accept_status"), f"must be a non-empty list of {valid}, got {value!r}"
-        )
-    return tuple(value)
-
-
-def _homography(value: Any, key: str) -> np.ndarray:
-    try:
-        H = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(key, f"must be a 3x3 matrix of numbers, got {value!r}") from None
-    if H.shape != (3, 3) or not np.all(np.isfinite(H)) or abs(np.linalg.det(H)) < 1e-15:
-        raise ConfigError(key, "must be a finite, invertible 3x3 matrix")
-    return H
 
 
 def load_config(path: str | Path) -> CellConfig:

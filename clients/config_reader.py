@@ -1,11 +1,15 @@
-"""Typed, key-naming access to one table of a parsed TOML document (used by ``config``)."""
+"""Typed, key-naming access to a parsed TOML document, and the value checks of ``config``."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
+import numpy as np
+
 from clients.errors import ConfigError
+from planner.workspace import Workspace
 
 _MISSING = object()
 
@@ -91,3 +95,80 @@ class Reader:
         for name in self._data:
             if name not in self._used:
                 raise ConfigError(self.key(name), "is not a known key")
+
+
+def rigid_matrix(value: Any, key: str) -> np.ndarray:
+    """A 4x4 rigid transform: orthonormal rotation with det +1, last row [0, 0, 0, 1]."""
+    try:
+        T = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"must be a 4x4 matrix of numbers, got {value!r}") from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ConfigError(key, f"must be a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or abs(np.linalg.det(R) - 1) > 1e-4:
+        raise ConfigError(key, "rotation block must be orthonormal with determinant +1")
+    if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9):
+        raise ConfigError(key, f"last row must be [0, 0, 0, 1], got {T[3].tolist()}")
+    return T
+
+
+def band(r: Reader, name: str) -> tuple[float, float]:
+    """An interval ``[min, max]`` with min < max."""
+    lo, hi = r.vector(name, 2)
+    if not lo < hi:
+        raise ConfigError(r.key(name), f"must be [min, max] with min < max, got {[lo, hi]}")
+    return lo, hi
+
+
+def workspace_table(r: Reader) -> Workspace:
+    """The ``[workspace]`` table over ``planner.workspace.Workspace``'s defaults."""
+    kinds = {f.name: f for f in dataclasses.fields(Workspace)}
+    values: dict[str, Any] = {}
+    for name in r.keys():  # noqa: SIM118 (Reader is not a dict)
+        if name not in kinds:
+            raise ConfigError(r.key(name), f"is not a known key; valid: {sorted(kinds)}")
+        default = getattr(Workspace(), name)
+        if name == "extra_walls":
+            walls = r.raw(name)
+            try:
+                arr = np.array(walls, dtype=float)
+            except (TypeError, ValueError):
+                arr = np.zeros(0)
+            if arr.ndim != 3 or arr.shape[1:] != (2, 2) or not np.all(np.isfinite(arr)):
+                raise ConfigError(
+                    r.key(name), f"must be a list of [[x1, y1], [x2, y2]], got {walls!r}"
+                )
+            values[name] = tuple(tuple(tuple(p) for p in w) for w in arr.tolist())
+        elif isinstance(default, tuple):
+            values[name] = r.vector(name, 2)
+        else:
+            values[name] = r.number(name, 1e-6, 10.0)
+    r.done()
+    try:
+        return Workspace(**values)
+    except ValueError as exc:
+        first = str(exc).split(" ", 1)[0]  # Workspace's messages start with the field name
+        raise ConfigError(r.key(first) if first in kinds else "workspace", str(exc)) from None
+
+
+def solver_statuses(r: Reader) -> tuple[str, ...]:
+    """``accept_status``: the refiner statuses whose paths may be executed."""
+    value = r.raw("accept_status", default=["optimal"])
+    valid = ("optimal", "timeout")
+    if not isinstance(value, list) or not value or any(x not in valid for x in value):
+        raise ConfigError(
+            r.key("accept_status"), f"must be a non-empty list of {valid}, got {value!r}"
+        )
+    return tuple(value)
+
+
+def homography_matrix(value: Any, key: str) -> np.ndarray:
+    """A finite, invertible 3x3 matrix (pixels -> table plane)."""
+    try:
+        H = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"must be a 3x3 matrix of numbers, got {value!r}") from None
+    if H.shape != (3, 3) or not np.all(np.isfinite(H)) or abs(np.linalg.det(H)) < 1e-15:
+        raise ConfigError(key, "must be a finite, invertible 3x3 matrix")
+    return H
