@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.errors import DegenerateContour, InvalidInput
-from planner.geometry import as_points, signed_area
+from planner.geometry import as_points
 
 MAX_HARMONICS = 64
 """Largest accepted number of harmonics N (the fit resamples at >= 8 N points)."""
@@ -171,11 +171,18 @@ def resample_closed(points: np.ndarray, count: int) -> np.ndarray:
 
     The first output point is the first input point. Input is trusted (finite, distinct).
     """
-    closed = np.vstack([points, points[:1]])
-    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    closed = np.concatenate([points, points[:1]])
+    step = np.diff(closed, axis=0)
+    s = np.zeros(closed.shape[0])
+    np.cumsum(np.hypot(step[:, 0], step[:, 1]), out=s[1:])
     t = np.arange(count) * (s[-1] / count)
     return np.column_stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])])
+
+
+def _shoelace(pts: np.ndarray) -> float:
+    """Signed area of a closed polygon (m, 2), > 0 when CCW (slices, no np.roll copies)."""
+    x, y = pts[:, 0], pts[:, 1]
+    return 0.5 * float(np.dot(x[:-1], y[1:]) - np.dot(y[:-1], x[1:]) + x[-1] * y[0] - y[-1] * x[0])
 
 
 def _clean_contour(contour: object) -> np.ndarray:
@@ -184,11 +191,13 @@ def _clean_contour(contour: object) -> np.ndarray:
     scale = float(np.max(np.ptp(pts, axis=0)))
     if scale == 0.0:
         raise DegenerateContour("contour points are all identical")
-    step = np.linalg.norm(pts - np.roll(pts, 1, axis=0), axis=1)
-    pts = pts[step > 1e-12 * scale]
+    step = np.diff(pts, axis=0, prepend=pts[-1:])
+    moved = np.abs(step).max(axis=1) > 1e-12 * scale
+    if not moved.all():
+        pts = pts[moved]
     if pts.shape[0] < 3:
         raise DegenerateContour(f"contour needs at least 3 distinct points, got {pts.shape[0]}")
-    area = signed_area(pts)
+    area = _shoelace(pts)
     if abs(area) <= 1e-9 * scale * scale:
         raise DegenerateContour("contour encloses no area (collinear points)")
     return pts if area > 0 else pts[::-1].copy()

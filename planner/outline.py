@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from planner.errors import InvalidInput, NoParticlesFound
-from planner.geometry import as_points, signed_area
+from planner.geometry import as_points
 
 _CHUNK = 512
 
@@ -59,9 +59,11 @@ def link_pairs(centres: np.ndarray, radius: float) -> np.ndarray:
     n = centres.shape[0]
     limit2 = (4.0 * radius) ** 2
     out = []
+    centred = centres - centres.mean(axis=0)
+    sq = np.einsum("ij,ij->i", centred, centred)
     for start in range(0, n, _CHUNK):
-        block = centres[start : start + _CHUNK]
-        d2 = np.sum((block[:, None, :] - centres[None, :, :]) ** 2, axis=2)
+        block = centred[start : start + _CHUNK]
+        d2 = sq[start : start + _CHUNK, None] + sq[None, :] - 2.0 * (block @ centred.T)
         i, j = np.nonzero(d2 < limit2)
         i = i + start
         keep = i < j
@@ -147,11 +149,15 @@ def _offset_outward(contour: np.ndarray, distance: float) -> np.ndarray:
     """Move each vertex of a positive-area polygon ``distance`` along its outward normal."""
     if contour.shape[0] < 5:
         return contour
-    tangent = np.roll(contour, -2, axis=0) - np.roll(contour, 2, axis=0)
-    norm = np.linalg.norm(tangent, axis=1, keepdims=True)
+    wrapped = np.concatenate([contour[-2:], contour, contour[:2]])
+    tangent = wrapped[4:] - wrapped[:-4]  # p[i+2] - p[i-2]
+    norm = np.hypot(tangent[:, 0], tangent[:, 1])
     norm[norm == 0] = 1.0
-    normal = np.column_stack([tangent[:, 1], -tangent[:, 0]]) / norm
-    return contour + distance * normal
+    scale = distance / norm
+    out = np.empty_like(contour)
+    out[:, 0] = contour[:, 0] + tangent[:, 1] * scale
+    out[:, 1] = contour[:, 1] - tangent[:, 0] * scale
+    return out
 
 
 def _polygon(raw: np.ndarray, simplify_px: float) -> np.ndarray:
@@ -160,7 +166,7 @@ def _polygon(raw: np.ndarray, simplify_px: float) -> np.ndarray:
     if pts.shape[0] < 3:  # a tiny blob: use its pixel box
         lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
         return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-    if signed_area(pts) < 0:
+    if cv2.contourArea(raw, oriented=True) < 0:
         pts = pts[::-1]
     pts = _offset_outward(pts, 0.5)
     if simplify_px > 0:

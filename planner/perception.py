@@ -78,13 +78,15 @@ class SegmentationSettings:
         colours: the particle colour classes (any of them counts).
         particle_radius_px: particle radius in pixels; None estimates it from the image.
         min_area_fraction: connected blobs smaller than this fraction of one particle's
-            area are noise and dropped.
+            area are dropped from the mask (costs a labelling pass, about 1 ms at 640x480;
+            off by default: a speck never becomes a particle anyway, since a centre needs a
+            distance-transform peak of at least r / 2, and a group needs a centre).
         min_radius_px: smallest particle radius the detector accepts (pixels).
     """
 
     colours: tuple[HueRange, ...] = field(default=(HueRange(),))
     particle_radius_px: float | None = None
-    min_area_fraction: float = 0.25
+    min_area_fraction: float = 0.0
     min_radius_px: float = 2.0
 
     def __post_init__(self) -> None:
@@ -148,6 +150,20 @@ def colour_mask(image_rgb: np.ndarray, settings: SegmentationSettings) -> np.nda
     return mask
 
 
+def _peak_candidates(dt: np.ndarray, half: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
+    """(u, v) int arrays of pixels that are the maximum of their (2 half + 1)^2 window."""
+    size = 2 * half + 1
+    local_max = cv2.dilate(dt, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
+    is_max = cv2.compare(dt, local_max, cv2.CMP_GE)
+    _, high = cv2.threshold(dt, floor, 255, cv2.THRESH_BINARY)
+    found = cv2.findNonZero(cv2.bitwise_and(is_max, high.astype(np.uint8)))
+    if found is None:
+        return np.zeros(0, int), np.zeros(0, int)
+    uv = found.reshape(-1, 2)
+    order = np.lexsort((uv[:, 0], uv[:, 1]))  # row-major, as the linear index
+    return uv[order, 0].astype(int), uv[order, 1].astype(int)
+
+
 def _peaks(dt: np.ndarray, half: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
     """Distance-transform maxima above ``floor``: sub-pixel centres (k, 2) and values (k,).
 
@@ -156,15 +172,13 @@ def _peaks(dt: np.ndarray, half: int, floor: float) -> tuple[np.ndarray, np.ndar
     value, then the larger linear index, within the window wins. Each centre is refined to
     the DT-weighted mean of its 3x3 neighbourhood (weights: DT minus peak value plus 1).
     """
-    size = 2 * half + 1
-    local_max = cv2.dilate(dt, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
-    v, u = np.nonzero((dt >= local_max) & (dt >= floor))
+    u, v = _peak_candidates(dt, half, floor)
     if u.size == 0:
         return np.zeros((0, 2)), np.zeros(0)
     val = dt[v, u]
     if u.size > 1:
         near = (np.abs(u[:, None] - u[None, :]) <= half) & (np.abs(v[:, None] - v[None, :]) <= half)
-        order = np.arange(u.size)  # np.nonzero is row-major: order follows the linear index
+        order = np.arange(u.size)  # candidates are in row-major (linear index) order
         beats = (val[None, :] > val[:, None]) | (
             (val[None, :] == val[:, None]) & (order[None, :] > order[:, None])
         )
@@ -212,7 +226,8 @@ def detect_particles(
     dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
     radius = settings.particle_radius_px
     if radius is None:
-        _, values = _peaks(dt, 1, settings.min_radius_px)
+        cu, cv = _peak_candidates(dt, 1, settings.min_radius_px)
+        values = dt[cv, cu]
         if values.size == 0:
             raise NoParticlesFound(
                 f"no blob is thicker than min_radius_px={settings.min_radius_px} pixels"

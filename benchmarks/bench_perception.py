@@ -1,0 +1,136 @@
+"""Benchmark of the perception chain: image -> particles -> group contours -> Fourier -> cohesion.
+
+On a 640x480 synthetic image with 140 particles (one loose pile, touching discs included),
+OpenCV limited to one thread, this prints the median wall time of
+
+* the chain as the issue states it: segmentation + group contours + the main group's
+  Fourier fit + its cohesion (target: at most 3 ms);
+* the full scene (``scene_from_image``: every group fitted and measured);
+* the stages on their own;
+* the Fourier step against pyefd's elliptic Fourier descriptors (order 5) on the same
+  contour, measured alternately in the same run, as a ratio, with the IoU of the two
+  reconstructions as a sanity check.
+
+Run: ``.venv/bin/python benchmarks/bench_perception.py [--repeats 300] [--particles 140]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from planner.cohesion import cohesion_from_fourier
+from planner.fourier import fit_fourier
+from planner.outline import outline_groups
+from planner.perception import SegmentationSettings, colour_mask, detect_particles
+from planner.scene import scene_from_image
+from planner.synthetic import make_scene_image
+
+
+def median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Median wall and thread-CPU time of ``fn`` in milliseconds (after two warm-up calls).
+
+    On a shared machine the wall time includes waiting for a core; the thread's CPU time
+    is what one core spends on the work.
+    """
+    fn()
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeats):
+        c0, t0 = time.thread_time(), time.perf_counter()
+        fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+    return 1e3 * statistics.median(wall), 1e3 * statistics.median(cpu)
+
+
+def chain(image: np.ndarray, settings: SegmentationSettings) -> float:
+    """Segmentation + contours + main-group Fourier + cohesion; returns the cohesiveness."""
+    d = detect_particles(image, settings)
+    x, y, w, h = d.roi
+    outlines = outline_groups(d.mask[y : y + h, x : x + w], d.centres_px - [x, y], d.radius_px)
+    main = outlines[0]
+    fc = fit_fourier(main.contour, 5)
+    return cohesion_from_fourier(fc, main.occupied_px, 64).cohesiveness
+
+
+def iou(a: np.ndarray, b: np.ndarray, shape: tuple[int, int]) -> float:
+    """Intersection over union of two closed curves (pixel coordinates) rasterised."""
+    ma = np.zeros(shape, np.uint8)
+    mb = np.zeros(shape, np.uint8)
+    cv2.fillPoly(ma, [np.rint(a).astype(np.int32)], 1)
+    cv2.fillPoly(mb, [np.rint(b).astype(np.int32)], 1)
+    return float((ma & mb).sum() / max((ma | mb).sum(), 1))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=300)
+    parser.add_argument("--particles", type=int, default=140)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    synthetic = make_scene_image(args.particles, seed=args.seed, layout="pile")
+    image = synthetic.image
+    estimated = SegmentationSettings()
+    known = SegmentationSettings(particle_radius_px=synthetic.radius_px)
+    r = args.repeats
+    scene = scene_from_image(image)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(
+        f"image {image.shape[1]}x{image.shape[0]}, {args.particles} particles: found "
+        f"{scene.particle_count} in {len(scene.groups)} groups (main group "
+        f"{scene.main_group.particle_count}), OpenCV threads 1, {r} repeats, "
+        f"load average {load:.1f} on {os.cpu_count()} cores"
+    )
+    rows = [
+        ("chain: segment+contours+main Fourier+cohesion", lambda: chain(image, estimated)),
+        ("chain, radius configured", lambda: chain(image, known)),
+        ("full scene (every group fitted)", lambda: scene_from_image(image)),
+        ("  colour mask", lambda: colour_mask(image, estimated)),
+        ("  detect_particles", lambda: detect_particles(image, estimated)),
+    ]
+    d = detect_particles(image, estimated)
+    x, y, w, h = d.roi
+    roi, centres = d.mask[y : y + h, x : x + w].copy(), d.centres_px - [x, y]
+    rows.append(("  outline_groups", lambda: outline_groups(roi, centres, d.radius_px)))
+    contour = outline_groups(roi, centres, d.radius_px)[0].contour
+    fc = fit_fourier(contour, 5)
+    rows.append(("  cohesion_from_fourier", lambda: cohesion_from_fourier(fc, 1000.0, 64)))
+    print(f"{'median of':50s} {'wall':>9s} {'cpu':>9s}")
+    for name, fn in rows:
+        wall, cpu = median_ms(fn, r)
+        print(f"{name:50s} {wall:6.3f} ms {cpu:6.3f} ms")
+
+    # Fourier step against pyefd, alternating in the same loop
+    import pyefd
+
+    ours, theirs = [], []
+    for _ in range(r):
+        t0 = time.thread_time()
+        fit_fourier(contour, 5)
+        t1 = time.thread_time()
+        pyefd.elliptic_fourier_descriptors(contour, order=5)
+        t2 = time.thread_time()
+        ours.append(t1 - t0)
+        theirs.append(t2 - t1)
+    coeffs = pyefd.elliptic_fourier_descriptors(contour, order=5)
+    efd = pyefd.reconstruct_contour(coeffs, pyefd.calculate_dc_coefficients(contour), 400)
+    shape = image.shape[:2]
+    print(
+        f"Fourier fit of the main contour ({contour.shape[0]} points), N = 5, thread CPU: "
+        f"ours {1e3 * statistics.median(ours):.3f} ms, pyefd order 5 "
+        f"{1e3 * statistics.median(theirs):.3f} ms, pyefd/ours = "
+        f"{statistics.median(theirs) / statistics.median(ours):.2f}x; "
+        f"IoU of the two reconstructions {iou(fc.sample(400), efd, shape):.4f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
