@@ -17,6 +17,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from planner.errors import PlannerError
 
@@ -219,7 +220,21 @@ async def _on_http_exception(request: Request, exc: Exception) -> JSONResponse:
     err = cast(StarletteHTTPException, exc)
     detail = err.detail if isinstance(err.detail, str) else _HTTP_TITLES.get(err.status_code, "")
     slug = "body-too-large" if err.status_code == 413 else None
-    return problem_response(err.status_code, detail, slug=slug, headers=err.headers)
+    headers = dict(err.headers or {})
+    if err.status_code == 405:
+        headers["Allow"] = ", ".join(_allowed_methods(request))
+    return problem_response(err.status_code, detail, slug=slug, headers=headers)
+
+
+def _allowed_methods(request: Request) -> list[str]:
+    """Methods of every route on the request's path (Starlette reports only the first)."""
+    methods: set[str] = set()
+    for route in request.app.router.routes:
+        match, _ = route.matches(request.scope)
+        if match != Match.NONE:
+            methods |= set(getattr(route, "methods", None) or ())
+    methods.discard("HEAD")
+    return sorted(methods)
 
 
 async def _on_planner_error(request: Request, exc: Exception) -> JSONResponse:
