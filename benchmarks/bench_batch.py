@@ -5,7 +5,9 @@ Runs the same job (seeds 0..N-1, strategy herd, 74 particles, a short action bud
 the Ray backend on a local 2-CPU instance, interleaving the configurations over ``--repeats``
 rounds so they share the machine's drift. Prints medians and the ratios side by side:
 target ``local x2 / local x1 >= 1.8`` on this 2-core machine. Wall time counts from submit to
-the last result, worker start-up included (what ``sheepdog eval`` sees).
+the last result. By default the workers are warm (started, and one short rollout each run
+first: the service's steady state); ``--cold`` times worker start-up too (what a one-off
+``sheepdog eval`` sees).
 
     .venv/bin/python benchmarks/bench_batch.py              # real short episodes
     .venv/bin/python benchmarks/bench_batch.py --fake       # CPU-bound stand-in task
@@ -20,17 +22,42 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from twin.batch import EvaluationEngine, JobSpec
 
 
-def run_once(config: str, spec: JobSpec, folder: Path) -> tuple[float, list[dict]]:
+def strip_timing(value: Any) -> Any:
+    """The row without measured durations (``wall_time_s``, ``*_solve_s``, ``*solve_time_s``),
+    which depend on the machine's load; everything else must match across configurations."""
+    if isinstance(value, dict):
+        return {
+            k: strip_timing(v)
+            for k, v in value.items()
+            if not (
+                k.endswith("wall_time_s") or k.endswith("solve_s") or k.endswith("solve_time_s")
+            )
+        }
+    if isinstance(value, list):
+        return [strip_timing(v) for v in value]
+    return value
+
+
+def run_once(
+    config: str, spec: JobSpec, warmup: JobSpec | None, folder: Path
+) -> tuple[float, list[dict]]:
+    """Wall time of ``spec`` on ``config``. With ``warmup``, the workers are started and run
+    that job first (imports, caches), so the timing is steady-state throughput as the service
+    sees it; without, it includes worker start-up as ``sheepdog eval`` sees it."""
     backend, workers = ("ray", None) if config == "ray" else ("local", int(config[-1]))
     store = folder / f"{config}-{time.monotonic_ns()}.sqlite"
     engine = EvaluationEngine(
         store, backend=backend, workers=workers or 1, lease_s=120.0, poll_s=0.05, ray_num_cpus=2
     )
     with engine:
+        if warmup is not None:
+            engine.start()
+            engine.run(engine.submit(warmup).id, timeout_s=3600)
         t0 = time.perf_counter()
         info = engine.submit(spec)
         st = engine.run(info.id, timeout_s=3600)
@@ -48,6 +75,11 @@ def main() -> int:
     p.add_argument("--fake", action="store_true", help="CPU-bound fake task, no PyBullet")
     p.add_argument("--work-iters", type=int, default=3_000_000, help="fake task work")
     p.add_argument("--no-ray", action="store_true")
+    p.add_argument(
+        "--cold",
+        action="store_true",
+        help="include worker start-up in the timing (default: warm workers)",
+    )
     args = p.parse_args()
     if args.fake:
         task, params = "twin.batch.testing:fake_rollout", {"work_iters": [args.work_iters]}
@@ -56,6 +88,16 @@ def main() -> int:
     spec = JobSpec(
         seeds=(0, args.rollouts), strategies=("herd",), particles=(74, 74), params=params, task=task
     )
+    warm_params = {"max_actions": [1]} if not args.fake else {"work_iters": [1000]}
+    warmup = None
+    if not args.cold:  # one short rollout per worker before the timed job
+        warmup = JobSpec(
+            seeds=(1000, 1002),
+            strategies=("herd",),
+            particles=(74, 74),
+            params=warm_params,
+            task=task,
+        )
     configs = ["local1", "local2"]
     if not args.no_ray:
         try:
@@ -73,11 +115,14 @@ def main() -> int:
     load0 = os.getloadavg()[0]
     walls: dict[str, list[float]] = {c: [] for c in configs}
     rows: dict[str, list[dict]] = {}
-    print(f"task {task}, {args.rollouts} rollouts x {args.repeats} rounds, configs {configs}")
+    print(
+        f"task {task}, {args.rollouts} rollouts x {args.repeats} rounds, configs {configs}, "
+        f"{'cold (worker start-up timed)' if args.cold else 'warm workers (steady state)'}"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.repeats):
             for c in configs:
-                wall, eps = run_once(c, spec, Path(tmp))
+                wall, eps = run_once(c, spec, warmup, Path(tmp))
                 walls[c].append(wall)
                 rows.setdefault(c, eps)
                 per = statistics.median(e["wall_time_s"] for e in eps)
@@ -103,11 +148,8 @@ def main() -> int:
             f"ray / local x1 = {rate['ray'] / rate['local1']:.2f}x"
         )
 
-    def strip(eps: list[dict]) -> list[dict]:
-        return [{k: v for k, v in e.items() if k != "wall_time_s"} for e in eps]
-
-    same = all(strip(rows[c]) == strip(rows["local1"]) for c in rows)
-    print(f"identical metrics across configurations (wall time excluded): {same}")
+    same = all(strip_timing(rows[c]) == strip_timing(rows["local1"]) for c in rows)
+    print(f"identical rows across configurations (timings excluded): {same}")
     return 0 if same else 1
 
 
