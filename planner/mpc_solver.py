@@ -1,20 +1,29 @@
 """CasADi solver construction for the MPC problem, with an outer deadline and warm starts.
 
-Solver comparison (H = 50, two gate walls, 4 wall slots, tooltip + both crossbar ends,
-receding-horizon warm starts with shifted primal and dual variables; this machine, 2 shared
-cores, medians of 20 steps; measured 2026-12-13 with ``/tmp`` scripts and re-measured by
-``benchmarks/bench_mpc.py``):
+Solver comparison (H = 50, tooltip + both crossbar ends kept off the two gate walls; warm =
+receding-horizon steps started from the previous solution with shifted primal and dual
+variables; this 2-core machine shared with other jobs, load 7-17, so absolute times drift 2-3x;
+medians; measured 2026-12-13 with scratch scripts and ``benchmarks/bench_mpc.py``):
 
-| solver                                    | cold    | warm median | warm success |
-|-------------------------------------------|---------|-------------|--------------|
-| ipopt (exact Hessian, mumps)              | 20-166 ms| 48 ms      | 20/20        |
-| ipopt, warm_start_init_point              | 20-131 ms| 26 ms      | 20/20        |
-| sqpmethod + qrqp, exact Hessian           | 891 ms (failed) | 321 ms | 0/20     |
-| sqpmethod + qrqp, Gauss-Newton Hessian    | 6.3 ms  | 3.0 ms      | 20/20        |
-| sqpmethod + osqp, Gauss-Newton            | 49 ms   | 73 ms (max 3.8 s) | 15/20  |
-| sqpmethod + daqp, Gauss-Newton            | 11 ms   | 2.0 ms      | 0/20 (line search) |
-| sqpmethod + hpipm                         | structure detection rejected the problem |
-| fatrop (structure_detection auto)         | 311 ms  | 194 ms      | 0/20         |
+| variant                                       | first solve | warm median | warm ok |
+|-----------------------------------------------|-------------|-------------|---------|
+| casadi.Opti + ipopt, built per call           | 2.9-3.1 s   | -           | 5/5     |
+| casadi.Opti + ipopt, built once, cold solves  | 246-434 ms  | -           | 10/10   |
+| nlpsol ipopt (exact Hessian, warm_start_init) | 48-54 ms    | 26-36 ms    | 30/30   |
+| sqpmethod + qrqp, exact Hessian               | failed      | 321 ms      | 0/20    |
+| sqpmethod + qrqp, Gauss-Newton Hessian        | 4-23 ms     | 2.8-7.5 ms  | 30/30   |
+| sqpmethod + osqp, Gauss-Newton                | 49 ms       | 73 ms, max 3.8 s | 15/20 |
+| sqpmethod + daqp, Gauss-Newton                | 11 ms       | 2.0 ms      | 0/20 (line search) |
+| sqpmethod + hpipm                             | structure detection rejects the problem |
+| fatrop (structure_detection="auto")           | 311 ms      | 194 ms      | 0/20    |
+| sqpmethod + qrqp GN, gcc -O1 code generation  | 11.4 vs 12.1 ms uncompiled (same run) | | |
+
+Code generation saves only ~6 % here (the QP dominates, not function evaluation) and costs
+~110 s of gcc for H = 50 on the loaded machine, so it is off by default
+(``MPCSettings.codegen``, cached on disk by ``planner.mpc_codegen``). Where GN-SQP is weak:
+the constant ("segment") reference over long multi-segment paths or with a start heading far
+from the path (large residuals, large multipliers whose curvature GN ignores): it then stops
+after ``max_iter`` and the ipopt fallback solves it (10-40x slower).
 
 The exact Hessian of the non-convex wall constraints makes qrqp's QPs indefinite; the
 Gauss-Newton Hessian (``2 J_r^T J_r`` of the least-squares cost, see ``mpc_problem``) keeps
