@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 import logging
-import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -22,9 +21,9 @@ import numpy as np
 
 from clients.backend import ArmStatus
 from clients.config import CellConfig
-from clients.deadline import CallWorker
 from clients.errors import ClientError, DeadlineExceeded, RobotFault
 from clients.safety import SafetyGuard, StopLatch
+from clients.ur_jobs import ArmLink, make_kicker, movel_job, servo_job
 from clients.ur_motion import expected_duration_s, movel_path_list, servo_samples, with_transit
 
 log = logging.getLogger(__name__)
@@ -39,20 +38,6 @@ def _default_factories() -> tuple[Factory, Factory]:
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise RobotFault("ur_rtde is not installed: pip install 'sheepdog[robot]'") from exc
     return rtde_control.RTDEControlInterface, rtde_receive.RTDEReceiveInterface
-
-
-class _Arm:
-    def __init__(self, name: str) -> None:
-        self.name = name
-        self.worker = CallWorker(name)
-        self.control: Any = None
-        self.receive: Any = None
-        self.abort = threading.Event()
-        self.servoing = False
-        self.ready = False  # connected and TCP set
-        self.watchdog_armed = False
-        self.watchdog_error = ""
-        self.busy = False  # a motion job runs on the worker (it kicks the RTDE watchdog itself)
 
 
 class UrRtdeBackend:
@@ -81,7 +66,7 @@ class UrRtdeBackend:
         self._guard = guard
         self._latch = latch
         self._factories = (control_factory, receive_factory)
-        self._arms = {name: _Arm(name) for name in config.arms}
+        self._arms = {name: ArmLink(name) for name in config.arms}
         latch.add_callback(self.stop_all)
 
     # -- connection ---------------------------------------------------------------------
@@ -136,7 +121,7 @@ class UrRtdeBackend:
             arm.worker.close()
 
     # -- primitive calls ----------------------------------------------------------------
-    def _cmd(self, arm: _Arm, fn: Callable[[Any], Any], what: str) -> Any:
+    def _cmd(self, arm: ArmLink, fn: Callable[[Any], Any], what: str) -> Any:
         """Run a control command; False (refused: stopped or not running) is a fault."""
         if arm.control is None:
             raise RobotFault(f"{arm.name} arm is not connected")
@@ -227,7 +212,7 @@ class UrRtdeBackend:
             self._latch.trip(f"{arm} {what}: unexpected {type(exc).__name__}: {exc}")
             raise
 
-    def _supervise(self, a: _Arm, fut: Future[None], deadline_s: float, what: str) -> None:
+    def _supervise(self, a: ArmLink, fut: Future[None], deadline_s: float, what: str) -> None:
         """Poll every arm's safety state until the motion job ends, within the deadline."""
         end = time.monotonic() + deadline_s + self._cfg.safety.call_timeout_s
         while not fut.done():
@@ -245,75 +230,30 @@ class UrRtdeBackend:
         fut.result()
 
     def _movel_job(
-        self, a: _Arm, poses: np.ndarray, speed: float, accel: float, deadline_s: float
+        self, a: ArmLink, poses: np.ndarray, speed: float, accel: float, deadline_s: float
     ) -> Callable[[], None]:
         path = movel_path_list(poses, speed, accel, self._cfg.motion.blend_m)
-        poll_s = self._cfg.safety.poll_period_s
-        name = a.name
-        kick = self._kicker()
-
-        def job() -> None:
-            c, r = a.control, a.receive
-            start = time.monotonic()
-            try:
-                before = c.getAsyncOperationProgress()
-                if not c.moveL(path, True):
-                    raise RobotFault(f"{name} arm refused moveL path (returned False)")
-                started = False
-                while True:
-                    _check_receive(name, r, c)
-                    if a.abort.is_set():
-                        raise RobotFault(f"{name} arm: motion aborted")
-                    progress = c.getAsyncOperationProgress()
-                    if progress >= 0:
-                        started = True
-                    elif started or progress != before:
-                        break  # an async operation ended (ur_rtde toggles -1/-2 at each end)
-                    if time.monotonic() - start > deadline_s:
-                        c.stopL(self._cfg.safety.max_accel_mps2, False)
-                        raise DeadlineExceeded(f"{name} arm: path overran {deadline_s:.2f} s")
-                    kick(c)
-                    time.sleep(poll_s)
-                _check_receive(name, r, c)
-            finally:
-                a.busy = False
-
-        return job
+        s = self._cfg.safety
+        kick = make_kicker(s.rtde_watchdog_hz)
+        return functools.partial(
+            movel_job, a, path, deadline_s, s.poll_period_s, s.max_accel_mps2, kick
+        )
 
     def _servo_job(
-        self, a: _Arm, poses: np.ndarray, speed: float, deadline_s: float
+        self, a: ArmLink, poses: np.ndarray, speed: float, deadline_s: float
     ) -> Callable[[], None]:
-        rate = self._cfg.arms[a.name].rate_hz
-        dt = 1.0 / rate
-        samples = servo_samples(poses, speed, dt)
-        m = self._cfg.motion
-        name = a.name
-        kick = self._kicker()
-
-        def job() -> None:
-            c, r = a.control, a.receive
-            start = time.monotonic()
-            a.servoing = True
-            try:
-                for pose in samples:
-                    t0 = c.initPeriod()
-                    if a.abort.is_set():
-                        raise RobotFault(f"{name} arm: motion aborted")
-                    if not c.servoL(
-                        list(map(float, pose)), 0.0, 0.0, dt, m.servo_lookahead_s, m.servo_gain
-                    ):
-                        raise RobotFault(f"{name} arm refused servoL (returned False)")
-                    _check_receive(name, r, c)
-                    if time.monotonic() - start > deadline_s:
-                        raise DeadlineExceeded(f"{name} arm: servo path overran {deadline_s:.2f} s")
-                    kick(c)
-                    c.waitPeriod(t0)
-            finally:
-                c.servoStop(self._cfg.safety.max_accel_mps2)  # required before any move command
-                a.servoing = False
-                a.busy = False
-
-        return job
+        dt = 1.0 / self._cfg.arms[a.name].rate_hz
+        m, s = self._cfg.motion, self._cfg.safety
+        return functools.partial(
+            servo_job,
+            a,
+            servo_samples(poses, speed, dt),
+            dt,
+            (m.servo_lookahead_s, m.servo_gain),
+            deadline_s,
+            s.max_accel_mps2,
+            make_kicker(s.rtde_watchdog_hz),
+        )
 
     # -- stopping -----------------------------------------------------------------------
     def stop_all(self, reason: str = "") -> None:
@@ -338,19 +278,6 @@ class UrRtdeBackend:
             except Exception as exc:
                 log.error("%s arm: stop failed: %s", a.name, exc)
 
-    def _kicker(self) -> Callable[[Any], None]:
-        """A function kicking the RTDE watchdog from inside a job, at most at 4x its rate."""
-        hz = self._cfg.safety.rtde_watchdog_hz
-        last = [0.0]
-
-        def kick(c: Any) -> None:
-            now = time.monotonic()
-            if hz > 0 and now - last[0] > 0.25 / hz:
-                last[0] = now
-                c.kickWatchdog()
-
-        return kick
-
     def keepalive(self) -> None:
         """Arm (first call) and kick each idle arm's controller-side RTDE watchdog.
 
@@ -370,7 +297,7 @@ class UrRtdeBackend:
                 continue
             c, arm = a.control, a
 
-            def kick(c: Any = c, arm: _Arm = arm) -> None:
+            def kick(c: Any = c, arm: ArmLink = arm) -> None:
                 if self._latch.tripped:
                     return  # stopped: let the controller's watchdog end the script
                 if not arm.watchdog_armed:
@@ -381,17 +308,3 @@ class UrRtdeBackend:
                 c.kickWatchdog()
 
             a.worker.submit(kick)
-
-
-def _check_receive(name: str, r: Any, c: Any) -> None:
-    if not (r.isConnected() and c.isConnected()):
-        raise RobotFault(f"{name} arm disconnected")
-    if not c.isProgramRunning():
-        raise RobotFault(f"{name} arm: the RTDE control script is not running (stopped?)")
-    if r.isEmergencyStopped():
-        raise RobotFault(f"{name} arm emergency-stopped")
-    if r.isProtectiveStopped():
-        raise RobotFault(f"{name} arm protective-stopped")
-    mode = int(r.getSafetyMode())
-    if mode not in (1, 2):
-        raise RobotFault(f"{name} arm in safety mode {mode}")
