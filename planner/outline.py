@@ -89,8 +89,14 @@ def close_disc(mask: np.ndarray, radius_px: float) -> np.ndarray:
     2.4 ms for the same closing by two distance transforms.
     """
     pad = int(math.ceil(radius_px)) + 1
+    kernel = disc_kernel(radius_px)
+    h, w = mask.shape
+    if h > 2 * pad + 2 and w > 2 * pad + 2:
+        strips = (mask[:pad], mask[-pad:], mask[:, :pad], mask[:, -pad:])
+        if not any(cv2.countNonZero(np.ascontiguousarray(b)) for b in strips):
+            return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, kernel)  # already has room
     padded = cv2.copyMakeBorder(mask, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
-    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, disc_kernel(radius_px))
+    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)
     return np.ascontiguousarray(closed[pad:-pad, pad:-pad])
 
 
@@ -145,35 +151,44 @@ def _labels_at(labels: np.ndarray, centres: np.ndarray, radius_px: float) -> np.
     return lab
 
 
-def _offset_outward(contour: np.ndarray, distance: float) -> np.ndarray:
-    """Move each vertex of a positive-area polygon ``distance`` along its outward normal."""
-    if contour.shape[0] < 5:
-        return contour
-    wrapped = np.concatenate([contour[-2:], contour, contour[:2]])
-    tangent = wrapped[4:] - wrapped[:-4]  # p[i+2] - p[i-2]
+def _polygons(raws: list[np.ndarray], simplify_px: float) -> list[np.ndarray]:
+    """findContours outputs -> (m, 2) float polygons: positive area, moved half a pixel out
+    onto the region's edge (all contours in one vectorised pass), then simplified."""
+    pts_list = []
+    for raw in raws:
+        pts = raw.reshape(-1, 2).astype(float)
+        if cv2.contourArea(raw, oriented=True) < 0:
+            pts = pts[::-1]
+        pts_list.append(pts)
+    lengths = np.array([len(p) for p in pts_list])
+    allpts = np.concatenate(pts_list)
+    starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
+    size = np.repeat(lengths, lengths)
+    local = np.arange(allpts.shape[0]) - starts
+    tangent = allpts[starts + (local + 2) % size] - allpts[starts + (local - 2) % size]
     norm = np.hypot(tangent[:, 0], tangent[:, 1])
-    norm[norm == 0] = 1.0
-    scale = distance / norm
-    out = np.empty_like(contour)
-    out[:, 0] = contour[:, 0] + tangent[:, 1] * scale
-    out[:, 1] = contour[:, 1] - tangent[:, 0] * scale
+    scale = np.where((norm > 0) & (size >= 5), 0.5 / np.maximum(norm, 1e-12), 0.0)
+    moved = allpts + np.column_stack([tangent[:, 1] * scale, -tangent[:, 0] * scale])
+    out = []
+    for pts in np.split(moved, np.cumsum(lengths)[:-1]):
+        if pts.shape[0] < 3:  # a tiny blob: use its pixel box
+            lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
+            out.append(np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]]))
+            continue
+        if simplify_px > 0:
+            approx = cv2.approxPolyDP(pts.astype(np.float32).reshape(-1, 1, 2), simplify_px, True)
+            if approx.shape[0] >= 3:
+                pts = approx.reshape(-1, 2).astype(float)
+        out.append(pts)
     return out
 
 
-def _polygon(raw: np.ndarray, simplify_px: float) -> np.ndarray:
-    """findContours output -> (m, 2) float, positive area, edge-aligned, simplified."""
-    pts = raw.reshape(-1, 2).astype(float)
-    if pts.shape[0] < 3:  # a tiny blob: use its pixel box
-        lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
-        return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-    if cv2.contourArea(raw, oriented=True) < 0:
-        pts = pts[::-1]
-    pts = _offset_outward(pts, 0.5)
-    if simplify_px > 0:
-        approx = cv2.approxPolyDP(pts.astype(np.float32).reshape(-1, 1, 2), simplify_px, True)
-        if approx.shape[0] >= 3:
-            pts = approx.reshape(-1, 2).astype(float)
-    return pts
+def _find(parent: np.ndarray, k: int) -> int:
+    """Union-find root of k (with path halving)."""
+    while parent[k] != k:
+        parent[k] = parent[parent[k]]
+        k = int(parent[k])
+    return k
 
 
 def outline_groups(
@@ -201,6 +216,7 @@ def outline_groups(
     closed = close_disc(mask, radius_px)
     count, labels = cv2.connectedComponents(closed, connectivity=8)
     lab = _labels_at(labels, centres_px, radius_px)
+    root = np.arange(count)
     split = pairs[lab[pairs[:, 0]] != lab[pairs[:, 1]]] if pairs.size else pairs
     if split.shape[0]:  # linked pairs the closing left apart: add their stadium
         thickness = max(1, int(round(2.0 * radius_px)))
@@ -208,29 +224,39 @@ def outline_groups(
             a = tuple(int(x) for x in np.rint(centres_px[i]))
             b = tuple(int(x) for x in np.rint(centres_px[j]))
             cv2.line(closed, a, b, 255, thickness, cv2.LINE_8)
-        count, labels = cv2.connectedComponents(closed, connectivity=8)
-        lab = _labels_at(labels, centres_px, radius_px)
-    occupied = np.bincount(labels[mask > 0], minlength=count)
-    wanted = {int(x) for x in np.unique(lab) if x > 0}
+            if lab[i] > 0 and lab[j] > 0:
+                ra, rb = _find(root, int(lab[i])), _find(root, int(lab[j]))
+                root[max(ra, rb)] = min(ra, rb)
+        root = np.array([_find(root, k) for k in range(count)])
+    group = root[lab]  # each particle's component after bridging
+    occupied = np.bincount(root[labels[mask > 0]], minlength=count)
+    wanted = {int(x) for x in np.unique(group) if x > 0}
     contours: dict[int, np.ndarray] = {}
     found, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     for raw in found:
-        u, v = raw[0, 0]
-        label = int(labels[v, u])
+        on = labels[raw[:, 0, 1], raw[:, 0, 0]]
+        on = on[on > 0]
+        label = int(root[on[0]]) if on.size else 0
         if label in wanted and label not in contours:
             contours[label] = raw
     for label in wanted - contours.keys():  # a group inside another group's hole
-        x, y, w, h = cv2.boundingRect((labels == label).astype(np.uint8))
-        sub = (labels[y : y + h, x : x + w] == label).astype(np.uint8)
-        inner, _ = cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        sub_all = np.isin(labels, np.nonzero(root == label)[0]).astype(np.uint8)
+        x, y, w, h = cv2.boundingRect(sub_all)
+        inner, _ = cv2.findContours(
+            np.ascontiguousarray(sub_all[y : y + h, x : x + w]),
+            cv2.RETR_EXTERNAL,
+            cv2.CHAIN_APPROX_NONE,
+        )
         contours[label] = max(inner, key=len) + np.array([x, y])
+    order = sorted(wanted)
+    polygons = _polygons([contours[label] for label in order], simplify_px)
     outlines = [
         Outline(
-            contour=_polygon(contours[label], simplify_px),
-            members=np.nonzero(lab == label)[0],
+            contour=poly,
+            members=np.nonzero(group == label)[0],
             occupied_px=float(occupied[label]),
         )
-        for label in wanted
+        for label, poly in zip(order, polygons, strict=True)
     ]
     outlines.sort(
         key=lambda o: (o.members.size, o.occupied_px, -o.contour[:, 0].min()), reverse=True

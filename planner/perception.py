@@ -272,8 +272,9 @@ def _drop_junctions(centres: np.ndarray, values: np.ndarray, radius: float) -> n
     """
     if centres.shape[0] < 2:
         return centres
-    d2 = np.sum((centres[:, None, :] - centres[None, :, :]) ** 2, axis=2)
-    close = d2 < (1.5 * radius) ** 2
+    centred = centres - centres.mean(axis=0)
+    sq = np.einsum("ij,ij->i", centred, centred)
+    close = sq[:, None] + sq[None, :] - 2.0 * (centred @ centred.T) < (1.5 * radius) ** 2
     np.fill_diagonal(close, False)
     if not np.any(close):
         return centres
