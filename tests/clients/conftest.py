@@ -59,6 +59,7 @@ class FakeRobot:
         self.fault_after_polls: tuple[int, str] | None = None  # (polls, "protective"|"estop"|...)
         self.polls = 0
         self.program_stopped = False
+        self.stuck = False  # async operations never finish
         self.path: list = []
         self.index = -1
         self.last_end = -1
@@ -115,6 +116,8 @@ class FakeControl:
             r.fault_after_polls = None
         if r.index < 0 or not r.path:
             return r.last_end
+        if r.stuck:
+            return r.index
         if r.index >= len(r.path):
             r.path, r.index = [], -1
             r.last_end = -2 if r.last_end == -1 else -1

@@ -266,3 +266,17 @@ def test_no_pose_outside_the_envelope_is_ever_sent(example_dict, fake_cell, make
         radial = np.hypot(sent[:, 0], sent[:, 1])
         a = example_dict["arms"][host_arm]
         assert np.all((radial >= a["reach_min_m"]) & (radial <= a["reach_max_m"]))
+
+
+def test_a_motion_that_never_ends_hits_our_deadline(example_dict, fake_cell, make_config):
+    d = copy.deepcopy(example_dict)
+    d["safety"]["motion_timeout_factor"] = 1.0
+    cfg = make_config(d)
+    be, latch = make(cfg, fake_cell)
+    be.connect()
+    fake_cell.robots[LEFT].stuck = True
+    with pytest.raises(DeadlineExceeded, match="overran"):
+        be.execute_path("left", line(cfg, n=3), 0.25, 1.2)
+    assert latch.tripped
+    assert fake_cell.calls(LEFT, {"stopL"}) and fake_cell.calls(RIGHT, {"stopL"})
+    be.close()
