@@ -44,6 +44,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import networkx as nx
 import numpy as np
 
@@ -112,46 +113,23 @@ def check_point(value: object, name: str) -> np.ndarray:
     return arr
 
 
-def _inside_polygon(point: np.ndarray, polygon: np.ndarray) -> bool:
-    """Even-odd rule; points on the boundary count as inside."""
-    x, y = point
-    inside = False
-    n = polygon.shape[0]
-    for i in range(n):
-        (x1, y1), (x2, y2) = polygon[i], polygon[(i + 1) % n]
-        cross = (x2 - x1) * (y - y1) - (y2 - y1) * (x - x1)
-        seg2 = (x2 - x1) ** 2 + (y2 - y1) ** 2
-        on_line = abs(cross) <= 1e-12 * max(seg2, 1e-300) ** 0.5
-        if (
-            on_line
-            and min(x1, x2) - 1e-12 <= x <= max(x1, x2) + 1e-12
-            and (min(y1, y2) - 1e-12 <= y <= max(y1, y2) + 1e-12)
-        ):
-            return True
-        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
-            inside = not inside
-    return inside
+def _inside(point: np.ndarray, polygon: np.ndarray) -> bool:
+    """Whether ``point`` lies inside or on the boundary of ``polygon`` (h >= 3, any orientation).
+
+    Computed in the polygon's own frame shifted to the point, so float32 (OpenCV) keeps
+    sub-micrometre precision at table scale.
+    """
+    rel = (polygon - point).astype(np.float32).reshape(-1, 1, 2)
+    return bool(cv2.pointPolygonTest(rel, (0.0, 0.0), False) >= 0)
 
 
-def _convex_hull(points: np.ndarray) -> np.ndarray:
-    """Andrew's monotone chain, CCW, (h, 2); fewer than 3 distinct points give them as is."""
-    pts = np.unique(points, axis=0)
-    if pts.shape[0] < 3:
-        return pts
-
-    def half(seq: np.ndarray) -> list[np.ndarray]:
-        out: list[np.ndarray] = []
-        for p in seq:
-            while len(out) >= 2:
-                o, a = out[-2], out[-1]
-                if (a[0] - o[0]) * (p[1] - o[1]) - (a[1] - o[1]) * (p[0] - o[0]) > 0:
-                    break
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
+def _hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull (h, 2) of the points, h < 3 when they are fewer or collinear."""
+    if np.unique(points, axis=0).shape[0] < 3:
+        return points[:0]
+    centre = points.mean(axis=0)
+    idx = cv2.convexHull((points - centre).astype(np.float32), returnPoints=False)
+    return points[idx.reshape(-1)]
 
 
 def farthest_points(
@@ -194,8 +172,8 @@ def farthest_points(
         raise InvalidInput(f"cohesiveness must be in [0, 1], got {cohesiveness!r}")
     if not (math.isfinite(tool_length_m) and tool_length_m > 0):
         raise InvalidInput(f"tool_length_m must be a positive length, got {tool_length_m!r}")
-    outline = as_points(contour, "contour", 3) if contour is not None else _convex_hull(pts)
-    if outline.shape[0] >= 3 and _inside_polygon(g, outline):
+    outline = as_points(contour, "contour", 3) if contour is not None else _hull(pts)
+    if outline.shape[0] >= 3 and _inside(g, outline):
         raise InvalidInput(f"the gate {g.tolist()} lies inside the group: nothing to herd")
     spacing = s.max_spacing_m if s.max_spacing_m is not None else tool_length_m
     ref = c if cohesiveness < s.cohesion_threshold else g
@@ -212,9 +190,10 @@ def farthest_points(
         for side, end in ((1, chain[-1]), (0, chain[0])):
             dist = np.linalg.norm(pts - pts[end], axis=1)
             ahead = phi > phi[end] if side == 1 else phi < phi[end]
-            ok = ~used & ahead & (dist < spacing) & (dist > COINCIDENT_M)
-            for idx in np.flatnonzero(ok):
-                key = (float(score[idx]), side, -int(idx))
+            idx = np.flatnonzero(~used & ahead & (dist < spacing) & (dist > COINCIDENT_M))
+            if idx.size:
+                top = int(idx[np.argmax(score[idx])])  # argmax: lowest index among ties
+                key = (float(score[top]), side, -top)
                 if best is None or key > best:
                     best = key
         if best is None:

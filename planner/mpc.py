@@ -30,20 +30,28 @@ import numpy as np
 from planner.errors import InvalidInput
 from planner.geometry import as_points
 from planner.mpc_codegen import build_codegen_solver
-from planner.mpc_problem import NX, MPCProblem, build_problem, tightened_radii
+from planner.mpc_problem import MPCProblem, build_problem, tightened_radii
 from planner.mpc_reference import (
     dedupe_path,
     fallback_states,
     hold_before_walls,
     initial_guess,
     min_clearance,
-    project_on_path,
+    reference_speed,
     reference_states,
 )
 from planner.mpc_settings import MPCSettings, RefinedTrajectory
 from planner.mpc_solver import DeadlineCallback, build_solver, solver_succeeded
+from planner.mpc_warm import WarmStart, same_pose, shift_constraint_duals, shifted_start
 
-__all__ = ["MPCRefiner", "MPCSettings", "RefinedTrajectory", "check_walls"]
+__all__ = [
+    "MPCRefiner",
+    "MPCSettings",
+    "RefinedTrajectory",
+    "check_walls",
+    "reference_speed",
+    "shift_constraint_duals",
+]
 
 _log = logging.getLogger(__name__)
 CHECK_TOL_M = 1e-6  # numerical slack of the verification (the tests allow 1e-4)
@@ -93,18 +101,6 @@ class _Built:
     solvers: dict[str, ca.Function]
 
 
-@dataclass
-class _Warm:
-    """Last solution, kept to warm-start the next call."""
-
-    w: np.ndarray
-    lam_g: np.ndarray
-    lam_x: np.ndarray
-    states: np.ndarray
-    walls: np.ndarray
-    solver: str
-
-
 class MPCRefiner:
     """Builds the MPC once and refines waypoint paths with it (thread-safe by a lock).
 
@@ -116,7 +112,7 @@ class MPCRefiner:
     def __init__(self, settings: MPCSettings | None = None) -> None:
         self.settings = settings if settings is not None else MPCSettings()
         self._built: dict[int, _Built] = {}
-        self._warm: _Warm | None = None
+        self._warm: WarmStart | None = None
         self._lock = threading.Lock()
         self._guess_radius = self.settings.clearance_m
 
@@ -188,8 +184,11 @@ class MPCRefiner:
         pts = as_points(waypoints, "waypoints", min_points=1)
         x0 = _check_start(start)
         wl = check_walls(walls, s.max_walls)
-        c = s.clearance_m if clearance_m is None else clearance_m
-        if not (isinstance(c, int | float) and math.isfinite(c) and c >= 0):
+        try:
+            c = float(s.clearance_m if clearance_m is None else clearance_m)
+        except (TypeError, ValueError):
+            raise InvalidInput(f"clearance_m must be a number, got {clearance_m!r}") from None
+        if not (math.isfinite(c) and c >= 0):
             raise InvalidInput(f"clearance_m must be a finite number >= 0, got {c!r}")
         if reference not in REFERENCES:
             raise InvalidInput(f"reference must be one of {REFERENCES}, got {reference!r}")
@@ -278,7 +277,7 @@ class MPCRefiner:
             if clear < clearance - CHECK_TOL_M:
                 _log.info("MPC %s converged but clearance %.5f < %.5f", name, clear, clearance)
                 continue
-            self._warm = _Warm(
+            self._warm = WarmStart(
                 w=w,
                 lam_g=np.array(sol["lam_g"]).reshape(-1),
                 lam_x=np.array(sol["lam_x"]).reshape(-1),
@@ -318,8 +317,8 @@ class MPCRefiner:
         warm = self._warm
         if warm is not None and warm.walls.shape == walls.shape and np.allclose(warm.walls, walls):
             for shift in (1, 0):
-                if _same_pose(warm.states[shift], x0):
-                    return _shifted(prob, warm, shift)
+                if same_pose(warm.states[shift], x0):
+                    return shifted_start(prob, warm, shift)
         states, controls = initial_guess(
             x0,
             path,
@@ -333,51 +332,3 @@ class MPCRefiner:
             states, controls, walls, s.tool_length_m, self._guess_radius
         )
         return prob.pack(states, controls), None, None
-
-
-def _shifted(
-    prob: MPCProblem, warm: _Warm, shift: int
-) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """The last solution as a start point, shifted by ``shift`` (0 or 1) stages."""
-    if shift == 0:
-        return warm.w, warm.lam_g, warm.lam_x
-    X, U = prob.unpack(warm.w)
-    w = prob.pack(np.vstack([X[1:], X[-1:]]), np.vstack([U[1:], U[-1:]]))
-    LX, LU = prob.unpack(warm.lam_x)
-    lam_x = prob.pack(np.vstack([LX[1:], LX[-1:]]), np.vstack([LU[1:], LU[-1:]]))
-    return w, shift_constraint_duals(prob, warm.lam_g), lam_x
-
-
-def reference_speed(path: np.ndarray, x0: np.ndarray, settings: MPCSettings) -> float:
-    """Speed (m/s) of the reference along the path: ``v_nominal_mps``, raised (up to 90 % of
-    ``v_max_mps``) so that the remaining path fits into 90 % of the horizon's duration. A path
-    longer than that is covered in part; the receding-horizon caller continues it."""
-    s = settings
-    remaining = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
-    remaining -= project_on_path(path, x0[:2])
-    needed = remaining / (0.9 * s.horizon * s.dt_s)
-    return float(min(max(s.v_nominal_mps, needed), 0.9 * s.v_max_mps))
-
-
-def shift_constraint_duals(prob: MPCProblem, lam_g: np.ndarray) -> np.ndarray:
-    """Shift the constraint multipliers one stage forward (stage k gets stage k+1's).
-
-    Layout (see ``mpc_problem``): stage 0 = dynamics_0 (3) + start (3); stages 1..H-1 =
-    dynamics (3) + walls; stage H = walls only. The last stage's multipliers are repeated.
-    """
-    H = prob.settings.horizon
-    gps = prob.g_per_stage
-    if H == 1:
-        return lam_g.copy()
-    mid = lam_g[2 * NX : 2 * NX + gps * (H - 1)].reshape(H - 1, gps)
-    fin = lam_g[2 * NX + gps * (H - 1) :]
-    new_mid = np.vstack([mid[1:], np.concatenate([mid[-1, :NX], fin])[None]])
-    head = np.concatenate([mid[0, :NX], lam_g[NX : 2 * NX]])
-    return np.concatenate([head, new_mid.reshape(-1), fin])
-
-
-def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:
-    return bool(
-        np.linalg.norm(a[:2] - b[:2]) < 1e-4
-        and abs(math.remainder(a[2] - b[2], 2 * math.pi)) < 1e-3
-    )

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.geometry import point_segment_distance
+from planner.mpc_settings import MPCSettings
 
 
 def dedupe_path(waypoints: np.ndarray, eps_m: float = 1e-9) -> np.ndarray:
@@ -63,6 +64,17 @@ def reference_states(
         t = (sk - cum[idx]) / lengths[idx]
         pts = path[idx] + t[:, None] * seg[idx]
     return np.column_stack([pts, heading])
+
+
+def reference_speed(path: np.ndarray, x0: np.ndarray, settings: MPCSettings) -> float:
+    """Speed (m/s) of the reference along the path: ``v_nominal_mps``, raised (up to 90 % of
+    ``v_max_mps``) so that the remaining path fits into 90 % of the horizon's duration. A path
+    longer than that is covered in part; the receding-horizon caller continues it."""
+    s = settings
+    remaining = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    remaining -= project_on_path(path, x0[:2])
+    needed = remaining / (0.9 * s.horizon * s.dt_s)
+    return float(min(max(s.v_nominal_mps, needed), 0.9 * s.v_max_mps))
 
 
 def initial_guess(

@@ -146,9 +146,9 @@ def plan_motion(
         path = _with_standoff(path, standoff)
     if start is None:
         d = path[1] - path[0]
-        start_pose = np.array([path[0, 0], path[0, 1], math.atan2(d[1], d[0])])
+        start_pose: object = np.array([path[0, 0], path[0, 1], math.atan2(d[1], d[0])])
     else:
-        start_pose = np.asarray(start, dtype=float)
+        start_pose = start  # validated by the refiner
     mode = reference if reference is not None else ("segment" if action == "herd" else "path")
     refined = ref.refine(path, start_pose, workspace.walls, clearance_m=clearance_m, reference=mode)
     path.setflags(write=False)
