@@ -150,40 +150,48 @@ def colour_mask(image_rgb: np.ndarray, settings: SegmentationSettings) -> np.nda
     return mask
 
 
+def _tie_breaker(shape: tuple[int, int], period: int) -> np.ndarray:
+    """float32 ramp, distinct within any period x period window, far below DT value steps.
+
+    Distinct DT values differ by at least ~3e-3 (OpenCV's 5x5 mask weights 1, 1.4, 2.1969),
+    and the ramp stays below period^2 * 1e-5, so it only orders equal values.
+    """
+    k = np.arange(period, dtype=np.float32)
+    block = (k[None, :] + period * k[:, None]) * np.float32(1e-5)
+    reps = (-(-shape[0] // period), -(-shape[1] // period))
+    return np.tile(block, reps)[: shape[0], : shape[1]]
+
+
 def _peak_candidates(dt: np.ndarray, half: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
-    """(u, v) int arrays of pixels that are the maximum of their (2 half + 1)^2 window."""
+    """(u, v) int arrays of the pixels that are the strict maximum of their window.
+
+    The window is (2 half + 1)^2; plateaus of equal DT values are split by a tiny ramp, so
+    each peak is one pixel.
+    """
     size = 2 * half + 1
-    local_max = cv2.dilate(dt, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
-    is_max = cv2.compare(dt, local_max, cv2.CMP_GE)
+    period = min(size + 1, 16)
+    ranked = dt + _tie_breaker(dt.shape, period) if size < 16 else dt
+    local_max = cv2.dilate(ranked, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
+    is_max = cv2.compare(ranked, local_max, cv2.CMP_GE)
     _, high = cv2.threshold(dt, floor, 255, cv2.THRESH_BINARY)
     found = cv2.findNonZero(cv2.bitwise_and(is_max, high.astype(np.uint8)))
     if found is None:
         return np.zeros(0, int), np.zeros(0, int)
     uv = found.reshape(-1, 2)
-    order = np.lexsort((uv[:, 0], uv[:, 1]))  # row-major, as the linear index
-    return uv[order, 0].astype(int), uv[order, 1].astype(int)
+    return uv[:, 0].astype(int), uv[:, 1].astype(int)
 
 
 def _peaks(dt: np.ndarray, half: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
     """Distance-transform maxima above ``floor``: sub-pixel centres (k, 2) and values (k,).
 
-    A pixel is a maximum when no pixel in the (2 half + 1)^2 window around it is larger.
-    Ties (plateaus) are resolved among the few candidates: the candidate with the larger
-    value, then the larger linear index, within the window wins. Each centre is refined to
-    the DT-weighted mean of its 3x3 neighbourhood (weights: DT minus peak value plus 1).
+    A pixel is a peak when it is the maximum of the (2 half + 1)^2 window around it. Each
+    centre is refined to the DT-weighted mean of its 3x3 neighbourhood (weights: DT minus
+    the peak value plus 1).
     """
     u, v = _peak_candidates(dt, half, floor)
     if u.size == 0:
         return np.zeros((0, 2)), np.zeros(0)
     val = dt[v, u]
-    if u.size > 1:
-        near = (np.abs(u[:, None] - u[None, :]) <= half) & (np.abs(v[:, None] - v[None, :]) <= half)
-        order = np.arange(u.size)  # candidates are in row-major (linear index) order
-        beats = (val[None, :] > val[:, None]) | (
-            (val[None, :] == val[:, None]) & (order[None, :] > order[:, None])
-        )
-        keep = ~np.any(near & beats, axis=1)
-        u, v, val = u[keep], v[keep], val[keep]
     h, w = dt.shape
     du, dv = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2))
     uu = np.clip(u[:, None] + du.ravel()[None, :], 0, w - 1)
