@@ -87,6 +87,7 @@ class PlanningClient:
         api_key: bearer token ('' for none).
         http: an ``httpx.Client`` to use (e.g. bound to the in-process app); default: a new
             client for ``config.url`` with ``config.timeout_s`` on connect/read/write/pool.
+        tool_length_m: the real tool's crossbar length (default: the workspace's).
     """
 
     def __init__(
@@ -95,9 +96,11 @@ class PlanningClient:
         workspace: Workspace,
         api_key: str = "",
         http: httpx.Client | None = None,
+        tool_length_m: float | None = None,
     ) -> None:
         self._cfg = config
         self._ws = workspace
+        self._tool_length_m = tool_length_m or workspace.tool_length_m
         headers = {"Authorization": f"Bearer {api_key}"} if api_key else {}
         if http is None:
             http = httpx.Client(base_url=config.url, timeout=httpx.Timeout(config.timeout_s))
@@ -111,7 +114,7 @@ class PlanningClient:
         g: dict[str, Any] = {
             "gate": self._ws.gate.tolist(),
             "walls": self._ws.walls.tolist(),
-            "tool_length": self._ws.tool_length_m,
+            "tool_length": self._tool_length_m,
             "farthest_points": self._cfg.farthest_points,
             "horizon": self._cfg.horizon,
         }

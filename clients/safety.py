@@ -22,8 +22,13 @@ import numpy as np
 from clients.config import ArmConfig, CellConfig
 from clients.errors import SafetyViolation, StoppedLatched
 from clients.poses import invert_transform, rotvec_to_matrix, transform_points
+from planner.geometry import point_segment_distance
 
 log = logging.getLogger(__name__)
+
+#: Sampling step along a path, and height margin above the wall tops, of the wall check.
+WALL_STEP_M = 0.005
+WALL_MARGIN_M = 0.005
 
 
 class SafetyGuard:
@@ -57,7 +62,8 @@ class SafetyGuard:
 
         Checks: finite; position within the envelope (table frame) and the arm's reach
         annulus (horizontal distance from the base axis); tool z axis within
-        ``envelope.max_tilt_rad`` of straight down.
+        ``envelope.max_tilt_rad`` of straight down; the crossbar, swept from pose to pose,
+        clear of the gate walls while below their tops.
         """
         if arm not in self._cfg.arms:
             raise SafetyViolation(f"unknown arm {arm!r}; configured: {sorted(self._cfg.arms)}")
@@ -93,6 +99,47 @@ class SafetyGuard:
                     f"{arm} pose {i}: tool tilted {tilt:.3f} rad from straight down "
                     f"(max {env.max_tilt_rad})"
                 )
+        self._check_walls(arm, xyz, p[:, 3:], T_tb)
+
+    def _check_walls(
+        self, arm: str, xyz: np.ndarray, rotvecs: np.ndarray, T_tb: np.ndarray
+    ) -> None:
+        """The crossbar, swept along the path below the wall tops, never touches a wall.
+
+        Samples every ``WALL_STEP_M`` along each segment between consecutive poses and nine
+        points along the crossbar (``tool.crossbar_length_m``, centred on the TCP,
+        perpendicular to the heading); a wall is a segment of thickness
+        ``workspace.wall_thickness_m`` (table frame).
+        """
+        ws, tool = self._cfg.workspace, self._cfg.tool
+        walls = ws.walls
+        if walls.shape[0] == 0:
+            return
+        half = tool.crossbar_length_m / 2
+        touch = ws.wall_thickness_m / 2
+        top = ws.wall_height_m + WALL_MARGIN_M
+        bar = np.linspace(-half, half, 9)
+        headings = np.empty(xyz.shape[0])
+        for i in range(xyz.shape[0]):
+            x_axis = T_tb[:3, :3] @ rotvec_to_matrix(rotvecs[i])[:, 0]
+            headings[i] = np.arctan2(x_axis[1], x_axis[0]) - tool.yaw_offset_rad
+        for i in range(xyz.shape[0]):
+            j = min(i + 1, xyz.shape[0] - 1)
+            n = max(1, int(np.ceil(np.linalg.norm(xyz[j] - xyz[i]) / WALL_STEP_M)))
+            for t in np.linspace(0.0, 1.0, n + 1):
+                p = xyz[i] + t * (xyz[j] - xyz[i])
+                if p[2] > top:
+                    continue
+                h = headings[i] if t < 0.5 else headings[j]
+                axis = np.array([-np.sin(h), np.cos(h)])
+                pts = p[:2] + bar[:, None] * axis
+                for w in walls:
+                    d = float(np.min(point_segment_distance(pts, w[0], w[1])))
+                    if d < touch:
+                        raise SafetyViolation(
+                            f"{arm} pose {i}: the crossbar at table ({p[0]:.3f}, {p[1]:.3f}) "
+                            f"touches the wall {w.tolist()} (gap {d - touch:.4f} m)"
+                        )
 
     def rack_poses(self, arm: str) -> np.ndarray:
         """The two taught rack poses (2, 6) of ``arm``: approach (above), then the rack itself."""

@@ -61,7 +61,9 @@ def _planning_client(cfg: Any) -> Iterator[Any]:
 
     key = cfg.service.resolved_api_key(dict(os.environ))
     if cfg.service.url != "in-process":
-        client = PlanningClient(cfg.service, cfg.workspace, key)
+        client = PlanningClient(
+            cfg.service, cfg.workspace, key, tool_length_m=cfg.tool.crossbar_length_m
+        )
         try:
             yield client
         finally:
@@ -78,7 +80,9 @@ def _planning_client(cfg: Any) -> Iterator[Any]:
 
     settings = ServiceSettings(evaluations=False, warm_up=False, api_key=key or None)
     with TestClient(create_app(settings), raise_server_exceptions=False) as http:
-        yield PlanningClient(cfg.service, cfg.workspace, key, http=http)
+        yield PlanningClient(
+            cfg.service, cfg.workspace, key, http=http, tool_length_m=cfg.tool.crossbar_length_m
+        )
 
 
 def _backend(cfg: Any, live: bool, guard: Any, latch: Any) -> Any:
@@ -124,6 +128,11 @@ def run(args: argparse.Namespace) -> int:
         return 1
     mode = "LIVE: moving the real arms" if args.live else "dry run against the twin"
     print(f"sheepdog robot: {mode}", file=sys.stderr)
+    if args.live and not cfg.safety.latch_file:
+        print(
+            "warning: [safety] latch_file is not set: a stop will not survive a restart",
+            file=sys.stderr,
+        )
     try:
         with _backend(cfg, args.live, guard, latch) as backend, _planning_client(cfg) as planner:
             camera = open_camera(cfg.camera, getattr(backend, "cell", None))

@@ -126,3 +126,17 @@ def test_watchdog_allow_is_bounded():
     with Watchdog(0.1, on_expire=lambda r: fired.set()) as wd, wd.allow(0.3):
         assert not fired.wait(0.25)  # within the allowance
         assert fired.wait(2.0)  # overran it: stalled
+
+
+def test_crossbar_must_clear_the_gate_walls(example_dict):
+    cfg = parse_config(example_dict)
+    g = SafetyGuard(cfg)
+    # the gate walls stand at x = 0.20 for |y| >= 0.075; the crossbar is 0.10 long across
+    # the heading (+x here), so it spans y +- 0.05 around the TCP
+    through = np.vstack([pose_at(cfg, "right", x, 0.0, 0.008) for x in (0.15, 0.22)])
+    g.check_poses("right", through)  # centred in the opening: 0.025 m each side
+    off = np.vstack([pose_at(cfg, "right", x, -0.04, 0.008) for x in (0.15, 0.22)])
+    with pytest.raises(SafetyViolation, match="touches the wall"):
+        g.check_poses("right", off)  # the bar's end reaches y = -0.09, into the lower wall
+    over = np.vstack([pose_at(cfg, "right", x, -0.04, 0.06) for x in (0.15, 0.22)])
+    g.check_poses("right", over)  # above the 0.04 m wall tops
