@@ -25,9 +25,10 @@ from pybullet_utils import bullet_client
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import Workspace, default_workspace
 from twin import world
+from twin.arms import TRANSIT_Z_M, ArmKinematics, ArmRig
 from twin.camera import CameraSpec, TopDownCamera
 from twin.errors import InvalidConfig, InvalidOption, NotReset, UnknownAction, UnknownArm
-from twin.motion import MotionSettings, stroke, validate_path
+from twin.motion import MotionSettings, densify, stroke, validate_path
 from twin.physics import PhysicsSettings
 from twin.scenarios import LAYOUTS, make_layout
 from twin.tools import KinematicRig
@@ -184,8 +185,6 @@ class HerdingCell:
         if cfg.mode == "kinematic":
             self._rig = KinematicRig(c, self._world, cfg, self._step_physics)
         else:
-            from twin.arms import ArmRig
-
             self._rig = ArmRig(c, self._world, cfg, self._step_physics)
         for _ in range(int(round(cfg.reset_settle_s / cfg.physics.time_step_s))):
             c.stepSimulation()
@@ -229,6 +228,25 @@ class HerdingCell:
             "tool_lag_m": lag,
         }
         return obs, reward, terminated, False, info
+
+    def reachable_arms(self, path: object, headings: object = None) -> tuple[str, ...]:
+        """The arms whose UR3 can follow ``path`` (m, 2) with the tool down, at working and
+        transit heights (the check ``arms`` mode applies; ``kinematic`` mode does not
+        restrict arms). Raises ``InvalidPath``/``PathOutsideTable`` like ``step``."""
+        cfg = self.config
+        pts, hs = validate_path(path, headings, cfg.workspace, cfg.motion)
+        dense = densify(pts, 0.01)
+        out = []
+        for arm in ARMS:
+            kin = ArmKinematics(arm)
+            ok = all(
+                kin.reachable(np.array([x, y, z, 0.0]))
+                for x, y in dense
+                for z in (cfg.motion.work_z_m, TRANSIT_Z_M)
+            )
+            if ok:
+                out.append(arm)
+        return tuple(out)
 
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""

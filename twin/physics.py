@@ -31,6 +31,10 @@ class PhysicsSettings:
         solver_iterations: constraint-solver iterations per step (PyBullet default 50).
         maximal_coordinates: create particles and tools with ``useMaximalCoordinates``.
         enable_sleeping: let resting particles sleep (PyBullet's activation states).
+        sleep_threshold_mps: a particle slower than this may fall asleep (Bullet's rule:
+            below the threshold for 2 s).
+        solver_residual_threshold: the solver stops iterating below this residual
+            (PyBullet default 1e-7).
         particle_shape: ``"sphere"`` or ``"cylinder"`` (a short disc, costs ~2x).
         particle_density_kgpm3: particle density (sugar candy ~1300 kg/m^3).
         particle_friction: lateral (Coulomb) friction coefficient of the particles.
@@ -52,7 +56,9 @@ class PhysicsSettings:
     time_step_s: float = 1.0 / 240.0
     solver_iterations: int = 10
     maximal_coordinates: bool = True
-    enable_sleeping: bool = False
+    enable_sleeping: bool = True
+    sleep_threshold_mps: float = 0.04
+    solver_residual_threshold: float = 1e-7
     particle_shape: str = "sphere"
     particle_density_kgpm3: float = 1300.0
     particle_friction: float = 0.4

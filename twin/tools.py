@@ -33,20 +33,31 @@ class KinematicTools:
         self._com = np.asarray(tool_com_m, dtype=float)
         self._force = max_force_n
         self._cid: dict[str, int] = {}
-        for arm, tool in tools.items():
-            pose = self.pose(arm)
-            self._cid[arm] = client.createConstraint(
-                tool,
-                -1,
-                -1,
-                -1,
-                client.JOINT_FIXED,
-                [0, 0, 0],
-                parentFramePosition=(-self._com).tolist(),
-                childFramePosition=pose[:3].tolist(),
-                childFrameOrientation=yaw_quat(client, pose[3]),
-            )
-            client.changeConstraint(self._cid[arm], maxForce=max_force_n)
+        for arm in tools:
+            self.attach(arm)
+
+    def detach(self, arm: str) -> None:
+        """Drop the world constraint of ``arm``'s tool (an arm takes it over)."""
+        if arm in self._cid:
+            self._c.removeConstraint(self._cid.pop(arm))
+
+    def attach(self, arm: str) -> None:
+        """Hold ``arm``'s tool at its current pose with a world constraint again."""
+        if arm in self._cid:
+            return
+        pose = self.pose(arm)
+        self._cid[arm] = self._c.createConstraint(
+            self._tools[arm],
+            -1,
+            -1,
+            -1,
+            self._c.JOINT_FIXED,
+            [0, 0, 0],
+            parentFramePosition=(-self._com).tolist(),
+            childFramePosition=pose[:3].tolist(),
+            childFrameOrientation=yaw_quat(self._c, pose[3]),
+        )
+        self._c.changeConstraint(self._cid[arm], maxForce=self._force)
 
     def pose(self, arm: str) -> np.ndarray:
         """Tooltip pose (4,) ``(x, y, z, yaw)`` of ``arm``'s tool, table frame."""

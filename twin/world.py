@@ -72,6 +72,7 @@ def configure(client, physics: PhysicsSettings) -> None:
     client.setPhysicsEngineParameter(
         fixedTimeStep=physics.time_step_s,
         numSolverIterations=physics.solver_iterations,
+        solverResidualThreshold=physics.solver_residual_threshold,
         deterministicOverlappingPairs=1,
     )
 
@@ -161,6 +162,7 @@ def load_particles(
             restitution=physics.particle_restitution,
             linearDamping=physics.particle_linear_damping,
             angularDamping=physics.particle_angular_damping,
+            sleepThreshold=physics.sleep_threshold_mps,
             activationState=(
                 client.ACTIVATION_STATE_ENABLE_SLEEPING
                 if physics.enable_sleeping
