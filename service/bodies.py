@@ -42,16 +42,17 @@ def parse_json(body: bytes) -> Any:
     """Parse a JSON body.
 
     Raises:
-        BadRequestError: empty, not UTF-8, not JSON, or nested too deeply.
+        BadRequestError: empty, not UTF-8, not JSON, nested too deeply, or an integer with
+            more digits than Python converts (4300).
     """
     if not body.strip():
         raise BadRequestError("the request body is empty; send a JSON object")
     try:
         return json.loads(body)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BadRequestError(f"the request body is not valid JSON: {exc}") from None
     except RecursionError:
         raise BadRequestError("the request body's JSON is nested too deeply") from None
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError, over-long integers
+        raise BadRequestError(f"the request body is not valid JSON: {exc}") from None
 
 
 async def read_json_or_image(
@@ -89,7 +90,7 @@ async def read_json_or_image(
                 raise InvalidRequestError(f"form field {key!r} must be a value, not a file")
             try:
                 fields[key] = json.loads(value)
-            except (json.JSONDecodeError, RecursionError):
+            except (ValueError, RecursionError):
                 raise InvalidRequestError(
                     f"form field {key!r} must hold a JSON value (e.g. 5 or [0.2, 0]), "
                     f"got {value[:40]!r}"

@@ -58,6 +58,31 @@ def test_malformed_json_is_400(client, h, path, body):
     h.problem_of(r)
 
 
+HOSTILE_JSON = {
+    "deep": "[" * 100_000 + "]" * 100_000,
+    "long-int": '{"particles": [[1' + "0" * 5000 + ', 0]], "particle_radius": 0.01}',
+    "not-utf8": b'{"particles": "\xff"}',
+}
+
+
+@pytest.mark.parametrize("path", ["/v1/cohesion", "/v1/analyze", "/v1/analyze:batch", "/v1/plan"])
+@pytest.mark.parametrize("kind", sorted(HOSTILE_JSON))
+def test_hostile_json_is_400(client, h, path, kind):
+    body = HOSTILE_JSON[kind]
+    body = body if isinstance(body, bytes) else body.encode()
+    r = client.post(path, content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 400, r.text
+    h.problem_of(r)
+
+
+@pytest.mark.parametrize("path", ["/v1/analyze", "/v1/plan"])
+def test_overflowing_float_is_422(client, h, path):
+    body = '{"particles": [[1e400, 0], [0, 0], [1, 1]], "particle_radius": 0.01, "gate": [0, 0]}'
+    r = client.post(path, content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    h.problem_of(r)
+
+
 @pytest.mark.parametrize("path", ["/v1/analyze", "/v1/plan"])
 def test_empty_json_body_is_400(client, h, path):
     r = client.post(path, content=b"", headers={"content-type": "application/json"})
@@ -119,6 +144,9 @@ def test_unknown_route_and_method_are_problems(client, h):
     assert r.status_code == 405
     assert r.headers["allow"] == "POST"
     h.problem_of(r)
+    r = client.post("/v1/evaluations/abc")
+    assert r.status_code == 405
+    assert r.headers["allow"] == "DELETE, GET"
 
 
 def test_internal_error_is_a_bare_500_problem(make_client, h):
