@@ -12,7 +12,8 @@ reach) across the angular extent of the particles seen from the gate, with the c
 turned ``plough_deg`` inward from the direction of travel, so particles it meets are
 deflected toward the gate. Orbits alternate direction; tau shrinks by ``shrink_m`` after each
 orbit (and never exceeds what the particles need), and once it is at ``tau_min_m`` the group
-is pushed through the gate by a straight MPC-tracked pass (``mpc_direct``), after which the
+is pushed through the gate by a direct pass (``mpc_direct.direct_pass``: an MPC-tracked
+straight push, or a sweep along the wall for particles beside the opening), after which the
 orbits start again from the particles left.
 
 Simplified: one tool instead of a swarm, one orbit per motion instead of continuous
@@ -36,14 +37,7 @@ import numpy as np
 from planner.errors import InvalidInput
 from planner.workspace import Workspace
 from twin.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
-from twin.strategies.mpc_direct import (
-    clamp_to_table,
-    param,
-    push_start,
-    scene_points,
-    straight_push,
-    tracked_motion,
-)
+from twin.strategies.mpc_direct import clamp_to_table, direct_pass, param, scene_points
 from twin.strategies.paths import make_motion
 
 
@@ -150,13 +144,8 @@ class LandmarkStrategy(Strategy):
         self.tau = needed if self.tau is None else min(self.tau, needed)
         if self.tau <= tau_min:
             self.tau = None  # the next motion starts a new round of orbits
-            pre = param(ctx, "pre_gate_m", 0.05)
             group = np.asarray(request.group.particles, dtype=float)
-            start, _ = push_start(group, ws, float(request.scene.particle_radius),
-                                  param(ctx, "spread_factor", 1.5), param(ctx, "behind_m", 0.02),
-                                  pre)  # fmt: skip
-            path = straight_push(start, ws, pre, param(ctx, "through_m", 0.02))
-            return tracked_motion("push", request.arm, path, ctx, int(param(ctx, "mpc_chunks", 4)))
+            return direct_pass(ctx, request.arm, group, float(request.scene.particle_radius))
         orbit = orbit_path(
             pts,
             ws,

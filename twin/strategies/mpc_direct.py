@@ -11,6 +11,11 @@ group is spread (its farthest-from-gate particle lies more than ``spread_factor`
 radii from the centroid) the pass starts behind that particle instead, so stragglers are swept
 in first.
 
+Added for the twin's T-tool: when the group sits beside the opening against a gate wall,
+no straight push reaches it without the crossbar entering the wall, so the pass becomes a
+plough sweep along the wall into the opening (:func:`wall_sweep`; not MPC-refined, since its
+heading is not the direction of travel).
+
 Simplified: Gold et al. optimise the tool motion against a learned/physical particle model;
 here the MPC only tracks a geometric reference (the particle dynamics are not in the
 controller), which is what "the same MPC" in the issue asks for.
@@ -42,6 +47,7 @@ from twin.strategies.paths import make_motion
 PACKING = 0.8  # area fraction of a compact pile of discs (random close packing ~0.82)
 TABLE_MARGIN_M = 0.01  # tool start points stay this far inside the table edges
 REACHED_M = 0.005  # an MPC chunk whose last state is this close to the path end finishes it
+WALL_ZONE_M = 0.07  # beside the opening and this close to the gate plane: sweep along the wall
 
 
 def compact_radius(n: int, radius_m: float) -> float:
@@ -147,6 +153,66 @@ def push_start(
     return clear_of_walls(c + (extent + gap) * u, aim, ws), "compact"
 
 
+def wall_side(points: np.ndarray, ws: Workspace, zone_m: float = WALL_ZONE_M) -> int:
+    """+1 / -1 when the centroid of ``points`` (n, 2) lies beside the opening (within
+    ``zone_m`` of the gate plane, |y| beyond the opening's inner part) on the +y / -y side,
+    else 0: there a straight push cannot reach the particles without the crossbar hitting the
+    wall."""
+    c = points.mean(axis=0)
+    inner = ws.gate_opening_m / 2 - ws.tool_length_m * 0.35
+    if c[0] > ws.gate_x - zone_m and abs(c[1]) > inner:
+        return 1 if c[1] > 0 else -1
+    return 0
+
+
+def wall_sweep(
+    points: np.ndarray,
+    side: int,
+    ws: Workspace,
+    radius_m: float,
+    plough_deg: float = 45.0,
+    clearance_m: float = 0.01,
+    through_m: float = 0.02,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A plough sweep along the gate wall on ``side`` toward the opening, then through it.
+
+    The tooltip runs parallel to the wall, as close as a crossbar turned ``plough_deg`` toward
+    the wall allows (its end keeps ``clearance_m`` from the wall's centre line), from beyond
+    the group's outermost particle to the opening's centre line, turns to face the gate and
+    pushes through. Returns (path (4, 2), headings (4,)) - the heading is not the direction
+    of travel, so this path is not an MPC (unicycle) reference.
+    """
+    beta = math.radians(plough_deg)
+    half = ws.tool_length_m / 2
+    x_tip = ws.gate_x - clearance_m - half * math.cos(beta)
+    h = side * (beta - math.pi / 2)
+    near = points[(points[:, 0] > x_tip - half) & (side * points[:, 1] > 0)]
+    y_far = float(np.max(side * near[:, 1])) if near.size else ws.gate_opening_m / 2
+    y0 = side * (y_far + radius_m + half * math.sin(beta) + clearance_m)
+    y0 = float(np.clip(y0, ws.table_y[0] + TABLE_MARGIN_M, ws.table_y[1] - TABLE_MARGIN_M))
+    path = np.array([[x_tip, y0], [x_tip, 0.0], [x_tip + 0.01, 0.0], [ws.gate_x + through_m, 0.0]])
+    return path, np.array([h, h, 0.0, 0.0])
+
+
+def direct_pass(
+    ctx: StrategyContext, arm: str, points: np.ndarray, radius_m: float, kind: str = "push"
+) -> Motion:
+    """One direct pass at the gate for ``points`` (n, 2): a wall sweep when they sit beside the
+    opening, else the MPC-tracked straight push from :func:`push_start`."""
+    ws = ctx.workspace
+    through = param(ctx, "through_m", 0.02)
+    side = wall_side(points, ws)
+    if side:
+        path, headings = wall_sweep(points, side, ws, radius_m, through_m=through)
+        return make_motion(kind, arm, path, ctx, headings=headings, candidates=(path,),
+                           selected=0)  # fmt: skip
+    pre_m = param(ctx, "pre_gate_m", 0.05)
+    start, _ = push_start(points, ws, radius_m, param(ctx, "spread_factor", 1.5),
+                          param(ctx, "behind_m", 0.02), pre_m)  # fmt: skip
+    path = straight_push(start, ws, pre_m, through)
+    return tracked_motion(kind, arm, path, ctx, int(param(ctx, "mpc_chunks", 4)))
+
+
 def _combine(parts: list[RefinedTrajectory], status: str, fallback: bool) -> RefinedTrajectory:
     states = np.vstack([parts[0].states[:1]] + [p.states[1:] for p in parts])
     return RefinedTrajectory(
@@ -228,18 +294,7 @@ class MpcDirectStrategy(Strategy):
     name: ClassVar[str] = "mpc-direct"
 
     def plan(self, request: MotionRequest) -> Motion:
-        ctx = self.ctx
         pts = np.asarray(request.group.particles, dtype=float)
         if pts.shape[0] == 0:
             raise NoParticlesFound("the target group has no particle")
-        pre_m = param(ctx, "pre_gate_m", 0.05)
-        start, _ = push_start(
-            pts,
-            ctx.workspace,
-            float(request.scene.particle_radius),
-            param(ctx, "spread_factor", 1.5),
-            param(ctx, "behind_m", 0.02),
-            pre_m,
-        )
-        path = straight_push(start, ctx.workspace, pre_m, param(ctx, "through_m", 0.02))
-        return tracked_motion("push", request.arm, path, ctx, int(param(ctx, "mpc_chunks", 4)))
+        return direct_pass(self.ctx, request.arm, pts, float(request.scene.particle_radius))

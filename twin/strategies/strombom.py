@@ -17,7 +17,9 @@ and pushes ``drive_stride_m`` past the centre toward the gate, or through the ga
 centre is within ``drive_stride_m`` of it (``push``). r_a is in particle diameters. The
 strokes are tracked by the MPC (``mpc_direct.track_with_mpc``). N and the centre are taken
 over every particle in the scene (the global centre of mass of the paper), not only the
-group the task planner picked.
+group the task planner picked. A drive whose centre lies beside the opening, against a
+gate wall, becomes the plough sweep along the wall of ``mpc_direct.wall_sweep`` (a straight
+stroke there would put the crossbar into the wall).
 
 Parameters (``params``): ``r_a_diameters`` (1.0), ``drive_stride_m`` (0.12), ``behind_m``
 (0.02), ``pre_gate_m`` (0.05), ``through_m`` (0.02), ``mpc_chunks`` (4).
@@ -38,12 +40,14 @@ from twin.strategies.mpc_direct import (
     behind,
     clear_of_walls,
     compact_radius,
+    direct_pass,
     gate_points,
     param,
     scene_points,
     straight_push,
     tracked_motion,
     unit,
+    wall_side,
 )
 
 
@@ -116,14 +120,18 @@ class StrombomStrategy(Strategy):
 
     def plan(self, request: MotionRequest) -> Motion:
         ctx = self.ctx
+        points = scene_points(request.scene)
+        radius = float(request.scene.particle_radius)
         wp = strombom_waypoint(
-            scene_points(request.scene),
+            points,
             ctx.workspace,
-            float(request.scene.particle_radius),
+            radius,
             param(ctx, "r_a_diameters", 1.0),
             param(ctx, "drive_stride_m", 0.12),
             param(ctx, "behind_m", 0.02),
             param(ctx, "pre_gate_m", 0.05),
             param(ctx, "through_m", 0.02),
         )
+        if wp.mode == "drive" and wall_side(points, ctx.workspace):
+            return direct_pass(ctx, request.arm, points, radius, wp.kind)
         return tracked_motion(wp.kind, request.arm, wp.path, ctx, int(param(ctx, "mpc_chunks", 4)))
