@@ -19,7 +19,14 @@ from twin.motion import MotionSettings, validate_path
 from twin.strategies import make_strategy
 from twin.strategies.base import MotionRequest, StrategyContext
 from twin.strategies.landmark import feasible_angles, initial_tau, orbit_path
-from twin.strategies.mpc_direct import clear_of_walls, compact_radius, push_start, straight_push
+from twin.strategies.mpc_direct import (
+    clear_of_walls,
+    compact_radius,
+    push_start,
+    straight_push,
+    wall_side,
+    wall_sweep,
+)
 from twin.strategies.strombom import collect_threshold, drive_offset, strombom_waypoint
 
 WS = default_workspace()
@@ -119,6 +126,26 @@ def test_touch_down_keeps_the_crossbar_out_of_the_wall() -> None:
     assert ends[:, 0].max() <= WS.gate_x - 0.015 + 1e-6
     in_front = clear_of_walls(np.array([0.19, 0.0]), np.array([0.3, 0.0]), WS)
     np.testing.assert_allclose(in_front, [0.19, 0.0])  # the opening needs no retreat
+
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_wall_sweep_keeps_the_crossbar_off_the_wall(side: int) -> None:
+    pts = np.array([[0.185, 0.09], [0.18, 0.11], [0.17, 0.095]]) * np.array([1, side])
+    assert wall_side(pts, WS) == side
+    assert wall_side(np.array([[0.185, 0.0], [0.18, 0.01], [0.17, -0.01]]), WS) == 0
+    assert wall_side(np.array([[-0.1, 0.09], [-0.1, 0.11], [-0.11, 0.1]]), WS) == 0
+    path, headings = wall_sweep(pts, side, WS, R, plough_deg=45.0, clearance_m=0.01)
+    assert side * path[0, 1] > 0.11 + R  # lands beyond the outermost particle
+    np.testing.assert_allclose(path[-1], [WS.gate_x + 0.02, 0.0])
+    for p, h in zip(path, headings, strict=True):
+        bar = 0.05 * np.array([-math.sin(h), math.cos(h)])
+        for end in (p + bar, p - bar):
+            if abs(end[1]) > WS.gate_opening_m / 2:
+                assert end[0] <= WS.gate_x - 0.01 + 1e-9
+    # the bar's leading end (nearest the opening) clears the particles at touch-down
+    lower = path[0] - side * 0.05 * np.array([math.sin(math.pi / 4), math.cos(math.pi / 4)])
+    assert side * lower[1] > 0.11 + R
+    validate_path(path, headings, WS, MotionSettings())
 
 
 # ---- landmark: orbits about the gate -----------------------------------------------------
