@@ -115,6 +115,7 @@ class ServiceConfig:
     horizon: int
     farthest_points: int
     accept_status: tuple[str, ...]
+    retries: int
 
     def resolved_api_key(self, environ: dict[str, str]) -> str:
         """The key itself, or the value of the ``api_key_env`` variable when that is set."""
@@ -260,6 +261,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         horizon=int(v.number("horizon", 5, 200, default=50)),
         farthest_points=int(v.number("farthest_points", 1, 20, default=5)),
         accept_status=solver_statuses(v),
+        retries=int(v.number("retries", 0, 5, default=1)),
     )
     if service.url != "in-process" and not service.url.startswith(("http://", "https://")):
         raise ConfigError(

@@ -162,20 +162,33 @@ class Executor:
             return self._camera.read()
 
     def _plan(self, frame: Frame) -> PlanResult:
+        """Ask for a plan; a failed or rejected one is retried ``service.retries`` times (the
+        arms are idle and lifted meanwhile), then the fault stands."""
         svc = self._cfg.service
-        with self._allow(svc.timeout_s + 1.0):
-            if svc.scene == "image":
-                return self._planner.plan_image(frame.image, frame.H_table_pixel)
-            from planner.calibration import pixels_to_table
-            from planner.errors import NoParticlesFound
-            from planner.perception import detect_particles
-
+        for attempt in range(svc.retries + 1):
             try:
-                det = detect_particles(frame.image)
-            except NoParticlesFound as exc:
-                raise NothingToPlan(str(exc)) from None
-            centres = pixels_to_table(frame.H_table_pixel, det.centres_px)
-            return self._planner.plan_particles(centres, self._cfg.workspace.particle_radius_m)
+                with self._allow(svc.timeout_s + 1.0):
+                    return self._plan_once(frame)
+            except ServiceFault as exc:
+                if attempt == svc.retries:
+                    raise
+                log.warning("plan attempt %d failed (%s); retrying", attempt + 1, exc)
+                self._latch.check()
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def _plan_once(self, frame: Frame) -> PlanResult:
+        if self._cfg.service.scene == "image":
+            return self._planner.plan_image(frame.image, frame.H_table_pixel)
+        from planner.calibration import pixels_to_table
+        from planner.errors import NoParticlesFound
+        from planner.perception import detect_particles
+
+        try:
+            det = detect_particles(frame.image)
+        except NoParticlesFound as exc:
+            raise NothingToPlan(str(exc)) from None
+        centres = pixels_to_table(frame.H_table_pixel, det.centres_px)
+        return self._planner.plan_particles(centres, self._cfg.workspace.particle_radius_m)
 
     def _motion_budget_s(self, poses: np.ndarray) -> float:
         s, m = self._cfg.safety, self._cfg.motion

@@ -126,13 +126,22 @@ def test_arms_are_chosen_by_reach_and_the_tool_is_handed_over(example_dict, make
 
 def test_service_fault_stops_and_sends_nothing_more(example_dict, make_config):
     cfg = make_config(example_dict)
-    ex, be, latch = make(cfg, Plans([straight(0.15), ServiceFault("answered 503"), straight(0.15)]))
+    plans = Plans([straight(0.15), ServiceFault("answered 503")])  # the fault persists
+    ex, be, latch = make(cfg, plans)
     report = ex.run(5)
+    assert plans.i == 3  # the failed plan was retried once (service.retries = 1), then stop
     assert "ServiceFault" in report.stopped and latch.tripped
     paths = [c for c in be.calls if c[0] == "path"]
     assert len(paths) == 1 and len(report.cycles) == 1
     assert be.calls[-2][0] == "stop" or be.calls[-1][0] == "stop"
     assert not any(c[0] == "release" for c in be.calls)  # no motion at all after the fault
+
+
+def test_a_transient_service_fault_is_retried(example_dict, make_config):
+    cfg = make_config(example_dict)
+    ex, be, latch = make(cfg, Plans([straight(0.15), ServiceFault("timeout"), straight(0.12)]))
+    report = ex.run(2)
+    assert report.stopped is None and len(report.cycles) == 2
 
 
 def test_camera_lost_stops(example_dict, make_config):
