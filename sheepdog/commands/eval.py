@@ -144,6 +144,11 @@ def run(args: argparse.Namespace) -> int:
             ray_address=args.ray_address,
         ) as engine:
             info = engine.submit(spec)
+            print(
+                f"sheepdog eval: job {info.id} ({spec.total} rollouts) in {store}; "
+                f"if interrupted, the same command with --job-id {info.id} resumes it",
+                file=sys.stderr,
+            )
             status = engine.run(info.id, progress=_progress_bar(spec.total, args.no_progress))
     except BatchError as exc:
         raise CommandError(str(exc)) from exc
