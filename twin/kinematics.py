@@ -78,11 +78,11 @@ class UR3Kinematics:
     def ik(self, T: np.ndarray, tol_m: float = 1e-6) -> np.ndarray:
         """All joint solutions (k, 6), angles in (-pi, pi], whose FK matches T (4, 4).
 
-        Wrist singularities (sin theta5 ~ 0) get theta6 = 0. An empty (0, 6) array means T is
-        out of reach.
+        At a wrist singularity (sin theta5 ~ 0) joint 6 is free; it is sampled at 24 angles.
+        An empty (0, 6) array means T is out of reach.
         """
         T = np.asarray(T, dtype=float)
-        d1, a2, a3, d4, d5, d6 = self.d1, self.a2, self.a3, self.d4, self.d5, self.d6
+        d4, d6 = self.d4, self.d6
         p06 = T[:3, 3]
         p05 = p06 - d6 * T[:3, 2]
         r = np.hypot(p05[0], p05[1])
@@ -91,7 +91,7 @@ class UR3Kinematics:
         psi = np.arctan2(p05[1], p05[0])
         phi = np.arccos(d4 / r)
         X, Y = T[:3, 0], T[:3, 1]
-        sols = []
+        sols: list[np.ndarray] = []
         for t1 in (psi + phi + np.pi / 2, psi - phi + np.pi / 2):
             s1, c1 = np.sin(t1), np.cos(t1)
             c5 = (p06[0] * s1 - p06[1] * c1 - d4) / d6
@@ -99,32 +99,37 @@ class UR3Kinematics:
                 continue
             for t5 in (np.arccos(np.clip(c5, -1, 1)), -np.arccos(np.clip(c5, -1, 1))):
                 s5 = np.sin(t5)
-                if abs(s5) < 1e-9:
-                    t6 = 0.0
+                if abs(s5) < 1e-7:
+                    t6s = list(np.linspace(-np.pi, np.pi, 24, endpoint=False))
                 else:
-                    t6 = np.arctan2((-Y[0] * s1 + Y[1] * c1) / s5, (X[0] * s1 - X[1] * c1) / s5)
-                T14 = (
-                    _inv(dh(t1, d1, 0, np.pi / 2))
-                    @ T
-                    @ _inv(dh(t5, d5, 0, -np.pi / 2) @ dh(t6, d6, 0, 0))
-                )
-                p13 = T14 @ np.array([0.0, -d4, 0.0, 1.0])
-                c3 = (p13[0] ** 2 + p13[1] ** 2 - a2**2 - a3**2) / (2 * a2 * a3)
-                if abs(c3) > 1 + 1e-9:
-                    continue
-                for t3 in (np.arccos(np.clip(c3, -1, 1)), -np.arccos(np.clip(c3, -1, 1))):
-                    t2 = np.arctan2(p13[1], p13[0]) - np.arctan2(
-                        a3 * np.sin(t3), a2 + a3 * np.cos(t3)
-                    )
-                    T34 = _inv(dh(t2, 0, a2, 0) @ dh(t3, 0, a3, 0)) @ T14
-                    t4 = np.arctan2(T34[1, 0], T34[0, 0])
-                    q = np.array([t1, t2, t3, t4, t5, t6])
-                    q = (q + np.pi) % (2 * np.pi) - np.pi
-                    if np.linalg.norm(self.fk(q)[:3, 3] - p06) < tol_m and np.allclose(
-                        self.fk(q)[:3, :3], T[:3, :3], atol=1e-6
-                    ):
-                        sols.append(q)
+                    t6s = [np.arctan2((-Y[0] * s1 + Y[1] * c1) / s5, (X[0] * s1 - X[1] * c1) / s5)]
+                for t6 in t6s:
+                    sols.extend(self._planar(T, t1, t5, t6, tol_m))
         return np.array(sols).reshape(-1, 6)
+
+    def _planar(self, T: np.ndarray, t1: float, t5: float, t6: float, tol_m: float):
+        """Solutions for theta2..theta4 (the planar 2R arm plus wrist 1) given t1, t5, t6."""
+        d1, a2, a3, d4, d5, d6 = self.d1, self.a2, self.a3, self.d4, self.d5, self.d6
+        T14 = (
+            _inv(dh(t1, d1, 0, np.pi / 2)) @ T @ _inv(dh(t5, d5, 0, -np.pi / 2) @ dh(t6, d6, 0, 0))
+        )
+        p13 = T14 @ np.array([0.0, -d4, 0.0, 1.0])
+        c3 = (p13[0] ** 2 + p13[1] ** 2 - a2**2 - a3**2) / (2 * a2 * a3)
+        if abs(c3) > 1 + 1e-9:
+            return []
+        out = []
+        for t3 in (np.arccos(np.clip(c3, -1, 1)), -np.arccos(np.clip(c3, -1, 1))):
+            t2 = np.arctan2(p13[1], p13[0]) - np.arctan2(a3 * np.sin(t3), a2 + a3 * np.cos(t3))
+            T34 = _inv(dh(t2, 0, a2, 0) @ dh(t3, 0, a3, 0)) @ T14
+            t4 = np.arctan2(T34[1, 0], T34[0, 0])
+            q = np.array([t1, t2, t3, t4, t5, t6])
+            q = (q + np.pi) % (2 * np.pi) - np.pi
+            F = self.fk(q)
+            if np.linalg.norm(F[:3, 3] - T[:3, 3]) < tol_m and np.allclose(
+                F[:3, :3], T[:3, :3], atol=1e-6
+            ):
+                out.append(q)
+        return out
 
     def ik_nearest(self, T: np.ndarray, q_ref: np.ndarray) -> np.ndarray | None:
         """The solution closest to ``q_ref`` (6,), each angle shifted by multiples of 2 pi to

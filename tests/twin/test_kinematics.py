@@ -1,0 +1,85 @@
+"""UR3 kinematics: the URDF's FK equals the DH model; the closed-form IK inverts it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from pybullet_utils import bullet_client
+
+from twin.assets import urdf_path
+from twin.kinematics import UR3Kinematics
+
+KIN = UR3Kinematics()
+angles = st.lists(st.floats(-np.pi, np.pi), min_size=6, max_size=6).map(np.array)
+
+
+def test_zero_pose_matches_published_geometry():
+    # At q = 0 the UR arm lies stretched along -x: flange at (a2 + a3, -(d4 + d6), d1 - d5).
+    T = KIN.fk(np.zeros(6))
+    expected = [-0.24365 - 0.21325, -(0.11235 + 0.0819), 0.1519 - 0.08535]
+    np.testing.assert_allclose(T[:3, 3], expected, atol=1e-12)
+
+
+def test_urdf_fk_matches_dh_at_random_configurations():
+    c = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+    try:
+        robot = c.loadURDF(str(urdf_path("ur3")), useFixedBase=True)
+        rng = np.random.default_rng(7)
+        for _ in range(200):
+            q = rng.uniform(-2 * np.pi, 2 * np.pi, 6)
+            for j in range(6):
+                c.resetJointState(robot, j, q[j])
+            state = c.getLinkState(robot, 6, computeForwardKinematics=True)
+            T = KIN.fk(q)
+            assert np.linalg.norm(np.array(state[4]) - T[:3, 3]) < 1e-6
+            R = np.array(c.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+            np.testing.assert_allclose(R, T[:3, :3], atol=1e-6)
+    finally:
+        c.disconnect()
+
+
+def test_urdf_joint_limits_follow_the_ur3_spec():
+    c = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+    try:
+        robot = c.loadURDF(str(urdf_path("ur3")), useFixedBase=True)
+        limits = [c.getJointInfo(robot, j)[8:12] for j in range(6)]
+    finally:
+        c.disconnect()
+    for j, (lo, hi, _effort, vel) in enumerate(limits):
+        assert lo == pytest.approx(-2 * np.pi) and hi == pytest.approx(2 * np.pi)
+        assert vel == pytest.approx(np.radians(180 if j < 3 else 360))
+
+
+@settings(max_examples=60, deadline=None)
+@given(angles)
+def test_ik_returns_the_configuration_it_came_from(q):
+    assume(abs(np.sin(q[2])) > 1e-3)  # not stretched straight (elbow singularity)
+    T = KIN.fk(q)
+    sols = KIN.ik(T)
+    assert len(sols) >= 1
+    for s in sols:  # every solution reaches the pose
+        np.testing.assert_allclose(KIN.fk(s), T, atol=1e-6)
+    wrapped = (sols - q + np.pi) % (2 * np.pi) - np.pi
+    if abs(np.sin(q[4])) > 1e-3:  # away from the wrist singularity q is among them
+        assert np.min(np.linalg.norm(wrapped, axis=1)) < 1e-6
+
+
+def test_ik_nearest_stays_close_and_within_limits():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q = rng.uniform(-2 * np.pi, 2 * np.pi, 6)
+        got = KIN.ik_nearest(KIN.fk(q), q + rng.normal(0, 0.01, 6))
+        assert got is not None
+        assert np.all(np.abs(got) <= 2 * np.pi)
+        if abs(np.sin(q[4])) > 1e-2:
+            np.testing.assert_allclose(got, q, atol=1e-6)
+
+
+def test_out_of_reach_pose_has_no_solution():
+    T = np.eye(4)
+    T[:3, 3] = [0.8, 0.0, 0.1]  # beyond |a2| + |a3| + offsets
+    assert KIN.ik(T).shape == (0, 6)
+    assert KIN.ik_nearest(T, np.zeros(6)) is None
