@@ -20,6 +20,7 @@ simulated: its column is the paper's figure.
 from __future__ import annotations
 
 import csv
+import hashlib
 import importlib
 import json
 import math
@@ -368,9 +369,10 @@ def run_rows(
 ) -> list[dict[str, Any]]:
     """Episode rows of seeds x strategies x the ``params`` grid.
 
-    With ``store`` the batch engine runs them in worker processes (resumable); without, they
-    run one after another in this process (tiny runs, tests), with the same per-seed particle
-    counts as the engine.
+    With ``store`` the batch engine runs them in worker processes; the job's idempotency key
+    is derived from the arguments, so the same call on the same store resumes (or reuses) the
+    job instead of starting over. Without ``store`` they run one after another in this
+    process (tiny runs, tests), with the same per-seed particle counts as the engine.
 
     Raises:
         twin.batch.BatchError: a bad job specification (from the engine).
@@ -378,8 +380,11 @@ def run_rows(
     from twin.batch import EvaluationEngine, JobSpec
     from twin.batch.spec import expand
 
+    what = {"seeds": list(seeds), "strategies": list(strategies), "particles": list(particles),
+            "params": {k: list(v) for k, v in params.items()}, "task": task}  # fmt: skip
+    key = "table1-" + hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:32]
     spec = JobSpec(seeds=seeds, strategies=tuple(strategies), particles=particles,
-                   params=dict(params), task=task)  # fmt: skip
+                   params=dict(params), task=task, idempotency_key=key)  # fmt: skip
     if store is None:
         module, _, fn_name = task.partition(":")
         fn = getattr(importlib.import_module(module), fn_name)

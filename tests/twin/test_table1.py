@@ -125,6 +125,11 @@ def test_engine_run_matches_the_in_process_run(tmp_path) -> None:
                       workers=1)  # fmt: skip
     key = ("seed", "particles_total", "particles_in_box", "actions")
     assert [[r[k] for k in key] for r in engine] == [[r[k] for k in key] for r in local]
+    again = run_rows((0, 2), ("herd",), (74, 80), {}, task=FAKE, store=tmp_path / "s.sqlite")
+    assert [r["task_id"] for r in again] == [r["task_id"] for r in engine]
+    from twin.batch import EvaluationEngine
+
+    assert len(EvaluationEngine(tmp_path / "s.sqlite").jobs()) == 1  # the job was reused
 
 
 def test_cli_table1_writes_everything(tmp_path, capsys) -> None:
