@@ -153,10 +153,10 @@ def test_status_while_running_has_rate_and_eta(make_engine):
     engine.start()
     info = engine.submit(
         _spec(
-            seeds=(0, 10),
+            seeds=(0, 25),
             strategies=("herd",),
             task="twin.batch.testing:sleepy_rollout",
-            params={"sleep_s": [0.15]},
+            params={"sleep_s": [0.1]},
         )
     )
     deadline = time.monotonic() + 30
