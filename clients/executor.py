@@ -7,6 +7,9 @@ arm's tool first); execute the stroke; observe again. Any fault (camera lost, se
 unreachable or erring, a plan that fails validation, an arm fault or overrun) trips the stop
 latch, which stops both arms; the loop then ends and nothing further is sent until an operator
 resets the latch. A watchdog thread trips the latch if the loop itself stalls.
+
+The executor starts with both tools on their racks (the twin resets that way; on the real
+cell the operator makes sure of it) and returns the tool at the end of a normal run.
 """
 
 from __future__ import annotations
@@ -165,16 +168,17 @@ class Executor:
         """Ask for a plan; a failed or rejected one is retried ``service.retries`` times (the
         arms are idle and lifted meanwhile), then the fault stands."""
         svc = self._cfg.service
-        for attempt in range(svc.retries + 1):
+        attempt = 0
+        while True:
             try:
                 with self._allow(svc.timeout_s + 1.0):
                     return self._plan_once(frame)
             except ServiceFault as exc:
-                if attempt == svc.retries:
+                attempt += 1
+                if attempt > svc.retries:
                     raise
-                log.warning("plan attempt %d failed (%s); retrying", attempt + 1, exc)
+                log.warning("plan attempt %d failed (%s); retrying", attempt, exc)
                 self._latch.check()
-        raise AssertionError("unreachable")  # pragma: no cover
 
     def _plan_once(self, frame: Frame) -> PlanResult:
         if self._cfg.service.scene == "image":
@@ -198,16 +202,19 @@ class Executor:
         )
         return t if self._backend.live else max(t, 120.0)  # the twin steps physics on this CPU
 
+    def _rack_budget_s(self) -> float:
+        budget = self._cfg.safety.motion_timeout_min_s * 2
+        return budget if self._backend.live else max(budget, 120.0)
+
     def _ensure_tool(self, arm: str) -> None:
         if self.holding == arm:
             return
-        budget = self._cfg.safety.motion_timeout_min_s * 2
         if self.holding is not None:
-            with self._allow(budget if self._backend.live else 120.0):
+            with self._allow(self._rack_budget_s()):
                 self._backend.move_rack(self.holding, grasp=False)
             self.holding = None
         self._latch.check()
-        with self._allow(budget if self._backend.live else 120.0):
+        with self._allow(self._rack_budget_s()):
             self._backend.move_rack(arm, grasp=True)
         self.holding = arm
 
@@ -277,7 +284,7 @@ class Executor:
                     finished = "cycles"
                 if finished is not None and self.holding is not None and not self._latch.tripped:
                     try:
-                        with self._allow(120.0):
+                        with self._allow(self._rack_budget_s()):
                             self._backend.move_rack(self.holding, grasp=False)
                         self.holding = None
                     except ClientError as exc:
@@ -297,4 +304,4 @@ class Executor:
         )
 
 
-__all__ = ["CycleRecord", "Executor", "Planner", "RunReport", "ServiceFault"]
+__all__ = ["CycleRecord", "Executor", "Planner", "RunReport"]
