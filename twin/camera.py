@@ -119,14 +119,20 @@ class TopDownCamera:
         return V.T.reshape(-1).tolist()
 
     def projection_matrix(self) -> list[float]:
-        """OpenGL projection matrix from the intrinsics (pixel-centre convention), column-major."""
+        """OpenGL projection matrix from the intrinsics, column-major.
+
+        PyBullet's TinyRenderer samples pixel (i, j) at window coordinates (i, j) (not
+        i + 0.5) and flips rows, so the principal point enters as 2 cx / W and
+        (2 cy + 2) / H; measured against rendered particles this puts the image in the
+        spec's pixel frame (origin at the top-left pixel's centre) to within 0.05 px.
+        """
         s = self.spec
         n, f = s.near_m, s.far_m
         P = np.zeros((4, 4))
         P[0, 0] = 2 * s.fx / s.width
-        P[0, 2] = 1 - (2 * s.cx + 1) / s.width
+        P[0, 2] = 1 - 2 * s.cx / s.width
         P[1, 1] = 2 * s.fy / s.height
-        P[1, 2] = (2 * s.cy + 1) / s.height - 1
+        P[1, 2] = (2 * s.cy + 2) / s.height - 1
         P[2, 2] = -(f + n) / (f - n)
         P[2, 3] = -2 * f * n / (f - n)
         P[3, 2] = -1.0
