@@ -163,15 +163,19 @@ def paired(
     out = []
     for times in (d_times, s_times):
         p50, p99 = percentiles(times)
-        out.append({"rps": total / sum(times), "p50_ms": p50, "p99_ms": p99})
+        out.append(
+            {"rps": total / sum(times), "p50_ms": p50, "p99_ms": p99, "min_ms": min(times) * 1e3}
+        )
     return out[0], out[1]
 
 
 def healthz_under_solves(base: str, total: int, solvers: int = 8) -> dict[str, float]:
+    """/healthz latency while ``solvers`` clients keep posting a refine that converges
+    (``optimal``) near the gate walls, so both worker threads stay busy solving."""
     body = json.dumps(
         {
-            "waypoints": [[-0.25, 0.1], [-0.05, 0.0], [0.15, 0.0], [0.26, 0.0]],
-            "start": [-0.3, 0.1, 0.0],
+            "waypoints": [[-0.2, 0.0], [0.0, 0.05], [0.15, 0.0]],
+            "start": [-0.25, 0.0, 0.0],
             "walls": GATE_WALLS,
             "clearance": 0.01,
             "horizon": 50,
@@ -249,6 +253,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer requests (smoke run)")
     ap.add_argument("--workers", type=int, default=2, help="service worker threads")
+    ap.add_argument("--only", choices=("analyze", "plan", "healthz", "bomb"), help="one part")
     args = ap.parse_args()
     q = 0.25 if args.quick else 1.0
     n = lambda k: max(4, int(k * q))  # noqa: E731
@@ -289,6 +294,7 @@ def main() -> int:
     port = free_port()
     base = f"http://127.0.0.1:{port}"
     proc = start_server(port, args.workers)
+    parts = [args.only] if args.only else ["analyze", "plan", "healthz", "bomb"]
     try:
         load(base, "POST", "/v1/analyze", analyze_body, 1, 5)  # warm the connection path
         load(base, "POST", "/v1/plan", plan_body, 2, 4)
@@ -296,48 +302,34 @@ def main() -> int:
             f"service: 127.0.0.1:{port}, {args.workers} worker threads, "
             f"{os.cpu_count()} cores; latencies in ms"
         )
-
-        print("/v1/analyze, 140 particles (JSON)")
-        dA, a1 = paired(direct_analyze, base, "/v1/analyze", analyze_body, n(100))
-        a16 = load(base, "POST", "/v1/analyze", analyze_body, 16, n(160))
-        print(fmt("direct (scene + scene_to_dict)", dA))
-        print(fmt("service, 1 client", a1))
-        print(fmt("service, 16 clients", a16))
-        ratio_a = a1["p50_ms"] / dA["p50_ms"]
-        print(
-            f"  overhead at concurrency 1: p50 service/direct = {ratio_a:.2f}x "
-            f"(target <= 2x: {'met' if ratio_a <= 2 else 'MISSED'}); "
-            f"16-client throughput / direct = {a16['rps'] / dA['rps']:.2f}x"
-        )
-
-        print("/v1/plan, 140 particles (scene + rules + action tree + MPC)")
-        dP, p1 = paired(direct_plan, base, "/v1/plan", plan_body, n(40))
-        p16 = load(base, "POST", "/v1/plan", plan_body, 16, n(48))
-        print(fmt("direct (warm refiner)", dP))
-        print(fmt("service, 1 client", p1))
-        print(fmt("service, 16 clients", p16))
-        print(
-            f"  p50 service/direct at concurrency 1 = {p1['p50_ms'] / dP['p50_ms']:.2f}x; "
-            f"16-client throughput / direct = {p16['rps'] / dP['rps']:.2f}x"
-        )
-
-        print("/healthz while 8 clients keep MPC solves (/v1/refine) running")
-        hz = healthz_under_solves(base, n(200))
-        print(fmt("healthz", hz))
-        print(
-            f"  p99 {hz['p99_ms']:.1f} ms (target < 50 ms: "
-            f"{'met' if hz['p99_ms'] < 50 else 'MISSED'})"
-        )
-
-        print("decompression bomb: PNG declaring 20000x20000")
-        b = bomb(base, proc.pid, n(20))
-        print(fmt("bomb", b))
-        print(
-            f"  rejected in {b['max_ms']:.1f} ms max (target < 100 ms: "
-            f"{'met' if b['max_ms'] < 100 else 'MISSED'}), peak RSS growth "
-            f"{b['rss_growth_mb_max']:.1f} MB (target < 50 MB: "
-            f"{'met' if b['rss_growth_mb_max'] < 50 else 'MISSED'})"
-        )
+        if "analyze" in parts:
+            print("/v1/analyze, 140 particles (JSON)")
+            dA, a1 = paired(direct_analyze, base, "/v1/analyze", analyze_body, n(100))
+            a16 = load(base, "POST", "/v1/analyze", analyze_body, 16, n(160))
+            report_pair("direct (scene + scene_to_dict)", dA, a1, a16, target=2.0)
+        if "plan" in parts:
+            print("/v1/plan, 140 particles (scene + rules + action tree + MPC)")
+            dP, p1 = paired(direct_plan, base, "/v1/plan", plan_body, n(40))
+            p16 = load(base, "POST", "/v1/plan", plan_body, 16, n(48))
+            report_pair("direct (warm refiner)", dP, p1, p16, target=None)
+        if "healthz" in parts:
+            print("/healthz while 8 clients keep MPC solves (/v1/refine) running")
+            hz = healthz_under_solves(base, n(200))
+            print(fmt("healthz", hz))
+            print(
+                f"  p99 {hz['p99_ms']:.1f} ms (target < 50 ms: "
+                f"{'met' if hz['p99_ms'] < 50 else 'MISSED'})"
+            )
+        if "bomb" in parts:
+            print("decompression bomb: PNG declaring 20000x20000")
+            b = bomb(base, proc.pid, n(20))
+            print(fmt("bomb", b))
+            print(
+                f"  rejected in {b['max_ms']:.1f} ms max after the first upload "
+                f"(target < 100 ms: {'met' if b['max_ms'] < 100 else 'MISSED'}), peak RSS "
+                f"growth {b['rss_growth_mb_max']:.1f} MB (target < 50 MB: "
+                f"{'met' if b['rss_growth_mb_max'] < 50 else 'MISSED'})"
+            )
     finally:
         proc.terminate()
         try:
@@ -345,6 +337,27 @@ def main() -> int:
         except subprocess.TimeoutExpired:
             proc.kill()
     return 0
+
+
+def report_pair(
+    label: str,
+    d: dict[str, float],
+    s1: dict[str, float],
+    s16: dict[str, float],
+    target: float | None,
+) -> None:
+    print(fmt(label, d))
+    print(fmt("service, 1 client (interleaved)", s1))
+    print(fmt("service, 16 clients", s16))
+    ratio = s1["p50_ms"] / d["p50_ms"]
+    best = s1["min_ms"] / d["min_ms"]
+    verdict = "" if target is None else f" (target <= {target:g}x: "
+    if target is not None:
+        verdict += "met)" if ratio <= target else "MISSED)"
+    print(
+        f"  concurrency 1: p50 service/direct = {ratio:.2f}x{verdict}; "
+        f"min/min = {best:.2f}x; 16-client throughput / direct = {s16['rps'] / d['rps']:.2f}x"
+    )
 
 
 if __name__ == "__main__":

@@ -31,6 +31,9 @@ class ServiceSettings(BaseSettings):
         mpc_deadline_s: the MPC refiner's own deadline per solve (``MPCSettings.deadline_s``).
         H_table_pixel: optional 3x3 homography pixels -> table plane (metres); when set,
             image results come back in the table frame.
+        gil_switch_interval_s: ``sys.setswitchinterval`` applied by ``sheepdog serve``: how
+            soon a worker thread holding the GIL yields to the event loop (Python's default
+            is 5 ms), which bounds /healthz latency while solves run.
         warm_up: build each worker thread's default MPC solver before serving (about 1-3 s
             per thread) so the first planning request does not pay for it.
         evaluations: start the evaluation engine (worker processes) with the app.
@@ -55,6 +58,7 @@ class ServiceSettings(BaseSettings):
         tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
         | None
     ) = None
+    gil_switch_interval_s: float = Field(default=0.001, gt=0.0, le=0.1)
     warm_up: bool = True
     evaluations: bool = True
     evaluations_db: str | None = None

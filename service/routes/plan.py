@@ -85,7 +85,7 @@ def _motion_job(
 ) -> Any:
     pipeline = require("planner.pipeline")
     tree = require("planner.action_tree")
-    refiner = thread_refiner(pool, settings, geom.horizon, len(geom.walls), geom.tool_length)
+    refiner = thread_refiner(pool, settings, geom.horizon, geom.tool_length)
     start = None if geom.start is None else np.array(geom.start, dtype=float)
     return pipeline.plan_motion(
         group, workspace, action, tree.TreeSettings(k=geom.farthest_points), refiner, start=start

@@ -16,7 +16,7 @@ from fastapi import APIRouter, Depends
 from service.deps import get_pool, get_settings
 from service.errors import NotAvailableError
 from service.planner_access import require
-from service.schemas import RefinedOut, RefineRequest, refined_out, timeout_refined
+from service.schemas import MAX_WALLS, RefinedOut, RefineRequest, refined_out, timeout_refined
 from service.settings import ServiceSettings
 from service.workers import JobTimeout, WorkerPool
 
@@ -26,27 +26,19 @@ router = APIRouter(tags=["refine"])
 #: The horizon of requests that do not give one (the spec's default).
 DEFAULT_HORIZON = 50
 
-#: Wall slots of the built problems; a request with more walls uses the next size up.
-WALL_SLOTS = (6, 16, 64)
-
-
-def wall_slots(n_walls: int) -> int:
-    """Smallest prebuilt wall-slot count that holds ``n_walls``."""
-    return next(s for s in WALL_SLOTS if n_walls <= s)
-
 
 def thread_refiner(
     pool: WorkerPool,
     settings: ServiceSettings,
     horizon: int,
-    n_walls: int,
     tool_length_m: float | None = None,
 ) -> Any:
-    """The calling worker thread's ``MPCRefiner`` for this problem shape (built once)."""
+    """The calling worker thread's ``MPCRefiner`` for this horizon and tool (built once;
+    the refiner sizes its problems to the wall count itself)."""
     mpc = require("planner.mpc")
     overrides: dict[str, Any] = {
         "horizon": horizon,
-        "max_walls": wall_slots(n_walls),
+        "max_walls": MAX_WALLS,
         "deadline_s": settings.mpc_deadline_s,
     }
     if tool_length_m is not None:
@@ -61,13 +53,13 @@ def warm_up_refiner(pool: WorkerPool, settings: ServiceSettings) -> None:
     A missing ``planner.mpc`` is not an error here (the routes answer 503 then).
     """
     try:
-        thread_refiner(pool, settings, DEFAULT_HORIZON, 0).warm_up()
+        thread_refiner(pool, settings, DEFAULT_HORIZON).warm_up()
     except NotAvailableError as exc:
         logger.warning("MPC warm-up skipped: %s", exc.detail)
 
 
 def _refine_job(req: RefineRequest, pool: WorkerPool, settings: ServiceSettings) -> RefinedOut:
-    refiner = thread_refiner(pool, settings, req.horizon, len(req.walls))
+    refiner = thread_refiner(pool, settings, req.horizon)
     walls = np.array(req.walls, dtype=float).reshape(-1, 2, 2)
     result = refiner.refine(
         np.array(req.waypoints, dtype=float),

@@ -7,6 +7,7 @@ Other settings come from ``SHEEPDOG_*`` environment variables (see
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -45,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
         ) from None
     except ValueError as exc:
         raise CommandError(str(exc)) from None
+    # The serving process is ours: let worker threads hand the GIL to the event loop sooner.
+    sys.setswitchinterval(settings.gil_switch_interval_s)
     uvicorn.run(
         create_app(settings),
         host=settings.host,
