@@ -5,9 +5,12 @@ Runs the same job (seeds 0..N-1, strategy herd, 74 particles, a short action bud
 the Ray backend on a local 2-CPU instance, interleaving the configurations over ``--repeats``
 rounds so they share the machine's drift. Prints medians and the ratios side by side:
 target ``local x2 / local x1 >= 1.8`` on this 2-core machine. Wall time counts from submit to
-the last result. By default the workers are warm (started, and one short rollout each run
-first: the service's steady state); ``--cold`` times worker start-up too (what a one-off
-``sheepdog eval`` sees).
+the last result. "In flight" (sum of rollout wall times / job wall time) shows the concurrency
+the engine achieved, whatever CPU share the machine gives it: with Linux autogroup scheduling
+all processes of one session share one session's CPU share, so on a machine loaded by other
+sessions two workers run concurrently but each at about half speed. By default the workers
+are warm (started, and one short rollout each run first: the service's steady state);
+``--cold`` times worker start-up too (what a one-off ``sheepdog eval`` sees).
 
     .venv/bin/python benchmarks/bench_batch.py              # real short episodes
     .venv/bin/python benchmarks/bench_batch.py --fake       # CPU-bound stand-in task
@@ -126,9 +129,10 @@ def main() -> int:
                 walls[c].append(wall)
                 rows.setdefault(c, eps)
                 per = statistics.median(e["wall_time_s"] for e in eps)
+                busy = sum(e["wall_time_s"] for e in eps) / wall  # rollouts in flight on average
                 print(
                     f"round {r} {c:7s}: {wall:7.1f} s  {60 * args.rollouts / wall:6.1f} "
-                    f"rollouts/min  (median rollout {per:.1f} s)",
+                    f"rollouts/min  (median rollout {per:.1f} s, {busy:.2f} in flight)",
                     flush=True,
                 )
     print(
