@@ -24,7 +24,19 @@ def make_cell():
         cell.close()
 
 
-def state_of(cell: HerdingCell) -> np.ndarray:
+@pytest.fixture
+def state_of():
+    """``state_of(cell)``: every particle's and tool's pose as one flat array."""
+    return _state_of
+
+
+@pytest.fixture
+def push_through_gate():
+    """``push_through_gate(obs)``: a push path through the particles to the gate."""
+    return _push_through_gate
+
+
+def _state_of(cell: HerdingCell) -> np.ndarray:
     """Every particle's and tool's base position and orientation, one flat array."""
     c = cell.client
     bodies = list(cell._world.particles) + list(cell._world.tools.values())
@@ -36,7 +48,7 @@ def state_of(cell: HerdingCell) -> np.ndarray:
     return np.array(out)
 
 
-def push_through_gate(obs) -> np.ndarray:
+def _push_through_gate(obs) -> np.ndarray:
     """A push path from behind the particles' centroid to just past the gate (table frame)."""
     c = obs.particles[:, :2].mean(axis=0)
     start = np.array([max(c[0] - 0.10, -0.35), c[1]])
