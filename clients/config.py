@@ -91,6 +91,7 @@ class SafetyConfig:
     rtde_watchdog_hz: float
     poll_period_s: float
     latch_file: str
+    ik_check: bool
 
 
 @dataclass(frozen=True)
@@ -221,6 +222,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         rtde_watchdog_hz=s.number("rtde_watchdog_hz", 0.0, 100.0, default=5.0),
         poll_period_s=s.number("poll_period_s", 0.001, 1.0, default=0.01),
         latch_file=s.string("latch_file", default=""),
+        ik_check=s.boolean("ik_check", default=True),
     )
     s.done()
 

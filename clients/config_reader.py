@@ -55,6 +55,12 @@ class Reader:
             raise ConfigError(self.key(name), f"must be a string, got {value!r}")
         return value
 
+    def boolean(self, name: str, default: Any = _MISSING) -> bool:
+        value = self.raw(name, default)
+        if not isinstance(value, bool):
+            raise ConfigError(self.key(name), f"must be true or false, got {value!r}")
+        return value
+
     def choice(self, name: str, options: tuple[str, ...], default: Any = _MISSING) -> str:
         value = self.raw(name, default)
         if value not in options:

@@ -26,6 +26,27 @@ from planner.geometry import point_segment_distance
 
 log = logging.getLogger(__name__)
 
+#: Standard DH lengths (metres) of the supported models, from Universal Robots' published
+#: "DH parameters for calculations of kinematics and dynamics" tables (UR3 CB3 and UR3e).
+UR_DH = {
+    "UR3": {
+        "d1": 0.1519,
+        "a2": -0.24365,
+        "a3": -0.21325,
+        "d4": 0.11235,
+        "d5": 0.08535,
+        "d6": 0.0819,
+    },
+    "UR3e": {
+        "d1": 0.15185,
+        "a2": -0.24355,
+        "a3": -0.2132,
+        "d4": 0.13105,
+        "d5": 0.08535,
+        "d6": 0.0921,
+    },
+}
+
 #: Sampling step along a path, and height margin above the wall tops, of the wall check.
 WALL_STEP_M = 0.005
 WALL_MARGIN_M = 0.005
@@ -43,6 +64,10 @@ class SafetyGuard:
         self._T_table_base = {
             name: invert_transform(arm.T_base_table) for name, arm in config.arms.items()
         }
+        tcp = np.asarray(config.tool.tcp, dtype=float)
+        T_flange_tcp = np.eye(4)
+        T_flange_tcp[:3, :3], T_flange_tcp[:3, 3] = rotvec_to_matrix(tcp[3:]), tcp[:3]
+        self._T_tcp_flange = invert_transform(T_flange_tcp)
 
     def check_speed(self, speed_mps: float, accel_mps2: float) -> None:
         """Raise SafetyViolation unless 0 < speed <= max and 0 < accel <= max."""
@@ -63,7 +88,8 @@ class SafetyGuard:
         Checks: finite; position within the envelope (table frame) and the arm's reach
         annulus (horizontal distance from the base axis); tool z axis within
         ``envelope.max_tilt_rad`` of straight down; the crossbar, swept from pose to pose,
-        clear of the gate walls while below their tops.
+        clear of the gate walls while below their tops; and (``safety.ik_check``) a joint
+        solution of the arm's model exists for the flange pose behind the TCP.
         """
         if arm not in self._cfg.arms:
             raise SafetyViolation(f"unknown arm {arm!r}; configured: {sorted(self._cfg.arms)}")
@@ -100,6 +126,23 @@ class SafetyGuard:
                     f"(max {env.max_tilt_rad})"
                 )
         self._check_walls(arm, xyz, p[:, 3:], T_tb)
+        if self._cfg.safety.ik_check:
+            self._check_ik(arm, p)
+
+    def _check_ik(self, arm: str, poses: np.ndarray) -> None:
+        """Every TCP pose has a joint solution (the flange pose through ``tool.tcp``)."""
+        from twin.kinematics import UR3Kinematics  # numpy only; no pybullet
+
+        model = self._cfg.arms[arm].model
+        kin = UR3Kinematics(**UR_DH[model])
+        for i, pose in enumerate(poses):
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = rotvec_to_matrix(pose[3:]), pose[:3]
+            if kin.ik(T @ self._T_tcp_flange).shape[0] == 0:
+                raise SafetyViolation(
+                    f"{arm} pose {i}: {np.round(pose[:3], 4).tolist()} has no {model} joint "
+                    "solution (out of reach for this TCP)"
+                )
 
     def _check_walls(
         self, arm: str, xyz: np.ndarray, rotvecs: np.ndarray, T_tb: np.ndarray

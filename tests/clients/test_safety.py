@@ -140,3 +140,26 @@ def test_crossbar_must_clear_the_gate_walls(example_dict):
         g.check_poses("right", off)  # the bar's end reaches y = -0.09, into the lower wall
     over = np.vstack([pose_at(cfg, "right", x, -0.04, 0.06) for x in (0.15, 0.22)])
     g.check_poses("right", over)  # above the 0.04 m wall tops
+
+
+def test_poses_beyond_the_arm_are_refused_by_ik(example_dict):
+    import copy
+
+    d = copy.deepcopy(example_dict)
+    d["arms"]["left"]["reach_max_m"] = 1.0  # only the IK check stands in the way now
+    d["envelope"].update(x=[-2.0, 2.0], y=[-2.0, 2.0])
+    cfg = parse_config(d)
+    g = SafetyGuard(cfg)
+    T = cfg.arms["left"].T_base_table
+    T_tb = np.linalg.inv(T)
+
+    def base_pose(r):  # tool down, r metres along the base x axis, TCP 8 mm above the table
+        rv, _ = cv2.Rodrigues(T[:3, :3] @ np.diag([1.0, -1.0, -1.0]))
+        p = np.array([r, 0.0, 0.008])
+        assert abs((T_tb[:3, :3] @ p + T_tb[:3, 3])[2] - 0.008) < 1e-12
+        return np.concatenate([p, rv.ravel()])[None, :]
+
+    g.check_poses("left", base_pose(0.35))
+    # UR3: |a2| + |a3| = 0.457 m of arm, plus the wrist offsets; 0.15 m tool pointing down
+    with pytest.raises(SafetyViolation, match="no UR3 joint solution"):
+        g.check_poses("left", base_pose(0.7))
