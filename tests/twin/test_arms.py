@@ -1,0 +1,154 @@
+"""The two UR3s: every work-area point reachable by one arm, IK within 1 mm on the URDF,
+limits respected, unreachable requests rejected, arms mode behaving like kinematic mode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet
+import pytest
+from pybullet_utils import bullet_client
+
+from planner.tasks.actions import Grasp, Herd, Push, Release
+from planner.workspace import default_workspace
+from twin.arms import BASE_XYZ, T_TIP_FLANGE, TRANSIT_Z_M, ArmKinematics
+from twin.assets import urdf_path
+from twin.errors import UnreachablePose
+from twin.kinematics import JOINT_LIMIT_RAD
+
+WS = default_workspace()
+WORK_Z = 0.002
+
+
+def work_area_grid(step: float = 0.02) -> np.ndarray:
+    """The table top within 2 cm of its edges, and the gate entry (table frame)."""
+    xs = np.arange(WS.table_x[0] + 0.02, WS.gate_x - 0.02 + 1e-9, step)
+    ys = np.arange(WS.table_y[0] + 0.02, WS.table_y[1] - 0.02 + 1e-9, step)
+    table = np.array([(x, y) for x in xs for y in ys])
+    gate = np.array([(x, y) for x in (WS.gate_x, WS.gate_x + 0.02) for y in (-0.05, 0, 0.05)])
+    return np.vstack([table, gate])
+
+
+def test_every_work_area_point_is_reachable_by_one_arm():
+    kin = {arm: ArmKinematics(arm) for arm in BASE_XYZ}
+    missing = []
+    for x, y in work_area_grid():
+        for z in (WORK_Z, TRANSIT_Z_M):
+            if not any(k.reachable(np.array([x, y, z, 0.3])) for k in kin.values()):
+                missing.append((x, y, z))
+    assert missing == []
+
+
+@pytest.fixture(scope="module")
+def urdf_arms():
+    c = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+    robots = {
+        arm: c.loadURDF(
+            str(urdf_path("ur3")),
+            BASE_XYZ[arm],
+            c.getQuaternionFromEuler([np.pi, 0, 0]),
+            useFixedBase=True,
+        )
+        for arm in BASE_XYZ
+    }
+    yield c, robots
+    c.disconnect()
+
+
+def test_ik_reaches_tool_targets_within_1mm_on_the_urdf(urdf_arms):
+    c, robots = urdf_arms
+    kin = {arm: ArmKinematics(arm) for arm in BASE_XYZ}
+    rng = np.random.default_rng(0)
+    grid = work_area_grid(0.04)
+    tip_in_flange = np.linalg.inv(T_TIP_FLANGE)
+    checked = 0
+    for x, y in grid:
+        yaw = rng.uniform(-np.pi, np.pi)
+        pose = np.array([x, y, WORK_Z, yaw])
+        for arm, k in kin.items():
+            if not k.reachable(pose):
+                continue
+            q = k.solve(pose, np.array([0, -np.pi / 2, 0, 0, 0, 0.0]))
+            assert np.all(np.abs(q) <= JOINT_LIMIT_RAD)
+            for j in range(6):
+                c.resetJointState(robots[arm], j, float(q[j]))
+            st = c.getLinkState(robots[arm], 6, computeForwardKinematics=True)
+            T = np.eye(4)
+            T[:3, :3] = np.array(c.getMatrixFromQuaternion(st[5])).reshape(3, 3)
+            T[:3, 3] = st[4]
+            tip = T @ tip_in_flange
+            assert np.linalg.norm(tip[:3, 3] - pose[:3]) < 1e-3
+            assert tip[2, 2] == pytest.approx(1.0, abs=1e-6)  # tool axis vertical
+            heading = np.arctan2(tip[1, 0], tip[0, 0])
+            assert abs((heading - yaw + np.pi) % (2 * np.pi) - np.pi) < 1e-3
+            checked += 1
+    assert checked > 0.9 * len(grid)
+
+
+def test_far_pose_is_unreachable():
+    with pytest.raises(UnreachablePose, match="cannot reach"):
+        ArmKinematics("left").solve(np.array([1.5, 0.0, 0.0, 0.0]), np.zeros(6))
+
+
+def test_reachable_arms_names_the_arm_that_can(make_cell):
+    cell = make_cell()
+    near_left_base = np.array([[-0.10, 0.10], [-0.06, 0.12]])  # inside the left dead zone
+    assert cell.reachable_arms(near_left_base) == ("right",)
+    assert set(cell.reachable_arms(np.array([[-0.08, 0.0], [0.0, 0.0]]))) <= {"left", "right"}
+
+
+def test_arms_mode_rejects_unreachable_stroke_unchanged(make_cell, state_of):
+    cell = make_cell(mode="arms")
+    cell.reset(seed=0)
+    cell.step(Grasp("left"))
+    before, t0 = state_of(cell), cell.sim_time_s
+    q0 = {arm: cell._rig.q[arm].copy() for arm in BASE_XYZ}
+    with pytest.raises(UnreachablePose, match="right arm can"):
+        cell.step(Herd("left", np.array([[-0.10, 0.10], [-0.06, 0.12]])))
+    np.testing.assert_array_equal(state_of(cell), before)
+    assert cell.sim_time_s == t0
+    for arm in BASE_XYZ:
+        np.testing.assert_array_equal(cell._rig.q[arm], q0[arm])
+
+
+def test_arms_mode_grasp_and_release_use_the_rack(make_cell):
+    cell = make_cell(mode="arms")
+    obs, _ = cell.reset(seed=0)
+    rack = obs.tool_poses["right"].copy()
+    obs, _, _, _, info = cell.step(Grasp("right"))
+    assert obs.holding["right"] and info["sim_time_s"] > 0
+    np.testing.assert_allclose(obs.tool_poses["right"][:2], rack[:2], atol=2e-3)
+    assert obs.tool_poses["right"][2] > rack[2] + 0.05
+    obs, *_ = cell.step(Release("right"))
+    assert not obs.holding["right"]
+    np.testing.assert_allclose(obs.tool_poses["right"], rack, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_arms_and_kinematic_modes_end_alike(make_cell, push_through_gate):
+    delivered = {}
+    for mode in ("kinematic", "arms"):
+        cell = make_cell(mode=mode, particles=100)
+        obs, _ = cell.reset(seed=1)
+        path = push_through_gate(obs)
+        arm = cell.reachable_arms(path)[0]
+        cell.step(Grasp(arm))
+        obs, reward, _, _, info = cell.step(Push(arm, path))
+        assert info["tool_lag_m"] < 0.005
+        joints = cell._rig.q[arm] if mode == "arms" else np.zeros(6)
+        assert np.all(np.abs(joints) <= JOINT_LIMIT_RAD)
+        delivered[mode] = int(obs.in_box.sum())
+    assert delivered["kinematic"] > 0 and delivered["arms"] > 0
+    assert abs(delivered["arms"] - delivered["kinematic"]) <= 0.3 * delivered["kinematic"] + 3
+
+
+def test_joint_moves_respect_ur3_speed_limits():
+    from twin.arms import check_speed, joint_move
+    from twin.kinematics import VELOCITY_LIMIT_RADPS
+
+    dt = 1 / 240
+    traj = joint_move(np.zeros(6), np.array([3.0, -2.0, 1.0, 6.0, -6.0, 6.2]), dt)
+    speed = np.max(np.abs(np.diff(np.vstack([np.zeros(6), traj]), axis=0)), axis=0) / dt
+    assert np.all(speed <= VELOCITY_LIMIT_RADPS)
+    check_speed(traj, dt, "left")  # does not raise
+    with pytest.raises(UnreachablePose, match="rad/s"):
+        check_speed(np.array([np.zeros(6), np.full(6, 0.5)]), dt, "left")
