@@ -8,6 +8,7 @@ objective, constraints. The problem is
     s.t.   x_{k+1} = f(x_k, u_k)   (unicycle, midpoint heading, straight chord per step)
            x_0 = start,  v_min <= v <= v_max,  |omega| <= omega_max
            d(point, wall) >= r  for the tooltip and both crossbar ends at every k >= 1,
+           d(wall end, crossbar) >= r  for both ends of every wall at every k >= 1,
 
 which is the paper's cost ||chi - chi_ref||_Q^2 + ||u||_R^2 with g(chi) >= 0, plus input-rate
 smoothing. Decision variables are stage-ordered ``[x_0, u_0, x_1, u_1, ..., x_H]`` and the
@@ -23,7 +24,13 @@ than ``delta ln 2`` (triangle inequality); the constraint therefore asks for
 a chord of length l between two samples both at distance >= sqrt(c^2 + (l/2)^2) from a
 segment stays at distance >= c (the worst case is a wall end at the chord's middle), and l is
 bounded by ``dt v_max`` for the tooltip and ``dt (v_max + omega_max L_tool / 2)`` for a
-crossbar end.
+crossbar end (and for any point of the bar, which bounds the wall-end-to-bar terms).
+
+The wall-end terms close a gap the three tool points leave: the gate's opening edge could
+otherwise sit on the crossbar between the tooltip and an end while all three points keep
+their distance. Together the five terms bound the bar-to-wall segment distance at the samples
+(a bar crossing a wall's interior would need a wall end or a tool point to pass through first).
+The bar's sweep between samples is covered only through the chord margins of these points.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ from planner.mpc_settings import MPCSettings
 NX = 3  # state [x, y, theta]
 NU = 2  # input [v, omega]
 G_SCALE_M = 0.01  # wall constraints are in units of this length (1 cm), to be O(1)
+POINTS_PER_WALL = 5  # tooltip, two crossbar ends (to the wall), two wall ends (to the bar)
 DIST_EPS_M = 1e-5  # regularisation of sqrt in the distance; added to the margin
 
 
@@ -191,19 +199,31 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
     # --- dynamics and wall constraints, stage ordered: (dynamics_k, path_k) ----------------
     r_tip, r_end = tightened_radii(s, p_clear)
 
+    def clear(d2: ca.SX, rad: ca.SX, active: ca.SX) -> ca.SX:
+        dist = ca.sqrt(d2 + DIST_EPS_M**2)  # smooth at d = 0, over-estimates by < eps
+        return active * (dist - rad) / G_SCALE_M
+
     def wall_terms(x: ca.SX) -> list[ca.SX]:
         normal = ca.vertcat(-ca.sin(x[2]), ca.cos(x[2]))
-        points = [(x[0:2], r_tip), (x[0:2] + half * normal, r_end), (x[0:2] - half * normal, r_end)]
+        left, right = x[0:2] + half * normal, x[0:2] - half * normal
+        bar = ca.vertcat(left, right)
+        points = [(x[0:2], r_tip), (left, r_end), (right, r_end)]
         out = []
         for j in range(nw_slots):
             wall = p_walls[4 * j : 4 * (j + 1)]
             for pt, rad in points:
-                d2 = smooth_wall_distance_sq(pt, wall, s.smoothing_m)
-                dist = ca.sqrt(d2 + DIST_EPS_M**2)  # smooth at d = 0, over-estimates by < eps
-                out.append(p_active[j] * (dist - rad) / G_SCALE_M)
+                out.append(
+                    clear(smooth_wall_distance_sq(pt, wall, s.smoothing_m), rad, p_active[j])
+                )
+            # the wall's two ends kept off the crossbar, so no wall end pokes into the bar
+            # between the tooltip and a crossbar end (with the three points above this bounds
+            # the segment-to-segment distance of bar and wall)
+            for end in (wall[0:2], wall[2:4]):
+                d2 = smooth_wall_distance_sq(end, bar, s.smoothing_m)
+                out.append(clear(d2, r_end, p_active[j]))
         return out
 
-    n_path = 3 * nw_slots
+    n_path = POINTS_PER_WALL * nw_slots
     g_parts: list[ca.SX] = []
     lbg: list[float] = []
     ubg: list[float] = []

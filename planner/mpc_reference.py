@@ -189,10 +189,12 @@ def _point_to_segments(q: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndar
 
 
 def min_clearance(states: np.ndarray, walls: np.ndarray, tool_length_m: float) -> float:
-    """Smallest distance (m) from the tooltip or a crossbar end to any wall.
+    """Smallest distance (m) from the tool to any wall.
 
-    Checked at every state and along the straight chord between consecutive states, for each
-    of the three tool points. ``inf`` without walls.
+    Checked for the tooltip and both crossbar ends at every state and along the straight chord
+    between consecutive states, and for the whole crossbar segment at every state. ``inf``
+    without walls. The start state counts too: a start closer than the clearance can never
+    give an ``optimal`` result.
     """
     if walls.shape[0] == 0:
         return float("inf")
@@ -205,4 +207,6 @@ def min_clearance(states: np.ndarray, walls: np.ndarray, tool_length_m: float) -
             else:
                 dist = _segments_distance(track[:-1], track[1:], a, b)
             best = min(best, float(dist.min()))
+        # the whole crossbar at every state (bar segment to wall segment)
+        best = min(best, float(_segments_distance(pts[1], pts[2], a, b).min()))
     return best

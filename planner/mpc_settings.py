@@ -134,8 +134,9 @@ class RefinedTrajectory:
         controls: (H, 2) inputs [v, omega] (m/s, rad/s); zeros with ``fallback``.
         status: ``"optimal"`` (solver converged AND the independent clearance check passed),
             ``"infeasible"`` (no safe trajectory found) or ``"timeout"`` (outer deadline hit).
-        min_clearance: smallest distance (m) from the tooltip or a crossbar end to a wall, over
-            the states and the straight segments between them (inf without walls).
+        min_clearance: smallest distance (m) from the tool to a wall: tooltip and crossbar
+            ends over the states and the straight segments between them, and the crossbar
+            segment at every state (inf without walls); see ``mpc_reference.min_clearance``.
         solve_time_s: wall-clock time of the call.
         fallback: True when ``states`` is the unrefined path rather than a solver result.
         solver: name of the solver that produced the result ("" for a fallback).

@@ -33,7 +33,8 @@ def refiner() -> MPCRefiner:
 
 
 def shapely_clearance(states: np.ndarray, walls: np.ndarray, tool_length: float) -> float:
-    """Independent check: min distance of the tip and crossbar-end tracks to the walls."""
+    """Independent check: min distance of the tip and crossbar-end tracks (states and the
+    straight pieces between them) and of the crossbar at every state to the walls."""
     th = states[:, 2]
     normal = np.column_stack([-np.sin(th), np.cos(th)]) * tool_length / 2
     tracks = [states[:, :2], states[:, :2] + normal, states[:, :2] - normal]
@@ -46,6 +47,10 @@ def shapely_clearance(states: np.ndarray, walls: np.ndarray, tool_length: float)
         for p in track:  # every sample as well (a redundant but explicit check)
             for wall in lines:
                 best = min(best, Point(p).distance(wall))
+    for left, right in zip(tracks[1], tracks[2], strict=True):  # the whole crossbar
+        bar = LineString([left, right])
+        for wall in lines:
+            best = min(best, bar.distance(wall))
     return best
 
 
@@ -79,6 +84,48 @@ def test_a_path_clipping_the_wall_end_is_detoured(refiner):
     out = refiner.refine(path, [0.05, 0.06, 0.0], WALLS, clearance_m=0.008, reference="path")
     assert_honest(out, 0.008)
     assert out.status in ("optimal", "infeasible")
+
+
+def test_the_gate_edge_never_touches_the_crossbar(refiner):
+    """Tracked exactly, this diagonal path puts the opening's upper edge (0.2, 0.075) on the
+    crossbar between the tooltip (2.5 cm away) and its end, while the three tool points keep
+    over 1.5 cm. The bar check in ``assert_honest`` must hold."""
+    d = np.array([1.0, -1.0]) / math.sqrt(2)
+    tip = np.array([0.2, 0.075]) - 0.025 * np.array([1.0, 1.0]) / math.sqrt(2)
+    path = np.array([tip - 0.12 * d, tip + 0.07 * d])
+    straight = np.array([[*tip, -math.pi / 4]])
+    assert shapely_clearance(straight, WALLS, 0.10) < 1e-9  # the bar passes through the edge
+    out = refiner.refine(path, [*path[0], -math.pi / 4], WALLS, reference="path")
+    assert out.status in ("optimal", "infeasible")
+    assert_honest(out, 0.01)
+
+
+def test_wall_end_on_the_crossbar_violates_the_constraints(refiner):
+    """A pose whose crossbar passes through the opening's edge (0.2, 0.075), 2.5 cm from the
+    tooltip, while the tooltip and both crossbar ends are > 1.5 cm off the walls (more than
+    the tightened radii): the NLP's wall-end terms must flag it (the three tool points alone
+    would not)."""
+    import casadi as ca
+
+    prob = refiner.problem
+    u = np.array([1.0, 1.0]) / math.sqrt(2)  # crossbar direction; heading -45 deg
+    tip = np.array([0.2, 0.075]) - 0.025 * u
+    pose = np.array([*tip, -math.pi / 4])
+    normal = np.array([-math.sin(pose[2]), math.cos(pose[2])])
+    assert np.allclose(normal, u)
+    ends = [tip + 0.05 * u, tip - 0.05 * u]
+    wall_lines = [LineString(w) for w in WALLS]
+    for pt in [tip, *ends]:
+        assert min(Point(pt).distance(w) for w in wall_lines) > 0.015
+    H = prob.settings.horizon
+    w = prob.pack(np.tile(pose, (H + 1, 1)), np.zeros((H, 2)))
+    ref = np.tile(pose, (H, 1))
+    p = prob.pack_params(pose, np.zeros(2), ref, WALLS, 0.01)
+    g = np.array(ca.Function("g", [prob.nlp["x"], prob.nlp["p"]], [prob.nlp["g"]])(w, p)).ravel()
+    stage1 = g[6 + 3 : 6 + prob.g_per_stage]  # the wall terms of state 1
+    per_wall = stage1.reshape(prob.settings.max_walls, -1)
+    assert np.all(per_wall[0, :3] > 0)  # tooltip and both ends keep their distance
+    assert np.min(per_wall[0, 3:]) < 0  # the wall's end is too close to the bar
 
 
 @pytest.mark.parametrize(
