@@ -151,12 +151,16 @@ def test_refused_settcp_fails_connect(example_dict, fake_cell, make_config):
 
 
 def test_hung_call_wedges_the_arm(example_dict, fake_cell, make_config):
-    cfg = make_config(example_dict)
+    d = copy.deepcopy(example_dict)
+    d["safety"]["motion_timeout_factor"] = 1.0
+    cfg = make_config(d)
     be, latch = make(cfg, fake_cell)
     be.connect()
     fake_cell.robots[LEFT].hang_calls = {"moveL"}
     with pytest.raises(DeadlineExceeded):
-        be.execute_path("left", line(cfg), 0.05, 0.3)
+        be.execute_path("left", line(cfg), 0.25, 1.2)
+    with pytest.raises(StoppedLatched):
+        be.execute_path("left", line(cfg), 0.25, 1.2)
     assert latch.tripped
     assert fake_cell.calls(RIGHT, {"stopL"})
     fake_cell.robots[LEFT].release.set()
