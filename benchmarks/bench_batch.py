@@ -46,6 +46,23 @@ def strip_timing(value: Any) -> Any:
     return value
 
 
+def first_difference(a: Any, b: Any, path: str = "") -> str | None:
+    """Dotted path and values of the first place two rows differ (None when equal)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            d = first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
+            if d:
+                return d
+        return None
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            d = first_difference(x, y, f"{path}[{i}]")
+            if d:
+                return d
+        return None
+    return None if a == b else f"{path}: {str(a)[:80]} != {str(b)[:80]}"
+
+
 def run_once(
     config: str, spec: JobSpec, warmup: JobSpec | None, folder: Path
 ) -> tuple[float, list[dict]]:
@@ -152,7 +169,13 @@ def main() -> int:
             f"ray / local x1 = {rate['ray'] / rate['local1']:.2f}x"
         )
 
-    same = all(strip_timing(rows[c]) == strip_timing(rows["local1"]) for c in rows)
+    same = True
+    for c in rows:
+        for e, ref in zip(strip_timing(rows[c]), strip_timing(rows["local1"]), strict=True):
+            diff = first_difference(ref, e)
+            if diff:
+                same = False
+                print(f"{c} differs from local1 at seed {e.get('seed')}: {diff}")
     print(f"identical rows across configurations (timings excluded): {same}")
     return 0 if same else 1
 
