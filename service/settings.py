@@ -53,7 +53,7 @@ class ServiceSettings(BaseSettings):
     workers: int = Field(default=2, ge=1, le=64)
     queue_limit: int = Field(default=64, ge=0, le=10_000)
     solve_deadline_s: float = Field(default=10.0, gt=0.0, le=600.0)
-    mpc_deadline_s: float = Field(default=1.0, gt=0.0, le=600.0)
+    mpc_deadline_s: float = Field(default=2.0, gt=0.0, le=600.0)
     H_table_pixel: (
         tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
         | None

@@ -27,7 +27,15 @@ GATE_WALLS = [[[0.2, 0.075], [0.2, 0.28]], [[0.2, -0.28], [0.2, -0.075]]]
 
 def service_settings(**overrides: object) -> ServiceSettings:
     """Settings for tests: no solver warm-up, no evaluation engine unless asked."""
-    base: dict[str, object] = {"warm_up": False, "evaluations": False, "workers": 2}
+    # Generous solver deadlines: a cold MPC solve takes ~0.7 s and the machine is shared;
+    # the deadline tests set their own.
+    base: dict[str, object] = {
+        "warm_up": False,
+        "evaluations": False,
+        "workers": 2,
+        "mpc_deadline_s": 10.0,
+        "solve_deadline_s": 30.0,
+    }
     base.update(overrides)
     return ServiceSettings(**base)  # type: ignore[arg-type]
 

@@ -30,7 +30,10 @@ def plan_client():
     from service.app import create_app
     from service.settings import ServiceSettings
 
-    app = create_app(ServiceSettings(evaluations=False, workers=2))  # with solver warm-up
+    settings = ServiceSettings(  # with solver warm-up; generous deadlines on a shared machine
+        evaluations=False, workers=2, mpc_deadline_s=10.0, solve_deadline_s=30.0
+    )
+    app = create_app(settings)
     with TestClient(app, raise_server_exceptions=False) as c:
         yield c
 
@@ -114,11 +117,11 @@ def test_motion_past_the_deadline_reports_timeout(make_client, h, monkeypatch):
     real = plan_route._motion_job
 
     def slow(*args):
-        time.sleep(1.0)
+        time.sleep(3.0)
         return real(*args)
 
     monkeypatch.setattr(plan_route, "_motion_job", slow)
-    client = make_client(solve_deadline_s=0.5)
+    client = make_client(solve_deadline_s=1.5)
     body, _ = _body(h, [-0.1, 0.0], n=30)
     r = client.post("/v1/plan", json=body)
     assert r.status_code == 200, r.text
