@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import time
 
@@ -59,10 +60,14 @@ def build_opti(s: MPCSettings, walls: np.ndarray, clearance: float):
         n = ca.vertcat(-ca.sin(x[2]), ca.cos(x[2]))
         for wall in walls:
             wv = ca.DM(wall.reshape(-1))
-            for pt, r in ((x[0:2], r_tip), (x[0:2] + half * n, r_end), (x[0:2] - half * n, r_end)):
-                opti.subject_to(
-                    ca.sqrt(smooth_wall_distance_sq(pt, wv, s.smoothing_m) + 1e-10) >= r
-                )
+            left, right = x[0:2] + half * n, x[0:2] - half * n
+            for pt, r in ((x[0:2], r_tip), (left, r_end), (right, r_end)):
+                d2 = smooth_wall_distance_sq(pt, wv, s.smoothing_m)
+                opti.subject_to(ca.sqrt(d2 + 1e-10) >= r)
+            bar = ca.vertcat(left, right)
+            for end in (wv[0:2], wv[2:4]):  # wall ends kept off the crossbar
+                d2 = smooth_wall_distance_sq(end, bar, s.smoothing_m)
+                opti.subject_to(ca.sqrt(d2 + 1e-10) >= r_end)
     opti.subject_to(opti.bounded(s.v_min_mps, U[0, :], s.v_max_mps))
     opti.subject_to(opti.bounded(-s.omega_max_rps, U[1, :], s.omega_max_rps))
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes"})
@@ -103,16 +108,19 @@ def main() -> None:
         build = time.perf_counter() - t
         out = refiner.refine(path, start, walls, reference="path")
         cold = out.solve_time_s
-        times, ok, cur = [], 0, out
+        times, cpu, ok, cur = [], [], 0, out
         for _ in range(args.steps):
             if solver == "sqpmethod":
                 starts.append((cur.states[1].copy(), cur.controls[0].copy()))
+            c0 = time.process_time()
             cur = refiner.refine(
                 path, cur.states[1], walls, reference="path", u_prev=cur.controls[0]
             )
+            cpu.append(time.process_time() - c0)
             times.append(cur.solve_time_s)
             ok += cur.status == "optimal"
-        rows.append((solver, build, cold, statistics.median(times), max(times), ok))
+        med_cpu = statistics.median(cpu)
+        rows.append((solver, build, cold, statistics.median(times), max(times), ok, med_cpu))
 
     s = MPCSettings()
     handles = build_opti(s, walls, s.clearance_m)
@@ -137,7 +145,7 @@ def main() -> None:
     print(
         f"{'variant':34s} {'build s':>8s} {'first ms':>9s} {'warm med ms':>12s} {'max ms':>8s} ok"
     )
-    for solver, build, cold, med, mx, ok in rows:
+    for solver, build, cold, med, mx, ok, _ in rows:
         print(
             f"{'MPCRefiner ' + solver:34s} {build:8.2f} {cold * 1e3:9.1f} {med * 1e3:12.2f} "
             f"{mx * 1e3:8.1f} {ok}/{args.steps}"
@@ -148,7 +156,9 @@ def main() -> None:
     ):
         print(f"{label:34s} {'':18s} {med * 1e3:12.2f} {'':8s} {ok}/{n}")
     warm = rows[0][3]
-    print(f"warm sqpmethod median: {warm * 1e3:.2f} ms (target <= 5 ms)")
+    print(f"warm sqpmethod median: {warm * 1e3:.2f} ms wall (target <= 5 ms)")
+    print(f"  same, process CPU time: {rows[0][6] * 1e3:.2f} ms (less sensitive to other jobs)")
+    print(f"  machine load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"ratio vs Opti built per call: {base_call / warm:.1f}x (target >= 10x)")
     print(f"ratio vs Opti cold solve (built once): {base_cold / warm:.1f}x")
 
