@@ -166,8 +166,9 @@ class MPCRefiner:
                 approached straight from the start).
             start: [x, y, theta] start pose of the tooltip (theta: direction of travel).
             walls: (k, 2, 2) wall segments (e.g. ``Workspace.walls``), k <= ``max_walls``.
-            clearance_m: minimum distance of the tooltip and crossbar ends to every wall;
-                ``settings.clearance_m`` when None.
+            clearance_m: minimum distance of the tool (tooltip, crossbar ends, and the crossbar
+                at every state) to every wall; ``settings.clearance_m`` when None. A start
+                closer than this to a wall cannot give ``optimal`` (the check includes it).
             reference: ``"segment"`` (constant reference per segment, the paper's) or
                 ``"path"`` (time-indexed reference moving along the path at v_nominal).
             u_prev: [v, omega] applied before the horizon (for the input-rate cost).
@@ -237,7 +238,6 @@ class MPCRefiner:
         H = s.horizon
         speed = reference_speed(path, x0, s)
         ref = reference_states(path, x0, H, s.dt_s, speed, mode)
-        # unwrap the reference headings near the start heading (cost is wrap-free anyway)
         params = prob.pack_params(x0, u_prev, ref, walls, clearance)
         warm_from = self._warm.solver if self._warm is not None else ""
         w0, lam_g0, lam_x0 = self._start_point(prob, path, x0, walls, speed)
