@@ -23,15 +23,22 @@ from twin.errors import InvalidOption
 LAYOUTS: tuple[str, ...] = ("blob", "string", "subgroups", "near_wall", "random")
 """Valid layout names."""
 
+FREE_EDGE_MARGIN_M = 0.045
+"""Gap between the outermost particles' centres (less a radius) and a free table edge."""
+
 SPACING_FACTOR = 1.15
 """Lattice spacing as a multiple of the particle diameter."""
 
 
 def layout_region(workspace: Workspace) -> tuple[float, float, float, float]:
     """(xmin, xmax, ymin, ymax) where particle centres may start: the table top minus a
-    margin at the free edges and a wider one before the gate wall, metres."""
+    margin at the free edges and a wider one before the gate wall, metres.
+
+    The free-edge margin (``FREE_EDGE_MARGIN_M``) leaves room to lower the T-tool between a
+    pile and the table edge: with less, every approach from behind lands the crossbar on the
+    pile and squeezes particles off the unwalled edge."""
     r = workspace.particle_radius_m
-    edge = r + 0.012
+    edge = r + FREE_EDGE_MARGIN_M
     gate = r + workspace.wall_thickness_m / 2 + 0.012
     return (
         workspace.table_x[0] + edge,

@@ -12,7 +12,7 @@ from typing import ClassVar
 
 from planner.pipeline import plan_motion
 from twin.strategies.base import Motion, MotionRequest, Strategy
-from twin.strategies.paths import motion_from_plan
+from twin.strategies.paths import all_particles, motion_from_plan
 
 
 class DirectStrategy(Strategy):
@@ -28,4 +28,4 @@ class DirectStrategy(Strategy):
             self.ctx.tree,
             self.ctx.refiner,
         )
-        return motion_from_plan(plan, "push", request.arm, self.ctx)
+        return motion_from_plan(plan, "push", request.arm, self.ctx, all_particles(request.scene))

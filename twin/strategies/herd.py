@@ -12,7 +12,7 @@ from typing import ClassVar
 
 from planner.pipeline import plan_motion
 from twin.strategies.base import Motion, MotionRequest, Strategy
-from twin.strategies.paths import motion_from_plan
+from twin.strategies.paths import all_particles, motion_from_plan
 
 
 class HerdStrategy(Strategy):
@@ -29,4 +29,4 @@ class HerdStrategy(Strategy):
             self.ctx.tree,
             self.ctx.refiner,
         )
-        return motion_from_plan(plan, kind, request.arm, self.ctx)
+        return motion_from_plan(plan, kind, request.arm, self.ctx, all_particles(request.scene))

@@ -14,8 +14,19 @@ from twin.strategies.base import Motion, StrategyContext
 MIN_STEP_M = 1e-3
 CROSSBAR_SAMPLES = 21
 DENSIFY_STEP_M = 0.01
+TOUCHDOWN_MARGIN_M = 0.003  # crossbar clearance from particle edges at touch-down
+MAX_RETREAT_M = 0.08  # how far back a touch-down may move to find a clear spot
+TWIN_BACK_OFF_M = 0.015  # the executors lower the tool this far behind path[0]
 EDGE_M = 0.005  # keep the tooltip this far inside the table's edges
 BEYOND_GATE_M = 0.025  # how far past the gate plane a push may go (twin allows 0.03)
+
+
+def all_particles(scene: Any) -> np.ndarray:
+    """Every particle centre (n, 2) of a scene's groups, table frame."""
+    groups = getattr(scene, "groups", ())
+    if not groups:
+        return np.zeros((0, 2))
+    return np.vstack([np.asarray(g.particles, dtype=float) for g in groups])
 
 
 def path_headings(path: np.ndarray) -> np.ndarray:
@@ -78,6 +89,44 @@ def keep_crossbar_clear(
     return out
 
 
+def clear_touchdown(
+    path: np.ndarray,
+    headings: np.ndarray,
+    particles: np.ndarray,
+    ws: Workspace,
+    back_off_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Prepend a touch-down point so the tool is lowered where its crossbar covers no particle.
+
+    The executor lowers the tool ``back_off_m`` behind ``path[0]``; lowering the crossbar onto
+    particles squeezes them out sideways (in the twin they roll off the table), so the start is
+    moved back along the first heading, 5 mm at a time, until the crossbar is a particle
+    radius plus a margin clear of every particle centre, or the table edge is reached.
+    """
+    if particles.shape[0] == 0:
+        return path, headings
+    h = headings[0]
+    back = -np.array([np.cos(h), np.sin(h)])
+    n = np.array([-np.sin(h), np.cos(h)])
+    bar = np.linspace(-0.5, 0.5, CROSSBAR_SAMPLES)[:, None] * ws.tool_length_m * n
+    need = ws.particle_radius_m + TOUCHDOWN_MARGIN_M
+    lo = np.array([ws.table_x[0], ws.table_y[0]]) + EDGE_M + back_off_m
+    hi = np.array([ws.gate_x, ws.table_y[1]]) - EDGE_M - back_off_m
+    best = path[0]
+    for k in range(int(MAX_RETREAT_M / 0.005) + 1):
+        start = path[0] + k * 0.005 * back
+        if np.any(start < lo) or np.any(start > hi):
+            break
+        best = start
+        touch = start + back_off_m * back + bar
+        d = np.linalg.norm(particles[None, :, :] - touch[:, None, :], axis=2)
+        if d.min() >= need:
+            break
+    if np.allclose(best, path[0]):
+        return path, headings
+    return np.vstack([best, path]), np.concatenate([[h], headings])
+
+
 def clip_to_reach(path: np.ndarray, ws: Workspace) -> np.ndarray:
     """Clip a tooltip path to the table and, beyond the gate plane, to the opening (at most
     ``BEYOND_GATE_M`` past it), the region the twin and the robot accept."""
@@ -100,6 +149,7 @@ def make_motion(
     candidates: tuple[np.ndarray, ...] = (),
     selected: int | None = None,
     refined: Any = None,
+    particles: np.ndarray | None = None,
 ) -> Motion:
     """A ``Motion`` for a tooltip path, with headings, clipped to where the tool may go.
 
@@ -114,12 +164,16 @@ def make_motion(
         path = np.vstack([path[0], path[0] + 0.02 * np.array([np.cos(h), np.sin(h)])])
         headings = np.array([h, h])
     path = clip_to_reach(path, ctx.workspace)
+    if particles is not None:
+        path, headings = clear_touchdown(path, headings, particles, ctx.workspace, TWIN_BACK_OFF_M)
     cls = Herd if kind == "herd" else Push
     action = cls(arm, path, headings, selected or 0)
     return Motion(action, candidates, selected, refined)
 
 
-def motion_from_plan(plan: Any, kind: str, arm: str, ctx: StrategyContext) -> Motion:
+def motion_from_plan(
+    plan: Any, kind: str, arm: str, ctx: StrategyContext, particles: np.ndarray | None = None
+) -> Motion:
     """A ``Motion`` from a ``planner.pipeline.MotionPlan``: the MPC path when it is trusted
     (status ``optimal``), else the unrefined path the plan marks as its fallback."""
     refined = plan.refined
@@ -139,4 +193,5 @@ def motion_from_plan(plan: Any, kind: str, arm: str, ctx: StrategyContext) -> Mo
         candidates=tuple(np.asarray(c) for c in plan.candidates),
         selected=plan.selected,
         refined=refined,
+        particles=particles,
     )
