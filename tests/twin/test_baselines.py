@@ -89,6 +89,18 @@ def test_strombom_drive_goes_through_the_gate_when_close() -> None:
     np.testing.assert_allclose(wp.path[-1], [WS.gate_x + 0.02, 0.0])
 
 
+def test_strombom_collects_a_particle_against_the_wall_by_a_wall_sweep(refiner) -> None:
+    core = np.array([[-0.10, 0.0], [-0.11, 0.0], [-0.10, 0.011], [-0.11, 0.011]])
+    wall = np.array([[0.188, -0.09], [0.188, -0.103], [0.175, -0.096]])
+    scene = scene_from_particles(np.vstack([core, wall]), R)
+    strategy = make_strategy("strombom", _ctx(refiner))
+    motion = strategy.plan(MotionRequest("herd", "right", scene, scene.groups[0]))
+    path = motion.action.path
+    assert motion.action.name == "push"
+    assert path[0, 1] < -0.103 - R and np.all(path[:2, 0] < WS.gate_x - 0.04)  # along the wall
+    np.testing.assert_allclose(path[-1], [WS.gate_x + 0.02, 0.0], atol=1e-9)
+
+
 def test_strombom_rejects_bad_input() -> None:
     with pytest.raises(InvalidInput, match="points"):
         strombom_waypoint(np.zeros((0, 2)), WS, R)

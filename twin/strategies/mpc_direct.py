@@ -165,6 +165,11 @@ def wall_side(points: np.ndarray, ws: Workspace, zone_m: float = WALL_ZONE_M) ->
     return 0
 
 
+def in_wall_zone(point: np.ndarray, ws: Workspace) -> bool:
+    """Whether one point (2,) lies beside the opening against a gate wall (see wall_side)."""
+    return wall_side(np.asarray(point, dtype=float).reshape(1, 2), ws) != 0
+
+
 def wall_sweep(
     points: np.ndarray,
     side: int,

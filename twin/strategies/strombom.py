@@ -19,7 +19,9 @@ strokes are tracked by the MPC (``mpc_direct.track_with_mpc``). N and the centre
 over every particle in the scene (the global centre of mass of the paper), not only the
 group the task planner picked. A drive whose centre lies beside the opening, against a
 gate wall, becomes the plough sweep along the wall of ``mpc_direct.wall_sweep`` (a straight
-stroke there would put the crossbar into the wall).
+stroke there would put the crossbar into the wall), and so does the collection of a
+particle there (pushing it toward the centre from behind is impossible: behind it is the
+wall).
 
 Parameters (``params``): ``r_a_diameters`` (1.0), ``drive_stride_m`` (0.12), ``behind_m``
 (0.02), ``pre_gate_m`` (0.05), ``through_m`` (0.02), ``mpc_chunks`` (4).
@@ -42,6 +44,7 @@ from twin.strategies.mpc_direct import (
     compact_radius,
     direct_pass,
     gate_points,
+    in_wall_zone,
     param,
     scene_points,
     straight_push,
@@ -63,12 +66,14 @@ def drive_offset(n: int, r_a_m: float) -> float:
 
 @dataclass(frozen=True)
 class Waypoint:
-    """One decision of the rule: ``mode`` ("collect"/"drive"), the tool ``path`` (m, 2) and
-    the ``kind`` of stroke ("herd"/"push")."""
+    """One decision of the rule: ``mode`` ("collect"/"drive"), the tool ``path`` (m, 2), the
+    ``kind`` of stroke ("herd"/"push") and the ``target`` (2,): the particle collected or the
+    centre driven."""
 
     mode: str
     path: np.ndarray
     kind: str
+    target: np.ndarray
 
 
 def strombom_waypoint(
@@ -102,15 +107,15 @@ def strombom_waypoint(
         far = pts[far_i]
         start = clear_of_walls(behind(far, c, radius_m + behind_m), c, ws)
         end = c + compact_radius(n, radius_m) * unit(far - c, np.array([-1.0, 0.0]))
-        return Waypoint("collect", np.vstack([start, end]), "herd")
+        return Waypoint("collect", np.vstack([start, end]), "herd", far)
     aim = gate_points(ws, pre_gate_m)[0]
     u = unit(c - aim, np.array([-1.0, 0.0]))
     extent = float(np.max((pts - c) @ u)) + radius_m + behind_m
     start = clear_of_walls(c + max(drive_offset(n, r_a), extent) * u, aim, ws)
     if np.linalg.norm(c - aim) <= drive_stride_m:
-        return Waypoint("drive", straight_push(start, ws, pre_gate_m, through_m), "push")
+        return Waypoint("drive", straight_push(start, ws, pre_gate_m, through_m), "push", c)
     end = c - drive_stride_m * u
-    return Waypoint("drive", np.vstack([start, end]), "herd")
+    return Waypoint("drive", np.vstack([start, end]), "herd", c)
 
 
 class StrombomStrategy(Strategy):
@@ -134,4 +139,6 @@ class StrombomStrategy(Strategy):
         )
         if wp.mode == "drive" and wall_side(points, ctx.workspace):
             return direct_pass(ctx, request.arm, points, radius, wp.kind)
+        if wp.mode == "collect" and in_wall_zone(wp.target, ctx.workspace):
+            return direct_pass(ctx, request.arm, wp.target[None], radius, "push")
         return tracked_motion(wp.kind, request.arm, wp.path, ctx, int(param(ctx, "mpc_chunks", 4)))
