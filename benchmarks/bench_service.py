@@ -144,22 +144,30 @@ def load(
 
 
 def paired(
-    fn: Callable[[], object], base: str, path: str, body: bytes, total: int
+    fn: Callable[[], object], base: str, path: str, body: bytes, total: int, block: int = 10
 ) -> tuple[dict[str, float], dict[str, float]]:
-    """Concurrency 1, interleaved: a direct call, then the same work over HTTP, ``total``
-    times, so both sides see the same machine load (it drifts by 2x within minutes)."""
-    d_times, s_times = [], []
+    """Concurrency 1, interleaved in blocks: ``block`` direct calls, then ``block`` requests
+    doing the same work over HTTP, until ``total`` of each, so both sides see the same
+    machine load (it drifts by 2x within minutes). Blocks rather than strict alternation:
+    OpenCV's worker threads spin briefly after each direct call and would slow the server's
+    next request on this 2-core machine."""
+    d_times: list[float] = []
+    s_times: list[float] = []
     headers = {"content-type": "application/json"}
     with httpx.Client(base_url=base, timeout=120) as c:
-        for _ in range(total):
-            t = time.perf_counter()
-            fn()
-            d_times.append(time.perf_counter() - t)
-            t = time.perf_counter()
-            r = c.post(path, content=body, headers=headers)
-            s_times.append(time.perf_counter() - t)
-            if r.status_code != 200:
-                raise RuntimeError(f"{path}: {r.status_code} {r.text[:200]}")
+        while len(s_times) < total:
+            k = min(block, total - len(s_times))
+            for _ in range(k):
+                t = time.perf_counter()
+                fn()
+                d_times.append(time.perf_counter() - t)
+            time.sleep(0.05)
+            for _ in range(k):
+                t = time.perf_counter()
+                r = c.post(path, content=body, headers=headers)
+                s_times.append(time.perf_counter() - t)
+                if r.status_code != 200:
+                    raise RuntimeError(f"{path}: {r.status_code} {r.text[:200]}")
     out = []
     for times in (d_times, s_times):
         p50, p99 = percentiles(times)
@@ -257,6 +265,12 @@ def main() -> int:
     args = ap.parse_args()
     q = 0.25 if args.quick else 1.0
     n = lambda k: max(4, int(k * q))  # noqa: E731
+
+    import cv2
+
+    # The same OpenCV threading as `sheepdog serve` (ServiceSettings.opencv_threads = 1), so
+    # the direct calls and the service do the same work the same way.
+    cv2.setNumThreads(1)
 
     from planner.mpc import MPCRefiner, MPCSettings
     from planner.pipeline import plan_motion

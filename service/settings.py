@@ -34,6 +34,9 @@ class ServiceSettings(BaseSettings):
         gil_switch_interval_s: ``sys.setswitchinterval`` applied by ``sheepdog serve``: how
             soon a worker thread holding the GIL yields to the event loop (Python's default
             is 5 ms), which bounds /healthz latency while solves run.
+        opencv_threads: ``cv2.setNumThreads`` applied by ``sheepdog serve``; the worker
+            pool already runs jobs in parallel, and OpenCV's own threads on top of it
+            oversubscribe the cores (0 keeps OpenCV's default).
         warm_up: build each worker thread's default MPC solver before serving (about 1-3 s
             per thread) so the first planning request does not pay for it.
         evaluations: start the evaluation engine (worker processes) with the app.
@@ -59,6 +62,7 @@ class ServiceSettings(BaseSettings):
         | None
     ) = None
     gil_switch_interval_s: float = Field(default=0.001, gt=0.0, le=0.1)
+    opencv_threads: int = Field(default=1, ge=0, le=64)
     warm_up: bool = True
     evaluations: bool = True
     evaluations_db: str | None = None

@@ -48,6 +48,10 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     # The serving process is ours: let worker threads hand the GIL to the event loop sooner.
     sys.setswitchinterval(settings.gil_switch_interval_s)
+    if settings.opencv_threads:
+        import cv2  # after service's import: OPENCV_IO_MAX_IMAGE_PIXELS is already set
+
+        cv2.setNumThreads(settings.opencv_threads)
     uvicorn.run(
         create_app(settings),
         host=settings.host,
