@@ -34,6 +34,8 @@ class EpisodeConfig:
         planner: task planner backend, ``"rules"`` or ``"llm"``.
         record_frames: keep the camera image of every observation (for the video).
         params: strategy and planner parameters (see the strategy docstrings).
+        task_settings: task planner settings (rules, LLM/VLM endpoints, vision check);
+            None = the defaults (rule-based, image-processing check, no network).
     """
 
     seed: int = 0
@@ -49,6 +51,7 @@ class EpisodeConfig:
     planner: str = "rules"
     record_frames: bool = False
     params: Mapping[str, Any] = field(default_factory=dict)
+    task_settings: Any = None
 
 
 @dataclass(frozen=True)

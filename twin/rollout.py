@@ -21,9 +21,9 @@ import numpy as np
 from planner.action_tree import TreeSettings
 from planner.errors import PlannerError
 from planner.mpc import MPCRefiner, MPCSettings
-from planner.tasks.base import Decision, TaskPlanner, decision_to_action
+from planner.tasks.base import Decision, decision_to_action
+from planner.tasks.factory import TaskPlannerSettings, make_task_planner, make_vision_check
 from planner.tasks.knowledge_graph import observe
-from planner.tasks.rules import RulePlanner
 from planner.tasks.state import DONE, TaskState, apply_action
 from twin.cell import CellConfig, HerdingCell
 from twin.episode import (
@@ -90,14 +90,6 @@ def _record(cell: HerdingCell, obs: Any, seen: Perceived, keep_image: bool) -> O
     )
 
 
-def _task_planner(config: EpisodeConfig) -> TaskPlanner:
-    if config.planner == "rules":
-        return RulePlanner()
-    from planner.tasks import factory
-
-    return factory.make_task_planner(config.planner, dict(config.params))
-
-
 class EpisodeRunner:
     """Runs one episode; owns the twin, the refiner and the strategy for its duration."""
 
@@ -115,7 +107,8 @@ class EpisodeRunner:
         self.rng = np.random.default_rng([config.seed, 11])
         ctx = StrategyContext(ws, self.refiner, self.tree, params, self.rng)
         self.strategy = make_strategy(config.strategy, ctx)
-        self.task_planner = _task_planner(config)
+        self.task_settings = config.task_settings or TaskPlannerSettings()
+        self.task_planner = make_task_planner(config.planner, self.task_settings)
 
     def _see(self, cell: HerdingCell, obs: Any) -> Perceived:
         ws = cell.workspace
@@ -124,6 +117,13 @@ class EpisodeRunner:
         else:
             centres = centres_from_image(obs.image, cell.camera.H_table_pixel, ws)
         return perceive(centres, ws, self.config.harmonics)
+
+    def _check_count(self, obs: Any, seen: Perceived) -> int:
+        """``check()``: particles left on the table, by the vision check on the image (its
+        sensitive pass and optional VLM), or the true count with ``ground_truth``."""
+        if self.config.ground_truth:
+            return int(seen.centres.shape[0])
+        return int(self.vision.check(obs.image).on_table)
 
     def run(self, progress: Callable[[int, int], None] | None = None) -> EpisodeResult:
         """Run the episode to the end and return its result.
@@ -142,6 +142,11 @@ class EpisodeRunner:
             )
             total = int(obs.particles.shape[0])
             state = TaskState()
+            self.vision = make_vision_check(
+                self.task_settings,
+                H_table_pixel=cell.camera.H_table_pixel,
+                workspace=cell.workspace,
+            )
             obs = cell.observe(render=True)
             for _ in range(cfg.max_actions):
                 seen = self._see(cell, obs)
@@ -215,7 +220,7 @@ class EpisodeRunner:
         action = motion.action if motion is not None else decision_to_action(decision)
         check_count = None
         if action.name == "check":
-            check_count = int(seen.centres.shape[0])
+            check_count = self._check_count(obs, seen)
         state = apply_action(action, state, check_count=check_count)
         before_sim = cell.sim_time_s
         obs, _, _, _, _ = cell.step(action)

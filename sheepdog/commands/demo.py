@@ -54,11 +54,9 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--layout must be one of {', '.join(LAYOUTS)}, got {args.layout!r}")
     if args.max_actions < 1:
         raise CommandError(f"--max-actions must be >= 1, got {args.max_actions}")
-    params: dict[str, object] = {}
+    task_settings = None
     if args.planner == "llm":
-        if not args.llm_url:
-            raise CommandError("--planner llm needs --llm-url")
-        params.update(llm_url=args.llm_url, llm_model=args.llm_model)
+        task_settings = _llm_settings(args)
     config = EpisodeConfig(
         seed=args.seed,
         strategy=args.strategy,
@@ -69,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         ground_truth=args.ground_truth,
         planner=args.planner,
         record_frames=not args.no_video,
-        params=params,
+        task_settings=task_settings,
     )
     runner = EpisodeRunner(config)
     with tqdm(total=args.particles, desc="particles in box", unit="p", file=sys.stderr) as bar:
@@ -91,6 +89,24 @@ def run(args: argparse.Namespace) -> int:
     for name, path in paths.items():
         print(f"{name}: {path}")
     return 0 if row["success"] else 1
+
+
+def _llm_settings(args: argparse.Namespace) -> object:
+    """Task planner settings for ``--planner llm`` (the API key from the environment:
+    ``SHEEPDOG_LLM_API_KEY`` or ``OPENAI_API_KEY``, never the command line)."""
+    import os
+
+    from planner.errors import PlannerError
+    from planner.tasks.chat import LLMSettings
+    from planner.tasks.factory import TaskPlannerSettings
+
+    if not args.llm_url and "SHEEPDOG_LLM_URL" not in os.environ:
+        raise CommandError("--planner llm needs --llm-url (or SHEEPDOG_LLM_URL)")
+    try:
+        llm = LLMSettings.from_environ(os.environ, base_url=args.llm_url, model=args.llm_model)
+    except PlannerError as exc:
+        raise CommandError(str(exc)) from None
+    return TaskPlannerSettings(llm=llm)
 
 
 def _fmt(v: float | None) -> str:
