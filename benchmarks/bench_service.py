@@ -261,7 +261,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer requests (smoke run)")
     ap.add_argument("--workers", type=int, default=2, help="service worker threads")
-    ap.add_argument("--only", choices=("analyze", "plan", "healthz", "bomb"), help="one part")
+    ap.add_argument(
+        "--only", choices=("analyze", "batch", "plan", "healthz", "bomb"), help="one part"
+    )
     args = ap.parse_args()
     q = 0.25 if args.quick else 1.0
     n = lambda k: max(4, int(k * q))  # noqa: E731
@@ -308,7 +310,7 @@ def main() -> int:
     port = free_port()
     base = f"http://127.0.0.1:{port}"
     proc = start_server(port, args.workers)
-    parts = [args.only] if args.only else ["analyze", "plan", "healthz", "bomb"]
+    parts = [args.only] if args.only else ["analyze", "batch", "plan", "healthz", "bomb"]
     try:
         load(base, "POST", "/v1/analyze", analyze_body, 1, 5)  # warm the connection path
         load(base, "POST", "/v1/plan", plan_body, 2, 4)
@@ -321,6 +323,27 @@ def main() -> int:
             dA, a1 = paired(direct_analyze, base, "/v1/analyze", analyze_body, n(100))
             a16 = load(base, "POST", "/v1/analyze", analyze_body, 16, n(160))
             report_pair("direct (scene + scene_to_dict)", dA, a1, a16, target=2.0)
+        if "batch" in parts:
+            print("/v1/analyze:batch, 16 scenes of 140 particles, vs 16 single requests")
+            scenes = [
+                {"particles": (state + [0.001 * i, 0.0]).tolist(), "particle_radius": RADIUS}
+                for i in range(16)
+            ]
+            batch_body = json.dumps({"scenes": scenes}).encode()
+            singles = [json.dumps(sc).encode() for sc in scenes]
+            b_t, s_t = [], []
+            with httpx.Client(base_url=base, timeout=120) as c:
+                hdr = {"content-type": "application/json"}
+                for _ in range(n(8)):
+                    t = time.perf_counter()
+                    assert c.post("/v1/analyze:batch", content=batch_body, headers=hdr).is_success
+                    b_t.append(time.perf_counter() - t)
+                    t = time.perf_counter()
+                    for one in singles:
+                        assert c.post("/v1/analyze", content=one, headers=hdr).is_success
+                    s_t.append(time.perf_counter() - t)
+            b, s1 = statistics.median(b_t) * 1e3, statistics.median(s_t) * 1e3
+            print(f"  batch {b:8.2f} ms   16 singles {s1:8.2f} ms   singles/batch {s1 / b:.2f}x")
         if "plan" in parts:
             print("/v1/plan, 140 particles (scene + rules + action tree + MPC)")
             dP, p1 = paired(direct_plan, base, "/v1/plan", plan_body, n(40))
