@@ -20,6 +20,7 @@ from twin.strategies import make_strategy
 from twin.strategies.base import MotionRequest, StrategyContext
 from twin.strategies.landmark import feasible_angles, initial_tau, orbit_path
 from twin.strategies.mpc_direct import (
+    StallGuard,
     clear_of_walls,
     compact_radius,
     push_start,
@@ -158,6 +159,16 @@ def test_wall_sweep_keeps_the_crossbar_off_the_wall(side: int) -> None:
     lower = path[0] - side * 0.05 * np.array([math.sin(math.pi / 4), math.cos(math.pi / 4)])
     assert side * lower[1] > 0.11 + R
     validate_path(path, headings, WS, MotionSettings())
+
+
+def test_stall_guard_leaves_out_a_target_that_did_not_move() -> None:
+    guard = StallGuard(tol_m=0.005)
+    pts = np.array([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0]])
+    assert not guard.stalled(pts[2])
+    assert not guard.stalled(pts[1])  # another target: no stall
+    assert guard.stalled(pts[1] + 0.001)  # the same one, 1 mm away: stuck
+    np.testing.assert_allclose(guard.usable(pts), pts[[0, 2]])
+    np.testing.assert_allclose(guard.usable(pts[1:2]), pts[1:2])  # never left with nothing
 
 
 # ---- landmark: orbits about the gate -----------------------------------------------------

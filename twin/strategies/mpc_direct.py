@@ -9,7 +9,7 @@ tool along a straight push toward the gate, in repeated passes, with no action t
 herding steps. Each pass starts behind the group's far side, seen from the gate; when the
 group is spread (its farthest-from-gate particle lies more than ``spread_factor`` compact-pile
 radii from the centroid) the pass starts behind that particle instead, so stragglers are swept
-in first.
+in first (an anchor a pass did not move is left out afterwards: :class:`StallGuard`).
 
 Added for the twin's T-tool: when the group sits beside the opening against a gate wall,
 no straight push reaches it without the crossbar entering the wall, so the pass becomes a
@@ -218,6 +218,38 @@ def direct_pass(
     return tracked_motion(kind, arm, path, ctx, int(param(ctx, "mpc_chunks", 4)))
 
 
+class StallGuard:
+    """Remembers targets a stroke did not move, so a rule stops choosing them.
+
+    A rule's target (the particle to collect, the anchor of a pass) that is chosen again
+    within ``tol_m`` of where it was at the previous motion did not move: it is marked stuck
+    (e.g. under the table edge) and points within ``2 tol_m`` of a stuck position are left out
+    of the next decisions, until they move.
+    """
+
+    def __init__(self, tol_m: float = 0.005) -> None:
+        self.tol_m = tol_m
+        self.last: np.ndarray | None = None
+        self.stuck: list[np.ndarray] = []
+
+    def usable(self, points: np.ndarray) -> np.ndarray:
+        """``points`` without the stuck ones (all of them when every point is stuck)."""
+        if not self.stuck:
+            return points
+        d = np.min(np.linalg.norm(points[:, None] - np.array(self.stuck)[None], axis=2), axis=1)
+        keep = d > 2 * self.tol_m
+        return points[keep] if keep.any() else points
+
+    def stalled(self, target: np.ndarray) -> bool:
+        """Record ``target`` (2,); True (and marked stuck) when it did not move since last."""
+        target = np.asarray(target, dtype=float)
+        hit = self.last is not None and bool(np.linalg.norm(target - self.last) < self.tol_m)
+        self.last = target.copy()
+        if hit:
+            self.stuck.append(target.copy())
+        return hit
+
+
 def _combine(parts: list[RefinedTrajectory], status: str, fallback: bool) -> RefinedTrajectory:
     states = np.vstack([parts[0].states[:1]] + [p.states[1:] for p in parts])
     return RefinedTrajectory(
@@ -298,8 +330,20 @@ class MpcDirectStrategy(Strategy):
 
     name: ClassVar[str] = "mpc-direct"
 
+    def __init__(self, ctx: StrategyContext) -> None:
+        super().__init__(ctx)
+        self.guard = StallGuard()
+
     def plan(self, request: MotionRequest) -> Motion:
+        ctx = self.ctx
         pts = np.asarray(request.group.particles, dtype=float)
         if pts.shape[0] == 0:
             raise NoParticlesFound("the target group has no particle")
-        return direct_pass(self.ctx, request.arm, pts, float(request.scene.particle_radius))
+        radius = float(request.scene.particle_radius)
+        pts = self.guard.usable(pts)
+        aim = gate_points(ctx.workspace, param(ctx, "pre_gate_m", 0.05))[0]
+        far = pts[int(np.argmax(np.linalg.norm(pts - aim, axis=1)))]
+        spread = param(ctx, "spread_factor", 1.5) * compact_radius(pts.shape[0], radius)
+        if np.linalg.norm(far - pts.mean(axis=0)) > spread and self.guard.stalled(far):
+            pts = self.guard.usable(pts)  # the pass did not move its anchor: leave it out
+        return direct_pass(ctx, request.arm, pts, radius)

@@ -21,7 +21,9 @@ group the task planner picked. A drive whose centre lies beside the opening, aga
 gate wall, becomes the plough sweep along the wall of ``mpc_direct.wall_sweep`` (a straight
 stroke there would put the crossbar into the wall), and so does the collection of a
 particle there (pushing it toward the centre from behind is impossible: behind it is the
-wall).
+wall). A collected particle that a stroke did not move (under the table edge, say) is left
+out of the rule from then on (``mpc_direct.StallGuard``), else the rule would choose it
+forever.
 
 Parameters (``params``): ``r_a_diameters`` (1.0), ``drive_stride_m`` (0.12), ``behind_m``
 (0.02), ``pre_gate_m`` (0.05), ``through_m`` (0.02), ``mpc_chunks`` (4).
@@ -37,8 +39,9 @@ import numpy as np
 
 from planner.errors import InvalidInput
 from planner.workspace import Workspace
-from twin.strategies.base import Motion, MotionRequest, Strategy
+from twin.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
 from twin.strategies.mpc_direct import (
+    StallGuard,
     behind,
     clear_of_walls,
     compact_radius,
@@ -123,11 +126,13 @@ class StrombomStrategy(Strategy):
 
     name: ClassVar[str] = "strombom"
 
-    def plan(self, request: MotionRequest) -> Motion:
+    def __init__(self, ctx: StrategyContext) -> None:
+        super().__init__(ctx)
+        self.guard = StallGuard()
+
+    def _rule(self, points: np.ndarray, radius: float) -> Waypoint:
         ctx = self.ctx
-        points = scene_points(request.scene)
-        radius = float(request.scene.particle_radius)
-        wp = strombom_waypoint(
+        return strombom_waypoint(
             points,
             ctx.workspace,
             radius,
@@ -137,6 +142,15 @@ class StrombomStrategy(Strategy):
             param(ctx, "pre_gate_m", 0.05),
             param(ctx, "through_m", 0.02),
         )
+
+    def plan(self, request: MotionRequest) -> Motion:
+        ctx = self.ctx
+        radius = float(request.scene.particle_radius)
+        points = self.guard.usable(scene_points(request.scene))
+        wp = self._rule(points, radius)
+        if wp.mode == "collect" and self.guard.stalled(wp.target):
+            points = self.guard.usable(points)  # the outlier did not move: leave it out
+            wp = self._rule(points, radius)
         if wp.mode == "drive" and wall_side(points, ctx.workspace):
             return direct_pass(ctx, request.arm, points, radius, wp.kind)
         if wp.mode == "collect" and in_wall_zone(wp.target, ctx.workspace):
