@@ -12,10 +12,11 @@ One subtlety, documented here because the two rules of the spec disagree slightl
 closing with a disc of radius r only bridges two discs of radius r when their gap is below
 2 (sqrt(3) - 1) r ~= 1.46 r (a radius-r disc sitting on the gap's mid-line touches both
 discs beyond that). For linked pairs with a gap between 1.46 r and 2 r the closing leaves
-two pieces; there we add the pair's convex hull (a stadium of width 2 r) to the
-closing's result, so each group (by the gap rule) has exactly one outline. Pairs the
-closing joins anyway are not touched, so the outline is the plain closing wherever the two
-rules agree.
+two pieces; there we join the pieces with a thin bridge (a segment between the two
+centres, r / 3 wide; shortest links first, only as many as needed to connect the group),
+so each group (by the gap rule) has exactly one outline while adding almost no area: the
+outline follows the bridge like the narrow neck the closing itself forms just below
+1.46 r. Wherever the closing already joins a group, the outline is the plain closing.
 """
 
 from __future__ import annotations
@@ -218,15 +219,17 @@ def outline_groups(
     lab = _labels_at(labels, centres_px, radius_px)
     root = np.arange(count)
     split = pairs[lab[pairs[:, 0]] != lab[pairs[:, 1]]] if pairs.size else pairs
-    if split.shape[0]:  # linked pairs the closing left apart: add their stadium
-        thickness = max(1, int(round(2.0 * radius_px)))
-        for i, j in split:
+    if split.shape[0]:  # linked pairs the closing left apart: bridge them (Kruskal order)
+        thickness = max(1, int(round(radius_px / 3.0)))
+        gaps = np.linalg.norm(centres_px[split[:, 0]] - centres_px[split[:, 1]], axis=1)
+        for i, j in split[np.argsort(gaps)]:
+            ra, rb = _find(root, int(lab[i])), _find(root, int(lab[j]))
+            if ra == rb or lab[i] == 0 or lab[j] == 0:
+                continue
+            root[max(ra, rb)] = min(ra, rb)
             a = tuple(int(x) for x in np.rint(centres_px[i]))
             b = tuple(int(x) for x in np.rint(centres_px[j]))
             cv2.line(closed, a, b, 255, thickness, cv2.LINE_8)
-            if lab[i] > 0 and lab[j] > 0:
-                ra, rb = _find(root, int(lab[i])), _find(root, int(lab[j]))
-                root[max(ra, rb)] = min(ra, rb)
         root = np.array([_find(root, k) for k in range(count)])
     group = root[lab]  # each particle's component after bridging
     occupied = np.bincount(root[labels[mask > 0]], minlength=count)
