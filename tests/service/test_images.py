@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 import struct
 
 import numpy as np
@@ -113,3 +114,37 @@ def test_sniff_and_decode_directly():
         sniff_image(buf.getvalue(), 599)
     with pytest.raises(UnsupportedMediaError):
         sniff_image(b"GIF89a....", 10_000)
+
+
+def test_opencv_pixel_cap_is_set_before_cv2_is_imported(h, tmp_path):
+    """Importing the service sets OPENCV_IO_MAX_IMAGE_PIXELS, so even a direct cv2.imdecode
+    of the bomb (bypassing the Pillow check) refuses it instead of allocating ~400 MB."""
+    import subprocess
+    import sys
+
+    bomb = tmp_path / "bomb.png"
+    bomb.write_bytes(h.png_bomb(20000, 20000))
+    code = f"""
+import os
+import service.app  # sets the variable, then imports the planner (and cv2)
+import cv2, numpy as np
+assert os.environ["OPENCV_IO_MAX_IMAGE_PIXELS"] == str(4096 * 4096)
+def hwm():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+before = hwm()
+try:
+    img = cv2.imdecode(np.fromfile({str(bomb)!r}, np.uint8), cv2.IMREAD_GRAYSCALE)
+except cv2.error:
+    img = None
+print(img is None, (hwm() - before) // 1024)
+"""
+    env = {k: v for k, v in os.environ.items() if k != "OPENCV_IO_MAX_IMAGE_PIXELS"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    refused, grown_mb = out.stdout.split()
+    assert refused == "True"
+    assert int(grown_mb) < 50
