@@ -237,9 +237,11 @@ def outline_groups(
     contours: dict[int, np.ndarray] = {}
     found, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     for raw in found:
-        on = labels[raw[:, 0, 1], raw[:, 0, 0]]
-        on = on[on > 0]
-        label = int(root[on[0]]) if on.size else 0
+        first = int(labels[raw[0, 0, 1], raw[0, 0, 0]])
+        if first == 0:  # the contour starts on a bridge: look along it
+            on = labels[raw[:, 0, 1], raw[:, 0, 0]]
+            first = int(on[on > 0][0]) if np.any(on > 0) else 0
+        label = int(root[first])
         if label in wanted and label not in contours:
             contours[label] = raw
     for label in wanted - contours.keys():  # a group inside another group's hole
