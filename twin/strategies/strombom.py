@@ -25,7 +25,13 @@ wall). A collected particle that a stroke did not move (under the table edge, sa
 out of the rule from then on (``mpc_direct.StallGuard``), else the rule would choose it
 forever.
 
-Parameters (``params``): ``r_a_diameters`` (1.0), ``drive_stride_m`` (0.12), ``behind_m``
+Why r_a = 0.5 diameters by default: Strömbom's sheep attract each other, so a flock within
+f_N gathers itself; candies do not. With r_a = 1 diameter f_N is 3.7 compact-pile radii at
+N = 74 and the rule drove through the empty middle of scattered groups. At 0.5 diameters
+f_N is about 2 compact radii (74..140 particles). A drive that moved nothing (the centre did
+not change) is followed by a forced collect of the farthest particle.
+
+Parameters (``params``): ``r_a_diameters`` (0.5), ``drive_stride_m`` (0.12), ``behind_m``
 (0.02), ``pre_gate_m`` (0.05), ``through_m`` (0.02), ``mpc_chunks`` (4).
 """
 
@@ -83,13 +89,15 @@ def strombom_waypoint(
     points: np.ndarray,
     ws: Workspace,
     radius_m: float,
-    r_a_diameters: float = 1.0,
+    r_a_diameters: float = 0.5,
     drive_stride_m: float = 0.12,
     behind_m: float = 0.02,
     pre_gate_m: float = 0.05,
     through_m: float = 0.02,
+    force_collect: bool = False,
 ) -> Waypoint:
-    """The collect/drive rule for particle centres ``points`` (n, 2), table frame, metres.
+    """The collect/drive rule for particle centres ``points`` (n, 2), table frame, metres;
+    ``force_collect`` collects the farthest particle even within f_N.
 
     Raises:
         InvalidInput: no points, or a non-positive r_a or stride.
@@ -106,7 +114,7 @@ def strombom_waypoint(
     c = pts.mean(axis=0)
     dist = np.linalg.norm(pts - c, axis=1)
     far_i = int(np.argmax(dist))
-    if dist[far_i] > collect_threshold(n, r_a):
+    if force_collect or dist[far_i] > collect_threshold(n, r_a):
         far = pts[far_i]
         start = clear_of_walls(behind(far, c, radius_m + behind_m), c, ws)
         end = c + compact_radius(n, radius_m) * unit(far - c, np.array([-1.0, 0.0]))
@@ -129,18 +137,20 @@ class StrombomStrategy(Strategy):
     def __init__(self, ctx: StrategyContext) -> None:
         super().__init__(ctx)
         self.guard = StallGuard()
+        self.drive_guard = StallGuard()
 
-    def _rule(self, points: np.ndarray, radius: float) -> Waypoint:
+    def _rule(self, points: np.ndarray, radius: float, force: bool = False) -> Waypoint:
         ctx = self.ctx
         return strombom_waypoint(
             points,
             ctx.workspace,
             radius,
-            param(ctx, "r_a_diameters", 1.0),
+            param(ctx, "r_a_diameters", 0.5),
             param(ctx, "drive_stride_m", 0.12),
             param(ctx, "behind_m", 0.02),
             param(ctx, "pre_gate_m", 0.05),
             param(ctx, "through_m", 0.02),
+            force,
         )
 
     def plan(self, request: MotionRequest) -> Motion:
@@ -151,6 +161,8 @@ class StrombomStrategy(Strategy):
         if wp.mode == "collect" and self.guard.stalled(wp.target):
             points = self.guard.usable(points)  # the outlier did not move: leave it out
             wp = self._rule(points, radius)
+        if wp.mode == "drive" and self.drive_guard.stalled(wp.target):
+            wp = self._rule(points, radius, force=True)  # the drive moved nothing: collect
         if wp.mode == "drive" and wall_side(points, ctx.workspace):
             return direct_pass(ctx, request.arm, points, radius, wp.kind)
         if wp.mode == "collect" and in_wall_zone(wp.target, ctx.workspace):
