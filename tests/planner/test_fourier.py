@@ -137,7 +137,10 @@ def test_shape_is_invariant_under_similarity(theta, dx, dy, scale, star_polygon,
     )
     # same curve (start point may move along it): compare as point sets
     assert (
-        _hausdorff_to_polygon(b.sample(400), scale * a.sample(400) @ rotation(theta).T + [dx, dy])
+        shapely.hausdorff_distance(
+            shapely.LinearRing(b.sample(400)),
+            shapely.LinearRing(scale * a.sample(400) @ rotation(theta).T + [dx, dy]),
+        )
         < 1e-3 * scale
     )
 

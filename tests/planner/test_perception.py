@@ -152,3 +152,15 @@ def test_detection_does_not_modify_the_image():
     before = synthetic.image.copy()
     detect_particles(synthetic.image)
     np.testing.assert_array_equal(before, synthetic.image)
+
+
+def test_particles_cut_by_the_image_border():
+    centres = np.array([[3.0, 40.0], [15.0, 40.0], [27.5, 40.0], [80.0, 117.0], [92.0, 117.0]])
+    synthetic = render_discs(centres, 6.0, size=(120, 160), seed=3)
+    scene = scene_from_image(synthetic.image)
+    assert scene.particle_count == 5
+    assert [g.particle_count for g in scene.groups] == [3, 2]
+    for g in scene.groups:
+        outline = shapely.Polygon(g.contour)
+        assert outline.is_valid
+        assert g.contour[:, 0].min() >= -1.0 and g.contour[:, 1].max() <= 120.0
