@@ -6,7 +6,7 @@ OpenCV limited to one thread, this prints the median wall time of
 * the chain as the issue states it: segmentation + group contours + the main group's
   Fourier fit + its cohesion (target: at most 3 ms);
 * the full scene (``scene_from_image``: every group fitted and measured);
-* the stages on their own;
+* the stages on their own, and the sim-state path on the same pile (no image);
 * the Fourier step against pyefd's elliptic Fourier descriptors (order 5) on the same
   contour, measured alternately in the same run, as a ratio, with the IoU of the two
   reconstructions as a sanity check.
@@ -25,12 +25,13 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from planner.calibration import pixels_to_table
 from planner.cohesion import cohesion_from_fourier
 from planner.fourier import fit_fourier
 from planner.outline import outline_groups
 from planner.perception import SegmentationSettings, colour_mask, detect_particles
-from planner.scene import scene_from_image
-from planner.synthetic import make_scene_image
+from planner.scene import scene_from_image, scene_from_particles
+from planner.synthetic import make_scene_image, synthetic_homography
 
 
 def median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
@@ -96,6 +97,14 @@ def main() -> None:
         ("  colour mask", lambda: colour_mask(image, estimated)),
         ("  detect_particles", lambda: detect_particles(image, estimated)),
     ]
+    H = synthetic_homography(image.shape[:2], 1e-3)
+    table_centres = pixels_to_table(H, synthetic.centres_px)
+    rows.append(
+        (
+            "sim path: scene_from_particles (same pile)",
+            lambda: scene_from_particles(table_centres, 0.006),
+        )
+    )
     d = detect_particles(image, estimated)
     x, y, w, h = d.roi
     roi, centres = d.mask[y : y + h, x : x + w].copy(), d.centres_px - [x, y]

@@ -219,7 +219,9 @@ def detect_particles(
         NoParticlesFound: no particle pixels (e.g. an empty table or a black image), or the
             blobs are smaller than ``settings.min_radius_px``.
     """
-    settings = settings or SegmentationSettings()
+    settings = SegmentationSettings() if settings is None else settings
+    if not isinstance(settings, SegmentationSettings):
+        raise InvalidInput(f"settings must be SegmentationSettings, got {type(settings).__name__}")
     image = check_image(image_rgb)
     mask = colour_mask(image, settings)
     if cv2.countNonZero(mask) == 0:

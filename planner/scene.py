@@ -175,6 +175,8 @@ def scene_from_detection(
         NoParticlesFound: fewer than ``min_particles`` particles detected.
     """
     h, n = check_harmonics(harmonics), check_samples(samples)
+    if not isinstance(detection, Detection):
+        raise InvalidInput(f"detection must be a Detection, got {type(detection).__name__}")
     count = detection.centres_px.shape[0]
     if count < _check_min(min_particles):
         raise NoParticlesFound(
@@ -232,7 +234,7 @@ def scene_from_image(
         NoParticlesFound: no (or fewer than ``min_particles``) particles in the image.
     """
     h, n = check_harmonics(harmonics), check_samples(samples)
-    detection = detect_particles(image, settings or SegmentationSettings())
+    detection = detect_particles(image, settings)
     return scene_from_detection(detection, H_table_pixel, h, n, min_particles)
 
 

@@ -164,3 +164,9 @@ def test_particles_cut_by_the_image_border():
         outline = shapely.Polygon(g.contour)
         assert outline.is_valid
         assert g.contour[:, 0].min() >= -1.0 and g.contour[:, 1].max() <= 120.0
+
+
+def test_settings_of_the_wrong_type():
+    synthetic = make_scene_image(10, seed=1)
+    with pytest.raises(InvalidInput, match="SegmentationSettings"):
+        detect_particles(synthetic.image, {"colours": []})  # type: ignore[arg-type]
