@@ -20,6 +20,7 @@ Choices (documented once here):
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -27,14 +28,16 @@ from typing import Any, Literal
 import numpy as np
 
 from planner.calibration import area_scale, check_homography, pixels_to_table
-from planner.cohesion import Cohesion, check_area, cohesion_from_fourier
-from planner.errors import InvalidInput, NoParticlesFound
+from planner.cohesion import Cohesion, cohesion_from_fourier, cohesion_from_polygon
+from planner.errors import DegenerateContour, InvalidInput, NoParticlesFound
 from planner.fourier import FourierContour, check_harmonics, check_samples, fit_fourier
-from planner.geometry import ensure_ccw
+from planner.geometry import ensure_ccw, polygon_centroid, signed_area
 from planner.outline import check_centres, check_radius, outline_groups, outlines_from_particles
 from planner.perception import Detection, SegmentationSettings, detect_particles
 
 Frame = Literal["table", "pixel"]
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,18 +111,30 @@ def make_group(
     harmonics: int,
     samples: int,
 ) -> Group:
-    """Fit and measure one group (trusted inputs; contour in any orientation)."""
+    """Fit and measure one group (trusted inputs; contour in any orientation).
+
+    Should the N-harmonic curve of a very thin outline enclose no area, the group's area,
+    centroid and cohesion come from the outline polygon instead (logged as a warning), so
+    one odd group never fails a whole scene.
+    """
     outline = ensure_ccw(contour)
     fc = fit_fourier(outline, harmonics)
+    try:
+        area, centroid = fc.area, fc.centroid
+        cohesion = cohesion_from_fourier(fc, occupied_area, samples)
+    except DegenerateContour:
+        log.warning("Fourier contour of a %d-particle group has no area", len(particles))
+        area, centroid = abs(signed_area(outline)), polygon_centroid(outline)
+        cohesion = cohesion_from_polygon(outline, occupied_area)
     return Group(
         particles=particles,
         particle_radius=radius,
         contour=outline,
         fourier=fc,
-        area=fc.area,
+        area=area,
         occupied_area=occupied_area,
-        centroid=fc.centroid,
-        cohesion=cohesion_from_fourier(fc, occupied_area, samples),
+        centroid=centroid,
+        cohesion=cohesion,
         samples=samples,
     )
 
@@ -244,7 +259,6 @@ def _points(arr: np.ndarray) -> list[list[float]]:
 
 def group_to_dict(group: Group) -> dict[str, Any]:
     """One group in the spec's JSON form (plus ``particles`` and ``fourier_contour``)."""
-    check_area(group.occupied_area, "occupied_area")
     return {
         "particle_count": group.particle_count,
         "contour": _points(group.contour),

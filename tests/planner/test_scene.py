@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.calibration import pixels_to_table, table_to_pixels
-from planner.errors import InvalidInput, NoParticlesFound
+from planner.errors import DegenerateContour, InvalidInput, NoParticlesFound
 from planner.geometry import signed_area
 from planner.perception import SegmentationSettings
 from planner.scene import Scene, scene_from_image, scene_from_particles, scene_to_dict
@@ -253,3 +253,16 @@ def test_bad_homography():
     for H in (np.zeros((3, 3)), np.eye(2), [[1, 0, 0], [0, 1, 0], [0, 0, float("nan")]]):
         with pytest.raises(InvalidInput):
             scene_from_image(synthetic.image, H_table_pixel=H)
+
+
+def test_group_falls_back_to_the_outline_when_the_fourier_curve_has_no_area(monkeypatch):
+    import planner.scene as scene_module
+
+    def no_area(*args, **kwargs):
+        raise DegenerateContour("no area")
+
+    monkeypatch.setattr(scene_module, "cohesion_from_fourier", no_area)
+    centres = np.array([[0.0, 0.0], [2 * R, 0.0], [R, 2 * R]])
+    g = scene_from_particles(centres, R).main_group
+    assert g.area == pytest.approx(shapely.Polygon(g.contour).area)
+    assert 0.0 < g.cohesion.cohesiveness <= 1.0
