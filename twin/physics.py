@@ -1,17 +1,32 @@
 """Physics settings of the twin: solver, contact and material parameters (SI units).
 
-The tuned values come from measurements on the 2-core project machine (see ``NOTES.md`` and
-``benchmarks/bench_twin.py``): maximal coordinates for the particles and 10 solver iterations
-give most of the speed without changing the coarse outcome of a push. ``pybullet_defaults()``
-is the baseline the benchmark compares against (PyBullet 3.2.7 defaults: 240 Hz, 50 solver
-iterations, reduced coordinates).
+Choices, measured with ``benchmarks/bench_twin.py`` and side-by-side variant runs (140
+particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project machine:
 
-Material values (candies: sugar-coated discs on a laminated table, about 1.5 g each):
-lateral friction 0.4 (sugar shell on laminate slides, but a pushed pile does not flow like
-liquid), rolling friction 2e-4 m and spinning friction 2e-4 m so the spherical collision shape
-stops within a few millimetres instead of rolling away like a marble, restitution 0.05 (candies
-barely bounce), linear damping 0.04 and angular damping 0.04 (air drag is negligible; this only
-bleeds off solver jitter).
+- ``maximal_coordinates=True`` for the particles (NOTES.md: ~1.85x) and
+  ``solver_iterations=10`` instead of 50 (~2.3x): together ~3x, particles delivered per seed
+  within 1-3 of the defaults' (chaotic granular flow differs by that much anyway).
+- ``deterministicOverlappingPairs`` left at PyBullet's default (off): sorting the pairs cost
+  ~15 % of a step, and the fixed build order already makes runs bit-reproducible (tested).
+- time step kept at 1/240 s: 1/120 s was ~1.6x faster but delivered 33 instead of 23
+  particles on average (6 seeds), 1/180 s +2; not the same motion.
+- 6 solver iterations instead of 10 gave only ~1.1x; a smaller contact-breaking threshold
+  (5 mm) no gain. Sleeping is enabled (resting particles far from the tool cost nothing);
+  it did not change any outcome.
+- spheres, not cylinders: discs cost about 2x per step with a tool in contact (NOTES.md
+  1.8-2.7x; the disc test here runs ~4x longer), and rolling/spinning friction make the
+  spheres stop like discs instead of rolling away.
+
+``pybullet_defaults()`` is the baseline the benchmark compares against (PyBullet 3.2.7
+defaults: 240 Hz, 50 solver iterations, reduced coordinates, no sleeping), on the same scene.
+
+Material values (candies: sugar-coated, about 1.5 g, on a laminated table): lateral friction
+0.4 (sugar shell on laminate slides, but a pushed pile does not flow like a liquid), rolling
+and spinning friction 2e-4 m so the sphere stops within millimetres instead of rolling like
+a marble, restitution 0.05 (candies barely bounce), linear and angular damping 0.04 (air
+drag is negligible; this only bleeds off solver jitter). The T-tool's constraint is limited
+to 200 N: it ploughs through any pile without lag above ~1.5 mm, yet cannot explode the
+simulation if a path grazes a wall.
 """
 
 from __future__ import annotations
@@ -35,6 +50,11 @@ class PhysicsSettings:
             below the threshold for 2 s).
         solver_residual_threshold: the solver stops iterating below this residual
             (PyBullet default 1e-7).
+        contact_breaking_threshold_m: contact points are kept (and solved) for shapes this
+            close; None keeps PyBullet's default.
+        deterministic_pairs: sort the overlapping pairs every step (PyBullet's
+            ``deterministicOverlappingPairs``); None keeps PyBullet's default. The build order
+            is fixed, so runs are reproducible without it (tested).
         particle_shape: ``"sphere"`` or ``"cylinder"`` (a short disc, costs ~2x).
         particle_density_kgpm3: particle density (sugar candy ~1300 kg/m^3).
         particle_friction: lateral (Coulomb) friction coefficient of the particles.
@@ -59,6 +79,8 @@ class PhysicsSettings:
     enable_sleeping: bool = True
     sleep_threshold_mps: float = 0.04
     solver_residual_threshold: float = 1e-7
+    contact_breaking_threshold_m: float | None = None
+    deterministic_pairs: bool | None = None
     particle_shape: str = "sphere"
     particle_density_kgpm3: float = 1300.0
     particle_friction: float = 0.4

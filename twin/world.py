@@ -73,8 +73,15 @@ def configure(client, physics: PhysicsSettings) -> None:
         fixedTimeStep=physics.time_step_s,
         numSolverIterations=physics.solver_iterations,
         solverResidualThreshold=physics.solver_residual_threshold,
-        deterministicOverlappingPairs=1,
     )
+    if physics.deterministic_pairs is not None:
+        client.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=int(physics.deterministic_pairs)
+        )
+    if physics.contact_breaking_threshold_m is not None:
+        client.setPhysicsEngineParameter(
+            contactBreakingThreshold=physics.contact_breaking_threshold_m
+        )
 
 
 def build_static(client, ws: Workspace, physics: PhysicsSettings):
