@@ -107,6 +107,16 @@ class ArmKinematics:
         return out
 
 
+def arms_reaching(points: np.ndarray, heights: tuple[float, ...]) -> tuple[str, ...]:
+    """The arms that reach every tooltip position (n, 2) at every height, tool down."""
+    out = []
+    for arm in BASE_XYZ:
+        kin = ArmKinematics(arm)
+        if all(kin.reachable(np.array([x, y, z, 0.0])) for x, y in points for z in heights):
+            out.append(arm)
+    return tuple(out)
+
+
 def joint_move(q0: np.ndarray, q1: np.ndarray, dt_s: float, speed_frac: float = 0.5):
     """Joint trajectory (k, 6) from q0 to q1 at ``speed_frac`` of the UR3 speed limits
     (smooth cosine time law)."""

@@ -25,7 +25,7 @@ from pybullet_utils import bullet_client
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import Workspace, default_workspace
 from twin import world
-from twin.arms import TRANSIT_Z_M, ArmKinematics, ArmRig
+from twin.arms import TRANSIT_Z_M, ArmRig, arms_reaching
 from twin.camera import CameraSpec, TopDownCamera
 from twin.errors import InvalidConfig, InvalidOption, NotReset, UnknownAction, UnknownArm
 from twin.motion import MotionSettings, densify, stroke, validate_path
@@ -234,19 +234,8 @@ class HerdingCell:
         transit heights (the check ``arms`` mode applies; ``kinematic`` mode does not
         restrict arms). Raises ``InvalidPath``/``PathOutsideTable`` like ``step``."""
         cfg = self.config
-        pts, hs = validate_path(path, headings, cfg.workspace, cfg.motion)
-        dense = densify(pts, 0.01)
-        out = []
-        for arm in ARMS:
-            kin = ArmKinematics(arm)
-            ok = all(
-                kin.reachable(np.array([x, y, z, 0.0]))
-                for x, y in dense
-                for z in (cfg.motion.work_z_m, TRANSIT_Z_M)
-            )
-            if ok:
-                out.append(arm)
-        return tuple(out)
+        pts, _ = validate_path(path, headings, cfg.workspace, cfg.motion)
+        return arms_reaching(densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M))
 
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""
