@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -131,10 +132,10 @@ class FourierContour:
             InvalidInput: n is not an integer in 3..MAX_SAMPLES.
         """
         n = check_samples(n, "n")
-        dense = self.sample(max(512, 8 * n, 32 * self.harmonics))
+        dense = self.sample(max(256, 4 * n, 32 * self.harmonics))
         return resample_closed(dense, n)
 
-    @property
+    @cached_property
     def area(self) -> float:
         """Enclosed area from the coefficients: pi * sum_n n |c_n|^2 (units^2, > 0 for CCW)."""
         return float(math.pi * np.sum(self.orders * np.abs(self.coefficients) ** 2))
@@ -179,7 +180,7 @@ def resample_closed(points: np.ndarray, count: int) -> np.ndarray:
     return np.column_stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])])
 
 
-def _shoelace(pts: np.ndarray) -> float:
+def shoelace_area(pts: np.ndarray) -> float:
     """Signed area of a closed polygon (m, 2), > 0 when CCW (slices, no np.roll copies)."""
     x, y = pts[:, 0], pts[:, 1]
     return 0.5 * float(np.dot(x[:-1], y[1:]) - np.dot(y[:-1], x[1:]) + x[-1] * y[0] - y[-1] * x[0])
@@ -197,7 +198,7 @@ def _clean_contour(contour: object) -> np.ndarray:
         pts = pts[moved]
     if pts.shape[0] < 3:
         raise DegenerateContour(f"contour needs at least 3 distinct points, got {pts.shape[0]}")
-    area = _shoelace(pts)
+    area = shoelace_area(pts)
     if abs(area) <= 1e-9 * scale * scale:
         raise DegenerateContour("contour encloses no area (collinear points)")
     return pts if area > 0 else pts[::-1].copy()

@@ -30,8 +30,14 @@ import numpy as np
 from planner.calibration import area_scale, check_homography, pixels_to_table
 from planner.cohesion import Cohesion, cohesion_from_fourier, cohesion_from_polygon
 from planner.errors import DegenerateContour, InvalidInput, NoParticlesFound
-from planner.fourier import FourierContour, check_harmonics, check_samples, fit_fourier
-from planner.geometry import ensure_ccw, polygon_centroid, signed_area
+from planner.fourier import (
+    FourierContour,
+    check_harmonics,
+    check_samples,
+    fit_fourier,
+    shoelace_area,
+)
+from planner.geometry import polygon_centroid, signed_area
 from planner.outline import check_centres, check_radius, outline_groups, outlines_from_particles
 from planner.perception import Detection, SegmentationSettings, detect_particles
 
@@ -117,7 +123,7 @@ def make_group(
     centroid and cohesion come from the outline polygon instead (logged as a warning), so
     one odd group never fails a whole scene.
     """
-    outline = ensure_ccw(contour)
+    outline = contour if shoelace_area(contour) > 0 else contour[::-1].copy()
     fc = fit_fourier(outline, harmonics)
     try:
         area, centroid = fc.area, fc.centroid
