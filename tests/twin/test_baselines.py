@@ -199,6 +199,19 @@ def test_orbit_follows_the_iso_contour_and_ploughs_inward(clockwise: bool) -> No
     validate_path(orbit.path, orbit.headings, WS, MotionSettings())
 
 
+@pytest.mark.parametrize("clockwise", [False, True])
+def test_orbits_never_take_the_plough_over_the_table_edge(clockwise: bool) -> None:
+    corners = np.array([[-0.33, 0.25], [-0.32, 0.24], [-0.33, -0.25], [-0.1, 0.26]])
+    for tau in (0.3, 0.4, 0.5):
+        orbit = orbit_path(corners, WS, tau, clockwise)
+        edge = 0.05 + R
+        assert np.all(orbit.path[:, 0] >= WS.table_x[0] + edge - 1e-9)
+        assert np.all(np.abs(orbit.path[:, 1]) <= WS.table_y[1] - edge + 1e-9)
+        validate_path(orbit.path, orbit.headings, WS, MotionSettings())
+    with pytest.raises(InvalidInput, match="fits the table"):
+        orbit_path(np.array([[-0.34, 0.27], [-0.34, 0.26], [-0.33, 0.27]]), WS, 0.66, clockwise)
+
+
 def test_initial_tau_reaches_the_farthest_particle() -> None:
     pts = np.array([[-0.1, 0.0], [-0.2, 0.0]])  # farthest 0.4 m from the gate
     reach = 0.1 * math.cos(math.radians(45))

@@ -37,7 +37,7 @@ import numpy as np
 from planner.errors import InvalidInput
 from planner.workspace import Workspace
 from twin.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
-from twin.strategies.mpc_direct import clamp_to_table, direct_pass, param, scene_points
+from twin.strategies.mpc_direct import direct_pass, param, scene_points
 from twin.strategies.paths import make_motion
 
 
@@ -77,6 +77,39 @@ def feasible_angles(radius_m: float, ws: Workspace, wall_gap_m: float) -> tuple[
     return math.pi - half, math.pi + half
 
 
+def sweep_window(
+    r_tip: float, span: tuple[float, float], ws: Workspace, wall_gap_m: float, edge_m: float
+) -> tuple[float, float]:
+    """The part of the arc ``span`` (angles about the gate, radians) of radius ``r_tip`` that
+    keeps ``wall_gap_m`` from the gate plane and ``edge_m`` inside the table edges (so the
+    plough never sweeps particles off the table): the longest feasible run overlapping it.
+
+    Raises:
+        InvalidInput: no feasible part of the arc overlaps ``span``.
+    """
+    lo, hi = feasible_angles(r_tip, ws, wall_gap_m)
+    a = np.linspace(lo, hi, max(3, int((hi - lo) / math.radians(0.25)) + 1))
+    xy = ws.gate + r_tip * np.column_stack([np.cos(a), np.sin(a)])
+    ok = (xy[:, 0] >= ws.table_x[0] + edge_m) & (xy[:, 1] >= ws.table_y[0] + edge_m)
+    ok &= xy[:, 1] <= ws.table_y[1] - edge_m
+    ok &= (a >= span[0]) & (a <= span[1])
+    best: tuple[float, float] | None = None
+    i = 0
+    while i < a.size:
+        if not ok[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < a.size and ok[j + 1]:
+            j += 1
+        if best is None or a[j] - a[i] > best[1] - best[0]:
+            best = (float(a[i]), float(a[j]))
+        i = j + 1
+    if best is None:
+        raise InvalidInput(f"no orbit of radius {r_tip:.3f} m over the particles fits the table")
+    return best
+
+
 def orbit_path(
     points: np.ndarray,
     ws: Workspace,
@@ -91,26 +124,28 @@ def orbit_path(
     The tooltip runs on the arc of radius tau + (L/2) cos(plough) about the gate, so the
     crossbar's inner end follows the iso-contour tau and the bar reaches L cos(plough)
     outward. The sweep covers the particles' polar angles plus half a bar length each side,
-    within the feasible angles; ``clockwise`` picks the direction.
+    cut to the part of the arc that keeps the wall gap and the bar on the table
+    (:func:`sweep_window`); ``clockwise`` picks the direction.
+
+    Raises:
+        InvalidInput: no part of the arc over the particles is feasible.
     """
     g = ws.gate
     beta = math.radians(plough_deg)
     half_bar = ws.tool_length_m / 2
     r_tip = tau + half_bar * math.cos(beta)
-    lo, hi = feasible_angles(r_tip, ws, wall_gap_m)
     _, ang = polar_about(points, g)
     margin = half_bar / r_tip
-    a0 = float(np.clip(ang.min() - margin, lo, hi))
-    a1 = float(np.clip(ang.max() + margin, lo, hi))
-    if a1 - a0 < 2 * margin:  # a narrow group still gets a full bar-width sweep
-        mid = float(np.clip(0.5 * (a0 + a1), lo + margin, hi - margin))
-        a0, a1 = max(lo, mid - margin), min(hi, mid + margin)
+    span = (float(ang.min()) - margin, float(ang.max()) + margin)
+    if span[1] - span[0] < 4 * margin:  # a narrow group still gets two bar widths of sweep
+        mid = 0.5 * (span[0] + span[1])
+        span = (mid - 2 * margin, mid + 2 * margin)
+    a0, a1 = sweep_window(r_tip, span, ws, wall_gap_m, half_bar + ws.particle_radius_m)
     if clockwise:
         a0, a1 = a1, a0
     steps = max(2, int(math.ceil(abs(a1 - a0) * r_tip / arc_step_m)) + 1)
     a = np.linspace(a0, a1, steps)
     path = g + r_tip * np.column_stack([np.cos(a), np.sin(a)])
-    path = np.array([clamp_to_table(p, ws) for p in path])
     travel = a + (-math.pi / 2 if clockwise else math.pi / 2)  # tangent direction
     inward = -1.0 if clockwise else 1.0  # turning toward the gate
     headings = travel + inward * beta
@@ -146,15 +181,20 @@ class LandmarkStrategy(Strategy):
             self.tau = None  # the next motion starts a new round of orbits
             group = np.asarray(request.group.particles, dtype=float)
             return direct_pass(ctx, request.arm, group, float(request.scene.particle_radius))
-        orbit = orbit_path(
-            pts,
-            ws,
-            max(self.tau, tau_min),
-            clockwise=self.orbits % 2 == 1,
-            plough_deg=plough,
-            wall_gap_m=wall_gap,
-            arc_step_m=param(ctx, "arc_step_m", 0.01),
-        )
+        try:
+            orbit = orbit_path(
+                pts,
+                ws,
+                max(self.tau, tau_min),
+                clockwise=self.orbits % 2 == 1,
+                plough_deg=plough,
+                wall_gap_m=wall_gap,
+                arc_step_m=param(ctx, "arc_step_m", 0.01),
+            )
+        except InvalidInput:  # no orbit fits on the table here: shrink, and pass directly
+            self.tau = max(self.tau - param(ctx, "shrink_m", 0.03), tau_min)
+            group = np.asarray(request.group.particles, dtype=float)
+            return direct_pass(ctx, request.arm, group, float(request.scene.particle_radius))
         self.orbits += 1
         self.tau = max(self.tau - param(ctx, "shrink_m", 0.03), tau_min)
         return make_motion("herd", request.arm, orbit.path, ctx, headings=orbit.headings,
