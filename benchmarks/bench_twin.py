@@ -70,6 +70,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--counts", default="74,140,500")
     ap.add_argument("--arms", action="store_true", help="also time arms mode at 140")
+    ap.add_argument("--shapes", action="store_true", help="also time disc particles at 140")
     args = ap.parse_args()
     tuned, default = PhysicsSettings(), PhysicsSettings.pybullet_defaults()
     print(f"tuned:    {tuned}")
@@ -98,6 +99,14 @@ def main() -> None:
         kin_rtf = [plough(tuned, 140, seed=k)[1] for k in range(args.repeats)]
         print(f"kinematic mode, 140 particles: RTF {statistics.median(kin_rtf):.2f}")
         print(f"arms mode, 140 particles: RTF {statistics.median(arm_rtf):.2f}")
+    if args.shapes:
+        disc = tuned.with_changes(particle_shape="cylinder")
+        rows = [(plough(tuned, 140, seed=k)[1], plough(disc, 140, seed=k)[1]) for k in range(2)]
+        print(
+            f"140 particles, sphere RTF {statistics.median(a for a, _ in rows):.2f}, disc RTF "
+            f"{statistics.median(b for _, b in rows):.2f}, sphere/disc "
+            f"{statistics.median(a / b for a, b in rows):.2f}"
+        )
     for n in (140, 500):
         print(f"render 640x480, {n} particles: {1000 * render_time(n, 5):.1f} ms (median)")
 

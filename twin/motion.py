@@ -17,13 +17,21 @@ from twin.errors import InvalidPath, PathOutsideTable
 
 @dataclass(frozen=True)
 class MotionSettings:
-    """Heights and clearances of a herd/push stroke (metres)."""
+    """Heights and clearances of a herd/push stroke (metres).
+
+    ``turn_arm_m`` is the crossbar's half length: while the heading turns, the stroke slows so
+    the crossbar's ends move no faster than the tool speed (a crossbar swung round a corner at
+    full speed bats candies off the table).
+    """
 
     work_z_m: float = 0.002
     hover_z_m: float = 0.06
     back_off_m: float = 0.015
     gate_entry_m: float = 0.03
     check_step_m: float = 0.005
+    max_points: int = 10_000
+    max_length_m: float = 10.0
+    turn_arm_m: float = 0.05
 
 
 def validate_path(
@@ -62,6 +70,11 @@ def validate_path(
     seg_len = np.linalg.norm(seg, axis=1)
     if seg_len.sum() < 1e-6:
         raise InvalidPath("path has zero length (all points coincide)")
+    if pts.shape[0] > settings.max_points or seg_len.sum() > settings.max_length_m:
+        raise InvalidPath(
+            f"path must have at most {settings.max_points} points and {settings.max_length_m} m "
+            f"length, got {pts.shape[0]} points, {seg_len.sum():.2f} m"
+        )
     if headings is None:
         keep = seg_len > 1e-9
         dirs = np.arctan2(seg[:, 1], seg[:, 0])
@@ -136,7 +149,8 @@ def stroke(
 
     The tool starts at hover height ``back_off_m`` behind ``path[0]`` (against the first
     heading), is lowered to the working height, slides to ``path[0]``, follows the polyline at
-    ``speed_mps`` with the heading interpolated along each segment, and is lifted at the end.
+    ``speed_mps`` with the heading interpolated along each segment (slower where it turns, see
+    ``MotionSettings.turn_arm_m``), and is lifted at the end.
     """
     h0 = float(headings[0])
     back = path[0] - settings.back_off_m * np.array([np.cos(h0), np.sin(h0)])
@@ -152,9 +166,10 @@ def stroke(
     for i in range(len(pts) - 1):
         a, b = pts[i], pts[i + 1]
         length = float(np.linalg.norm(b - a))
-        if length < 1e-9:
+        turn = abs(float(hs[i + 1] - hs[i])) * settings.turn_arm_m
+        if max(length, turn) < 1e-9:
             continue
-        k = max(1, int(np.ceil(length / (speed_mps * dt_s))))
+        k = max(1, int(np.ceil(max(length, turn) / (speed_mps * dt_s))))
         t = np.arange(1, k + 1)[:, None] / k
         xy = a + t * (b - a)
         yaw = hs[i] + t[:, 0] * (hs[i + 1] - hs[i])

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.tasks.actions import Check, Grasp, Herd, Push, Release
 from twin.cell import CellConfig, HerdingCell
@@ -105,6 +107,8 @@ def test_bad_actions_raise_and_leave_the_world_unchanged(make_cell, state_of):
     _expect_unchanged(state_of, cell, nan, InvalidPath, "NaN")
     zero = Herd("left", np.array([[0.0, 0.0], [0.0, 0.0]]))
     _expect_unchanged(state_of, cell, zero, InvalidPath, "zero length")
+    zigzag = Push("left", np.tile([[-0.3, 0.0], [0.1, 0.0]], (20, 1)))  # 15.6 m of travel
+    _expect_unchanged(state_of, cell, zigzag, InvalidPath, "length")
     bad_arm = Herd("left", good)
     object.__setattr__(bad_arm, "arm", "middle")
     _expect_unchanged(state_of, cell, bad_arm, UnknownArm, "middle")
@@ -189,3 +193,30 @@ def test_disc_particles_run_too(make_cell, push_through_gate):
     cell.step(Grasp("left"))
     obs, reward, *_ = cell.step(Push("left", push_through_gate(obs)))
     assert reward >= 0 and obs.particles.shape == (74, 3)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(st.floats(-0.5, 0.4), st.floats(-0.4, 0.4)), min_size=2, max_size=6))
+def test_path_check_agrees_with_independent_geometry(points):
+    from shapely.geometry import LineString, box
+
+    from planner.workspace import default_workspace
+    from twin.motion import MotionSettings, validate_path
+
+    ws, ms = default_workspace(), MotionSettings()
+    allowed = box(ws.table_x[0], ws.table_y[0], ws.gate_x, ws.table_y[1]).union(
+        box(ws.gate_x, -ws.gate_opening_m / 2, ws.gate_x + ms.gate_entry_m, ws.gate_opening_m / 2)
+    )
+    pts = np.array(points)
+    line = LineString(pts)
+    if line.length < 1e-5:
+        return
+    inside = allowed.buffer(1e-7).covers(line)
+    clearly_out = not allowed.buffer(-1e-3).union(allowed).buffer(2e-3).covers(line)
+    try:
+        path, headings = validate_path(pts, None, ws, ms)
+    except PathOutsideTable:
+        assert not inside
+        return
+    assert not clearly_out
+    assert path.shape == pts.shape and headings.shape == (len(pts),)
