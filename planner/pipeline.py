@@ -14,6 +14,11 @@ This is what ``/v1/plan`` and the twin's closed loop call. Choices:
   so the particles in front of the crossbar cross the gate plane; refined with the
   time-indexed reference (``"path"``), which tracks a multi-segment path better than a
   constant one.
+* **Gate alignment**: a push reaches the gate along the gate direction for its last
+  ``gate_align_m`` (default 0.05 m): a waypoint on the gate's axis is inserted before the gate
+  point, so the crossbar passes the opening square and centred, with a gap wider than a
+  particle at each wall end (a crossbar end sweeping past a wall end at an angle pinches
+  particles against it).
 * **Stand-off**: the path's first point is moved back ``standoff_m`` (default 2 particle
   radii) against the first segment's direction, so the crossbar starts behind the outlying
   particle instead of on it. The candidates themselves are left as the tree gives them.
@@ -84,6 +89,29 @@ def _with_standoff(path: np.ndarray, standoff_m: float) -> np.ndarray:
     return out
 
 
+def align_to_gate(
+    trajectory: np.ndarray, gate: np.ndarray, direction: np.ndarray, align_m: float
+) -> np.ndarray:
+    """The trajectory (ending at the gate) with a waypoint ``align_m`` before the gate on its
+    axis, so its last run is straight along ``direction``. Waypoints that lie beyond that
+    point (closer to the gate plane) are dropped.
+
+    Raises:
+        InvalidInput: a negative or non-finite ``align_m``.
+    """
+    if not (math.isfinite(align_m) and align_m >= 0):
+        raise InvalidInput(f"gate_align_m must be a finite length >= 0, got {align_m!r}")
+    if align_m == 0:
+        return trajectory
+    d = np.asarray(direction, dtype=float) / float(np.linalg.norm(direction))
+    before = gate - align_m * d
+    depth = (trajectory[:-1] - gate) @ d  # <= 0 on the table side
+    keep = trajectory[:-1][depth < -align_m]
+    if keep.shape[0] == 0:
+        keep = trajectory[:1]
+    return np.vstack([keep, before, gate])
+
+
 def plan_motion(
     group: Any,
     workspace: Workspace,
@@ -97,6 +125,7 @@ def plan_motion(
     standoff_m: float | None = None,
     reference: str | None = None,
     clearance_m: float | None = None,
+    gate_align_m: float = 0.05,
 ) -> MotionPlan:
     """Plan one herd or push move for ``group`` in ``workspace``.
 
@@ -114,6 +143,7 @@ def plan_motion(
         standoff_m: how far behind the outlying particle the path starts (None = 2 radii).
         reference: MPC reference mode; None = ``"segment"`` for herd, ``"path"`` for push.
         clearance_m: wall clearance (None = the refiner's setting).
+        gate_align_m: length of the push's final straight run along the gate direction.
 
     Raises:
         InvalidAction: an action other than herd or push, or a herd step beyond the path.
@@ -141,7 +171,11 @@ def plan_motion(
             )
         path = herd_segment(chosen, herd_step)
     else:
-        path = push_segment(chosen, overshoot, workspace.gate_direction)
+        path = push_segment(
+            align_to_gate(chosen, gate, workspace.gate_direction, gate_align_m),
+            overshoot,
+            workspace.gate_direction,
+        )
     if action == "push" or herd_step == 0:
         path = _with_standoff(path, standoff)
     if start is None:

@@ -40,7 +40,14 @@ from twin.strategies.base import MotionRequest, StrategyContext
 
 log = logging.getLogger(__name__)
 
-MPC_DEADLINE_S = 0.3  # outer deadline of one refinement; past it the unrefined path is used
+WALL_CLEARANCE_M = 0.007
+"""Tooltip and crossbar-end clearance from a wall's centre line: the gate walls are 1 cm thick,
+so this leaves a 2 mm gap at the face, too narrow for a 13 mm candy to be pinched in."""
+
+MPC_DEADLINE_S = 10.0
+"""Outer deadline of one refinement, only a safety net: the loop's MPC stops by iteration
+count (sqpmethod, 25 iterations, no ipopt fallback), so episodes do not depend on machine load
+and the same seed gives the same run on any number of workers."""
 
 
 @dataclass(frozen=True)
@@ -102,7 +109,12 @@ class EpisodeRunner:
         params = dict(config.params)
         self.tree = TreeSettings(k=config.farthest_points, max_spacing_m=ws.tool_length_m)
         self.refiner = MPCRefiner(
-            MPCSettings(tool_length_m=ws.tool_length_m, deadline_s=MPC_DEADLINE_S)
+            MPCSettings(
+                tool_length_m=ws.tool_length_m,
+                clearance_m=WALL_CLEARANCE_M,
+                fallback_solver=None,
+                deadline_s=MPC_DEADLINE_S,
+            )
         )
         self.rng = np.random.default_rng([config.seed, 11])
         ctx = StrategyContext(ws, self.refiner, self.tree, params, self.rng)

@@ -11,7 +11,7 @@ from shapely.geometry import LineString
 from planner.action_tree import TreeSettings
 from planner.errors import InvalidAction, InvalidInput
 from planner.mpc import MPCRefiner, MPCSettings
-from planner.pipeline import group_order, plan_motion, plan_scene
+from planner.pipeline import align_to_gate, group_order, plan_motion, plan_scene
 from planner.scene import scene_from_particles
 from planner.workspace import default_workspace
 
@@ -73,12 +73,27 @@ def test_herd_plan(group, refiner):
 def test_push_plan_goes_through_the_gate(group, refiner):
     plan = plan_motion(group, WS, "push", refiner=refiner)
     chosen = plan.candidates[plan.selected]
-    assert np.allclose(plan.path[1:-1], chosen[1:])
+    # The candidate's waypoints up to 5 cm before the gate, then the gate's axis, the gate
+    # and 4 radii beyond it.
+    far = chosen[:-1][chosen[:-1, 0] < WS.gate_x - 0.05]
+    assert np.allclose(plan.path[1 : len(far)], far[1:])
+    assert np.allclose(plan.path[-3], WS.gate - 0.05 * WS.gate_direction)
+    assert np.allclose(plan.path[-2], WS.gate)
     assert np.allclose(plan.path[-1], WS.gate + 4 * R * WS.gate_direction)
     out = plan.refined
     assert out.status == "optimal"
     assert out.states[-1, 0] > WS.gate_x
     assert wall_clearance(out.states) >= refiner.settings.clearance_m - 1e-4
+
+
+def test_align_to_gate_makes_the_last_run_straight_along_the_gate_direction():
+    traj = np.array([[-0.2, 0.1], [0.0, 0.05], [0.17, 0.02], [0.2, 0.0]])
+    out = align_to_gate(traj, WS.gate, WS.gate_direction, 0.05)
+    # (0.17, 0.02) lies within 5 cm of the gate plane: dropped for the axis point (0.15, 0).
+    assert np.allclose(out, [[-0.2, 0.1], [0.0, 0.05], [0.15, 0.0], [0.2, 0.0]])
+    assert np.array_equal(align_to_gate(traj, WS.gate, WS.gate_direction, 0.0), traj)
+    with pytest.raises(InvalidInput):
+        align_to_gate(traj, WS.gate, WS.gate_direction, -1.0)
 
 
 def test_low_cohesion_selects_by_distance_from_the_centroid(refiner):
