@@ -202,7 +202,7 @@ def test_orbit_follows_the_iso_contour_and_ploughs_inward(clockwise: bool) -> No
 @pytest.mark.parametrize("clockwise", [False, True])
 def test_orbits_never_take_the_plough_over_the_table_edge(clockwise: bool) -> None:
     corners = np.array([[-0.33, 0.25], [-0.32, 0.24], [-0.33, -0.25], [-0.1, 0.26]])
-    for tau in (0.3, 0.4, 0.5):
+    for tau in (0.25, 0.35, 0.42):
         orbit = orbit_path(corners, WS, tau, clockwise)
         edge = 0.05 + R
         assert np.all(orbit.path[:, 0] >= WS.table_x[0] + edge - 1e-9)

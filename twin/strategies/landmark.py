@@ -23,7 +23,8 @@ unicycle model ties the crossbar to the direction of travel, which the tilted pl
 final pushes are refined.
 
 Parameters (``params``): ``plough_deg`` (45), ``shrink_m`` (0.03), ``tau_min_m`` (0.10),
-``wall_gap_m`` (0.07), ``arc_step_m`` (0.01), plus the push parameters of ``mpc_direct``.
+``wall_gap_m`` (0.07), ``arc_step_m`` (0.01), ``alternate`` (1: alternate the orbit direction;
+0: always clockwise), plus the push parameters of ``mpc_direct``.
 """
 
 from __future__ import annotations
@@ -118,14 +119,17 @@ def orbit_path(
     plough_deg: float = 45.0,
     wall_gap_m: float = 0.07,
     arc_step_m: float = 0.01,
+    edge_m: float = 0.09,
 ) -> Orbit:
     """The orbit segment at level ``tau`` over the angular extent of ``points`` (n, 2).
 
     The tooltip runs on the arc of radius tau + (L/2) cos(plough) about the gate, so the
     crossbar's inner end follows the iso-contour tau and the bar reaches L cos(plough)
     outward. The sweep covers the particles' polar angles plus half a bar length each side,
-    cut to the part of the arc that keeps the wall gap and the bar on the table
-    (:func:`sweep_window`); ``clockwise`` picks the direction.
+    cut to the part of the arc that keeps the wall gap and the tooltip ``edge_m`` inside the
+    table edges (:func:`sweep_window`; the bar reaches 5 cm and the particles it deflects
+    slide on beyond it, so closer to the edge they were swept off the table);
+    ``clockwise`` picks the direction.
 
     Raises:
         InvalidInput: no part of the arc over the particles is feasible.
@@ -140,7 +144,7 @@ def orbit_path(
     if span[1] - span[0] < 4 * margin:  # a narrow group still gets two bar widths of sweep
         mid = 0.5 * (span[0] + span[1])
         span = (mid - 2 * margin, mid + 2 * margin)
-    a0, a1 = sweep_window(r_tip, span, ws, wall_gap_m, half_bar + ws.particle_radius_m)
+    a0, a1 = sweep_window(r_tip, span, ws, wall_gap_m, edge_m)
     if clockwise:
         a0, a1 = a1, a0
     steps = max(2, int(math.ceil(abs(a1 - a0) * r_tip / arc_step_m)) + 1)
@@ -186,7 +190,7 @@ class LandmarkStrategy(Strategy):
                 pts,
                 ws,
                 max(self.tau, tau_min),
-                clockwise=self.orbits % 2 == 1,
+                clockwise=self.orbits % 2 == 1 or not param(ctx, "alternate", 1),
                 plough_deg=plough,
                 wall_gap_m=wall_gap,
                 arc_step_m=param(ctx, "arc_step_m", 0.01),
