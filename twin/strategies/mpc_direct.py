@@ -25,8 +25,9 @@ particle's edge and the touch-down point, ``pre_gate_m`` (0.05) the push is alig
 gate this far before it, ``through_m`` (0.02) how far beyond the gate plane it ends,
 ``mpc_chunks`` (4) receding-horizon calls per pass, ``approach_m`` (see ``paths``).
 
-The path helpers here (:func:`gate_points`, :func:`straight_push`, :func:`track_with_mpc`)
-are shared by the other baselines.
+The helpers here (:func:`push_start`, :func:`straight_push`, :func:`track_with_mpc`,
+:func:`wall_sweep`, :func:`direct_pass`, :class:`StallGuard`) are shared by the other
+baselines.
 """
 
 from __future__ import annotations
