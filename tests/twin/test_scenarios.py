@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from planner.workspace import default_workspace
 from twin.errors import InvalidOption
-from twin.scenarios import LAYOUTS, make_layout
+from twin.scenarios import FREE_EDGE_MARGIN_M, LAYOUTS, make_layout
 
 WS = default_workspace()
 R = WS.particle_radius_m
@@ -82,7 +82,7 @@ def test_near_wall_touches_an_edge_or_wall():
             p[:, 1].min() - R - WS.table_y[0],
             WS.table_y[1] - (p[:, 1].max() + R),
         ]
-        assert min(gaps) < 0.03
+        assert min(gaps) < FREE_EDGE_MARGIN_M + 0.01  # pressed against the start region's edge
 
 
 @pytest.mark.parametrize(
