@@ -48,7 +48,7 @@ import cv2
 import networkx as nx
 import numpy as np
 
-from planner.errors import InvalidInput, NoParticlesFound
+from planner.errors import GateInsideGroup, InvalidInput, NoParticlesFound
 from planner.geometry import as_points
 
 GATE = "gate"
@@ -174,7 +174,7 @@ def farthest_points(
         raise InvalidInput(f"tool_length_m must be a positive length, got {tool_length_m!r}")
     outline = as_points(contour, "contour", 3) if contour is not None else _hull(pts)
     if outline.shape[0] >= 3 and _inside(g, outline):
-        raise InvalidInput(f"the gate {g.tolist()} lies inside the group: nothing to herd")
+        raise GateInsideGroup(f"the gate {g.tolist()} lies inside the group: nothing to herd")
     spacing = s.max_spacing_m if s.max_spacing_m is not None else tool_length_m
     ref = c if cohesiveness < s.cohesion_threshold else g
     score = np.linalg.norm(pts - ref, axis=1)

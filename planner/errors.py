@@ -11,6 +11,10 @@ class InvalidInput(PlannerError):
     """An argument has the wrong shape, dtype, range, or holds NaN/inf."""
 
 
+class GateInsideGroup(InvalidInput):
+    """The group's outline encloses the gate point, so the action tree has no direction."""
+
+
 class NoParticlesFound(PlannerError):
     """The image or state holds no particle (or too few to form a group)."""
 

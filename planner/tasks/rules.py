@@ -46,6 +46,8 @@ class RuleSettings:
             by a check (the paper's vision verification when the group gets small).
         check_every_herds: also check after this many herds in a row (0: only after pushes).
         default_arm: arm to grasp with and herd with; None picks the target group's side.
+        max_shaping_herds: a group near the gate that is still loose is pushed anyway after
+            this many herds since the last check, so shaping that stalls cannot loop.
     """
 
     near_gate_m: float = 0.15
@@ -54,6 +56,7 @@ class RuleSettings:
     few_particles: int = 10
     check_every_herds: int = 0
     default_arm: str | None = None
+    max_shaping_herds: int = 6
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.near_gate_m) and self.near_gate_m > 0):
@@ -62,7 +65,12 @@ class RuleSettings:
             raise InvalidInput(
                 f"cohesion_threshold must be in [0, 1], got {self.cohesion_threshold}"
             )
-        for name in ("min_group_particles", "few_particles", "check_every_herds"):
+        for name in (
+            "min_group_particles",
+            "few_particles",
+            "check_every_herds",
+            "max_shaping_herds",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise InvalidInput(f"{name} must be an integer >= 0, got {v!r}")
@@ -138,12 +146,14 @@ class RulePlanner:
         near = target.distance_to_gate_m <= opts.near_gate_m
         compact = target.cohesiveness >= opts.cohesion_threshold
         which = "main group" if target.index == 0 else f"outlying group {target.index}"
-        if near and compact:
+        stalled = near and state.herds_since_check >= opts.max_shaping_herds
+        if near and (compact or stalled):
+            how = "compact" if compact else f"still loose after {state.herds_since_check} herds"
             return Decision(
                 "push",
                 arm,
                 group_index=target.index,
-                reason=f"{which} is near the gate and compact "
+                reason=f"{which} is near the gate and {how} "
                 f"({target.distance_to_gate_m:.2f} m, cohesiveness {target.cohesiveness:.2f})",
             )
         why = "far from the gate" if not near else "loose"

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+from planner.errors import GateInsideGroup
 from planner.pipeline import plan_motion
 from twin.strategies.base import Motion, MotionRequest, Strategy
-from twin.strategies.paths import all_particles, motion_from_plan
+from twin.strategies.paths import all_particles, motion_from_plan, sweep_to_gate
 
 
 class DirectStrategy(Strategy):
@@ -21,11 +22,11 @@ class DirectStrategy(Strategy):
     name: ClassVar[str] = "direct"
 
     def plan(self, request: MotionRequest) -> Motion:
-        plan = plan_motion(
-            request.group,
-            self.ctx.workspace,
-            "push",
-            self.ctx.tree,
-            self.ctx.refiner,
-        )
-        return motion_from_plan(plan, "push", request.arm, self.ctx, all_particles(request.scene))
+        particles = all_particles(request.scene)
+        try:
+            plan = plan_motion(
+                request.group, self.ctx.workspace, "push", self.ctx.tree, self.ctx.refiner
+            )
+        except GateInsideGroup:
+            return sweep_to_gate(request.group, self.ctx, request.arm, particles)
+        return motion_from_plan(plan, "push", request.arm, self.ctx, particles)

@@ -4,15 +4,18 @@ push when the group is close and compact, every motion refined by the MPC.
 The task planner decides between herd and push; this strategy follows it. A herd moves the
 tooltip between two consecutive waypoints of the chosen candidate ("the tool moves between
 two waypoints at a time"); a push follows the whole candidate to the gate and through it.
+A group whose outline encloses the gate (spread along both gate walls) has no tree; it is
+swept straight at the gate from behind its outermost particle (``paths.sweep_to_gate``).
 """
 
 from __future__ import annotations
 
 from typing import ClassVar
 
+from planner.errors import GateInsideGroup
 from planner.pipeline import plan_motion
 from twin.strategies.base import Motion, MotionRequest, Strategy
-from twin.strategies.paths import all_particles, motion_from_plan
+from twin.strategies.paths import all_particles, motion_from_plan, sweep_to_gate
 
 
 class HerdStrategy(Strategy):
@@ -21,12 +24,11 @@ class HerdStrategy(Strategy):
     name: ClassVar[str] = "herd"
 
     def plan(self, request: MotionRequest) -> Motion:
-        kind = request.kind
-        plan = plan_motion(
-            request.group,
-            self.ctx.workspace,
-            kind,
-            self.ctx.tree,
-            self.ctx.refiner,
-        )
-        return motion_from_plan(plan, kind, request.arm, self.ctx, all_particles(request.scene))
+        kind, particles = request.kind, all_particles(request.scene)
+        try:
+            plan = plan_motion(
+                request.group, self.ctx.workspace, kind, self.ctx.tree, self.ctx.refiner
+            )
+        except GateInsideGroup:
+            return sweep_to_gate(request.group, self.ctx, request.arm, particles)
+        return motion_from_plan(plan, kind, request.arm, self.ctx, particles)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -18,6 +19,7 @@ TOUCHDOWN_MARGIN_M = 0.003  # crossbar clearance from particle edges at touch-do
 MAX_RETREAT_M = 0.08  # how far back a touch-down may move to find a clear spot
 TWIN_BACK_OFF_M = 0.015  # the executors lower the tool this far behind path[0]
 EDGE_M = 0.005  # keep the tooltip this far inside the table's edges
+SWEEP_ALIGN_M = 0.05  # straight run along the gate axis before the opening
 BEYOND_GATE_M = 0.025  # how far past the gate plane a push may go (twin allows 0.03)
 
 
@@ -169,6 +171,32 @@ def make_motion(
     cls = Herd if kind == "herd" else Push
     action = cls(arm, path, headings, selected or 0)
     return Motion(action, candidates, selected, refined)
+
+
+def sweep_to_gate(group: Any, ctx: StrategyContext, arm: str, particles: np.ndarray) -> Motion:
+    """A push for a group the action tree refuses (its contour encloses the gate, e.g. a pile
+    spread along both gate walls): sweep from behind its particle farthest from the gate,
+    straight at the gate, square through the opening; refined by the MPC."""
+    ws = ctx.workspace
+    pts = np.asarray(group.particles, dtype=float)
+    far = pts[int(np.argmax(np.linalg.norm(pts - ws.gate, axis=1)))]
+    d = ws.gate - far
+    n = float(np.linalg.norm(d))
+    u = d / n if n > 1e-9 else ws.gate_direction
+    start = far - 2 * ws.particle_radius_m * u
+    path = np.vstack(
+        [
+            start,
+            ws.gate - SWEEP_ALIGN_M * ws.gate_direction,
+            ws.gate + BEYOND_GATE_M * ws.gate_direction,
+        ]
+    )
+    if float(np.dot(path[1] - start, ws.gate_direction)) <= 0:  # already at the gate: go straight
+        path = path[[0, 2]]
+    pose = np.array([start[0], start[1], float(np.arctan2(u[1], u[0]))])
+    refined = ctx.refiner.refine(path, pose, ws.walls, reference="path")
+    plan = SimpleNamespace(path=path, refined=refined, candidates=(path,), selected=0)
+    return motion_from_plan(plan, "push", arm, ctx, particles)
 
 
 def motion_from_plan(

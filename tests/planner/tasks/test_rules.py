@@ -35,6 +35,21 @@ def test_herd_while_far_or_loose_push_when_close_and_compact(cell):
         assert (d.action, d.arm, d.group_index) == (kind, "left", 0), d.reason
 
 
+def test_near_but_loose_group_is_pushed_once_shaping_stalls(cell):
+    rules = RulePlanner(RuleSettings(cohesion_threshold=0.5, max_shaping_herds=3))
+    near_loose = cell.group(50, GATE - (0.10, 0.0), 0.3)
+    far_loose = cell.group(50, GATE - (0.30, 0.0), 0.3)
+    for herds, grp, kind in (
+        (2, near_loose, "herd"),
+        (3, near_loose, "push"),
+        (9, far_loose, "herd"),
+    ):
+        state = TaskState(
+            holding=("left",), herds=herds, herds_since_check=herds, last_action="herd"
+        )
+        assert rules.decide(cell.graph([grp], state)).action == kind
+
+
 def test_threshold_edges_follow_the_settings(cell):
     held = TaskState(holding=("right",))
     grp = cell.group(50, GATE - (0.12, 0.0), 0.55)

@@ -1,0 +1,89 @@
+"""Path helpers of the strategies, checked against independent geometry (shapely)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString
+
+from planner.action_tree import TreeSettings
+from planner.mpc import MPCRefiner, MPCSettings
+from planner.scene import scene_from_particles
+from planner.workspace import default_workspace
+from twin.strategies.base import StrategyContext
+from twin.strategies.paths import (
+    clear_touchdown,
+    clip_to_reach,
+    keep_crossbar_clear,
+    path_headings,
+    sweep_to_gate,
+)
+
+WS = default_workspace()
+R = WS.particle_radius_m
+
+
+def crossbar(point, heading, length=WS.tool_length_m):
+    n = np.array([-np.sin(heading), np.cos(heading)]) * length / 2
+    return LineString([point - n, point + n])
+
+
+def shapely_clearance(point, heading):
+    bar = crossbar(point, heading)
+    return min(bar.distance(LineString(w)) for w in WS.walls)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    x=st.floats(0.05, 0.19),
+    y=st.floats(-0.25, 0.25),
+    heading=st.floats(-np.pi, np.pi),
+)
+def test_keep_crossbar_clear_moves_the_bar_off_the_walls(x, y, heading):
+    path = np.array([[x, y]])
+    out = keep_crossbar_clear(path, np.array([heading]), WS.walls, WS.tool_length_m, 0.007)
+    if shapely_clearance(path[0], heading) >= 0.007:
+        assert np.array_equal(out, path)  # clear points stay put
+    else:
+        moved = out[0] - path[0]
+        along = np.array([-np.sin(heading), np.cos(heading)])
+        assert abs(np.cross(moved, along)) < 1e-12  # shifted along the crossbar only
+        if not np.array_equal(out, path):
+            assert shapely_clearance(out[0], heading) >= 0.007 - 1e-9
+
+
+def test_touchdown_moves_back_until_the_crossbar_covers_no_particle():
+    pile = np.array([[0.0, y] for y in np.arange(-0.04, 0.041, 0.013)])
+    path = np.array([[0.012, 0.0], [0.05, 0.0]])  # the tool would land on the pile's line
+    out, heads = clear_touchdown(path, path_headings(path), pile, WS, back_off_m=0.015)
+    assert out.shape[0] == 3
+    touch = out[0] - np.array([0.015, 0.0])
+    assert crossbar(touch, 0.0).distance(LineString(pile[[0, -1]])) >= R
+    assert np.array_equal(out[1:], path) and heads.shape[0] == out.shape[0]
+
+
+def test_touchdown_leaves_a_clear_start_alone():
+    pile = np.array([[0.0, 0.0]])
+    path = np.array([[-0.01, 0.0], [0.05, 0.0]])
+    out, _ = clear_touchdown(path, path_headings(path), pile, WS, back_off_m=0.015)
+    assert np.array_equal(out, path)
+
+
+def test_clip_keeps_the_path_on_the_table_and_in_the_opening():
+    path = np.array([[-1.0, 0.5], [0.19, 0.2], [0.4, 0.2], [0.4, 0.0]])
+    out = clip_to_reach(path, WS)
+    assert out[:, 0].min() >= WS.table_x[0] and out[:, 1].max() <= WS.table_y[1]
+    beyond = out[:, 0] > WS.gate_x
+    assert np.all(np.abs(out[beyond, 1]) < WS.gate_opening_m / 2)
+    assert out[:, 0].max() <= WS.gate_x + 0.03
+
+
+@pytest.mark.slow
+def test_sweep_for_a_group_around_the_gate_ends_through_the_opening():
+    along_walls = [[0.185, y] for y in np.arange(-0.12, 0.121, 0.013)]
+    group = scene_from_particles(np.array(along_walls), R).main_group
+    ctx = StrategyContext(WS, MPCRefiner(MPCSettings(clearance_m=0.007)), TreeSettings())
+    motion = sweep_to_gate(group, ctx, "left", group.particles)
+    path = motion.action.path
+    assert path[-1, 0] > WS.gate_x and abs(path[-1, 1]) < WS.gate_opening_m / 2
+    assert motion.action.name == "push"
