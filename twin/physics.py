@@ -13,8 +13,10 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
 - 6 solver iterations instead of 10 gave only ~1.1x; a smaller contact-breaking threshold
   (5 mm) no gain. Sleeping is enabled (resting particles far from the tool cost nothing);
   it did not change any outcome.
+- table, gate and box stay fixed-base multibodies: loading them in maximal coordinates was
+  ~1.24x faster but delivered ~10 more particles per push (another contact path), rejected.
 - spheres, not cylinders: discs cost about 2x per step with a tool in contact (NOTES.md
-  1.8-2.7x; the disc test here runs ~4x longer), and rolling/spinning friction make the
+  1.8-2.7x; ``bench_twin.py --shapes`` measured 6x here), and rolling/spinning friction make the
   spheres stop like discs instead of rolling away.
 
 ``pybullet_defaults()`` is the baseline the benchmark compares against (PyBullet 3.2.7
