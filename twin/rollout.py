@@ -40,6 +40,11 @@ from twin.strategies.base import MotionRequest, StrategyContext
 
 log = logging.getLogger(__name__)
 
+TREE_THRESHOLD = 0.5
+"""Cohesiveness below which the action tree targets the particles farthest from the group's
+centroid (gathering) rather than from the gate (the paper's rule; params
+``tree_cohesion_threshold`` overrides it)."""
+
 WALL_CLEARANCE_M = 0.007
 """Tooltip and crossbar-end clearance from a wall's centre line: the gate walls are 1 cm thick,
 so this leaves a 2 mm gap at the face, too narrow for a 13 mm candy to be pinched in."""
@@ -107,7 +112,11 @@ class EpisodeRunner:
         self.cell_config = replace(base, mode=config.mode)
         ws = self.cell_config.workspace
         params = dict(config.params)
-        self.tree = TreeSettings(k=config.farthest_points, max_spacing_m=ws.tool_length_m)
+        self.tree = TreeSettings(
+            k=config.farthest_points,
+            cohesion_threshold=float(params.get("tree_cohesion_threshold", TREE_THRESHOLD)),
+            max_spacing_m=ws.tool_length_m,
+        )
         self.refiner = MPCRefiner(
             MPCSettings(
                 tool_length_m=ws.tool_length_m,
