@@ -58,8 +58,14 @@ class Workspace:
             lo, hi = getattr(self, name)
             if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
                 raise InvalidInput(f"{name} must be (min, max) with min < max, got {(lo, hi)}")
-        for name in ("gate_opening_m", "wall_thickness_m", "wall_height_m", "box_depth_m",
-                     "tool_length_m", "particle_radius_m"):
+        for name in (
+            "gate_opening_m",
+            "wall_thickness_m",
+            "wall_height_m",
+            "box_depth_m",
+            "tool_length_m",
+            "particle_radius_m",
+        ):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise InvalidInput(f"{name} must be a positive length in metres, got {v}")

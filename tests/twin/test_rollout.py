@@ -36,9 +36,7 @@ def check_schema(row: dict) -> None:
 
 @pytest.mark.slow
 def test_short_episode_moves_particles_into_the_box():
-    result = EpisodeRunner(
-        EpisodeConfig(seed=3, particles=74, layout="blob", max_actions=8)
-    ).run()
+    result = EpisodeRunner(EpisodeConfig(seed=3, particles=74, layout="blob", max_actions=8)).run()
     row = result.row
     check_schema(row)
     assert row["particles_in_box"] > 0
