@@ -296,8 +296,8 @@ def sweep_figure(rows: Sequence[Row], path: Path) -> Path:
             xs = [v for v, s in zip(values, series, strict=True) if s["mean"] is not None]
             ys = [s["mean"] for s in series if s["mean"] is not None]
             pairs = list(zip(ys, _nn(series), strict=True))
-            err = [[m - (s["ci95"] or [m, m])[0] for m, s in pairs],
-                   [(s["ci95"] or [m, m])[1] - m for m, s in pairs]]  # fmt: skip
+            err = np.maximum(0.0, [[m - (s["ci95"] or [m, m])[0] for m, s in pairs],
+                                   [(s["ci95"] or [m, m])[1] - m for m, s in pairs]])  # fmt: skip
             if xs:
                 ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3)
             ax.set_xlabel(key)

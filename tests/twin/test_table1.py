@@ -82,7 +82,7 @@ def test_markdown_has_every_row_and_column() -> None:
 
 
 def test_generate_writes_tables_and_figures(tmp_path) -> None:
-    sweep = [
+    sweep = [  # all successes: the Wilson interval's top is 1.0 up to rounding
         dict(_row("herd", i, 0.7, 0.8, 0.8, True), params={key: v})
         for key, values in SWEEPS.items()
         for v in values
