@@ -314,8 +314,8 @@ def _nn(series: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
 
 
 def _param(row: Row, key: str) -> Any:
-    params = row.get("params") or {}
-    return params.get(key, row.get(key))
+    """The swept value of ``key`` in a sweep row (None for rows of the other sweep)."""
+    return (row.get("params") or {}).get(key)
 
 
 def generate(rows: Sequence[Row], sweep_rows: Sequence[Row], out_dir: str | Path) -> dict:
