@@ -36,7 +36,9 @@ from typing import ClassVar
 import numpy as np
 
 from planner.errors import InvalidInput
+from planner.geometry import point_segment_distance
 from planner.workspace import Workspace
+from twin.motion import MotionSettings
 from twin.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
 from twin.strategies.mpc_direct import direct_pass, param, scene_points
 from twin.strategies.paths import make_motion
@@ -129,6 +131,7 @@ def orbit_path(
     cut to the part of the arc that keeps the wall gap and the tooltip ``edge_m`` inside the
     table edges (:func:`sweep_window`; the bar reaches 5 cm and the particles it deflects
     slide on beyond it, so closer to the edge they were swept off the table);
+    it starts at the first point where the bar can touch down clear of the particles;
     ``clockwise`` picks the direction.
 
     Raises:
@@ -153,7 +156,31 @@ def orbit_path(
     travel = a + (-math.pi / 2 if clockwise else math.pi / 2)  # tangent direction
     inward = -1.0 if clockwise else 1.0  # turning toward the gate
     headings = travel + inward * beta
-    return Orbit(tau, path, headings, (a0, a1))
+    first = _first_clear_landing(path, headings, points, ws)
+    a, path, headings = a[first:], path[first:], headings[first:]
+    return Orbit(tau, path, headings, (float(a[0]), a1))
+
+
+def _first_clear_landing(
+    path: np.ndarray, headings: np.ndarray, points: np.ndarray, ws: Workspace
+) -> int:
+    """Index of the first arc point where the tool can touch down: the twin lowers the bar
+    ``back_off_m`` behind the point (against its heading), and a bar landing on particles
+    throws them about (off the table at an edge). The bar there must clear every particle.
+
+    Raises:
+        InvalidInput: no point of the arc before its last two is clear.
+    """
+    back = MotionSettings().back_off_m
+    half = ws.tool_length_m / 2
+    need = ws.particle_radius_m + 0.005
+    for i in range(max(path.shape[0] - 2, 1)):
+        d = np.array([math.cos(headings[i]), math.sin(headings[i])])
+        centre = path[i] - back * d
+        bar = half * np.array([-d[1], d[0]])
+        if float(np.min(point_segment_distance(points, centre - bar, centre + bar))) > need:
+            return i
+    raise InvalidInput("no particle-free point to touch down on along the orbit")
 
 
 def initial_tau(points: np.ndarray, ws: Workspace, plough_deg: float) -> float:
