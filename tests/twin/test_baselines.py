@@ -212,6 +212,21 @@ def test_orbits_never_take_the_plough_over_the_table_edge(clockwise: bool) -> No
         orbit_path(np.array([[-0.34, 0.27], [-0.34, 0.26], [-0.33, 0.27]]), WS, 0.66, clockwise)
 
 
+def test_orbit_touches_down_clear_of_the_particles() -> None:
+    from shapely.geometry import LineString, Point
+
+    # a crowd where the arc would start: the tool must land beyond it
+    pts = WS.gate + np.array([[0.30 * math.cos(a), 0.30 * math.sin(a)] for a in (2.2, 2.25, 3.0)])
+    orbit = orbit_path(pts, WS, 0.28, clockwise=False)
+    h = orbit.headings[0]
+    d = np.array([math.cos(h), math.sin(h)])
+    centre = orbit.path[0] - MotionSettings().back_off_m * d
+    bar = LineString(
+        [centre - 0.05 * np.array([-d[1], d[0]]), centre + 0.05 * np.array([-d[1], d[0]])]
+    )
+    assert min(bar.distance(Point(p)) for p in pts) > R
+
+
 def test_initial_tau_reaches_the_farthest_particle() -> None:
     pts = np.array([[-0.1, 0.0], [-0.2, 0.0]])  # farthest 0.4 m from the gate
     reach = 0.1 * math.cos(math.radians(45))
