@@ -60,7 +60,11 @@ class PhysicsSettings:
         particle_shape: ``"sphere"`` or ``"cylinder"`` (a short disc, costs ~2x).
         particle_density_kgpm3: particle density (sugar candy ~1300 kg/m^3).
         particle_friction: lateral (Coulomb) friction coefficient of the particles.
-        particle_rolling_friction_m: rolling friction of the particles.
+        particle_rolling_friction_m: rolling friction of the particles. With the angular
+            damping below, a candy flicked at 0.3 m/s over the table comes to rest after about
+            3 cm (measured), as lentil-shaped candies slide and stop; with 2e-4 and 0.04 a
+            sphere rolled 23 cm like a marble, and candies squeezed out between the crossbar
+            and a wall rolled along it and off the table.
         particle_spinning_friction_m: spinning friction of the particles.
         particle_restitution: coefficient of restitution of the particles.
         particle_linear_damping: linear velocity damping, 1/s-like PyBullet factor.
@@ -86,11 +90,11 @@ class PhysicsSettings:
     particle_shape: str = "sphere"
     particle_density_kgpm3: float = 1300.0
     particle_friction: float = 0.4
-    particle_rolling_friction_m: float = 2e-4
+    particle_rolling_friction_m: float = 2e-3
     particle_spinning_friction_m: float = 2e-4
     particle_restitution: float = 0.05
     particle_linear_damping: float = 0.04
-    particle_angular_damping: float = 0.04
+    particle_angular_damping: float = 0.3
     table_friction: float = 0.4
     tool_friction: float = 0.3
     tool_max_force_n: float = 200.0
