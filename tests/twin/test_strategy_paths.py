@@ -47,7 +47,7 @@ def test_keep_crossbar_clear_moves_the_bar_off_the_walls(x, y, heading):
     else:
         moved = out[0] - path[0]
         along = np.array([-np.sin(heading), np.cos(heading)])
-        assert abs(np.cross(moved, along)) < 1e-12  # shifted along the crossbar only
+        assert abs(moved[0] * along[1] - moved[1] * along[0]) < 1e-12  # along the crossbar only
         if not np.array_equal(out, path):
             assert shapely_clearance(out[0], heading) >= 0.007 - 1e-9
 
