@@ -23,3 +23,30 @@ def parse_range(text: str, name: str) -> tuple[int, int]:
     if a > b:
         raise argparse.ArgumentTypeError(f"{name} {text!r}: start must not exceed end")
     return a, b
+
+
+def seed_range(text: str) -> tuple[int, int]:
+    """``--seeds A:B``: seeds A..B-1, 0 <= A < B."""
+    a, b = parse_range(text, "--seeds")
+    if a < 0 or a == b:
+        raise argparse.ArgumentTypeError(f"--seeds A:B needs 0 <= A < B, got {text!r}")
+    return a, b
+
+
+def particle_range(text: str) -> tuple[int, int]:
+    """``--particles MIN:MAX`` with MIN >= 1."""
+    lo, hi = parse_range(text, "--particles")
+    if lo < 1:
+        raise argparse.ArgumentTypeError(f"--particles needs MIN >= 1, got {text!r}")
+    return lo, hi
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1."""
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return k

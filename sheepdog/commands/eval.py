@@ -15,33 +15,8 @@ import json
 import sys
 from pathlib import Path
 
-from sheepdog.commands import CommandError, parse_range
-
-STRATEGIES = ("herd", "direct", "mpc-direct", "landmark", "strombom")  # the spec's names
-
-
-def _seeds(text: str) -> tuple[int, int]:
-    a, b = parse_range(text, "--seeds")
-    if a < 0 or a == b:
-        raise argparse.ArgumentTypeError(f"--seeds A:B needs 0 <= A < B, got {text!r}")
-    return a, b
-
-
-def _particles(text: str) -> tuple[int, int]:
-    lo, hi = parse_range(text, "--particles")
-    if lo < 1:
-        raise argparse.ArgumentTypeError(f"--particles needs MIN >= 1, got {text!r}")
-    return lo, hi
-
-
-def _positive(text: str) -> int:
-    try:
-        k = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if k < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return k
+from sheepdog.commands import CommandError, particle_range, positive_int, seed_range
+from twin.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 
 
 def _param(text: str) -> tuple[str, list]:
@@ -59,10 +34,10 @@ def _param(text: str) -> tuple[str, list]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="batch evaluation of seeds x strategies in parallel workers")
-    p.add_argument("--seeds", type=_seeds, required=True, metavar="A:B", help="seeds A..B-1")
+    p.add_argument("--seeds", type=seed_range, required=True, metavar="A:B", help="seeds A..B-1")
     p.add_argument(
         "--particles",
-        type=_particles,
+        type=particle_range,
         default=(74, 140),
         metavar="MIN:MAX",
         help="particle counts drawn per seed from MIN..MAX (default 74:140)",
@@ -77,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--workers",
-        type=_positive,
+        type=positive_int,
         default=None,
         metavar="K",
         help="local worker processes (default: one per core)",

@@ -13,47 +13,22 @@ import argparse
 import sys
 from pathlib import Path
 
-from sheepdog.commands import CommandError, parse_range
-
-STRATEGIES = ("herd", "direct", "mpc-direct", "landmark", "strombom")
-
-
-def _seeds(text: str) -> tuple[int, int]:
-    a, b = parse_range(text, "seeds")
-    if a < 0 or a == b:
-        raise argparse.ArgumentTypeError(f"seeds A:B needs 0 <= A < B, got {text!r}")
-    return a, b
-
-
-def _particles(text: str) -> tuple[int, int]:
-    lo, hi = parse_range(text, "--particles")
-    if lo < 1:
-        raise argparse.ArgumentTypeError(f"--particles needs MIN >= 1, got {text!r}")
-    return lo, hi
-
-
-def _positive(text: str) -> int:
-    try:
-        k = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if k < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return k
+from sheepdog.commands import CommandError, particle_range, positive_int, seed_range
+from twin.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("table1", help="regenerate the paper's Table I (all strategies, sweep)")
-    p.add_argument("--seeds", type=_seeds, default=(0, 50), metavar="A:B", help="default 0:50")
-    p.add_argument("--particles", type=_particles, default=(74, 140), metavar="MIN:MAX")
+    p.add_argument("--seeds", type=seed_range, default=(0, 50), metavar="A:B", help="default 0:50")
+    p.add_argument("--particles", type=particle_range, default=(74, 140), metavar="MIN:MAX")
     p.add_argument("--strategy", action="append", choices=STRATEGIES, dest="strategies",
                    metavar="NAME", help=f"repeatable; default all of {STRATEGIES}")  # fmt: skip
-    p.add_argument("--sweep-seeds", type=_seeds, default=None, metavar="A:B",
+    p.add_argument("--sweep-seeds", type=seed_range, default=None, metavar="A:B",
                    help="seeds of the herd sweep (default: the first 10 of --seeds)")  # fmt: skip
     p.add_argument("--no-sweep", action="store_true", help="skip the N / k sweep")
-    p.add_argument("--max-actions", type=_positive, default=None, help="action budget")
+    p.add_argument("--max-actions", type=positive_int, default=None, help="action budget")
     p.add_argument("--ground-truth", action="store_true", help="plan on the true state")
-    p.add_argument("--workers", type=_positive, default=None, metavar="K")
+    p.add_argument("--workers", type=positive_int, default=None, metavar="K")
     p.add_argument("--in-process", action="store_true", help="no worker processes")
     p.add_argument("--task", default="twin.rollout:run_episode", metavar="MODULE:FUNCTION")
     p.add_argument("--out", type=Path, default=Path("out/table1"), metavar="DIR")
