@@ -33,6 +33,7 @@ from twin.episode import (
     ObservationRecord,
     report_row,
 )
+from twin.errors import TwinError
 from twin.perceive import Perceived, centres_from_image, perceive
 from twin.scenarios import LAYOUTS
 from twin.strategies import make_strategy
@@ -221,8 +222,9 @@ class EpisodeRunner:
         if decision.action == DONE:
             return decision, state, None, obs
         motion = None
-        if decision.action in ("herd", "push"):
-            assert scene is not None  # the rules only herd/push a visible group
+        if decision.action in ("herd", "push") and (scene is None or not scene.groups):
+            decision = Decision("check", reason="nothing visible to move", source=decision.source)
+        if decision.action in ("herd", "push") and scene is not None:
             gi = decision.group_index or 0
             group = scene.groups[min(gi, len(scene.groups) - 1)]
             request = MotionRequest(
@@ -230,7 +232,7 @@ class EpisodeRunner:
                 str(decision.arm),
                 scene,
                 group,
-                None,
+                _tool_pose(obs, str(decision.arm)),
                 state.herds + state.pushes,
             )
             try:
@@ -242,9 +244,14 @@ class EpisodeRunner:
         check_count = None
         if action.name == "check":
             check_count = self._check_count(obs, seen)
-        state = apply_action(action, state, check_count=check_count)
+        after = apply_action(action, state, check_count=check_count)  # validates first
         before_sim = cell.sim_time_s
-        obs, _, _, _, _ = cell.step(action)
+        try:
+            cell.step(action)
+        except TwinError as exc:  # e.g. a path the holding arm cannot reach (arms mode)
+            log.warning("%s refused by the cell: %s", action.name, exc)
+            return Decision("check", reason=f"refused: {exc}"), state, None, obs
+        state = after
         obs = cell.observe(render=True)
         record = ActionRecord(
             action=action.name,
@@ -263,6 +270,12 @@ class EpisodeRunner:
             else float(motion.refined.solve_time_s),
         )
         return decision, state, record, obs
+
+
+def _tool_pose(obs: Any, arm: str) -> np.ndarray | None:
+    """The arm's tooltip pose [x, y, theta] from the observation, if it reports one."""
+    pose = getattr(obs, "tool_poses", {}).get(arm)
+    return None if pose is None else np.asarray(pose, dtype=float)[[0, 1, 3]]
 
 
 class _EmptyScene:
