@@ -10,6 +10,7 @@ import numpy as np
 from planner.geometry import point_segment_distance
 from planner.tasks.actions import Herd, Push
 from planner.workspace import Workspace
+from twin.motion import MotionSettings
 from twin.strategies.base import Motion, StrategyContext
 
 MIN_STEP_M = 1e-3
@@ -17,7 +18,7 @@ CROSSBAR_SAMPLES = 21
 DENSIFY_STEP_M = 0.01
 TOUCHDOWN_MARGIN_M = 0.003  # crossbar clearance from particle edges at touch-down
 MAX_RETREAT_M = 0.08  # how far back a touch-down may move to find a clear spot
-TWIN_BACK_OFF_M = 0.015  # the executors lower the tool this far behind path[0]
+TWIN_BACK_OFF_M = MotionSettings().back_off_m  # the twin lowers the tool this far behind path[0]
 EDGE_M = 0.005  # keep the tooltip this far inside the table's edges
 SWEEP_ALIGN_M = 0.05  # straight run along the gate axis before the opening
 BEYOND_GATE_M = 0.025  # how far past the gate plane a push may go (twin allows 0.03)
