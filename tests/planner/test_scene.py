@@ -106,8 +106,15 @@ def test_outline_matches_shapely_closing(seed, n, spread):
             [p for p in parts if p.intersects(shapely.MultiPoint(g.particles))]
         )
         hull = shapely.Polygon(piece.exterior) if piece.geom_type == "Polygon" else None
-        if hull is not None and len(g.particles) == len(
-            [p for p in centres if hull.contains(shapely.Point(p))]
+        # Pairs with a gap in (1.46 r, 2 r) are joined by the outline's bridges (the group
+        # rule) but not by the plain closing; a ring of such bridges encloses a bay the
+        # closing leaves open, so shapes there are compared only by containment above.
+        gaps = np.linalg.norm(g.particles[:, None] - g.particles[None, :], axis=2) / R - 2.0
+        bridged = bool(np.any((gaps > 2 * (math.sqrt(3) - 1)) & (gaps < 2.0)))
+        if (
+            not bridged
+            and hull is not None
+            and len(g.particles) == len([p for p in centres if hull.contains(shapely.Point(p))])
         ):
             ring = outline.exterior.segmentize(R / 16)
             d = shapely.distance(hull.exterior, shapely.points(np.asarray(ring.coords)))
