@@ -4,8 +4,31 @@ explores new examples each run (and keeps the failures it finds in .hypothesis/)
 
 import os
 
+import pytest
 from hypothesis import settings
+
+SPEC_REPORT_FIELDS = (
+    "seed",
+    "strategy",
+    "particles_total",
+    "particles_in_box",
+    "success",
+    "actions",
+    "sim_time_s",
+    "wall_time_s",
+    "cohesion",
+    "clusters_max",
+    "cohesion_trace",
+    "action_trace",
+)
+"""The fields every report.json / eval row has, copied from ../shared/spec/README.md."""
 
 settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+@pytest.fixture
+def spec_report_fields() -> tuple[str, ...]:
+    """The spec's report row fields (see ``SPEC_REPORT_FIELDS``)."""
+    return SPEC_REPORT_FIELDS

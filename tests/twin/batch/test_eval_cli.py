@@ -12,7 +12,7 @@ pytestmark = pytest.mark.timeout(120)
 FAKE = "twin.batch.testing:fake_rollout"
 
 
-def test_eval_writes_json_markdown_and_csv(tmp_path, capsys):
+def test_eval_writes_json_markdown_and_csv(tmp_path, capsys, spec_report_fields):
     out = tmp_path / "res" / "eval.json"
     rc = main(
         [
@@ -37,20 +37,7 @@ def test_eval_writes_json_markdown_and_csv(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert len(data["episodes"]) == 8 and set(data["aggregates"]) == {"herd", "direct"}
     for row in data["episodes"]:
-        for key in (
-            "seed",
-            "strategy",
-            "particles_total",
-            "particles_in_box",
-            "success",
-            "actions",
-            "sim_time_s",
-            "wall_time_s",
-            "cohesion",
-            "clusters_max",
-            "cohesion_trace",
-            "action_trace",
-        ):
+        for key in spec_report_fields:
             assert key in row
         assert 74 <= row["particles_total"] <= 140
     assert {r["seed"] for r in data["episodes"]} == {0, 1, 2, 3}

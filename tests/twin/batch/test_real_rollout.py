@@ -8,23 +8,8 @@ from twin.batch import JobSpec
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
-SPEC_FIELDS = (
-    "seed",
-    "strategy",
-    "particles_total",
-    "particles_in_box",
-    "success",
-    "actions",
-    "sim_time_s",
-    "wall_time_s",
-    "cohesion",
-    "clusters_max",
-    "cohesion_trace",
-    "action_trace",
-)
 
-
-def test_two_short_real_episodes_run_through_the_engine(make_engine):
+def test_two_short_real_episodes_run_through_the_engine(make_engine, spec_report_fields):
     pytest.importorskip("pybullet")
     engine = make_engine(workers=2, lease_s=60.0)
     spec = JobSpec(
@@ -36,7 +21,7 @@ def test_two_short_real_episodes_run_through_the_engine(make_engine):
     eps = st.results["episodes"]
     assert [(e["seed"], e["strategy"]) for e in eps] == [(0, "herd"), (0, "direct")]
     for e in eps:
-        for key in SPEC_FIELDS:
+        for key in spec_report_fields:
             assert key in e
         assert e["particles_total"] == 74 and 1 <= e["actions"] <= 2
         assert set(e["cohesion"]) >= {"initial", "final", "mean", "min", "peak"}
