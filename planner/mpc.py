@@ -58,6 +58,12 @@ CHECK_TOL_M = 1e-6  # numerical slack of the verification (the tests allow 1e-4)
 REFERENCES = ("segment", "path")
 
 
+BUILD_LOCK = threading.Lock()
+"""Serialises building CasADi expressions and solvers across all refiners of the process:
+CasADi's graph construction is not thread-safe (two service worker threads warming up their
+refiners at once aborted the process). Solving with separate solver objects stays parallel."""
+
+
 def check_walls(walls: object, max_walls: int) -> np.ndarray:
     """Validate wall segments: (k, 2, 2) finite, k <= max_walls, each of positive length.
 
@@ -125,6 +131,10 @@ class MPCRefiner:
         return min(slots, self.settings.max_walls) if n_walls <= self.settings.max_walls else slots
 
     def _get(self, slots: int) -> _Built:
+        with BUILD_LOCK:
+            return self._build(slots)
+
+    def _build(self, slots: int) -> _Built:
         if slots not in self._built:
             prob = build_problem(replace(self.settings, max_walls=slots))
             cb = DeadlineCallback(f"mpc_deadline_{slots}", prob.n_w, prob.n_g, prob.n_p)
