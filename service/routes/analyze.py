@@ -65,22 +65,21 @@ def _analyze_job(body: AnalyzeRequest | ImageUpload, settings: ServiceSettings) 
 
 
 def _batch_job(req: AnalyzeBatchRequest) -> AnalyzeBatchResponse:
-    scene_mod = require("planner.scene")
-    # One array for every scene: a single conversion and finiteness check (pydantic already
-    # refused NaN/inf; this guards the planner's contract), then one scene per slice.
-    sizes = np.array([len(s.particles) for s in req.scenes])
-    allpts = np.array([p for s in req.scenes for p in s.particles], dtype=float)
-    bounds = np.concatenate([[0], np.cumsum(sizes)])
-    results = []
-    for i, s in enumerate(req.scenes):
-        scene = scene_mod.scene_from_particles(
-            allpts[bounds[i] : bounds[i + 1]],
-            s.particle_radius,
-            harmonics=s.harmonics if "harmonics" in s.model_fields_set else req.harmonics,
-            samples=s.samples if "samples" in s.model_fields_set else req.samples,
-        )
-        results.append(scene_response(scene))
-    return AnalyzeBatchResponse(results=results)
+    """All scenes through ``planner.batch.scenes_from_particles``: one vectorised pass (one
+    mosaic raster, one FFT for every group) instead of one scene at a time. A scene the
+    planner refuses raises ``InvalidScene`` naming its index (422 problem+json)."""
+    batch = require("planner.batch")
+
+    def option(scene: ParticlesScene, name: str) -> int:
+        return int(getattr(scene if name in scene.model_fields_set else req, name))
+
+    scenes = batch.scenes_from_particles(
+        [np.array(s.particles, dtype=float) for s in req.scenes],
+        [s.particle_radius for s in req.scenes],
+        harmonics=[option(s, "harmonics") for s in req.scenes],
+        samples=[option(s, "samples") for s in req.scenes],
+    )
+    return AnalyzeBatchResponse(results=[scene_response(scene) for scene in scenes])
 
 
 @router.post("/v1/analyze", response_model=AnalyzeResponse)
@@ -112,7 +111,10 @@ async def analyze_batch(
 ) -> AnalyzeBatchResponse:
     """Many particle scenes in one request and one worker job; results in request order.
 
-    Options given on a scene override the request-level ``harmonics``/``samples``.
+    Options given on a scene override the request-level ``harmonics``/``samples``. The
+    numpy/OpenCV work is vectorised across the scenes (``planner.batch``); each result
+    equals the single ``/v1/analyze`` answer for that scene. A scene the planner refuses
+    answers 422 naming its index (``scene 3: ...``).
     """
     try:
         return await pool.run(_batch_job, req, timeout_s=settings.solve_deadline_s)

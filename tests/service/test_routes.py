@@ -133,6 +133,28 @@ def test_image_without_particles_is_422(client, h):
     h.problem_of(r)
 
 
+def assert_same_analysis(got: dict, single: dict) -> None:
+    """Same fields in the same order, same groups; numbers equal up to float rounding (the
+    batch sums and transforms in a different order than the single-scene path)."""
+    assert list(got) == list(single)
+    assert {k: v for k, v in got.items() if k != "groups"} == {
+        k: v for k, v in single.items() if k != "groups"
+    }
+    assert len(got["groups"]) == len(single["groups"])
+    for a, b in zip(got["groups"], single["groups"], strict=True):
+        assert list(a) == list(b)
+        assert a["particle_count"] == b["particle_count"]
+        assert a["fourier"]["harmonics"] == b["fourier"]["harmonics"]
+        for key in ("contour", "centroid", "area", "occupied_area"):
+            np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            a["fourier"]["coefficients"], b["fourier"]["coefficients"], rtol=0, atol=1e-12
+        )
+        assert list(a["cohesion"]) == list(b["cohesion"])
+        for key, value in b["cohesion"].items():
+            assert a["cohesion"][key] == pytest.approx(value, rel=1e-9, abs=1e-12)
+
+
 def test_analyze_batch_equals_single_requests(client, h):
     scenes = [
         {"particles": h.pile(30, 0.0065, seed=s).tolist(), "particle_radius": 0.0065}
@@ -145,8 +167,38 @@ def test_analyze_batch_equals_single_requests(client, h):
     assert len(results) == 3
     for scene, got in zip(scenes, results, strict=True):
         single = client.post("/v1/analyze", json={"harmonics": 6, **scene}).json()
-        assert got == single
+        assert_same_analysis(got, single)
     assert results[2]["groups"][0]["fourier"]["harmonics"] == 3
+
+
+def test_analyze_batch_of_mixed_scenes_equals_single_requests(client, h):
+    # different sizes, radii and options, scattered scenes with many groups: the batch is
+    # vectorised across scenes (planner.batch) and must still answer what each single does
+    rng = np.random.default_rng(11)
+    scenes = [
+        {"particles": h.pile(140, 0.0065, seed=1).tolist(), "particle_radius": 0.0065},
+        {"particles": rng.uniform(-0.1, 0.1, (60, 2)).tolist(), "particle_radius": 0.004},
+        {"particles": h.pile(3, 0.02).tolist(), "particle_radius": 0.02, "samples": 16},
+        {"particles": (h.pile(40, 0.01, seed=2) + 0.3).tolist(), "particle_radius": 0.01},
+    ]
+    r = client.post("/v1/analyze:batch", json={"scenes": scenes, "harmonics": 4})
+    assert r.status_code == 200, r.text
+    results = r.json()["results"]
+    assert len(results[1]["groups"]) > 3
+    for scene, got in zip(scenes, results, strict=True):
+        single = client.post("/v1/analyze", json={"harmonics": 4, **scene}).json()
+        assert_same_analysis(got, single)
+
+
+def test_analyze_batch_with_an_invalid_scene_names_it(client, h):
+    # schema-valid, but spread over 1e5 m the raster is coarser than the 10 um radius
+    good = {"particles": h.pile(10, 0.0065).tolist(), "particle_radius": 0.0065}
+    bad = {"particles": [[0, 0], [1e5, 0], [0, 1e5]], "particle_radius": 1e-5}
+    r = client.post("/v1/analyze:batch", json={"scenes": [good, good, bad, good]})
+    assert r.status_code == 422, r.text
+    body = h.problem_of(r)
+    assert body["detail"].startswith("scene 2: ")
+    assert body["type"].endswith("invalid-scene")
 
 
 def _wall_lines(walls):
