@@ -56,7 +56,13 @@ def _form_schema(model: type[BaseModel]) -> dict[str, Any]:
             props[name] = meta
         else:
             props[name] = {"type": "string", "description": f"JSON text of {name}"}
-    return {"type": "object", "properties": props, "required": ["image"]}
+    # unknown form fields are refused (the options models forbid extra fields): say so
+    return {
+        "type": "object",
+        "properties": props,
+        "required": ["image", *(n for n, f in model.model_fields.items() if f.is_required())],
+        "additionalProperties": False,
+    }
 
 
 def install_openapi(
