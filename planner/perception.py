@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -143,63 +144,117 @@ def check_image(image: object) -> np.ndarray:
 def colour_mask(image_rgb: np.ndarray, settings: SegmentationSettings) -> np.ndarray:
     """uint8 (H, W) mask, 255 where a pixel is in any of the settings' colour classes."""
     hsv = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2HSV)
-    mask: np.ndarray = np.zeros(image_rgb.shape[:2], dtype=np.uint8)
-    for colour in settings.colours:
-        for lo, hi in colour.bounds():
-            mask = cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi))
+    spans = [bounds for colour in settings.colours for bounds in colour.bounds()]
+    mask: np.ndarray = cv2.inRange(hsv, *spans[0])
+    for lo, hi in spans[1:]:
+        cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi), dst=mask)
     return mask
 
 
-def _tie_breaker(shape: tuple[int, int], period: int) -> np.ndarray:
-    """float32 ramp, distinct within any period x period window, far below DT value steps.
+_RECT3 = cv2.getStructuringElement(cv2.MORPH_RECT, (3, 3))
+_RAMP_STEP = np.float32(1e-5)
+
+
+@lru_cache(maxsize=16)
+def _ramp_block(period: int) -> np.ndarray:
+    """float32 (period, period) tie-breaker block: (u mod p + p (v mod p)) * 1e-5.
 
     Distinct DT values differ by at least ~3e-3 (OpenCV's 5x5 mask weights 1, 1.4, 2.1969),
-    and the ramp stays below period^2 * 1e-5, so it only orders equal values.
+    and the ramp stays below period^2 * 1e-5, so it only orders equal values. The ramp over
+    a raster is this block tiled, so ``block[v % p, u % p]`` is its value at pixel (u, v).
     """
     k = np.arange(period, dtype=np.float32)
-    block = (k[None, :] + period * k[:, None]) * np.float32(1e-5)
-    reps = (-(-shape[0] // period), -(-shape[1] // period))
-    return np.tile(block, reps)[: shape[0], : shape[1]]
+    block = (k[None, :] + period * k[:, None]) * _RAMP_STEP
+    block.setflags(write=False)
+    return block
 
 
-def _peak_candidates(dt: np.ndarray, half: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
-    """(u, v) int arrays of the pixels that are the strict maximum of their window.
+@dataclass(frozen=True, eq=False)
+class _Maxima:
+    """Pixels that may be a window maximum of the DT: row-major (u, v) ints and DT values.
 
-    The window is (2 half + 1)^2; plateaus of equal DT values are split by a tiny ramp, so
-    each peak is one pixel.
+    A superset of every pixel above ``floor`` that is, up to the tie-breaking ramp, not
+    below any pixel of its 3x3 neighbourhood; a maximum over any larger window is one of
+    them, so each window test only looks at these few pixels (about 2 per particle).
     """
-    size = 2 * half + 1
-    period = min(size + 1, 16)
-    ranked = dt + _tie_breaker(dt.shape, period) if size < 16 else dt
-    local_max = cv2.dilate(ranked, cv2.getStructuringElement(cv2.MORPH_RECT, (size, size)))
-    is_max = cv2.compare(ranked, local_max, cv2.CMP_GE)
-    _, high = cv2.threshold(dt, floor, 255, cv2.THRESH_BINARY)
-    found = cv2.findNonZero(cv2.bitwise_and(is_max, high.astype(np.uint8)))
+
+    u: np.ndarray
+    v: np.ndarray
+    values: np.ndarray
+
+
+def _maxima(dt: np.ndarray, floor: float) -> _Maxima:
+    """Candidate peaks of a float32 distance transform above ``floor`` (see ``_Maxima``)."""
+    slack = np.float32(2.0 * 16 * 16 * float(_RAMP_STEP) + 1e-3)  # > any ramp difference
+    near_max = cv2.compare(dt, cv2.dilate(dt, _RECT3) - slack, cv2.CMP_GE)
+    above = (dt > np.float32(floor)).view(np.uint8)
+    found = cv2.findNonZero(cv2.bitwise_and(near_max, above))
     if found is None:
-        return np.zeros(0, int), np.zeros(0, int)
-    uv = found.reshape(-1, 2)
-    return uv[:, 0].astype(int), uv[:, 1].astype(int)
+        empty = np.zeros(0, int)
+        return _Maxima(empty, empty, np.zeros(0, np.float32))
+    uv = found.reshape(-1, 2).astype(int)
+    u, v = uv[:, 0], uv[:, 1]
+    return _Maxima(u, v, dt[v, u])
 
 
-def _peaks(dt: np.ndarray, half: int, floor: float) -> tuple[np.ndarray, np.ndarray]:
+def _clamp(index: np.ndarray, top: int) -> np.ndarray:
+    """``np.clip(index, 0, top)`` for int arrays, without np.clip's per-call overhead."""
+    return np.minimum(np.maximum(index, 0), top)
+
+
+def _peak_candidates(
+    dt: np.ndarray, maxima: _Maxima, half: int, floor: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(u, v) int arrays of the pixels above ``floor`` that are the maximum of their window.
+
+    The window is (2 half + 1)^2 (clipped at the raster's edge); plateaus of equal DT
+    values are split by a tiny ramp (``_ramp_block``), so each peak is one pixel. This is
+    exactly ``dt + ramp >= dilate(dt + ramp)`` and ``dt > floor`` (as float32, like
+    cv2.threshold), evaluated only at the candidate pixels.
+    """
+    above = maxima.values > np.float32(floor)
+    u, v = maxima.u[above], maxima.v[above]
+    if u.size == 0:
+        return u, v
+    size = 2 * half + 1
+    h, w = dt.shape
+    off = np.arange(-half, half + 1)
+    uu = _clamp(u[:, None] + off[None, :], w - 1)  # (k, size)
+    vv = _clamp(v[:, None] + off[None, :], h - 1)
+    window = np.take(dt, (vv * w)[:, :, None] + uu[:, None, :])  # (k, size, size)
+    centre = maxima.values[above]
+    if size < 16:
+        period = min(size + 1, 16)
+        block = _ramp_block(period)
+        window += np.take(block, ((vv % period) * period)[:, :, None] + (uu % period)[:, None, :])
+        centre = centre + block[v % period, u % period]
+    keep = centre >= window.max(axis=(1, 2))
+    return u[keep], v[keep]
+
+
+def _peaks(
+    dt: np.ndarray, maxima: _Maxima, half: int, floor: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Distance-transform maxima above ``floor``: sub-pixel centres (k, 2) and values (k,).
 
     A pixel is a peak when it is the maximum of the (2 half + 1)^2 window around it. Each
     centre is refined to the DT-weighted mean of its 3x3 neighbourhood (weights: DT minus
     the peak value plus 1).
     """
-    u, v = _peak_candidates(dt, half, floor)
+    u, v = _peak_candidates(dt, maxima, half, floor)
     if u.size == 0:
         return np.zeros((0, 2)), np.zeros(0)
     val = dt[v, u]
     h, w = dt.shape
-    du, dv = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2))
-    uu = np.clip(u[:, None] + du.ravel()[None, :], 0, w - 1)
-    vv = np.clip(v[:, None] + dv.ravel()[None, :], 0, h - 1)
+    uu = _clamp(u[:, None] + _DU3[None, :], w - 1)
+    vv = _clamp(v[:, None] + _DV3[None, :], h - 1)
     weight = np.maximum(dt[vv, uu] - (val[:, None] - 1.0), 0.0)
     total = weight.sum(axis=1)
     centres = np.column_stack([(weight * uu).sum(axis=1), (weight * vv).sum(axis=1)])
     return centres / total[:, None], val
+
+
+_DU3, _DV3 = (a.ravel() for a in np.meshgrid(np.arange(-1, 2), np.arange(-1, 2)))
 
 
 def detect_particles(
@@ -234,9 +289,10 @@ def detect_particles(
     x1, y1 = min(W, x + w + 1), min(H, y + h + 1)
     roi = mask[y0:y1, x0:x1]
     dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
+    maxima = _maxima(dt, 0.5 * settings.min_radius_px)  # both peak searches' floors are above
     radius = settings.particle_radius_px
     if radius is None:
-        cu, cv = _peak_candidates(dt, 1, settings.min_radius_px)
+        cu, cv = _peak_candidates(dt, maxima, 1, settings.min_radius_px)
         values = dt[cv, cu]
         if values.size == 0:
             raise NoParticlesFound(
@@ -246,11 +302,11 @@ def detect_particles(
     radius = max(radius, settings.min_radius_px)
     if settings.min_area_fraction > 0:
         roi = _drop_small_blobs(roi, settings.min_area_fraction * math.pi * radius * radius)
-    centres, values = _peaks(dt, max(1, int(0.6 * radius)), 0.5 * radius)
+    centres, values = _peaks(dt, maxima, max(1, int(0.6 * radius)), 0.5 * radius)
     centres = _drop_junctions(centres, values, radius)
     if centres.shape[0]:  # peaks of dropped noise blobs go too
-        cu = np.clip(np.rint(centres[:, 0]).astype(int), 0, roi.shape[1] - 1)
-        cv = np.clip(np.rint(centres[:, 1]).astype(int), 0, roi.shape[0] - 1)
+        cu = _clamp(np.rint(centres[:, 0]).astype(int), roi.shape[1] - 1)
+        cv = _clamp(np.rint(centres[:, 1]).astype(int), roi.shape[0] - 1)
         centres = centres[roi[cv, cu] > 0]
     if centres.shape[0] == 0:
         raise NoParticlesFound(f"no particle of radius about {radius:.1f} px found")
