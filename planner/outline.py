@@ -29,6 +29,8 @@ import numpy as np
 
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.geometry import as_points
+from planner.morphology import close_disc
+from planner.morphology import disc_kernel as disc_kernel  # re-exported (was defined here)
 
 _CHUNK = 512
 
@@ -64,41 +66,15 @@ def link_pairs(centres: np.ndarray, radius: float) -> np.ndarray:
     sq = np.einsum("ij,ij->i", centred, centred)
     for start in range(0, n, _CHUNK):
         block = centred[start : start + _CHUNK]
-        d2 = sq[start : start + _CHUNK, None] + sq[None, :] - 2.0 * (block @ centred.T)
-        i, j = np.nonzero(d2 < limit2)
-        i = i + start
+        d2 = sq[start : start + _CHUNK, None] + sq[None, :]
+        d2 -= 2.0 * (block @ centred.T)
+        i, j = np.divmod(np.flatnonzero(d2 < limit2), n)  # row-major, like np.nonzero
+        i += start
         keep = i < j
         out.append(np.column_stack([i[keep], j[keep]]))
     if not out:
         return np.zeros((0, 2), dtype=int)
     return np.vstack(out).astype(int)
-
-
-def disc_kernel(radius_px: float) -> np.ndarray:
-    """uint8 structuring element: the pixels whose centre is within ``radius_px`` of the middle."""
-    reach = int(math.floor(radius_px))
-    off = np.arange(-reach, reach + 1)
-    return (off[:, None] ** 2 + off[None, :] ** 2 <= radius_px * radius_px).astype(np.uint8)
-
-
-def close_disc(mask: np.ndarray, radius_px: float) -> np.ndarray:
-    """Morphological closing of a uint8 mask with a Euclidean disc of radius ``radius_px``.
-
-    The raster is padded with background first, so a group near the border closes as it
-    would in the open (OpenCV's own border would count the outside as foreground for the
-    erosion and glue the group to the border). Measured on a 500x380 mask: 0.6 ms, against
-    2.4 ms for the same closing by two distance transforms.
-    """
-    pad = int(math.ceil(radius_px)) + 1
-    kernel = disc_kernel(radius_px)
-    h, w = mask.shape
-    if h > 2 * pad + 2 and w > 2 * pad + 2:
-        strips = (mask[:pad], mask[-pad:], mask[:, :pad], mask[:, -pad:])
-        if not any(cv2.countNonZero(np.ascontiguousarray(b)) for b in strips):
-            return cv2.morphologyEx(mask, cv2.MORPH_CLOSE, kernel)  # already has room
-    padded = cv2.copyMakeBorder(mask, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
-    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)
-    return np.ascontiguousarray(closed[pad:-pad, pad:-pad])
 
 
 def rasterise_discs(
@@ -135,11 +111,16 @@ def rasterise_discs(
     return mask, origin
 
 
+def _clamp(index: np.ndarray, top: int) -> np.ndarray:
+    """``np.clip(index, 0, top)`` for int arrays, without np.clip's per-call overhead."""
+    return np.minimum(np.maximum(index, 0), top)
+
+
 def _labels_at(labels: np.ndarray, centres: np.ndarray, radius_px: float) -> np.ndarray:
     """Component label under each centre (searching the disc's footprint if the centre is 0)."""
     h, w = labels.shape
-    u = np.clip(np.rint(centres[:, 0]).astype(int), 0, w - 1)
-    v = np.clip(np.rint(centres[:, 1]).astype(int), 0, h - 1)
+    u = _clamp(np.rint(centres[:, 0]).astype(int), w - 1)
+    v = _clamp(np.rint(centres[:, 1]).astype(int), h - 1)
     lab = labels[v, u].copy()
     reach = max(1, int(math.ceil(radius_px)))
     for k in np.nonzero(lab == 0)[0]:
@@ -155,41 +136,96 @@ def _labels_at(labels: np.ndarray, centres: np.ndarray, radius_px: float) -> np.
 def _polygons(raws: list[np.ndarray], simplify_px: float) -> list[np.ndarray]:
     """findContours outputs -> (m, 2) float polygons: positive area, moved half a pixel out
     onto the region's edge (all contours in one vectorised pass), then simplified."""
-    pts_list = []
-    for raw in raws:
-        pts = raw.reshape(-1, 2).astype(float)
-        if cv2.contourArea(raw, oriented=True) < 0:
-            pts = pts[::-1]
-        pts_list.append(pts)
-    lengths = np.array([len(p) for p in pts_list])
-    allpts = np.concatenate(pts_list)
-    starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
+    lengths = np.array([len(raw) for raw in raws])
+    ends = np.cumsum(lengths)
+    first = ends - lengths
+    raw_pts = np.concatenate(raws).reshape(-1, 2)
+    count = raw_pts.shape[0]
     size = np.repeat(lengths, lengths)
-    local = np.arange(allpts.shape[0]) - starts
-    tangent = allpts[starts + (local + 2) % size] - allpts[starts + (local - 2) % size]
-    norm = np.hypot(tangent[:, 0], tangent[:, 1])
+    index = np.arange(count)
+    local = index - np.repeat(first, lengths)
+
+    def step(k: int) -> np.ndarray:
+        """Index of the point k places further along each contour (cyclic for >= 3 points;
+        any valid index for smaller contours, which are not moved)."""
+        at = local + k
+        shifted = index + k - size * (at >= size) + size * (at < 0)
+        return _clamp(shifted, count - 1) if lengths.min() < 3 else shifted
+
+    # 1-D gathers (np.take) are much faster than fancy indexing of (n, 2) arrays
+    x, y = raw_pts[:, 0].astype(np.int64), raw_pts[:, 1].astype(np.int64)
+    nxt = step(1)
+    # orientation (exact integer shoelace, as cv2.contourArea): reverse the negative ones
+    twice_area = np.add.reduceat(x * np.take(y, nxt) - y * np.take(x, nxt), first)
+    flip = np.repeat(twice_area < 0, lengths)
+    order = np.where(flip, index + size - 1 - 2 * local, index)
+    x, y = np.take(x, order), np.take(y, order)
+    ahead, behind = step(2), step(-2)
+    tx = (np.take(x, ahead) - np.take(x, behind)).astype(float)
+    ty = (np.take(y, ahead) - np.take(y, behind)).astype(float)
+    norm = np.sqrt(tx * tx + ty * ty)  # = hypot: small integers, exact squares
     scale = np.where((norm > 0) & (size >= 5), 0.5 / np.maximum(norm, 1e-12), 0.0)
-    moved = allpts + np.column_stack([tangent[:, 1] * scale, -tangent[:, 0] * scale])
+    moved = np.column_stack([x + ty * scale, y - tx * scale])
+    moved32 = moved.astype(np.float32) if simplify_px > 0 else moved
     out = []
-    for pts in np.split(moved, np.cumsum(lengths)[:-1]):
-        if pts.shape[0] < 3:  # a tiny blob: use its pixel box
+    for a, b in zip(first.tolist(), ends.tolist(), strict=True):
+        pts = moved[a:b]
+        if b - a < 3:  # a tiny blob: use its pixel box
             lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
             out.append(np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]]))
             continue
         if simplify_px > 0:
-            approx = cv2.approxPolyDP(pts.astype(np.float32).reshape(-1, 1, 2), simplify_px, True)
+            approx = cv2.approxPolyDP(moved32[a:b].reshape(-1, 1, 2), simplify_px, True)
             if approx.shape[0] >= 3:
                 pts = approx.reshape(-1, 2).astype(float)
         out.append(pts)
     return out
 
 
-def _find(parent: np.ndarray, k: int) -> int:
+def _find(parent: list[int], k: int) -> int:
     """Union-find root of k (with path halving)."""
     while parent[k] != k:
         parent[k] = parent[parent[k]]
-        k = int(parent[k])
+        k = parent[k]
     return k
+
+
+def _bridge(
+    closed: np.ndarray,
+    labels: np.ndarray,
+    lab: np.ndarray,
+    pairs: np.ndarray,
+    centres_px: np.ndarray,
+    radius_px: float,
+    count: int,
+) -> np.ndarray:
+    """Join linked pairs the closing left apart with thin bridges drawn into ``closed``.
+
+    Kruskal order (shortest links first), only as many as needed to connect each group.
+
+    Returns:
+        int (count,): the component each closing component belongs to after bridging (the
+        smallest label of its bridged set).
+    """
+    root = list(range(count))
+    split = pairs[lab[pairs[:, 0]] != lab[pairs[:, 1]]] if pairs.size else pairs
+    if split.shape[0] == 0:
+        return np.arange(count)
+    gaps = np.linalg.norm(centres_px[split[:, 0]] - centres_px[split[:, 1]], axis=1)
+    ordered = split[np.argsort(gaps)]
+    lab_list = lab.tolist()
+    chosen = []
+    for i, j in ordered.tolist():
+        ra, rb = _find(root, lab_list[i]), _find(root, lab_list[j])
+        if ra == rb or lab_list[i] == 0 or lab_list[j] == 0:
+            continue
+        root[max(ra, rb)] = min(ra, rb)
+        chosen.append((i, j))
+    if chosen:
+        ends = np.rint(centres_px[np.array(chosen).ravel()]).astype(np.int32).reshape(-1, 2, 2)
+        thickness = max(1, int(round(radius_px / 3.0)))
+        cv2.polylines(closed, list(ends), False, 255, thickness, cv2.LINE_8)
+    return np.array([_find(root, k) for k in range(count)])
 
 
 def outline_groups(
@@ -217,31 +253,20 @@ def outline_groups(
     closed = close_disc(mask, radius_px)
     count, labels = cv2.connectedComponents(closed, connectivity=8)
     lab = _labels_at(labels, centres_px, radius_px)
-    root = np.arange(count)
-    split = pairs[lab[pairs[:, 0]] != lab[pairs[:, 1]]] if pairs.size else pairs
-    if split.shape[0]:  # linked pairs the closing left apart: bridge them (Kruskal order)
-        thickness = max(1, int(round(radius_px / 3.0)))
-        gaps = np.linalg.norm(centres_px[split[:, 0]] - centres_px[split[:, 1]], axis=1)
-        for i, j in split[np.argsort(gaps)]:
-            ra, rb = _find(root, int(lab[i])), _find(root, int(lab[j]))
-            if ra == rb or lab[i] == 0 or lab[j] == 0:
-                continue
-            root[max(ra, rb)] = min(ra, rb)
-            a = tuple(int(x) for x in np.rint(centres_px[i]))
-            b = tuple(int(x) for x in np.rint(centres_px[j]))
-            cv2.line(closed, a, b, 255, thickness, cv2.LINE_8)
-        root = np.array([_find(root, k) for k in range(count)])
+    root = _bridge(closed, labels, lab, pairs, centres_px, radius_px, count)
     group = root[lab]  # each particle's component after bridging
-    occupied = np.bincount(root[labels[mask > 0]], minlength=count)
+    per_label = np.bincount(labels[mask > 0], minlength=count)
+    occupied = np.bincount(root, weights=per_label, minlength=count)
     wanted = {int(x) for x in np.unique(group) if x > 0}
     contours: dict[int, np.ndarray] = {}
     found, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    root_list = root.tolist()
     for raw in found:
         first = int(labels[raw[0, 0, 1], raw[0, 0, 0]])
         if first == 0:  # the contour starts on a bridge: look along it
             on = labels[raw[:, 0, 1], raw[:, 0, 0]]
             first = int(on[on > 0][0]) if np.any(on > 0) else 0
-        label = int(root[first])
+        label = root_list[first]
         if label in wanted and label not in contours:
             contours[label] = raw
     for label in wanted - contours.keys():  # a group inside another group's hole
@@ -254,19 +279,27 @@ def outline_groups(
         )
         contours[label] = max(inner, key=len) + np.array([x, y])
     order = sorted(wanted)
+    if not order:  # no centre lies on the mask
+        return []
     polygons = _polygons([contours[label] for label in order], simplify_px)
+    # members of each group, ascending (a stable sort keeps the indices in order)
+    by_group = np.argsort(group, kind="stable")
+    labels_sorted = group[by_group]
+    keys = np.array(order)
+    lo = np.searchsorted(labels_sorted, keys, side="left").tolist()
+    hi = np.searchsorted(labels_sorted, keys, side="right").tolist()
     outlines = [
-        Outline(
-            contour=poly,
-            members=np.nonzero(group == label)[0],
-            occupied_px=float(occupied[label]),
-        )
-        for label, poly in zip(order, polygons, strict=True)
+        Outline(contour=poly, members=by_group[a:b], occupied_px=float(occupied[label]))
+        for label, poly, a, b in zip(order, polygons, lo, hi, strict=True)
     ]
-    outlines.sort(
-        key=lambda o: (o.members.size, o.occupied_px, -o.contour[:, 0].min()), reverse=True
-    )
-    return outlines
+    # most particles first, then most occupied pixels, then leftmost (stable, like sorted())
+    size = np.array([b - a for a, b in zip(lo, hi, strict=True)])
+    rank = np.lexsort((-occupied[keys], -size))
+    ranked = np.column_stack([size, occupied[keys]])[rank]
+    if np.any(np.all(ranked[1:] == ranked[:-1], axis=1)):  # ties: the leftmost outline first
+        left = np.array([poly[:, 0].min() for poly in polygons])
+        rank = np.lexsort((left, -occupied[keys], -size))
+    return [outlines[k] for k in rank.tolist()]
 
 
 def check_radius(radius: object, name: str = "radius") -> float:
