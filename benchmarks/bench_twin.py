@@ -2,12 +2,14 @@
 
 For 74, 140 and 500 particles (a compact blob), one ``Push`` runs from behind the pile
 through it to the gate in ``kinematic`` mode, with the project's tuned ``PhysicsSettings``
-and with PyBullet's defaults (``PhysicsSettings.pybullet_defaults()``: 50 solver
-iterations, reduced coordinates) on the same scene in the same run, alternating, ``--repeats``
-times; medians are printed with the ratio tuned/default. RTF = simulated seconds of the
-action (stroke plus settling) / CPU seconds of this process (PyBullet runs on one thread, so
-this is "on one core" and is robust to the other jobs sharing the machine); the wall-clock
-RTF is printed too. Also prints the time to render one
+and with PyBullet's defaults (``PhysicsSettings.pybullet_defaults()``: 1/240 s, 50 solver
+iterations, reduced coordinates, no sleeping) on the same scene in the same run, alternating,
+``--repeats`` times; medians are printed with the ratio tuned/default, the particles each
+delivered and the largest overlap of two particles while the tool moved (how far the
+solver lets candies of 13 mm interpenetrate: the realism check of the settings).
+RTF = simulated seconds of the action (stroke plus settling) / CPU seconds of this process
+(PyBullet runs on one thread, so this is "on one core" and is robust to the other jobs
+sharing the machine); the wall-clock RTF is printed too. Also prints the time to render one
 640x480 frame and, with ``--arms``, the RTF of the same push in ``arms`` mode.
 
 Run: ``.venv/bin/python benchmarks/bench_twin.py [--repeats 3] [--counts 74,140,500]``.
@@ -24,6 +26,7 @@ import numpy as np
 from planner.tasks.actions import Grasp, Push
 from twin.cell import CellConfig, HerdingCell
 from twin.physics import PhysicsSettings
+from twin.world import particle_positions
 
 
 def plough(physics: PhysicsSettings, n: int, seed: int, mode: str = "kinematic"):
@@ -41,16 +44,46 @@ def plough(physics: PhysicsSettings, n: int, seed: int, mode: str = "kinematic")
         path = np.array([start, [c[0], c[1]], [0.21, 0.0]])
         arm = (cell.reachable_arms(path) or ("left",))[0]
         cell.step(Grasp(arm))
+        overlap = OverlapProbe(cell)
         t0, w0 = time.process_time(), time.perf_counter()
         obs, _, _, _, info = cell.step(Push(arm, path))
-        cpu, wall = time.process_time() - t0, time.perf_counter() - w0
+        cpu = time.process_time() - t0 - overlap.cpu_s
+        wall = time.perf_counter() - w0 - overlap.wall_s
         steps = info["sim_time_s"] / physics.time_step_s
         return (
             steps / cpu,
             info["sim_time_s"] / cpu,
             int(obs.in_box.sum()),
             info["sim_time_s"] / wall,
+            overlap.max_mm,
         )
+
+
+class OverlapProbe:
+    """Largest overlap of two particles (2 r - centre distance, mm) while the tool moves,
+    sampled every ``every`` physics steps; its own time is kept apart so the RTF excludes it.
+    """
+
+    def __init__(self, cell: HerdingCell, every: int = 24) -> None:
+        self.cell, self.every, self.count = cell, every, 0
+        self.max_mm, self.cpu_s, self.wall_s = 0.0, 0.0, 0.0
+        rig = cell._rig
+        self._inner = rig._step
+        rig._step = self._step
+
+    def _step(self, n: int = 1) -> None:
+        self._inner(n)
+        self.count += n
+        if self.count % self.every:
+            return
+        t0, w0 = time.process_time(), time.perf_counter()
+        p = particle_positions(self.cell.client, self.cell._world.particles)
+        d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
+        np.fill_diagonal(d, np.inf)
+        gap = 2 * self.cell.workspace.particle_radius_m - float(d.min())
+        self.max_mm = max(self.max_mm, 1000 * gap)
+        self.cpu_s += time.process_time() - t0
+        self.wall_s += time.perf_counter() - w0
 
 
 def render_time(n: int, repeats: int) -> float:
@@ -77,7 +110,8 @@ def main() -> None:
     print(f"defaults: {default}")
     print(
         f"{'n':>4} {'tuned steps/s':>14} {'tuned RTF':>10} {'default steps/s':>16} "
-        f"{'default RTF':>12} {'ratio':>6} {'in box t/d':>11} {'wall RTF t/d':>13}"
+        f"{'default RTF':>12} {'ratio':>6} {'in box t/d':>11} {'wall RTF t/d':>13} "
+        f"{'overlap mm t/d':>15}"
     )
     for n in (int(x) for x in args.counts.split(",")):
         reps = args.repeats if n <= 200 else max(1, args.repeats // 3)
@@ -86,13 +120,13 @@ def main() -> None:
             rows_t.append(plough(tuned, n, seed=k))
             rows_d.append(plough(default, n, seed=k))
         med = [
-            [statistics.median(r[i] for r in rows) for i in range(4)] for rows in (rows_t, rows_d)
+            [statistics.median(r[i] for r in rows) for i in range(5)] for rows in (rows_t, rows_d)
         ]
         ratio = statistics.median(a[1] / b[1] for a, b in zip(rows_t, rows_d, strict=True))
-        (st, r1, b1, w1), (sd, r2, b2, w2) = med
+        (st, r1, b1, w1, o1), (sd, r2, b2, w2, o2) = med
         print(
             f"{n:>4} {st:>14.0f} {r1:>10.2f} {sd:>16.0f} {r2:>12.2f} {ratio:>6.2f} "
-            f"{b1:>5.0f}/{b2:<5.0f} {w1:>6.2f}/{w2:<6.2f}"
+            f"{b1:>5.0f}/{b2:<5.0f} {w1:>6.2f}/{w2:<6.2f} {o1:>7.2f}/{o2:<7.2f}"
         )
     if args.arms:
         arm_rtf = [plough(tuned, 140, seed=k, mode="arms")[1] for k in range(args.repeats)]

@@ -8,11 +8,21 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   within 1-3 of the defaults' (chaotic granular flow differs by that much anyway).
 - ``deterministicOverlappingPairs`` left at PyBullet's default (off): sorting the pairs cost
   ~15 % of a step, and the fixed build order already makes runs bit-reproducible (tested).
-- time step kept at 1/240 s: 1/120 s was ~1.6x faster but delivered 33 instead of 23
-  particles on average (6 seeds), 1/180 s +2; not the same motion.
-- 6 solver iterations instead of 10 gave only ~1.1x; a smaller contact-breaking threshold
-  (5 mm) no gain. Sleeping is enabled (resting particles far from the tool cost nothing);
-  it did not change any outcome.
+- time step 1/180 s instead of PyBullet's 1/240 s: ~1.3x (4-6 seeds, three runs: 3.9-4.8x
+  the defaults, against 3.0-3.7x at 1/240 s in the same runs); particles delivered by the
+  push 33.5 against 35.5 at 1/240 s and 39.5 with the defaults (4 seeds; per seed within
+  the scatter of the chaotic flow), the largest particle overlap while ploughing 3.3-3.7 mm
+  against 1.4-2.9 mm (13 mm candies), a flicked candy stops after the same 2.9-3.0 cm, and
+  closed-loop episodes delivered the same (seeds 0 and 5: 88/89 and 130/130). 1/160 s
+  (4.5x) let candies overlap by up to 5.8 mm, 1/120 s changed the deliveries (33 instead
+  of 23 particles per push). Rejected on the way (same scene, same run): 7-8 solver
+  iterations (1.1x, more overlap), split impulse off (1.03x), ERP 0.2 (1.08x), a 5 mm
+  contact-breaking threshold (no gain), cone friction off (1.35x, but it delivered 58
+  instead of 35 particles per push), and candies modelled as non-rolling sliders (rolling
+  friction off, 1000x tilt inertia: 4.1-4.5x, a flick slid exactly the Coulomb distance,
+  but the closed loop pushed a third of the candies off the table at seed 0 - the
+  strategies' margins were set with the rolling-resistance material). Sleeping is enabled
+  (resting particles far from the tool cost nothing); it did not change any outcome.
 - table, gate and box stay fixed-base multibodies: loading them in maximal coordinates was
   ~1.24x faster but delivered ~10 more particles per push (another contact path), rejected.
 - spheres, not cylinders: discs cost about 2x per step with a tool in contact (NOTES.md
@@ -23,10 +33,12 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
 defaults: 240 Hz, 50 solver iterations, reduced coordinates, no sleeping), on the same scene.
 
 Material values (candies: sugar-coated, about 1.5 g, on a laminated table): lateral friction
-0.4 (sugar shell on laminate slides, but a pushed pile does not flow like a liquid), rolling
-and spinning friction 2e-4 m so the sphere stops within millimetres instead of rolling like
-a marble, restitution 0.05 (candies barely bounce), linear and angular damping 0.04 (air
-drag is negligible; this only bleeds off solver jitter). The T-tool's constraint is limited
+0.4 (sugar shell on laminate slides, but a pushed pile does not flow like a liquid; Bullet
+multiplies the two bodies' coefficients, so candy on table is 0.16), rolling friction 2e-3 m
+and spinning friction 2e-4 m with angular damping 0.3 so a flicked sphere stops after about
+3 cm like a lentil-shaped candy instead of rolling away like a marble, restitution 0.05
+(candies barely bounce), linear damping 0.04 (air drag is negligible; this only bleeds off
+solver jitter). The T-tool's constraint is limited
 to 200 N: it ploughs through any pile without lag above ~1.5 mm, yet cannot explode the
 simulation if a path grazes a wall.
 """
@@ -79,7 +91,7 @@ class PhysicsSettings:
         settle_check_s: interval between settle checks.
     """
 
-    time_step_s: float = 1.0 / 240.0
+    time_step_s: float = 1.0 / 180.0
     solver_iterations: int = 10
     maximal_coordinates: bool = True
     enable_sleeping: bool = True
@@ -153,7 +165,12 @@ class PhysicsSettings:
     @classmethod
     def pybullet_defaults(cls) -> PhysicsSettings:
         """The same scene with PyBullet's default solver settings (the benchmark baseline)."""
-        return cls(solver_iterations=50, maximal_coordinates=False, enable_sleeping=False)
+        return cls(
+            time_step_s=1.0 / 240.0,
+            solver_iterations=50,
+            maximal_coordinates=False,
+            enable_sleeping=False,
+        )
 
     def with_changes(self, **changes: object) -> PhysicsSettings:
         """A copy with some fields replaced (validated again)."""
