@@ -19,11 +19,12 @@ from typing import Any
 import numpy as np
 
 from planner.action_tree import TreeSettings
-from planner.errors import PlannerError
+from planner.errors import InvalidInput, PlannerError
 from planner.mpc import MPCRefiner, MPCSettings
 from planner.tasks.base import Decision, decision_to_action
 from planner.tasks.factory import TaskPlannerSettings, make_task_planner, make_vision_check
 from planner.tasks.knowledge_graph import observe
+from planner.tasks.rules import RuleSettings
 from planner.tasks.state import DONE, TaskState, apply_action
 from twin.cell import CellConfig, HerdingCell
 from twin.episode import (
@@ -49,6 +50,10 @@ centroid (gathering) rather than from the gate (the paper's rule; params
 WALL_CLEARANCE_M = 0.007
 """Tooltip and crossbar-end clearance from a wall's centre line: the gate walls are 1 cm thick,
 so this leaves a 2 mm gap at the face, too narrow for a 13 mm candy to be pinched in."""
+
+RULE_PARAM_PREFIX = "rules."
+"""Episode params named ``rules.<field>`` set that field of the task planner's
+``RuleSettings`` (e.g. ``sheepdog eval --param rules.clear_residue_first=false``)."""
 
 MPC_DEADLINE_S = 10.0
 """Outer deadline of one refinement, only a safety net: the loop's MPC stops by iteration
@@ -129,7 +134,7 @@ class EpisodeRunner:
         self.rng = np.random.default_rng([config.seed, 11])
         ctx = StrategyContext(ws, self.refiner, self.tree, params, self.rng)
         self.strategy = make_strategy(config.strategy, ctx)
-        self.task_settings = config.task_settings or TaskPlannerSettings()
+        self.task_settings = with_rule_params(config.task_settings or TaskPlannerSettings(), params)
         self.task_planner = make_task_planner(config.planner, self.task_settings)
 
     def _see(self, cell: HerdingCell, obs: Any) -> Perceived:
@@ -270,6 +275,26 @@ class EpisodeRunner:
             else float(motion.refined.solve_time_s),
         )
         return decision, state, record, obs
+
+
+def with_rule_params(
+    settings: TaskPlannerSettings, params: Mapping[str, Any]
+) -> TaskPlannerSettings:
+    """``settings`` with the ``rules.<field>`` entries of ``params`` applied to its rules.
+
+    Raises:
+        InvalidInput: an unknown rule field, or a value ``RuleSettings`` refuses.
+    """
+    changes = {
+        k[len(RULE_PARAM_PREFIX) :]: v for k, v in params.items() if k.startswith(RULE_PARAM_PREFIX)
+    }
+    if not changes:
+        return settings
+    fields = set(RuleSettings.__dataclass_fields__)
+    unknown = sorted(set(changes) - fields)
+    if unknown:
+        raise InvalidInput(f"unknown rule settings {unknown}; valid: {sorted(fields)}")
+    return replace(settings, rules=replace(settings.rules, **changes))
 
 
 def _tool_pose(obs: Any, arm: str) -> np.ndarray | None:

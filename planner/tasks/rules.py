@@ -11,9 +11,12 @@ release"):
    paper's "group size smaller than a certain size") few particles left after a motion ->
    ``check``;
 5. no group visible -> ``check`` (re-observe; the check's sensitive pass finds stragglers);
-6. target: with several groups of ``min_group_particles`` or more, the outlying one first
-   (centroid farthest from the gate, ties to the larger group: the rearmost group is herded
-   up to the others, as ``planner.pipeline.plan_scene`` orders them), else the main group;
+6. target: with several groups of ``min_group_particles`` or more, with
+   ``clear_residue_first`` (off by default) a smaller group that is already near the gate
+   and compact first (the flanks a push leaves beside the opening go through before the
+   main group is pushed again), else the outlying one (centroid
+   farthest from the gate, ties to the larger group: the rearmost group is herded up to
+   the others, as ``planner.pipeline.plan_scene`` orders them), else the main group;
    ``herd`` it while it is far from the gate or loose (cohesiveness below the threshold),
    ``push`` it when it is close and compact.
 """
@@ -48,6 +51,9 @@ class RuleSettings:
         default_arm: arm to grasp with and herd with; None picks the target group's side.
         max_shaping_herds: a group near the gate that is still loose is pushed anyway after
             this many herds since the last check, so shaping that stalls cannot loop.
+        clear_residue_first: push a smaller group that is near the gate and compact before
+            working on the others (rule 6). Off: on four twin seeds (dt 1/180 s) it left the
+            clusters unchanged and moved the mean cohesiveness by -0.012..+0.014.
     """
 
     near_gate_m: float = 0.15
@@ -57,6 +63,7 @@ class RuleSettings:
     check_every_herds: int = 0
     default_arm: str | None = None
     max_shaping_herds: int = 6
+    clear_residue_first: bool = False
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.near_gate_m) and self.near_gate_m > 0):
@@ -76,21 +83,38 @@ class RuleSettings:
                 raise InvalidInput(f"{name} must be an integer >= 0, got {v!r}")
         if self.min_group_particles < 1:
             raise InvalidInput("min_group_particles must be >= 1")
+        if not isinstance(self.clear_residue_first, bool):
+            raise InvalidInput(
+                f"clear_residue_first must be true or false, got {self.clear_residue_first!r}"
+            )
         if self.default_arm is not None and self.default_arm not in ARMS:
             raise InvalidInput(
                 f"default_arm must be one of {ARMS} or None, got {self.default_arm!r}"
             )
 
 
+def _ready(group: GroupNode, settings: RuleSettings) -> bool:
+    """Near the gate and compact: a group the rules would push."""
+    return (
+        group.distance_to_gate_m <= settings.near_gate_m
+        and group.cohesiveness >= settings.cohesion_threshold
+    )
+
+
 def target_group(groups: tuple[GroupNode, ...], settings: RuleSettings) -> GroupNode | None:
-    """The group to work on: among the groups of ``min_group_particles`` or more, the one
-    farthest from the gate (ties: more particles, then lower index); the main group when no
-    group is that large."""
+    """The group to work on: among the groups of ``min_group_particles`` or more, a residue
+    (a group other than the largest that is ready to push; the smallest, then the nearest
+    the gate) when ``clear_residue_first``, else the one farthest from the gate (ties: more
+    particles, then lower index); the main group when no group is that large."""
     if not groups:
         return None
     big = [g for g in groups if g.particle_count >= settings.min_group_particles]
     if not big:
         return groups[0]
+    largest = max(g.particle_count for g in big)
+    residues = [g for g in big if g.particle_count < largest and _ready(g, settings)]
+    if settings.clear_residue_first and residues:
+        return min(residues, key=lambda g: (g.particle_count, g.distance_to_gate_m, g.index))
     return min(big, key=lambda g: (-g.distance_to_gate_m, -g.particle_count, g.index))
 
 

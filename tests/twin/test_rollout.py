@@ -5,6 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from planner.errors import InvalidInput
+from planner.tasks.rules import RuleSettings
 from sheepdog.cli import main
 from twin.episode import EpisodeConfig
 from twin.rollout import EpisodeRunner, run_episode
@@ -58,6 +60,19 @@ def test_both_strategies_run_an_episode(strategy):
     check_schema(row)
     assert row["strategy"] == strategy
     assert row["actions"] == 3
+
+
+def test_rules_params_reach_the_task_planner():
+    cfg = EpisodeConfig(seed=0, particles=74, params={"rules.clear_residue_first": True})
+    rules = EpisodeRunner(cfg).task_settings.rules
+    assert rules.clear_residue_first is True
+    assert rules.near_gate_m == RuleSettings().near_gate_m  # the others keep their defaults
+    for bad, match in (
+        ({"rules.no_such_rule": 1}, "unknown rule"),
+        ({"rules.few_particles": -1}, "few_particles"),
+    ):
+        with pytest.raises(InvalidInput, match=match):
+            EpisodeRunner(EpisodeConfig(seed=0, particles=74, params=bad))
 
 
 def test_run_episode_rejects_unknown_strategy():

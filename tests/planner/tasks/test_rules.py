@@ -174,3 +174,25 @@ def test_rule_decisions_always_pass_validation(cell, groups, state):
     graph = cell.graph([cell.group(n, c, coh) for n, c, coh in groups], state)
     d = RulePlanner().decide(graph)
     assert decision_violations(d, graph) == (), (d, state)
+
+
+def test_residue_beside_the_gate_is_pushed_before_the_main_group(cell):
+    """A push leaves flanks by the opening: a smaller push-ready group goes through first."""
+    both = TaskState(holding=("left", "right"))
+    main = cell.group(60, GATE - (0.14, 0.0), 0.7)  # near and compact, 0.14 m from the gate
+    flank = cell.group(6, GATE + (-0.04, 0.07), 0.8)  # 0.081 m, near and compact
+    other = cell.group(4, GATE + (-0.05, -0.06), 0.9)  # 0.078 m, smaller still
+    loose = cell.group(5, GATE + (-0.03, 0.06), 0.3)  # near but loose: not ready
+    rules = RulePlanner(RuleSettings(clear_residue_first=True))
+    d = rules.decide(cell.graph([main, flank, other], both))
+    assert (d.action, d.group_index, d.arm) == ("push", 2, "right")
+    d = rules.decide(cell.graph([main, flank], both))
+    assert (d.action, d.group_index, d.arm) == ("push", 1, "left")
+    d = rules.decide(cell.graph([main, loose], both))
+    assert (d.action, d.group_index) == ("push", 0)  # the farthest group, as before
+    assert RulePlanner().decide(cell.graph([main, flank], both)).group_index == 0  # default
+
+
+def test_clear_residue_first_must_be_a_bool():
+    with pytest.raises(InvalidInput, match="clear_residue_first"):
+        RuleSettings(clear_residue_first=1)  # type: ignore[arg-type]
