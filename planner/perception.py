@@ -169,6 +169,19 @@ def _ramp_block(period: int) -> np.ndarray:
     return block
 
 
+@lru_cache(maxsize=16)
+def _ramp_windows(period: int, half: int) -> np.ndarray:
+    """float32 (period^2, (2 half + 1)^2): the ramp over the window around a pixel whose
+    (v mod period, u mod period) is (k // period, k % period), for row k."""
+    off = np.arange(-half, half + 1)
+    pv, pu = np.divmod(np.arange(period * period), period)
+    rows = (pv[:, None] + off[None, :]) % period  # (p^2, size)
+    cols = (pu[:, None] + off[None, :]) % period
+    table = _ramp_block(period)[rows[:, :, None], cols[:, None, :]].reshape(period * period, -1)
+    table.setflags(write=False)
+    return table
+
+
 @dataclass(frozen=True, eq=False)
 class _Maxima:
     """Pixels that may be a window maximum of the DT: row-major (u, v) ints and DT values.
@@ -184,10 +197,19 @@ class _Maxima:
 
 
 def _maxima(dt: np.ndarray, floor: float) -> _Maxima:
-    """Candidate peaks of a float32 distance transform above ``floor`` (see ``_Maxima``)."""
-    slack = np.float32(2.0 * 16 * 16 * float(_RAMP_STEP) + 1e-3)  # > any ramp difference
-    near_max = cv2.compare(dt, cv2.dilate(dt, _RECT3) - slack, cv2.CMP_GE)
-    above = (dt > np.float32(floor)).view(np.uint8)
+    """Candidate peaks of a float32 distance transform above ``floor`` (see ``_Maxima``).
+
+    A window maximum p of dt + ramp has dt(p) >= dt(q) - 0.0026 for each 3x3 neighbour q
+    (the ramp spans less than 16^2 * 1e-5). On x = scale * dt with scale <= 16 that is
+    x_p >= x_q - 0.05, so round(x_p) >= round(x_q) - 1: the test below, on the DT
+    quantised to uint8, keeps every candidate (and a few more); likewise dt > floor
+    implies round(scale * dt) > floor(scale * floor - 0.5) - 1.
+    """
+    top = float(cv2.minMaxLoc(dt)[1])
+    scale = min(16.0, 250.0 / max(top, 1e-6))  # no saturation below 255
+    quantised = cv2.convertScaleAbs(dt, alpha=scale)  # round(scale * dt), saturating
+    near_max = cv2.compare(cv2.add(quantised, 1), cv2.dilate(quantised, _RECT3), cv2.CMP_GE)
+    _, above = cv2.threshold(quantised, math.floor(scale * floor - 0.5) - 1, 255, cv2.THRESH_BINARY)
     found = cv2.findNonZero(cv2.bitwise_and(near_max, above))
     if found is None:
         empty = np.zeros(0, int)
@@ -216,19 +238,29 @@ def _peak_candidates(
     u, v = maxima.u[above], maxima.v[above]
     if u.size == 0:
         return u, v
-    size = 2 * half + 1
     h, w = dt.shape
+    size = 2 * half + 1
     off = np.arange(-half, half + 1)
-    uu = _clamp(u[:, None] + off[None, :], w - 1)  # (k, size)
-    vv = _clamp(v[:, None] + off[None, :], h - 1)
-    window = np.take(dt, (vv * w)[:, :, None] + uu[:, None, :])  # (k, size, size)
+    inside = u.min() >= half and v.min() >= half and u.max() < w - half and v.max() < h - half
+    if inside:
+        flat = (v * w + u)[:, None] + (off[:, None] * w + off[None, :]).ravel()[None, :]
+        uu = vv = None
+    else:  # windows clipped at the raster's edge
+        uu = _clamp(u[:, None] + off[None, :], w - 1)  # (k, size)
+        vv = _clamp(v[:, None] + off[None, :], h - 1)
+        flat = ((vv * w)[:, :, None] + uu[:, None, :]).reshape(u.size, -1)
+    window = np.take(dt, flat)  # (k, size^2)
     centre = maxima.values[above]
     if size < 16:
         period = min(size + 1, 16)
-        block = _ramp_block(period)
-        window += np.take(block, ((vv % period) * period)[:, :, None] + (uu % period)[:, None, :])
-        centre = centre + block[v % period, u % period]
-    keep = centre >= window.max(axis=(1, 2))
+        phase = (v % period) * period + u % period
+        if uu is None or vv is None:
+            window += _ramp_windows(period, half)[phase]
+        else:
+            ramp = (vv % period * period)[:, :, None] + (uu % period)[:, None, :]
+            window += np.take(_ramp_block(period), ramp.reshape(u.size, -1))
+        centre = centre + np.take(_ramp_block(period), phase)
+    keep = centre >= window.max(axis=1)
     return u[keep], v[keep]
 
 
@@ -287,7 +319,7 @@ def detect_particles(
     x, y, w, h = cv2.boundingRect(mask)
     x0, y0 = max(0, x - 1), max(0, y - 1)
     x1, y1 = min(W, x + w + 1), min(H, y + h + 1)
-    roi = mask[y0:y1, x0:x1]
+    roi = bounded = mask[y0:y1, x0:x1]
     dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
     maxima = _maxima(dt, 0.5 * settings.min_radius_px)  # both peak searches' floors are above
     radius = settings.particle_radius_px
@@ -298,7 +330,7 @@ def detect_particles(
             raise NoParticlesFound(
                 f"no blob is thicker than min_radius_px={settings.min_radius_px} pixels"
             )
-        radius = float(np.median(values))
+        radius = _median(values)
     radius = max(radius, settings.min_radius_px)
     if settings.min_area_fraction > 0:
         roi = _drop_small_blobs(roi, settings.min_area_fraction * math.pi * radius * radius)
@@ -313,8 +345,9 @@ def detect_particles(
     area_px = float(cv2.countNonZero(roi))
     if settings.particle_radius_px is None:  # refine: the disc whose area the blobs share
         radius = max(math.sqrt(area_px / (centres.shape[0] * math.pi)), settings.min_radius_px)
-    full = np.zeros_like(mask)
-    full[y0:y1, x0:x1] = roi
+    if roi is not bounded:  # specks were dropped: a new mask around the new ROI
+        mask = np.zeros_like(mask)
+        mask[y0:y1, x0:x1] = roi
     margin = int(math.ceil(2 * radius)) + 3
     rx0, ry0 = max(0, x - margin), max(0, y - margin)
     rx1, ry1 = min(W, x + w + margin), min(H, y + h + margin)
@@ -322,7 +355,7 @@ def detect_particles(
         centres_px=centres + np.array([x0, y0], dtype=float),
         radius_px=float(radius),
         occupied_area_px=area_px,
-        mask=full,
+        mask=mask,
         roi=(rx0, ry0, rx1 - rx0, ry1 - ry0),
     )
 
@@ -338,18 +371,44 @@ def _drop_junctions(centres: np.ndarray, values: np.ndarray, radius: float) -> n
     """
     if centres.shape[0] < 2:
         return centres
+    n = centres.shape[0]
     centred = centres - centres.mean(axis=0)
     sq = np.einsum("ij,ij->i", centred, centred)
-    close = sq[:, None] + sq[None, :] - 2.0 * (centred @ centred.T) < (1.5 * radius) ** 2
-    np.fill_diagonal(close, False)
-    if not np.any(close):
+    dot = centred @ centred.T
+    limit2 = (1.5 * radius) ** 2
+    # candidates by a sweep along x (far wider than rounding), then the dense formula's
+    # value sq_i + sq_j - 2 dot_ij for each ordered pair, as before
+    x = centred[:, 0].copy()
+    order = np.argsort(x, kind="stable")
+    xs = np.take(x, order)
+    reach = 1.5 * radius * (1.0 + 1e-9) + 1e-9 * (math.sqrt(float(sq.max())) + 1.0)
+    count = np.searchsorted(xs, xs + reach, side="right") - np.arange(1, n + 1)
+    first = np.repeat(np.arange(n), count)
+    offset = np.arange(first.size) - np.repeat(np.cumsum(count) - count, count)
+    a, b = order[first], order[first + 1 + offset]
+    i, j = np.concatenate([a, b]), np.concatenate([b, a])
+    d2 = sq[i] + sq[j]
+    d2 -= 2.0 * np.take(dot, i * n + j)
+    near = d2 < limit2
+    i, j = i[near], j[near]  # close pairs, both ways round
+    if i.size == 0:
         return centres
-    keep = close.sum(axis=1) < 2
-    close &= keep[:, None] & keep[None, :]
-    lower = close & (values[:, None] < values[None, :])
-    tie = close & (values[:, None] == values[None, :])
-    keep &= ~np.any(lower | np.triu(tie), axis=1)
+    keep = np.bincount(i, minlength=n) < 2
+    both = keep[i] & keep[j]
+    i, j = i[both], j[both]
+    vi, vj = values[i], values[j]
+    loses = (vi < vj) | ((vi == vj) & (i < j))  # of a close pair the lower peak goes
+    keep[i[loses]] = False
     return centres[keep]
+
+
+def _median(values: np.ndarray) -> float:
+    """``float(np.median(values))`` of a non-empty float32 array, without its overhead."""
+    ordered = np.sort(values)
+    k = ordered.size // 2
+    if ordered.size % 2:
+        return float(ordered[k])
+    return float((ordered[k - 1] + ordered[k]) / np.float32(2))
 
 
 def _drop_small_blobs(mask: np.ndarray, min_area_px: float) -> np.ndarray:
