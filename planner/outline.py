@@ -58,12 +58,18 @@ def link_pairs(centres: np.ndarray, radius: float) -> np.ndarray:
     Args:
         centres: (n, 2) finite floats, any units.
         radius: particle radius in the same units.
+
+    Returns:
+        int (k, 2), sorted by i then j. Squared distances are expanded as
+        |a|^2 + |b|^2 - 2 a.b about the centres' mean.
     """
     n = centres.shape[0]
     limit2 = (4.0 * radius) ** 2
-    out = []
     centred = centres - centres.mean(axis=0)
     sq = np.einsum("ij,ij->i", centred, centred)
+    if 1 < n <= _CHUNK:
+        return _link_pairs_swept(centred, sq, limit2)
+    out = []
     for start in range(0, n, _CHUNK):
         block = centred[start : start + _CHUNK]
         d2 = sq[start : start + _CHUNK, None] + sq[None, :]
@@ -75,6 +81,28 @@ def link_pairs(centres: np.ndarray, radius: float) -> np.ndarray:
     if not out:
         return np.zeros((0, 2), dtype=int)
     return np.vstack(out).astype(int)
+
+
+def _link_pairs_swept(centred: np.ndarray, sq: np.ndarray, limit2: float) -> np.ndarray:
+    """``link_pairs`` for one block of centres: the same squared distances, evaluated only
+    for the pairs whose x offset could be below the limit (a sweep along sorted x)."""
+    n = centred.shape[0]
+    dot = centred @ centred.T  # the same product the block formula uses
+    x = centred[:, 0].copy()
+    order = np.argsort(x, kind="stable")
+    xs = np.take(x, order)
+    # far wider than the expanded formula's rounding (~1e-16 of |a|^2 + |b|^2)
+    reach = math.sqrt(limit2) * (1.0 + 1e-9) + 1e-9 * (math.sqrt(float(sq.max())) + 1.0)
+    count = np.searchsorted(xs, xs + reach, side="right") - np.arange(1, n + 1)
+    first = np.repeat(np.arange(n), count)
+    offset = np.arange(first.size) - np.repeat(np.cumsum(count) - count, count)
+    a, b = order[first], order[first + 1 + offset]
+    i, j = np.minimum(a, b), np.maximum(a, b)
+    d2 = sq[i] + sq[j]
+    d2 -= 2.0 * np.take(dot, i * n + j)
+    near = d2 < limit2
+    codes = np.sort(i[near] * n + j[near])
+    return np.column_stack(np.divmod(codes, n))
 
 
 def rasterise_discs(
@@ -249,6 +277,46 @@ def outline_groups(
         raise InvalidInput(f"mask must be a 2-D uint8 array, got {mask.dtype} {mask.shape}")
     if not (math.isfinite(radius_px) and radius_px >= 1.0):
         raise InvalidInput(f"radius_px must be at least 1 pixel, got {radius_px}")
+    x0, y0, x1, y1 = _crop(mask, centres_px, radius_px)
+    if (x0, y0, x1, y1) == (0, 0, mask.shape[1], mask.shape[0]):
+        return _outline_groups(mask, centres_px, radius_px, simplify_px, (0, 0))
+    crop = mask[y0:y1, x0:x1]
+    return _outline_groups(crop, centres_px - [x0, y0], radius_px, simplify_px, (x0, y0))
+
+
+def _crop(mask: np.ndarray, centres_px: np.ndarray, radius_px: float) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1): the part of the raster the outlines depend on.
+
+    The closing never leaves the mask's bounding box (a pixel beyond it has background
+    within r on that side), ``close_disc`` and findContours pad on their own, and the
+    centres' label search windows and bridges (r / 3 wide) fit in the margin kept around
+    them. The corner is kept at even coordinates, so OpenCV's labelling (which scans
+    2x2 blocks) numbers the components as on the whole raster.
+    """
+    h, w = mask.shape
+    x, y, bw, bh = cv2.boundingRect(mask)
+    if bw == 0 or centres_px.shape[0] == 0:
+        return 0, 0, w, h
+    reach = int(math.ceil(radius_px)) + max(1, int(round(radius_px / 3.0))) + 2
+    lo = np.floor(centres_px.min(axis=0)) - reach
+    hi = np.ceil(centres_px.max(axis=0)) + reach + 1
+    x0 = max(0, min(x - 1, int(lo[0])))
+    y0 = max(0, min(y - 1, int(lo[1])))
+    x1 = min(w, max(x + bw + 1, int(hi[0])))
+    y1 = min(h, max(y + bh + 1, int(hi[1])))
+    return x0 - x0 % 2, y0 - y0 % 2, x1, y1
+
+
+def _outline_groups(
+    mask: np.ndarray,
+    centres_px: np.ndarray,
+    radius_px: float,
+    simplify_px: float,
+    offset: tuple[int, int],
+) -> list[Outline]:
+    """``outline_groups`` on a raster that holds everything (trusted inputs); ``offset``
+    is the raster's corner in the caller's raster, added to the contours (as integers,
+    before any float arithmetic, so the polygons are those of the whole raster)."""
     pairs = link_pairs(centres_px, radius_px)
     closed = close_disc(mask, radius_px)
     count, labels = cv2.connectedComponents(closed, connectivity=8)
@@ -257,7 +325,7 @@ def outline_groups(
     group = root[lab]  # each particle's component after bridging
     per_label = np.bincount(labels[mask > 0], minlength=count)
     occupied = np.bincount(root, weights=per_label, minlength=count)
-    wanted = {int(x) for x in np.unique(group) if x > 0}
+    wanted = set(group.tolist()) - {0}
     contours: dict[int, np.ndarray] = {}
     found, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     root_list = root.tolist()
@@ -281,7 +349,8 @@ def outline_groups(
     order = sorted(wanted)
     if not order:  # no centre lies on the mask
         return []
-    polygons = _polygons([contours[label] for label in order], simplify_px)
+    shift = np.array(offset, dtype=np.int32)
+    polygons = _polygons([contours[label] + shift for label in order], simplify_px)
     # members of each group, ascending (a stable sort keeps the indices in order)
     by_group = np.argsort(group, kind="stable")
     labels_sorted = group[by_group]
@@ -296,8 +365,13 @@ def outline_groups(
     size = np.array([b - a for a, b in zip(lo, hi, strict=True)])
     rank = np.lexsort((-occupied[keys], -size))
     ranked = np.column_stack([size, occupied[keys]])[rank]
-    if np.any(np.all(ranked[1:] == ranked[:-1], axis=1)):  # ties: the leftmost outline first
-        left = np.array([poly[:, 0].min() for poly in polygons])
+    same = np.all(ranked[1:] == ranked[:-1], axis=1)
+    if np.any(same):  # ties: the leftmost outline first
+        left = np.zeros(len(polygons))
+        tied = np.zeros(len(polygons), bool)
+        tied[rank[1:][same]] = tied[rank[:-1][same]] = True
+        for k in np.flatnonzero(tied).tolist():
+            left[k] = polygons[k][:, 0].min()
         rank = np.lexsort((left, -occupied[keys], -size))
     return [outlines[k] for k in rank.tolist()]
 
