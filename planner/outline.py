@@ -52,6 +52,19 @@ class Outline:
     occupied_px: float
 
 
+def _simplified(edge: np.ndarray, simplify_px: float) -> np.ndarray:
+    """An edge (m, 2) as the returned polygon: Douglas-Peucker with ``simplify_px`` (0 keeps
+    every point); a region of fewer than 3 boundary pixels becomes its pixel box."""
+    if edge.shape[0] < 3:
+        lo, hi = edge.min(axis=0) - 0.5, edge.max(axis=0) + 0.5
+        return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    if simplify_px > 0:
+        approx = cv2.approxPolyDP(edge.astype(np.float32).reshape(-1, 1, 2), simplify_px, True)
+        if approx.shape[0] >= 3:
+            return approx.reshape(-1, 2).astype(float)
+    return edge
+
+
 def link_pairs(centres: np.ndarray, radius: float) -> np.ndarray:
     """Pairs (k, 2) of indices i < j whose edge gap is below one diameter (distance < 4 r).
 
@@ -161,13 +174,14 @@ def _labels_at(labels: np.ndarray, centres: np.ndarray, radius_px: float) -> np.
     return lab
 
 
-def _polygons(raws: list[np.ndarray], simplify_px: float) -> list[np.ndarray]:
-    """findContours outputs -> (m, 2) float polygons: positive area, moved half a pixel out
-    onto the region's edge (all contours in one vectorised pass), then simplified."""
+def _edges(raws: list[np.ndarray], offset: tuple[int, int]) -> list[np.ndarray]:
+    """findContours outputs -> (m, 2) float edges: shifted by the integer ``offset``,
+    positive area, moved half a pixel out onto the region's edge (all contours in one
+    vectorised pass)."""
     lengths = np.array([len(raw) for raw in raws])
     ends = np.cumsum(lengths)
     first = ends - lengths
-    raw_pts = np.concatenate(raws).reshape(-1, 2)
+    raw_pts = np.concatenate(raws).reshape(-1, 2) + np.array(offset)
     count = raw_pts.shape[0]
     size = np.repeat(lengths, lengths)
     index = np.arange(count)
@@ -194,20 +208,7 @@ def _polygons(raws: list[np.ndarray], simplify_px: float) -> list[np.ndarray]:
     norm = np.sqrt(tx * tx + ty * ty)  # = hypot: small integers, exact squares
     scale = np.where((norm > 0) & (size >= 5), 0.5 / np.maximum(norm, 1e-12), 0.0)
     moved = np.column_stack([x + ty * scale, y - tx * scale])
-    moved32 = moved.astype(np.float32) if simplify_px > 0 else moved
-    out = []
-    for a, b in zip(first.tolist(), ends.tolist(), strict=True):
-        pts = moved[a:b]
-        if b - a < 3:  # a tiny blob: use its pixel box
-            lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
-            out.append(np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]]))
-            continue
-        if simplify_px > 0:
-            approx = cv2.approxPolyDP(moved32[a:b].reshape(-1, 1, 2), simplify_px, True)
-            if approx.shape[0] >= 3:
-                pts = approx.reshape(-1, 2).astype(float)
-        out.append(pts)
-    return out
+    return [moved[a:b] for a, b in zip(first.tolist(), ends.tolist(), strict=True)]
 
 
 def _find(parent: list[int], k: int) -> int:
@@ -349,8 +350,7 @@ def _outline_groups(
     order = sorted(wanted)
     if not order:  # no centre lies on the mask
         return []
-    shift = np.array(offset, dtype=np.int32)
-    polygons = _polygons([contours[label] + shift for label in order], simplify_px)
+    edges = _edges([contours[label] for label in order], offset)
     # members of each group, ascending (a stable sort keeps the indices in order)
     by_group = np.argsort(group, kind="stable")
     labels_sorted = group[by_group]
@@ -358,8 +358,12 @@ def _outline_groups(
     lo = np.searchsorted(labels_sorted, keys, side="left").tolist()
     hi = np.searchsorted(labels_sorted, keys, side="right").tolist()
     outlines = [
-        Outline(contour=poly, members=by_group[a:b], occupied_px=float(occupied[label]))
-        for label, poly, a, b in zip(order, polygons, lo, hi, strict=True)
+        Outline(
+            contour=_simplified(edge, simplify_px),
+            members=by_group[a:b],
+            occupied_px=float(occupied[label]),
+        )
+        for label, edge, a, b in zip(order, edges, lo, hi, strict=True)
     ]
     # most particles first, then most occupied pixels, then leftmost (stable, like sorted())
     size = np.array([b - a for a, b in zip(lo, hi, strict=True)])
@@ -367,11 +371,11 @@ def _outline_groups(
     ranked = np.column_stack([size, occupied[keys]])[rank]
     same = np.all(ranked[1:] == ranked[:-1], axis=1)
     if np.any(same):  # ties: the leftmost outline first
-        left = np.zeros(len(polygons))
-        tied = np.zeros(len(polygons), bool)
+        left = np.zeros(len(outlines))
+        tied = np.zeros(len(outlines), bool)
         tied[rank[1:][same]] = tied[rank[:-1][same]] = True
         for k in np.flatnonzero(tied).tolist():
-            left[k] = polygons[k][:, 0].min()
+            left[k] = outlines[k].contour[:, 0].min()
         rank = np.lexsort((left, -occupied[keys], -size))
     return [outlines[k] for k in rank.tolist()]
 
