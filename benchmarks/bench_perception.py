@@ -34,21 +34,29 @@ from planner.scene import scene_from_image, scene_from_particles
 from planner.synthetic import make_scene_image, synthetic_homography
 
 
-def median_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
-    """Median wall and thread-CPU time of ``fn`` in milliseconds (after two warm-up calls).
+def medians_ms(fns: list[Callable[[], object]], repeats: int) -> list[tuple[float, float]]:
+    """Median wall and thread-CPU time of each of ``fns`` in milliseconds.
 
-    On a shared machine the wall time includes waiting for a core; the thread's CPU time
-    is what one core spends on the work.
+    The functions take turns (one call of each per round, after two warm-up rounds), so
+    on a shared machine whose load drifts they are all measured under the same load. The
+    wall time includes waiting for a core; the thread's CPU time is what one core spends
+    on the work (it still grows when the other core's work competes for caches).
     """
-    fn()
-    fn()
-    wall, cpu = [], []
+    for _ in range(2):
+        for fn in fns:
+            fn()
+    wall: list[list[float]] = [[] for _ in fns]
+    cpu: list[list[float]] = [[] for _ in fns]
     for _ in range(repeats):
-        c0, t0 = time.thread_time(), time.perf_counter()
-        fn()
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.thread_time() - c0)
-    return 1e3 * statistics.median(wall), 1e3 * statistics.median(cpu)
+        for k, fn in enumerate(fns):
+            c0, t0 = time.thread_time(), time.perf_counter()
+            fn()
+            wall[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.thread_time() - c0)
+    return [
+        (1e3 * statistics.median(w), 1e3 * statistics.median(c))
+        for w, c in zip(wall, cpu, strict=True)
+    ]
 
 
 def chain(image: np.ndarray, settings: SegmentationSettings) -> float:
@@ -111,10 +119,15 @@ def main() -> None:
     rows.append(("  outline_groups", lambda: outline_groups(roi, centres, d.radius_px)))
     contour = outline_groups(roi, centres, d.radius_px)[0].contour
     fc = fit_fourier(contour, 5)
+    rows.append(
+        (
+            "  fit_fourier + cohesion (main group)",
+            lambda: cohesion_from_fourier(fit_fourier(contour, 5), 1000.0, 64),
+        )
+    )
     rows.append(("  cohesion_from_fourier", lambda: cohesion_from_fourier(fc, 1000.0, 64)))
-    print(f"{'median of':50s} {'wall':>9s} {'cpu':>9s}")
-    for name, fn in rows:
-        wall, cpu = median_ms(fn, r)
+    print(f"{'median of (rows measured in turn)':50s} {'wall':>9s} {'cpu':>9s}")
+    for (name, _), (wall, cpu) in zip(rows, medians_ms([fn for _, fn in rows], r), strict=True):
         print(f"{name:50s} {wall:6.3f} ms {cpu:6.3f} ms")
 
     # Fourier step against pyefd, alternating in the same loop
@@ -139,6 +152,8 @@ def main() -> None:
         f"{statistics.median(theirs) / statistics.median(ours):.2f}x; "
         f"IoU of the two reconstructions {iou(fc.sample(400), efd, shape):.4f}"
     )
+    end_load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"load average at the end {end_load:.1f}")
 
 
 if __name__ == "__main__":
