@@ -189,11 +189,11 @@ def shoelace_area(pts: np.ndarray) -> float:
 def _clean_contour(contour: object) -> np.ndarray:
     """Validated (m, 2) contour without repeated consecutive points, CCW."""
     pts = as_points(contour, "contour", min_points=3)
-    scale = float(np.max(np.ptp(pts, axis=0)))
+    scale = float(max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1])))  # per column: faster, same value
     if scale == 0.0:
         raise DegenerateContour("contour points are all identical")
     step = np.diff(pts, axis=0, prepend=pts[-1:])
-    moved = np.abs(step).max(axis=1) > 1e-12 * scale
+    moved = np.maximum(np.abs(step[:, 0]), np.abs(step[:, 1])) > 1e-12 * scale
     if not moved.all():
         pts = pts[moved]
     if pts.shape[0] < 3:
