@@ -52,14 +52,14 @@ class Outline:
     occupied_px: float
 
 
-def _simplified(edge: np.ndarray, simplify_px: float) -> np.ndarray:
-    """An edge (m, 2) as the returned polygon: Douglas-Peucker with ``simplify_px`` (0 keeps
-    every point); a region of fewer than 3 boundary pixels becomes its pixel box."""
+def _simplified(edge: np.ndarray, edge32: np.ndarray, simplify_px: float) -> np.ndarray:
+    """An edge (m, 2) (and its float32 copy) as the returned polygon: Douglas-Peucker with
+    ``simplify_px`` (0 keeps every point); fewer than 3 boundary pixels give the pixel box."""
     if edge.shape[0] < 3:
         lo, hi = edge.min(axis=0) - 0.5, edge.max(axis=0) + 0.5
         return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
     if simplify_px > 0:
-        approx = cv2.approxPolyDP(edge.astype(np.float32).reshape(-1, 1, 2), simplify_px, True)
+        approx = cv2.approxPolyDP(edge32.reshape(-1, 1, 2), simplify_px, True)
         if approx.shape[0] >= 3:
             return approx.reshape(-1, 2).astype(float)
     return edge
@@ -174,10 +174,10 @@ def _labels_at(labels: np.ndarray, centres: np.ndarray, radius_px: float) -> np.
     return lab
 
 
-def _edges(raws: list[np.ndarray], offset: tuple[int, int]) -> list[np.ndarray]:
-    """findContours outputs -> (m, 2) float edges: shifted by the integer ``offset``,
-    positive area, moved half a pixel out onto the region's edge (all contours in one
-    vectorised pass)."""
+def _edges(raws: list[np.ndarray], offset: tuple[int, int]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """findContours outputs -> (m, 2) float edges (and float32 copies): shifted by the
+    integer ``offset``, positive area, moved half a pixel out onto the region's edge (all
+    contours in one vectorised pass)."""
     lengths = np.array([len(raw) for raw in raws])
     ends = np.cumsum(lengths)
     first = ends - lengths
@@ -208,7 +208,8 @@ def _edges(raws: list[np.ndarray], offset: tuple[int, int]) -> list[np.ndarray]:
     norm = np.sqrt(tx * tx + ty * ty)  # = hypot: small integers, exact squares
     scale = np.where((norm > 0) & (size >= 5), 0.5 / np.maximum(norm, 1e-12), 0.0)
     moved = np.column_stack([x + ty * scale, y - tx * scale])
-    return [moved[a:b] for a, b in zip(first.tolist(), ends.tolist(), strict=True)]
+    moved32 = moved.astype(np.float32)
+    return [(moved[a:b], moved32[a:b]) for a, b in zip(first.tolist(), ends.tolist(), strict=True)]
 
 
 def _find(parent: list[int], k: int) -> int:
@@ -240,7 +241,8 @@ def _bridge(
     split = pairs[lab[pairs[:, 0]] != lab[pairs[:, 1]]] if pairs.size else pairs
     if split.shape[0] == 0:
         return np.arange(count)
-    gaps = np.linalg.norm(centres_px[split[:, 0]] - centres_px[split[:, 1]], axis=1)
+    step = centres_px[split[:, 0]] - centres_px[split[:, 1]]
+    gaps = np.sqrt(step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1])  # = norm(axis=1)
     ordered = split[np.argsort(gaps)]
     lab_list = lab.tolist()
     chosen = []
@@ -359,11 +361,11 @@ def _outline_groups(
     hi = np.searchsorted(labels_sorted, keys, side="right").tolist()
     outlines = [
         Outline(
-            contour=_simplified(edge, simplify_px),
+            contour=_simplified(edge, edge32, simplify_px),
             members=by_group[a:b],
             occupied_px=float(occupied[label]),
         )
-        for label, edge, a, b in zip(order, edges, lo, hi, strict=True)
+        for label, (edge, edge32), a, b in zip(order, edges, lo, hi, strict=True)
     ]
     # most particles first, then most occupied pixels, then leftmost (stable, like sorted())
     size = np.array([b - a for a, b in zip(lo, hi, strict=True)])
