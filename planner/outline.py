@@ -183,30 +183,33 @@ def _edges(raws: list[np.ndarray], offset: tuple[int, int]) -> list[tuple[np.nda
     first = ends - lengths
     raw_pts = np.concatenate(raws).reshape(-1, 2) + np.array(offset)
     count = raw_pts.shape[0]
-    size = np.repeat(lengths, lengths)
     index = np.arange(count)
-    local = index - np.repeat(first, lengths)
-
-    def step(k: int) -> np.ndarray:
-        """Index of the point k places further along each contour (cyclic for >= 3 points;
-        any valid index for smaller contours, which are not moved)."""
-        at = local + k
-        shifted = index + k - size * (at >= size) + size * (at < 0)
-        return _clamp(shifted, count - 1) if lengths.min() < 3 else shifted
-
+    # cyclic neighbours along each contour of >= 3 points (smaller ones are not moved and
+    # have no area; their neighbours only need to be valid indices: themselves)
+    big = lengths >= 3
+    fb, eb = first[big], ends[big]
+    small = np.repeat(~big, lengths)
+    nxt = index + 1
+    nxt[eb - 1] = fb
+    ahead = index + 2
+    ahead[eb - 2], ahead[eb - 1] = fb, fb + 1
+    behind = index - 2
+    behind[fb], behind[fb + 1] = eb - 2, eb - 1
+    if small.any():
+        nxt[small] = ahead[small] = behind[small] = index[small]
     # 1-D gathers (np.take) are much faster than fancy indexing of (n, 2) arrays
     x, y = raw_pts[:, 0].astype(np.int64), raw_pts[:, 1].astype(np.int64)
-    nxt = step(1)
     # orientation (exact integer shoelace, as cv2.contourArea): reverse the negative ones
     twice_area = np.add.reduceat(x * np.take(y, nxt) - y * np.take(x, nxt), first)
-    flip = np.repeat(twice_area < 0, lengths)
-    order = np.where(flip, index + size - 1 - 2 * local, index)
-    x, y = np.take(x, order), np.take(y, order)
-    ahead, behind = step(2), step(-2)
+    if np.any(twice_area < 0):
+        flip = np.repeat(twice_area < 0, lengths)
+        order = np.where(flip, np.repeat(first + ends - 1, lengths) - index, index)
+        x, y = np.take(x, order), np.take(y, order)
     tx = (np.take(x, ahead) - np.take(x, behind)).astype(float)
     ty = (np.take(y, ahead) - np.take(y, behind)).astype(float)
     norm = np.sqrt(tx * tx + ty * ty)  # = hypot: small integers, exact squares
-    scale = np.where((norm > 0) & (size >= 5), 0.5 / np.maximum(norm, 1e-12), 0.0)
+    movable = (norm > 0) & np.repeat(lengths >= 5, lengths)
+    scale = np.where(movable, 0.5 / np.maximum(norm, 1e-12), 0.0)
     moved = np.column_stack([x + ty * scale, y - tx * scale])
     moved32 = moved.astype(np.float32)
     return [(moved[a:b], moved32[a:b]) for a, b in zip(first.tolist(), ends.tolist(), strict=True)]
