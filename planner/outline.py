@@ -17,6 +17,11 @@ centres, r / 3 wide; shortest links first, only as many as needed to connect the
 so each group (by the gap rule) has exactly one outline while adding almost no area: the
 outline follows the bridge like the narrow neck the closing itself forms just below
 1.46 r. Wherever the closing already joins a group, the outline is the plain closing.
+
+Speed (the perception chain's budget is a few milliseconds): the closing runs on
+bit-packed rows (``planner.morphology``), only over the mask's bounding box, and the
+per-group bookkeeping (bridges, members, polygons) is done in a few array passes rather
+than a loop per group.
 """
 
 from __future__ import annotations
