@@ -174,12 +174,12 @@ def detect_particles(
         raise InvalidInput(f"settings must be SegmentationSettings, got {type(settings).__name__}")
     image = check_image(image_rgb)
     mask = colour_mask(image, settings)
-    if cv2.countNonZero(mask) == 0:
+    x, y, w, h = cv2.boundingRect(mask)
+    if w == 0:  # no particle pixel at all
         raise NoParticlesFound(
             "no particle-coloured pixels in the image (empty table, black or unsaturated image?)"
         )
     H, W = mask.shape
-    x, y, w, h = cv2.boundingRect(mask)
     x0, y0 = max(0, x - 1), max(0, y - 1)
     x1, y1 = min(W, x + w + 1), min(H, y + h + 1)
     roi = bounded = mask[y0:y1, x0:x1]
