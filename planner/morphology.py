@@ -130,13 +130,18 @@ def close_disc(mask: np.ndarray, radius_px: float) -> np.ndarray:
     Returns:
         uint8 (H, W), 255 on the closing, 0 elsewhere (a new array).
     """
+    return np.multiply(closing_bits(mask, radius_px), np.uint8(255))
+
+
+def closing_bits(mask: np.ndarray, radius_px: float) -> np.ndarray:
+    """``close_disc`` as 0/1 (a writable view into a new, wider raster: no copy)."""
     h, w = mask.shape
     r = float(radius_px)
     pad = int(math.ceil(r)) + 1
     if sys.byteorder != "little":  # the word view below assumes little-endian words
         padded = cv2.copyMakeBorder(mask, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
         closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, _disc_kernel(r))
-        return np.ascontiguousarray(closed[pad:-pad, pad:-pad])
+        return np.minimum(closed[pad:-pad, pad:-pad], 1)
     # each row: pad, the mask, then >= pad + r background bits, so that nothing the
     # dilation spreads (at most r) reaches the next row through the flat word array
     words = -(-(w + 3 * pad) // _WORD)
@@ -147,4 +152,4 @@ def close_disc(mask: np.ndarray, radius_px: float) -> np.ndarray:
     closed_bits = _morph(_morph(bits, r, words, np.bitwise_or), r, words, np.bitwise_and)
     rows = closed_bits.view(np.uint8).reshape(h + 2 * pad, 8 * words)
     unpacked = np.unpackbits(rows[pad : pad + h], axis=1, bitorder="little")
-    return np.multiply(unpacked[:, pad : pad + w], np.uint8(255))
+    return unpacked[:, pad : pad + w]

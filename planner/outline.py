@@ -34,8 +34,9 @@ import numpy as np
 
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.geometry import as_points
-from planner.morphology import close_disc
-from planner.morphology import disc_kernel as disc_kernel  # re-exported (was defined here)
+from planner.morphology import close_disc as close_disc  # re-exported (was defined here)
+from planner.morphology import closing_bits
+from planner.morphology import disc_kernel as disc_kernel  # re-exported
 
 _CHUNK = 512
 
@@ -329,7 +330,7 @@ def _outline_groups(
     is the raster's corner in the caller's raster, added to the contours (as integers,
     before any float arithmetic, so the polygons are those of the whole raster)."""
     pairs = link_pairs(centres_px, radius_px)
-    closed = close_disc(mask, radius_px)
+    closed = closing_bits(mask, radius_px)  # 0/1; bridges are drawn into it
     count, labels = cv2.connectedComponents(closed, connectivity=8)
     lab = _labels_at(labels, centres_px, radius_px)
     root = _bridge(closed, labels, lab, pairs, centres_px, radius_px, count)
