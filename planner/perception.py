@@ -201,7 +201,10 @@ def detect_particles(
         roi = _drop_small_blobs(roi, settings.min_area_fraction * math.pi * radius * radius)
     centres, values = peaks(dt, maxima, max(1, int(0.6 * radius)), 0.5 * radius)
     centres = drop_junctions(centres, values, radius)
-    if centres.shape[0]:  # peaks of dropped noise blobs go too
+    # peaks of dropped noise blobs go too; without dropped blobs every centre is on the
+    # mask when the peak floor exceeds 1.4 (a background pixel next to a peak would cap its
+    # DT at the diagonal step 1.4, and the centre rounds to a pixel of the peak's 3x3)
+    if centres.shape[0] and (roi is not bounded or 0.5 * radius < 1.5):
         cu = np.minimum(np.maximum(np.rint(centres[:, 0]).astype(int), 0), roi.shape[1] - 1)
         cv = np.minimum(np.maximum(np.rint(centres[:, 1]).astype(int), 0), roi.shape[0] - 1)
         centres = centres[roi[cv, cu] > 0]

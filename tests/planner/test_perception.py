@@ -170,3 +170,16 @@ def test_settings_of_the_wrong_type():
     synthetic = make_scene_image(10, seed=1)
     with pytest.raises(InvalidInput, match="SegmentationSettings"):
         detect_particles(synthetic.image, {"colours": []})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("layout", ["pile", "scatter", "clusters"])
+@pytest.mark.parametrize("radius", [2.5, 3.0, 6.0])
+def test_every_centre_rounds_to_a_mask_pixel(layout, radius):
+    # the reason detect_particles filters centres by the mask only when blobs were dropped
+    # or the peak floor is low: a peak above 1.4 has no background pixel in its 3x3
+    for seed in range(3):
+        image = make_scene_image(60, seed=seed, radius_px=radius, layout=layout).image
+        for settings in (SegmentationSettings(), SegmentationSettings(particle_radius_px=radius)):
+            d = detect_particles(image, settings)
+            u, v = np.rint(d.centres_px).astype(int).T
+            assert np.all(d.mask[v, u] > 0)
