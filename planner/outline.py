@@ -368,27 +368,49 @@ def _outline_groups(
     keys = np.array(order)
     lo = np.searchsorted(labels_sorted, keys, side="left").tolist()
     hi = np.searchsorted(labels_sorted, keys, side="right").tolist()
+    polygons = _polygons(edges, simplify_px)
+    occupied_keys = occupied[keys]
     outlines = [
-        Outline(
-            contour=_simplified(edge, edge32, simplify_px),
-            members=by_group[a:b],
-            occupied_px=float(occupied[label]),
-        )
-        for label, (edge, edge32), a, b in zip(order, edges, lo, hi, strict=True)
+        Outline(contour=polygon, members=by_group[a:b], occupied_px=area)
+        for polygon, a, b, area in zip(polygons, lo, hi, occupied_keys.tolist(), strict=True)
     ]
     # most particles first, then most occupied pixels, then leftmost (stable, like sorted())
-    size = np.array([b - a for a, b in zip(lo, hi, strict=True)])
-    rank = np.lexsort((-occupied[keys], -size))
-    ranked = np.column_stack([size, occupied[keys]])[rank]
-    same = np.all(ranked[1:] == ranked[:-1], axis=1)
+    size = np.subtract(hi, lo)
+    rank = np.lexsort((-occupied_keys, -size))
+    ranked_size, ranked_occupied = size[rank], occupied_keys[rank]
+    same = (ranked_size[1:] == ranked_size[:-1]) & (ranked_occupied[1:] == ranked_occupied[:-1])
     if np.any(same):  # ties: the leftmost outline first
-        left = np.zeros(len(outlines))
-        tied = np.zeros(len(outlines), bool)
-        tied[rank[1:][same]] = tied[rank[:-1][same]] = True
-        for k in np.flatnonzero(tied).tolist():
-            left[k] = outlines[k].contour[:, 0].min()
-        rank = np.lexsort((left, -occupied[keys], -size))
+        lengths = [p.shape[0] for p in polygons]
+        starts = np.cumsum(lengths) - lengths
+        left = np.minimum.reduceat(np.concatenate(polygons)[:, 0], starts)
+        rank = np.lexsort((left, -occupied_keys, -size))
     return [outlines[k] for k in rank.tolist()]
+
+
+def _polygons(edges: list[tuple[np.ndarray, np.ndarray]], simplify_px: float) -> list[np.ndarray]:
+    """``_simplified`` of each edge (and float32 copy), converting the Douglas-Peucker
+    outputs to float in one pass."""
+    if simplify_px <= 0:
+        return [_simplified(edge, edge32, simplify_px) for edge, edge32 in edges]
+    approx = [
+        cv2.approxPolyDP(edge32, simplify_px, True) if edge.shape[0] >= 3 else None
+        for edge, edge32 in edges
+    ]
+    kept = [a for a in approx if a is not None and a.shape[0] >= 3]
+    if not kept:
+        return [_simplified(edge, edge32, simplify_px) for edge, edge32 in edges]
+    lengths = [a.shape[0] for a in kept]
+    ends = np.cumsum(lengths).tolist()
+    joined = np.concatenate(kept).reshape(-1, 2).astype(float)
+    out = []
+    k = 0
+    for (edge, edge32), a in zip(edges, approx, strict=True):
+        if a is not None and a.shape[0] >= 3:
+            out.append(joined[ends[k] - lengths[k] : ends[k]])
+            k += 1
+        else:
+            out.append(_simplified(edge, edge32, 0.0))
+    return out
 
 
 def check_radius(radius: object, name: str = "radius") -> float:

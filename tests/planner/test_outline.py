@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -71,3 +72,31 @@ def test_outlines_partition_the_particles():
     sizes = [o.members.size for o in outlines]
     assert sizes == sorted(sizes, reverse=True)
     assert sum(o.occupied_px for o in outlines) == np.count_nonzero(mask)
+
+
+@pytest.mark.parametrize("seed", [0, 3, 4])
+def test_simplified_polygons_and_order_match_the_per_outline_reference(seed):
+    # reference: Douglas-Peucker of each exact edge on its own (float32, as approxPolyDP
+    # takes it), outlines ordered by sorted() on (-particles, -occupied pixels, leftmost x)
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(0.0, 0.3, (90, 2))
+    mask, origin = rasterise_discs(centres, 0.005, 0.001)
+    px = (centres - origin) / 0.001
+    exact = outline_groups(mask, px, 5.0, simplify_px=0.0)
+    got = outline_groups(mask, px, 5.0)
+
+    def simplified(edge):
+        approx = cv2.approxPolyDP(edge.astype(np.float32).reshape(-1, 1, 2), 0.25, True)
+        return approx.reshape(-1, 2).astype(float) if approx.shape[0] >= 3 else edge
+
+    want = sorted(
+        ((simplified(o.contour), o) for o in exact),
+        key=lambda t: (-t[1].members.size, -t[1].occupied_px, t[0][:, 0].min()),
+    )
+    assert len(got) == len(want) > 3
+    ties = [(o.members.size, o.occupied_px) for o in got]
+    assert len(set(ties)) < len(ties)  # the leftmost-first tie-break is exercised
+    for g, (contour, o) in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g.contour, contour)
+        np.testing.assert_array_equal(g.members, o.members)
+        assert g.occupied_px == o.occupied_px
