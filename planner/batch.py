@@ -47,16 +47,14 @@ import numpy as np
 from planner.cohesion import Cohesion
 from planner.errors import InvalidInput, PlannerError
 from planner.fourier import FourierContour, check_harmonics, check_samples, shoelace_area
-from planner.outline import check_centres, check_radius, close_disc, link_pairs
+from planner.links import link_pairs_batch as link_pairs_batch  # re-exported (was defined here)
+from planner.outline import check_centres, check_radius, close_disc
 from planner.scene import Group, Scene, make_group
 
 log = logging.getLogger(__name__)
 
 CANVAS_PIXELS = 1 << 24
 """Largest mosaic canvas in pixels (a single bigger tile still gets its own canvas)."""
-
-_LINK_BUDGET = 1 << 21
-"""Pair distances evaluated per vectorised block in ``link_pairs_batch``."""
 
 
 class InvalidScene(PlannerError):
@@ -160,73 +158,6 @@ def _validate(
     scene_of = np.repeat(np.arange(count), sizes)
     px = (points - origin[scene_of]) / res[scene_of, None]
     return _Batch(points, bounds, r, h, n, res, origin, size, r_px, px)
-
-
-def link_pairs_batch(px: np.ndarray, bounds: np.ndarray, radius_px: np.ndarray) -> np.ndarray:
-    """Linked pairs (centre distance < 4 r) of every scene, as global indices.
-
-    Args:
-        px: (P, 2) centres of all scenes, concatenated (scene k at ``bounds[k]:bounds[k+1]``).
-        bounds: int (S + 1,) scene offsets into ``px``.
-        radius_px: (S,) particle radius per scene, same units as ``px``.
-
-    Returns:
-        int (L, 2) pairs (i, j), i < j in the same scene, sorted by scene, then i, then j
-        (the order ``outline.link_pairs`` gives within one scene).
-
-    The distances here are plain differences; ``outline.link_pairs`` expands
-    |a - b|^2 = |a|^2 + |b|^2 - 2 a.b, which rounds differently. A scene with a pair whose
-    squared distance is within rounding of the threshold (particles on a lattice exactly
-    4 r apart) is therefore handed to ``outline.link_pairs`` itself, so the batch links
-    exactly the pairs a single scene links.
-    """
-    sizes = np.diff(bounds)
-    near_scenes: set[int] = set()
-    order = np.argsort(sizes, kind="stable")
-    out = []
-    start = 0
-    while start < order.size:  # scenes of similar size share one padded block
-        nmax = int(sizes[order[start]])
-        stop = start + 1
-        while stop < order.size and (stop - start + 1) * int(sizes[order[stop]]) ** 2 <= max(
-            _LINK_BUDGET, int(sizes[order[stop]]) ** 2
-        ):
-            stop += 1
-        block = order[start:stop]
-        nmax = int(sizes[block].max())
-        pad = np.full((block.size, nmax, 2), np.nan)
-        local = np.arange(nmax)
-        valid = local[None, :] < sizes[block, None]
-        pad[valid] = px[(bounds[block, None] + local[None, :])[valid]]
-        limit2 = (4.0 * radius_px[block]) ** 2
-        spread2 = np.nanmax(np.sum((pad - np.nanmean(pad, axis=1, keepdims=True)) ** 2, -1), 1)
-        tol = 1e-10 * (limit2 + 4.0 * spread2)  # far above either formula's rounding
-        rows = max(1, _LINK_BUDGET // max(1, block.size * nmax))
-        x, y = pad[:, :, 0], pad[:, :, 1]
-        for r0 in range(0, nmax, rows):
-            dx = x[:, r0 : r0 + rows, None] - x[:, None, :]
-            dy = y[:, r0 : r0 + rows, None] - y[:, None, :]
-            d2 = dx * dx + dy * dy
-            near = np.abs(d2 - limit2[:, None, None]) <= tol[:, None, None]
-            if near.any():
-                near_scenes.update(int(x) for x in block[np.nonzero(near.any(axis=(1, 2)))[0]])
-            s, i, j = np.nonzero(d2 < limit2[:, None, None])
-            i = i + r0
-            keep = i < j
-            base = bounds[block[s[keep]]]
-            out.append(np.column_stack([block[s[keep]], base + i[keep], base + j[keep]]))
-        start = stop
-    allp = np.vstack(out) if out else np.zeros((0, 3), dtype=int)
-    if near_scenes:
-        allp = allp[~np.isin(allp[:, 0], list(near_scenes))]
-        exact = [
-            np.column_stack([np.full(len(lp), k), lp + bounds[k]])
-            for k in sorted(near_scenes)
-            for lp in [link_pairs(px[bounds[k] : bounds[k + 1]], float(radius_px[k]))]
-        ]
-        allp = np.vstack([allp, *exact])
-    # blocks mix scenes, but each scene's pairs stay in (i, j) order
-    return allp[np.argsort(allp[:, 0], kind="stable"), 1:].astype(int)
 
 
 def _pack(size: np.ndarray, members: np.ndarray) -> tuple[np.ndarray, int, int]:
