@@ -49,6 +49,15 @@ from planner.errors import InvalidInput, PlannerError
 from planner.fourier import FourierContour, check_harmonics, check_samples, shoelace_area
 from planner.links import link_pairs_batch as link_pairs_batch  # re-exported (was defined here)
 from planner.outline import check_centres, check_radius, close_disc
+from planner.outline_raster import (
+    bridge,
+    edges,
+    group_contours,
+    hole_contour,
+    labels_under,
+    polygons,
+    rank,
+)
 from planner.scene import Group, Scene, make_group
 
 log = logging.getLogger(__name__)
@@ -202,14 +211,6 @@ class _Outline:
     occupied_px: float
 
 
-def _find(parent: np.ndarray, k: int) -> int:
-    """Union-find root of k (with path halving)."""
-    while parent[k] != k:
-        parent[k] = parent[parent[k]]
-        k = int(parent[k])
-    return k
-
-
 def _outline_canvas(
     batch: _Batch, scenes: np.ndarray, pairs: np.ndarray
 ) -> dict[int, list[_Outline]]:
@@ -239,76 +240,36 @@ def _outline_canvas(
     mask.reshape(-1)[flat[inside]] = 255
     closed = close_disc(mask, r_px)
     count, labels = cv2.connectedComponents(closed, connectivity=8)
-    # label under each centre (outline._labels_at), searching the disc's footprint if 0
-    ui = np.rint(px[:, 0]).astype(int) + shift[:, 0]
-    vi = np.rint(px[:, 1]).astype(int) + shift[:, 1]
-    lab_sel = labels[vi, ui].copy()
-    wreach = max(1, int(math.ceil(r_px)))
-    for p in np.nonzero(lab_sel == 0)[0]:
-        win = labels[vi[p] - wreach : vi[p] + wreach + 1, ui[p] - wreach : ui[p] + wreach + 1]
-        hits = win[win > 0]
-        if hits.size:
-            lab_sel[p] = int(np.bincount(hits).argmax())
-    lab = np.zeros(batch.points.shape[0], dtype=int)
-    lab[sel] = lab_sel
-    root = np.arange(count)
-    split = pairs[lab[pairs[:, 0]] != lab[pairs[:, 1]]] if pairs.size else pairs
-    if split.shape[0]:  # linked pairs the closing left apart: bridge them (Kruskal order)
-        thickness = max(1, int(round(r_px / 3.0)))
-        split_scene = batch.scene_of[split[:, 0]]
-        for scene_k in np.unique(split_scene):
-            mine = split[split_scene == scene_k]
-            c = batch.px
-            gaps = np.linalg.norm(c[mine[:, 0]] - c[mine[:, 1]], axis=1)
-            ox, oy = (int(x) for x in offsets[tile_of[scene_k]])
-            for i, j in mine[np.argsort(gaps)]:
-                ra, rb = _find(root, int(lab[i])), _find(root, int(lab[j]))
-                if ra == rb or lab[i] == 0 or lab[j] == 0:
-                    continue
-                root[max(ra, rb)] = min(ra, rb)
-                a = tuple(int(x) for x in np.rint(c[i]))
-                b = tuple(int(x) for x in np.rint(c[j]))
-                cv2.line(closed, (a[0] + ox, a[1] + oy), (b[0] + ox, b[1] + oy), 255, thickness)
-        root = np.array([_find(root, k) for k in range(count)])
-    group = root[lab_sel]
+    pixels = np.rint(px).astype(int) + shift  # rounded in tile coordinates, then shifted
+    lab = labels_under(labels, pixels, r_px)
+    local = np.full(batch.points.shape[0], -1)
+    local[sel] = np.arange(sel.size)
+    root = bridge(closed, lab, local[pairs], px, r_px, count, scene_of, shift)
+    group = root[lab]
     label_tile = np.full(count, -1)
     label_tile[group] = tile_of[scene_of]
-    occupied = _occupied_for_ties(mask, labels, root, group, label_tile, ui, vi, r_px)
+    occupied = _occupied_for_ties(
+        mask, labels, root, group, label_tile, pixels[:, 0], pixels[:, 1], r_px
+    )
     wanted = {int(x) for x in np.unique(group) if x > 0}
-    contours: dict[int, np.ndarray] = {}
-    found, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    for raw in found:
-        first = int(labels[raw[0, 0, 1], raw[0, 0, 0]])
-        if first == 0:  # the contour starts on a bridge: look along it
-            on = labels[raw[:, 0, 1], raw[:, 0, 0]]
-            first = int(on[on > 0][0]) if np.any(on > 0) else 0
-        label = int(root[first])
-        if label in wanted and label not in contours:
-            contours[label] = raw - offsets[label_tile[label]]  # tile coordinates
+    found = group_contours(closed, labels, root, wanted)
+    contours = {label: raw - offsets[label_tile[label]] for label, raw in found.items()}
     for label in wanted - contours.keys():  # a group inside another group's hole
         ox, oy = (int(x) for x in offsets[label_tile[label]])
         w, h = (int(x) for x in batch.size[scenes[label_tile[label]]])
         tile = labels[oy : oy + h, ox : ox + w]
-        sub_all = np.isin(tile, np.nonzero(root == label)[0]).astype(np.uint8)
-        x, y, bw, bh = cv2.boundingRect(sub_all)
-        inner, _ = cv2.findContours(
-            np.ascontiguousarray(sub_all[y : y + bh, x : x + bw]),
-            cv2.RETR_EXTERNAL,
-            cv2.CHAIN_APPROX_NONE,
-        )
-        contours[label] = max(inner, key=len) + np.array([x, y])
+        contours[label] = hole_contour(tile, np.nonzero(root == label)[0])  # tile coordinates
     order = sorted(wanted)
-    polygons = _polygons([contours[label] for label in order])
+    shapes = polygons(edges([contours[label] for label in order], (0, 0)), 0.25)
+    keys = np.array(order)
+    size = np.bincount(group, minlength=count)[keys]
+    ranked = rank(size, occupied[keys], shapes, label_tile[keys])
     result: dict[int, list[_Outline]] = {int(k): [] for k in scenes}
     local_index = sel - batch.bounds[scene_of]
-    for label, poly in zip(order, polygons, strict=True):
-        on = group == label
+    for g in ranked.tolist():
+        label = order[g]
         k = int(scenes[label_tile[label]])
-        result[k].append(_Outline(poly, local_index[on], float(occupied[label])))
-    for outlines in result.values():
-        outlines.sort(
-            key=lambda o: (o.members.size, o.occupied_px, -o.polygon[:, 0].min()), reverse=True
-        )
+        result[k].append(_Outline(shapes[g], local_index[group == label], float(occupied[label])))
     return result
 
 
@@ -340,38 +301,6 @@ def _occupied_for_ties(
         comps = np.isin(labels[v0:v1, u0:u1], np.nonzero(root == label)[0])
         occupied[label] = np.count_nonzero(mask[v0:v1, u0:u1][comps])
     return occupied
-
-
-def _polygons(raws: list[np.ndarray], simplify_px: float = 0.25) -> list[np.ndarray]:
-    """findContours outputs (tile pixels) -> (m, 2) float polygons, as ``outline_groups``
-    makes them: positive area, moved half a pixel out onto the region's edge, simplified."""
-    pts_list = []
-    for raw in raws:
-        pts = raw.reshape(-1, 2).astype(float)
-        if cv2.contourArea(raw.astype(np.int32), oriented=True) < 0:
-            pts = pts[::-1]
-        pts_list.append(pts)
-    lengths = np.array([len(p) for p in pts_list])
-    allpts = np.concatenate(pts_list)
-    starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
-    size = np.repeat(lengths, lengths)
-    local = np.arange(allpts.shape[0]) - starts
-    tangent = allpts[starts + (local + 2) % size] - allpts[starts + (local - 2) % size]
-    norm = np.hypot(tangent[:, 0], tangent[:, 1])
-    scale = np.where((norm > 0) & (size >= 5), 0.5 / np.maximum(norm, 1e-12), 0.0)
-    moved = allpts + np.column_stack([tangent[:, 1] * scale, -tangent[:, 0] * scale])
-    out = []
-    for pts in np.split(moved, np.cumsum(lengths)[:-1]):
-        if pts.shape[0] < 3:  # a tiny blob: use its pixel box
-            lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
-            out.append(np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]]))
-            continue
-        if simplify_px > 0:
-            approx = cv2.approxPolyDP(pts.astype(np.float32).reshape(-1, 1, 2), simplify_px, True)
-            if approx.shape[0] >= 3:
-                pts = approx.reshape(-1, 2).astype(float)
-        out.append(pts)
-    return out
 
 
 def _interp_rows(t: np.ndarray, s: list[np.ndarray], values: list[np.ndarray]) -> np.ndarray:

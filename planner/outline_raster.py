@@ -254,7 +254,12 @@ def polygons(edges: list[tuple[np.ndarray, np.ndarray]], simplify_px: float) -> 
     return out
 
 
-def rank(size: np.ndarray, occupied: np.ndarray, polygons: list[np.ndarray]) -> np.ndarray:
+def rank(
+    size: np.ndarray,
+    occupied: np.ndarray,
+    polygons: list[np.ndarray],
+    tile: np.ndarray | None = None,
+) -> np.ndarray:
     """Order of the groups: most particles first, then most occupied pixels, then the
     leftmost polygon (stable, like ``sorted``).
 
@@ -262,16 +267,22 @@ def rank(size: np.ndarray, occupied: np.ndarray, polygons: list[np.ndarray]) -> 
         size: int (g,) particles per group.
         occupied: (g,) occupied pixels per group (only compared where sizes tie).
         polygons: the g polygons (m, 2), pixels.
+        tile: int (g,) scene of each group on a mosaic (ranked scene by scene, scenes in
+            ascending order), or None for one scene.
 
     Returns:
         int (g,) indices, first group first.
     """
-    order = np.lexsort((-occupied, -size))
+    keys = (-occupied, -size) if tile is None else (-occupied, -size, tile)
+    order = np.lexsort(keys)
     ranked_size, ranked_occupied = size[order], occupied[order]
     same = (ranked_size[1:] == ranked_size[:-1]) & (ranked_occupied[1:] == ranked_occupied[:-1])
+    if tile is not None:
+        ranked_tile = tile[order]
+        same &= ranked_tile[1:] == ranked_tile[:-1]
     if np.any(same):  # ties: the leftmost outline first
         lengths = [p.shape[0] for p in polygons]
         starts = np.cumsum(lengths) - lengths
         left = np.minimum.reduceat(np.concatenate(polygons)[:, 0], starts)
-        order = np.lexsort((left, -occupied, -size))
+        order = np.lexsort((left, *keys))
     return order
