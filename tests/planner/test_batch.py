@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 import planner.batch as batch_mod
 from planner.batch import InvalidScene, link_pairs_batch, scenes_from_particles
+from planner.batch.layout import validate_batch
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.outline import link_pairs
 from planner.scene import Scene, scene_from_particles
@@ -201,7 +202,7 @@ def test_inputs_are_not_modified():
 
 def test_wide_scene_has_its_own_pixel_radius():
     wide = np.vstack([hex_pile(20, R), hex_pile(20, R) + [5.0, 0.0]])
-    geometry = batch_mod._validate([hex_pile(20, R), wide], R, 5, 64, 3, 8.0)
+    geometry = validate_batch([hex_pile(20, R), wide], R, 5, 64, 3, 8.0)
     assert geometry.radius_px[0] == 8.0
     assert 1.0 < geometry.radius_px[1] < 8.0
     assert len(batch_mod._canvases(geometry)) == 2
