@@ -14,9 +14,9 @@ release"):
 6. target: with several groups of ``min_group_particles`` or more, with
    ``clear_residue_first`` (off by default) a smaller group that is already near the gate
    and compact first (the flanks a push leaves beside the opening go through before the
-   main group is pushed again), else the outlying one (centroid
-   farthest from the gate, ties to the larger group: the rearmost group is herded up to
-   the others, as ``planner.pipeline.plan_scene`` orders them), else the main group;
+   main group is pushed again), else the outlying one (centroid farthest from the gate,
+   ties to the larger group: the rearmost group is herded up to the others, as
+   ``planner.pipeline.plan_scene`` orders them), else the main group;
    ``herd`` it while it is far from the gate or loose (cohesiveness below the threshold),
    ``push`` it when it is close and compact.
 """
@@ -111,10 +111,11 @@ def target_group(groups: tuple[GroupNode, ...], settings: RuleSettings) -> Group
     big = [g for g in groups if g.particle_count >= settings.min_group_particles]
     if not big:
         return groups[0]
-    largest = max(g.particle_count for g in big)
-    residues = [g for g in big if g.particle_count < largest and _ready(g, settings)]
-    if settings.clear_residue_first and residues:
-        return min(residues, key=lambda g: (g.particle_count, g.distance_to_gate_m, g.index))
+    if settings.clear_residue_first:
+        largest = max(g.particle_count for g in big)
+        residues = [g for g in big if g.particle_count < largest and _ready(g, settings)]
+        if residues:
+            return min(residues, key=lambda g: (g.particle_count, g.distance_to_gate_m, g.index))
     return min(big, key=lambda g: (-g.distance_to_gate_m, -g.particle_count, g.index))
 
 
