@@ -44,6 +44,8 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from planner.synthetic import hex_pile
+
 ROOT = Path(__file__).resolve().parents[1]
 GATE_WALLS = [[[0.2, 0.075], [0.2, 0.28]], [[0.2, -0.28], [0.2, -0.075]]]
 RADIUS = 0.0065
@@ -51,16 +53,7 @@ RADIUS = 0.0065
 
 def pile(n: int, radius: float, centre: tuple[float, float]) -> np.ndarray:
     """``n`` touching particles on a hexagonal grid around ``centre`` (metres)."""
-    d = 2 * radius
-    k = int(np.ceil(np.sqrt(n))) + 2
-    pts = np.array(
-        [
-            [d * (i + 0.5 * (j % 2)), d * j * np.sqrt(3) / 2]
-            for i in range(-k, k + 1)
-            for j in range(-k, k + 1)
-        ]
-    )
-    pts = pts[np.argsort(np.linalg.norm(pts, axis=1), kind="stable")[:n]]
+    pts = hex_pile(n, radius)
     return pts - pts.mean(axis=0) + np.asarray(centre)
 
 

@@ -1,6 +1,7 @@
 """Deterministic synthetic top-down images: coloured discs on a grey table, centres known.
 
-Used by the perception tests, the service's tests and the early demo. Same arguments, same
+Used by the perception tests, the service's tests and the early demo; ``hex_pile`` gives
+the centres of a compact pile for tests and benchmarks of the sim-state path. Same arguments, same
 image: every random choice comes from ``numpy.random.default_rng(seed)``.
 
 The discs are drawn anti-aliased at sub-pixel centres (each pixel blends the disc colour by
@@ -49,6 +50,22 @@ class SyntheticImage:
     image: np.ndarray
     centres_px: np.ndarray
     radius_px: float
+
+
+def hex_pile(n: int, radius: float) -> np.ndarray:
+    """The ``n`` points of a hexagonal grid of touching discs nearest the origin: a compact
+    pile, (n, 2), in the units of ``radius`` (centre spacing 2 * radius; ties kept in grid
+    order, so the same arguments give the same points)."""
+    d = 2 * radius
+    k = int(np.ceil(np.sqrt(n))) + 2
+    grid = np.array(
+        [
+            [d * (i + 0.5 * (j % 2)), d * j * math.sqrt(3) / 2]
+            for i in range(-k, k + 1)
+            for j in range(-k, k + 1)
+        ]
+    )
+    return grid[np.argsort(np.linalg.norm(grid, axis=1), kind="stable")[:n]]
 
 
 def _hsv_to_rgb(h_deg: float, s: float, v: float) -> tuple[int, int, int]:

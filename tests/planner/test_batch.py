@@ -15,6 +15,7 @@ from planner.batch.layout import validate_batch
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.outline import link_pairs
 from planner.scene import Scene, scene_from_particles
+from planner.synthetic import hex_pile as synthetic_hex_pile
 
 R = 0.0065  # particle radius, metres
 
@@ -91,17 +92,9 @@ def test_batch_equals_single_scenes_per_scene_options(seed, count):
 
 
 def hex_pile(n: int, radius: float, jitter: float = 0.0, seed: int = 0) -> np.ndarray:
-    d = 2 * radius
-    k = int(np.ceil(np.sqrt(n))) + 2
-    grid = np.array(
-        [
-            [d * (i + 0.5 * (j % 2)), d * j * math.sqrt(3) / 2]
-            for i in range(-k, k + 1)
-            for j in range(-k, k + 1)
-        ]
+    return synthetic_hex_pile(n, radius) + np.random.default_rng(seed).normal(
+        scale=jitter, size=(n, 2)
     )
-    order = np.argsort(np.linalg.norm(grid, axis=1), kind="stable")
-    return grid[order[:n]] + np.random.default_rng(seed).normal(scale=jitter, size=(n, 2))
 
 
 def test_one_group_per_scene_batch_of_piles():

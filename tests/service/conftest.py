@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from PIL import Image, ImageDraw
 
+from planner.synthetic import hex_pile
+
 # Starlette's TestClient warns that it wants httpx2; the installed httpx works.
 warnings.filterwarnings("ignore", message=".*httpx2.*")
 
@@ -65,16 +67,8 @@ def client(make_client: Callable[..., TestClient]) -> TestClient:
 
 def pile(n: int = 140, radius: float = 0.0065, seed: int = 0) -> np.ndarray:
     """A compact hexagonal pile of ``n`` touching particles (metres), centred near the origin."""
-    pts = []
-    d = 2 * radius
-    k = int(np.ceil(np.sqrt(n))) + 2
-    for i in range(-k, k + 1):
-        for j in range(-k, k + 1):
-            pts.append([d * (i + 0.5 * (j % 2)), d * j * np.sqrt(3) / 2])
-    pts_arr = np.array(pts)
-    order = np.argsort(np.linalg.norm(pts_arr, axis=1), kind="stable")
     rng = np.random.default_rng(seed)
-    return pts_arr[order[:n]] + rng.normal(scale=1e-5, size=(n, 2)) - [0.05, 0.0]
+    return hex_pile(n, radius) + rng.normal(scale=1e-5, size=(n, 2)) - [0.05, 0.0]
 
 
 def disc_image(
