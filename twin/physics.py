@@ -16,13 +16,24 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   closed-loop episodes delivered the same (seeds 0 and 5: 88/89 and 130/130). 1/160 s
   (4.5x) let candies overlap by up to 5.8 mm, 1/120 s changed the deliveries (33 instead
   of 23 particles per push). Rejected on the way (same scene, same run): 7-8 solver
-  iterations (1.1x, more overlap), split impulse off (1.03x), ERP 0.2 (1.08x), a 5 mm
-  contact-breaking threshold (no gain), cone friction off (1.35x, but it delivered 58
-  instead of 35 particles per push), and candies modelled as non-rolling sliders (rolling
-  friction off, 1000x tilt inertia: 4.1-4.5x, a flick slid exactly the Coulomb distance,
-  but the closed loop pushed a third of the candies off the table at seed 0 - the
-  strategies' margins were set with the rolling-resistance material). Sleeping is enabled
-  (resting particles far from the tool cost nothing); it did not change any outcome.
+  iterations (1.1x, more overlap), split impulse off (1.03x), ERP 0.2 (1.08x), cone
+  friction off (1.35x, but it delivered 58 instead of 35 particles per push), and candies
+  modelled as non-rolling sliders (rolling friction off, 1000x tilt inertia: 4.1-4.5x, a
+  flick slid exactly the Coulomb distance, but the closed loop pushed a third of the
+  candies off the table at seed 0 - the strategies' margins were set with the
+  rolling-resistance material). Sleeping is enabled (resting particles far from the tool
+  cost nothing); it did not change any outcome. A solver residual threshold of 1e-5 or
+  1e-4 (1.04x, 1.00x: within the noise) and rolling/spinning friction moved from the
+  particles onto the table so candy-candy contacts drop their rolling rows (1.05x, and
+  fewer deliveries) were not worth it.
+- contact-breaking threshold 5 mm instead of PyBullet's 20 mm: ~1.4x (5 seeds, same run:
+  1.42x; 2 mm gave 1.49x). Bullet widens every AABB by this threshold, so at 20 mm each
+  13 mm candy's box overlaps two rings of neighbours and the broadphase creates, sorts and
+  narrow-phase tests all those pairs every step. 5 mm still exceeds what a candy travels in
+  one step below 0.9 m/s (the tool moves 0.28 mm per step). Particles delivered per push
+  [25, 47, 27, 41, 48] against [23, 45, 28, 38, 46] at 20 mm (seeds 0-4), largest overlap
+  3.3 against 3.7 mm, a flicked candy stops after 3.05 against 2.96 cm, and the resting
+  pile is the same (centres 6.49 mm above the table, closest pair 13.47 mm apart).
 - table, gate and box stay fixed-base multibodies: loading them in maximal coordinates was
   ~1.24x faster but delivered ~10 more particles per push (another contact path), rejected.
 - spheres, not cylinders: discs cost about 2x per step with a tool in contact (NOTES.md
@@ -30,7 +41,8 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   spheres stop like discs instead of rolling away.
 
 ``pybullet_defaults()`` is the baseline the benchmark compares against (PyBullet 3.2.7
-defaults: 240 Hz, 50 solver iterations, reduced coordinates, no sleeping), on the same scene.
+defaults: 240 Hz, 50 solver iterations, reduced coordinates, no sleeping, 20 mm
+contact-breaking threshold), on the same scene.
 
 Material values (candies: sugar-coated, about 1.5 g, on a laminated table): lateral friction
 0.4 (sugar shell on laminate slides, but a pushed pile does not flow like a liquid; Bullet
@@ -97,7 +109,7 @@ class PhysicsSettings:
     enable_sleeping: bool = True
     sleep_threshold_mps: float = 0.04
     solver_residual_threshold: float = 1e-7
-    contact_breaking_threshold_m: float | None = None
+    contact_breaking_threshold_m: float | None = 0.005
     deterministic_pairs: bool | None = None
     particle_shape: str = "sphere"
     particle_density_kgpm3: float = 1300.0
@@ -170,6 +182,7 @@ class PhysicsSettings:
             solver_iterations=50,
             maximal_coordinates=False,
             enable_sleeping=False,
+            contact_breaking_threshold_m=None,
         )
 
     def with_changes(self, **changes: object) -> PhysicsSettings:
