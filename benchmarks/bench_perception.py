@@ -9,7 +9,11 @@ OpenCV limited to one thread, this prints the median wall time of
 * the stages on their own, and the sim-state path on the same pile (no image);
 * the Fourier step against pyefd's elliptic Fourier descriptors (order 5) on the same
   contour, measured alternately in the same run, as a ratio, with the IoU of the two
-  reconstructions as a sanity check.
+  reconstructions as a sanity check;
+* the same chain on frames of the twin's top-down camera (140 candies in the cell's
+  ``blob``, ``subgroups`` and ``string`` layouts; skipped without pybullet). The synthetic
+  pile is the harder scene: 31 groups spread over 60 % of the frame, where the cell's
+  layouts keep a pile within a quarter of it.
 
 Run: ``.venv/bin/python benchmarks/bench_perception.py [--repeats 300] [--particles 140]``.
 """
@@ -76,6 +80,27 @@ def iou(a: np.ndarray, b: np.ndarray, shape: tuple[int, int]) -> float:
     cv2.fillPoly(ma, [np.rint(a).astype(np.int32)], 1)
     cv2.fillPoly(mb, [np.rint(b).astype(np.int32)], 1)
     return float((ma & mb).sum() / max((ma | mb).sum(), 1))
+
+
+def twin_frames(settings: SegmentationSettings, repeats: int) -> None:
+    """The chain on rendered frames of the twin's camera, 140 candies per layout."""
+    try:
+        from twin.cell import CellConfig, HerdingCell
+    except ImportError:
+        print("twin frames: skipped (pybullet is not installed)")
+        return
+    frames = {}
+    for layout in ("blob", "subgroups", "string"):
+        with HerdingCell(CellConfig(particles=140, layout=layout)) as cell:
+            cell.reset(seed=0)
+            frames[layout] = cell.render()
+    timings = medians_ms([lambda f=f: chain(f, settings) for f in frames.values()], repeats)
+    for (layout, frame), (wall, cpu) in zip(frames.items(), timings, strict=True):
+        d = detect_particles(frame, settings)
+        print(
+            f"chain on a twin frame, {layout:9s}: {wall:6.3f} ms wall {cpu:6.3f} ms cpu "
+            f"({d.centres_px.shape[0]} particles found, ROI {d.roi[2]}x{d.roi[3]} px)"
+        )
 
 
 def main() -> None:
@@ -152,6 +177,7 @@ def main() -> None:
         f"{statistics.median(theirs) / statistics.median(ours):.2f}x; "
         f"IoU of the two reconstructions {iou(fc.sample(400), efd, shape):.4f}"
     )
+    twin_frames(estimated, r)
     end_load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average at the end {end_load:.1f}")
 
