@@ -155,7 +155,10 @@ class EvaluationRequest(BaseModel):
         Annotated[StrictInt, Field(ge=0, le=2**31)], Annotated[StrictInt, Field(ge=0, le=2**31)]
     ]
     strategies: list[Strategy] = Field(
-        default_factory=_default_strategies, min_length=1, max_length=5
+        default_factory=_default_strategies,
+        min_length=1,
+        max_length=5,
+        json_schema_extra={"uniqueItems": True},
     )
     particles: tuple[
         Annotated[StrictInt, Field(ge=1, le=2000)], Annotated[StrictInt, Field(ge=1, le=2000)]
