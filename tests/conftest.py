@@ -23,9 +23,11 @@ SPEC_REPORT_FIELDS = (
 )
 """The fields every report.json / eval row has, copied from ../shared/spec/README.md."""
 
-settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
-if os.environ.get("CI"):
-    settings.load_profile("ci")
+# no deadline anywhere: tests never assert wall-clock times, and a slow example on a
+# loaded 2-core machine must not fail a run
+settings.register_profile("local", deadline=None)
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True, deadline=None)
+settings.load_profile("ci" if os.environ.get("CI") else "local")
 
 
 @pytest.fixture
