@@ -280,9 +280,15 @@ class ArmRig:
         return above, down
 
     def _plan_stroke(self, arm: str, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint trajectories of the transit to above ``poses[0]`` (with the drop) and of the
+        stroke. The transit unwinds wrist 3 to within +-pi of zero (the tool only spins about
+        its own axis), so the stroke's heading changes cannot run it into its +-2 pi limit,
+        where the nearest IK solution would jump to another branch."""
         start = poses[0]
         above = np.array([start[0], start[1], TRANSIT_Z_M, start[3]])
-        transit = self._to(arm, above)
+        q_ref = self.q[arm].copy()
+        q_ref[5] = (q_ref[5] + np.pi) % (2 * np.pi) - np.pi
+        transit = joint_move(self.q[arm], self.kin[arm].solve(above, q_ref), self._dt)
         drop = self._vertical(arm, start[:2], start[3], TRANSIT_Z_M, start[2], transit[-1])
         stroke_q = self.kin[arm].cartesian(poses, drop[-1])
         check_speed(stroke_q, self._dt, arm)

@@ -27,7 +27,14 @@ from planner.workspace import Workspace, default_workspace
 from twin import world
 from twin.arms import TRANSIT_Z_M, ArmRig, arms_reaching
 from twin.camera import CameraSpec, TopDownCamera
-from twin.errors import InvalidConfig, InvalidOption, NotReset, UnknownAction, UnknownArm
+from twin.errors import (
+    InvalidConfig,
+    InvalidOption,
+    NotReset,
+    TwinError,
+    UnknownAction,
+    UnknownArm,
+)
 from twin.motion import MotionSettings, densify, stroke, validate_path
 from twin.physics import PhysicsSettings
 from twin.scenarios import LAYOUTS, make_layout
@@ -237,6 +244,22 @@ class HerdingCell:
         pts, _ = validate_path(path, headings, cfg.workspace, cfg.motion)
         return arms_reaching(densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M))
 
+    def stroke_refusal(self, action: Herd | Push) -> str | None:
+        """Why ``step`` would refuse the herd/push ``action``, or None when it would run.
+
+        Checks the path and, in ``arms`` mode, plans the arm's whole stroke (reach, joint
+        limits and speeds) without moving anything; whether the arm holds its tool is not
+        checked, so a motion can be planned for the arm that is to take its tool next.
+        """
+        self._check_ready()
+        assert self._rig is not None
+        try:
+            arm, poses = self._stroke_poses(action)
+            self._rig.check_reachable(arm, poses)
+        except TwinError as exc:
+            return str(exc)
+        return None
+
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""
         self._check_ready()
@@ -280,16 +303,22 @@ class HerdingCell:
             self._client.stepSimulation()
         self._steps += n
 
-    def _stroke(self, action: Herd | Push) -> float:
-        cfg, rig = self.config, self._rig
-        assert rig is not None
+    def _stroke_poses(self, action: Herd | Push) -> tuple[str, np.ndarray]:
+        """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``."""
+        cfg = self.config
         arm = self._arm(action.arm)
         path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
-        rig.require_tool(arm)
         ph = cfg.physics
         poses = stroke(
             path, headings, ph.tool_speed_mps, ph.lower_speed_mps, ph.time_step_s, cfg.motion
         )
+        return arm, poses
+
+    def _stroke(self, action: Herd | Push) -> float:
+        rig = self._rig
+        assert rig is not None
+        arm, poses = self._stroke_poses(action)
+        rig.require_tool(arm)
         rig.check_reachable(arm, poses)
         lag = rig.follow(arm, poses)
         rig.park(arm)

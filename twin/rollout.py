@@ -21,6 +21,7 @@ import numpy as np
 from planner.action_tree import TreeSettings
 from planner.errors import InvalidInput, PlannerError
 from planner.mpc import MPCRefiner, MPCSettings
+from planner.tasks.actions import ARMS, Grasp
 from planner.tasks.base import Decision, decision_to_action
 from planner.tasks.factory import TaskPlannerSettings, make_task_planner, make_vision_check
 from planner.tasks.knowledge_graph import observe
@@ -54,6 +55,10 @@ so this leaves a 2 mm gap at the face, too narrow for a 13 mm candy to be pinche
 RULE_PARAM_PREFIX = "rules."
 """Episode params named ``rules.<field>`` set that field of the task planner's
 ``RuleSettings`` (e.g. ``sheepdog eval --param rules.clear_residue_first=false``)."""
+
+MAX_REFUSALS = 3
+"""Consecutive actions the cell may refuse before the episode stops (the world is unchanged by
+a refusal, so the same decision would be refused again until the budget ran out)."""
 
 MPC_DEADLINE_S = 10.0
 """Outer deadline of one refinement, only a safety net: the loop's MPC stops by iteration
@@ -175,18 +180,22 @@ class EpisodeRunner:
                 workspace=cell.workspace,
             )
             obs = cell.observe(render=True)
+            refusals = 0
             for _ in range(cfg.max_actions):
                 seen = self._see(cell, obs)
                 observations.append(_record(cell, obs, seen, cfg.record_frames))
                 if cell.sim_time_s >= cfg.max_sim_time_s:
                     stop_reason = "budget: sim time"
                     break
-                decision, state, record, obs = self._act(cell, obs, seen, state, total)
+                decision, state, records, obs, refused = self._act(cell, obs, seen, state, total)
                 if decision.action == DONE:
                     stop_reason = "done"
                     break
-                if record is not None:
-                    actions.append(record)
+                actions.extend(records)
+                refusals = refusals + 1 if refused else 0
+                if refused and refusals >= MAX_REFUSALS:
+                    stop_reason = f"refused: {refused}"
+                    break
                 if progress is not None:
                     progress(int(np.sum(obs.in_box)), total)
             else:
@@ -210,8 +219,14 @@ class EpisodeRunner:
 
     def _act(
         self, cell: HerdingCell, obs: Any, seen: Perceived, state: TaskState, total: int
-    ) -> tuple[Decision, TaskState, ActionRecord | None, Any]:
-        """Decide, plan and execute one action; returns the new observation."""
+    ) -> tuple[Decision, TaskState, list[ActionRecord], Any, str | None]:
+        """Decide, plan and execute one action (in ``arms`` mode preceded by a tool handover
+        when only the other arm reaches the planned path).
+
+        Returns:
+            (decision, new task state, records of the executed actions, new observation,
+            the cell's refusal message or None).
+        """
         ws = cell.workspace
         in_box = int(np.sum(obs.in_box))
         scene = seen.scene
@@ -225,7 +240,7 @@ class EpisodeRunner:
         decision = self.task_planner.decide(graph)
         state = graph.state
         if decision.action == DONE:
-            return decision, state, None, obs
+            return decision, state, [], obs, None
         motion = None
         if decision.action in ("herd", "push") and (scene is None or not scene.groups):
             decision = Decision("check", reason="nothing visible to move", source=decision.source)
@@ -246,35 +261,88 @@ class EpisodeRunner:
                 log.warning("no motion for %s: %s", decision.action, exc)
                 decision = Decision("check", reason=f"planning failed: {exc}", source="rules")
         action = motion.action if motion is not None else decision_to_action(decision)
-        check_count = None
-        if action.name == "check":
-            check_count = self._check_count(obs, seen)
-        after = apply_action(action, state, check_count=check_count)  # validates first
-        before_sim = cell.sim_time_s
+        records: list[ActionRecord] = []
         try:
+            if action.name in ("herd", "push") and cell.config.mode == "arms":
+                action, state, obs = self._hand_over(cell, action, state, obs, total, records)
+            check_count = None
+            if action.name == "check":
+                check_count = self._check_count(obs, seen)
+            after = apply_action(action, state, check_count=check_count)  # validates first
+            before_sim, in_box = cell.sim_time_s, int(np.sum(obs.in_box))
             cell.step(action)
-        except TwinError as exc:  # e.g. a path the holding arm cannot reach (arms mode)
+        except TwinError as exc:  # e.g. a path no arm can reach (arms mode)
             log.warning("%s refused by the cell: %s", action.name, exc)
-            return Decision("check", reason=f"refused: {exc}"), state, None, obs
+            return Decision("check", reason=f"refused: {exc}"), state, records, obs, str(exc)
         state = after
         obs = cell.observe(render=True)
-        record = ActionRecord(
-            action=action.name,
-            arm=getattr(action, "arm", None),
-            reason=decision.reason,
-            source=decision.source,
-            sim_time_s=cell.sim_time_s - before_sim,
-            on_table_before=total - in_box,
-            delivered=int(np.sum(obs.in_box)) - in_box,
-            path=None if motion is None else np.asarray(motion.action.path),
-            candidates=() if motion is None else motion.candidates,
-            selected=None if motion is None else motion.selected,
-            mpc_status=None if motion is None or motion.refined is None else motion.refined.status,
-            mpc_solve_s=None
-            if motion is None or motion.refined is None
-            else float(motion.refined.solve_time_s),
+        records.append(
+            ActionRecord(
+                action=action.name,
+                arm=getattr(action, "arm", None),
+                reason=decision.reason,
+                source=decision.source,
+                sim_time_s=cell.sim_time_s - before_sim,
+                on_table_before=total - in_box,
+                delivered=int(np.sum(obs.in_box)) - in_box,
+                path=None if motion is None else np.asarray(motion.action.path),
+                candidates=() if motion is None else motion.candidates,
+                selected=None if motion is None else motion.selected,
+                mpc_status=None
+                if motion is None or motion.refined is None
+                else motion.refined.status,
+                mpc_solve_s=None
+                if motion is None or motion.refined is None
+                else float(motion.refined.solve_time_s),
+            )
         )
-        return decision, state, record, obs
+        return decision, state, records, obs, None
+
+    def _hand_over(
+        self,
+        cell: HerdingCell,
+        action: Any,
+        state: TaskState,
+        obs: Any,
+        total: int,
+        records: list[ActionRecord],
+    ) -> tuple[Any, TaskState, Any]:
+        """``arms`` mode: when the chosen arm's UR3 cannot execute a herd/push stroke
+        (``HerdingCell.stroke_refusal``: reach, joint limits, joint speeds) and another's
+        can, that arm does the motion, taking its own tool from its rack first if it holds
+        none (one recorded ``grasp``; the first arm keeps its tool, as tools go back only
+        once a check found the table clear). Returns the (possibly reassigned) action, the
+        state and the observation; a stroke no arm can execute is left for the cell to
+        refuse. When the cell refuses the grasp, ``records`` is empty and nothing changed."""
+        if cell.stroke_refusal(action) is None:
+            return action, state, obs
+        able = [
+            arm
+            for arm in ARMS
+            if arm != action.arm and cell.stroke_refusal(replace(action, arm=arm)) is None
+        ]
+        if not able:
+            return action, state, obs
+        other = next((arm for arm in able if state.holds(arm)), able[0])
+        if not state.holds(other):
+            grasp = Grasp(other)
+            after = apply_action(grasp, state)  # validates before the cell moves
+            before_sim, in_box = cell.sim_time_s, int(np.sum(obs.in_box))
+            cell.step(grasp)
+            state, obs = after, cell.observe(render=True)
+            records.append(
+                ActionRecord(
+                    action="grasp",
+                    arm=other,
+                    reason=f"the {action.arm} arm cannot reach the planned {action.name}; "
+                    f"the {other} arm can",
+                    source="rollout",
+                    sim_time_s=cell.sim_time_s - before_sim,
+                    on_table_before=total - in_box,
+                    delivered=int(np.sum(obs.in_box)) - in_box,
+                )
+            )
+        return replace(action, arm=other), state, obs
 
 
 def with_rule_params(

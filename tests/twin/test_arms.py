@@ -110,6 +110,43 @@ def test_arms_mode_rejects_unreachable_stroke_unchanged(make_cell, state_of):
         np.testing.assert_array_equal(cell._rig.q[arm], q0[arm])
 
 
+def test_stroke_refusal_says_why_and_moves_nothing(make_cell, state_of):
+    near_left_base = np.array([[-0.10, 0.10], [-0.06, 0.12]])
+    off_table = np.array([[0.0, 0.0], [0.0, 0.5]])
+    arms = make_cell(mode="arms")
+    arms.reset(seed=0)
+    before = state_of(arms)
+    assert "left arm cannot reach" in arms.stroke_refusal(Herd("left", near_left_base))
+    assert arms.stroke_refusal(Herd("right", near_left_base)) is None  # no tool held: still planned
+    assert "leaves the table" in arms.stroke_refusal(Push("right", off_table))
+    np.testing.assert_array_equal(state_of(arms), before)
+    kinematic = make_cell()
+    kinematic.reset(seed=0)
+    assert kinematic.stroke_refusal(Herd("left", near_left_base)) is None
+    assert "leaves the table" in kinematic.stroke_refusal(Push("left", off_table))
+
+
+@pytest.mark.parametrize("turn", [2.5, -2.5])
+def test_stroke_planning_unwinds_wrist_3(make_cell, turn):
+    """With wrist 3 wound up by a full turn (the same pose, 0.12 rad from its +2 pi limit,
+    as earlier strokes can leave it), a stroke that turns the tool either way still plans:
+    the transit unwinds the wrist instead of the stroke's IK running into the limit and
+    jumping to another solution branch at an impossible joint speed."""
+    cell = make_cell(mode="arms")
+    cell.reset(seed=0)
+    cell.step(Grasp("right"))
+    rig = cell._rig
+    q = rig.q["right"].copy()
+    q[5] += 2 * np.pi
+    assert 2 * np.pi - 0.2 < q[5] < 2 * np.pi
+    rig._set_q("right", q)
+    path = np.array([[0.08, -0.06], [0.14, -0.06], [0.16, 0.0]])
+    assert cell.stroke_refusal(Herd("right", path, np.array([0.0, 0.0, turn]))) is None
+    transit, stroke_q = rig._plan
+    assert abs(transit[-1][5]) <= np.pi + 0.05
+    assert np.all(np.abs(stroke_q) <= JOINT_LIMIT_RAD)
+
+
 def test_arms_mode_grasp_and_release_use_the_rack(make_cell):
     cell = make_cell(mode="arms")
     obs, _ = cell.reset(seed=0)

@@ -103,3 +103,33 @@ def test_demo_command_writes_report_summary_and_video(tmp_path):
 )
 def test_demo_bad_arguments_exit_two(argv, tmp_path):
     assert main([*argv, "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.slow
+def test_arms_mode_hands_a_motion_to_the_arm_that_can_reach_it():
+    # seed 0 (near_wall): the rules pick the left arm, whose UR3 cannot reach the first herd
+    row = run_episode(0, "herd", 140, {"mode": "arms", "max_actions": 2})
+    trace = [(a["action"], a["arm"]) for a in row["action_trace"]]
+    assert trace[:3] == [("grasp", "left"), ("grasp", "right"), ("herd", "right")]
+    assert "left arm cannot reach" in row["action_trace"][1]["reason"]
+    assert row["action_trace"][1]["source"] == "rollout"
+
+
+def test_an_action_the_cell_keeps_refusing_ends_the_episode(monkeypatch):
+    from planner.tasks.actions import Herd, Push
+    from twin.cell import HerdingCell
+    from twin.errors import UnreachablePose
+    from twin.rollout import MAX_REFUSALS
+
+    step = HerdingCell.step
+
+    def refusing(self, action):
+        if isinstance(action, Herd | Push):
+            raise UnreachablePose("no arm can follow this path")
+        return step(self, action)
+
+    monkeypatch.setattr(HerdingCell, "step", refusing)
+    result = EpisodeRunner(EpisodeConfig(seed=3, particles=74, max_actions=20)).run()
+    assert result.row["stop_reason"] == "refused: no arm can follow this path"
+    assert [a["action"] for a in result.row["action_trace"]] == ["grasp"]
+    assert len(result.observations) == 1 + MAX_REFUSALS
