@@ -220,8 +220,8 @@ class EpisodeRunner:
     def _act(
         self, cell: HerdingCell, obs: Any, seen: Perceived, state: TaskState, total: int
     ) -> tuple[Decision, TaskState, list[ActionRecord], Any, str | None]:
-        """Decide, plan and execute one action (in ``arms`` mode preceded by a tool handover
-        when only the other arm reaches the planned path).
+        """Decide, plan and execute one action (in ``arms`` mode handed to the other arm when
+        only that arm's UR3 can execute the planned stroke).
 
         Returns:
             (decision, new task state, records of the executed actions, new observation,
@@ -314,7 +314,8 @@ class EpisodeRunner:
         once a check found the table clear). Returns the (possibly reassigned) action, the
         state and the observation; a stroke no arm can execute is left for the cell to
         refuse. When the cell refuses the grasp, ``records`` is empty and nothing changed."""
-        if cell.stroke_refusal(action) is None:
+        refusal = cell.stroke_refusal(action)
+        if refusal is None:
             return action, state, obs
         able = [
             arm
@@ -334,8 +335,7 @@ class EpisodeRunner:
                 ActionRecord(
                     action="grasp",
                     arm=other,
-                    reason=f"the {action.arm} arm cannot reach the planned {action.name}; "
-                    f"the {other} arm can",
+                    reason=f"handing the {action.name} to the {other} arm: {refusal}",
                     source="rollout",
                     sim_time_s=cell.sim_time_s - before_sim,
                     on_table_before=total - in_box,
