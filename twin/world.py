@@ -101,8 +101,8 @@ def build_static(client, ws: Workspace, physics: PhysicsSettings):
                 lateralFriction=physics.table_friction,
                 restitution=physics.particle_restitution,
             )
-    for a, b in ws.extra_walls:
-        a, b = np.asarray(a, float), np.asarray(b, float)
+    for ends in ws.extra_walls:
+        a, b = (np.asarray(end, float) for end in ends)
         length = float(np.linalg.norm(b - a))
         half = [length / 2, ws.wall_thickness_m / 2, ws.wall_height_m / 2]
         col = client.createCollisionShape(client.GEOM_BOX, halfExtents=half)
