@@ -22,7 +22,7 @@ lint: install
 	$(BIN)/ruff format --check planner twin service clients sheepdog tests benchmarks
 
 typecheck: install
-	$(BIN)/mypy planner service
+	$(BIN)/mypy planner service twin clients sheepdog
 
 pytest: install
 	$(BIN)/python -m pytest -q

@@ -53,8 +53,8 @@ def summary_figure(result: EpisodeResult, path: Path) -> None:
     t = np.array([o.sim_time_s for o in obs])
     fig, axes = plt.subplots(1, 5, figsize=(25, 4.8))
     ax = axes[0]
-    first = next((o for o in obs if o.contour is not None), None)
-    if first is not None:
+    first = next((o for o in obs if o.contour is not None and o.fourier is not None), None)
+    if first is not None and first.contour is not None and first.fourier is not None:
         if first.particles is not None:
             ax.plot(*first.particles.T, ".", color="orange", ms=4, label="particles")
         ax.plot(*_closed(first.contour).T, "b-", lw=1.5, label="expanded contour")
@@ -68,10 +68,10 @@ def summary_figure(result: EpisodeResult, path: Path) -> None:
     ax.set_title("(a) scene, contours, candidate trajectories")
     ax.legend(fontsize=7, loc="lower left")
     ax = axes[1]
-    shapes = [o for o in obs if o.fourier is not None]
+    shapes = [o.fourier for o in obs if o.fourier is not None]
     cmap = plt.get_cmap("viridis")
-    for i, o in enumerate(shapes):
-        ax.plot(*_closed(o.fourier).T, color=cmap(i / max(1, len(shapes) - 1)), lw=1)
+    for i, shape in enumerate(shapes):
+        ax.plot(*_closed(shape).T, color=cmap(i / max(1, len(shapes) - 1)), lw=1)
     ax.plot(*result.gate, "o", color="saddlebrown", ms=10)
     ax.set_aspect("equal")
     ax.set_title("(b) shape evolution (Fourier contour)")
@@ -139,8 +139,9 @@ def overlay(
         draw(o.contour, (0, 0, 255), True, 2)
     if o.fourier is not None:
         draw(o.fourier, (0, 200, 0), True, 1)
-    if i < len(result.actions) and result.actions[i].path is not None:
-        draw(result.actions[i].path, (255, 200, 0), False, 2)
+    path = result.actions[i].path if i < len(result.actions) else None
+    if path is not None:
+        draw(path, (255, 200, 0), False, 2)
     g = np.round(table_to_pixels(H_table_pixel, result.gate[None])).astype(int)[0]
     cv2.circle(img, (int(g[0]), int(g[1])), 6, (140, 70, 20), -1)
     return img
