@@ -247,12 +247,19 @@ class HerdingCell:
     def stroke_refusal(self, action: Herd | Push) -> str | None:
         """Why ``step`` would refuse the herd/push ``action``, or None when it would run.
 
-        Checks the path and, in ``arms`` mode, plans the arm's whole stroke (reach, joint
-        limits and speeds) without moving anything; whether the arm holds its tool is not
-        checked, so a motion can be planned for the arm that is to take its tool next.
+        Checks the arm and the path and, in ``arms`` mode, plans the arm's whole stroke
+        (reach, joint limits and speeds) without moving anything; whether the arm holds its
+        tool is not checked, so a motion can be planned for the arm that is to take its tool
+        next.
+
+        Raises:
+            UnknownAction: ``action`` is not a ``Herd`` or ``Push``.
+            NotReset: before ``reset`` or after ``close``.
         """
         self._check_ready()
         assert self._rig is not None
+        if not isinstance(action, Herd | Push):
+            raise UnknownAction(f"stroke_refusal takes a Herd or Push, got {type(action).__name__}")
         try:
             arm, poses = self._stroke_poses(action)
             self._rig.check_reachable(arm, poses)

@@ -12,7 +12,7 @@ from planner.tasks.actions import Grasp, Herd, Push, Release
 from planner.workspace import default_workspace
 from twin.arms import BASE_XYZ, T_TIP_FLANGE, TRANSIT_Z_M, ArmKinematics
 from twin.assets import urdf_path
-from twin.errors import UnreachablePose
+from twin.errors import NotReset, UnknownAction, UnreachablePose
 from twin.kinematics import JOINT_LIMIT_RAD
 
 WS = default_workspace()
@@ -124,6 +124,22 @@ def test_stroke_refusal_says_why_and_moves_nothing(make_cell, state_of):
     kinematic.reset(seed=0)
     assert kinematic.stroke_refusal(Herd("left", near_left_base)) is None
     assert "leaves the table" in kinematic.stroke_refusal(Push("left", off_table))
+
+
+def test_stroke_refusal_rejects_hostile_input(make_cell):
+    cell = make_cell(mode="arms")
+    with pytest.raises(NotReset):
+        cell.stroke_refusal(Herd("left", np.array([[0.0, 0.0], [0.05, 0.0]])))
+    cell.reset(seed=0)
+    # Herd validates its fields; forge bad ones to reach the cell's own checks
+    nan_path = Herd("left", np.array([[0.0, 0.0], [0.05, 0.0]]))
+    object.__setattr__(nan_path, "path", np.array([[0.0, 0.0], [np.nan, 0.0]]))
+    assert "NaN" in cell.stroke_refusal(nan_path)
+    bad_arm = Herd("left", np.array([[0.0, 0.0], [0.05, 0.0]]))
+    object.__setattr__(bad_arm, "arm", "middle")
+    assert "arm must be one of" in cell.stroke_refusal(bad_arm)
+    with pytest.raises(UnknownAction, match="Herd or Push"):
+        cell.stroke_refusal(Grasp("left"))
 
 
 @pytest.mark.parametrize("turn", [2.5, -2.5])
