@@ -74,7 +74,7 @@ def _rotation(q):
 quat = st.tuples(*[st.floats(-1, 1)] * 4).filter(lambda q: np.linalg.norm(q) > 0.2)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(q=quat, t=st.tuples(*[st.floats(-1, 1)] * 3), seed=st.integers(0, 1000))
 def test_rigid_fit_recovers_transform(q, t, seed):
     rng = np.random.default_rng(seed)

@@ -19,7 +19,7 @@ from clients.poses import (
 angles = st.floats(-np.pi, np.pi)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60)
 @given(
     axis=st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)), angle=st.floats(0, np.pi)
 )
@@ -34,7 +34,7 @@ def test_rotvec_matches_rodrigues(axis, angle):
     np.testing.assert_allclose(back, R, atol=1e-7)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(h=angles)
 def test_tool_down_axes(h):
     R = tool_down_matrix(h)
@@ -56,7 +56,7 @@ def test_unwrap_keeps_wrist_turns_small():
     np.testing.assert_allclose(np.mod(u - h, np.pi) % np.pi, 0, atol=1e-9)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(
     yaw=angles,
     tx=st.floats(-0.5, 0.5),

@@ -243,9 +243,7 @@ table_pt = st.tuples(
 )
 
 
-@settings(
-    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
+@settings(max_examples=40, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(pts=st.lists(table_pt, min_size=2, max_size=6), arm=st.sampled_from(["left", "right"]))
 def test_no_pose_outside_the_envelope_is_ever_sent(example_dict, fake_cell, make_config, pts, arm):
     cfg = make_config(example_dict)

@@ -64,7 +64,7 @@ def test_default_k_is_five_and_points_are_particles():
         assert np.min(np.linalg.norm(pts - p, axis=1)) < 1e-12
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(
     seed=st.integers(0, 10_000),
     n=st.integers(1, 60),
@@ -136,7 +136,7 @@ def test_centroids_are_triangle_centroids():
             assert np.allclose(c, (prev[j] + prev[j + 1] + GATE_XY) / 3)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(seed=st.integers(0, 10_000), k=st.integers(2, 8))
 def test_each_level_strictly_closer_to_the_gate(seed, k):
     rng = np.random.default_rng(seed)
@@ -166,7 +166,7 @@ def test_graph_structure():
         )
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30)
 @given(seed=st.integers(0, 10_000), k=st.integers(1, 7))
 def test_candidates_run_from_each_point_to_the_gate_and_are_shortest(seed, k):
     rng = np.random.default_rng(seed)

@@ -64,7 +64,7 @@ def random_scene(rng: np.random.Generator, n: int, radius: float, spread: float)
     return rng.uniform(-half, half, (n, 2)) + rng.uniform(-1.0, 1.0, 2)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(
     seed=st.integers(0, 2**32 - 1),
     count=st.integers(1, 6),
@@ -81,7 +81,7 @@ def test_batch_equals_single_scenes(seed, count, harmonics, samples):
     assert_batch_matches(states, radii, harmonics, samples)
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=15)
 @given(seed=st.integers(0, 2**32 - 1), count=st.integers(1, 4))
 def test_batch_equals_single_scenes_per_scene_options(seed, count):
     rng = np.random.default_rng(seed)

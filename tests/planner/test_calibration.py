@@ -44,7 +44,7 @@ def test_four_points_recover_the_homography():
     np.testing.assert_allclose(fitted, H / H[2, 2], atol=1e-10)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_random_homographies_round_trip(seed):
     rng = np.random.default_rng(seed)

@@ -90,7 +90,7 @@ def _random_polygon(radii):
 polygons = st.lists(st.floats(0.2, 1.0), min_size=5, max_size=16).map(_random_polygon)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(poly=polygons, fill=st.floats(0.0, 1.5), use_fourier=st.booleans())
 def test_cohesion_is_a_fraction(poly, fill, use_fourier):
     area = 0.5 * abs(
@@ -108,7 +108,7 @@ def test_cohesion_is_a_fraction(poly, fill, use_fourier):
     assert c.cohesiveness == pytest.approx(c.density * c.regularity)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30)
 @given(
     poly=polygons,
     theta=st.floats(0, 2 * math.pi),

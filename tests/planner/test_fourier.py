@@ -72,7 +72,7 @@ def test_orientation_is_ccw_whatever_the_input(star_polygon):
     )
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(
     a=st.floats(0.5, 5.0),
     ratio=st.floats(1.0, 3.0),
@@ -104,7 +104,7 @@ def test_reconstruction_error_falls_with_harmonics_on_a_star(star_polygon):
     assert errors[-1] < 0.03
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30)
 @given(
     radii=st.lists(st.floats(0.4, 1.0), min_size=5, max_size=14),
     harmonics=st.integers(3, 20),
@@ -118,7 +118,7 @@ def test_area_and_centroid_match_shapely(radii, harmonics):
     np.testing.assert_allclose(fc.centroid, [curve.centroid.x, curve.centroid.y], atol=1e-4)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25)
 @given(
     theta=st.floats(0, 2 * math.pi),
     dx=st.floats(-50, 50),

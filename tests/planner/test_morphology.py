@@ -42,7 +42,7 @@ def brute_closing(mask: np.ndarray, radius: float) -> np.ndarray:
     return np.where(closed[pad:-pad, pad:-pad], 255, 0).astype(np.uint8)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60)
 @given(
     seed=st.integers(0, 2**32 - 1),
     radius=st.one_of(st.sampled_from([1.0, 1.5, 2.0, 3.0, 6.0, 6.5, 8.0]), st.floats(1.0, 14.0)),

@@ -184,7 +184,7 @@ def test_limits_hold(refiner):
     assert np.allclose(pred, x[1:, :2], atol=1e-7)
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=8)
 @given(
     x=st.floats(-0.2, 0.12),
     y=st.floats(-0.2, 0.2),

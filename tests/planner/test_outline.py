@@ -22,7 +22,7 @@ def brute_pairs(centres: np.ndarray, radius: float) -> set[tuple[int, int]]:
     }
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(
     seed=st.integers(0, 2**32 - 1),
     n=st.integers(1, 700),

@@ -81,7 +81,7 @@ def test_groups_largest_first_with_counts():
     assert any(g.particle_count == 3 and np.allclose(g.particles, small) for g in scene.groups)
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=12)
 @given(seed=st.integers(0, 10_000), n=st.integers(3, 60), spread=st.floats(0.02, 0.08))
 def test_outline_matches_shapely_closing(seed, n, spread):
     rng = np.random.default_rng(seed)

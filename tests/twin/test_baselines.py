@@ -239,9 +239,7 @@ clouds = st.lists(
 ).map(np.array)
 
 
-@settings(
-    max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
+@settings(max_examples=12, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(clouds, st.sampled_from(BASELINES))
 def test_every_motion_stays_on_the_table_or_in_the_opening(
     refiner: MPCRefiner, pts: np.ndarray, name: str

@@ -195,7 +195,7 @@ def test_disc_particles_run_too(make_cell, push_through_gate):
     assert reward >= 0 and obs.particles.shape == (74, 3)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=80)
 @given(st.lists(st.tuples(st.floats(-0.5, 0.4), st.floats(-0.4, 0.4)), min_size=2, max_size=6))
 def test_path_check_agrees_with_independent_geometry(points):
     from shapely.geometry import LineString, box

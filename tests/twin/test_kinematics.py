@@ -53,7 +53,7 @@ def test_urdf_joint_limits_follow_the_ur3_spec():
         assert vel == pytest.approx(np.radians(180 if j < 3 else 360))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60)
 @given(angles)
 def test_ik_returns_the_configuration_it_came_from(q):
     assume(abs(np.sin(q[2])) > 1e-3)  # not stretched straight (elbow singularity)

@@ -26,7 +26,7 @@ def groups(centres: np.ndarray, gap: float) -> list[set[int]]:
     return list(nx.connected_components(g))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25)
 @given(
     seed=st.integers(0, 2**31 - 1),
     n=st.integers(74, 500),

@@ -33,7 +33,7 @@ def shapely_clearance(point, heading):
     return min(bar.distance(LineString(w)) for w in WS.walls)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60)
 @given(
     x=st.floats(0.05, 0.19),
     y=st.floats(-0.25, 0.25),

@@ -167,7 +167,7 @@ state_st = st.builds(
 )
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=80)
 @given(groups=st.lists(group_st, max_size=4), state=state_st)
 def test_rule_decisions_always_pass_validation(cell, groups, state):
     groups = sorted(groups, key=lambda g: -g[0])

@@ -178,7 +178,7 @@ def test_decision_validation_and_conversion():
 KINDS = ("grasp", "herd", "push", "check", "release", DONE)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60)
 @given(
     steps=st.lists(
         st.tuples(

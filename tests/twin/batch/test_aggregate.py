@@ -31,7 +31,7 @@ def test_t_quantiles_match_the_table(df, t):
     assert t_quantile_975(df) == pytest.approx(t, abs=1.5e-3)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50)
 @given(st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=2, max_size=60))
 def test_mean_std_and_interval_agree_with_statistics(xs):
     s = summarize(xs)

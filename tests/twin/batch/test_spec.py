@@ -93,7 +93,7 @@ def test_particle_count_depends_on_the_seed_only():
     assert len(set(counts_a.values())) > 5  # really drawn, not constant
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(lo=st.integers(1, 500), width=st.integers(0, 500), seed=st.integers(0, 2**40))
 def test_particle_counts_stay_in_range(lo, width, seed):
     spec = JobSpec(seeds=(seed, seed + 1), particles=(lo, lo + width))
