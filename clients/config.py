@@ -26,7 +26,7 @@ from clients.config_reader import (
     workspace_table,
 )
 from clients.errors import ConfigError
-from planner.workspace import Workspace
+from planner.workspace import PARTICLE_RANGE, Workspace
 
 #: RTDE rate of each supported model: CB-series 125 Hz, e-Series 500 Hz.
 MODEL_RATE_HZ = {"UR3": 125.0, "UR3e": 500.0}
@@ -291,8 +291,8 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
     w = root.table("twin", optional=True)
     twin = TwinConfig(
         mode=w.choice("mode", ("kinematic", "arms"), default="kinematic"),
-        # the twin's particle range and layouts (twin.cell.PARTICLE_RANGE, twin.scenarios)
-        particles=int(w.number("particles", 74, 500, default=74)),
+        # the twin's particle range and layouts (planner.workspace.PARTICLE_RANGE, twin.scenarios)
+        particles=int(w.number("particles", *PARTICLE_RANGE, default=74)),
         seed=int(w.number("seed", 0, 2**31 - 1, default=0)),
         layout=w.choice("layout", TWIN_LAYOUTS, default="blob"),
     )

@@ -131,7 +131,7 @@ class SafetyGuard:
 
     def _check_ik(self, arm: str, poses: np.ndarray) -> None:
         """Every TCP pose has a joint solution (the flange pose through ``tool.tcp``)."""
-        from twin.kinematics import UR3Kinematics  # numpy only; no pybullet
+        from planner.kinematics import UR3Kinematics  # numpy only; no pybullet
 
         model = self._cfg.arms[arm].model
         kin = UR3Kinematics(**UR_DH[model])

@@ -23,6 +23,10 @@ import numpy as np
 
 from planner.errors import InvalidInput
 
+PARTICLE_RANGE = (74, 500)
+"""Particle counts a scenario may have (inclusive), the one constant the twin, the CLI, the
+robot config and the service validate against."""
+
 
 @dataclass(frozen=True)
 class Workspace:

@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.kinematics import JOINT_LIMIT_RAD, VELOCITY_LIMIT_RADPS, UR3Kinematics
 from twin.assets import urdf_path
 from twin.errors import ToolStateError, UnreachablePose
-from twin.kinematics import JOINT_LIMIT_RAD, VELOCITY_LIMIT_RADPS, UR3Kinematics
 from twin.tools import KinematicTools
 from twin.world import RACK_XY
 

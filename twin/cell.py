@@ -23,7 +23,7 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
-from planner.workspace import Workspace, default_workspace
+from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
 from twin.arms import TRANSIT_Z_M, ArmRig, arms_reaching
 from twin.camera import CameraSpec, TopDownCamera
@@ -43,7 +43,6 @@ from twin.tools import KinematicRig
 log = logging.getLogger(__name__)
 
 MODES = ("kinematic", "arms")
-PARTICLE_RANGE = (74, 500)
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,11 @@ def _particles(text: str) -> int:
         n = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"--particles must be an integer, got {text!r}") from None
-    if not 74 <= n <= 500:
-        raise argparse.ArgumentTypeError(f"--particles must be 74..500, got {n}")
+    from planner.workspace import PARTICLE_RANGE
+
+    lo, hi = PARTICLE_RANGE
+    if not lo <= n <= hi:
+        raise argparse.ArgumentTypeError(f"--particles must be {lo}..{hi}, got {n}")
     return n
 
 
@@ -28,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("demo", help="one closed-loop herding episode in the twin, with a report")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
-    p.add_argument("--particles", type=_particles, default=140, help="74..500 (default 140)")
+    p.add_argument("--particles", type=_particles, default=140, help="particle count (default 140)")
     p.add_argument("--strategy", choices=STRATEGY_NAMES, default="herd")
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder")
     p.add_argument("--layout", default=None, help="scenario layout (default: from the seed)")

@@ -8,12 +8,12 @@ import pybullet
 import pytest
 from pybullet_utils import bullet_client
 
+from planner.kinematics import JOINT_LIMIT_RAD
 from planner.tasks.actions import Grasp, Herd, Push, Release
 from planner.workspace import default_workspace
 from twin.arms import BASE_XYZ, T_TIP_FLANGE, TRANSIT_Z_M, ArmKinematics
 from twin.assets import urdf_path
 from twin.errors import NotReset, UnknownAction, UnreachablePose
-from twin.kinematics import JOINT_LIMIT_RAD
 
 WS = default_workspace()
 WORK_Z = 0.002
@@ -195,8 +195,8 @@ def test_arms_and_kinematic_modes_end_alike(make_cell, push_through_gate):
 
 
 def test_joint_moves_respect_ur3_speed_limits():
+    from planner.kinematics import VELOCITY_LIMIT_RADPS
     from twin.arms import check_speed, joint_move
-    from twin.kinematics import VELOCITY_LIMIT_RADPS
 
     dt = 1 / 240
     traj = joint_move(np.zeros(6), np.array([3.0, -2.0, 1.0, 6.0, -6.0, 6.2]), dt)

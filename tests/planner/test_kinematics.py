@@ -9,8 +9,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from pybullet_utils import bullet_client
 
+from planner.kinematics import UR3Kinematics
 from twin.assets import urdf_path
-from twin.kinematics import UR3Kinematics
 
 KIN = UR3Kinematics()
 angles = st.lists(st.floats(-np.pi, np.pi), min_size=6, max_size=6).map(np.array)
