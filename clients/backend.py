@@ -86,6 +86,10 @@ class RobotBackend(Protocol):
         SafetyViolation.
         """
 
+    def execute_stroke(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> None:
+        """Follow a planned stroke: (k, 6) TCP poses with times (k,) seconds from its start,
+        approach, lower and lift included, linear between poses; checked like a path."""
+
     def move_rack(self, arm: str, grasp: bool) -> None:
         """Take the tool from (``grasp``) or return it to the arm's rack."""
 

@@ -176,3 +176,56 @@ def tcp_poses_to_tool_path(
         x_axis = R_table_tool[:, 0]
         headings[i] = np.arctan2(x_axis[1], x_axis[0]) - yaw_offset_rad
     return xyz, headings
+
+
+def stroke_to_tcp_poses(
+    poses: np.ndarray,
+    T_base_table: np.ndarray,
+    height_m: float,
+    work_z_m: float,
+    yaw_offset_rad: float = 0.0,
+) -> np.ndarray:
+    """A planned stroke's tool poses as UR TCP poses in one arm's base frame.
+
+    Args:
+        poses: (k, 4) tooltip poses ``(x, y, z, yaw)``, table frame (``planner.stroke``);
+            yaw continuous along the stroke.
+        T_base_table: (4, 4) rigid transform taking table-frame points into the base frame.
+        height_m: TCP height above the table top with the tooltip at ``work_z_m``.
+        work_z_m: the stroke's working tooltip height; the TCP rises with the tooltip.
+        yaw_offset_rad: tool yaw relative to the heading as mounted on the flange.
+
+    Returns:
+        (k, 6) poses ``[x, y, z, rx, ry, rz]`` in the base frame.
+
+    Raises:
+        SafetyViolation: non-finite or ill-shaped poses.
+    """
+    p = np.asarray(poses, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 4 or not np.all(np.isfinite(p)):
+        raise SafetyViolation(f"stroke poses must be finite (k, 4) [x, y, z, yaw], got {p.shape}")
+    pts = np.column_stack([p[:, :2], height_m + p[:, 2] - work_z_m])
+    out = np.empty((p.shape[0], 6))
+    out[:, :3] = transform_points(T_base_table, pts)
+    R_bt = T_base_table[:3, :3]
+    for i, h in enumerate(p[:, 3] + yaw_offset_rad):
+        out[i, 3:] = matrix_to_rotvec(R_bt @ tool_down_matrix(float(h)))
+    return out
+
+
+def tcp_poses_to_stroke(
+    poses_base: np.ndarray,
+    T_base_table: np.ndarray,
+    height_m: float,
+    work_z_m: float,
+    yaw_offset_rad: float = 0.0,
+    yaw_ref: float = 0.0,
+) -> np.ndarray:
+    """Inverse of :func:`stroke_to_tcp_poses`: (k, 4) table-frame tooltip poses, the yaw made
+    continuous and its first value within pi of ``yaw_ref``."""
+    xyz, headings = tcp_poses_to_tool_path(poses_base, T_base_table, yaw_offset_rad)
+    yaw = np.asarray(headings, dtype=float).copy()
+    yaw[0] = yaw_ref + (yaw[0] - yaw_ref + np.pi) % (2 * np.pi) - np.pi
+    for i in range(1, yaw.shape[0]):
+        yaw[i] = yaw[i - 1] + (yaw[i] - yaw[i - 1] + np.pi) % (2 * np.pi) - np.pi
+    return np.column_stack([xyz[:, :2], xyz[:, 2] - height_m + work_z_m, yaw])

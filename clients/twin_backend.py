@@ -1,9 +1,10 @@
 """The dry-run backend: the PyBullet twin (``twin.cell.HerdingCell``) stands in for the arms.
 
-It receives exactly what the real arms would (base-frame TCP poses, approved by the same
-safety guard), maps them back to the table frame with the same transforms, and executes them
-as twin actions, so a dry run exercises the whole conversion chain. ``twin`` (and pybullet)
-is imported only when the backend connects.
+It receives exactly what the real arms would (base-frame TCP poses with times, approved by
+the same safety guard), maps them back to tooltip poses in the table frame with the same
+transforms and has the twin's tool (kinematic) or UR3 (arms) follow them at those times, so a
+dry run exercises the whole conversion chain. ``twin`` (and pybullet) is imported only when
+the backend connects.
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ import numpy as np
 from clients.backend import ArmStatus
 from clients.config import CellConfig
 from clients.errors import RobotFault
-from clients.poses import tcp_poses_to_tool_path
+from clients.poses import tcp_poses_to_stroke, tcp_poses_to_tool_path
 from clients.safety import SafetyGuard, StopLatch
+from clients.ur_motion import max_speed_mps
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +58,9 @@ class TwinBackend:
                 workspace=self._cfg.workspace, mode=t.mode, particles=t.particles, layout=t.layout
             )
         )
-        self.last_observation, _ = self.cell.reset(seed=t.seed)
+        self.last_observation, _ = self.cell.reset(
+            seed=t.seed, options={"particles": t.particles, "layout": t.layout}
+        )
         log.info("twin ready: %s mode, %d particles, seed %d", t.mode, t.particles, t.seed)
 
     def __enter__(self) -> TwinBackend:
@@ -115,6 +119,72 @@ class TwinBackend:
         )
         path = xyz[:, :2]
         self._step(Push(arm, path, _travel_sense(path, headings)), f"{arm} path")
+
+    def execute_stroke(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> None:
+        """Approve a timed stroke (k, 6) base-frame TCP poses with times (k,) s, map it to
+        table-frame tooltip poses and have the twin follow them at those times."""
+        from planner.stroke.value import Stroke
+
+        self._latch.check()
+        poses_base = np.asarray(poses_base, dtype=float)
+        times = np.asarray(times_s, dtype=float)
+        self._guard.check_speed(max_speed_mps(poses_base, times), self._cfg.motion.accel_mps2)
+        self._guard.check_poses(arm, poses_base)
+        work_z = self.cell.config.motion.work_z_m
+        ref = float(self.tool_poses().get(arm, np.zeros(4))[3])
+        poses = tcp_poses_to_stroke(
+            poses_base,
+            self._cfg.arms[arm].T_base_table,
+            self._cfg.tool.height_m,
+            work_z,
+            self._cfg.tool.yaw_offset_rad,
+            yaw_ref=ref,
+        )
+        stroke = Stroke(
+            arm=arm,
+            kind="herd",
+            poses=poses,
+            times=times,
+            parts=("stroke",) * poses.shape[0],
+            path=poses[:, :2],
+            headings=poses[:, 3],
+            lifted=bool(poses[0, 2] > work_z + 0.005),
+            ends_down=bool(poses[-1, 2] < work_z + 0.005),
+        )
+        self._step(stroke, f"{arm} stroke")
+
+    def stroke_refusal(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> str | None:
+        """Why the twin would refuse this timed stroke (its UR3's reach and joint limits in
+        arms mode), or None; moves nothing."""
+        from planner.stroke.value import Stroke
+
+        work_z = self.cell.config.motion.work_z_m
+        poses = tcp_poses_to_stroke(
+            np.asarray(poses_base, dtype=float),
+            self._cfg.arms[arm].T_base_table,
+            self._cfg.tool.height_m,
+            work_z,
+            self._cfg.tool.yaw_offset_rad,
+        )
+        n = poses.shape[0]
+        stroke = Stroke(arm, "herd", poses, times_s, ("stroke",) * n, poses[:, :2], poses[:, 3])
+        return self.cell.stroke_refusal(stroke)
+
+    def tool_poses(self) -> dict[str, np.ndarray]:
+        """{arm: (4,) tooltip ``(x, y, z, yaw)``, table frame} of the twin's tools now."""
+        obs = self.last_observation
+        return {} if obs is None else {a: np.asarray(p) for a, p in obs.tool_poses.items()}
+
+    def truth(self) -> dict[str, Any]:
+        """The twin's true state for the loop's records: counts, centres and time."""
+        obs = self.last_observation
+        return {
+            "on_table": int(np.sum(obs.on_table)),
+            "in_box": int(np.sum(obs.in_box)),
+            "true_centres": np.asarray(obs.particles[obs.on_table, :2]),
+            "particles_total": int(obs.particles.shape[0]),
+            "time_s": float(self.cell.sim_time_s),
+        }
 
     def move_rack(self, arm: str, grasp: bool) -> None:
         """Grasp or release the arm's tool in the twin."""

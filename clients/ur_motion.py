@@ -106,3 +106,34 @@ def urscript(path: list[list[float]]) -> str:
     for entry in path:
         script.addEntry(PathEntry(PathEntry.MoveL, PathEntry.PositionTcpPose, list(entry)))
     return str(script.toScriptCode())
+
+
+def timed_samples(poses: np.ndarray, times_s: np.ndarray, dt_s: float) -> np.ndarray:
+    """Poses (n, 6) of a timed base-frame path (k, 6) with times (k,) every ``dt_s``, for
+    servoL at rate 1/dt: positions linear in time, orientations along the shortest rotation
+    between consecutive poses."""
+    from clients.poses import matrix_to_rotvec, rotvec_to_matrix
+
+    p = np.asarray(poses, dtype=float)
+    t = np.asarray(times_s, dtype=float)
+    n = max(1, int(np.ceil(t[-1] / dt_s - 1e-9)))
+    q = np.minimum(np.arange(n + 1) * dt_s, t[-1])
+    idx = np.clip(np.searchsorted(t, q, side="right") - 1, 0, p.shape[0] - 2)
+    span = np.maximum(t[idx + 1] - t[idx], 1e-12)
+    u = np.clip((q - t[idx]) / span, 0.0, 1.0)
+    out = np.empty((q.shape[0], 6))
+    out[:, :3] = p[idx, :3] + u[:, None] * (p[idx + 1, :3] - p[idx, :3])
+    for j, (i, f) in enumerate(zip(idx, u, strict=True)):
+        R0, R1 = rotvec_to_matrix(p[i, 3:]), rotvec_to_matrix(p[i + 1, 3:])
+        out[j, 3:] = matrix_to_rotvec(R0 @ rotvec_to_matrix(f * matrix_to_rotvec(R0.T @ R1)))
+    return out
+
+
+def max_speed_mps(poses: np.ndarray, times_s: np.ndarray) -> float:
+    """The fastest TCP speed (m/s) between consecutive timed poses (k, 6)."""
+    d = np.linalg.norm(np.diff(np.asarray(poses, dtype=float)[:, :3], axis=0), axis=1)
+    dt = np.diff(np.asarray(times_s, dtype=float))
+    moving = d > 1e-9
+    if not np.any(moving):
+        return 0.0
+    return float(np.max(d[moving] / np.maximum(dt[moving], 1e-9)))

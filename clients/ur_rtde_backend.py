@@ -24,7 +24,14 @@ from clients.config import CellConfig
 from clients.errors import ClientError, DeadlineExceeded, RobotFault
 from clients.safety import SafetyGuard, StopLatch
 from clients.ur_jobs import ArmLink, make_kicker, movel_job, servo_job
-from clients.ur_motion import expected_duration_s, movel_path_list, servo_samples, with_transit
+from clients.ur_motion import (
+    expected_duration_s,
+    max_speed_mps,
+    movel_path_list,
+    servo_samples,
+    timed_samples,
+    with_transit,
+)
 
 log = logging.getLogger(__name__)
 
@@ -175,6 +182,19 @@ class UrRtdeBackend:
         self._guard.check_poses(arm, poses)
         self._run_motion(arm, poses, speed_mps, accel_mps2, "path")
 
+    def execute_stroke(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> None:
+        """Approve, stream (servoL at the controller rate, at the stroke's own times) and
+        supervise one planned stroke: (k, 6) base-frame TCP poses with times (k,) seconds,
+        its approach, lower and lift included (``planner.stroke``)."""
+        self._latch.check()
+        poses = np.asarray(poses_base, dtype=float)
+        times = np.asarray(times_s, dtype=float)
+        self._guard.check_speed(max_speed_mps(poses, times), self._cfg.motion.accel_mps2)
+        self._guard.check_poses(arm, poses)
+        dt = 1.0 / self._cfg.arms[arm].rate_hz
+        samples = timed_samples(poses, times, dt)
+        self._run_motion(arm, samples, 0.0, 0.0, "stroke", servo_dt_s=dt)
+
     def move_rack(self, arm: str, grasp: bool) -> None:
         """Go above the rack, down onto it, and back up (taught base-frame poses only)."""
         self._latch.check()
@@ -185,16 +205,27 @@ class UrRtdeBackend:
         self._run_motion(arm, poses, m.speed_mps, m.accel_mps2, "grasp" if grasp else "release")
 
     def _run_motion(
-        self, arm: str, poses: np.ndarray, speed: float, accel: float, what: str
+        self,
+        arm: str,
+        poses: np.ndarray,
+        speed: float,
+        accel: float,
+        what: str,
+        servo_dt_s: float | None = None,
     ) -> None:
         a = self._arms[arm]
         s, m = self._cfg.safety, self._cfg.motion
-        duration = expected_duration_s(poses, speed, accel)
+        if servo_dt_s is not None:  # pre-timed samples, one per controller period
+            duration = servo_dt_s * poses.shape[0]
+        else:
+            duration = expected_duration_s(poses, speed, accel)
         deadline_s = max(s.motion_timeout_min_s, s.motion_timeout_factor * duration)
         try:
             self._require_ok()
             a.abort.clear()
-            if m.mode == "servol" and what == "path":
+            if servo_dt_s is not None:
+                job = self._timed_servo_job(a, poses, servo_dt_s, deadline_s)
+            elif m.mode == "servol" and what == "path":
                 job = self._servo_job(a, poses, speed, deadline_s)
             else:
                 job = self._movel_job(a, poses, speed, accel, deadline_s)
@@ -248,6 +279,21 @@ class UrRtdeBackend:
             servo_job,
             a,
             servo_samples(poses, speed, dt),
+            dt,
+            (m.servo_lookahead_s, m.servo_gain),
+            deadline_s,
+            s.max_accel_mps2,
+            make_kicker(s.rtde_watchdog_hz),
+        )
+
+    def _timed_servo_job(
+        self, a: ArmLink, samples: np.ndarray, dt: float, deadline_s: float
+    ) -> Callable[[], None]:
+        m, s = self._cfg.motion, self._cfg.safety
+        return functools.partial(
+            servo_job,
+            a,
+            samples,
             dt,
             (m.servo_lookahead_s, m.servo_gain),
             deadline_s,

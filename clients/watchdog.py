@@ -65,6 +65,17 @@ class Watchdog:
             self._budget_s = self.timeout_s
             self.kick()
 
+    def extend(self, seconds: float) -> None:
+        """Allow the gap until the next :meth:`restore` to take ``seconds`` more (in-process
+        planning between two calls of the loop), kicking now."""
+        self.kick()
+        self._budget_s = self.timeout_s + seconds
+
+    def restore(self) -> None:
+        """End an :meth:`extend`, kicking now."""
+        self._budget_s = self.timeout_s
+        self.kick()
+
     def start(self) -> Watchdog:
         self.kick()
         self._thread = threading.Thread(target=self._run, name="sheepdog-watchdog", daemon=True)

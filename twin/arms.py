@@ -285,6 +285,10 @@ class ArmRig:
         its own axis), so the stroke's heading changes cannot run it into its +-2 pi limit,
         where the nearest IK solution would jump to another branch."""
         start = poses[0]
+        if np.linalg.norm(self.kin[arm].tooltip(self.q[arm])[:3] - start[:3]) < 2e-3:
+            stroke_q = self.kin[arm].cartesian(poses, self.q[arm])  # runs on from here
+            check_speed(stroke_q, self._dt, arm)
+            return np.zeros((0, 6)), stroke_q
         above = np.array([start[0], start[1], TRANSIT_Z_M, start[3]])
         q_ref = self.q[arm].copy()
         q_ref[5] = (q_ref[5] + np.pi) % (2 * np.pi) - np.pi

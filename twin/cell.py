@@ -22,6 +22,7 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
+from planner.stroke.value import Stroke
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
@@ -35,7 +36,7 @@ from twin.errors import (
     UnknownAction,
     UnknownArm,
 )
-from twin.motion import MotionSettings, densify, stroke, validate_path
+from twin.motion import MotionSettings, densify, stroke, stroke_poses, validate_path
 from twin.physics import PhysicsSettings
 from twin.scenarios import LAYOUTS, make_layout
 from twin.tools import KinematicRig
@@ -211,16 +212,19 @@ class HerdingCell:
         assert rig is not None  # _check_ready
         t0 = self._steps
         lag = 0.0
+        if isinstance(action, Grasp | Release | Check):
+            self._lift_all()
         if isinstance(action, Grasp | Release):
             arm = self._arm(action.arm)
             rig.grasp(arm) if isinstance(action, Grasp) else rig.release(arm)
-        elif isinstance(action, Herd | Push):
+        elif isinstance(action, Herd | Push | Stroke):
             lag = self._stroke(action)
         elif isinstance(action, Check):
             pass
         else:
             raise UnknownAction(
-                f"action must be Grasp, Herd, Push, Check or Release, got {type(action).__name__}"
+                "action must be Grasp, Herd, Push, Check, Release or a planner Stroke, got "
+                f"{type(action).__name__}"
             )
         obs = self._observe()
         delivered = int(obs.in_box.sum())
@@ -243,7 +247,7 @@ class HerdingCell:
         pts, _ = validate_path(path, headings, cfg.workspace, cfg.motion)
         return arms_reaching(densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M))
 
-    def stroke_refusal(self, action: Herd | Push) -> str | None:
+    def stroke_refusal(self, action: Herd | Push | Stroke) -> str | None:
         """Why ``step`` would refuse the herd/push ``action``, or None when it would run.
 
         Checks the arm and the path and, in ``arms`` mode, plans the arm's whole stroke
@@ -257,8 +261,10 @@ class HerdingCell:
         """
         self._check_ready()
         assert self._rig is not None
-        if not isinstance(action, Herd | Push):
-            raise UnknownAction(f"stroke_refusal takes a Herd or Push, got {type(action).__name__}")
+        if not isinstance(action, Herd | Push | Stroke):
+            raise UnknownAction(
+                f"stroke_refusal takes a Herd or Push (or a Stroke), got {type(action).__name__}"
+            )
         try:
             arm, poses = self._stroke_poses(action)
             self._rig.check_reachable(arm, poses)
@@ -309,27 +315,49 @@ class HerdingCell:
             self._client.stepSimulation()
         self._steps += n
 
-    def _stroke_poses(self, action: Herd | Push) -> tuple[str, np.ndarray]:
-        """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``."""
+    def _stroke_poses(self, action: Herd | Push | Stroke) -> tuple[str, np.ndarray]:
+        """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``.
+
+        A planner ``Stroke`` is executed as it is: sampled every physics step (its path is
+        checked against the allowed region first); a ``Herd``/``Push`` value is timed here
+        at the physics settings' tool speed (``twin.motion.stroke``)."""
         cfg = self.config
         arm = self._arm(action.arm)
-        path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
         ph = cfg.physics
+        if isinstance(action, Stroke):
+            validate_path(action.poses[:, :2], action.poses[:, 3], cfg.workspace, cfg.motion)
+            return arm, stroke_poses(action, ph.time_step_s)
+        path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
         poses = stroke(
             path, headings, ph.tool_speed_mps, ph.lower_speed_mps, ph.time_step_s, cfg.motion
         )
         return arm, poses
 
-    def _stroke(self, action: Herd | Push) -> float:
+    def _stroke(self, action: Herd | Push | Stroke) -> float:
         rig = self._rig
         assert rig is not None
         arm, poses = self._stroke_poses(action)
         rig.require_tool(arm)
+        self._lift_all(keep=None if getattr(action, "lifted", True) else arm)
         rig.check_reachable(arm, poses)
         lag = rig.follow(arm, poses)
-        rig.park(arm)
+        if not getattr(action, "ends_down", False):
+            rig.park(arm)
         self._settle()
         return lag
+
+    def _lift_all(self, keep: str | None = None) -> None:
+        """Lift and park every held tool (but ``keep``'s) left down on the table by a
+        herding stroke that ended down (``Stroke.ends_down``)."""
+        rig = self._rig
+        assert rig is not None
+        for arm in ARMS:
+            if (
+                arm != keep
+                and rig.holding[arm]
+                and rig.pose(arm)[2] < self.config.motion.hover_z_m - 0.01
+            ):
+                rig.park(arm)
 
     def _settle(self) -> None:
         ph = self.config.physics

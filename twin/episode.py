@@ -12,7 +12,17 @@ from typing import Any
 
 import numpy as np
 
-CLUSTER_MIN_PARTICLES = 3  # the spec's clusters: separate groups of 3 or more particles
+from planner.loop.records import CLUSTER_MIN_PARTICLES, ActionRecord, ObservationRecord
+
+__all__ = [
+    "CLUSTER_MIN_PARTICLES",
+    "ActionRecord",
+    "EpisodeConfig",
+    "ObservationRecord",
+    "cohesion_summary",
+    "report_row",
+]
+
 FINAL_MIN_ON_TABLE = 10  # the spec's cohesion.final: last observation with >= 10 on the table
 
 
@@ -22,7 +32,7 @@ class EpisodeConfig:
 
     Attributes:
         seed: scenario and physics seed.
-        strategy: one of ``twin.strategies.STRATEGY_NAMES``.
+        strategy: one of ``planner.strategies.STRATEGY_NAMES``.
         particles: particle count (74..500).
         layout: scenario layout name, or None to draw one from the seed.
         mode: twin tool-motion mode, ``"kinematic"`` or ``"arms"``.
@@ -52,80 +62,6 @@ class EpisodeConfig:
     record_frames: bool = False
     params: Mapping[str, Any] = field(default_factory=dict)
     task_settings: Any = None
-
-
-@dataclass(frozen=True)
-class ObservationRecord:
-    """What the loop saw at one observation.
-
-    Attributes:
-        sim_time_s: simulated time of the observation.
-        on_table: true particles on the table; ``in_box``: true particles in the box.
-        seen: particles perception found on the table.
-        clusters: separate groups of >= 3 particles seen.
-        main_count: particles in the main group (0 when none).
-        density, regularity, cohesiveness: the main group's cohesion (NaN when none).
-        centroid_gate_m: distance of the main group's centroid to the gate (NaN when none).
-        contour: the main group's expanded contour (m, 2); ``fourier``: its Fourier
-            contour sampled (64, 2); ``particles``: perceived centres (n, 2).
-        image: the camera image (H, W, 3) when frames are recorded.
-    """
-
-    sim_time_s: float
-    on_table: int
-    in_box: int
-    seen: int
-    clusters: int
-    main_count: int
-    density: float
-    regularity: float
-    cohesiveness: float
-    centroid_gate_m: float
-    contour: np.ndarray | None = None
-    fourier: np.ndarray | None = None
-    particles: np.ndarray | None = None
-    image: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class ActionRecord:
-    """One executed action: what, why, and what it achieved."""
-
-    action: str
-    arm: str | None
-    reason: str
-    source: str
-    sim_time_s: float
-    on_table_before: int
-    delivered: int
-    path: np.ndarray | None = None
-    candidates: tuple[np.ndarray, ...] = ()
-    selected: int | None = None
-    mpc_status: str | None = None
-    mpc_solve_s: float | None = None
-
-    @property
-    def push_efficiency(self) -> float:
-        """Fraction of the particles on the table that this action delivered into the box."""
-        return self.delivered / self.on_table_before if self.on_table_before else 0.0
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready entry of the spec's ``action_trace``."""
-        d: dict[str, Any] = {
-            "action": self.action,
-            "arm": self.arm,
-            "reason": self.reason,
-            "source": self.source,
-            "sim_time_s": round(self.sim_time_s, 4),
-            "on_table_before": self.on_table_before,
-            "delivered": self.delivered,
-        }
-        if self.path is not None:
-            d["path"] = np.round(self.path, 5).tolist()
-            d["selected"] = self.selected
-            d["mpc_status"] = self.mpc_status
-            d["mpc_solve_s"] = self.mpc_solve_s
-        return d
 
 
 def _stat(values: Sequence[float], fn: Any) -> float | None:

@@ -7,31 +7,17 @@ perpendicular to the heading.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from planner.stroke.plan import assemble_stroke
+from planner.stroke.rules import allowed_region as _allowed
+from planner.stroke.rules import densify
+from planner.stroke.value import Stroke, StrokeSettings
 from planner.workspace import Workspace
 from twin.errors import InvalidPath, PathOutsideTable
 
-
-@dataclass(frozen=True)
-class MotionSettings:
-    """Heights and clearances of a herd/push stroke (metres).
-
-    ``turn_arm_m`` is the crossbar's half length: while the heading turns, the stroke slows so
-    the crossbar's ends move no faster than the tool speed (a crossbar swung round a corner at
-    full speed bats candies off the table).
-    """
-
-    work_z_m: float = 0.002
-    hover_z_m: float = 0.06
-    back_off_m: float = 0.015
-    gate_entry_m: float = 0.03
-    check_step_m: float = 0.005
-    max_points: int = 10_000
-    max_length_m: float = 10.0
-    turn_arm_m: float = 0.05
+MotionSettings = StrokeSettings
+"""The twin's stroke settings are the planner's (``planner.stroke.StrokeSettings``)."""
 
 
 def validate_path(
@@ -104,37 +90,14 @@ def validate_path(
     return pts, h
 
 
-def allowed_region(points: np.ndarray, workspace: Workspace, settings: MotionSettings):
-    """Mask (n,) of tooltip positions (n, 2) the tool may visit."""
-    x, y = points[:, 0], points[:, 1]
-    tol = 1e-9
-    on_table = (
-        (x >= workspace.table_x[0] - tol)
-        & (x <= workspace.gate_x + tol)
-        & (y >= workspace.table_y[0] - tol)
-        & (y <= workspace.table_y[1] + tol)
-    )
-    in_gate = (
-        (x > workspace.gate_x)
-        & (x <= workspace.gate_x + settings.gate_entry_m + tol)
-        & (np.abs(y) <= workspace.gate_opening_m / 2 + tol)
-    )
-    return on_table | in_gate
+def allowed_region(points: np.ndarray, workspace: Workspace, settings: StrokeSettings):
+    """Mask (n,) of tooltip positions (n, 2) the tool may visit (``planner.stroke.rules``)."""
+    return _allowed(points, workspace, settings.gate_entry_m)
 
 
-def densify(points: np.ndarray, step_m: float) -> np.ndarray:
-    """The polyline through ``points`` (m, 2) sampled at most ``step_m`` apart."""
-    out = [points[:1]]
-    for a, b in zip(points[:-1], points[1:], strict=True):
-        k = max(1, int(np.ceil(np.linalg.norm(b - a) / step_m)))
-        t = np.arange(1, k + 1)[:, None] / k
-        out.append(a + t * (b - a))
-    return np.concatenate(out)
-
-
-def _unwrap_pair(a: float, b: float) -> float:
-    """b shifted by a multiple of 2 pi to lie within pi of a."""
-    return a + (b - a + np.pi) % (2 * np.pi) - np.pi
+def stroke_poses(stroke: Stroke, dt_s: float) -> np.ndarray:
+    """Per-physics-step tool poses (k, 4) of a stroke: its first pose, then one per step."""
+    return np.vstack([stroke.poses[:1], stroke.sample(dt_s)])
 
 
 def stroke(
@@ -143,38 +106,13 @@ def stroke(
     speed_mps: float,
     lower_speed_mps: float,
     dt_s: float,
-    settings: MotionSettings,
+    settings: StrokeSettings,
 ) -> np.ndarray:
-    """Per-physics-step tool poses (k, 4) for one herd/push stroke.
+    """Per-physics-step tool poses (k, 4) for a herd/push path given as an action value: the
+    planner's stroke (``planner.stroke.plan.assemble_stroke``) at ``speed_mps``, from the air,
+    ending with a lift, sampled every ``dt_s``."""
+    from dataclasses import replace
 
-    The tool starts at hover height ``back_off_m`` behind ``path[0]`` (against the first
-    heading), is lowered to the working height, slides to ``path[0]``, follows the polyline at
-    ``speed_mps`` with the heading interpolated along each segment (slower where it turns, see
-    ``MotionSettings.turn_arm_m``), and is lifted at the end.
-    """
-    h0 = float(headings[0])
-    back = path[0] - settings.back_off_m * np.array([np.cos(h0), np.sin(h0)])
-    pts = np.vstack([back, path])
-    hs = np.concatenate([[h0], headings])
-    for i in range(1, len(hs)):
-        hs[i] = _unwrap_pair(hs[i - 1], hs[i])
-    dz = settings.hover_z_m - settings.work_z_m
-    n_lower = max(1, int(np.ceil(dz / (lower_speed_mps * dt_s))))
-    z_down = settings.hover_z_m - dz * np.arange(1, n_lower + 1) / n_lower
-    lower = np.column_stack([np.tile(back, (n_lower, 1)), z_down, np.full(n_lower, h0)])
-    moves = []
-    for i in range(len(pts) - 1):
-        a, b = pts[i], pts[i + 1]
-        length = float(np.linalg.norm(b - a))
-        turn = abs(float(hs[i + 1] - hs[i])) * settings.turn_arm_m
-        if max(length, turn) < 1e-9:
-            continue
-        k = max(1, int(np.ceil(max(length, turn) / (speed_mps * dt_s))))
-        t = np.arange(1, k + 1)[:, None] / k
-        xy = a + t * (b - a)
-        yaw = hs[i] + t[:, 0] * (hs[i + 1] - hs[i])
-        moves.append(np.column_stack([xy, np.full(k, settings.work_z_m), yaw]))
-    end = pts[-1]
-    yaw_end = float(moves[-1][-1, 3]) if moves else h0
-    lift = np.column_stack([np.tile(end, (n_lower, 1)), z_down[::-1], np.full(n_lower, yaw_end)])
-    return np.vstack([lower, *moves, lift])
+    s = replace(settings, tool_speed_mps=speed_mps, lower_speed_mps=lower_speed_mps, run_on_m=0.0)
+    timed = assemble_stroke("left", "push", np.asarray(path), np.asarray(headings), s)
+    return stroke_poses(timed, dt_s)

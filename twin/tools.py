@@ -11,6 +11,9 @@ import numpy as np
 
 from twin.errors import ToolStateError
 
+SETTLE_STEPS = 20  # physics steps a stroke's last pose is held for the tool to reach it
+ARRIVED_M = 1e-4  # the tool has reached its last pose within this distance
+
 
 def yaw_quat(client, yaw: float) -> list[float]:
     """Quaternion (x, y, z, w) of a rotation about the table's z axis."""
@@ -145,15 +148,21 @@ class KinematicRig:
     def follow(self, arm: str, poses: np.ndarray) -> float:
         """Drive the tool through ``poses`` (k, 4), one per physics step; returns the largest
         horizontal tracking error seen (metres, sampled every 8 steps)."""
-        first = poses[0].copy()
-        first[2] = self._motion.hover_z_m
-        self.tools.place(arm, first)
+        if np.linalg.norm(self.tools.pose(arm)[:3] - poses[0][:3]) > 2e-3:
+            first = poses[0].copy()  # not running on from where the tool is: from the air
+            first[2] = max(float(first[2]), self._motion.hover_z_m)
+            self.tools.place(arm, first)
         lag = 0.0
         for i, pose in enumerate(poses):
             self.tools.command(arm, pose)
             self._step(1)
             if i % 8 == 0:
                 lag = max(lag, float(np.linalg.norm(self.tools.pose(arm)[:2] - pose[:2])))
+        for _ in range(SETTLE_STEPS):  # the tool trails its target: let it arrive
+            if np.linalg.norm(self.tools.pose(arm)[:3] - poses[-1][:3]) < ARRIVED_M:
+                break
+            self.tools.command(arm, poses[-1])
+            self._step(1)
         return lag
 
     def park(self, arm: str) -> None:

@@ -27,7 +27,7 @@ def _particles(text: str) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from twin.strategies import STRATEGY_NAMES
+    from planner.strategies import STRATEGY_NAMES
 
     p = sub.add_parser("demo", help="one closed-loop herding episode in the twin, with a report")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")

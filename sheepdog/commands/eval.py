@@ -15,8 +15,8 @@ import json
 import sys
 from pathlib import Path
 
+from planner.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 from sheepdog.commands import CommandError, particle_range, positive_int, seed_range
-from twin.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 
 
 def _param(text: str) -> tuple[str, list]:

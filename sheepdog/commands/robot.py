@@ -1,18 +1,20 @@
-"""`sheepdog robot --config FILE [--live] [--cycles N]`: the robot-side executor (see the spec).
+"""`sheepdog robot --config FILE [--live] [--cycles N] [--report FILE]`: the cell runs the one
+loop (``planner.loop``, the code ``sheepdog demo`` runs) with the UR3s as its executor.
 
-Dry run against the twin unless ``--live``. Exit codes: 0 the run ended normally (N cycles
-done or nothing left to plan), 1 a fault stopped the cell (or it was already stopped), 2 a
-bad config or bad arguments (the message names the bad key).
+Dry run against the twin unless ``--live``: the twin (its ``[twin]`` section sets seed,
+particles, layout and mode) executes exactly the TCP poses and times RTDE would get. The run is
+the full task: grasp, herd, push, check, release. ``--report`` writes the demo's report.json
+fields (``action_trace`` included) plus the executor's ``live``/``stopped``/``finished``.
+Exit codes: 0 the run ended normally (the task done, or the cycle budget spent), 1 a fault
+stopped the cell (or it was already stopped), 2 a bad config or bad arguments (the message
+names the bad key).
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--config", required=True, help="cell config TOML (see clients/cell.example.toml)"
     )
     p.add_argument("--live", action="store_true", help="drive the real arms over RTDE")
-    p.add_argument("--cycles", type=_positive_int, help="stop after N cycles")
+    p.add_argument("--cycles", type=_positive_int, help="stop after N actions (default 80)")
+    p.add_argument("--strategy", default="herd", help="herding strategy (default herd)")
     p.add_argument("--report", type=Path, help="write the run report as JSON to this file")
     p.add_argument("--check", action="store_true", help="only validate the config")
     p.add_argument(
@@ -53,36 +56,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the operator confirms the cell is inspected and clear",
     )
     p.set_defaults(run=run)
-
-
-@contextlib.contextmanager
-def _planning_client(cfg: Any) -> Iterator[Any]:
-    from clients.planning import PlanningClient
-
-    key = cfg.service.resolved_api_key(dict(os.environ))
-    if cfg.service.url != "in-process":
-        client = PlanningClient(
-            cfg.service, cfg.workspace, key, tool_length_m=cfg.tool.crossbar_length_m
-        )
-        try:
-            yield client
-        finally:
-            client.close()
-        return
-    import warnings
-
-    with warnings.catch_warnings():  # starlette asks for httpx2; httpx works (NOTES.md)
-        warnings.simplefilter("ignore")
-        from fastapi.testclient import TestClient
-
-    from service.app import create_app
-    from service.settings import ServiceSettings
-
-    settings = ServiceSettings(evaluations=False, warm_up=False, api_key=key or None)
-    with TestClient(create_app(settings), raise_server_exceptions=False) as http:
-        yield PlanningClient(
-            cfg.service, cfg.workspace, key, http=http, tool_length_m=cfg.tool.crossbar_length_m
-        )
 
 
 def _backend(cfg: Any, live: bool, guard: Any, latch: Any) -> Any:
@@ -99,7 +72,6 @@ def run(args: argparse.Namespace) -> int:
     from clients.camera import open_camera
     from clients.config import load_config
     from clients.errors import ClientError, ConfigError
-    from clients.executor import Executor
     from clients.safety import SafetyGuard, StopLatch
 
     try:
@@ -134,27 +106,94 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     try:
-        with _backend(cfg, args.live, guard, latch) as backend, _planning_client(cfg) as planner:
+        with _backend(cfg, args.live, guard, latch) as backend:
             camera = open_camera(cfg.camera, getattr(backend, "cell", None))
             try:
-                report = Executor(cfg, backend, camera, planner, guard, latch).run(args.cycles)
+                row = _run_loop(cfg, backend, camera, guard, latch, args)
             finally:
                 camera.close()
     except ClientError as exc:
         latch.trip(f"{type(exc).__name__}: {exc}")
         print(f"stopped: {exc}", file=sys.stderr)
         return 1
-    for c in report.cycles:
-        box = "" if c.in_box is None else f", {c.in_box} in the box"
-        print(f"cycle {c.cycle}: {c.action} by the {c.arm} arm, {c.waypoints} waypoints{box}")
+    for i, a in enumerate(row["action_trace"]):
+        arm = f" by the {a['arm']} arm" if a["arm"] else ""
+        print(f"action {i}: {a['action']}{arm}, {a['delivered']} delivered")
     if args.report is not None:
         args.report.parent.mkdir(parents=True, exist_ok=True)
-        args.report.write_text(json.dumps(report.to_dict(), indent=2))
-    if report.stopped:
-        print(f"STOPPED: {report.stopped}", file=sys.stderr)
+        args.report.write_text(json.dumps(row, indent=2))
+    if row["stopped"]:
+        print(f"STOPPED: {row['stopped']}", file=sys.stderr)
         return 1
-    print(f"finished: {report.finished}")
+    print(
+        f"finished: {row['finished']}; {row['particles_in_box']}/{row['particles_total']} "
+        "particles in the box"
+    )
     return 0
+
+
+def _run_loop(
+    cfg: Any, backend: Any, camera: Any, guard: Any, latch: Any, args: argparse.Namespace
+) -> dict[str, Any]:
+    """Run the one loop with the cell as executor; the report row (demo fields plus
+    ``live``/``stopped``/``finished``)."""
+    import time
+
+    from clients.robot_executor import RobotExecutor
+    from planner.tasks.factory import make_vision_check
+    from twin.cell import CellConfig as TwinCellConfig
+    from twin.episode import EpisodeConfig, report_row
+    from twin.rollout import EpisodeRunner
+
+    t = cfg.twin
+    config = EpisodeConfig(
+        seed=t.seed,
+        strategy=args.strategy,
+        particles=t.particles,
+        layout=t.layout,
+        mode=t.mode,
+        max_actions=args.cycles or 80,
+        max_sim_time_s=float("inf") if args.live else 900.0,
+    )
+    t0 = time.perf_counter()
+    runner = EpisodeRunner(config, TwinCellConfig(workspace=cfg.workspace))
+    executor = RobotExecutor(cfg, backend, camera, guard, latch, runner.stroke_settings_for())
+    vision: Any = None
+
+    class _Check:
+        def check(self, image: Any) -> Any:
+            nonlocal vision
+            if vision is None:
+                vision = make_vision_check(
+                    runner.task_settings, H_table_pixel=camera.read().H_table_pixel,
+                    workspace=cfg.workspace,
+                )  # fmt: skip
+            return vision.check(image)
+
+    with executor.watching():
+        result = runner.loop(executor, _Check()).run()
+    if result.stop_reason.startswith("refused"):  # the cell kept refusing: stop, not done
+        latch.trip(result.stop_reason)
+    last = result.last
+    total = last.particles_total if last.particles_total is not None else last.on_table or 0
+    row = report_row(
+        config,
+        result.observations,
+        result.actions,
+        particles_total=int(total),
+        particles_in_box=int(last.in_box or 0),
+        sim_time_s=float(last.time_s),
+        wall_time_s=time.perf_counter() - t0,
+        layout=t.layout,
+        stop_reason=result.stop_reason,
+    )
+    rec = latch.record
+    row.update(
+        live=bool(backend.live),
+        stopped=rec.reason if rec else None,
+        finished=None if rec else result.stop_reason,
+    )
+    return row
 
 
 def _reset(args: argparse.Namespace, cfg: Any, guard: Any, latch: Any) -> int:

@@ -13,8 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from planner.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 from sheepdog.commands import CommandError, particle_range, positive_int, seed_range
-from twin.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 
 
 def register(sub: argparse._SubParsersAction) -> None:

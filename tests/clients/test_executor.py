@@ -43,6 +43,9 @@ class RecordingBackend:
     def execute_path(self, arm, poses_base, speed_mps, accel_mps2):
         self.calls.append(("path", arm, np.array(poses_base)))
 
+    def execute_stroke(self, arm, poses_base, times_s):
+        self.calls.append(("stroke", arm, np.array(poses_base), np.array(times_s)))
+
     def move_rack(self, arm, grasp):
         self.calls.append(("grasp" if grasp else "release", arm))
 

@@ -14,12 +14,10 @@ from planner.action_tree import TreeSettings
 from planner.errors import InvalidInput, PlannerError
 from planner.mpc import MPCRefiner, MPCSettings
 from planner.scene import scene_from_particles
-from planner.workspace import default_workspace
-from twin.motion import MotionSettings, validate_path
-from twin.strategies import make_strategy
-from twin.strategies.base import MotionRequest, StrategyContext
-from twin.strategies.landmark import feasible_angles, initial_tau, orbit_path
-from twin.strategies.mpc_direct import (
+from planner.strategies import make_strategy
+from planner.strategies.base import MotionRequest, StrategyContext
+from planner.strategies.landmark import feasible_angles, initial_tau, orbit_path
+from planner.strategies.mpc_direct import (
     StallGuard,
     clear_of_walls,
     compact_radius,
@@ -28,7 +26,10 @@ from twin.strategies.mpc_direct import (
     wall_side,
     wall_sweep,
 )
-from twin.strategies.strombom import collect_threshold, drive_offset, strombom_waypoint
+from planner.strategies.strombom import collect_threshold, drive_offset, strombom_waypoint
+from planner.stroke import plan_stroke
+from planner.workspace import default_workspace
+from twin.motion import MotionSettings, validate_path
 
 WS = default_workspace()
 R = WS.particle_radius_m  # 0.0065 m
@@ -96,8 +97,9 @@ def test_strombom_collects_a_particle_against_the_wall_by_a_wall_sweep(refiner) 
     scene = scene_from_particles(np.vstack([core, wall]), R)
     strategy = make_strategy("strombom", _ctx(refiner))
     motion = strategy.plan(MotionRequest("herd", "right", scene, scene.groups[0]))
-    path = motion.action.path
-    assert motion.action.name == "push"
+    stroke = plan_stroke(motion, scene, None, WS)
+    path = stroke.path
+    assert stroke.name == "push"
     assert path[0, 1] < -0.103 - R and np.all(path[:2, 0] < WS.gate_x - 0.04)  # along the wall
     np.testing.assert_allclose(path[-1], [WS.gate_x + 0.02, 0.0], atol=1e-9)
 
@@ -248,8 +250,9 @@ def test_every_motion_stays_on_the_table_or_in_the_opening(
     strategy = make_strategy(name, _ctx(refiner))
     for step in range(2):
         motion = strategy.plan(MotionRequest("herd", "right", scene, scene.groups[0], None, step))
-        assert motion.action.name in ("herd", "push")
-        validate_path(motion.action.path, motion.action.headings, WS, MotionSettings())
+        stroke = plan_stroke(motion, scene, None, WS)
+        assert stroke.name in ("herd", "push")
+        validate_path(stroke.path, stroke.headings, WS, MotionSettings())
         if motion.refined is not None:
             assert motion.refined.status in ("optimal", "infeasible", "timeout")
 

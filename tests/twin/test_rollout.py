@@ -116,6 +116,7 @@ def test_arms_mode_hands_a_motion_to_the_arm_that_can_reach_it():
 
 
 def test_an_action_the_cell_keeps_refusing_ends_the_episode(monkeypatch):
+    from planner.stroke import Stroke
     from planner.tasks.actions import Herd, Push
     from twin.cell import HerdingCell
     from twin.errors import UnreachablePose
@@ -124,7 +125,7 @@ def test_an_action_the_cell_keeps_refusing_ends_the_episode(monkeypatch):
     step = HerdingCell.step
 
     def refusing(self, action):
-        if isinstance(action, Herd | Push):
+        if isinstance(action, Herd | Push | Stroke):
             raise UnreachablePose("no arm can follow this path")
         return step(self, action)
 

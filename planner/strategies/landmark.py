@@ -37,11 +37,11 @@ import numpy as np
 
 from planner.errors import InvalidInput
 from planner.geometry import point_segment_distance
+from planner.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
+from planner.strategies.mpc_direct import direct_pass, param, scene_points
+from planner.strategies.paths import make_motion
+from planner.stroke.value import StrokeSettings
 from planner.workspace import Workspace
-from twin.motion import MotionSettings
-from twin.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
-from twin.strategies.mpc_direct import direct_pass, param, scene_points
-from twin.strategies.paths import make_motion
 
 
 @dataclass(frozen=True)
@@ -171,7 +171,7 @@ def _first_clear_landing(
     Raises:
         InvalidInput: no point of the arc before its last two is clear.
     """
-    back = MotionSettings().back_off_m
+    back = StrokeSettings().back_off_m
     half = ws.tool_length_m / 2
     need = ws.particle_radius_m + 0.005
     for i in range(max(path.shape[0] - 2, 1)):

@@ -9,15 +9,16 @@ from shapely.geometry import LineString
 from planner.action_tree import TreeSettings
 from planner.mpc import MPCRefiner, MPCSettings
 from planner.scene import scene_from_particles
-from planner.workspace import default_workspace
-from twin.strategies.base import StrategyContext
-from twin.strategies.paths import (
+from planner.strategies.base import StrategyContext
+from planner.strategies.paths import sweep_to_gate
+from planner.stroke import plan_stroke
+from planner.stroke.rules import (
     clear_touchdown,
     clip_to_reach,
     keep_crossbar_clear,
     path_headings,
-    sweep_to_gate,
 )
+from planner.workspace import default_workspace
 
 WS = default_workspace()
 R = WS.particle_radius_m
@@ -83,7 +84,8 @@ def test_sweep_for_a_group_around_the_gate_ends_through_the_opening():
     along_walls = [[0.185, y] for y in np.arange(-0.12, 0.121, 0.013)]
     group = scene_from_particles(np.array(along_walls), R).main_group
     ctx = StrategyContext(WS, MPCRefiner(MPCSettings(clearance_m=0.007)), TreeSettings())
-    motion = sweep_to_gate(group, ctx, "left", group.particles)
-    path = motion.action.path
+    scene = scene_from_particles(np.array(along_walls), R)
+    stroke = plan_stroke(sweep_to_gate(group, ctx, "left"), scene, None, WS)
+    path = stroke.path
     assert path[-1, 0] > WS.gate_x and abs(path[-1, 1]) < WS.gate_opening_m / 2
-    assert motion.action.name == "push"
+    assert stroke.name == "push"

@@ -1,11 +1,12 @@
 """The interface every herding strategy implements (the paper's method and the baselines).
 
-The closed loop (``twin.rollout``) asks the task planner *what* to do next (grasp, herd, push,
+The closed loop (``planner.loop``) asks the task planner *what* to do next (grasp, herd, push,
 check, release). For the motions it asks the strategy *how*: a strategy turns a motion request
-(the observed scene, the target group, the arm's tool pose) into a concrete ``Herd`` or
-``Push`` with a tooltip path in the table frame. A strategy may override the kind the task
-planner proposed (``direct`` always pushes), so the baselines drop in without touching the
-loop.
+(the observed scene, the target group, the arm's tool pose) into a :class:`Motion`: a herd
+or push tooltip path in the table frame with the MPC result behind it. The stroke planner
+(``planner.stroke.plan_stroke``) applies the geometry and safety rules and times it. A
+strategy may override the kind the task planner proposed (``direct`` always pushes), so the
+baselines drop in without touching the loop.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ import numpy as np
 from planner.action_tree import TreeSettings
 from planner.mpc import MPCRefiner, RefinedTrajectory
 from planner.scene import Group, Scene
-from planner.tasks.actions import Herd, Push
+from planner.stroke.value import StrokeKind
+from planner.tasks.actions import Arm
 from planner.workspace import Workspace
 
 
@@ -56,29 +58,41 @@ class MotionRequest:
         step: how many motions the loop has executed so far.
     """
 
-    kind: str
-    arm: str
+    kind: StrokeKind
+    arm: Arm
     scene: Scene
     group: Group
     tool_pose: np.ndarray | None = None
     step: int = 0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Motion:
-    """A strategy's answer: the action to execute and what it was chosen from (for reports).
+    """A strategy's answer: the tooltip path to follow and what it was chosen from.
 
     Attributes:
-        action: the ``Herd`` or ``Push`` to execute.
+        kind: ``"herd"`` or ``"push"``.
+        arm: the arm the motion is planned for.
+        path: (m, 2) tooltip waypoints, table frame, before the stroke rules.
+        headings: (m,) heading per waypoint (radians), or None for the direction of travel.
+        refined: the MPC result behind the path, or None when not refined.
         candidates: the candidate trajectories considered, each (m, 2), table frame.
         selected: index of the chosen candidate, or None.
-        refined: the MPC result behind ``action.path``, or None when not refined.
+        clear_walls: the path is unrefined: the stroke planner shifts the crossbar off walls.
+        timed: ``path`` is the MPC's own trajectory, so its speeds time the stroke.
+        touchdown: the stroke planner moves the touch-down point off the particles.
     """
 
-    action: Herd | Push
+    kind: StrokeKind
+    arm: Arm
+    path: np.ndarray
+    headings: np.ndarray | None = None
+    refined: RefinedTrajectory | None = None
     candidates: tuple[np.ndarray, ...] = ()
     selected: int | None = None
-    refined: RefinedTrajectory | None = None
+    clear_walls: bool = False
+    timed: bool = False
+    touchdown: bool = False
 
 
 class Strategy(ABC):

@@ -12,8 +12,8 @@ from typing import ClassVar
 
 from planner.errors import GateInsideGroup
 from planner.pipeline import plan_motion
-from twin.strategies.base import Motion, MotionRequest, Strategy
-from twin.strategies.paths import all_particles, motion_from_plan, sweep_to_gate
+from planner.strategies.base import Motion, MotionRequest, Strategy
+from planner.strategies.paths import motion_from_plan, sweep_to_gate
 
 
 class DirectStrategy(Strategy):
@@ -22,11 +22,10 @@ class DirectStrategy(Strategy):
     name: ClassVar[str] = "direct"
 
     def plan(self, request: MotionRequest) -> Motion:
-        particles = all_particles(request.scene)
         try:
             plan = plan_motion(
                 request.group, self.ctx.workspace, "push", self.ctx.tree, self.ctx.refiner
             )
         except GateInsideGroup:
-            return sweep_to_gate(request.group, self.ctx, request.arm, particles)
-        return motion_from_plan(plan, "push", request.arm, self.ctx, particles)
+            return sweep_to_gate(request.group, self.ctx, request.arm)
+        return motion_from_plan(plan, "push", request.arm)

@@ -44,9 +44,8 @@ from typing import ClassVar
 import numpy as np
 
 from planner.errors import InvalidInput
-from planner.workspace import Workspace
-from twin.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
-from twin.strategies.mpc_direct import (
+from planner.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
+from planner.strategies.mpc_direct import (
     StallGuard,
     behind,
     clear_of_walls,
@@ -61,6 +60,7 @@ from twin.strategies.mpc_direct import (
     unit,
     wall_side,
 )
+from planner.workspace import Workspace
 
 
 def collect_threshold(n: int, r_a_m: float) -> float:

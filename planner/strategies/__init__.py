@@ -1,18 +1,18 @@
-"""Herding strategies, one module each behind :class:`twin.strategies.base.Strategy`."""
+"""Herding strategies, one module each behind :class:`planner.strategies.base.Strategy`."""
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from twin.strategies.base import Strategy, StrategyContext
+    from planner.strategies.base import Strategy, StrategyContext
 
 STRATEGY_MODULES: dict[str, str] = {
-    "herd": "twin.strategies.herd:HerdStrategy",
-    "direct": "twin.strategies.direct:DirectStrategy",
-    "mpc-direct": "twin.strategies.mpc_direct:MpcDirectStrategy",
-    "landmark": "twin.strategies.landmark:LandmarkStrategy",
-    "strombom": "twin.strategies.strombom:StrombomStrategy",
+    "herd": "planner.strategies.herd:HerdStrategy",
+    "direct": "planner.strategies.direct:DirectStrategy",
+    "mpc-direct": "planner.strategies.mpc_direct:MpcDirectStrategy",
+    "landmark": "planner.strategies.landmark:LandmarkStrategy",
+    "strombom": "planner.strategies.strombom:StrombomStrategy",
 }
 STRATEGY_NAMES: tuple[str, ...] = tuple(STRATEGY_MODULES)
 

@@ -14,8 +14,8 @@ from typing import ClassVar
 
 from planner.errors import GateInsideGroup
 from planner.pipeline import plan_motion
-from twin.strategies.base import Motion, MotionRequest, Strategy
-from twin.strategies.paths import all_particles, motion_from_plan, sweep_to_gate
+from planner.strategies.base import Motion, MotionRequest, Strategy
+from planner.strategies.paths import motion_from_plan, sweep_to_gate
 
 
 class HerdStrategy(Strategy):
@@ -24,11 +24,11 @@ class HerdStrategy(Strategy):
     name: ClassVar[str] = "herd"
 
     def plan(self, request: MotionRequest) -> Motion:
-        kind, particles = request.kind, all_particles(request.scene)
+        kind = request.kind
         try:
             plan = plan_motion(
                 request.group, self.ctx.workspace, kind, self.ctx.tree, self.ctx.refiner
             )
         except GateInsideGroup:
-            return sweep_to_gate(request.group, self.ctx, request.arm, particles)
-        return motion_from_plan(plan, kind, request.arm, self.ctx, particles)
+            return sweep_to_gate(request.group, self.ctx, request.arm)
+        return motion_from_plan(plan, kind, request.arm)

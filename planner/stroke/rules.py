@@ -1,35 +1,26 @@
-"""Turning planned tool paths into executable ``Herd``/``Push`` values (table frame, metres)."""
+"""The geometry and safety rules every stroke path obeys (table frame, metres, radians).
+
+Reach clipping (the table and, past the gate plane, the opening), the touch-down clearing
+(the crossbar is lowered where it covers no particle), the sideways crossbar-end shift that
+keeps the crossbar clear of the walls on an unrefined path, and the region check. The stroke
+planner (``planner.stroke.plan``) applies them; executors never change a path.
+"""
 
 from __future__ import annotations
-
-from types import SimpleNamespace
-from typing import Any
 
 import numpy as np
 
 from planner.geometry import point_segment_distance
-from planner.tasks.actions import Herd, Push
 from planner.workspace import Workspace
-from twin.motion import MotionSettings
-from twin.strategies.base import Motion, StrategyContext
 
 MIN_STEP_M = 1e-3
 CROSSBAR_SAMPLES = 21
 DENSIFY_STEP_M = 0.01
 TOUCHDOWN_MARGIN_M = 0.003  # crossbar clearance from particle edges at touch-down
 MAX_RETREAT_M = 0.08  # how far back a touch-down may move to find a clear spot
-TWIN_BACK_OFF_M = MotionSettings().back_off_m  # the twin lowers the tool this far behind path[0]
 EDGE_M = 0.005  # keep the tooltip this far inside the table's edges
 SWEEP_ALIGN_M = 0.05  # straight run along the gate axis before the opening
-BEYOND_GATE_M = 0.025  # how far past the gate plane a push may go (twin allows 0.03)
-
-
-def all_particles(scene: Any) -> np.ndarray:
-    """Every particle centre (n, 2) of a scene's groups, table frame."""
-    groups = getattr(scene, "groups", ())
-    if not groups:
-        return np.zeros((0, 2))
-    return np.vstack([np.asarray(g.particles, dtype=float) for g in groups])
+BEYOND_GATE_M = 0.025  # how far past the gate plane a push may go (the region allows 0.03)
 
 
 def path_headings(path: np.ndarray) -> np.ndarray:
@@ -101,7 +92,7 @@ def clear_touchdown(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Prepend a touch-down point so the tool is lowered where its crossbar covers no particle.
 
-    The executor lowers the tool ``back_off_m`` behind ``path[0]``; lowering the crossbar onto
+    The stroke lowers the tool ``back_off_m`` behind ``path[0]``; lowering the crossbar onto
     particles squeezes them out sideways (in the twin they roll off the table), so the start is
     moved back along the first heading, 5 mm at a time, until the crossbar is a particle
     radius plus a margin clear of every particle centre, or the table edge is reached.
@@ -142,45 +133,30 @@ def clip_to_reach(path: np.ndarray, ws: Workspace) -> np.ndarray:
     return out
 
 
-def make_motion(
-    kind: str,
-    arm: str,
-    path: np.ndarray,
-    ctx: StrategyContext,
-    *,
-    headings: np.ndarray | None = None,
-    candidates: tuple[np.ndarray, ...] = (),
-    selected: int | None = None,
-    refined: Any = None,
-    particles: np.ndarray | None = None,
-) -> Motion:
-    """A ``Motion`` for a tooltip path, with headings, clipped to where the tool may go.
-
-    The twin (and the robot client) touch down a little behind ``path[0]``.
-    """
-    path = np.asarray(path, dtype=float)
-    headings = path_headings(path) if headings is None else np.asarray(headings, dtype=float)
-    path, headings = drop_short_steps(path, headings)
-    if path.shape[0] < 2 or np.linalg.norm(path[-1] - path[0]) < MIN_STEP_M:
-        # A motion that would not move: nudge one tool width along the heading.
-        h = headings[0]
-        path = np.vstack([path[0], path[0] + 0.02 * np.array([np.cos(h), np.sin(h)])])
-        headings = np.array([h, h])
-    path = clip_to_reach(path, ctx.workspace)
-    if particles is not None:
-        path, headings = clear_touchdown(path, headings, particles, ctx.workspace, TWIN_BACK_OFF_M)
-    cls = Herd if kind == "herd" else Push
-    action = cls(arm, path, headings, selected or 0)
-    return Motion(action, candidates, selected, refined)
+def allowed_region(points: np.ndarray, workspace: Workspace, gate_entry_m: float) -> np.ndarray:
+    """Mask (n,) of tooltip positions (n, 2) the tool may visit: the table top (edges
+    included) and, through the opening, up to ``gate_entry_m`` beyond the gate plane."""
+    x, y = points[:, 0], points[:, 1]
+    tol = 1e-9
+    on_table = (
+        (x >= workspace.table_x[0] - tol)
+        & (x <= workspace.gate_x + tol)
+        & (y >= workspace.table_y[0] - tol)
+        & (y <= workspace.table_y[1] + tol)
+    )
+    in_gate = (
+        (x > workspace.gate_x)
+        & (x <= workspace.gate_x + gate_entry_m + tol)
+        & (np.abs(y) <= workspace.gate_opening_m / 2 + tol)
+    )
+    return on_table | in_gate
 
 
-def sweep_to_gate(group: Any, ctx: StrategyContext, arm: str, particles: np.ndarray) -> Motion:
-    """A push for a group the action tree refuses (its contour encloses the gate, e.g. a pile
-    spread along both gate walls): sweep from behind its particle farthest from the gate,
-    straight at the gate, square through the opening; refined by the MPC."""
-    ws = ctx.workspace
-    pts = np.asarray(group.particles, dtype=float)
-    far = pts[int(np.argmax(np.linalg.norm(pts - ws.gate, axis=1)))]
+def sweep_path(points: np.ndarray, ws: Workspace) -> np.ndarray:
+    """The gate sweep for a group the action tree refuses (its contour encloses the gate):
+    from behind its particle farthest from the gate, straight at the gate, square through
+    the opening (p, 2)."""
+    far = points[int(np.argmax(np.linalg.norm(points - ws.gate, axis=1)))]
     d = ws.gate - far
     n = float(np.linalg.norm(d))
     u = d / n if n > 1e-9 else ws.gate_direction
@@ -194,33 +170,4 @@ def sweep_to_gate(group: Any, ctx: StrategyContext, arm: str, particles: np.ndar
     )
     if float(np.dot(path[1] - start, ws.gate_direction)) <= 0:  # already at the gate: go straight
         path = path[[0, 2]]
-    pose = np.array([start[0], start[1], float(np.arctan2(u[1], u[0]))])
-    refined = ctx.refiner.refine(path, pose, ws.walls, reference="path")
-    plan = SimpleNamespace(path=path, refined=refined, candidates=(path,), selected=0)
-    return motion_from_plan(plan, "push", arm, ctx, particles)
-
-
-def motion_from_plan(
-    plan: Any, kind: str, arm: str, ctx: StrategyContext, particles: np.ndarray | None = None
-) -> Motion:
-    """A ``Motion`` from a ``planner.pipeline.MotionPlan``: the MPC path when it is trusted
-    (status ``optimal``), else the unrefined path the plan marks as its fallback."""
-    refined = plan.refined
-    if refined is not None and refined.status == "optimal" and not refined.fallback:
-        path, headings = refined.states[:, :2], refined.states[:, 2]
-    else:
-        path = densify(np.asarray(plan.path, dtype=float), DENSIFY_STEP_M)
-        headings = path_headings(path)
-        ws, settings = ctx.workspace, ctx.refiner.settings
-        path = keep_crossbar_clear(path, headings, ws.walls, ws.tool_length_m, settings.clearance_m)
-    return make_motion(
-        kind,
-        arm,
-        path,
-        ctx,
-        headings=headings,
-        candidates=tuple(np.asarray(c) for c in plan.candidates),
-        selected=plan.selected,
-        refined=refined,
-        particles=particles,
-    )
+    return path

@@ -40,10 +40,11 @@ import numpy as np
 from planner.errors import NoParticlesFound, PlannerError
 from planner.mpc import RefinedTrajectory
 from planner.scene import Scene
+from planner.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
+from planner.strategies.paths import make_motion
+from planner.stroke.rules import allowed_region
+from planner.stroke.value import StrokeSettings
 from planner.workspace import Workspace
-from twin.motion import MotionSettings, allowed_region
-from twin.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
-from twin.strategies.paths import make_motion
 
 PACKING = 0.8  # area fraction of a compact pile of discs (random close packing ~0.82)
 TABLE_MARGIN_M = 0.01  # tool start points stay this far inside the table edges
@@ -298,7 +299,7 @@ def track_with_mpc(
         return path, None, None
     xy = parts[0].states[:1, :2]
     xy = np.vstack([xy] + [p.states[1:, :2] for p in parts])
-    inside = bool(np.all(allowed_region(xy, ws, MotionSettings())))
+    inside = bool(np.all(allowed_region(xy, ws, StrokeSettings().gate_entry_m)))
     if not (reached and inside):
         return path, None, _combine(parts, "infeasible", True)
     combined = _combine(parts, "optimal", False)
@@ -311,7 +312,7 @@ def tracked_motion(
     """A ``Motion`` along ``path``, refined by the MPC when it can be trusted."""
     xy, headings, refined = track_with_mpc(ctx, path, chunks)
     return make_motion(kind, arm, xy, ctx, headings=headings, candidates=(path,), selected=0,
-                       refined=refined)  # fmt: skip
+                       refined=refined, timed=headings is not None)  # fmt: skip
 
 
 def param(ctx: StrategyContext, name: str, default: float) -> Any:

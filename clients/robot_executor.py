@@ -1,0 +1,167 @@
+"""The UR3 cell as the one loop's executor (``planner.loop``): over RTDE, or its dry run.
+
+``RobotExecutor`` turns each planned stroke (table-frame tool poses with times) into TCP
+poses in the executing arm's base frame with the same times, approved by the safety guard,
+and hands them to the backend: ``UrRtdeBackend`` streams them to the arm, ``TwinBackend`` (the
+dry run) has the twin's tool or UR3 follow exactly those commands. Grasp and release are the
+taught rack moves; a check only observes. Any fault (camera lost, arm fault, overrun, a
+refused command) trips the stop latch, which stops both arms; the loop then ends. A watchdog
+trips the latch if the loop itself stalls.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from clients.backend import RobotBackend
+from clients.camera import Camera
+from clients.config import CellConfig
+from clients.errors import RobotFault, SafetyViolation
+from clients.poses import stroke_to_tcp_poses
+from clients.safety import SafetyGuard, StopLatch
+from clients.watchdog import Watchdog
+from planner.loop.protocol import ExecutionRefused, LoopAction, LoopObservation
+from planner.stroke.value import Stroke, StrokeSettings
+from planner.tasks.actions import Check, Grasp, Release
+
+log = logging.getLogger(__name__)
+
+
+class RobotExecutor:
+    """Executes the loop's actions on the arms behind ``backend``.
+
+    Args:
+        config: the validated cell config.
+        backend: a connected RobotBackend (the UR3s, or the twin for a dry run).
+        camera: the frame source.
+        guard: the safety guard (the backend holds the same one).
+        latch: the stop latch (the backend is subscribed to it).
+        settings: the stroke settings the loop plans with.
+    """
+
+    def __init__(
+        self,
+        config: CellConfig,
+        backend: RobotBackend,
+        camera: Camera,
+        guard: SafetyGuard,
+        latch: StopLatch,
+        settings: StrokeSettings | None = None,
+    ) -> None:
+        self._cfg = config
+        self._backend = backend
+        self._camera = camera
+        self._guard = guard
+        self._latch = latch
+        self.settings = settings or StrokeSettings()
+        self.holding = {arm: False for arm in config.arms}
+        self._t0 = time.monotonic()
+        self._wd: Watchdog | None = None
+
+    # -- watchdog ------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def watching(self) -> Iterator[RobotExecutor]:
+        """Run the loop inside this: the watchdog trips the latch if it stalls."""
+        wd = Watchdog(
+            self._cfg.safety.watchdog_timeout_s,
+            on_expire=self._latch.trip,
+            on_alive=self._backend.keepalive,
+        )
+        self._wd = wd
+        self._backend.heartbeat = wd.kick
+        try:
+            with wd:
+                yield self
+        except BaseException as exc:
+            self._latch.trip(f"executor interrupted: {type(exc).__name__}")
+            raise
+        finally:
+            self._backend.heartbeat = None
+            self._wd = None
+
+    def _allow(self, seconds: float) -> Any:
+        return contextlib.nullcontext() if self._wd is None else self._wd.allow(seconds)
+
+    def _budget_s(self, duration_s: float) -> float:
+        s = self._cfg.safety
+        t = max(s.motion_timeout_min_s, s.motion_timeout_factor * duration_s)
+        return t if self._backend.live else max(t, 120.0)  # the twin steps physics on this CPU
+
+    # -- conversion ----------------------------------------------------------------------
+    def tcp_poses(self, stroke: Stroke) -> np.ndarray:
+        """The stroke's poses (k, 6) in its arm's base frame (TCP, UR pose vectors)."""
+        a, tool = self._cfg.arms[stroke.arm], self._cfg.tool
+        return stroke_to_tcp_poses(
+            stroke.poses, a.T_base_table, tool.height_m, self.settings.work_z_m,
+            tool.yaw_offset_rad,
+        )  # fmt: skip
+
+    # -- the executor protocol -------------------------------------------------------------
+    def observe(self) -> LoopObservation:
+        self._latch.check()
+        with self._allow(self._cfg.camera.timeout_s + 1.0):
+            frame = self._camera.read()
+        if self._wd is not None:  # the loop plans in-process until its next call
+            self._wd.extend(self._cfg.service.timeout_s)
+        truth = getattr(self._backend, "truth", None)
+        known: dict[str, Any] = truth() if callable(truth) else {}
+        poses = getattr(self._backend, "tool_poses", None)
+        return LoopObservation(
+            time_s=float(known.pop("time_s", time.monotonic() - self._t0)),
+            image=frame.image,
+            H_table_pixel=np.asarray(frame.H_table_pixel),
+            tool_poses=poses() if callable(poses) else {},
+            holding=dict(self.holding),
+            **known,
+        )
+
+    def _planned(self) -> None:
+        if self._wd is not None:
+            self._wd.restore()
+
+    def refusal(self, stroke: Stroke) -> str | None:
+        self._planned()
+        try:
+            poses = self.tcp_poses(stroke)
+            self._guard.check_poses(stroke.arm, poses)
+        except SafetyViolation as exc:
+            return str(exc)
+        twin = getattr(self._backend, "stroke_refusal", None)
+        return twin(stroke.arm, poses, stroke.times) if callable(twin) else None
+
+    def execute(self, action: LoopAction) -> None:
+        self._planned()
+        self._latch.check()
+        for name in self._cfg.arms:
+            st = self._backend.status(name)
+            if not st.ok:
+                raise RobotFault(st.describe())
+        if isinstance(action, Check):
+            return
+        if isinstance(action, Grasp | Release):
+            grasp = isinstance(action, Grasp)
+            with self._allow(self._budget_s(self._cfg.safety.motion_timeout_min_s * 2)):
+                self._backend.move_rack(action.arm, grasp=grasp)
+            self.holding[action.arm] = grasp
+            return
+        if not isinstance(action, Stroke):
+            raise ExecutionRefused(f"not an executable action: {type(action).__name__}")
+        if not self.holding.get(action.arm, False):
+            raise ExecutionRefused(f"the {action.arm} arm holds no tool")
+        try:
+            poses = self.tcp_poses(action)
+            self._guard.check_poses(action.arm, poses)
+        except SafetyViolation as exc:
+            raise ExecutionRefused(str(exc)) from exc
+        with self._allow(self._budget_s(action.duration_s)):
+            self._backend.execute_stroke(action.arm, poses, np.asarray(action.times))
+        log.info("%s by the %s arm: %.2f s", action.kind, action.arm, action.duration_s)
+
+
+__all__ = ["RobotExecutor"]

@@ -1,0 +1,67 @@
+"""The twin as the loop's executor (kinematic tools or the UR3s, by the cell's mode).
+
+``TwinExecutor`` runs ``planner.loop``'s actions on a ``HerdingCell``: strokes as they are
+(sampled every physics step), grasp/check/release as the cell's actions; a ``TwinError``
+before anything moved becomes ``ExecutionRefused``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from planner.loop.protocol import ExecutionRefused, LoopAction, LoopObservation
+from planner.stroke.value import Stroke, StrokeSettings
+from twin.cell import HerdingCell, Observation
+from twin.errors import TwinError
+
+
+def loop_observation(cell: HerdingCell, obs: Observation, total: int | None) -> LoopObservation:
+    """A cell observation as the loop sees it (true counts and centres included)."""
+    return LoopObservation(
+        time_s=float(obs.sim_time_s),
+        image=obs.image,
+        H_table_pixel=np.asarray(cell.camera.H_table_pixel),
+        tool_poses={a: np.asarray(p, dtype=float) for a, p in obs.tool_poses.items()},
+        holding=dict(obs.holding),
+        on_table=int(np.sum(obs.on_table)),
+        in_box=int(np.sum(obs.in_box)),
+        true_centres=np.asarray(obs.particles[obs.on_table, :2]),
+        particles_total=total,
+    )
+
+
+class TwinExecutor:
+    """Executes the loop's actions on a reset ``HerdingCell``.
+
+    Args:
+        cell: the cell (its mode decides kinematic tools or arms).
+        total: the scenario's particle count (for the records).
+        settings: the stroke settings the loop plans with (default: the cell's motion
+            settings at its physics tool and lowering speeds).
+    """
+
+    def __init__(
+        self, cell: HerdingCell, total: int | None = None, settings: StrokeSettings | None = None
+    ) -> None:
+        self.cell = cell
+        self.total = total
+        ph = cell.config.physics
+        self.settings = settings or replace(
+            cell.config.motion, tool_speed_mps=ph.tool_speed_mps, lower_speed_mps=ph.lower_speed_mps
+        )
+
+    def observe(self) -> LoopObservation:
+        return loop_observation(self.cell, self.cell.observe(render=True), self.total)
+
+    def refusal(self, stroke: Stroke) -> str | None:
+        if self.cell.config.mode != "arms":
+            return None
+        return self.cell.stroke_refusal(stroke)
+
+    def execute(self, action: LoopAction) -> None:
+        try:
+            self.cell.step(action)
+        except TwinError as exc:
+            raise ExecutionRefused(str(exc)) from exc
