@@ -21,6 +21,7 @@ from service.errors import install_handlers
 from service.limits import BodySizeLimit
 from service.metrics import Metrics, MetricsMiddleware
 from service.openapi import install_openapi
+from service.quotas import RolloutQuota
 from service.routes import analyze, cohesion, evaluations, health, plan, refine
 from service.routes.refine import warm_up_refiner
 from service.schemas import (
@@ -84,6 +85,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     app.state.pool = None
     app.state.engine = None
     app.state.engine_error = "not started"
+    app.state.quota = RolloutQuota(settings.max_queued_rollouts_per_client, settings.retry_after_s)
     install_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
@@ -102,7 +104,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         ("POST", "/v1/cohesion"): (*_BODY, *auth),
         ("POST", "/v1/plan"): (*_BODY, *auth, 503),
         ("POST", "/v1/refine"): (*_BODY, *auth, 503),
-        ("POST", "/v1/evaluations"): (*_BODY, *auth, 409, 503),
+        ("POST", "/v1/evaluations"): (*_BODY, *auth, 409, 429, 503),
         ("GET", "/v1/evaluations/{id}"): (*auth, 404, 422, 503),
         ("DELETE", "/v1/evaluations/{id}"): (*auth, 404, 422, 503),
     }

@@ -12,6 +12,7 @@ from fastapi import Request
 
 from service.errors import NotAvailableError
 from service.metrics import Metrics
+from service.quotas import RolloutQuota
 from service.settings import ServiceSettings
 from service.workers import WorkerPool
 
@@ -49,3 +50,8 @@ def get_engine(request: Request) -> Any:
         reason = getattr(request.app.state, "engine_error", "not started")
         raise NotAvailableError(f"evaluations are not available: {reason}")
     return engine
+
+
+def get_quota(request: Request) -> RolloutQuota:
+    """The per-client rollout quota of ``/v1/evaluations``."""
+    return request.app.state.quota

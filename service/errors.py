@@ -108,6 +108,17 @@ class ConflictError(ServiceError):
     slug = "conflict"
 
 
+class TooManyRequestsError(ServiceError):
+    """The client has too much work queued; retry after ``Retry-After`` seconds."""
+
+    status = 429
+    slug = "too-many-requests"
+
+    def __init__(self, detail: str, retry_after_s: int) -> None:
+        super().__init__(detail, headers={"Retry-After": str(int(retry_after_s))})
+        self.retry_after_s = int(retry_after_s)
+
+
 class OverloadedError(ServiceError):
     """The worker pool's queue is full; retry later."""
 

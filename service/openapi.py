@@ -28,7 +28,14 @@ _DESCRIPTIONS = {
     "413": "Request body too large",
     "415": "Unsupported media type",
     "422": "Invalid values",
+    "429": "Too much work queued by this client; retry after Retry-After seconds",
     "503": "Overloaded, deadline exceeded, or feature not available",
+}
+
+_RETRY_AFTER = {
+    "description": "seconds to wait before retrying",
+    "required": True,
+    "schema": {"type": "integer", "minimum": 1, "maximum": 3600},
 }
 
 
@@ -108,6 +115,8 @@ def install_openapi(
                     if code[0] in "45" and not (path == "/readyz" and code == "503"):
                         resp["content"] = {PROBLEM_MEDIA_TYPE: {"schema": problem_ref}}
                         resp["description"] = _DESCRIPTIONS.get(code, resp.get("description", ""))
+                    if code == "429":
+                        resp["headers"] = {"Retry-After": _RETRY_AFTER}
         for unused in ("HTTPValidationError", "ValidationError"):
             components.pop(unused, None)
         app.openapi_schema = doc

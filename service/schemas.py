@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, StrictInt
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictInt, field_validator
 
-from planner.workspace import Workspace
+from planner.workspace import PARTICLE_RANGE, Workspace
 
 #: Hard caps, published in the OpenAPI schema.
 MAX_PARTICLES = 2000
@@ -31,15 +31,33 @@ MIN_RADIUS_M, MAX_RADIUS_M = 1.0e-5, 1.0
 #: Coordinates beyond this magnitude (metres, or pixels for image results) are refused.
 MAX_COORD = 1.0e6
 
+
+def _integral(value: Any) -> Any:
+    """JSON Schema's ``integer`` admits ``5.0``: take an integral float as its int.
+
+    Booleans, strings and fractional floats pass through and the strict int refuses them.
+    """
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+#: With ``StrictInt``: an integer as JSON Schema defines it, ``5`` or ``5.0``, never
+#: ``true``, ``"5"`` or ``5.5``. Place it after the bounds' ``Field``, or pydantic publishes
+#: them as ``ge``/``le`` instead of ``minimum``/``maximum``.
+Integral = BeforeValidator(_integral)
+
+
 Float = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_COORD, le=MAX_COORD)]
 PositiveFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0, le=MAX_COORD)]
 NonNegFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, le=MAX_COORD)]
 Point = tuple[Float, Float]
 Pose = tuple[Float, Float, Float]
 Segment = tuple[Point, Point]
-Harmonics = Annotated[StrictInt, Field(ge=1, le=MAX_HARMONICS)]
-Samples = Annotated[StrictInt, Field(ge=MIN_SAMPLES, le=MAX_SAMPLES)]
-Horizon = Annotated[StrictInt, Field(ge=MIN_HORIZON, le=MAX_HORIZON)]
+Harmonics = Annotated[StrictInt, Field(ge=1, le=MAX_HARMONICS), Integral]
+Samples = Annotated[StrictInt, Field(ge=MIN_SAMPLES, le=MAX_SAMPLES), Integral]
+Horizon = Annotated[StrictInt, Field(ge=MIN_HORIZON, le=MAX_HORIZON), Integral]
+FarthestPoints = Annotated[StrictInt, Field(ge=1, le=MAX_FARTHEST_POINTS), Integral]
 Homography = tuple[
     tuple[Float, Float, Float], tuple[Float, Float, Float], tuple[Float, Float, Float]
 ]
@@ -115,7 +133,7 @@ class CellGeometry(BaseModel):
     gate: Point
     walls: list[Segment] = Field(default_factory=list, max_length=MAX_WALLS)
     tool_length: PositiveFloat | None = Field(default=None, description="T-tool crossbar, m")
-    farthest_points: StrictInt = Field(default=5, ge=1, le=MAX_FARTHEST_POINTS)
+    farthest_points: FarthestPoints = 5
     horizon: Horizon = 50
     start: Pose | None = Field(default=None, description="tool pose [x, y, theta]")
 
@@ -146,23 +164,64 @@ def _default_strategies() -> list[Strategy]:
     return ["herd"]
 
 
+#: Largest seed a client may name (the engine's own bound is larger).
+MAX_SEED = 2**31
+Seed = Annotated[StrictInt, Field(ge=0, le=MAX_SEED), Integral]
+#: Particle counts a scenario may have, the twin's own range (``planner.workspace``).
+ParticleCount = Annotated[StrictInt, Field(ge=PARTICLE_RANGE[0], le=PARTICLE_RANGE[1]), Integral]
+
+
 class EvaluationRequest(BaseModel):
-    """``POST /v1/evaluations``: seeds [a, b) for each strategy."""
+    """``POST /v1/evaluations``: seeds ``[a, b)`` for each strategy.
+
+    Checked at the door (422): ``0 <= a < b``; strategies known and distinct; particle
+    counts ``[min, max]`` with ``min <= max``, both inside ``planner.workspace.PARTICLE_RANGE``
+    (the counts the twin builds). The job's size (``(b - a) x strategies`` rollouts) is
+    capped by the route from the service settings.
+    """
 
     model_config = _STRICT
     idempotency_key: str | None = Field(default=None, min_length=1, max_length=200)
-    seeds: tuple[
-        Annotated[StrictInt, Field(ge=0, le=2**31)], Annotated[StrictInt, Field(ge=0, le=2**31)]
-    ]
+    seeds: tuple[Seed, Seed] = Field(description="[a, b): episode seeds a .. b-1, a < b")
     strategies: list[Strategy] = Field(
         default_factory=_default_strategies,
         min_length=1,
         max_length=5,
         json_schema_extra={"uniqueItems": True},
     )
-    particles: tuple[
-        Annotated[StrictInt, Field(ge=1, le=2000)], Annotated[StrictInt, Field(ge=1, le=2000)]
-    ] = (140, 140)
+    particles: tuple[ParticleCount, ParticleCount] = Field(
+        default=(140, 140),
+        description=(
+            f"[min, max] particle counts, min <= max, each in {list(PARTICLE_RANGE)}; "
+            "one count drawn per seed"
+        ),
+    )
+
+    @field_validator("seeds")
+    @classmethod
+    def _ordered_seeds(cls, v: tuple[int, int]) -> tuple[int, int]:
+        if not v[0] < v[1]:
+            raise ValueError(f"seeds must be [a, b] with a < b (seeds a .. b-1), got {list(v)}")
+        return v
+
+    @field_validator("particles")
+    @classmethod
+    def _ordered_particles(cls, v: tuple[int, int]) -> tuple[int, int]:
+        if not v[0] <= v[1]:
+            raise ValueError(f"particles must be [min, max] with min <= max, got {list(v)}")
+        return v
+
+    @field_validator("strategies")
+    @classmethod
+    def _distinct_strategies(cls, v: list[str]) -> list[str]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"strategies must not repeat, got {v}")
+        return v
+
+    @property
+    def rollouts(self) -> int:
+        """Rollouts the job holds: seeds x strategies."""
+        return (self.seeds[1] - self.seeds[0]) * len(self.strategies)
 
 
 # ---------------------------------------------------------------- responses

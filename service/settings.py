@@ -44,6 +44,13 @@ class ServiceSettings(BaseSettings):
             ``$XDG_STATE_HOME/sheepdog/evaluations.sqlite``).
         evaluation_workers: worker processes of the evaluation engine.
         evaluation_task: ``module:function`` of the rollout each evaluation task runs.
+        max_rollouts_per_job: largest evaluation job (seeds x strategies rollouts); a
+            larger one answers 422.
+        max_queued_rollouts_per_client: rollouts one client (by address) may have queued
+            or running over all its unfinished jobs; a job past it answers 429 with
+            ``Retry-After``.
+        retry_after_s: the ``Retry-After`` of that 429 when no job of the client has an
+            estimated time to finish yet.
     """
 
     model_config = SettingsConfigDict(env_prefix="SHEEPDOG_", frozen=True, extra="ignore")
@@ -68,6 +75,9 @@ class ServiceSettings(BaseSettings):
     evaluations_db: str | None = None
     evaluation_workers: int = Field(default=1, ge=1, le=64)
     evaluation_task: str = "twin.rollout:run_episode"
+    max_rollouts_per_job: int = Field(default=10_000, ge=1, le=200_000)
+    max_queued_rollouts_per_client: int = Field(default=20_000, ge=1, le=10_000_000)
+    retry_after_s: int = Field(default=30, ge=1, le=3600)
 
     @field_validator("api_key")
     @classmethod

@@ -13,11 +13,12 @@ import os
 from pathlib import Path
 from typing import Any
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter, Depends, Request
 from fastapi import Path as PathParam
 
-from service.deps import get_engine, get_settings
+from service.deps import get_engine, get_quota, get_settings
 from service.errors import ConflictError, InvalidRequestError, NotFoundError
+from service.quotas import RolloutQuota
 from service.schemas import EvaluationCreated, EvaluationRequest, EvaluationStatus, Progress
 from service.settings import ServiceSettings
 
@@ -85,19 +86,34 @@ def _status(engine: Any, job_id: str, cancel: bool = False) -> EvaluationStatus:
         raise NotFoundError(f"no evaluation with id {job_id!r}") from None
 
 
+def client_name(request: Request) -> str:
+    """The client a quota is kept for: its network address."""
+    return request.client.host if request.client is not None else "unknown"
+
+
 @router.post("/v1/evaluations", status_code=202, response_model=EvaluationCreated)
 def create_evaluation(
     req: EvaluationRequest,
-    engine: Any = Depends(get_engine),
+    request: Request,
     settings: ServiceSettings = Depends(get_settings),
+    quota: RolloutQuota = Depends(get_quota),
 ) -> EvaluationCreated:
     """Queue seeds ``[a, b)`` x ``strategies``, particle counts drawn from ``[min, max]``.
 
     Answers 202 with the job id; poll ``GET /v1/evaluations/{id}``. The same
-    ``idempotency_key`` returns the job first created with it.
+    ``idempotency_key`` returns the job first created with it. 422: ``a >= b``,
+    ``min > max``, a repeated strategy, or more than ``max_rollouts_per_job`` rollouts
+    (seeds x strategies). 429 with ``Retry-After``: the client's queued and running
+    rollouts plus this job's would pass ``max_queued_rollouts_per_client``.
     """
+    engine = get_engine(request)  # after the body's validation: a bad request is 422 anyway
     from twin.batch import InvalidJobSpec, JobConflict, JobSpec
 
+    if req.rollouts > settings.max_rollouts_per_job:
+        raise InvalidRequestError(
+            f"the job has {req.rollouts} rollouts (seeds x strategies); at most "
+            f"{settings.max_rollouts_per_job} are allowed per job: split it"
+        )
     try:
         spec = JobSpec(
             seeds=req.seeds,
@@ -106,7 +122,14 @@ def create_evaluation(
             idempotency_key=req.idempotency_key,
             task=settings.evaluation_task,
         )
-        info = engine.submit(spec)
+        info = quota.submit(
+            client_name(request),
+            engine,
+            req.rollouts,
+            req.idempotency_key,
+            lambda: engine.submit(spec),
+            lambda job: job.id,
+        )
     except InvalidJobSpec as exc:
         raise InvalidRequestError(str(exc)) from None
     except JobConflict as exc:
