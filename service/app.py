@@ -17,6 +17,7 @@ from typing import Any
 from fastapi import Depends, FastAPI
 
 from service.auth import require_api_key
+from service.docs import install_docs
 from service.errors import install_handlers
 from service.limits import BodySizeLimit
 from service.metrics import Metrics, MetricsMiddleware
@@ -79,6 +80,8 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
             "through a gate. SI units, table frame. Errors are RFC 9457 problem+json."
         ),
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.metrics = metrics
@@ -87,6 +90,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     app.state.engine_error = "not started"
     app.state.quota = RolloutQuota(settings.max_queued_rollouts_per_client, settings.retry_after_s)
     install_handlers(app)
+    install_docs(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
 
