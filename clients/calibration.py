@@ -24,6 +24,8 @@ import cv2
 import numpy as np
 
 from clients.errors import CalibrationError
+from planner.errors import InvalidImage
+from planner.image_decode import decode_image
 
 
 @dataclass(frozen=True)
@@ -179,13 +181,12 @@ def main(argv: list[str] | None = None) -> int:
             print(_matrix_toml("T_base_table", T))
             print(f"# rms residual {rms * 1000:.2f} mm over {len(pts)} points")
         else:
-            bgr = cv2.imread(str(args.image), cv2.IMREAD_COLOR)
-            if bgr is None:
-                raise CalibrationError(f"cannot read image {args.image}")
+            try:
+                rgb = decode_image(args.image.read_bytes())
+            except (OSError, InvalidImage) as exc:
+                raise CalibrationError(f"cannot read image {args.image}: {exc}") from None
             m = _read_csv(args.markers, 3)
-            fit = homography_from_markers(
-                cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), {int(i): (x, y) for i, x, y in m}
-            )
+            fit = homography_from_markers(rgb, {int(i): (x, y) for i, x, y in m})
             print(_matrix_toml("H_table_pixel", fit.H_table_pixel))
             print(f"# rms residual {fit.rms_m * 1000:.2f} mm over markers {list(fit.ids)}")
     except CalibrationError as exc:

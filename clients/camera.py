@@ -18,8 +18,12 @@ import numpy as np
 
 from clients.config import CameraConfig
 from clients.errors import CameraFault
+from planner.errors import InvalidImage
+from planner.image_decode import DEFAULT_MAX_PIXELS, decode_image
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+#: Largest image file the directory source reads, bytes.
+MAX_FILE_BYTES = 64 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -66,9 +70,16 @@ def _with_deadline(fn: Any, timeout_s: float, what: str) -> Any:
 
 
 class DirectoryCamera:
-    """Replays the images of a directory in name order; CameraFault after the last one."""
+    """Replays the images of a directory in name order; CameraFault after the last one.
 
-    def __init__(self, path: str | Path, H_table_pixel: np.ndarray) -> None:
+    Each file goes through the planner's guarded decode (header and ``max_pixels`` checked
+    before any pixel is decoded); a bad file is a CameraFault, never a crash.
+    """
+
+    def __init__(
+        self, path: str | Path, H_table_pixel: np.ndarray, max_pixels: int = DEFAULT_MAX_PIXELS
+    ) -> None:
+        self._max_pixels = max_pixels
         self._dir = Path(path)
         if not self._dir.is_dir():
             raise CameraFault(f"camera.path {self._dir} is not a directory")
@@ -83,10 +94,16 @@ class DirectoryCamera:
             raise CameraFault(f"image directory {self._dir} is exhausted")
         f = self._files[self._next]
         self._next += 1
-        bgr = cv2.imread(str(f), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise CameraFault(f"cannot decode image {f}")
-        return Frame(check_frame(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)), self._H)
+        try:
+            size = f.stat().st_size
+            if size > MAX_FILE_BYTES:
+                raise CameraFault(f"image {f} has {size} bytes; at most {MAX_FILE_BYTES}")
+            rgb = decode_image(f.read_bytes(), self._max_pixels)
+        except OSError as exc:
+            raise CameraFault(f"cannot read image {f}: {exc.strerror}") from None
+        except InvalidImage as exc:
+            raise CameraFault(f"cannot decode image {f}: {exc}") from None
+        return Frame(check_frame(rgb), self._H)
 
     def close(self) -> None:
         pass

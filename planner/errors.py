@@ -29,3 +29,11 @@ class InfeasibleTrajectory(PlannerError):
 
 class InvalidAction(PlannerError):
     """An action's preconditions do not hold in the current state."""
+
+
+class InvalidImage(InvalidInput):
+    """Encoded image bytes are empty, truncated, corrupt, or declare too many pixels."""
+
+
+class UnsupportedImageFormat(InvalidImage):
+    """Encoded image bytes are not in an accepted format (PNG, JPEG, or BMP where allowed)."""

@@ -89,3 +89,70 @@ def test_empty_table_exits_one(tmp_path, capsys):
     captured = capsys.readouterr()
     assert json.loads(captured.out) == {"groups": [], "main_group": None}
     assert "no particle" in captured.err
+
+
+# ---- the guarded decode (issue 20): header and pixel cap before decoding, any import order
+
+
+def _png_bomb(width: int = 20000, height: int = 20000) -> bytes:
+    """A few-KB grey PNG whose header declares ``width`` x ``height`` pixels."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = zlib.crc32(kind + data)
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
+
+    idat = zlib.compress(b"\x00" * (width + 1) * 64, 9)
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
+
+
+def test_truncated_jpeg_exits_two_instead_of_a_grey_analysis(pile_png, tmp_path, capsys):
+    path, _ = pile_png
+    ok, buf = cv2.imencode(".jpg", cv2.imread(str(path)))
+    cut = tmp_path / "cut.jpg"
+    cut.write_bytes(buf.tobytes()[: len(buf) // 2])
+    assert main(["analyze", str(cut)]) == 2
+    assert "truncated" in capsys.readouterr().err
+
+
+def test_bomb_is_refused_in_the_cli_process_whatever_imported_cv2_first(tmp_path):
+    """``sheepdog.cli`` imports cv2 (through commands/analyze.py) before anything could set
+    OPENCV_IO_MAX_IMAGE_PIXELS; the analyze command and the service, both loaded in that
+    process, still refuse a bomb from its header without allocating its pixels."""
+    import os
+    import subprocess
+    import sys
+
+    bomb = tmp_path / "bomb.png"
+    bomb.write_bytes(_png_bomb())
+    code = f"""
+import sheepdog.cli  # imports cv2 first, as the installed `sheepdog` command does
+def hwm():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+before = hwm()
+rc = sheepdog.cli.main(["analyze", {str(bomb)!r}])
+try:
+    from service.images import decode_image
+    from service.errors import InvalidImageError
+    try:
+        decode_image(open({str(bomb)!r}, "rb").read(), 4096 * 4096)
+        service = "decoded"
+    except InvalidImageError:
+        service = "refused"
+except ImportError:  # no service extra
+    service = "refused"
+print(rc, service, (hwm() - before) // 1024)
+"""
+    env = {k: v for k, v in os.environ.items() if k != "OPENCV_IO_MAX_IMAGE_PIXELS"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    rc, service, grown_mb = out.stdout.split()
+    assert rc == "2" and "pixels" in out.stderr
+    assert service == "refused"
+    assert int(grown_mb) < 50

@@ -16,14 +16,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from planner.errors import NoParticlesFound, PlannerError
+from planner.errors import InvalidImage, NoParticlesFound, PlannerError
 from planner.fourier import check_harmonics, check_samples
+from planner.image_decode import DEFAULT_MAX_PIXELS, decode_image
 from planner.perception import SegmentationSettings
 from planner.scene import Scene, scene_from_image, scene_to_dict
 from sheepdog.commands import CommandError
 
 MAX_FILE_BYTES = 64 * 1024 * 1024
-MAX_PIXELS = 40_000_000
+MAX_PIXELS = DEFAULT_MAX_PIXELS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,11 +48,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-def read_image(path: Path) -> np.ndarray:
-    """Decode a PNG/JPEG file into uint8 RGB (H, W, 3), refusing huge or broken files.
+def read_image(path: Path, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """Decode a PNG/JPEG/BMP file into uint8 RGB (H, W, 3), refusing huge or broken files.
+
+    The planner's guarded decode reads the header first: a file declaring more than
+    ``max_pixels`` is refused before any pixel is decoded.
 
     Raises:
-        CommandError: missing, unreadable, oversized, corrupt or not an image.
+        CommandError: missing, unreadable, oversized, corrupt, truncated or not an image.
     """
     if not path.is_file():
         raise CommandError(f"image file not found: {path}")
@@ -60,26 +64,14 @@ def read_image(path: Path) -> np.ndarray:
         raise CommandError(
             f"{path}: file size {size} bytes is not a usable image (empty or > 64 MB)"
         )
-    data = path.read_bytes()
-    try:  # Pillow reads the header first, so a decompression bomb is refused cheaply
-        from PIL import Image, UnidentifiedImageError
-
-        try:
-            with Image.open(path) as im:
-                if im.width * im.height > MAX_PIXELS:
-                    raise CommandError(
-                        f"{path}: {im.width}x{im.height} pixels is too large "
-                        f"(at most {MAX_PIXELS} pixels)"
-                    )
-                return np.asarray(im.convert("RGB"), dtype=np.uint8).copy()
-        except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
-            raise CommandError(f"{path}: not a readable PNG/JPEG image ({exc})") from None
-    except ImportError:
-        pass
-    decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if decoded is None:
-        raise CommandError(f"{path}: not a readable PNG/JPEG image")
-    return cv2.cvtColor(decoded, cv2.COLOR_BGR2RGB)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise CommandError(f"{path}: cannot read the file ({exc.strerror})") from None
+    try:
+        return decode_image(data, max_pixels)
+    except InvalidImage as exc:
+        raise CommandError(f"{path}: not a usable image: {exc}") from None
 
 
 def draw_overlay(image_rgb: np.ndarray, scene: Scene) -> np.ndarray:
