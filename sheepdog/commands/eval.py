@@ -5,18 +5,22 @@ with the same stem, and one sweep plot per parameter given with several values (
 The jobs live in a SQLite store next to the output (``--store``); ``--job-id`` names the job,
 so running the same command again after an interruption resumes it instead of starting over.
 Exit 0 when every rollout finished, 1 when some failed (or the job was cancelled), 2 on bad
-arguments.
+arguments. The exit code is the rollouts': a sweep plot that cannot be drawn is reported on
+stderr and in the closing line, never a crash after the results are written.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 
 from sheepdog.commands import CommandError, particle_range, positive_int, seed_range
 from twin.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
+
+log = logging.getLogger(__name__)
 
 
 def _param(text: str) -> tuple[str, list]:
@@ -132,12 +136,18 @@ def run(args: argparse.Namespace) -> int:
         job={"id": status.id, "status": status.status, "spec": spec.to_dict(), "store": str(store)},
     )
     paths = write_all(results, args.out)
-    plots = plot_sweeps(results["episodes"], args.out.parent, stem=args.out.stem)
+    plot_note = ""
+    try:
+        plots = plot_sweeps(results["episodes"], args.out.parent, stem=args.out.stem)
+    except Exception as exc:  # the results are written: a plot never fails the evaluation
+        log.warning("sweep plots failed", exc_info=True)
+        print(f"sheepdog eval: warning: sweep plots not written: {exc!r}", file=sys.stderr)
+        plots, plot_note = [], f"; sweep plots failed ({type(exc).__name__})"
     print(markdown_table(results["aggregates"]), end="")
     written = [*paths.values(), *plots]
     print(
         f"job {status.id}: {status.status}, {status.done}/{status.total} done, "
-        f"{status.failed} failed; wrote {', '.join(str(p) for p in written)}"
+        f"{status.failed} failed; wrote {', '.join(str(p) for p in written)}{plot_note}"
     )
     return 0 if status.status == "completed" else 1
 

@@ -77,16 +77,34 @@ def summarize(values: Iterable[float]) -> dict[str, Any]:
     return {"n": n, "mean": mean, "std": std, "ci95": [mean - half, mean + half]}
 
 
+def wilson_interval(k: int, n: int, z: float = _Z975) -> tuple[float, float]:
+    """Wilson score interval of ``k`` successes in ``n`` trials (``0 <= k <= n``, ``n >= 1``).
+
+    Written in counts, ``(k + z^2/2 +- z sqrt(k (n-k) / n + z^2/4)) / (n + z^2)``, so the
+    bounds are exact where the closed form is: 0 at ``k = 0`` and 1 at ``k = n`` (the float
+    evaluation of the proportion form ends at 0.9999999999999999 there). The result always
+    contains the estimate: ``0 <= lo <= k/n <= hi <= 1``.
+    """
+    if n < 1 or not 0 <= k <= n:
+        raise ValueError(f"need 0 <= k <= n and n >= 1, got k={k}, n={n}")
+    z2 = z * z
+    centre = k + z2 / 2
+    half = z * math.sqrt(k * (n - k) / n + z2 / 4)
+    lo = 0.0 if k == 0 else (centre - half) / (n + z2)
+    hi = 1.0 if k == n else (centre + half) / (n + z2)
+    p = k / n
+    # 0 < k < n leaves a margin of order z sqrt(p(1-p)/n) >> rounding; the clamps only
+    # guard the float evaluation, they never move a bound by more than an ulp or two.
+    return max(0.0, min(lo, p)), min(1.0, max(hi, p))
+
+
 def summarize_proportion(successes: Iterable[bool]) -> dict[str, Any]:
     """Like :func:`summarize` for 0/1 outcomes, with the Wilson score interval."""
-    out = summarize(1.0 if s else 0.0 for s in successes)
-    n = out["n"]
-    if n == 0:
+    flags = [bool(s) for s in successes]
+    out = summarize(1.0 if s else 0.0 for s in flags)
+    if out["n"] == 0:
         return out
-    p, z2 = out["mean"], _Z975**2
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = _Z975 / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    out["ci95"] = [max(0.0, centre - half), min(1.0, centre + half)]
+    out["ci95"] = list(wilson_interval(sum(flags), out["n"]))
     return out
 
 

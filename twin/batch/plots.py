@@ -46,6 +46,22 @@ def sweep_series(
     return out
 
 
+def _error_bars(
+    means: Sequence[float], intervals: Sequence[Sequence[float] | None]
+) -> tuple[list[float], list[float]]:
+    """Lower and upper bar lengths (>= 0) of intervals around their means (None: no bar).
+
+    An interval that misses its mean by rounding gives a zero-length bar on that side
+    rather than the negative length matplotlib refuses.
+    """
+    lo, hi = [], []
+    for m, ci in zip(means, intervals, strict=True):
+        a, b = ci if ci is not None else (m, m)
+        lo.append(max(0.0, m - a))
+        hi.append(max(0.0, b - m))
+    return lo, hi
+
+
 def plot_sweeps(
     episodes: Sequence[Mapping[str, Any]], out_dir: str | Path, stem: str = "sweep"
 ) -> list[Path]:
@@ -73,8 +89,7 @@ def plot_sweeps(
                     continue
                 px = [p[0] for p in pts]
                 py = [p[1]["mean"] for p in pts]
-                lo = [m - (st["ci95"] or [m, m])[0] for m, (_, st) in zip(py, pts, strict=True)]
-                hi = [(st["ci95"] or [m, m])[1] - m for m, (_, st) in zip(py, pts, strict=True)]
+                lo, hi = _error_bars(py, [st["ci95"] for _, st in pts])
                 ax.errorbar(px, py, yerr=[lo, hi], marker="o", capsize=3, label=strategy)
         for ax, title in ((ax_c, "cohesiveness (herding phase)"), (ax_s, "success rate")):
             ax.set_xlabel(key)

@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import statistics
+from decimal import Decimal, localcontext
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from twin.batch.aggregate import aggregate, summarize, summarize_proportion, t_quantile_975
+from twin.batch.aggregate import (
+    aggregate,
+    summarize,
+    summarize_proportion,
+    t_quantile_975,
+    wilson_interval,
+)
 from twin.batch.testing import fake_rollout
 
 
@@ -91,3 +98,41 @@ def test_missing_fields_are_skipped_not_crashed():
     agg = aggregate([{"strategy": "herd", "params": {}, "success": True, "cohesion": None}])
     assert agg["herd"]["success_rate"]["mean"] == 1.0
     assert agg["herd"]["cohesiveness"]["n"] == 0
+
+
+def _wilson_roots(k: int, n: int) -> tuple[Decimal, Decimal]:
+    """The Wilson bounds as the roots of ``n (k/n - p)^2 = z^2 p (1 - p)`` in p, solved with
+    the quadratic formula in 50-digit decimals (independent of the code under test)."""
+    with localcontext() as ctx:
+        ctx.prec = 50
+        z2 = Decimal("1.959963984540054") ** 2
+        N, K = Decimal(n), Decimal(k)
+        a, b, c = N + z2, -(2 * K + z2), K * K / N
+        root = (b * b - 4 * a * c).sqrt()
+        return (-b - root) / (2 * a), (-b + root) / (2 * a)
+
+
+@settings(max_examples=300)
+@given(st.integers(1, 10**6).flatmap(lambda n: st.tuples(st.integers(0, n), st.just(n))))
+def test_wilson_interval_contains_its_estimate_and_solves_the_score_equation(kn):
+    k, n = kn
+    lo, hi = wilson_interval(k, n)
+    assert 0.0 <= lo <= k / n <= hi <= 1.0
+    rlo, rhi = _wilson_roots(k, n)
+    assert lo == pytest.approx(float(rlo), abs=1e-12)
+    assert hi == pytest.approx(float(rhi), abs=1e-12)
+
+
+@pytest.mark.parametrize("n", [1, 2, 10, 13, 20, 263, 10**5])
+def test_all_or_no_successes_end_exactly_at_one_or_zero(n):
+    """The defect: 10/10 and 13/13 ended at 0.9999999999999999, below the mean 1.0."""
+    full = summarize_proportion([True] * n)
+    assert full["mean"] == 1.0 and full["ci95"][1] == 1.0
+    none = summarize_proportion([False] * n)
+    assert none["mean"] == 0.0 and none["ci95"][0] == 0.0
+
+
+@pytest.mark.parametrize(("k", "n"), [(-1, 3), (4, 3), (0, 0)])
+def test_wilson_interval_refuses_impossible_counts(k, n):
+    with pytest.raises(ValueError):
+        wilson_interval(k, n)

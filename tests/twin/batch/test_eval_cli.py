@@ -73,6 +73,24 @@ def test_eval_sweeps_make_plots_and_a_failed_rollout_exits_one(tmp_path):
     assert (tmp_path / "e_bad_seed.png").exists()
 
 
+def test_a_failing_plot_is_reported_and_keeps_the_exit_code(tmp_path, capsys, monkeypatch):
+    """Results written, then plotting fails: a warning, the exit code of the rollouts."""
+    import twin.batch.plots
+
+    def broken(*a, **kw):
+        raise ValueError("'yerr' must not contain negative values")
+
+    monkeypatch.setattr(twin.batch.plots, "plot_sweeps", broken)
+    out = tmp_path / "e.json"
+    argv = ["eval", "--seeds", "0:2", "--param", "work_iters=0,1", "--out", str(out)]
+    rc = main([*argv, "--task", FAKE, "--workers", "1", "--no-progress"])
+    assert rc == 0
+    assert len(json.loads(out.read_text())["episodes"]) == 4
+    captured = capsys.readouterr()
+    assert "sweep plots not written" in captured.err and "yerr" in captured.err
+    assert "sweep plots failed (ValueError)" in captured.out
+
+
 def test_eval_job_id_resumes_the_same_job(tmp_path):
     out = tmp_path / "e.json"
     calls = tmp_path / "calls"

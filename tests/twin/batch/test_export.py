@@ -84,3 +84,13 @@ def test_one_sweep_plot_per_swept_parameter(tmp_path):
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert plot_sweeps(_rows(), tmp_path / "none") == []
+
+
+def test_sweep_plot_of_all_successes_draws_its_bars(tmp_path):
+    """The defect: every episode a success made a Wilson bound below the mean 1.0, and
+    matplotlib refused the negative error bar ("'yerr' must not contain negative values")."""
+    rows = _rows(params_list=[{"mode": m} for m in ("arms", "kinematic")], seeds=range(10))
+    for r in rows:
+        r["success"] = True
+    (path,) = plot_sweeps(rows, tmp_path, stem="e")
+    assert path.name == "e_mode.png" and path.read_bytes()[:4] == b"\x89PNG"
