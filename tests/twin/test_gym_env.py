@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 import pytest
@@ -97,6 +98,12 @@ def test_bad_actions_and_settings_are_refused_clearly(env):
     ):
         with pytest.raises(InvalidEnvAction):
             env.step(bad)
-    for kwargs in ({"particles": 10}, {"waypoints": 1}, {"max_actions": 0}, {"action_cost": -1}):
+    bad_settings: list[dict[str, Any]] = [
+        {"particles": 10},
+        {"waypoints": 1},
+        {"max_actions": 0},
+        {"action_cost": -1},
+    ]
+    for kwargs in bad_settings:
         with pytest.raises(InvalidConfig):
             HerdingEnv(**kwargs)
