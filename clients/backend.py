@@ -41,6 +41,16 @@ class ArmStatus:
             and self.program_running
         )
 
+    @property
+    def stops_clear(self) -> bool:
+        """True when the arm reports no protective stop or e-stop and a normal or reduced
+        safety mode (whether or not its link and script still run)."""
+        return (
+            not self.protective_stop
+            and not self.emergency_stop
+            and self.safety_mode in SAFETY_MODES_OK
+        )
+
     def describe(self) -> str:
         """A short human-readable reason when not ok."""
         if not self.connected:

@@ -255,6 +255,16 @@ class Executor:
         )
         return rec
 
+    # -- resuming after a stop (hook; the reconnect itself is the backend's) -------------
+    def _resume(self) -> None:
+        """Before a run's first cycle: reconnect the arms whose link or control script was
+        lost (``backend.reconnect()``, which refuses while the latch is tripped, so only an
+        operator's reset leads here). The cycle then starts from a fresh observation."""
+        reconnect = getattr(self._backend, "reconnect", None)
+        if reconnect is not None:
+            self._latch.check()
+            reconnect()
+
     def run(self, cycles: int | None = None) -> RunReport:
         """Run ``cycles`` cycles (None: until nothing is left to plan or a fault stops it)."""
         records: list[CycleRecord] = []
@@ -271,6 +281,8 @@ class Executor:
                 i = 0
                 while cycles is None or i < cycles:
                     try:
+                        if i == 0:
+                            self._resume()
                         records.append(self.cycle(i))
                     except NothingToPlan as exc:
                         finished = f"nothing to plan: {exc}"

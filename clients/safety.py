@@ -4,7 +4,11 @@
 inside the envelope (table frame: work area and table-height band), within the arm's radial
 reach, with the tool pointing down; speeds and accelerations must be within the limits.
 :class:`StopLatch` holds the stopped state after a fault; only an explicit operator reset
-clears it, and never while an arm still reports a protective stop or e-stop.
+clears it, and never while an arm still reports a protective stop or e-stop. Resuming after
+a stop: ``latch.wait_cleared()`` (the operator's reset, here or in another process over the
+same stop file), then ``Executor.run`` again: the backend reconnects the arms whose link or
+script was lost (``UrRtdeBackend.reconnect``, refused while tripped) and the first cycle
+starts from a fresh observation.
 """
 
 from __future__ import annotations
@@ -224,7 +228,12 @@ class StopLatch:
         self._record: StopRecord | None = None
         self._on_trip = list(on_trip)
         self._path = Path(path) if path else None
+        self._persisted = False  # the stop file holds the current stop
+        self._cleared = threading.Event()
+        self._cleared.set()
         if self._path is not None and self._path.exists():
+            self._persisted = True
+            self._cleared.clear()
             try:
                 doc = json.loads(self._path.read_text())
                 self._record = StopRecord(str(doc["reason"]), float(doc["at_s"]))
@@ -249,6 +258,7 @@ class StopLatch:
             first = self._record is None
             if first:
                 self._record = StopRecord(reason, time.time())
+                self._cleared.clear()
                 self._persist()
         if first:
             log.error("STOP latched: %s", reason)
@@ -284,6 +294,35 @@ class StopLatch:
             self._record = None
             if self._path is not None:
                 self._path.unlink(missing_ok=True)
+            self._persisted = False
+            self._cleared.set()
+
+    def wait_cleared(self, timeout_s: float | None = None, poll_s: float = 0.5) -> bool:
+        """Block until the stop is cleared by an operator's :meth:`reset`; True when clear.
+
+        A reset in another process over the same stop file (``sheepdog robot --reset-stop``)
+        counts: the file it removes was written for this stop, so its absence is that
+        reset. Nothing else clears the latch; a stop whose file could not be written waits
+        for a reset in this process.
+
+        Args:
+            timeout_s: longest wait, seconds (None: no limit).
+            poll_s: how often the stop file is looked at, seconds.
+        """
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                if self._record is None:
+                    return True
+                if self._persisted and self._path is not None and not self._path.exists():
+                    log.warning("stop cleared by a reset elsewhere (was: %s)", self._record)
+                    self._record, self._persisted = None, False
+                    self._cleared.set()
+                    return True
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                return False
+            self._cleared.wait(poll_s if left is None else min(poll_s, left))
 
     def _persist(self) -> None:
         if self._path is None or self._record is None:
@@ -292,5 +331,6 @@ class StopLatch:
             self._path.parent.mkdir(parents=True, exist_ok=True)
             doc = {"reason": self._record.reason, "at_s": self._record.at_s}
             self._path.write_text(json.dumps(doc))
+            self._persisted = True
         except OSError:
             log.exception("could not write the stop file %s (the stop holds in memory)", self._path)

@@ -44,8 +44,7 @@ def check_link(name: str, r: Any, c: Any) -> None:
     """Raise RobotFault unless the arm is connected, running our script and not stopped."""
     if not (r.isConnected() and c.isConnected()):
         raise RobotFault(f"{name} arm disconnected")
-    if not c.isProgramRunning():
-        raise RobotFault(f"{name} arm: the RTDE control script is not running (stopped?)")
+    # a stop also ends the script: name the stop, the cause, before the stopped script
     if r.isEmergencyStopped():
         raise RobotFault(f"{name} arm emergency-stopped")
     if r.isProtectiveStopped():
@@ -53,6 +52,8 @@ def check_link(name: str, r: Any, c: Any) -> None:
     mode = int(r.getSafetyMode())
     if mode not in SAFETY_MODES_OK:
         raise RobotFault(f"{name} arm in safety mode {mode}")
+    if not c.isProgramRunning():
+        raise RobotFault(f"{name} arm: the RTDE control script is not running (stopped?)")
 
 
 def make_kicker(hz: float) -> Kick:

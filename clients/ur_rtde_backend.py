@@ -10,6 +10,7 @@ A fault trips the stop latch; we never unlock a protective stop ourselves.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import time
@@ -21,6 +22,7 @@ import numpy as np
 
 from clients.backend import ArmStatus
 from clients.config import CellConfig
+from clients.deadline import CallWorker
 from clients.errors import ClientError, DeadlineExceeded, RobotFault
 from clients.safety import SafetyGuard, StopLatch
 from clients.ur_jobs import ArmLink, make_kicker, movel_job, servo_job
@@ -38,6 +40,17 @@ def _default_factories() -> tuple[Factory, Factory]:
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise RobotFault("ur_rtde is not installed: pip install 'sheepdog[robot]'") from exc
     return rtde_control.RTDEControlInterface, rtde_receive.RTDEReceiveInterface
+
+
+def _stop_state(arm: str, r: Any) -> ArmStatus:
+    """An arm's stop state read from its receive interface alone."""
+    return ArmStatus(
+        arm,
+        bool(r.isConnected()),
+        int(r.getSafetyMode()),
+        bool(r.isProtectiveStopped()),
+        bool(r.isEmergencyStopped()),
+    )
 
 
 class UrRtdeBackend:
@@ -71,22 +84,37 @@ class UrRtdeBackend:
 
     # -- connection ---------------------------------------------------------------------
     def connect(self) -> None:
-        """Connect every arm, set the TCP and the controller watchdog, check safety."""
+        """Connect every arm, set the TCP and the controller watchdog, check safety.
+
+        An arm already connected and ok is kept. One whose link was lost or whose control
+        script ended (a protective stop or e-stop ends it; a connection loss leaves the old
+        interfaces dead) gets a fresh worker and fresh interfaces: that is the reconnect.
+        Refused while the latch is tripped, so after a stop only the operator's reset lets
+        the arms be connected again.
+
+        Raises:
+            StoppedLatched: the latch is tripped.
+            RobotFault, DeadlineExceeded: an arm cannot be connected or is not ok (the latch
+                trips).
+        """
+        self._latch.check()
         control_f, receive_f = self._factories
         if control_f is None or receive_f is None:
             control_f, receive_f = _default_factories()
-        s = self._cfg.safety
         try:
-            for name, arm in self._arms.items():
+            for name in list(self._arms):
+                if self._link_ok(name):
+                    continue
+                old = self._arms[name]
+                stale = old.control is not None or old.receive is not None or old.worker.wedged
+                arm = self._fresh_link(name) if stale else old
                 a_cfg = self._cfg.arms[name]
                 host, rate = a_cfg.host, a_cfg.rate_hz
-                if arm.ready and self.status(name).ok:
-                    continue  # already connected (a reconnect after an operator reset)
-                arm.receive = arm.worker.call(
-                    functools.partial(receive_f, host, rate), s.connect_timeout_s, "connect receive"
+                arm.receive = self._open(
+                    arm, functools.partial(receive_f, host, rate), "connect receive"
                 )
-                arm.control = arm.worker.call(
-                    functools.partial(control_f, host, rate), s.connect_timeout_s, "connect control"
+                arm.control = self._open(
+                    arm, functools.partial(control_f, host, rate), "connect control"
                 )
                 st = self.status(name)
                 if not st.ok:
@@ -97,6 +125,80 @@ class UrRtdeBackend:
         except ClientError as exc:
             self._latch.trip(f"connect failed: {exc}")
             raise
+
+    def reconnect(self) -> None:
+        """After the operator's reset: reconnect the arms whose link or script was lost
+        (:meth:`connect`; a no-op when every arm is connected and ok)."""
+        self.connect()
+
+    def arms_clear(self) -> bool:
+        """Whether every arm reports no protective stop or e-stop and a normal or reduced
+        safety mode: the arm-side condition of :meth:`StopLatch.reset`.
+
+        Reads each arm's receive interface, or, when that link is lost, a fresh read-only
+        receive interface opened for the reading and closed after it (RTDE receive starts no
+        script and sends no command). An arm that cannot be read is not clear.
+        """
+        receive_f = self._factories[1] or _default_factories()[1]
+        for name, a in self._arms.items():
+            a_cfg, t = self._cfg.arms[name], self._cfg.safety.call_timeout_s
+            worker = a.worker if not a.worker.wedged else CallWorker(f"{name}-probe")
+            r, probe = a.receive, None
+            try:
+                if r is None or not worker.call(r.isConnected, t, "connected?"):
+                    probe = self._open_on(
+                        worker, functools.partial(receive_f, a_cfg.host, a_cfg.rate_hz), "probe"
+                    )
+                    r = probe
+                st = worker.call(functools.partial(_stop_state, name, r), t, "stop state")
+            except ClientError as exc:
+                log.warning("%s arm: cannot read its stop state: %s", name, exc)
+                return False
+            finally:
+                if probe is not None:
+                    with contextlib.suppress(Exception):
+                        worker.call(probe.disconnect, t, "probe disconnect")
+                if worker is not a.worker:
+                    worker.close()
+            if not st.stops_clear:
+                log.info("%s arm is not clear: %s", name, st.describe())
+                return False
+        return True
+
+    def _link_ok(self, name: str) -> bool:
+        a = self._arms[name]
+        if not a.ready or a.worker.wedged:
+            return False
+        try:
+            return self.status(name).ok
+        except ClientError:
+            return False
+
+    def _fresh_link(self, name: str) -> ArmLink:
+        """Replace ``name``'s link by a new one (old interfaces closed, best effort)."""
+        old = self._arms[name]
+        t = self._cfg.safety.call_timeout_s
+        for iface in (old.control, old.receive):
+            if iface is not None and not old.worker.wedged:
+                try:
+                    old.worker.call(iface.disconnect, t, "disconnect stale link")
+                except Exception as exc:
+                    log.info("%s arm: closing the stale link: %s", name, exc)
+        old.worker.close()
+        self._arms[name] = new = ArmLink(name)
+        return new
+
+    def _open(self, arm: ArmLink, factory: Callable[[], Any], what: str) -> Any:
+        return self._open_on(arm.worker, factory, what)
+
+    def _open_on(self, worker: CallWorker, factory: Callable[[], Any], what: str) -> Any:
+        """Construct an interface on ``worker``; a constructor error is a RobotFault."""
+        try:
+            return worker.call(factory, self._cfg.safety.connect_timeout_s, what)
+        except ClientError:
+            raise
+        except Exception as exc:  # ur_rtde raises RuntimeError when it cannot connect
+            raise RobotFault(f"{worker.name} arm: {what} failed: {exc}") from exc
 
     def __enter__(self) -> UrRtdeBackend:
         self.connect()

@@ -4,6 +4,13 @@ The fake models what the executor relies on (ur_rtde 1.6.5 behaviour, NOTES.md):
 return False while protective-stopped or e-stopped, async operations report progress >= 0
 while running and toggle -1/-2 when one ends, the constructor can hang (as it waits up to
 60 s for its script on a real controller).
+
+Stops and connection losses are stateful, as on a controller: a protective stop or e-stop
+also ends the RTDE control script, and clearing it on the pendant (:meth:`FakeRobot.clear`)
+does not restart the script: only a new control interface does. A connection loss
+(``inject("disconnect")``) leaves the interfaces that existed dead for good, even once the
+network is back (:meth:`FakeRobot.restore_network`); while it is down, connecting raises
+``RuntimeError`` as ur_rtde's constructors do.
 """
 
 from __future__ import annotations
@@ -64,6 +71,7 @@ class FakeRobot:
         self.index = -1
         self.last_end = -1
         self.release = threading.Event()
+        self.interfaces: list[FakeControl | FakeReceive] = []
 
     def record(self, name: str, *args: object) -> None:
         self.log.append((time.monotonic(), self.host, name, args))
@@ -74,24 +82,48 @@ class FakeRobot:
     def inject(self, kind: str) -> None:
         if kind == "protective":
             self.protective, self.safety_mode = True, 3
+            self.program_stopped = True  # the controller ends the running script
         elif kind == "estop":
             self.estop, self.safety_mode = True, 7
+            self.program_stopped = True
         elif kind == "disconnect":
             self.connected = False
+            for iface in self.interfaces:
+                iface.dead = True
         elif kind == "program":
             self.program_stopped = True
         self.path, self.index = [], -1
+
+    def clear(self) -> None:
+        """The operator clears a protective stop or e-stop on the pendant (no script runs)."""
+        self.record("pendant_clear")
+        self.protective = self.estop = False
+        self.safety_mode = 1
+
+    def restore_network(self) -> None:
+        """The network is back; interfaces from before the loss stay disconnected."""
+        self.connected = True
+
+    def open(self, iface: FakeControl | FakeReceive) -> None:
+        """A new interface: refused while the network is down; a control interface uploads
+        and starts the script unless the arm is stopped."""
+        if not self.connected:
+            raise RuntimeError(f"{self.host}: connection refused (network down)")
+        if isinstance(iface, FakeControl) and not self.stopped():
+            self.program_stopped = False
+        self.interfaces.append(iface)
 
 
 class FakeControl:
     def __init__(self, robot: FakeRobot) -> None:
         self.r = robot
+        self.dead = False
 
     def _cmd(self, name: str, *args: object) -> bool:
         self.r.record(name, *args)
         if name in self.r.hang_calls:
             self.r.release.wait(30)
-        return not (not self.r.connected or self.r.stopped() or name in self.r.refuse)
+        return not (not self.isConnected() or self.r.stopped() or name in self.r.refuse)
 
     def setTcp(self, pose):
         return self._cmd("setTcp", list(pose))
@@ -149,10 +181,10 @@ class FakeControl:
         pass
 
     def isConnected(self):
-        return self.r.connected
+        return self.r.connected and not self.dead
 
     def isProgramRunning(self):
-        return self.r.connected and not self.r.program_stopped
+        return self.isConnected() and not self.r.program_stopped
 
     def stopScript(self):
         self.r.record("stopScript")
@@ -164,9 +196,10 @@ class FakeControl:
 class FakeReceive:
     def __init__(self, robot: FakeRobot) -> None:
         self.r = robot
+        self.dead = False
 
     def isConnected(self):
-        return self.r.connected
+        return self.r.connected and not self.dead
 
     def getSafetyMode(self):
         return self.r.safety_mode
@@ -195,12 +228,16 @@ class FakeCell:
         r.record("connect_control", rate)
         if r.connect_hang is not None:
             r.connect_hang.wait(30)
-        return FakeControl(r)
+        iface = FakeControl(r)
+        r.open(iface)
+        return iface
 
     def receive_factory(self, host: str, rate: float) -> FakeReceive:
         r = self.robots[host]
         r.record("connect_receive", rate)
-        return FakeReceive(r)
+        iface = FakeReceive(r)
+        r.open(iface)
+        return iface
 
     def calls(self, host: str | None = None, names: set[str] | None = None) -> list:
         return [

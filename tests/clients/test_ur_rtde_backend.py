@@ -181,7 +181,8 @@ def test_protective_stop_on_connect_is_not_unlocked(example_dict, fake_cell, mak
         be.execute_path("left", line(cfg), 0.05, 0.3)
     with pytest.raises(StoppedLatched, match="acknowledgement"):
         latch.reset("ada", acknowledge=False, arms_clear=True)
-    latch.reset("ada", acknowledge=True, arms_clear=be.status("left").ok)
+    assert not be.status("left").ok  # the stop ended the script: only a reconnect restarts it
+    latch.reset("ada", acknowledge=True, arms_clear=be.arms_clear())
     be.connect()
     be.execute_path("left", line(cfg), 0.05, 0.3)
     assert len(fake_cell.calls(LEFT, {"moveL"})) == 1
