@@ -111,6 +111,23 @@ class Observation:
     image: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class CellFrame:
+    """One frame recorded while an action ran (:meth:`HerdingCell.record_frames`).
+
+    Attributes:
+        sim_time_s: physics time since ``reset``.
+        image: (h, w, 3) uint8 RGB top-down camera image.
+        tool_poses: {arm: (4,) tooltip ``(x, y, z, yaw)``, table frame}.
+        joints: {arm: (6,) UR3 joint angles, rad} in ``arms`` mode, else empty.
+    """
+
+    sim_time_s: float
+    image: np.ndarray
+    tool_poses: dict[str, np.ndarray]
+    joints: dict[str, np.ndarray]
+
+
 class HerdingCell:
     """The twin. Use as a context manager or call ``close()``.
 
@@ -129,6 +146,9 @@ class HerdingCell:
         self._rig: Any = None
         self._steps = 0
         self._closed = False
+        self._frame_every_s: float | None = None  # record_frames: off by default
+        self._frames: list[CellFrame] = []
+        self._next_frame_s = 0.0
 
     # -- properties -----------------------------------------------------------------------
     @property
@@ -196,6 +216,7 @@ class HerdingCell:
             c.stepSimulation()
         self._steps = 0
         self._delivered = 0
+        self._frames, self._next_frame_s = [], 0.0
         info = {"particles": int(n), "layout": layout, "seed": seed}
         return self._observe(), info
 
@@ -266,6 +287,31 @@ class HerdingCell:
             return str(exc)
         return None
 
+    def record_frames(self, every_s: float | None) -> None:
+        """Record a camera frame every ``every_s`` of physics time while actions run (the
+        motion of the tool and arms, for videos); None turns it off (the default). Frames
+        wait in the cell until :meth:`take_frames`; ``reset`` drops them.
+
+        Raises:
+            InvalidOption: ``every_s`` is not a positive finite number or None.
+        """
+        if every_s is not None and not (
+            isinstance(every_s, int | float)
+            and not isinstance(every_s, bool)
+            and np.isfinite(every_s)
+            and every_s > 0
+        ):
+            raise InvalidOption(
+                f"every_s must be a positive number of seconds or None, got {every_s!r}"
+            )
+        self._frame_every_s = None if every_s is None else float(every_s)
+        self._next_frame_s = self.sim_time_s
+
+    def take_frames(self) -> list[CellFrame]:
+        """The frames recorded since the last call, oldest first."""
+        frames, self._frames = self._frames, []
+        return frames
+
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""
         self._check_ready()
@@ -308,6 +354,17 @@ class HerdingCell:
         for _ in range(n):
             self._client.stepSimulation()
         self._steps += n
+        if self._frame_every_s is not None and self.sim_time_s >= self._next_frame_s:
+            self._next_frame_s = self.sim_time_s + self._frame_every_s
+            rig = self._rig
+            self._frames.append(
+                CellFrame(
+                    self.sim_time_s,
+                    self.camera.render(self._client),
+                    {arm: np.array(rig.pose(arm)) for arm in ARMS},
+                    {arm: np.array(q) for arm, q in getattr(rig, "q", {}).items()},
+                )
+            )
 
     def _stroke_poses(self, action: Herd | Push) -> tuple[str, np.ndarray]:
         """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,50 +43,107 @@ def _first_plan(result: EpisodeResult) -> tuple[int, tuple[np.ndarray, ...]]:
     return -1, ()
 
 
+SUMMARY_SIZE_IN = (18.0, 10.8)
+SUMMARY_DPI = 100
+"""``summary.png`` is 1800 x 1080 px: six panels in a 2 x 3 grid, each about 560 x 430 px."""
+SUMMARY_FONTS = {
+    "font.size": 13,
+    "axes.titlesize": 15,
+    "axes.labelsize": 13,
+    "xtick.labelsize": 12,
+    "ytick.labelsize": 12,
+    "legend.fontsize": 11,
+    "figure.titlesize": 17,
+}
+
+
 def summary_figure(result: EpisodeResult, path: Path) -> None:
-    """The five panels of the paper's Fig. 5 for one episode, as a PNG."""
+    """The paper's Fig. 5 panels for one episode, plus its executed paths, as a PNG."""
+    fig = summary_plot(result)
+    fig.savefig(path, dpi=SUMMARY_DPI)
+
+
+def summary_plot(result: EpisodeResult) -> Any:
+    """The summary as a matplotlib ``Figure`` (Agg canvas) of six legible panels: (a) first
+    scene, contours and candidate trajectories; (b) shape evolution; (c) distance to the gate
+    and group size; (d) particles remaining and push efficiency; (e) cohesion; (f) the
+    executed tool paths over the last scene."""
     import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    with matplotlib.rc_context(SUMMARY_FONTS):  # type: ignore[arg-type]
+        fig = Figure(figsize=SUMMARY_SIZE_IN, dpi=SUMMARY_DPI)
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(2, 3).ravel()
+        _panel_scene(axes[0], result)
+        _panel_shapes(axes[1], result, matplotlib.colormaps["viridis"])
+        _panel_gate(axes[2], result)
+        _panel_remaining(axes[3], result)
+        _panel_cohesion(axes[4], result)
+        _panel_paths(axes[5], result, matplotlib.colormaps["plasma"])
+        row = result.row
+        fig.suptitle(
+            f"seed {row['seed']} · {row['strategy']} · {row['particles_in_box']}/"
+            f"{row['particles_total']} in the box · {row['actions']} actions · "
+            f"mean cohesiveness {row['cohesion']['mean'] or float('nan'):.3f}"
+        )
+        fig.tight_layout()
+    return fig
 
+
+def _times(result: EpisodeResult) -> np.ndarray:
+    return np.array([o.sim_time_s for o in result.observations])
+
+
+def _panel_scene(ax: Any, result: EpisodeResult) -> None:
     obs = result.observations
-    t = np.array([o.sim_time_s for o in obs])
-    fig, axes = plt.subplots(1, 5, figsize=(25, 4.8))
-    ax = axes[0]
     first = next((o for o in obs if o.contour is not None and o.fourier is not None), None)
     if first is not None and first.contour is not None and first.fourier is not None:
         if first.particles is not None:
-            ax.plot(*first.particles.T, ".", color="orange", ms=4, label="particles")
-        ax.plot(*_closed(first.contour).T, "b-", lw=1.5, label="expanded contour")
-        ax.plot(*_closed(first.fourier).T, "g--", lw=1.2, label="Fourier contour")
+            ax.plot(*first.particles.T, ".", color="orange", ms=6, label="particles")
+        ax.plot(*_closed(first.contour).T, "b-", lw=1.8, label="expanded contour")
+        ax.plot(*_closed(first.fourier).T, "g--", lw=1.5, label="Fourier contour")
     _, candidates = _first_plan(result)
-    for c in candidates:
-        ax.plot(*c.T, "-", color="gold", lw=1)
-        ax.plot(*c.T, "k.", ms=5)
-    ax.plot(*result.gate, "o", color="saddlebrown", ms=10, label="gate")
+    for i, c in enumerate(candidates):
+        ax.plot(*c.T, "-", color="gold", lw=1.5, label="candidates" if i == 0 else None)
+        ax.plot(*c.T, "k.", ms=6)
+    ax.plot(*result.gate, "o", color="saddlebrown", ms=12, label="gate")
     ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
     ax.set_title("(a) scene, contours, candidate trajectories")
-    ax.legend(fontsize=7, loc="lower left")
-    ax = axes[1]
-    shapes = [o.fourier for o in obs if o.fourier is not None]
-    cmap = plt.get_cmap("viridis")
+    ax.legend(loc="lower left")
+
+
+def _panel_shapes(ax: Any, result: EpisodeResult, cmap: Any) -> None:
+    shapes = [o.fourier for o in result.observations if o.fourier is not None]
     for i, shape in enumerate(shapes):
-        ax.plot(*_closed(shape).T, color=cmap(i / max(1, len(shapes) - 1)), lw=1)
-    ax.plot(*result.gate, "o", color="saddlebrown", ms=10)
+        ax.plot(*_closed(shape).T, color=cmap(i / max(1, len(shapes) - 1)), lw=1.3)
+    ax.plot(*result.gate, "o", color="saddlebrown", ms=12)
     ax.set_aspect("equal")
-    ax.set_title("(b) shape evolution (Fourier contour)")
-    ax = axes[2]
-    ax.plot(t, [o.centroid_gate_m for o in obs], "b-", label="centroid to gate (m)")
+    ax.set_xlabel("x (m)")
+    ax.set_title("(b) shape evolution (dark: first)")
+
+
+def _panel_gate(ax: Any, result: EpisodeResult) -> None:
+    obs, t = result.observations, _times(result)
+    ax.plot(t, [o.centroid_gate_m for o in obs], "b-", lw=2, label="centroid to gate")
     ax.set_xlabel("sim time (s)")
+    ax.set_ylabel("distance (m)")
     ax2 = ax.twinx()
-    ax2.plot(t, [o.main_count for o in obs], "r-", label="main group size")
-    ax.set_title("(c) distance to gate and group size")
-    ax.legend(loc="upper right", fontsize=7)
-    ax2.legend(loc="center right", fontsize=7)
-    ax = axes[3]
-    ax.plot(t, [o.on_table for o in obs], "k-", label="particles on table")
+    ax2.plot(t, [o.main_count for o in obs], "r-", lw=2, label="main group size")
+    ax2.set_ylabel("particles")
+    ax.set_title("(c) distance to gate, group size")
+    ax.legend(loc="upper right")
+    ax2.legend(loc="center right")
+
+
+def _panel_remaining(ax: Any, result: EpisodeResult) -> None:
+    obs, t = result.observations, _times(result)
+    ax.plot(t, [o.on_table for o in obs], "k-", lw=2, label="on the table")
     ax.set_xlabel("sim time (s)")
+    ax.set_ylabel("particles")
     ax2 = ax.twinx()
     pushes = [
         (obs[i + 1].sim_time_s, a.push_efficiency)
@@ -93,27 +151,39 @@ def summary_figure(result: EpisodeResult, path: Path) -> None:
         if a.action in ("herd", "push") and i + 1 < len(obs)
     ]
     if pushes:
-        ax2.bar(*zip(*pushes, strict=True), width=max(1.0, float(t[-1]) / 80), color="c",
-                alpha=0.6, label="push efficiency")  # fmt: skip
+        width = max(1.0, float(t[-1]) / 60) if len(t) else 1.0
+        ax2.bar(*zip(*pushes, strict=True), width=width, color="c", alpha=0.6,
+                label="push efficiency")  # fmt: skip
+        ax2.set_ylabel("push efficiency")
+        ax2.legend(loc="center right")
     ax.set_title("(d) particles remaining, push efficiency")
-    ax.legend(loc="upper right", fontsize=7)
-    ax = axes[4]
+    ax.legend(loc="upper right")
+
+
+def _panel_cohesion(ax: Any, result: EpisodeResult) -> None:
+    obs, t = result.observations, _times(result)
     for name, style in (("density", "b-"), ("regularity", "g-"), ("cohesiveness", "r-")):
-        ax.plot(t, [getattr(o, name) for o in obs], style, label=name)
-    ax.axhline(0.685, color="gray", ls=":", lw=1, label="paper: 0.685")
+        ax.plot(t, [getattr(o, name) for o in obs], style, lw=2, label=name)
+    ax.axhline(0.685, color="gray", ls=":", lw=1.5, label="paper: 0.685")
     ax.set_ylim(0, 1.05)
     ax.set_xlabel("sim time (s)")
     ax.set_title("(e) cohesion")
-    ax.legend(fontsize=7, loc="lower right")
-    row = result.row
-    fig.suptitle(
-        f"seed {row['seed']} · {row['strategy']} · {row['particles_in_box']}/"
-        f"{row['particles_total']} in the box · {row['actions']} actions · "
-        f"mean cohesiveness {row['cohesion']['mean'] or float('nan'):.3f}"
-    )
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    ax.legend(loc="lower right")
+
+
+def _panel_paths(ax: Any, result: EpisodeResult, cmap: Any) -> None:
+    last = next((o for o in reversed(result.observations) if o.particles is not None), None)
+    if last is not None and last.particles is not None and len(last.particles):
+        ax.plot(*last.particles.T, ".", color="orange", ms=6, label="last scene")
+    paths = [a.path for a in result.actions if a.path is not None]
+    for i, p in enumerate(paths):
+        ax.plot(*np.asarray(p).T, "-", color=cmap(i / max(1, len(paths) - 1)), lw=1.5)
+        ax.plot(*np.asarray(p)[-1], ">", color=cmap(i / max(1, len(paths) - 1)), ms=7)
+    ax.plot(*result.gate, "o", color="saddlebrown", ms=12, label="gate")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_title(f"(f) executed tool paths ({len(paths)}, dark: first)")
+    ax.legend(loc="lower left")
 
 
 def _closed(points: np.ndarray) -> np.ndarray:
@@ -147,16 +217,43 @@ def overlay(
     return img
 
 
-def write_video(result: EpisodeResult, path: Path) -> bool:
-    """An animated GIF of the recorded frames with overlays; False when none were recorded."""
+MOTION_FRAME_MS = 120
+"""How long each motion frame shows in the GIF (observations show ``1000 / FRAME_FPS``)."""
+
+
+def video_frames(result: EpisodeResult) -> tuple[list[np.ndarray], list[float]]:
+    """The GIF's frames and durations (ms) in time order: each observation with its overlays
+    (contours, the next path, the gate), then the motion frames recorded while the action
+    ran (the tool and arms moving), at the observation frames' size."""
+    import cv2
+
+    timed: list[tuple[float, int, np.ndarray, float]] = []
+    size: tuple[int, int] | None = None
+    for i, o in enumerate(result.observations):
+        if o.image is not None:
+            img = overlay(o.image, result.H_table_pixel, result, i)
+            size = size or (img.shape[1], img.shape[0])
+            timed.append((o.sim_time_s, 0, img, 1000 / FRAME_FPS))
+    for f in result.motion_frames:
+        timed.append((f.sim_time_s, 1, f.image, MOTION_FRAME_MS))
+    if size is None and timed:
+        size = (timed[0][2].shape[1], timed[0][2].shape[0])
+    timed.sort(key=lambda x: (x[0], x[1]))
     frames = [
-        overlay(o.image, result.H_table_pixel, result, i)
-        for i, o in enumerate(result.observations)
-        if o.image is not None
+        f
+        if (f.shape[1], f.shape[0]) == size
+        else cv2.resize(f, size, interpolation=cv2.INTER_LINEAR)
+        for _, _, f, _ in timed
     ]
+    return frames, [d for *_, d in timed]
+
+
+def write_video(result: EpisodeResult, path: Path) -> bool:
+    """An animated GIF of :func:`video_frames`; False when no frames were recorded."""
+    frames, durations = video_frames(result)
     if not frames:
         return False
     import imageio.v3 as iio
 
-    iio.imwrite(path, np.stack(frames), duration=1000 / FRAME_FPS, loop=0)
+    iio.imwrite(path, np.stack(frames), duration=durations, loop=0)
     return True

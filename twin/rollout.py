@@ -27,7 +27,7 @@ from planner.tasks.factory import TaskPlannerSettings, make_task_planner, make_v
 from planner.tasks.knowledge_graph import observe
 from planner.tasks.rules import RuleSettings
 from planner.tasks.state import DONE, TaskState, apply_action
-from twin.cell import CellConfig, HerdingCell
+from twin.cell import CellConfig, CellFrame, HerdingCell
 from twin.episode import (
     CLUSTER_MIN_PARTICLES,
     ActionRecord,
@@ -75,6 +75,20 @@ class EpisodeResult:
     actions: tuple[ActionRecord, ...]
     gate: np.ndarray
     H_table_pixel: np.ndarray
+    motion_frames: tuple[CellFrame, ...] = ()
+    """Frames (half-size images) recorded while actions ran (``record_frames``)."""
+
+
+MOTION_FRAME_S = 1.5
+"""Physics time between motion frames of the video (a few per stroke)."""
+
+
+def _half(frame: CellFrame) -> CellFrame:
+    import cv2
+
+    h, w = frame.image.shape[:2]
+    small = cv2.resize(frame.image, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    return replace(frame, image=small)
 
 
 def choose_layout(seed: int, layout: str | None) -> str:
@@ -181,6 +195,9 @@ class EpisodeRunner:
             )
             obs = cell.observe(render=True)
             refusals = 0
+            motion: list[CellFrame] = []
+            if cfg.record_frames:
+                cell.record_frames(MOTION_FRAME_S)
             for _ in range(cfg.max_actions):
                 seen = self._see(cell, obs)
                 observations.append(_record(cell, obs, seen, cfg.record_frames))
@@ -188,6 +205,7 @@ class EpisodeRunner:
                     stop_reason = "budget: sim time"
                     break
                 decision, state, records, obs, refused = self._act(cell, obs, seen, state, total)
+                motion.extend(_half(f) for f in cell.take_frames())
                 if decision.action == DONE:
                     stop_reason = "done"
                     break
@@ -215,7 +233,7 @@ class EpisodeRunner:
             layout=self.layout,
             stop_reason=stop_reason,
         )
-        return EpisodeResult(row, tuple(observations), tuple(actions), gate, H)
+        return EpisodeResult(row, tuple(observations), tuple(actions), gate, H, tuple(motion))
 
     def _act(
         self, cell: HerdingCell, obs: Any, seen: Perceived, state: TaskState, total: int

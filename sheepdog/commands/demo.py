@@ -1,7 +1,8 @@
 """``sheepdog demo``: one closed-loop episode in the twin (no GUI) with its report.
 
-Writes ``DIR/report.json``, ``DIR/summary.png`` and ``DIR/episode.gif``; exits 0 when every
-particle ended in the box, 1 when not, 2 on bad arguments.
+Writes ``DIR/report.json``, ``DIR/summary.png`` and ``DIR/episode.gif`` (observations with
+overlays, and frames of the tool and arms moving), with ``--rerun`` also ``DIR/episode.rrd``;
+exits 0 when every particle ended in the box, 1 when not, 2 on bad arguments.
 """
 
 from __future__ import annotations
@@ -42,6 +43,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--llm-url", default=None, help="OpenAI-compatible base URL (--planner llm)")
     p.add_argument("--llm-model", default=None)
     p.add_argument("--no-video", action="store_true", help="skip the GIF")
+    p.add_argument(
+        "--rerun",
+        action="store_true",
+        help="also write DIR/episode.rrd, a Rerun episode log (needs 'sheepdog[rerun]')",
+    )
     p.set_defaults(run=run)
 
 
@@ -57,6 +63,11 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--layout must be one of {', '.join(LAYOUTS)}, got {args.layout!r}")
     if args.max_actions < 1:
         raise CommandError(f"--max-actions must be >= 1, got {args.max_actions}")
+    if args.rerun:
+        import importlib.util
+
+        if importlib.util.find_spec("rerun") is None:
+            raise CommandError("--rerun needs rerun-sdk: pip install 'sheepdog[rerun]'")
     task_settings = None
     if args.planner == "llm":
         task_settings = _llm_settings(args)
@@ -82,6 +93,10 @@ def run(args: argparse.Namespace) -> int:
 
         result = runner.run(progress=progress)
     paths = write_report(result, args.out)
+    if args.rerun:
+        from twin.rerun_log import write_rrd
+
+        paths["rerun"] = write_rrd(result, args.out / "episode.rrd")
     row = result.row
     print(
         f"{row['particles_in_box']}/{row['particles_total']} particles in the box after "
