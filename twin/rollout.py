@@ -29,7 +29,7 @@ from planner.loop.setup import (
 )
 from planner.stroke.value import StrokeSettings
 from planner.tasks.factory import make_vision_check
-from twin.cell import CellConfig, HerdingCell
+from twin.cell import CellConfig, CellFrame, HerdingCell
 from twin.episode import EpisodeConfig, report_row
 from twin.executor import TwinExecutor
 from twin.perceive import centres_from_image, perceive
@@ -57,6 +57,20 @@ class EpisodeResult:
     actions: tuple[ActionRecord, ...]
     gate: np.ndarray
     H_table_pixel: np.ndarray
+    motion_frames: tuple[CellFrame, ...] = ()
+    """Frames (half-size images) recorded while actions ran (``record_frames``)."""
+
+
+MOTION_FRAME_S = 1.5
+"""Physics time between motion frames of the video (a few per stroke)."""
+
+
+def _half(frame: CellFrame) -> CellFrame:
+    import cv2
+
+    h, w = frame.image.shape[:2]
+    small = cv2.resize(frame.image, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    return replace(frame, image=small)
 
 
 def choose_layout(seed: int, layout: str | None) -> str:
@@ -162,8 +176,12 @@ class EpisodeRunner:
                 workspace=cell.workspace,
             )
             executor = TwinExecutor(cell, total, self.stroke_settings_for())
+            motion: list[CellFrame] = []
+            if cfg.record_frames:
+                cell.record_frames(MOTION_FRAME_S)
 
             def report(o: LoopObservation) -> None:
+                motion.extend(_half(f) for f in cell.take_frames())
                 if progress is not None:
                     progress(int(o.in_box or 0), total)
 
@@ -180,7 +198,9 @@ class EpisodeRunner:
             layout=self.layout,
             stop_reason=result.stop_reason,
         )
-        return EpisodeResult(row, result.observations, result.actions, gate, H)
+        return EpisodeResult(
+            row, result.observations, result.actions, gate, H, tuple(motion)
+        )
 
 
 def run_episode(
