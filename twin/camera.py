@@ -16,16 +16,26 @@ Homographies: ``homography_at(z)`` maps pixels to table (x, y) of points at heig
 ``H_table_pixel`` is the one for particle centres (z = particle centre height), so detected
 blob centroids of the spherical candies map to their true table positions; ``H_surface_pixel``
 is for the table surface (z = 0).
+
+Rendering: ``render`` draws the frame with ``renderer="raster"`` (default; ``twin.raster``,
+a z-buffered numpy/OpenCV rasteriser of the cell's spheres, boxes and cylinders, about 15-20x
+faster) or ``renderer="tiny"`` (PyBullet's CPU TinyRenderer, the reference and benchmark
+baseline). Both use this camera's K and pose; a particle centre lands on the same pixel.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from twin.errors import InvalidConfig
+from twin.errors import InvalidConfig, InvalidOption
+from twin.raster import SceneRaster
+
+RENDERERS = ("raster", "tiny")
+"""Valid ``renderer`` names: the numpy/OpenCV rasteriser, PyBullet's TinyRenderer."""
 
 
 @dataclass(frozen=True)
@@ -72,10 +82,17 @@ class TopDownCamera:
     Attributes:
         spec: intrinsics and mounting.
         particle_centre_z_m: height of particle centres above the table, metres.
+        renderer: default renderer of ``render``, one of ``RENDERERS``.
     """
 
     spec: CameraSpec = field(default_factory=CameraSpec)
     particle_centre_z_m: float = 0.0065
+    renderer: str = "raster"
+    _raster: Any = field(init=False, repr=False, compare=False, default=None)
+
+    def __post_init__(self) -> None:
+        if self.renderer not in RENDERERS:
+            raise InvalidConfig(f"renderer must be one of {RENDERERS}, got {self.renderer!r}")
 
     @property
     def R_cam_table(self) -> np.ndarray:
@@ -138,9 +155,25 @@ class TopDownCamera:
         P[3, 2] = -1.0
         return P.T.reshape(-1).tolist()
 
-    def render(self, client) -> np.ndarray:
-        """RGB image (height, width, 3) uint8 from PyBullet's CPU renderer (no shadows, no
-        segmentation mask)."""
+    def render(self, client, renderer: str | None = None) -> np.ndarray:
+        """RGB image (height, width, 3) uint8 of the client's scene.
+
+        Args:
+            client: the cell's ``BulletClient``.
+            renderer: ``"raster"`` (``twin.raster.SceneRaster``, its static layer cached in
+                this camera) or ``"tiny"`` (PyBullet's CPU TinyRenderer, no shadows, no
+                segmentation mask); None uses ``self.renderer``.
+
+        Raises:
+            InvalidOption: an unknown renderer name.
+        """
+        name = self.renderer if renderer is None else renderer
+        if name == "raster":
+            if self._raster is None:
+                object.__setattr__(self, "_raster", SceneRaster(self))
+            return self._raster.render(client)
+        if name != "tiny":
+            raise InvalidOption(f"renderer must be one of {RENDERERS}, got {name!r}")
         s = self.spec
         _, _, rgba, _, _ = client.getCameraImage(
             s.width,

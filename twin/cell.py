@@ -26,7 +26,7 @@ from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
 from twin.arms import TRANSIT_Z_M, ArmRig, arms_reaching
-from twin.camera import CameraSpec, TopDownCamera
+from twin.camera import RENDERERS, CameraSpec, TopDownCamera
 from twin.errors import (
     InvalidConfig,
     InvalidOption,
@@ -56,6 +56,8 @@ class CellConfig:
         camera: the top-down camera's intrinsics and mounting.
         motion: heights and clearances of a stroke.
         render_observations: put an RGB image in every ``Observation``.
+        renderer: ``"raster"`` (``twin.raster``, fast) or ``"tiny"`` (PyBullet's
+            TinyRenderer, the reference).
         particles: default particle count for ``reset``.
         layout: default layout for ``reset``.
         reset_settle_s: physics time the particles settle for in ``reset``.
@@ -67,6 +69,7 @@ class CellConfig:
     camera: CameraSpec = field(default_factory=CameraSpec)
     motion: MotionSettings = field(default_factory=MotionSettings)
     render_observations: bool = False
+    renderer: str = "raster"
     particles: int = 140
     layout: str = "blob"
     reset_settle_s: float = 0.25
@@ -75,6 +78,8 @@ class CellConfig:
         if self.mode not in MODES:
             raise InvalidConfig(f"mode must be one of {MODES}, got {self.mode!r}")
         world.check_geometry(self.workspace)
+        if self.renderer not in RENDERERS:
+            raise InvalidConfig(f"renderer must be one of {RENDERERS}, got {self.renderer!r}")
         _check_count(self.particles, InvalidConfig)
         if self.layout not in LAYOUTS:
             raise InvalidConfig(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
@@ -124,7 +129,9 @@ class HerdingCell:
             raise InvalidConfig(f"config must be a CellConfig, got {type(config).__name__}")
         self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._rng = np.random.default_rng()
-        self.camera = TopDownCamera(self.config.camera, self.config.workspace.particle_radius_m)
+        self.camera = TopDownCamera(
+            self.config.camera, self.config.workspace.particle_radius_m, self.config.renderer
+        )
         self._world: world.World | None = None
         self._rig: Any = None
         self._steps = 0

@@ -45,3 +45,7 @@ class UnknownAction(TwinError):  # noqa: N818
 
 class NotReset(TwinError):  # noqa: N818
     """The cell was stepped or rendered before ``reset`` (or after ``close``)."""
+
+
+class UnsupportedShape(TwinError):  # noqa: N818
+    """The raster renderer met a visual shape it does not draw (a mesh or a plane)."""
