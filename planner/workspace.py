@@ -23,7 +23,7 @@ import numpy as np
 
 from planner.errors import InvalidInput
 
-PARTICLE_RANGE = (74, 500)
+PARTICLE_RANGE = (74, 1000)
 """Particle counts a scenario may have (inclusive), the one constant the twin, the CLI, the
 robot config and the service validate against."""
 

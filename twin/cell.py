@@ -166,7 +166,8 @@ class HerdingCell:
 
         Args:
             seed: seeds this cell's generator (None keeps the current stream).
-            options: ``{"particles": 74..500, "layout": one of twin.scenarios.LAYOUTS}``.
+            options: ``{"particles": n in planner.workspace.PARTICLE_RANGE (74..1000),
+                "layout": one of twin.scenarios.LAYOUTS}``.
 
         Returns:
             (observation, info) with info ``{"particles", "layout", "seed"}``.

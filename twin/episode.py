@@ -23,7 +23,7 @@ class EpisodeConfig:
     Attributes:
         seed: scenario and physics seed.
         strategy: one of ``twin.strategies.STRATEGY_NAMES``.
-        particles: particle count (74..500).
+        particles: particle count (planner.workspace.PARTICLE_RANGE, 74..1000).
         layout: scenario layout name, or None to draw one from the seed.
         mode: twin tool-motion mode, ``"kinematic"`` or ``"arms"``.
         harmonics: Fourier harmonics N of the contours.

@@ -40,6 +40,7 @@ import pybullet
 from twin.errors import UnsupportedShape
 
 CYLINDER_SIDES = 24
+SPHERE_CHUNK = 128
 _CUBE = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
 BACKGROUND_RGB = (178, 178, 204)
 """Colour where no shape is hit (the cell's 2 m floor covers the whole view)."""
@@ -274,8 +275,18 @@ class SceneRaster:
         C = (centres - self.pos) @ self.R.T
         ok = C[:, 2] - radii > self.near
         C, radii, rgb = C[ok], radii[ok], rgb[ok]
-        if not len(C):
-            return
+        for i in range(0, len(C), SPHERE_CHUNK):  # chunks keep the temporaries in cache
+            part = slice(i, i + SPHERE_CHUNK)
+            self._draw_sphere_chunk(colour, depth, C[part], radii[part], rgb[part])
+
+    def _draw_sphere_chunk(
+        self,
+        colour: np.ndarray,
+        depth: np.ndarray,
+        C: np.ndarray,
+        radii: np.ndarray,
+        rgb: np.ndarray,
+    ) -> None:
         uf = self.fx * C[:, 0] / C[:, 2] + self.cx
         vf = self.fy * C[:, 1] / C[:, 2] + self.cy
         uc, vc = np.round(uf).astype(np.int32), np.round(vf).astype(np.int32)

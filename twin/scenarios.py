@@ -1,9 +1,10 @@
 """Seeded initial particle layouts on the table, outside the gate (table frame, metres).
 
 Every layout picks ``n`` sites of a randomly rotated and shifted hexagonal lattice whose
-spacing leaves a gap between neighbouring particles, then jitters each site by less than half
-that gap, so particles never overlap (at rest they touch at most). Which sites are taken
-decides the layout:
+spacing leaves a gap between neighbouring particles (1.15 diameters; 1.04 for piles larger
+than half its sites, up to 1000 candies on the default table), then jitters each site by
+less than half that gap, so particles never overlap (at rest they touch at most). Which
+sites are taken decides the layout:
 
 - ``"blob"``: the sites nearest a random centre under a random elliptic metric, with noise,
   so the boundary is irregular;
@@ -29,6 +30,13 @@ FREE_EDGE_MARGIN_M = 0.045
 SPACING_FACTOR = 1.15
 """Lattice spacing as a multiple of the particle diameter."""
 
+DENSE_SPACING_FACTOR = 1.04
+"""Lattice spacing of piles too large for ``SPACING_FACTOR`` (up to 1000 candies: about
+1400 sites on the default table, a 0.5 mm gap between neighbours)."""
+
+DENSE_FILL = 0.75
+"""At most this fraction of the dense lattice's sites is taken (the sparse lattice: half)."""
+
 
 def layout_region(workspace: Workspace) -> tuple[float, float, float, float]:
     """(xmin, xmax, ymin, ymax) where particle centres may start: the table top minus a
@@ -48,10 +56,13 @@ def layout_region(workspace: Workspace) -> tuple[float, float, float, float]:
     )
 
 
-def _lattice(rng: np.random.Generator, workspace: Workspace) -> tuple[np.ndarray, float]:
-    """Jittered hexagonal lattice sites (m, 2) covering the layout region, and the spacing."""
+def _lattice(
+    rng: np.random.Generator, workspace: Workspace, factor: float = SPACING_FACTOR
+) -> tuple[np.ndarray, float]:
+    """Jittered hexagonal lattice sites (m, 2) covering the layout region, and the spacing
+    (``factor`` particle diameters)."""
     r = workspace.particle_radius_m
-    s = 2 * r * SPACING_FACTOR
+    s = 2 * r * factor
     x0, x1, y0, y1 = layout_region(workspace)
     c = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
     half = 0.5 * np.hypot(x1 - x0, y1 - y0) + s
@@ -121,8 +132,12 @@ def make_layout(rng: np.random.Generator, n: int, layout: str, workspace: Worksp
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
         raise InvalidOption(f"particle count must be a positive int, got {n!r}")
     sites, s = _lattice(rng, workspace)
-    if n > len(sites) // 2:
-        raise InvalidOption(f"particle count must be at most {len(sites) // 2}, got {n}")
+    if n > len(sites) // 2:  # a large pile: a denser lattice (smaller piles are unchanged)
+        sites, s = _lattice(rng, workspace, DENSE_SPACING_FACTOR)
+        if n > int(DENSE_FILL * len(sites)):
+            raise InvalidOption(
+                f"particle count must be at most {int(DENSE_FILL * len(sites))}, got {n}"
+            )
     region = layout_region(workspace)
     blob_r = s * np.sqrt(n / 3.0)  # rough radius of a hexagonal patch of n sites
     if layout == "random":

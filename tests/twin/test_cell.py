@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.tasks.actions import Check, Grasp, Herd, Push, Release
+from planner.workspace import PARTICLE_RANGE
 from twin.cell import CellConfig, HerdingCell
 from twin.errors import (
     InvalidConfig,
@@ -119,10 +120,10 @@ def test_bad_actions_raise_and_leave_the_world_unchanged(make_cell, state_of):
 @pytest.mark.parametrize(
     ("options", "match"),
     [
-        ({"particles": 73}, "74..500"),
-        ({"particles": 501}, "74..500"),
-        ({"particles": "many"}, "74..500"),
-        ({"particles": 100.0}, "74..500"),
+        ({"particles": PARTICLE_RANGE[0] - 1}, f"{PARTICLE_RANGE[0]}..{PARTICLE_RANGE[1]}"),
+        ({"particles": PARTICLE_RANGE[1] + 1}, f"{PARTICLE_RANGE[0]}..{PARTICLE_RANGE[1]}"),
+        ({"particles": "many"}, f"{PARTICLE_RANGE[0]}..{PARTICLE_RANGE[1]}"),
+        ({"particles": 100.0}, f"{PARTICLE_RANGE[0]}..{PARTICLE_RANGE[1]}"),
         ({"layout": "spiral"}, "layout"),
         ({"colour": "red"}, "unknown reset options"),
     ],

@@ -8,6 +8,7 @@ import pytest
 from planner.errors import InvalidInput
 from planner.tasks.rules import RuleSettings
 from sheepdog.cli import main
+from twin.cell import CellConfig
 from twin.episode import EpisodeConfig
 from twin.rollout import EpisodeRunner, run_episode
 
@@ -133,3 +134,22 @@ def test_an_action_the_cell_keeps_refusing_ends_the_episode(monkeypatch):
     assert result.row["stop_reason"] == "refused: no arm can follow this path"
     assert [a["action"] for a in result.row["action_trace"]] == ["grasp"]
     assert len(result.observations) == 1 + MAX_REFUSALS
+
+
+def _without_wall(row: dict) -> dict:
+    out = {k: v for k, v in row.items() if k != "wall_time_s"}
+    out["action_trace"] = [
+        {k: v for k, v in a.items() if k != "mpc_solve_s"} for a in row["action_trace"]
+    ]
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("renderer", ["raster", "tiny"])
+def test_same_seed_same_report_row(renderer):
+    # perception from the image with either renderer: two runs agree in everything but time
+    config = EpisodeConfig(seed=5, particles=74, layout="blob", max_actions=4)
+    cell_config = CellConfig(renderer=renderer)
+    rows = [EpisodeRunner(config, cell_config).run().row for _ in range(2)]
+    assert rows[0]["actions"] > 0
+    assert _without_wall(rows[0]) == _without_wall(rows[1])

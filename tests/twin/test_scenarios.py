@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.workspace import default_workspace
+from planner.workspace import PARTICLE_RANGE, default_workspace
 from twin.errors import InvalidOption
-from twin.scenarios import FREE_EDGE_MARGIN_M, LAYOUTS, make_layout
+from twin.scenarios import FREE_EDGE_MARGIN_M, LAYOUTS, SPACING_FACTOR, _lattice, make_layout
 
 WS = default_workspace()
 R = WS.particle_radius_m
@@ -29,7 +29,7 @@ def groups(centres: np.ndarray, gap: float) -> list[set[int]]:
 @settings(max_examples=25)
 @given(
     seed=st.integers(0, 2**31 - 1),
-    n=st.integers(74, 500),
+    n=st.integers(*PARTICLE_RANGE),
     layout=st.sampled_from(LAYOUTS),
 )
 def test_layouts_fit_on_the_table_without_overlap(seed, n, layout):
@@ -93,9 +93,26 @@ def test_near_wall_touches_an_edge_or_wall():
         (2.5, "blob", "positive"),
         (True, "blob", "positive"),
         (100000, "blob", "at most"),
+        (1300, "blob", "at most"),
         (100, "spiral", "layout"),
     ],
 )
 def test_bad_arguments_are_rejected(n, layout, match):
     with pytest.raises(InvalidOption, match=match):
         make_layout(np.random.default_rng(0), n, layout, WS)
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_the_largest_pile_fits_and_smaller_piles_keep_their_layouts(layout):
+    # the dense lattice is only used above the sparse lattice's capacity
+    n = PARTICLE_RANGE[1]
+    pts = make_layout(np.random.default_rng(11), n, layout, WS)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    assert pts.shape == (n, 2) and d.min() >= 2 * R
+    a = make_layout(np.random.default_rng(11), 140, layout, WS)
+    rng = np.random.default_rng(11)
+    sites, s = _lattice(rng, WS)
+    assert s == pytest.approx(2 * R * SPACING_FACTOR)
+    rows = {tuple(p) for p in sites.tolist()}
+    assert all(tuple(p) in rows for p in a.tolist())  # 140 are sites of the sparse lattice

@@ -1,0 +1,205 @@
+"""Benchmark of one closed-loop episode's wall time, split by what it is spent on.
+
+Runs ``twin.rollout.EpisodeRunner`` episodes (herd strategy, 140 candies by default,
+kinematic mode, perception from the image) with the renderer ``tiny`` (PyBullet's
+TinyRenderer, the baseline and main's renderer) and ``raster`` (``twin.raster``), on the same
+seeds in the same run, alternating. Timers wrap the loop's parts from outside (nothing in the
+twin is changed) and are exclusive: a part's time excludes the parts it calls, so the split
+adds up to the episode's wall time:
+
+- ``physics``: ``HerdingCell._step_physics`` (every ``stepSimulation`` of a stroke, a grasp
+  and the settling waits);
+- ``reset``: building the world and its settling steps (``HerdingCell.reset``);
+- ``settle checks``: ``twin.world.particle_max_speed``; ``state reads``:
+  ``twin.world.particle_positions``;
+- ``tool motion``: the rigs' ``follow``/``check_reachable``/``park`` (targets, constraints, IK);
+- ``render``: ``TopDownCamera.render``; ``perception``: detection, homography and scene
+  (``centres_from_image``, ``perceive``, ``VisionCheck.check``);
+- ``task planning``: knowledge graph and task planner; ``strategy``: the strategy's ``plan``
+  without the MPC; ``MPC``: ``MPCRefiner.refine``;
+- ``other``: the rest (bookkeeping, records, Python).
+
+It also checks that the two renderers' report rows agree apart from wall times (and says
+where they differ: the frames differ in shading and a few boundary pixels, so perception may
+see a contour differently and the loop may take another path). Times are CPU seconds of
+this process (robust to the other jobs on a shared machine; wall is printed too); the ratio
+is measured side by side. Table I projects 320 episodes (the paper's strategies x 50 seeds
+at the current mode) x the median episode CPU time / 2 workers (NOTES.md: two processes on
+the 2 cores give 1.56-1.87x one, so the real wall is up to ~25 % longer).
+
+Run: ``.venv/bin/python benchmarks/bench_episode.py [--seeds 0,1] [--particles 140]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from contextlib import contextmanager
+from typing import Any
+
+from planner.mpc import MPCRefiner
+from planner.tasks import vision
+from twin import arms, camera, cell, rollout, tools, world
+from twin.episode import EpisodeConfig
+from twin.rollout import EpisodeRunner
+
+TABLE1_EPISODES = 320
+
+
+class SplitTimer:
+    """Exclusive CPU time per part: a part's own time, minus the timed parts it calls.
+
+    CPU time of this process (``time.process_time``), not wall: the machine is shared, and
+    wall time charges other jobs' load to whichever part happened to be running. Physics
+    inside ``HerdingCell._settle`` is booked as ``physics, settling``.
+    """
+
+    def __init__(self) -> None:
+        self.totals: dict[str, float] = defaultdict(float)
+        self._stack: list[list[float]] = []
+        self._settling = 0
+
+    def wrap(self, part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            self._stack.append([0.0])
+            t0 = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                dt = time.process_time() - t0
+                inner = self._stack.pop()[0]
+                name = "physics, settling" if part == "physics" and self._settling else part
+                self.totals[name] += dt - inner
+                if self._stack:
+                    self._stack[-1][0] += dt
+
+        return timed
+
+    def settling(self, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def marked(*args: Any, **kwargs: Any) -> Any:
+            self._settling += 1
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self._settling -= 1
+
+        return marked
+
+
+PATCHES: list[tuple[str, Any, str]] = [
+    ("physics", cell.HerdingCell, "_step_physics"),
+    ("reset", cell.HerdingCell, "reset"),
+    ("settle checks", world, "particle_max_speed"),
+    ("state reads", world, "particle_positions"),
+    ("tool motion", tools.KinematicRig, "follow"),
+    ("tool motion", tools.KinematicRig, "park"),
+    ("tool motion", tools.KinematicRig, "check_reachable"),
+    ("tool motion", arms.ArmRig, "follow"),
+    ("tool motion", arms.ArmRig, "park"),
+    ("tool motion", arms.ArmRig, "check_reachable"),
+    ("render", camera.TopDownCamera, "render"),
+    ("perception", rollout, "centres_from_image"),
+    ("perception", rollout, "perceive"),
+    ("perception", vision.VisionCheck, "check"),
+    ("task planning", rollout, "observe"),
+    ("MPC", MPCRefiner, "refine"),
+]
+
+
+@contextmanager
+def patched(timer: SplitTimer):
+    """Wrap every part in ``PATCHES`` with ``timer`` for the duration."""
+    saved = []
+    for part, owner, name in PATCHES:
+        original = owner.__dict__[name]
+        saved.append((owner, name, original))
+        setattr(owner, name, timer.wrap(part, original))
+    original = cell.HerdingCell.__dict__["_settle"]
+    saved.append((cell.HerdingCell, "_settle", original))
+    cell.HerdingCell._settle = timer.settling(original)  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        for owner, name, original in reversed(saved):
+            setattr(owner, name, original)
+
+
+def run(seed: int, particles: int, renderer: str, mode: str) -> tuple[dict[str, Any], dict]:
+    """One episode: (report row, {part: CPU seconds} with ``total``, ``other`` and ``wall``)."""
+    timer = SplitTimer()
+    config = EpisodeConfig(seed=seed, strategy="herd", particles=particles, mode=mode)
+    with patched(timer):
+        runner = EpisodeRunner(config, cell.CellConfig(renderer=renderer))
+        runner.strategy.plan = timer.wrap("strategy", runner.strategy.plan)  # type: ignore[method-assign]
+        runner.task_planner.decide = timer.wrap("task planning", runner.task_planner.decide)  # type: ignore[method-assign]
+        t0, w0 = time.process_time(), time.perf_counter()
+        row = runner.run().row
+        total, wall = time.process_time() - t0, time.perf_counter() - w0
+    split = dict(timer.totals)
+    split["other"] = total - sum(split.values())
+    split["total"] = total
+    split["wall"] = wall
+    return row, split
+
+
+def strip_wall(row: dict[str, Any]) -> dict[str, Any]:
+    """The row without wall-clock fields (what must not depend on speed)."""
+    out = {k: v for k, v in row.items() if k != "wall_time_s"}
+    out["action_trace"] = [
+        {k: v for k, v in a.items() if k not in ("mpc_solve_s",)} for a in row["action_trace"]
+    ]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--particles", type=int, default=140)
+    ap.add_argument("--mode", default="kinematic", choices=("kinematic", "arms"))
+    args = ap.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    splits: dict[str, list[dict]] = {"tiny": [], "raster": []}
+    for seed in seeds:
+        rows = {}
+        for renderer in ("tiny", "raster"):
+            row, split = run(seed, args.particles, renderer, args.mode)
+            rows[renderer] = row
+            splits[renderer].append(split)
+            print(
+                f"seed {seed} {renderer:>6}: {split['total']:6.1f} s CPU ({split['wall']:.1f} s "
+                f"wall), sim "
+                f"{row['sim_time_s']:6.1f} s, in box {row['particles_in_box']}/"
+                f"{row['particles_total']}, actions {row['actions']}, {row['stop_reason']}"
+            )
+        a, b = strip_wall(rows["tiny"]), strip_wall(rows["raster"])
+        diff = sorted(k for k in a if a[k] != b[k])
+        verdict = "identical" if not diff else "differ in " + ", ".join(diff)
+        print(f"seed {seed}: rows tiny vs raster {verdict}")
+    parts = sorted({p for s in splits["tiny"] + splits["raster"] for p in s} - {"total", "wall"})
+    parts.sort(key=lambda p: -statistics.median(s.get(p, 0.0) for s in splits["tiny"]))
+    print(f"\nper-episode split, median over seeds {seeds} (CPU seconds, share)")
+    print(f"{'part':>14} {'tiny':>14} {'raster':>14}")
+    for part in [*parts, "total"]:
+        cells = []
+        for renderer in ("tiny", "raster"):
+            v = statistics.median(s.get(part, 0.0) for s in splits[renderer])
+            tot = statistics.median(s["total"] for s in splits[renderer])
+            cells.append(f"{v:7.2f} {100 * v / tot:5.1f}%")
+        print(f"{part:>14} {cells[0]:>14} {cells[1]:>14}")
+    ratio = statistics.median(
+        a["total"] / b["total"] for a, b in zip(splits["tiny"], splits["raster"], strict=True)
+    )
+    for renderer in ("tiny", "raster"):
+        med = statistics.median(s["total"] for s in splits[renderer])
+        print(
+            f"Table I projected ({renderer}): {TABLE1_EPISODES} x {med:.1f} s CPU / 2 workers = "
+            f"{TABLE1_EPISODES * med / 2 / 60:.1f} min"
+        )
+    print(f"episode CPU time tiny/raster: {ratio:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
