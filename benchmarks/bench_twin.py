@@ -9,10 +9,13 @@ delivered and the largest overlap of two particles while the tool moved (how far
 solver lets candies of 13 mm interpenetrate: the realism check of the settings).
 RTF = simulated seconds of the action (stroke plus settling) / CPU seconds of this process
 (PyBullet runs on one thread, so this is "on one core" and is robust to the other jobs
-sharing the machine); the wall-clock RTF is printed too. Also prints the time to render one
-640x480 frame and, with ``--arms``, the RTF of the same push in ``arms`` mode.
+sharing the machine); the wall-clock RTF is printed too. Above ``--baseline-max`` particles
+(default 500) only the tuned settings run (the defaults take minutes a push at 1000). Also
+prints the CPU time to render one 640x480 frame at 140 and 500 particles with PyBullet's
+TinyRenderer (the baseline) and ``twin.raster`` (alternating, same scene) and their ratio and,
+with ``--arms``, the RTF of the same push in ``arms`` mode.
 
-Run: ``.venv/bin/python benchmarks/bench_twin.py [--repeats 3] [--counts 74,140,500]``.
+Run: ``.venv/bin/python benchmarks/bench_twin.py [--repeats 3] [--counts 74,140,500,1000]``.
 """
 
 from __future__ import annotations
@@ -86,22 +89,26 @@ class OverlapProbe:
         self.wall_s += time.perf_counter() - w0
 
 
-def render_time(n: int, repeats: int) -> float:
-    """Median seconds to render one frame with ``n`` particles on the table."""
-    with HerdingCell(CellConfig(particles=n)) as cell:
+def render_times(n: int, repeats: int, mode: str = "kinematic") -> dict[str, float]:
+    """Median CPU seconds to render one frame with ``n`` particles, per renderer (alternating
+    on the same scene; the raster renderer's cached static layer is built before timing)."""
+    with HerdingCell(CellConfig(particles=n, mode=mode)) as cell:
         cell.reset(seed=0)
-        times = []
+        cell.camera.render(cell.client, "raster")
+        times: dict[str, list[float]] = {"tiny": [], "raster": []}
         for _ in range(repeats):
-            t0 = time.process_time()
-            cell.render()
-            times.append(time.process_time() - t0)
-    return statistics.median(times)
+            for name, out in times.items():
+                t0 = time.process_time()
+                cell.camera.render(cell.client, name)
+                out.append(time.process_time() - t0)
+    return {name: statistics.median(t) for name, t in times.items()}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--counts", default="74,140,500")
+    ap.add_argument("--counts", default="74,140,500,1000")
+    ap.add_argument("--baseline-max", type=int, default=500, help="no default-physics run above")
     ap.add_argument("--arms", action="store_true", help="also time arms mode at 140")
     ap.add_argument("--shapes", action="store_true", help="also time disc particles at 140")
     args = ap.parse_args()
@@ -115,6 +122,14 @@ def main() -> None:
     )
     for n in (int(x) for x in args.counts.split(",")):
         reps = args.repeats if n <= 200 else max(1, args.repeats // 3)
+        if n > args.baseline_max:
+            rows = [plough(tuned, n, seed=k) for k in range(max(1, args.repeats // 3))]
+            st, r1, b1, w1, o1 = (statistics.median(r[i] for r in rows) for i in range(5))
+            print(
+                f"{n:>4} {st:>14.0f} {r1:>10.2f} {'-':>16} {'-':>12} {'-':>6} "
+                f"{b1:>5.0f}/{'-':<5} {w1:>6.2f}/{'-':<6} {o1:>7.2f}/{'-':<7}"
+            )
+            continue
         rows_t, rows_d = [], []
         for k in range(reps):  # alternate tuned/default on the same seeds
             rows_t.append(plough(tuned, n, seed=k))
@@ -141,8 +156,13 @@ def main() -> None:
             f"{statistics.median(b for _, b in rows):.2f}, sphere/disc "
             f"{statistics.median(a / b for a, b in rows):.2f}"
         )
-    for n in (140, 500):
-        print(f"render 640x480, {n} particles: {1000 * render_time(n, 5):.1f} ms (median)")
+    for n, mode in ((140, "kinematic"), (500, "kinematic"), (140, "arms")):
+        t = render_times(n, 7, mode)
+        print(
+            f"render 640x480, {n} particles, {mode}: TinyRenderer {1000 * t['tiny']:.1f} ms, "
+            f"raster {1000 * t['raster']:.1f} ms (CPU medians), tiny/raster "
+            f"{t['tiny'] / t['raster']:.1f}x"
+        )
 
 
 if __name__ == "__main__":

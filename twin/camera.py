@@ -18,8 +18,8 @@ blob centroids of the spherical candies map to their true table positions; ``H_s
 is for the table surface (z = 0).
 
 Rendering: ``render`` draws the frame with ``renderer="raster"`` (default; ``twin.raster``,
-a z-buffered numpy/OpenCV rasteriser of the cell's spheres, boxes and cylinders, about 15-20x
-faster) or ``renderer="tiny"`` (PyBullet's CPU TinyRenderer, the reference and benchmark
+a z-buffered numpy/OpenCV rasteriser of the cell's spheres, boxes and cylinders, 15-17x
+faster at 140 candies, 7x at 500 or with the arms in view) or ``renderer="tiny"`` (PyBullet's CPU TinyRenderer, the reference and benchmark
 baseline). Both use this camera's K and pose; a particle centre lands on the same pixel.
 """
 

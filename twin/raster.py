@@ -8,7 +8,7 @@ Every body in the PyBullet client is drawn from its visual shapes
 - spheres (the candies) are ray-traced per pixel, all at once in numpy: the exact
   silhouette and depth of a sphere under the pinhole camera, shaded per pixel;
 - boxes and cylinders (table, gate walls, box, racks, T-tools, UR3 links; a cylinder as a
-  24-sided prism, a capsule as a cylinder and two spheres) are convex polyhedra: each face
+  16-sided prism, a capsule as a cylinder and two spheres) are convex polyhedra: each face
   that looks at the camera is filled with OpenCV and depth-tested against a float z-buffer,
   flat-shaded;
 - bodies whose base and links all have zero mass are the static cell: drawn once into a
@@ -20,16 +20,29 @@ light direction ``[0.2, 0.1, 1.0]`` (table frame, toward the light), no shadows.
 (u, v) samples the ray through the spec's pixel centre (u, v), so a particle centre
 projects to the same pixel as with TinyRenderer and ``TopDownCamera.project``.
 
-Choice (issue 19), measured on the 2-core machine in one run, 640x480 (``bench_twin``):
-TinyRenderer 77-86 ms a frame at 140 candies and 100 ms at 500; PyBullet's EGL plugin on
-Mesa's llvmpipe (software EGL, works headless here) 18-25 ms at 140 and 56 ms at 500, and
-needs Debian's Mesa EGL packages in CI; this rasteriser about 3-5 ms at 140 and 6-9 ms at
-500 (static layer cached). Meshes and planes are not drawn (``UnsupportedShape``): the cell
-has none.
+Choice (issue 19), CPU time per 640x480 frame measured on the shared 2-core machine
+(``benchmarks/bench_twin.py``, medians of 7, alternating on the same scene):
+
+| scene | TinyRenderer | PyBullet EGL (Mesa llvmpipe) | this rasteriser |
+|---|---|---|---|
+| 140 candies | 80-87 ms | 18-25 ms (wall) | 5.0-5.7 ms (15-17x) |
+| 500 candies | 94-102 ms | 56 ms (wall) | 13 ms (7x) |
+| 140 candies, arms mode (two UR3 in view) | 88-100 ms | - | 12-14 ms (7x) |
+| 1000 candies | 114 ms | - | 21 ms |
+
+The EGL plugin works headless here on Mesa's software EGL, but misses the 15 ms target
+(3-4x TinyRenderer, mostly the read-back into Python lists) and needs Debian's Mesa EGL
+packages in CI; rejected. This rasteriser needs nothing but numpy and OpenCV. Against
+TinyRenderer (``tests/twin/test_camera_raster.py``): the same particle pixels (mask IoU
+>= 0.9), detected centres within 0.6 px of the projection in both, the same perception
+count; cylinders are flat-shaded facets where TinyRenderer interpolates normals, so grey
+shapes differ by a few grey levels. Meshes and planes are not drawn (``UnsupportedShape``):
+the cell has none.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,7 +52,7 @@ import pybullet
 
 from twin.errors import UnsupportedShape
 
-CYLINDER_SIDES = 24
+CYLINDER_SIDES = 16
 SPHERE_CHUNK = 128
 _CUBE = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
 BACKGROUND_RGB = (178, 178, 204)
@@ -226,24 +239,23 @@ class SceneRaster:
     def _draw_polyhedron(self, colour: np.ndarray, depth: np.ndarray, prim: _Prim) -> None:
         verts, faces, normals = _polyhedron(prim)
         vc = (verts - self.pos) @ self.R.T  # camera frame (x right, y down, z forward)
-        if np.all(vc[:, 2] > self.near):
-            pu = self.fx * vc[:, 0] / vc[:, 2] + self.cx
-            pv = self.fy * vc[:, 1] / vc[:, 2] + self.cy
-            if pu.max() < -1 or pu.min() > self.width or pv.max() < -1 or pv.min() > self.height:
+        in_front = vc[:, 2] > self.near
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv_all = np.column_stack(
+                [self.fx * vc[:, 0] / vc[:, 2] + self.cx, self.fy * vc[:, 1] / vc[:, 2] + self.cy]
+            )
+        if in_front.all():
+            (umin, vmin), (umax, vmax) = uv_all.min(axis=0), uv_all.max(axis=0)
+            if umax < -1 or umin > self.width or vmax < -1 or vmin > self.height:
                 return  # wholly outside the view (a parked tool)
         nc = normals @ self.R.T
         first = vc[[f[0] for f in faces]]
         facing = np.einsum("ij,ij->i", nc, first) < 0  # back faces look away from the camera
         for i in np.flatnonzero(facing):
-            pts, n = vc[faces[i]], nc[i]
-            if np.any(pts[:, 2] <= self.near):
+            face, n = faces[i], nc[i]
+            if not in_front[face].all():
                 continue  # not clipped: the cell has nothing this close to the camera
-            uv = np.column_stack(
-                [
-                    self.fx * pts[:, 0] / pts[:, 2] + self.cx,
-                    self.fy * pts[:, 1] / pts[:, 2] + self.cy,
-                ]
-            )
+            pts, uv = vc[face], uv_all[face]
             u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int), 0)
             u1 = min(int(np.ceil(uv[:, 0].max())) + 1, self.width)
             v1 = min(int(np.ceil(uv[:, 1].max())) + 1, self.height)
@@ -252,17 +264,22 @@ class SceneRaster:
             mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
             fixed = np.round((uv - (u0, v0)) * 256).astype(np.int32)
             cv2.fillConvexPoly(mask, fixed, 1, lineType=cv2.LINE_8, shift=8)
-            nd = n[0] * self.dx[None, u0:u1] + n[1] * self.dy[v0:v1, None] + n[2]
+            vv, uu = np.nonzero(mask)
+            if not len(vv):
+                continue
+            vv += v0
+            uu += u0
+            nd = n[0] * self.dx[uu] + n[1] * self.dy[vv] + n[2]
             with np.errstate(divide="ignore", invalid="ignore"):
                 z = float(n @ pts[0]) / nd
-            sub = depth[v0:v1, u0:u1]
-            win = (mask > 0) & (z > 0) & (z < sub)
+            win = (z > 0) & (z < depth[vv, uu])
             if not win.any():
                 continue
+            vv, uu = vv[win], uu[win]
             centre = pts.mean(axis=0)
             factor = self._shade(n, centre / np.linalg.norm(centre))
-            sub[win] = z[win]
-            colour[v0:v1, u0:u1][win] = _to_u8(prim.rgb * factor)
+            depth[vv, uu] = z[win]
+            colour[vv, uu] = _to_u8(prim.rgb * factor)
 
     def _draw_spheres(
         self,
@@ -346,8 +363,17 @@ def _key(prims: list[_Prim]) -> bytes:
 
 def _polyhedron(prim: _Prim) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     """World vertices (m, 3), faces (vertex index arrays) and outward unit normals (f, 3)."""
-    if prim.kind == pybullet.GEOM_BOX:
-        h = np.asarray(prim.dims[:3], float) / 2
+    local, faces, nl = _local_polyhedron(prim.kind, prim.dims)
+    return local @ prim.R.T + prim.t, faces, nl @ prim.R.T
+
+
+@functools.lru_cache(maxsize=256)
+def _local_polyhedron(
+    kind: int, dims: tuple[float, ...]
+) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """Vertices, faces and normals of a box or cylinder in its own frame (cached: read-only)."""
+    if kind == pybullet.GEOM_BOX:
+        h = np.asarray(dims[:3], float) / 2
         signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
         local = signs * h
         faces = [
@@ -360,7 +386,7 @@ def _polyhedron(prim: _Prim) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
         ]
         nl = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1.0]])
     else:  # cylinder along local z: dims (length, radius)
-        length, radius = prim.dims[0], prim.dims[1]
+        length, radius = dims[0], dims[1]
         m = CYLINDER_SIDES
         ang = 2 * np.pi * np.arange(m) / m
         ring = np.column_stack([radius * np.cos(ang), radius * np.sin(ang)])
@@ -378,4 +404,4 @@ def _polyhedron(prim: _Prim) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
         nl = np.vstack(
             [np.column_stack([np.cos(mid), np.sin(mid), np.zeros(m)]), [[0, 0, -1.0], [0, 0, 1.0]]]
         )
-    return local @ prim.R.T + prim.t, faces, nl @ prim.R.T
+    return local, faces, nl
