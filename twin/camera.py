@@ -19,8 +19,9 @@ is for the table surface (z = 0).
 
 Rendering: ``render`` draws the frame with ``renderer="raster"`` (default; ``twin.raster``,
 a z-buffered numpy/OpenCV rasteriser of the cell's spheres, boxes and cylinders, 15-17x
-faster at 140 candies, 7x at 500 or with the arms in view) or ``renderer="tiny"`` (PyBullet's CPU TinyRenderer, the reference and benchmark
-baseline). Both use this camera's K and pose; a particle centre lands on the same pixel.
+faster at 140 candies, 7x at 500 or with the arms in view) or ``renderer="tiny"``
+(PyBullet's CPU TinyRenderer, the reference and benchmark baseline). Both use this camera's
+K and pose; a particle centre lands on the same pixel.
 """
 
 from __future__ import annotations
