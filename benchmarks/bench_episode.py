@@ -22,9 +22,10 @@ adds up to the episode's wall time:
 It also checks that the two renderers' report rows agree apart from wall times (and says
 where they differ: the frames differ in shading and a few boundary pixels, so perception may
 see a contour differently and the loop may take another path). Times are CPU seconds of
-this process (robust to the other jobs on a shared machine; wall is printed too); the ratio
+the episode's thread (robust to the other jobs on a shared machine; wall and the CPU time of
+worker threads are printed too); the ratio
 is measured side by side. Table I projects 320 episodes (the paper's strategies x 50 seeds
-at the current mode) x the median episode CPU time / 2 workers (NOTES.md: two processes on
+at the current mode) x the median episode CPU time (all threads) / 2 workers (NOTES.md: two processes on
 the 2 cores give 1.56-1.87x one, so the real wall is up to ~25 % longer).
 
 Run: ``.venv/bin/python benchmarks/bench_episode.py [--seeds 0,1] [--particles 140]``.
@@ -52,29 +53,50 @@ TABLE1_EPISODES = 320
 class SplitTimer:
     """Exclusive CPU time per part: a part's own time, minus the timed parts it calls.
 
-    CPU time of this process (``time.process_time``), not wall: the machine is shared, and
-    wall time charges other jobs' load to whichever part happened to be running. Physics
+    CPU time of the episode's thread (``time.thread_time``), not wall: the machine is
+    shared, and wall time charges other jobs' load to whichever part happened to be running;
+    not the process's either, whose spinning BLAS/OpenCV worker threads would be charged to
+    whatever runs next (their time is printed as ``other threads``). Physics
     inside ``HerdingCell._settle`` is booked as ``physics, settling``.
     """
 
     def __init__(self) -> None:
         self.totals: dict[str, float] = defaultdict(float)
+        self.calls = 0
         self._stack: list[list[float]] = []
         self._settling = 0
+        self.overhead_s = 0.0
+        self.overhead_s = self._calibrate()
+
+    def _calibrate(self, n: int = 20000) -> float:
+        """CPU seconds one timed call costs its caller outside the callee's own window (the
+        clock reads and bookkeeping): charged to ``timer overhead``, not to the caller."""
+        inner = self.wrap("_inner", lambda: None)
+
+        def outer() -> None:
+            for _ in range(n):
+                inner()
+
+        self.wrap("_outer", outer)()
+        per_call = max(0.0, self.totals["_outer"] / n)
+        self.totals.clear()
+        self.calls = 0
+        return per_call
 
     def wrap(self, part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
         def timed(*args: Any, **kwargs: Any) -> Any:
             self._stack.append([0.0])
-            t0 = time.process_time()
+            t0 = time.thread_time()
             try:
                 return fn(*args, **kwargs)
             finally:
-                dt = time.process_time() - t0
+                dt = time.thread_time() - t0
                 inner = self._stack.pop()[0]
                 name = "physics, settling" if part == "physics" and self._settling else part
                 self.totals[name] += dt - inner
+                self.calls += 1
                 if self._stack:
-                    self._stack[-1][0] += dt
+                    self._stack[-1][0] += dt + self.overhead_s
 
         return timed
 
@@ -135,12 +157,15 @@ def run(seed: int, particles: int, renderer: str, mode: str) -> tuple[dict[str, 
         runner = EpisodeRunner(config, cell.CellConfig(renderer=renderer))
         runner.strategy.plan = timer.wrap("strategy", runner.strategy.plan)  # type: ignore[method-assign]
         runner.task_planner.decide = timer.wrap("task planning", runner.task_planner.decide)  # type: ignore[method-assign]
-        t0, w0 = time.process_time(), time.perf_counter()
+        t0, p0, w0 = time.thread_time(), time.process_time(), time.perf_counter()
         row = runner.run().row
-        total, wall = time.process_time() - t0, time.perf_counter() - w0
+        total = time.thread_time() - t0
+        process, wall = time.process_time() - p0, time.perf_counter() - w0
     split = dict(timer.totals)
+    split["timer overhead"] = timer.calls * timer.overhead_s
     split["other"] = total - sum(split.values())
     split["total"] = total
+    split["other threads"] = process - total
     split["wall"] = wall
     return row, split
 
@@ -178,27 +203,32 @@ def main() -> None:
         diff = sorted(k for k in a if a[k] != b[k])
         verdict = "identical" if not diff else "differ in " + ", ".join(diff)
         print(f"seed {seed}: rows tiny vs raster {verdict}")
-    parts = sorted({p for s in splits["tiny"] + splits["raster"] for p in s} - {"total", "wall"})
+    skip = {"total", "wall", "other threads"}
+    parts = sorted({p for s in splits["tiny"] + splits["raster"] for p in s} - skip)
     parts.sort(key=lambda p: -statistics.median(s.get(p, 0.0) for s in splits["tiny"]))
     print(f"\nper-episode split, median over seeds {seeds} (CPU seconds, share)")
     print(f"{'part':>14} {'tiny':>14} {'raster':>14}")
-    for part in [*parts, "total"]:
+    for part in [*parts, "total", "other threads"]:
         cells = []
         for renderer in ("tiny", "raster"):
             v = statistics.median(s.get(part, 0.0) for s in splits[renderer])
             tot = statistics.median(s["total"] for s in splits[renderer])
             cells.append(f"{v:7.2f} {100 * v / tot:5.1f}%")
         print(f"{part:>14} {cells[0]:>14} {cells[1]:>14}")
+
+    def cpu(s: dict) -> float:
+        return s["total"] + s["other threads"]
+
     ratio = statistics.median(
-        a["total"] / b["total"] for a, b in zip(splits["tiny"], splits["raster"], strict=True)
+        cpu(a) / cpu(b) for a, b in zip(splits["tiny"], splits["raster"], strict=True)
     )
     for renderer in ("tiny", "raster"):
-        med = statistics.median(s["total"] for s in splits[renderer])
+        med = statistics.median(cpu(s) for s in splits[renderer])
         print(
             f"Table I projected ({renderer}): {TABLE1_EPISODES} x {med:.1f} s CPU / 2 workers = "
             f"{TABLE1_EPISODES * med / 2 / 60:.1f} min"
         )
-    print(f"episode CPU time tiny/raster: {ratio:.2f}x")
+    print(f"episode CPU time (all threads) tiny/raster: {ratio:.2f}x")
 
 
 if __name__ == "__main__":
