@@ -23,10 +23,10 @@ It also checks that the two renderers' report rows agree apart from wall times (
 where they differ: the frames differ in shading and a few boundary pixels, so perception may
 see a contour differently and the loop may take another path). Times are CPU seconds of
 the episode's thread (robust to the other jobs on a shared machine; wall and the CPU time of
-worker threads are printed too); the ratio
-is measured side by side. Table I projects 320 episodes (the paper's strategies x 50 seeds
-at the current mode) x the median episode CPU time (all threads) / 2 workers (NOTES.md: two processes on
-the 2 cores give 1.56-1.87x one, so the real wall is up to ~25 % longer).
+worker threads are printed too); the ratio is measured side by side. Table I projects 320
+episodes (the paper's strategies x 50 seeds at the current mode) x the median episode CPU
+time (all threads) / 2 workers (NOTES.md: two processes on the 2 cores give 1.56-1.87x one,
+so the real wall is up to ~25 % longer).
 
 Run: ``.venv/bin/python benchmarks/bench_episode.py [--seeds 0,1] [--particles 140]``.
 """
