@@ -141,6 +141,9 @@ class EpisodeRunner:
         self.strategy = make_strategy(config.strategy, ctx)
         self.task_settings = with_rule_params(config.task_settings or TaskPlannerSettings(), params)
         self.task_planner = make_task_planner(config.planner, self.task_settings)
+        # frames are rendered only when something reads them: perception and the vision
+        # check (not with ground_truth), or the recorded video
+        self.needs_image = not config.ground_truth or config.record_frames
 
     def _see(self, cell: HerdingCell, obs: Any) -> Perceived:
         ws = cell.workspace
@@ -179,7 +182,7 @@ class EpisodeRunner:
                 H_table_pixel=cell.camera.H_table_pixel,
                 workspace=cell.workspace,
             )
-            obs = cell.observe(render=True)
+            obs = cell.observe(render=self.needs_image)
             refusals = 0
             for _ in range(cfg.max_actions):
                 seen = self._see(cell, obs)
@@ -275,7 +278,7 @@ class EpisodeRunner:
             log.warning("%s refused by the cell: %s", action.name, exc)
             return Decision("check", reason=f"refused: {exc}"), state, records, obs, str(exc)
         state = after
-        obs = cell.observe(render=True)
+        obs = cell.observe(render=self.needs_image)
         records.append(
             ActionRecord(
                 action=action.name,
@@ -330,7 +333,7 @@ class EpisodeRunner:
             after = apply_action(grasp, state)  # validates before the cell moves
             before_sim, in_box = cell.sim_time_s, int(np.sum(obs.in_box))
             cell.step(grasp)
-            state, obs = after, cell.observe(render=True)
+            state, obs = after, cell.observe(render=self.needs_image)
             records.append(
                 ActionRecord(
                     action="grasp",

@@ -1,6 +1,7 @@
 """The closed loop really herds particles into the box, and its report keeps the spec's schema."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -153,3 +154,23 @@ def test_same_seed_same_report_row(renderer):
     rows = [EpisodeRunner(config, cell_config).run().row for _ in range(2)]
     assert rows[0]["actions"] > 0
     assert _without_wall(rows[0]) == _without_wall(rows[1])
+
+
+@pytest.mark.slow
+def test_ground_truth_episodes_render_only_for_the_video(monkeypatch):
+    from twin.camera import TopDownCamera
+
+    calls = []
+    original = TopDownCamera.render
+
+    def counting(self, client, renderer=None):
+        calls.append(renderer)
+        return original(self, client, renderer)
+
+    monkeypatch.setattr(TopDownCamera, "render", counting)
+    base = EpisodeConfig(seed=2, particles=74, layout="blob", max_actions=3, ground_truth=True)
+    plain = EpisodeRunner(base).run().row
+    assert calls == []
+    video = EpisodeRunner(replace(base, record_frames=True)).run().row
+    assert len(calls) >= 3
+    assert _without_wall(plain) == _without_wall(video)  # the frames were never read
