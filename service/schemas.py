@@ -14,10 +14,13 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, StrictInt
 
-from planner.workspace import Workspace
+from planner.workspace import PARTICLE_RANGE, Workspace
 
 #: Hard caps, published in the OpenAPI schema.
 MAX_PARTICLES = 2000
+
+ParticleCount = Annotated[StrictInt, Field(ge=PARTICLE_RANGE[0], le=PARTICLE_RANGE[1])]
+"""A scenario's particle count: ``planner.workspace.PARTICLE_RANGE`` (74..1000)."""
 MAX_HARMONICS = 32
 MIN_SAMPLES, MAX_SAMPLES = 8, 1024
 MAX_CONTOUR_POINTS = 4096
@@ -160,9 +163,7 @@ class EvaluationRequest(BaseModel):
         max_length=5,
         json_schema_extra={"uniqueItems": True},
     )
-    particles: tuple[
-        Annotated[StrictInt, Field(ge=1, le=2000)], Annotated[StrictInt, Field(ge=1, le=2000)]
-    ] = (140, 140)
+    particles: tuple[ParticleCount, ParticleCount] = (140, 140)
 
 
 # ---------------------------------------------------------------- responses

@@ -34,10 +34,15 @@ def seed_range(text: str) -> tuple[int, int]:
 
 
 def particle_range(text: str) -> tuple[int, int]:
-    """``--particles MIN:MAX`` with MIN >= 1."""
+    """``--particles MIN:MAX`` within ``planner.workspace.PARTICLE_RANGE`` (74..1000)."""
+    from planner.workspace import PARTICLE_RANGE
+
     lo, hi = parse_range(text, "--particles")
-    if lo < 1:
-        raise argparse.ArgumentTypeError(f"--particles needs MIN >= 1, got {text!r}")
+    a, b = PARTICLE_RANGE
+    if not a <= lo <= hi <= b:
+        raise argparse.ArgumentTypeError(
+            f"--particles needs {a} <= MIN <= MAX <= {b}, got {text!r}"
+        )
     return lo, hi
 
 

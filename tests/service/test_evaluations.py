@@ -32,7 +32,7 @@ def _wait(client, job_id, timeout_s=90.0):
 def test_submit_poll_and_results(eval_client):
     r = eval_client.post(
         "/v1/evaluations",
-        json={"seeds": [0, 3], "strategies": ["herd", "direct"], "particles": [20, 30]},
+        json={"seeds": [0, 3], "strategies": ["herd", "direct"], "particles": [74, 90]},
     )
     assert r.status_code == 202, r.text
     created = r.json()
@@ -44,7 +44,7 @@ def test_submit_poll_and_results(eval_client):
     assert sorted((e["seed"], e["strategy"]) for e in episodes) == sorted(
         (s, st) for s in range(3) for st in ("herd", "direct")
     )
-    assert all(20 <= e["particles_total"] <= 30 for e in episodes)
+    assert all(74 <= e["particles_total"] <= 90 for e in episodes)
     assert set(body["results"]["aggregates"]) == {"herd", "direct"}
 
 
@@ -58,7 +58,7 @@ def test_idempotency_key_returns_the_same_job(eval_client):
 
 
 def test_cancel_and_unknown_ids(eval_client, h):
-    r = eval_client.post("/v1/evaluations", json={"seeds": [0, 400], "particles": [10, 10]})
+    r = eval_client.post("/v1/evaluations", json={"seeds": [0, 400], "particles": [74, 74]})
     job = r.json()["id"]
     r = eval_client.delete(f"/v1/evaluations/{job}")
     assert r.status_code == 200
@@ -78,7 +78,9 @@ def test_cancel_and_unknown_ids(eval_client, h):
         {"seeds": [5, 2]},
         {"seeds": [0, 2], "strategies": ["sheep"]},
         {"seeds": [0, 2], "strategies": ["herd", "herd"]},
-        {"seeds": [0, 2], "particles": [30, 10]},
+        {"seeds": [0, 2], "particles": [140, 100]},
+        {"seeds": [0, 2], "particles": [73, 100]},
+        {"seeds": [0, 2], "particles": [74, 1001]},
         {"seeds": [0, 2], "strategies": []},
         {"seeds": [0.5, 2]},
         {"seeds": [False, 2]},

@@ -107,6 +107,8 @@ def test_eval_job_id_resumes_the_same_job(tmp_path):
         ["eval", "--seeds", "3:3"],
         ["eval", "--seeds", "a:b"],
         ["eval", "--seeds", "0:2", "--particles", "0:5"],
+        ["eval", "--seeds", "0:2", "--particles", "73:140"],
+        ["eval", "--seeds", "0:2", "--particles", "74:1001"],
         ["eval", "--seeds", "0:2", "--strategy", "teleport"],
         ["eval", "--seeds", "0:2", "--workers", "0"],
         ["eval", "--seeds", "0:2", "--backend", "slurm"],
