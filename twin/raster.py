@@ -135,7 +135,12 @@ class SceneRaster:
                 continue
             first = shapes[0]
             lone_sphere = len(shapes) == 1 and first[2] == pybullet.GEOM_SPHERE
-            if lone_sphere and first[1] == -1 and not any(first[5]):  # the candies
+            if (
+                lone_sphere
+                and first[1] == -1
+                and not any(first[5])
+                and not any(pybullet.getDynamicsInfo(body, -1, physicsClientId=cid)[3])
+            ):  # a sphere centred on its base frame and its centre of mass: the candies
                 pos = pybullet.getBasePositionAndOrientation(body, physicsClientId=cid)[0]
                 centres.append(pos)
                 radii.append(first[3][0])

@@ -123,3 +123,41 @@ def test_unsupported_shapes_and_bad_names_are_rejected(make_cell):
     with pytest.raises(UnsupportedShape, match="type"):
         cell.render()
     assert cell.camera.render(c, "tiny").shape == (480, 640, 3)
+
+
+def test_general_shapes_and_frames_match_tinyrenderer(make_cell):
+    # bodies off the candies' fast path: a sphere off its base frame with an offset centre of
+    # mass, a capsule and a tilted box, each in its own saturated colour
+    cell = make_cell(particles=74, layout="random")
+    cell.reset(seed=0)
+    c = cell.client
+    for body in cell._world.particles:  # only the cell and the three shapes below
+        c.removeBody(int(body))
+    colours = {"sphere": [0, 1, 1, 1], "capsule": [1, 0, 1, 1], "box": [1, 1, 0, 1]}
+    sphere = c.createVisualShape(
+        c.GEOM_SPHERE, radius=0.03, rgbaColor=colours["sphere"], visualFramePosition=[0.04, 0, 0]
+    )
+    c.createMultiBody(
+        0.1,
+        -1,
+        sphere,
+        [-0.2, 0.15, 0.1],
+        c.getQuaternionFromEuler([0, 0, 0.8]),
+        baseInertialFramePosition=[0.01, 0.02, 0],
+    )
+    capsule = c.createVisualShape(
+        c.GEOM_CAPSULE, radius=0.015, length=0.12, rgbaColor=colours["capsule"]
+    )
+    c.createMultiBody(0.1, -1, capsule, [0.0, -0.15, 0.12], c.getQuaternionFromEuler([1.2, 0, 0.4]))
+    box = c.createVisualShape(c.GEOM_BOX, halfExtents=[0.05, 0.02, 0.01], rgbaColor=colours["box"])
+    c.createMultiBody(0.1, -1, box, [0.05, 0.1, 0.15], c.getQuaternionFromEuler([0.5, 0.3, 1.0]))
+    tiny, raster = _both(cell)
+    for name, rgba in colours.items():
+        want = np.array(rgba[:3]) * 255
+        masks = []
+        for img in (tiny, raster):
+            # the shape's hue at any brightness: both other channels near 0 where want is 0
+            off = want == 0
+            masks.append((img[:, :, off].max(axis=2) < 40) & (img[:, :, ~off].min(axis=2) > 60))
+        assert masks[0].sum() > 300, name
+        assert _iou(*masks) >= 0.85, name
