@@ -18,6 +18,9 @@ from planner.workspace import PARTICLE_RANGE, Workspace
 
 #: Hard caps, published in the OpenAPI schema.
 MAX_PARTICLES = 2000
+
+ParticleCount = Annotated[StrictInt, Field(ge=PARTICLE_RANGE[0], le=PARTICLE_RANGE[1])]
+"""A scenario's particle count: ``planner.workspace.PARTICLE_RANGE`` (74..1000)."""
 MAX_HARMONICS = 32
 MIN_SAMPLES, MAX_SAMPLES = 8, 1024
 MAX_CONTOUR_POINTS = 4096

@@ -40,20 +40,28 @@ class TwinExecutor:
         total: the scenario's particle count (for the records).
         settings: the stroke settings the loop plans with (default: the cell's motion
             settings at its physics tool and lowering speeds).
+        render: put a camera image in every observation (False when nothing reads it, e.g.
+            planning on the true state without a video: rendering is most of an episode's
+            non-physics time).
     """
 
     def __init__(
-        self, cell: HerdingCell, total: int | None = None, settings: StrokeSettings | None = None
+        self,
+        cell: HerdingCell,
+        total: int | None = None,
+        settings: StrokeSettings | None = None,
+        render: bool = True,
     ) -> None:
         self.cell = cell
         self.total = total
+        self.render = render
         ph = cell.config.physics
         self.settings = settings or replace(
             cell.config.motion, tool_speed_mps=ph.tool_speed_mps, lower_speed_mps=ph.lower_speed_mps
         )
 
     def observe(self) -> LoopObservation:
-        return loop_observation(self.cell, self.cell.observe(render=True), self.total)
+        return loop_observation(self.cell, self.cell.observe(render=self.render), self.total)
 
     def refusal(self, stroke: Stroke) -> str | None:
         if self.cell.config.mode != "arms":

@@ -175,7 +175,10 @@ class EpisodeRunner:
                 H_table_pixel=cell.camera.H_table_pixel,
                 workspace=cell.workspace,
             )
-            executor = TwinExecutor(cell, total, self.stroke_settings_for())
+            # frames are rendered only when something reads them: perception and the vision
+            # check (not with ground_truth), or the recorded video
+            needs_image = not cfg.ground_truth or cfg.record_frames
+            executor = TwinExecutor(cell, total, self.stroke_settings_for(), render=needs_image)
             motion: list[CellFrame] = []
             if cfg.record_frames:
                 cell.record_frames(MOTION_FRAME_S)
@@ -198,9 +201,7 @@ class EpisodeRunner:
             layout=self.layout,
             stop_reason=result.stop_reason,
         )
-        return EpisodeResult(
-            row, result.observations, result.actions, gate, H, tuple(motion)
-        )
+        return EpisodeResult(row, result.observations, result.actions, gate, H, tuple(motion))
 
 
 def run_episode(

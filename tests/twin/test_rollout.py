@@ -1,6 +1,7 @@
 """The closed loop really herds particles into the box, and its report keeps the spec's schema."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ import pytest
 from planner.errors import InvalidInput
 from planner.tasks.rules import RuleSettings
 from sheepdog.cli import main
+from twin.cell import CellConfig
 from twin.episode import EpisodeConfig
 from twin.rollout import EpisodeRunner, run_episode
 
@@ -134,3 +136,42 @@ def test_an_action_the_cell_keeps_refusing_ends_the_episode(monkeypatch):
     assert result.row["stop_reason"] == "refused: no arm can follow this path"
     assert [a["action"] for a in result.row["action_trace"]] == ["grasp"]
     assert len(result.observations) == 1 + MAX_REFUSALS
+
+
+def _without_wall(row: dict) -> dict:
+    out = {k: v for k, v in row.items() if k != "wall_time_s"}
+    out["action_trace"] = [
+        {k: v for k, v in a.items() if k != "mpc_solve_s"} for a in row["action_trace"]
+    ]
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("renderer", ["raster", "tiny"])
+def test_same_seed_same_report_row(renderer):
+    # perception from the image with either renderer: two runs agree in everything but time
+    config = EpisodeConfig(seed=5, particles=74, layout="blob", max_actions=4)
+    cell_config = CellConfig(renderer=renderer)
+    rows = [EpisodeRunner(config, cell_config).run().row for _ in range(2)]
+    assert rows[0]["actions"] > 0
+    assert _without_wall(rows[0]) == _without_wall(rows[1])
+
+
+@pytest.mark.slow
+def test_ground_truth_episodes_render_only_for_the_video(monkeypatch):
+    from twin.camera import TopDownCamera
+
+    calls = []
+    original = TopDownCamera.render
+
+    def counting(self, client, renderer=None):
+        calls.append(renderer)
+        return original(self, client, renderer)
+
+    monkeypatch.setattr(TopDownCamera, "render", counting)
+    base = EpisodeConfig(seed=2, particles=74, layout="blob", max_actions=3, ground_truth=True)
+    plain = EpisodeRunner(base).run().row
+    assert calls == []
+    video = EpisodeRunner(replace(base, record_frames=True)).run().row
+    assert len(calls) >= 3
+    assert _without_wall(plain) == _without_wall(video)  # the frames were never read
