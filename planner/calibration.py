@@ -6,10 +6,17 @@ metres in the table frame. It is fitted from four or more marker correspondences
 normalised direct linear transform (Hartley & Zisserman, *Multiple View Geometry*, 2nd ed.,
 Alg. 4.2): each set of points is translated to its centroid and scaled to mean distance
 sqrt(2) before the SVD, which keeps the fit well conditioned for pixel-sized numbers.
+
+Lens distortion (``LensDistortion``, Brown-Conrady k1, k2, p1, p2) is part of the
+calibration (``CameraCalibration``): detected pixels are undistorted before the homography.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
+import cv2
 import numpy as np
 
 from planner.errors import InvalidInput
@@ -134,3 +141,99 @@ def area_scale(H_table_pixel: np.ndarray, pixel: np.ndarray) -> float:
         ]
     )
     return float(abs(np.linalg.det(J)))
+
+
+@dataclass(frozen=True)
+class LensDistortion:
+    """Brown-Conrady lens distortion (OpenCV's model with k3 = 0), dimensionless.
+
+    A point at normalised ideal coordinates (x, y) = ((u - cx) / fx, (v - cy) / fy), with
+    r^2 = x^2 + y^2, is seen at x (1 + k1 r^2 + k2 r^4) + 2 p1 x y + p2 (r^2 + 2 x^2) and
+    y (1 + k1 r^2 + k2 r^4) + p1 (r^2 + 2 y^2) + 2 p2 x y (Brown 1966; OpenCV's
+    ``projectPoints``). All zero is an ideal pinhole.
+    """
+
+    k1: float = 0.0
+    k2: float = 0.0
+    p1: float = 0.0
+    p2: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "p1", "p2"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and abs(v) <= 1.0):
+                raise InvalidInput(
+                    f"distortion {name} must be finite with |{name}| <= 1, got {v!r}"
+                )
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """OpenCV's distortion vector (k1, k2, p1, p2)."""
+        return np.array([self.k1, self.k2, self.p1, self.p2], dtype=float)
+
+    @property
+    def is_ideal(self) -> bool:
+        """True when every coefficient is zero (no distortion)."""
+        return not any((self.k1, self.k2, self.p1, self.p2))
+
+
+def _check_K(K: object) -> np.ndarray:
+    arr = np.asarray(K, dtype=float)
+    if arr.shape != (3, 3) or not np.all(np.isfinite(arr)) or arr[0, 0] <= 0 or arr[1, 1] <= 0:
+        raise InvalidInput(f"K must be a finite (3, 3) intrinsic matrix with fx, fy > 0, got {K!r}")
+    return arr
+
+
+def distort_pixels(K: object, distortion: LensDistortion, pts: object) -> np.ndarray:
+    """Where a lens with ``distortion`` shows ideal (pinhole) pixels ``pts`` (n, 2)."""
+    Km = _check_K(K)
+    p = as_points(pts, "pixel points")
+    x = (p[:, 0] - Km[0, 2]) / Km[0, 0]
+    y = (p[:, 1] - Km[1, 2]) / Km[1, 1]
+    d = distortion
+    r2 = x * x + y * y
+    radial = 1.0 + d.k1 * r2 + d.k2 * r2 * r2
+    xd = x * radial + 2 * d.p1 * x * y + d.p2 * (r2 + 2 * x * x)
+    yd = y * radial + d.p1 * (r2 + 2 * y * y) + 2 * d.p2 * x * y
+    return np.column_stack([xd * Km[0, 0] + Km[0, 2], yd * Km[1, 1] + Km[1, 2]])
+
+
+def undistort_pixels(K: object, distortion: LensDistortion, pts: object) -> np.ndarray:
+    """Ideal (pinhole) pixels (n, 2) of pixels ``pts`` seen through ``distortion`` (the
+    inverse of ``distort_pixels``, OpenCV's iterative ``undistortPoints`` with P = K)."""
+    Km = _check_K(K)
+    p = as_points(pts, "pixel points")
+    if distortion.is_ideal:
+        return p.copy()
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-10)
+    out = cv2.undistortPoints(
+        p.reshape(-1, 1, 2), Km, distortion.coefficients, None, None, Km, criteria
+    )
+    return np.asarray(out, dtype=float).reshape(-1, 2)
+
+
+@dataclass(frozen=True, eq=False)
+class CameraCalibration:
+    """What the loop knows about its camera: intrinsics, lens distortion and the homography.
+
+    Attributes:
+        H_table_pixel: (3, 3) ideal (undistorted) pixels -> table (x, y), metres.
+        K: (3, 3) intrinsic matrix, pixels.
+        distortion: the lens's distortion (zero for an ideal camera).
+    """
+
+    H_table_pixel: np.ndarray
+    K: np.ndarray
+    distortion: LensDistortion = LensDistortion()
+
+    def to_table(self, pts: object) -> np.ndarray:
+        """Table points (n, 2), metres, of image pixels (n, 2): undistorted, then mapped."""
+        p = as_points(pts, "pixel points")
+        if not self.distortion.is_ideal:
+            p = undistort_pixels(self.K, self.distortion, p)
+        return pixels_to_table(self.H_table_pixel, p)
+
+    def to_image(self, pts: object) -> np.ndarray:
+        """Image pixels (n, 2) of table points (n, 2), metres (inverse of ``to_table``)."""
+        p = table_to_pixels(self.H_table_pixel, pts)
+        return p if self.distortion.is_ideal else distort_pixels(self.K, self.distortion, p)

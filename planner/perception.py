@@ -1,29 +1,37 @@
-"""Particles from a top-down RGB image: colour segmentation, centres, radius, occupied area.
+"""Particles from a top-down RGB image: segmentation, centres, radius, occupied area.
 
-Default (spec): particles are saturated colours of any hue (HSV saturation above about a
-third of full scale) on an unsaturated table (grey, white or black). Several hue ranges can
-be given at once, as with multi-coloured candies; a pixel is a particle pixel when it falls
-in any of them.
+Default (spec, "Default segmentation"): a particle pixel is any pixel whose colour differs
+from the table's, the table's colour field estimated from the image itself
+(``planner.background``: mode of the frame's colours, smoothed over vignetting and soft
+shadows) or taken from a reference frame of the empty table. The distance is CIELab's
+Delta E (1976); the threshold is ``SegmentationSettings.colour_distance`` or, when larger,
+``contrast_fraction`` of the typical particle contrast (the median distance of the pixels
+above the floor), so a blurred edge is cut near its middle whatever the particles' colour
+(pale grains on a dark table, dark beans on a light one, saturated candies on grey). The
+mask is cleaned with a 3x3 median (sensor noise, JPEG blocks). Giving ``colours`` (hue
+ranges) instead selects the older rule: saturated colours of those hues.
 
 Touching particles must not merge: the centres are the peaks (``planner.peaks``) of the
 mask's distance transform (each disc's centre is the point farthest from the background,
 at distance r; two touching discs are separated by a saddle of depth r), found by
-non-maximum suppression
-over a square window of half-width 0.6 r, which spans less than the 2 r between touching
-centres (Chebyshev distance >= sqrt(2) r); peaks closer than 1.5 r to two others (the
-filled junction of three touching discs) are dropped. The radius, when not configured, is
-first guessed as the median distance-transform value at the 3x3 peaks (for the window)
-and then set to sqrt(particle pixels / (count * pi)), the disc the particles' area shares.
+non-maximum suppression over a square window of half-width 0.6 r, which spans less than
+the 2 r between touching centres (Chebyshev distance >= sqrt(2) r); peaks closer than
+1.5 r to two others (the filled junction of three touching discs) are dropped. The split
+needs no crisp edge: only the peaks' spacing, set by the radius. The radius, when not
+configured, is first guessed as the median distance-transform value at the 3x3 peaks (for
+the window) and then set to sqrt(particle pixels / (count * pi)), the disc the particles'
+area shares; ``Detection.radius_source`` says which.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
+from planner.background import TableModel, difference_mask, estimate_model, reference_model
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.peaks import candidate_maxima, drop_junctions, median, peaks, window_maxima
 
@@ -77,8 +85,19 @@ class SegmentationSettings:
     """How particles are told from the table.
 
     Attributes:
-        colours: the particle colour classes (any of them counts).
-        particle_radius_px: particle radius in pixels; None estimates it from the image.
+        colours: None (default): any colour that differs from the table; or colour classes
+            (hue ranges, any of them counts) for the older saturated-colour rule.
+        colour_distance: least CIELab Delta E from the table's colour of a particle pixel.
+        contrast_fraction: a particle pixel's Delta E is at least this fraction of the
+            largest one within 3 pixels (cuts blurred edges near their middle).
+        core_fraction: exponent of the relative contrast (Delta E over the largest within
+            3 pixels, at most 1) that weights the distance transform before its peaks are
+            found: a blurred contact between two particles is paler than their centres, so
+            the weighting restores the saddle the filled mask lost (0: plain DT).
+        table_tolerance: Delta E within which a coarse cell counts as table when the
+            table's colour field is estimated (``planner.background``).
+        particle_radius_px: particle radius in pixels (e.g. from the calibration); None
+            estimates it from the image.
         min_area_fraction: connected blobs smaller than this fraction of one particle's
             area are dropped from the mask (costs a labelling pass, about 1 ms at 640x480;
             off by default: a speck never becomes a particle anyway, since a centre needs a
@@ -86,14 +105,29 @@ class SegmentationSettings:
         min_radius_px: smallest particle radius the detector accepts (pixels).
     """
 
-    colours: tuple[HueRange, ...] = field(default=(HueRange(),))
+    colours: tuple[HueRange, ...] | None = None
+    colour_distance: float = 12.0
+    contrast_fraction: float = 0.5
+    core_fraction: float = 1.0
+    table_tolerance: float = 12.0
     particle_radius_px: float | None = None
     min_area_fraction: float = 0.0
     min_radius_px: float = 2.0
 
     def __post_init__(self) -> None:
-        if not self.colours or not all(isinstance(c, HueRange) for c in self.colours):
-            raise InvalidInput("colours must be a non-empty tuple of HueRange")
+        if self.colours is not None and (
+            not self.colours or not all(isinstance(c, HueRange) for c in self.colours)
+        ):
+            raise InvalidInput("colours must be None or a non-empty tuple of HueRange")
+        for name, lo, hi in (
+            ("colour_distance", 1.0, 200.0),
+            ("contrast_fraction", 0.0, 0.95),
+            ("core_fraction", 0.0, 4.0),
+            ("table_tolerance", 1.0, 100.0),
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                raise InvalidInput(f"{name} must be in {lo}..{hi}, got {v!r}")
         r = self.particle_radius_px
         if r is not None and not (math.isfinite(r) and r >= self.min_radius_px):
             raise InvalidInput(
@@ -116,6 +150,8 @@ class Detection:
         mask: uint8 (H, W), 255 on particle pixels.
         roi: (x, y, w, h) of the image region holding the mask plus a 2 r margin, where the
             group closing has room; pixels outside it are background.
+        radius_source: "configured" (from the settings, e.g. the calibration) or
+            "estimated" (from the image).
     """
 
     centres_px: np.ndarray
@@ -123,6 +159,7 @@ class Detection:
     occupied_area_px: float
     mask: np.ndarray
     roi: tuple[int, int, int, int] = (0, 0, 0, 0)
+    radius_source: str = "estimated"
 
 
 def check_image(image: object) -> np.ndarray:
@@ -145,62 +182,127 @@ def check_image(image: object) -> np.ndarray:
 def colour_mask(image_rgb: np.ndarray, settings: SegmentationSettings) -> np.ndarray:
     """uint8 (H, W) mask, 255 where a pixel is in any of the settings' colour classes."""
     hsv = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2HSV)
-    spans = [bounds for colour in settings.colours for bounds in colour.bounds()]
+    spans = [bounds for colour in settings.colours or (HueRange(),) for bounds in colour.bounds()]
     mask: np.ndarray = cv2.inRange(hsv, *spans[0])
     for lo, hi in spans[1:]:
         cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi), dst=mask)
     return mask
 
 
+def particle_mask(
+    image_rgb: np.ndarray,
+    settings: SegmentationSettings,
+    region: np.ndarray | None = None,
+    background: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(mask, weight)``: uint8 (H, W), 255 on particle pixels, and float32 (H, W) weights
+    of the distance transform (relative contrast, ``core_fraction``), None for hue ranges.
+
+    Args:
+        image_rgb: uint8 (H, W, 3) RGB (checked).
+        settings: the segmentation settings.
+        region: optional uint8 (H, W), non-zero where the table is (the rest is ignored).
+        background: optional uint8 (H, W, 3) RGB frame of the empty table.
+
+    Raises:
+        InvalidInput: a region or background of the wrong shape or type.
+    """
+    if region is not None and not (
+        isinstance(region, np.ndarray)
+        and region.dtype == np.uint8
+        and region.shape == image_rgb.shape[:2]
+    ):
+        raise InvalidInput(f"region must be a uint8 mask of shape {image_rgb.shape[:2]}")
+    if settings.colours is not None:
+        mask = colour_mask(image_rgb, settings)
+        mask = mask if region is None else cv2.bitwise_and(mask, region)
+        return mask, None
+    model: TableModel
+    if background is not None:
+        model = reference_model(background, image_rgb)
+        if region is not None:
+            model = replace(
+                model, pixel_region=region, candidates=cv2.bitwise_and(model.candidates, region)
+            )
+    else:
+        model = estimate_model(image_rgb, region, settings.table_tolerance)
+    fractions = (settings.contrast_fraction, settings.core_fraction)
+    return difference_mask(image_rgb, model, settings.colour_distance, fractions)
+
+
+def check_exposure(image: np.ndarray) -> None:
+    """Refuse frames that cannot show particles: black, or saturated (overexposed).
+
+    Raises:
+        NoParticlesFound: the frame is (nearly) black, or most of it is clipped at 255.
+    """
+    small = image[::4, ::4]
+    if int(small.max()) <= 8:
+        raise NoParticlesFound("the image is black (every level <= 8): no particle can be seen")
+    clipped = np.count_nonzero(small.min(axis=2) >= 250)
+    if clipped > 0.5 * small.shape[0] * small.shape[1]:
+        raise NoParticlesFound(
+            f"the image is saturated ({100 * clipped / (small.shape[0] * small.shape[1]):.0f} % "
+            "of it is clipped white): reduce the exposure"
+        )
+
+
 def detect_particles(
-    image_rgb: np.ndarray, settings: SegmentationSettings | None = None
+    image_rgb: np.ndarray,
+    settings: SegmentationSettings | None = None,
+    region: np.ndarray | None = None,
+    background: np.ndarray | None = None,
 ) -> Detection:
     """Find the particles in a top-down RGB image.
 
     Args:
         image_rgb: uint8 (H, W, 3), RGB channel order.
-        settings: colour classes and radius (defaults: any saturated hue, radius estimated).
+        settings: segmentation and radius (defaults: any colour unlike the table's, radius
+            estimated).
+        region: optional uint8 (H, W) mask of the table (particles only where non-zero).
+        background: optional uint8 (H, W, 3) RGB frame of the empty table.
 
     Returns:
         The Detection, pixel frame.
 
     Raises:
-        InvalidInput: not a uint8 (H, W, 3) array.
-        NoParticlesFound: no particle pixels (e.g. an empty table or a black image), or the
-            blobs are smaller than ``settings.min_radius_px``.
+        InvalidInput: not a uint8 (H, W, 3) array; a region or background of another size.
+        NoParticlesFound: no particle pixels (e.g. an empty table), a black or saturated
+            frame, or blobs smaller than ``settings.min_radius_px``.
     """
     settings = SegmentationSettings() if settings is None else settings
     if not isinstance(settings, SegmentationSettings):
         raise InvalidInput(f"settings must be SegmentationSettings, got {type(settings).__name__}")
     image = check_image(image_rgb)
-    mask = colour_mask(image, settings)
+    check_exposure(image)
+    mask, core = particle_mask(image, settings, region, background)
     x, y, w, h = cv2.boundingRect(mask)
     if w == 0:  # no particle pixel at all
         raise NoParticlesFound(
-            "no particle-coloured pixels in the image (empty table, black or unsaturated image?)"
+            "no pixel differs from the table's colour (an empty table?)"
+            if settings.colours is None
+            else "no particle-coloured pixels in the image (empty table or unsaturated image?)"
         )
     H, W = mask.shape
     x0, y0 = max(0, x - 1), max(0, y - 1)
     x1, y1 = min(W, x + w + 1), min(H, y + h + 1)
     roi = bounded = mask[y0:y1, x0:x1]
     dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
-    maxima = candidate_maxima(
-        dt, 0.5 * settings.min_radius_px
-    )  # both peak searches' floors are above
-    radius = settings.particle_radius_px
-    if radius is None:
-        cu, cv = window_maxima(dt, maxima, 1, settings.min_radius_px)
-        values = dt[cv, cu]
-        if values.size == 0:
-            raise NoParticlesFound(
-                f"no blob is thicker than min_radius_px={settings.min_radius_px} pixels"
-            )
-        radius = median(values)
-    radius = max(radius, settings.min_radius_px)
+    if core is not None:
+        dt *= core[y0:y1, x0:x1]
+    maxima = candidate_maxima(dt, 0.5 * settings.min_radius_px)  # both searches' floors are above
+    cu, cv = window_maxima(dt, maxima, 1, settings.min_radius_px)
+    values = dt[cv, cu]
+    if values.size == 0:
+        raise NoParticlesFound(
+            f"no blob is thicker than min_radius_px={settings.min_radius_px} pixels"
+        )
+    core_radius = max(median(values), settings.min_radius_px)  # the cores' DT peak
+    radius = settings.particle_radius_px or core_radius
     if settings.min_area_fraction > 0:
         roi = _drop_small_blobs(roi, settings.min_area_fraction * math.pi * radius * radius)
-    centres, values = peaks(dt, maxima, max(1, int(0.6 * radius)), 0.5 * radius)
-    centres = drop_junctions(centres, values, radius)
+    centres, values = peaks(dt, maxima, max(1, int(0.6 * core_radius)), 0.5 * core_radius)
+    centres = drop_junctions(centres, values, core_radius)
     # peaks of dropped noise blobs go too; without dropped blobs every centre is on the
     # mask when the peak floor exceeds 1.4 (a background pixel next to a peak would cap its
     # DT at the diagonal step 1.4, and the centre rounds to a pixel of the peak's 3x3)
@@ -225,6 +327,7 @@ def detect_particles(
         occupied_area_px=area_px,
         mask=mask,
         roi=(rx0, ry0, rx1 - rx0, ry1 - ry0),
+        radius_source="estimated" if settings.particle_radius_px is None else "configured",
     )
 
 

@@ -22,11 +22,13 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
+from planner.calibration import CameraCalibration
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
 from twin.arms import TRANSIT_Z_M, ArmRig, arms_reaching
 from twin.camera import CameraSpec, TopDownCamera
+from twin.camera_effects import CAMERA_PRESETS, CameraEffects, apply_effects, draw_effects
 from twin.errors import (
     InvalidConfig,
     InvalidOption,
@@ -35,6 +37,7 @@ from twin.errors import (
     UnknownAction,
     UnknownArm,
 )
+from twin.kinds import particle_kind
 from twin.motion import MotionSettings, densify, stroke, validate_path
 from twin.physics import PhysicsSettings
 from twin.scenarios import LAYOUTS, make_layout
@@ -59,6 +62,9 @@ class CellConfig:
         particles: default particle count for ``reset``.
         layout: default layout for ``reset``.
         reset_settle_s: physics time the particles settle for in ``reset``.
+        camera_preset: ``"ideal"`` or ``"realistic"`` (``twin.camera_effects``); a realistic
+            camera is drawn per ``reset`` from the seed, noise per frame.
+        particle_kind: ``"candy"``, ``"pale"`` or ``"dark"`` (``twin.kinds``).
     """
 
     workspace: Workspace = field(default_factory=default_workspace)
@@ -70,8 +76,15 @@ class CellConfig:
     particles: int = 140
     layout: str = "blob"
     reset_settle_s: float = 0.25
+    camera_preset: str = "ideal"
+    particle_kind: str = "candy"
 
     def __post_init__(self) -> None:
+        if self.camera_preset not in CAMERA_PRESETS:
+            raise InvalidConfig(
+                f"camera_preset must be one of {CAMERA_PRESETS}, got {self.camera_preset!r}"
+            )
+        particle_kind(self.particle_kind)
         if self.mode not in MODES:
             raise InvalidConfig(f"mode must be one of {MODES}, got {self.mode!r}")
         world.check_geometry(self.workspace)
@@ -129,6 +142,9 @@ class HerdingCell:
         self._rig: Any = None
         self._steps = 0
         self._closed = False
+        self.effects = CameraEffects()
+        self._camera_seed: list[int] = [0]
+        self._frames = 0
 
     # -- properties -----------------------------------------------------------------------
     @property
@@ -184,9 +200,14 @@ class HerdingCell:
         centres = make_layout(self._rng, int(n), layout, cfg.workspace)
         c.resetSimulation()
         world.configure(c, cfg.physics)
-        table, gate, box, racks = world.build_static(c, cfg.workspace, cfg.physics)
+        kind = particle_kind(cfg.particle_kind)
+        table, gate, box, racks = world.build_static(c, cfg.workspace, cfg.physics, kind)
         tools, com = world.load_tools(c, cfg.physics, table, racks)
-        particles = world.load_particles(c, self._rng, centres, cfg.workspace, cfg.physics)
+        particles = world.load_particles(c, self._rng, centres, cfg.workspace, cfg.physics, kind)
+        if seed is not None:  # the camera's own stream: the physics' draws stay as they were
+            self._camera_seed = [int(seed), 17]
+            self.effects = draw_effects(cfg.camera_preset, np.random.default_rng(self._camera_seed))
+            self._frames = 0
         self._world = world.World(table, gate, box, racks, tools, particles, com)
         if cfg.mode == "kinematic":
             self._rig = KinematicRig(c, self._world, cfg, self._step_physics)
@@ -266,10 +287,26 @@ class HerdingCell:
             return str(exc)
         return None
 
+    @property
+    def calibration(self) -> CameraCalibration:
+        """What a calibrated camera tells the loop: homography, intrinsics, distortion."""
+        return CameraCalibration(
+            self.camera.H_table_pixel, self.camera.spec.K, self.effects.distortion
+        )
+
+    def _frame(self) -> np.ndarray:
+        """The rendered frame through this episode's camera effects (noise per frame)."""
+        image = self.camera.render(self._client)
+        if self.effects.is_ideal:
+            return image
+        self._frames += 1
+        rng = np.random.default_rng([*self._camera_seed, self._frames])
+        return apply_effects(image, self.effects, self.camera.spec.K, rng)
+
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""
         self._check_ready()
-        return self.camera.render(self._client)
+        return self._frame()
 
     def observe(self, render: bool | None = None) -> Observation:
         """The current observation without acting (image if ``render`` or the config says)."""
@@ -357,5 +394,5 @@ class HerdingCell:
             sim_time_s=self.sim_time_s,
             holding={arm: self._rig.holding[arm] for arm in ARMS},
             tool_poses={arm: self._rig.pose(arm) for arm in ARMS},
-            image=self.camera.render(self._client) if want else None,
+            image=self._frame() if want else None,
         )

@@ -147,7 +147,7 @@ class EpisodeRunner:
         if self.config.ground_truth:
             centres = obs.particles[obs.on_table, :2]
         else:
-            centres = centres_from_image(obs.image, cell.camera.H_table_pixel, ws)
+            centres = centres_from_image(obs.image, cell.calibration, ws)
         return perceive(centres, ws, self.config.harmonics)
 
     def _check_count(self, obs: Any, seen: Perceived) -> int:

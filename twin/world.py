@@ -13,16 +13,10 @@ import numpy as np
 from planner.workspace import Workspace, default_workspace
 from twin.assets import urdf_path
 from twin.errors import InvalidConfig
+from twin.kinds import CANDY, ParticleKind
 from twin.physics import PhysicsSettings
 
-PARTICLE_COLOURS: tuple[tuple[float, float, float], ...] = (
-    (0.90, 0.10, 0.10),  # red
-    (0.95, 0.55, 0.05),  # orange
-    (0.92, 0.85, 0.08),  # yellow
-    (0.10, 0.75, 0.15),  # green
-    (0.10, 0.30, 0.95),  # blue
-    (0.85, 0.10, 0.80),  # magenta
-)
+PARTICLE_COLOURS = CANDY.colours
 """Saturated candy colours (HSV saturation >= 0.85) on the grey, unsaturated table."""
 
 URDF_PARTICLE_RADIUS_M = 0.0065
@@ -84,9 +78,12 @@ def configure(client, physics: PhysicsSettings) -> None:
         )
 
 
-def build_static(client, ws: Workspace, physics: PhysicsSettings):
-    """Load table, gate, box, racks and any extra walls; returns (table, gate, box, racks)."""
+def build_static(client, ws: Workspace, physics: PhysicsSettings, kind: ParticleKind = CANDY):
+    """Load table, gate, box, racks and any extra walls; returns (table, gate, box, racks).
+    The table top takes the particle kind's table colour when it has one."""
     table = client.loadURDF(str(urdf_path("table")), useFixedBase=True)
+    if kind.table_rgb is not None:
+        client.changeVisualShape(table, -1, rgbaColor=[*kind.table_rgb, 1.0])
     gate = client.loadURDF(str(urdf_path("gate")), useFixedBase=True)
     box = client.loadURDF(str(urdf_path("box")), useFixedBase=True)
     racks = {
@@ -144,16 +141,25 @@ def load_tools(client, physics: PhysicsSettings, table: int, racks: dict[str, in
 
 
 def load_particles(
-    client, rng: np.random.Generator, centres: np.ndarray, ws: Workspace, physics: PhysicsSettings
+    client,
+    rng: np.random.Generator,
+    centres: np.ndarray,
+    ws: Workspace,
+    physics: PhysicsSettings,
+    kind: ParticleKind = CANDY,
 ) -> np.ndarray:
-    """Load one candy per centre (n, 2), resting on the table, colours drawn from ``rng``."""
-    r = ws.particle_radius_m
+    """Load one particle per centre (n, 2), resting on the table; colours (and, for a kind
+    with a size spread, radii uniform within +-spread of the nominal) drawn from ``rng``."""
     variant = "particle" if physics.particle_shape == "sphere" else "disc"
-    z = r if physics.particle_shape == "sphere" else 0.003
     path = str(urdf_path("particle", variant))
-    colours = rng.integers(len(PARTICLE_COLOURS), size=len(centres))
+    colours = rng.integers(len(kind.colours), size=len(centres))
+    scale = np.ones(len(centres))
+    if kind.size_spread > 0:
+        scale = rng.uniform(1.0 - kind.size_spread, 1.0 + kind.size_spread, size=len(centres))
     ids = np.empty(len(centres), dtype=int)
     for i, (x, y) in enumerate(centres):
+        r = ws.particle_radius_m * float(scale[i])
+        z = r if physics.particle_shape == "sphere" else 0.003
         body = client.loadURDF(
             path,
             [float(x), float(y), z + 1e-4],
@@ -176,7 +182,7 @@ def load_particles(
                 else client.ACTIVATION_STATE_DISABLE_SLEEPING
             ),
         )
-        client.changeVisualShape(body, -1, rgbaColor=[*PARTICLE_COLOURS[colours[i]], 1.0])
+        client.changeVisualShape(body, -1, rgbaColor=[*kind.colours[colours[i]], 1.0])
         ids[i] = body
     return ids
 

@@ -1,0 +1,265 @@
+"""The table's colour, estimated from the frame itself (or from a frame of the empty table).
+
+Particles are whatever differs from the table (the spec's default segmentation), so the
+first step is a model of what the table looks like at each pixel: a CIELab colour field
+(L 0..100, a and b about -128..127, as OpenCV's float conversion gives) that may vary
+slowly across the frame (vignetting, a soft shadow, uneven light). Estimated on a coarse
+grid of ``CELL`` x ``CELL`` pixel cells (block means):
+
+1. the table's colour is the mode of the cells' colours (a 3-D histogram, bins of
+   ``MODE_BIN`` units), refined to the median of the cells near it;
+2. twice: the cells within ``tolerance`` of the current field are table cells (25 units,
+   then 12 around the smooth field), and the field is their normalised Gaussian average
+   (standard deviation ``SMOOTH_CELLS`` cells), which bridges the cells a pile covers;
+3. the region where particles may be: every cell except the non-table cells connected to
+   the frame's border that together cover more than ``OUTSIDE_SHARE`` of the frame (the
+   floor, walls and box around a table that does not fill the frame). A caller that knows
+   where the table is (a calibrated cell) passes that region instead.
+
+With a reference frame of the empty table (``reference_model``) the field is that frame
+(lightly smoothed) scaled to the current exposure, and every pixel may hold particles:
+everything static, shadows included, is background.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from planner.errors import InvalidInput
+
+CELL = 8
+MODE_BIN = 4.0
+SMOOTH_CELLS = 6.0
+OUTSIDE_SHARE = 0.05
+TABLE_TOLERANCES = (25.0, 12.0)
+LOCAL_HALF = 3
+LOCAL_KERNEL = np.ones((2 * LOCAL_HALF + 1, 2 * LOCAL_HALF + 1), np.uint8)
+
+
+@dataclass(frozen=True, eq=False)
+class TableModel:
+    """The table's expected CIELab colour across the frame.
+
+    Attributes:
+        lab: float32 (h, w, 3) colour field; one entry per ``cell`` x ``cell`` block.
+        cell: pixels per entry along each axis (1 for a full-resolution reference).
+        table: (3,) the table's dominant colour (the mode), CIELab.
+        region: uint8 (h, w), 255 on the cells where particles may be.
+        candidates: uint8 (h, w), 255 on the region's cells that differ from the table.
+        shape: (H, W) of the frame the model is for, pixels.
+        pixel_region: optional uint8 (H, W): the caller's region at full resolution.
+    """
+
+    lab: np.ndarray
+    cell: int
+    table: np.ndarray
+    region: np.ndarray
+    candidates: np.ndarray
+    shape: tuple[int, int]
+    pixel_region: np.ndarray | None = None
+
+
+def to_lab(rgb: np.ndarray) -> np.ndarray:
+    """float32 CIELab (L 0..100) of a uint8 or float32 (0..255) RGB array."""
+    return cv2.cvtColor(
+        np.multiply(rgb, np.float32(1.0 / 255.0), dtype=np.float32), cv2.COLOR_RGB2Lab
+    )
+
+
+def cells(image_rgb: np.ndarray) -> np.ndarray:
+    """float32 (ceil(H / CELL), ceil(W / CELL)[, 3]) block means (edges replicated)."""
+    h, w = image_rgb.shape[:2]
+    ph, pw = -h % CELL, -w % CELL
+    padded = (
+        image_rgb
+        if ph == pw == 0
+        else cv2.copyMakeBorder(image_rgb, 0, ph, 0, pw, cv2.BORDER_REPLICATE)
+    )
+    size = ((w + pw) // CELL, (h + ph) // CELL)
+    return cv2.resize(padded.astype(np.float32), size, interpolation=cv2.INTER_AREA)
+
+
+def _distance(lab: np.ndarray, field: np.ndarray) -> np.ndarray:
+    diff = lab - field
+    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+
+
+def _mode(lab: np.ndarray) -> np.ndarray:
+    """The most common colour of the cells (histogram mode, refined by a median)."""
+    flat = lab.reshape(-1, 3)
+    q = np.floor(flat / MODE_BIN).astype(np.int64)
+    q -= q.min(axis=0)
+    dims = q.max(axis=0) + 1
+    keys = (q[:, 0] * dims[1] + q[:, 1]) * dims[2] + q[:, 2]
+    best = np.bincount(keys).argmax()
+    centre = flat[keys == best].mean(axis=0)
+    near = flat[np.linalg.norm(flat - centre, axis=1) < 2 * MODE_BIN]
+    return np.median(near, axis=0).astype(np.float32)
+
+
+def _smooth(lab: np.ndarray, weight: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Normalised Gaussian average of the cells with weight 1 (fallback where none near)."""
+    w = weight.astype(np.float32)
+    num = cv2.GaussianBlur(lab * w[:, :, None], (0, 0), SMOOTH_CELLS, borderType=cv2.BORDER_REFLECT)
+    den = cv2.GaussianBlur(w, (0, 0), SMOOTH_CELLS, borderType=cv2.BORDER_REFLECT)
+    out = np.empty_like(lab)
+    ok = den > 1e-3
+    out[ok] = num[ok] / den[ok][:, None]
+    out[~ok] = fallback
+    return out
+
+
+def _outside(non_table: np.ndarray) -> np.ndarray:
+    """uint8 mask of the large non-table areas connected to the frame's border."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(non_table, connectivity=8)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    large = stats[:, cv2.CC_STAT_AREA] > OUTSIDE_SHARE * non_table.size
+    out_labels = np.zeros(count, bool)
+    out_labels[border] = large[border]
+    out_labels[0] = False
+    return np.where(out_labels[labels], 255, 0).astype(np.uint8)
+
+
+def estimate_model(
+    image_rgb: np.ndarray, region: np.ndarray | None = None, tolerance: float = 12.0
+) -> TableModel:
+    """The table's colour field estimated from the frame itself (see the module notes).
+
+    Args:
+        image_rgb: uint8 (H, W, 3) RGB frame (checked by the caller).
+        region: optional uint8 (H, W) mask, non-zero where the table is (particles may be).
+        tolerance: CIELab distance within which a cell counts as table in the last pass.
+    """
+    h, w = image_rgb.shape[:2]
+    lab = to_lab(cells(image_rgb))
+    inside = None
+    if region is not None:
+        share = cells(region)
+        inside = share > 127  # cells mostly on the table: the colour field's support
+    table = _mode(lab[inside] if inside is not None and inside.any() else lab)
+    field = np.broadcast_to(table, lab.shape).astype(np.float32)
+    for tol in (*TABLE_TOLERANCES[:-1], tolerance):
+        is_table = _distance(lab, field) < tol
+        if inside is not None:
+            is_table &= inside
+        field = _smooth(lab, is_table, table)
+    non_table = np.where(is_table, 0, 255).astype(np.uint8)
+    if inside is not None:
+        allowed = np.where(share > 0, 255, 0).astype(np.uint8)
+    else:
+        allowed = cv2.bitwise_not(_outside(non_table))
+    return TableModel(
+        lab=field,
+        cell=CELL,
+        table=table,
+        region=allowed,
+        candidates=cv2.bitwise_and(non_table, allowed),
+        shape=(h, w),
+        pixel_region=region,
+    )
+
+
+def reference_model(empty_rgb: np.ndarray, image_rgb: np.ndarray) -> TableModel:
+    """The colour field of a frame of the empty table, at the exposure of ``image_rgb``.
+
+    The reference's lightness is scaled by the median ratio of the two frames' cell
+    lightness (the table dominates both), so a change of exposure between the reference
+    and the frame is not taken for particles.
+
+    Raises:
+        InvalidInput: the reference is not uint8 RGB of the frame's size.
+    """
+    if not (isinstance(empty_rgb, np.ndarray) and empty_rgb.dtype == np.uint8):
+        raise InvalidInput("the background (empty-table) frame must be a uint8 RGB image")
+    if empty_rgb.shape != image_rgb.shape:
+        raise InvalidInput(
+            f"the background frame is {empty_rgb.shape[1]}x{empty_rgb.shape[0]} pixels but the "
+            f"image is {image_rgb.shape[1]}x{image_rgb.shape[0]}: they must match"
+        )
+    h, w = image_rgb.shape[:2]
+    blurred = cv2.GaussianBlur(empty_rgb, (0, 0), 1.0)
+    ref = to_lab(blurred)
+    ref_cells, img_cells = to_lab(cells(blurred)), to_lab(cells(image_rgb))
+    ratio = img_cells[:, :, 0] / np.maximum(ref_cells[:, :, 0], 1.0)
+    gain = float(np.median(ratio))
+    if not (math.isfinite(gain) and gain > 0):
+        gain = 1.0
+    scale = np.array([gain, 1.0, 1.0], np.float32)
+    ref *= scale
+    diff = _distance(img_cells, ref_cells * scale)
+    candidates = np.where(diff > TABLE_TOLERANCES[-1] / 2, 255, 0).astype(np.uint8)
+    return TableModel(
+        lab=ref,
+        cell=1,
+        table=np.median(ref.reshape(-1, 3), axis=0),
+        region=np.full(candidates.shape, 255, np.uint8),
+        candidates=candidates,
+        shape=(h, w),
+    )
+
+
+def field_in(model: TableModel, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+    """float32 (y1 - y0, x1 - x0, 3): the model's colour field over a pixel rectangle
+    (bilinear between cell centres)."""
+    if model.cell == 1:
+        return model.lab[y0:y1, x0:x1]
+    c = model.cell
+    cx0, cy0 = max(0, x0 // c - 1), max(0, y0 // c - 1)
+    cx1 = min(model.lab.shape[1], -(-x1 // c) + 1)
+    cy1 = min(model.lab.shape[0], -(-y1 // c) + 1)
+    piece = model.lab[cy0:cy1, cx0:cx1]
+    up = cv2.resize(piece, ((cx1 - cx0) * c, (cy1 - cy0) * c), interpolation=cv2.INTER_LINEAR)
+    ox, oy = x0 - cx0 * c, y0 - cy0 * c
+    return up[oy : oy + (y1 - y0), ox : ox + (x1 - x0)]
+
+
+def difference_mask(
+    image_rgb: np.ndarray,
+    model: TableModel,
+    floor: float,
+    fractions: tuple[float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels that differ from the table: ``(mask, weight)``, uint8 and float32 (H, W).
+
+    Only the cells ``model.candidates`` marks (and one cell around them) are examined. A
+    pixel of ``mask`` has a Delta E from the field above ``floor`` and above
+    ``fractions[0]`` of the largest Delta E within ``LOCAL_HALF`` pixels (each particle's
+    own contrast, so a blurred edge is cut near its middle whatever the colour), keeps to
+    the model's region and survives a 3x3 median (specks, pinholes). ``weight`` is that
+    relative contrast (at most 1) to the power ``fractions[1]``: below 1 where blur has
+    filled the gap between two touching particles, so a distance transform weighted by
+    it keeps a saddle between their centres. Both are empty when no cell differs.
+    """
+    h, w = model.shape
+    x, y, bw, bh = cv2.boundingRect(model.candidates)
+    mask = np.zeros((h, w), np.uint8)
+    weight = np.zeros((h, w), np.float32)
+    if bw == 0:
+        return mask, weight
+    c = model.cell
+    margin = 1 if c > 1 else CELL
+    x0, y0 = max(0, (x - margin) * c), max(0, (y - margin) * c)
+    x1, y1 = min(w, (x + bw + margin) * c), min(h, (y + bh + margin) * c)
+    delta = _distance(to_lab(image_rgb[y0:y1, x0:x1]), field_in(model, x0, y0, x1, y1))
+    peak = cv2.dilate(delta, LOCAL_KERNEL)
+    above = delta > floor
+    roi = np.where(above & (delta > fractions[0] * peak), 255, 0).astype(np.uint8)
+    relative = np.minimum(delta / np.maximum(peak, floor), 1.0)
+    if model.pixel_region is not None:
+        allowed = model.pixel_region[y0:y1, x0:x1]
+    elif c > 1:
+        piece = model.region[y0 // c : -(-y1 // c), x0 // c : -(-x1 // c)]
+        allowed = cv2.resize(piece, (piece.shape[1] * c, piece.shape[0] * c),
+                             interpolation=cv2.INTER_NEAREST)  # fmt: skip
+        ox, oy = x0 - (x0 // c) * c, y0 - (y0 // c) * c
+        allowed = allowed[oy : oy + (y1 - y0), ox : ox + (x1 - x0)]
+    else:
+        allowed = model.region[y0:y1, x0:x1]
+    cv2.bitwise_and(roi, allowed, dst=roi)
+    mask[y0:y1, x0:x1] = cv2.medianBlur(roi, 3)
+    weight[y0:y1, x0:x1] = relative ** fractions[1]
+    return mask, weight
