@@ -34,9 +34,13 @@ from planner.errors import InvalidInput
 CELL = 8
 MODE_BIN = 4.0
 SMOOTH_CELLS = 6.0
+SMOOTH_BOX = 15  # two passes: standard deviation sqrt(2 (15^2 - 1) / 12) = 6.1 cells
 OUTSIDE_SHARE = 0.05
 TABLE_TOLERANCES = (25.0, 12.0)
 LOCAL_HALF = 3
+ONES = np.ones((1, 3), np.float32)
+RECT3 = np.ones((3, 3), np.uint8)
+PILE_FRACTION = 0.3
 LOCAL_KERNEL = np.ones((2 * LOCAL_HALF + 1, 2 * LOCAL_HALF + 1), np.uint8)
 
 
@@ -45,7 +49,10 @@ class TableModel:
     """The table's expected CIELab colour across the frame.
 
     Attributes:
-        lab: float32 (h, w, 3) colour field; one entry per ``cell`` x ``cell`` block.
+        lab: float32 (h, w, 3) colour field, CIELab; one entry per ``cell`` x ``cell`` block.
+        rgb: float32 (h, w, 3) the same field in RGB levels (0..255).
+        jacobian: (3, 3) CIELab per RGB level at the table's colour: Delta E of a pixel is
+            measured as |jacobian @ (pixel - field)|, CIELab linearised at the table.
         cell: pixels per entry along each axis (1 for a full-resolution reference).
         table: (3,) the table's dominant colour (the mode), CIELab.
         region: uint8 (h, w), 255 on the cells where particles may be.
@@ -55,6 +62,8 @@ class TableModel:
     """
 
     lab: np.ndarray
+    rgb: np.ndarray
+    jacobian: np.ndarray
     cell: int
     table: np.ndarray
     region: np.ndarray
@@ -80,7 +89,17 @@ def cells(image_rgb: np.ndarray) -> np.ndarray:
         else cv2.copyMakeBorder(image_rgb, 0, ph, 0, pw, cv2.BORDER_REPLICATE)
     )
     size = ((w + pw) // CELL, (h + ph) // CELL)
-    return cv2.resize(padded.astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    return cv2.resize(padded, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+
+
+def lab_jacobian(rgb: np.ndarray) -> np.ndarray:
+    """(3, 3) derivative of CIELab by RGB level at the colour ``rgb`` (3,), central
+    differences of OpenCV's conversion (steps of 2 levels, kept inside 0..255)."""
+    c = np.clip(np.asarray(rgb, np.float32), 2.0, 253.0)
+    steps = np.float32(2.0) * np.eye(3, dtype=np.float32)
+    probes = np.vstack([c + steps, c - steps])[None, :, :]
+    lab = to_lab(probes)[0]
+    return ((lab[:3] - lab[3:]) / np.float32(4.0)).T.astype(np.float32)
 
 
 def _distance(lab: np.ndarray, field: np.ndarray) -> np.ndarray:
@@ -98,19 +117,20 @@ def _mode(lab: np.ndarray) -> np.ndarray:
     best = np.bincount(keys).argmax()
     centre = flat[keys == best].mean(axis=0)
     near = flat[np.linalg.norm(flat - centre, axis=1) < 2 * MODE_BIN]
-    return np.median(near, axis=0).astype(np.float32)
+    return near.mean(axis=0).astype(np.float32)
 
 
 def _smooth(lab: np.ndarray, weight: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Normalised Gaussian average of the cells with weight 1 (fallback where none near)."""
+    """Normalised average of the cells with weight 1 (fallback where none is near): two
+    passes of a box filter ``SMOOTH_BOX`` cells wide, close to a Gaussian of standard
+    deviation ``SMOOTH_CELLS``."""
     w = weight.astype(np.float32)
-    num = cv2.GaussianBlur(lab * w[:, :, None], (0, 0), SMOOTH_CELLS, borderType=cv2.BORDER_REFLECT)
-    den = cv2.GaussianBlur(w, (0, 0), SMOOTH_CELLS, borderType=cv2.BORDER_REFLECT)
-    out = np.empty_like(lab)
-    ok = den > 1e-3
-    out[ok] = num[ok] / den[ok][:, None]
-    out[~ok] = fallback
-    return out
+    num = lab * w[:, :, None]
+    for _ in range(2):
+        num = cv2.blur(num, (SMOOTH_BOX, SMOOTH_BOX), borderType=cv2.BORDER_REFLECT)
+        w = cv2.blur(w, (SMOOTH_BOX, SMOOTH_BOX), borderType=cv2.BORDER_REFLECT)
+    eps = np.float32(1e-3)
+    return (num + eps * fallback) / (w + eps)[:, :, None]
 
 
 def _outside(non_table: np.ndarray) -> np.ndarray:
@@ -125,7 +145,10 @@ def _outside(non_table: np.ndarray) -> np.ndarray:
 
 
 def estimate_model(
-    image_rgb: np.ndarray, region: np.ndarray | None = None, tolerance: float = 12.0
+    image_rgb: np.ndarray,
+    region: np.ndarray | None = None,
+    tolerance: float = 12.0,
+    rgb_cells: np.ndarray | None = None,
 ) -> TableModel:
     """The table's colour field estimated from the frame itself (see the module notes).
 
@@ -133,9 +156,11 @@ def estimate_model(
         image_rgb: uint8 (H, W, 3) RGB frame (checked by the caller).
         region: optional uint8 (H, W) mask, non-zero where the table is (particles may be).
         tolerance: CIELab distance within which a cell counts as table in the last pass.
+        rgb_cells: ``cells(image_rgb)`` when the caller has it already.
     """
     h, w = image_rgb.shape[:2]
-    lab = to_lab(cells(image_rgb))
+    rgb_cells = cells(image_rgb) if rgb_cells is None else rgb_cells
+    lab = to_lab(rgb_cells)
     inside = None
     if region is not None:
         share = cells(region)
@@ -146,24 +171,32 @@ def estimate_model(
         is_table = _distance(lab, field) < tol
         if inside is not None:
             is_table &= inside
-        field = _smooth(lab, is_table, table)
+        # the field's support: table cells away from any other (no partly covered cell)
+        support = cv2.erode(is_table.view(np.uint8), RECT3).view(bool)
+        field = _smooth(lab, support if support.any() else is_table, table)
     non_table = np.where(is_table, 0, 255).astype(np.uint8)
     if inside is not None:
         allowed = np.where(share > 0, 255, 0).astype(np.uint8)
+        searched = np.where(inside, 255, 0).astype(np.uint8)
     else:
-        allowed = cv2.bitwise_not(_outside(non_table))
+        allowed = searched = cv2.bitwise_not(_outside(non_table))
+    table_rgb = rgb_cells[is_table].mean(axis=0) if is_table.any() else rgb_cells.mean((0, 1))
     return TableModel(
         lab=field,
+        rgb=_smooth(rgb_cells, support if support.any() else is_table, table_rgb),
+        jacobian=lab_jacobian(table_rgb),
         cell=CELL,
         table=table,
         region=allowed,
-        candidates=cv2.bitwise_and(non_table, allowed),
+        candidates=cv2.bitwise_and(non_table, searched),
         shape=(h, w),
         pixel_region=region,
     )
 
 
-def reference_model(empty_rgb: np.ndarray, image_rgb: np.ndarray) -> TableModel:
+def reference_model(
+    empty_rgb: np.ndarray, image_rgb: np.ndarray, img_cells: np.ndarray | None = None
+) -> TableModel:
     """The colour field of a frame of the empty table, at the exposure of ``image_rgb``.
 
     The reference's lightness is scaled by the median ratio of the two frames' cell
@@ -182,36 +215,40 @@ def reference_model(empty_rgb: np.ndarray, image_rgb: np.ndarray) -> TableModel:
         )
     h, w = image_rgb.shape[:2]
     blurred = cv2.GaussianBlur(empty_rgb, (0, 0), 1.0)
-    ref = to_lab(blurred)
-    ref_cells, img_cells = to_lab(cells(blurred)), to_lab(cells(image_rgb))
-    ratio = img_cells[:, :, 0] / np.maximum(ref_cells[:, :, 0], 1.0)
+    ref_cells = cells(blurred)
+    img_cells = cells(image_rgb) if img_cells is None else img_cells
+    ratio = img_cells.sum(axis=2) / np.maximum(ref_cells.sum(axis=2), 1.0)
     gain = float(np.median(ratio))
     if not (math.isfinite(gain) and gain > 0):
         gain = 1.0
-    scale = np.array([gain, 1.0, 1.0], np.float32)
-    ref *= scale
-    diff = _distance(img_cells, ref_cells * scale)
-    candidates = np.where(diff > TABLE_TOLERANCES[-1] / 2, 255, 0).astype(np.uint8)
+    rgb = blurred.astype(np.float32) * np.float32(gain)
+    table_rgb = np.median(ref_cells.reshape(-1, 3), axis=0) * gain
+    jac = lab_jacobian(table_rgb)
+    diff = cv2.transform(img_cells - ref_cells * np.float32(gain), jac)
+    candidates = np.where(np.linalg.norm(diff, axis=2) > TABLE_TOLERANCES[-1] / 2, 255, 0)
+    candidates = candidates.astype(np.uint8)
     return TableModel(
-        lab=ref,
+        lab=to_lab(np.clip(rgb, 0, 255)),
+        rgb=rgb,
+        jacobian=jac,
         cell=1,
-        table=np.median(ref.reshape(-1, 3), axis=0),
-        region=np.full(candidates.shape, 255, np.uint8),
+        table=to_lab(table_rgb[None, None, :].astype(np.float32))[0, 0],
+        region=np.full((h, w), 255, np.uint8),
         candidates=candidates,
         shape=(h, w),
     )
 
 
 def field_in(model: TableModel, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
-    """float32 (y1 - y0, x1 - x0, 3): the model's colour field over a pixel rectangle
+    """float32 (y1 - y0, x1 - x0, 3): the model's RGB field over a pixel rectangle
     (bilinear between cell centres)."""
     if model.cell == 1:
-        return model.lab[y0:y1, x0:x1]
+        return model.rgb[y0:y1, x0:x1]
     c = model.cell
     cx0, cy0 = max(0, x0 // c - 1), max(0, y0 // c - 1)
-    cx1 = min(model.lab.shape[1], -(-x1 // c) + 1)
-    cy1 = min(model.lab.shape[0], -(-y1 // c) + 1)
-    piece = model.lab[cy0:cy1, cx0:cx1]
+    cx1 = min(model.rgb.shape[1], -(-x1 // c) + 1)
+    cy1 = min(model.rgb.shape[0], -(-y1 // c) + 1)
+    piece = model.rgb[cy0:cy1, cx0:cx1]
     up = cv2.resize(piece, ((cx1 - cx0) * c, (cy1 - cy0) * c), interpolation=cv2.INTER_LINEAR)
     ox, oy = x0 - cx0 * c, y0 - cy0 * c
     return up[oy : oy + (y1 - y0), ox : ox + (x1 - x0)]
@@ -226,13 +263,15 @@ def difference_mask(
     """Pixels that differ from the table: ``(mask, weight)``, uint8 and float32 (H, W).
 
     Only the cells ``model.candidates`` marks (and one cell around them) are examined. A
-    pixel of ``mask`` has a Delta E from the field above ``floor`` and above
+    pixel of ``mask`` has a Delta E from the field above ``floor`` (raised to
+    ``PILE_FRACTION`` of the median Delta E above it, the particles' typical contrast) and above
     ``fractions[0]`` of the largest Delta E within ``LOCAL_HALF`` pixels (each particle's
     own contrast, so a blurred edge is cut near its middle whatever the colour), keeps to
     the model's region and survives a 3x3 median (specks, pinholes). ``weight`` is that
-    relative contrast (at most 1) to the power ``fractions[1]``: below 1 where blur has
-    filled the gap between two touching particles, so a distance transform weighted by
-    it keeps a saddle between their centres. Both are empty when no cell differs.
+    relative contrast over ``fractions[1]``, at most 1: below 1 where blur has filled the
+    gap between two touching particles (paler than their cores), so a distance transform
+    weighted by it keeps a saddle between their centres, while the milder shading inside
+    one particle (a sphere's darker rim) stays at 1. Both are empty when no cell differs.
     """
     h, w = model.shape
     x, y, bw, bh = cv2.boundingRect(model.candidates)
@@ -244,8 +283,14 @@ def difference_mask(
     margin = 1 if c > 1 else CELL
     x0, y0 = max(0, (x - margin) * c), max(0, (y - margin) * c)
     x1, y1 = min(w, (x + bw + margin) * c), min(h, (y + bh + margin) * c)
-    delta = _distance(to_lab(image_rgb[y0:y1, x0:x1]), field_in(model, x0, y0, x1, y1))
+    diff = cv2.subtract(image_rgb[y0:y1, x0:x1], field_in(model, x0, y0, x1, y1), dtype=cv2.CV_32F)
+    lab_diff = cv2.transform(diff, model.jacobian)
+    delta = cv2.sqrt(cv2.transform(cv2.multiply(lab_diff, lab_diff), ONES))
     peak = cv2.dilate(delta, LOCAL_KERNEL)
+    sample = delta[::2, ::2]
+    sample = sample[sample > floor]
+    if sample.size:  # far below the particles' typical contrast is table (noise, a stain)
+        floor = max(floor, PILE_FRACTION * float(np.median(sample)))
     above = delta > floor
     roi = np.where(above & (delta > fractions[0] * peak), 255, 0).astype(np.uint8)
     relative = np.minimum(delta / np.maximum(peak, floor), 1.0)
@@ -261,5 +306,5 @@ def difference_mask(
         allowed = model.region[y0:y1, x0:x1]
     cv2.bitwise_and(roi, allowed, dst=roi)
     mask[y0:y1, x0:x1] = cv2.medianBlur(roi, 3)
-    weight[y0:y1, x0:x1] = relative ** fractions[1]
+    weight[y0:y1, x0:x1] = np.minimum(relative * np.float32(1.0 / fractions[1]), 1.0)
     return mask, weight

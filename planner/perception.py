@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from planner.background import TableModel, difference_mask, estimate_model, reference_model
+from planner.background import TableModel, cells, difference_mask, estimate_model, reference_model
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.peaks import candidate_maxima, drop_junctions, median, peaks, window_maxima
 
@@ -90,10 +90,12 @@ class SegmentationSettings:
         colour_distance: least CIELab Delta E from the table's colour of a particle pixel.
         contrast_fraction: a particle pixel's Delta E is at least this fraction of the
             largest one within 3 pixels (cuts blurred edges near their middle).
-        core_fraction: exponent of the relative contrast (Delta E over the largest within
-            3 pixels, at most 1) that weights the distance transform before its peaks are
-            found: a blurred contact between two particles is paler than their centres, so
-            the weighting restores the saddle the filled mask lost (0: plain DT).
+        gap_contrast: the distance transform is weighted by min(1, relative contrast /
+            gap_contrast) before its peaks are found (relative contrast: Delta E over the
+            largest within 3 pixels): a blurred contact between two touching particles is
+            paler than their cores, so the weighting restores the saddle the filled mask
+            lost, while the milder shading within one particle (above gap_contrast) does
+            not split it.
         table_tolerance: Delta E within which a coarse cell counts as table when the
             table's colour field is estimated (``planner.background``).
         particle_radius_px: particle radius in pixels (e.g. from the calibration); None
@@ -108,7 +110,7 @@ class SegmentationSettings:
     colours: tuple[HueRange, ...] | None = None
     colour_distance: float = 12.0
     contrast_fraction: float = 0.5
-    core_fraction: float = 1.0
+    gap_contrast: float = 0.85
     table_tolerance: float = 12.0
     particle_radius_px: float | None = None
     min_area_fraction: float = 0.0
@@ -122,7 +124,7 @@ class SegmentationSettings:
         for name, lo, hi in (
             ("colour_distance", 1.0, 200.0),
             ("contrast_fraction", 0.0, 0.95),
-            ("core_fraction", 0.0, 4.0),
+            ("gap_contrast", 0.05, 1.0),
             ("table_tolerance", 1.0, 100.0),
         ):
             v = getattr(self, name)
@@ -214,30 +216,35 @@ def particle_mask(
     ):
         raise InvalidInput(f"region must be a uint8 mask of shape {image_rgb.shape[:2]}")
     if settings.colours is not None:
+        check_exposure(image_rgb[::8, ::8].astype(np.float32))
         mask = colour_mask(image_rgb, settings)
         mask = mask if region is None else cv2.bitwise_and(mask, region)
         return mask, None
     model: TableModel
+    rgb_cells = cells(image_rgb)
+    check_exposure(rgb_cells)
     if background is not None:
-        model = reference_model(background, image_rgb)
+        model = reference_model(background, image_rgb, rgb_cells)
         if region is not None:
             model = replace(
                 model, pixel_region=region, candidates=cv2.bitwise_and(model.candidates, region)
             )
     else:
-        model = estimate_model(image_rgb, region, settings.table_tolerance)
-    fractions = (settings.contrast_fraction, settings.core_fraction)
+        model = estimate_model(image_rgb, region, settings.table_tolerance, rgb_cells)
+    fractions = (settings.contrast_fraction, settings.gap_contrast)
     return difference_mask(image_rgb, model, settings.colour_distance, fractions)
 
 
-def check_exposure(image: np.ndarray) -> None:
+def check_exposure(small: np.ndarray) -> None:
     """Refuse frames that cannot show particles: black, or saturated (overexposed).
+
+    Args:
+        small: float32 (h, w, 3) a reduced copy of the frame (block means or samples).
 
     Raises:
         NoParticlesFound: the frame is (nearly) black, or most of it is clipped at 255.
     """
-    small = image[::4, ::4]
-    if int(small.max()) <= 8:
+    if float(small.max()) <= 8.0:
         raise NoParticlesFound("the image is black (every level <= 8): no particle can be seen")
     clipped = np.count_nonzero(small.min(axis=2) >= 250)
     if clipped > 0.5 * small.shape[0] * small.shape[1]:
@@ -274,7 +281,6 @@ def detect_particles(
     if not isinstance(settings, SegmentationSettings):
         raise InvalidInput(f"settings must be SegmentationSettings, got {type(settings).__name__}")
     image = check_image(image_rgb)
-    check_exposure(image)
     mask, core = particle_mask(image, settings, region, background)
     x, y, w, h = cv2.boundingRect(mask)
     if w == 0:  # no particle pixel at all

@@ -10,9 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 import cv2
+import numpy as np
 
 from planner.calibration import CameraCalibration
 from planner.errors import NoParticlesFound
