@@ -267,11 +267,13 @@ def difference_mask(
     ``PILE_FRACTION`` of the median Delta E above it, the particles' typical contrast) and above
     ``fractions[0]`` of the largest Delta E within ``LOCAL_HALF`` pixels (each particle's
     own contrast, so a blurred edge is cut near its middle whatever the colour), keeps to
-    the model's region and survives a 3x3 median (specks, pinholes). ``weight`` is that
-    relative contrast over ``fractions[1]``, at most 1: below 1 where blur has filled the
-    gap between two touching particles (paler than their cores), so a distance transform
-    weighted by it keeps a saddle between their centres, while the milder shading inside
-    one particle (a sphere's darker rim) stays at 1. Both are empty when no cell differs.
+    the model's region (no smoothing: a 3x3 median would fill the narrow necks between
+    touching particles; specks never make a centre, which needs a DT peak of r / 2).
+    ``weight`` is that relative contrast over ``fractions[1]``, at most 1: below 1 where
+    blur has filled the gap between two touching particles (paler than their cores), so a
+    distance transform weighted by it keeps a saddle between their centres, while the
+    milder shading inside one particle (a sphere's darker rim) stays at 1. Both are empty
+    when no cell differs from the table.
     """
     h, w = model.shape
     x, y, bw, bh = cv2.boundingRect(model.candidates)
@@ -305,6 +307,6 @@ def difference_mask(
     else:
         allowed = model.region[y0:y1, x0:x1]
     cv2.bitwise_and(roi, allowed, dst=roi)
-    mask[y0:y1, x0:x1] = cv2.medianBlur(roi, 3)
+    mask[y0:y1, x0:x1] = roi
     weight[y0:y1, x0:x1] = np.minimum(relative * np.float32(1.0 / fractions[1]), 1.0)
     return mask, weight

@@ -2,13 +2,13 @@
 
 Default (spec, "Default segmentation"): a particle pixel is any pixel whose colour differs
 from the table's, the table's colour field estimated from the image itself
-(``planner.background``: mode of the frame's colours, smoothed over vignetting and soft
-shadows) or taken from a reference frame of the empty table. The distance is CIELab's
-Delta E (1976); the threshold is ``SegmentationSettings.colour_distance`` or, when larger,
-``contrast_fraction`` of the typical particle contrast (the median distance of the pixels
-above the floor), so a blurred edge is cut near its middle whatever the particles' colour
-(pale grains on a dark table, dark beans on a light one, saturated candies on grey). The
-mask is cleaned with a 3x3 median (sensor noise, JPEG blocks). Giving ``colours`` (hue
+(``planner.background``: the mode of the frame's colours, smoothed over vignetting and soft
+shadows) or taken from a reference frame of the empty table (``background``). The distance
+is CIELab's Delta E linearised at the table's colour; a pixel counts when it is above
+``colour_distance`` (raised to 0.3 of the particles' typical contrast) and above
+``contrast_fraction`` of the largest Delta E within 3 pixels, i.e. each particle's edge is
+cut near the middle of its own blurred edge, whatever its colour (pale grains on a dark
+table, dark beans on a light one, saturated candies on grey). Giving ``colours`` (hue
 ranges) instead selects the older rule: saturated colours of those hues.
 
 Touching particles must not merge: the centres are the peaks (``planner.peaks``) of the
@@ -17,7 +17,9 @@ at distance r; two touching discs are separated by a saddle of depth r), found b
 non-maximum suppression over a square window of half-width 0.6 r, which spans less than
 the 2 r between touching centres (Chebyshev distance >= sqrt(2) r); peaks closer than
 1.5 r to two others (the filled junction of three touching discs) are dropped. The split
-needs no crisp edge: only the peaks' spacing, set by the radius. The radius, when not
+needs no crisp edge: with the default rule the distance transform is weighted by the
+relative contrast (``gap_contrast``), so where blur has filled the gap between two
+particles (paler than their cores) the saddle between their peaks remains. The radius, when not
 configured, is first guessed as the median distance-transform value at the 3x3 peaks (for
 the window) and then set to sqrt(particle pixels / (count * pi)), the disc the particles'
 area shares; ``Detection.radius_source`` says which.
@@ -285,7 +287,7 @@ def detect_particles(
     x, y, w, h = cv2.boundingRect(mask)
     if w == 0:  # no particle pixel at all
         raise NoParticlesFound(
-            "no pixel differs from the table's colour (an empty table?)"
+            "no particle found: no pixel differs from the table's colour (an empty table?)"
             if settings.colours is None
             else "no particle-coloured pixels in the image (empty table or unsaturated image?)"
         )

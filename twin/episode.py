@@ -36,6 +36,8 @@ class EpisodeConfig:
         params: strategy and planner parameters (see the strategy docstrings).
         task_settings: task planner settings (rules, LLM/VLM endpoints, vision check);
             None = the defaults (rule-based, image-processing check, no network).
+        camera: camera preset, ``"ideal"`` or ``"realistic"`` (``twin.camera_effects``).
+        particle_kind: ``"candy"``, ``"pale"`` or ``"dark"`` (``twin.kinds``).
     """
 
     seed: int = 0
@@ -52,6 +54,8 @@ class EpisodeConfig:
     record_frames: bool = False
     params: Mapping[str, Any] = field(default_factory=dict)
     task_settings: Any = None
+    camera: str = "ideal"
+    particle_kind: str = "candy"
 
 
 @dataclass(frozen=True)
@@ -194,5 +198,7 @@ def report_row(
         "harmonics": config.harmonics,
         "farthest_points": config.farthest_points,
         "ground_truth": config.ground_truth,
+        "camera": config.camera,
+        "particle_kind": config.particle_kind,
         "stop_reason": stop_reason,
     }

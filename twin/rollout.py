@@ -120,7 +120,9 @@ class EpisodeRunner:
         self.config = config
         self.layout = choose_layout(config.seed, config.layout)
         base = cell_config or CellConfig()
-        self.cell_config = replace(base, mode=config.mode)
+        self.cell_config = replace(
+            base, mode=config.mode, camera_preset=config.camera, particle_kind=config.particle_kind
+        )
         ws = self.cell_config.workspace
         params = dict(config.params)
         self.tree = TreeSettings(
@@ -204,6 +206,7 @@ class EpisodeRunner:
             in_box = int(np.sum(obs.in_box))
             sim_time = float(cell.sim_time_s)
             gate, H = cell.workspace.gate, np.asarray(cell.camera.H_table_pixel)
+            effects = cell.effects.to_dict()
         row = report_row(
             cfg,
             observations,
@@ -215,6 +218,7 @@ class EpisodeRunner:
             layout=self.layout,
             stop_reason=stop_reason,
         )
+        row["camera_effects"] = effects
         return EpisodeResult(row, tuple(observations), tuple(actions), gate, H)
 
     def _act(

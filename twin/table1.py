@@ -56,6 +56,12 @@ SWEEPS = {"harmonics": (3, 5, 8, 12), "farthest_points": (3, 5, 7)}
 Row = Mapping[str, Any]
 
 
+DEVELOPMENT_SEEDS = (0, 50)
+"""Seeds 0..49: everything was tuned on these (closed loop, physics, rules, perception)."""
+TEST_SEEDS = (1000, 1050)
+"""Seeds 1000..1049: held out, never tuned on; Table I and ``sheepdog table1`` report them."""
+
+
 def rectangle_points(width: float, height: float) -> np.ndarray:
     """The spec's 8-point rectangle (8, 2): corners and edge midpoints, CCW, centred."""
     w, h = width / 2, height / 2

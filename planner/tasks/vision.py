@@ -70,7 +70,13 @@ class VisionSettings:
             raise InvalidInput(f"table_margin_m must be >= 0 metres, got {self.table_margin_m}")
 
     def sensitive_segmentation(self) -> SegmentationSettings:
-        """The first pass's settings with the sensitive pass's lower floors."""
+        """The first pass's settings with the sensitive pass's lower floors (for the
+        default table-difference rule: half the colour distance)."""
+        seg = self.segmentation
+        area = min(seg.min_area_fraction, self.sensitive_min_area_fraction)
+        if seg.colours is None:
+            return replace(seg, colour_distance=max(1.0, 0.5 * seg.colour_distance),
+                           min_area_fraction=area)  # fmt: skip
         colours = tuple(
             replace(
                 c,

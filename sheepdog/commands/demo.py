@@ -37,6 +37,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--layout", default=None, help="scenario layout (default: from the seed)")
     p.add_argument("--mode", choices=("kinematic", "arms"), default="kinematic")
     p.add_argument("--max-actions", type=int, default=80)
+    p.add_argument("--camera", choices=("ideal", "realistic"), default="ideal",
+                   help="ideal, or realistic (noise, blur, JPEG, lens, light)")  # fmt: skip
+    p.add_argument("--particle-kind", choices=("candy", "pale", "dark"), default="candy",
+                   help="candy, pale (on a dark table) or dark grains")  # fmt: skip
     p.add_argument("--ground-truth", action="store_true", help="plan on the true state")
     p.add_argument("--planner", choices=("rules", "llm"), default="rules")
     p.add_argument("--llm-url", default=None, help="OpenAI-compatible base URL (--planner llm)")
@@ -71,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
         planner=args.planner,
         record_frames=not args.no_video,
         task_settings=task_settings,
+        camera=args.camera,
+        particle_kind=args.particle_kind,
     )
     runner = EpisodeRunner(config)
     with tqdm(total=args.particles, desc="particles in box", unit="p", file=sys.stderr) as bar:

@@ -16,10 +16,13 @@ from pathlib import Path
 from sheepdog.commands import CommandError, particle_range, positive_int, seed_range
 from twin.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 
+TEST_SEEDS = (1000, 1050)  # twin.table1.TEST_SEEDS (not imported: keeps the CLI start light)
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("table1", help="regenerate the paper's Table I (all strategies, sweep)")
-    p.add_argument("--seeds", type=seed_range, default=(0, 50), metavar="A:B", help="default 0:50")
+    p.add_argument("--seeds", type=seed_range, default=TEST_SEEDS, metavar="A:B",
+                   help="default 1000:1050, the test seeds (development seeds: 0:50)")  # fmt: skip
     p.add_argument("--particles", type=particle_range, default=(74, 140), metavar="MIN:MAX")
     p.add_argument("--strategy", action="append", choices=STRATEGIES, dest="strategies",
                    metavar="NAME", help=f"repeatable; default all of {STRATEGIES}")  # fmt: skip
@@ -28,6 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-sweep", action="store_true", help="skip the N / k sweep")
     p.add_argument("--max-actions", type=positive_int, default=None, help="action budget")
     p.add_argument("--ground-truth", action="store_true", help="plan on the true state")
+    p.add_argument("--camera", choices=("ideal", "realistic"), default="ideal",
+                   help="camera preset (recorded in each episode row)")  # fmt: skip
     p.add_argument("--workers", type=positive_int, default=None, metavar="K")
     p.add_argument("--in-process", action="store_true", help="no worker processes")
     p.add_argument("--task", default="twin.rollout:run_episode", metavar="MODULE:FUNCTION")
@@ -61,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
         fixed["max_actions"] = [args.max_actions]
     if args.ground_truth:
         fixed["ground_truth"] = [True]
+    if args.camera != "ideal":
+        fixed["camera"] = [args.camera]
     out: Path = args.out
     store = None if args.in_process else out / "table1.sqlite"
     a, b = args.seeds

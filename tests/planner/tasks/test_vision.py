@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from planner.errors import InvalidInput
+from planner.perception import HueRange, SegmentationSettings
 from planner.tasks.chat import LLMSettings
 from planner.tasks.vision import VisionCheck, VisionSettings
 from planner.tasks.vlm import VLMBackend, image_data_url
@@ -43,8 +44,15 @@ def test_empty_table_counts_zero():
 
 
 def test_sensitive_pass_finds_faint_stragglers():
-    r = VisionCheck().check(table_image([(200, 200)], faint=[(300, 300), (400, 120)]))
+    hue_rule = VisionSettings(segmentation=SegmentationSettings(colours=(HueRange(),)))
+    r = VisionCheck(hue_rule).check(table_image([(200, 200)], faint=[(300, 300), (400, 120)]))
     assert (r.image_count, r.sensitive_count, r.on_table, r.method) == (1, 3, 3, "sensitive")
+
+
+def test_default_rule_counts_unsaturated_particles_at_once():
+    # the table-difference default sees the unsaturated discs in its first pass
+    r = VisionCheck().check(table_image([(200, 200)], faint=[(300, 300), (400, 120)]))
+    assert (r.image_count, r.on_table, r.method) == (3, 3, "image")
 
 
 def test_sensitive_pass_only_when_few_remain():
