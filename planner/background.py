@@ -11,9 +11,10 @@ grid of ``CELL`` x ``CELL`` pixel cells (block means):
 2. twice: the cells within ``tolerance`` of the current field are table cells (25 units,
    then 12 around the smooth field), and the field is their normalised Gaussian average
    (standard deviation ``SMOOTH_CELLS`` cells), which bridges the cells a pile covers;
-3. the region where particles may be: every cell except the non-table cells connected to
-   the frame's border that together cover more than ``OUTSIDE_SHARE`` of the frame (the
-   floor, walls and box around a table that does not fill the frame). A caller that knows
+3. the region where particles may be: every cell except the solid non-table areas
+   connected to the frame's border that cover more than ``OUTSIDE_SHARE`` of the frame
+   (the floor, walls and box around a table that does not fill the frame; a pile of
+   particles that large touching the frame's border would be taken for them too). A caller that knows
    where the table is (a calibrated cell) passes that region instead.
 
 With a reference frame of the empty table (``reference_model``) the field is that frame
@@ -134,14 +135,22 @@ def _smooth(lab: np.ndarray, weight: np.ndarray, fallback: np.ndarray) -> np.nda
 
 
 def _outside(non_table: np.ndarray) -> np.ndarray:
-    """uint8 mask of the large non-table areas connected to the frame's border."""
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(non_table, connectivity=8)
+    """uint8 mask of the large, solid non-table areas connected to the frame's border.
+
+    Solid: the non-table cells whose 3x3 neighbourhood is all non-table (a scatter of
+    particles has few such cells, and they are not connected); the areas of them that
+    touch the border and cover more than ``OUTSIDE_SHARE`` of the frame, grown back by one
+    cell within the non-table cells, are outside the table.
+    """
+    solid = cv2.erode(non_table, RECT3)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(solid, connectivity=8)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     large = stats[:, cv2.CC_STAT_AREA] > OUTSIDE_SHARE * non_table.size
     out_labels = np.zeros(count, bool)
     out_labels[border] = large[border]
     out_labels[0] = False
-    return np.where(out_labels[labels], 255, 0).astype(np.uint8)
+    outside = np.where(out_labels[labels], 255, 0).astype(np.uint8)
+    return cv2.bitwise_and(cv2.dilate(outside, RECT3), non_table)
 
 
 def estimate_model(
@@ -227,6 +236,8 @@ def reference_model(
     diff = cv2.transform(img_cells - ref_cells * np.float32(gain), jac)
     candidates = np.where(np.linalg.norm(diff, axis=2) > TABLE_TOLERANCES[-1] / 2, 255, 0)
     candidates = candidates.astype(np.uint8)
+    size = (candidates.shape[1] * CELL, candidates.shape[0] * CELL)
+    candidates = cv2.resize(candidates, size, interpolation=cv2.INTER_NEAREST)[:h, :w]
     return TableModel(
         lab=to_lab(np.clip(rgb, 0, 255)),
         rgb=rgb,

@@ -37,6 +37,10 @@ from planner.background import TableModel, cells, difference_mask, estimate_mode
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.peaks import candidate_maxima, drop_junctions, median, peaks, window_maxima
 
+TOO_THICK = 1.6
+"""Peaks of the distance transform above this many radii are no particle (the densest
+pile's highest peak, the filled junction of three touching discs, is about 1.15 r)."""
+
 
 @dataclass(frozen=True)
 class HueRange:
@@ -234,7 +238,30 @@ def particle_mask(
     else:
         model = estimate_model(image_rgb, region, settings.table_tolerance, rgb_cells)
     fractions = (settings.contrast_fraction, settings.gap_contrast)
-    return difference_mask(image_rgb, model, settings.colour_distance, fractions)
+    mask, weight = difference_mask(image_rgb, model, settings.colour_distance, fractions)
+    if region is None and background is None:
+        mask = _drop_border_strips(mask)
+    return mask, weight
+
+
+def _drop_border_strips(mask: np.ndarray) -> np.ndarray:
+    """The mask without blobs along the frame's border that are no particles: blobs that
+    touch the border and span more than a third of the frame's width or height, or cover
+    more than 5 % of it (the floor, a wall or the box around a table that does not fill
+    the frame; without a known table region nothing else tells them from particles)."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    h, w = mask.shape
+    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    bw, bh = stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]
+    border = (x == 0) | (y == 0) | (x + bw == w) | (y + bh == h)
+    big = (bw > w / 3) | (bh > h / 3) | (stats[:, cv2.CC_STAT_AREA] > 0.05 * h * w)
+    drop = border & big
+    drop[0] = False
+    if not np.any(drop):
+        return mask
+    keep = np.where(drop, 0, 255).astype(np.uint8)
+    keep[0] = 0
+    return keep[labels]
 
 
 def check_exposure(small: np.ndarray) -> None:
@@ -305,11 +332,14 @@ def detect_particles(
         raise NoParticlesFound(
             f"no blob is thicker than min_radius_px={settings.min_radius_px} pixels"
         )
-    core_radius = max(median(values), settings.min_radius_px)  # the cores' DT peak
+    core_radius = max(_typical(values), settings.min_radius_px)  # the cores' DT peak
     radius = settings.particle_radius_px or core_radius
     if settings.min_area_fraction > 0:
         roi = _drop_small_blobs(roi, settings.min_area_fraction * math.pi * radius * radius)
     centres, values = peaks(dt, maxima, max(1, int(0.6 * core_radius)), 0.5 * core_radius)
+    thick = values > TOO_THICK * core_radius  # no particle: a wall, the floor, a tool
+    if np.any(thick):
+        centres, values = centres[~thick], values[~thick]
     centres = drop_junctions(centres, values, core_radius)
     # peaks of dropped noise blobs go too; without dropped blobs every centre is on the
     # mask when the peak floor exceeds 1.4 (a background pixel next to a peak would cap its
@@ -337,6 +367,18 @@ def detect_particles(
         roi=(rx0, ry0, rx1 - rx0, ry1 - ry0),
         radius_source="estimated" if settings.particle_radius_px is None else "configured",
     )
+
+
+def _typical(values: np.ndarray) -> float:
+    """The particles' DT peak value: the most common of the 3x3 peaks' values (bins of a
+    quarter pixel, then the median of the values within 15 % of that bin), so the ridges
+    of a few large non-particle blobs (a wall, the floor) do not move it."""
+    if values.size < 8:
+        return median(values)
+    bins = np.floor(values * 4.0).astype(int)
+    best = (np.bincount(bins).argmax() + 0.5) / 4.0
+    near = values[np.abs(values - best) <= 0.15 * best]
+    return median(near) if near.size else median(values)
 
 
 def _drop_small_blobs(mask: np.ndarray, min_area_px: float) -> np.ndarray:

@@ -179,17 +179,32 @@ def illumination(shape: tuple[int, int], effects: CameraEffects) -> np.ndarray:
     return light.astype(np.float32)
 
 
+MAP_STEP = 8
+
+
 @lru_cache(maxsize=8)
 def _distortion_maps(
     shape: tuple[int, int], K: tuple[float, ...], distortion: LensDistortion
 ) -> tuple[np.ndarray, np.ndarray]:
-    """cv2.remap maps: for each output (distorted) pixel, where it lies in the ideal frame."""
+    """cv2.remap maps: for each output (distorted) pixel, where it lies in the ideal frame.
+
+    The exact inverse (``undistort_pixels``) is evaluated every ``MAP_STEP`` pixels and
+    interpolated bilinearly in between (the map is smooth: its second derivative over 8
+    pixels moves it by less than a hundredth of a pixel for the realistic ranges).
+    """
     h, w = shape
-    v, u = np.mgrid[0:h, 0:w]
+    gh, gw = -(-(h - 1) // MAP_STEP) + 1, -(-(w - 1) // MAP_STEP) + 1
+    v, u = np.mgrid[0:gh, 0:gw] * MAP_STEP
     seen = np.column_stack([u.ravel(), v.ravel()]).astype(float)
     ideal = undistort_pixels(np.array(K).reshape(3, 3), distortion, seen)
-    map_u = ideal[:, 0].reshape(h, w).astype(np.float32)
-    map_v = ideal[:, 1].reshape(h, w).astype(np.float32)
+    grid_u = ideal[:, 0].reshape(gh, gw).astype(np.float32)
+    grid_v = ideal[:, 1].reshape(gh, gw).astype(np.float32)
+    # grid node j sits at pixel j * MAP_STEP: an affine warp of the grid onto the pixels
+    scale = np.float32(1.0 / MAP_STEP)
+    M = np.array([[scale, 0, 0], [0, scale, 0]], np.float32)
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    map_u = cv2.warpAffine(grid_u, M, (w, h), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+    map_v = cv2.warpAffine(grid_v, M, (w, h), flags=flags, borderMode=cv2.BORDER_REPLICATE)
     return map_u, map_v
 
 
