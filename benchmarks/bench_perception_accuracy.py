@@ -72,7 +72,8 @@ def main() -> None:
             counts = [c for c, _ in rows]
             within = sum(c <= 0.02 for c in counts)
             centre = statistics.median(e for _, e in rows)
-            print(f"{kind:6s} {preset:9s} {len(rows):6d} {within:11d} ({100 * within / len(rows):3.0f} %) "
+            share = 100 * within / len(rows)
+            print(f"{kind:6s} {preset:9s} {len(rows):6d} {within:11d} ({share:3.0f} %) "
                   f"{100 * max(counts):15.1f}% {centre:15.3f} mm", flush=True)  # fmt: skip
 
 

@@ -14,8 +14,8 @@ grid of ``CELL`` x ``CELL`` pixel cells (block means):
 3. the region where particles may be: every cell except the solid non-table areas
    connected to the frame's border that cover more than ``OUTSIDE_SHARE`` of the frame
    (the floor, walls and box around a table that does not fill the frame; a pile of
-   particles that large touching the frame's border would be taken for them too). A caller that knows
-   where the table is (a calibrated cell) passes that region instead.
+   particles that large touching the frame's border would be taken for them too). A
+   caller that knows where the table is (a calibrated cell) passes that region instead.
 
 With a reference frame of the empty table (``reference_model``) the field is that frame
 (lightly smoothed) scaled to the current exposure, and every pixel may hold particles:
