@@ -46,6 +46,8 @@ class EpisodeConfig:
         params: strategy and planner parameters (see the strategy docstrings).
         task_settings: task planner settings (rules, LLM/VLM endpoints, vision check);
             None = the defaults (rule-based, image-processing check, no network).
+        camera: camera preset, ``"ideal"`` or ``"realistic"`` (``twin.camera_effects``).
+        particle_kind: ``"candy"``, ``"pale"`` or ``"dark"`` (``twin.kinds``).
     """
 
     seed: int = 0
@@ -62,6 +64,8 @@ class EpisodeConfig:
     record_frames: bool = False
     params: Mapping[str, Any] = field(default_factory=dict)
     task_settings: Any = None
+    camera: str = "ideal"
+    particle_kind: str = "candy"
 
 
 def _stat(values: Sequence[float], fn: Any) -> float | None:
@@ -130,5 +134,7 @@ def report_row(
         "harmonics": config.harmonics,
         "farthest_points": config.farthest_points,
         "ground_truth": config.ground_truth,
+        "camera": config.camera,
+        "particle_kind": config.particle_kind,
         "stop_reason": stop_reason,
     }

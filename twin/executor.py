@@ -29,6 +29,7 @@ def loop_observation(cell: HerdingCell, obs: Observation, total: int | None) -> 
         in_box=int(np.sum(obs.in_box)),
         true_centres=np.asarray(obs.particles[obs.on_table, :2]),
         particles_total=total,
+        calibration=cell.calibration,
     )
 
 

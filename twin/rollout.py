@@ -92,7 +92,9 @@ class EpisodeRunner:
         self.config = config
         self.layout = choose_layout(config.seed, config.layout)
         base = cell_config or CellConfig()
-        self.cell_config = replace(base, mode=config.mode)
+        self.cell_config = replace(
+            base, mode=config.mode, camera_preset=config.camera, particle_kind=config.particle_kind
+        )
         self.stroke_settings = stroke_settings
         ws = self.cell_config.workspace
         planning = make_planning(
@@ -126,7 +128,8 @@ class EpisodeRunner:
         if self.config.ground_truth or obs.image is None or obs.H_table_pixel is None:
             centres = np.zeros((0, 2)) if obs.true_centres is None else obs.true_centres
         else:
-            centres = centres_from_image(obs.image, obs.H_table_pixel, ws)
+            calibration = obs.H_table_pixel if obs.calibration is None else obs.calibration
+            centres = centres_from_image(obs.image, calibration, ws)
         p = perceive(centres, ws, self.config.harmonics)
         return Perceived(p.scene, p.centres)
 
@@ -190,6 +193,7 @@ class EpisodeRunner:
 
             result = self.loop(executor, vision).run(report)
             gate, H = cell.workspace.gate, np.asarray(cell.camera.H_table_pixel)
+            effects = cell.effects.to_dict()
         row = report_row(
             cfg,
             result.observations,
@@ -201,6 +205,7 @@ class EpisodeRunner:
             layout=self.layout,
             stop_reason=result.stop_reason,
         )
+        row["camera_effects"] = effects
         return EpisodeResult(row, result.observations, result.actions, gate, H, tuple(motion))
 
 

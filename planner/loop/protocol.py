@@ -12,6 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
+from planner.calibration import CameraCalibration
 from planner.errors import PlannerError
 from planner.stroke.value import Stroke, StrokeSettings, ToolState
 from planner.tasks.actions import Check, Grasp, Release
@@ -37,6 +38,9 @@ class LoopObservation:
         on_table, in_box: true particle counts when the executor knows them (the twin).
         true_centres: (n, 2) true centres of the particles on the table, when known.
         particles_total: particles in the scenario, when known.
+        calibration: the camera's intrinsics and lens distortion with ``H_table_pixel``
+            (``planner.calibration.CameraCalibration``), when the executor knows them; None
+            means an ideal lens described by ``H_table_pixel`` alone.
     """
 
     time_s: float
@@ -48,6 +52,7 @@ class LoopObservation:
     in_box: int | None = None
     true_centres: np.ndarray | None = None
     particles_total: int | None = None
+    calibration: CameraCalibration | None = None
 
     def tool(self, arm: str) -> ToolState:
         """The measured state of ``arm``'s tool."""
