@@ -5,7 +5,7 @@ The tool follows a push path through the gate, one receding-horizon step after a
 = the previous plan's second state, warm start with shifted primal and dual variables).
 
 Baselines, same problem (same cost, model, smooth wall constraints, built from the same
-``planner.mpc_problem`` helpers), same run, same scenario states:
+``planner.mpc.problem`` helpers), same run, same scenario states:
   * ``Opti built per call``: ``casadi.Opti`` problem built and solved cold with ipopt on every
     call (the issue's baseline);
   * ``Opti cold solve``: the Opti problem built once, each call solved cold (no warm start).
@@ -26,8 +26,8 @@ import casadi as ca
 import numpy as np
 
 from planner.mpc import MPCRefiner, MPCSettings
-from planner.mpc_problem import smooth_wall_distance_sq, step, tightened_radii
-from planner.mpc_reference import reference_states
+from planner.mpc.problem import smooth_wall_distance_sq, step, tightened_radii
+from planner.mpc.reference import reference_states
 from planner.workspace import default_workspace
 
 

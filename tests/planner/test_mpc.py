@@ -285,7 +285,7 @@ def test_bad_input(refiner):
 @pytest.mark.slow
 def test_codegen_matches_sx_and_is_cached(tmp_path, monkeypatch):
     """Compiles a small (H = 5) problem with gcc into a private cache, then loads it again."""
-    from planner.mpc_codegen import library_path
+    from planner.mpc.codegen import library_path
 
     monkeypatch.setenv("SHEEPDOG_CACHE", str(tmp_path))
     small = {"horizon": 5, "fallback_solver": None, "deadline_s": 60.0}

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.mpc_problem import NX, MPCProblem
+from planner.mpc.problem import NX, MPCProblem
 
 
 @dataclass

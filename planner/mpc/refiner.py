@@ -2,9 +2,9 @@
 
 The tooltip follows the action tree's waypoints as a unicycle while the tooltip and both ends
 of the T-tool's crossbar keep ``clearance`` from the walls (smooth constraints). The NLP is
-built once per ``MPCRefiner`` (``planner.mpc_problem``) and solved many times with warm starts
-(``planner.mpc_solver`` holds the solver comparison). Every answer is verified by an independent
-dense geometric check (``planner.mpc_reference.min_clearance``): a trajectory that violates the
+built once per ``MPCRefiner`` (``planner.mpc.problem``) and solved many times with warm starts
+(``planner.mpc.solver`` holds the solver comparison). Every answer is verified by an independent
+dense geometric check (``planner.mpc.reference.min_clearance``): a trajectory that violates the
 clearance is never reported ``optimal``; when the solver fails, the unrefined path is returned
 as a marked fallback.
 
@@ -29,9 +29,9 @@ import numpy as np
 
 from planner.errors import InvalidInput
 from planner.geometry import as_points
-from planner.mpc_codegen import build_codegen_solver
-from planner.mpc_problem import MPCProblem, build_problem, tightened_radii
-from planner.mpc_reference import (
+from planner.mpc.codegen import build_codegen_solver
+from planner.mpc.problem import MPCProblem, build_problem, tightened_radii
+from planner.mpc.reference import (
     dedupe_path,
     fallback_states,
     hold_before_walls,
@@ -40,18 +40,11 @@ from planner.mpc_reference import (
     reference_speed,
     reference_states,
 )
-from planner.mpc_settings import MPCSettings, RefinedTrajectory
-from planner.mpc_solver import DeadlineCallback, build_solver, solver_succeeded
-from planner.mpc_warm import WarmStart, same_pose, shift_constraint_duals, shifted_start
+from planner.mpc.settings import MPCSettings, RefinedTrajectory
+from planner.mpc.solver import DeadlineCallback, build_solver, solver_succeeded
+from planner.mpc.warm import WarmStart, same_pose, shift_constraint_duals, shifted_start
 
-__all__ = [
-    "MPCRefiner",
-    "MPCSettings",
-    "RefinedTrajectory",
-    "check_walls",
-    "reference_speed",
-    "shift_constraint_duals",
-]
+__all__ = ["MPCRefiner", "check_walls"]
 
 _log = logging.getLogger(__name__)
 CHECK_TOL_M = 1e-6  # numerical slack of the verification (the tests allow 1e-4)

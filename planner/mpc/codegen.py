@@ -23,8 +23,8 @@ from pathlib import Path
 import casadi as ca
 
 from planner.errors import InvalidInput
-from planner.mpc_problem import MPCProblem
-from planner.mpc_solver import DeadlineCallback, solver_options
+from planner.mpc.problem import MPCProblem
+from planner.mpc.solver import DeadlineCallback, solver_options
 
 CFLAGS = ("-O1", "-fPIC", "-shared")
 COMPILE_TIMEOUT_S = 900.0

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.geometry import point_segment_distance
-from planner.mpc_settings import MPCSettings
+from planner.mpc.settings import MPCSettings
 
 
 def dedupe_path(waypoints: np.ndarray, eps_m: float = 1e-9) -> np.ndarray:

@@ -20,7 +20,7 @@ medians; measured 2026-12-13 with scratch scripts and ``benchmarks/bench_mpc.py`
 
 Code generation saves only ~6 % here (the QP dominates, not function evaluation) and costs
 ~110 s of gcc for H = 50 on the loaded machine, so it is off by default
-(``MPCSettings.codegen``, cached on disk by ``planner.mpc_codegen``). Where GN-SQP is weak:
+(``MPCSettings.codegen``, cached on disk by ``planner.mpc.codegen``). Where GN-SQP is weak:
 the constant ("segment") reference over long multi-segment paths or with a start heading far
 from the path (large residuals, large multipliers whose curvature GN ignores): it then stops
 after ``max_iter`` and the ipopt fallback solves it (10-40x slower).
@@ -43,7 +43,7 @@ from typing import Any
 
 import casadi as ca
 
-from planner.mpc_problem import MPCProblem
+from planner.mpc.problem import MPCProblem
 
 # qrqp's default of 1000 active-set iterations let one QP run for 40 s when warm-started from
 # another solver's multipliers; a bounded QP keeps the deadline check responsive.

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from planner.mpc_settings import MPCSettings
+from planner.mpc.settings import MPCSettings
 
 NX = 3  # state [x, y, theta]
 NU = 2  # input [v, omega]
@@ -157,7 +157,7 @@ def step(x: ca.SX, u: ca.SX, dt: float) -> ca.SX:
 
 
 def build_problem(settings: MPCSettings) -> MPCProblem:
-    """Build the parametric NLP for ``settings`` (no solver yet; see ``planner.mpc_solver``)."""
+    """Build the parametric NLP for ``settings`` (no solver yet; see ``planner.mpc.solver``)."""
     s = settings
     H, nw_slots = s.horizon, s.max_walls
     half = s.tool_length_m / 2

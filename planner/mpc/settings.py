@@ -46,7 +46,7 @@ class MPCSettings:
             are cheaper steps of an interior-point method).
         deadline_s: outer wall-clock deadline of one ``refine`` call (all attempts).
         codegen: evaluate sqpmethod's NLP functions from C compiled with gcc, cached on disk
-            (``planner.mpc_codegen``); the first use of a new problem shape compiles for a
+            (``planner.mpc.codegen``); the first use of a new problem shape compiles for a
             minute or so. ipopt/fatrop stay uncompiled.
     """
 
