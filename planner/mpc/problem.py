@@ -43,8 +43,9 @@ import numpy as np
 
 from planner.mpc.settings import MPCSettings
 
-NX = 3  # state [x, y, theta]
+NX = 3  # tooltip state [x, y, theta]
 NU = 2  # input [v, omega]
+NZ = NX + NU  # stage state z = [x, y, theta, v_prev, omega_prev]: the last input rides along
 G_SCALE_M = 0.01  # wall constraints are in units of this length (1 cm), to be O(1)
 POINTS_PER_WALL = 5  # tooltip, two crossbar ends (to the wall), two wall ends (to the bar)
 DIST_EPS_M = 1e-5  # regularisation of sqrt in the distance; added to the margin
@@ -57,11 +58,13 @@ class MPCProblem:
     Attributes:
         nlp: ``{"x", "p", "f", "g"}`` SX expressions for ``casadi.nlpsol``.
         n_w, n_p, n_g: sizes of decision vector, parameter vector, constraint vector.
-        lbw, ubw: (n_w,) bounds on the decision vector.
+        lbw, ubw: (n_w,) bounds on the decision vector (the start stage left free here; see
+            :meth:`bounds`, which fixes it per call).
         lbg, ubg: (n_g,) constraint bounds.
         equality: (n_g,) bool, True for equality constraints (fatrop needs it).
         g_per_stage: constraints per stage k = 1..H-1 (dynamics then walls); stage 0 holds
-            dynamics then ``x_0 = start`` and stage H only walls (for shifting duals).
+            only its dynamics and stage H only walls (for shifting duals).
+        n_path: wall constraints per stage k >= 1.
         gn_hessian: Gauss-Newton Hessian of the Lagrangian (upper triangle) for sqpmethod.
     """
 
@@ -76,24 +79,30 @@ class MPCProblem:
     ubg: np.ndarray
     equality: np.ndarray
     g_per_stage: int
+    n_path: int
     gn_hessian: ca.Function
 
+    def bounds(self, start: np.ndarray, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Decision-vector bounds (lbw, ubw) with the start stage fixed to ``start``
+        (3,) and ``u_prev`` (2,): the start is a bound, not a constraint row, so every QP
+        keeps the optimal-control structure (stage 0 without path constraints)."""
+        lb, ub = self.lbw.copy(), self.ubw.copy()
+        z0 = np.concatenate([start, u_prev])
+        lb[:NZ] = z0
+        ub[:NZ] = z0
+        return lb, ub
+
     def pack_params(
-        self,
-        start: np.ndarray,
-        u_prev: np.ndarray,
-        reference: np.ndarray,
-        walls: np.ndarray,
-        clearance_m: float,
+        self, reference: np.ndarray, walls: np.ndarray, r_tip: object, r_end: object
     ) -> np.ndarray:
         """Parameter vector (n_p,).
 
         Args:
-            start: (3,) start state.
-            u_prev: (2,) input applied before the horizon (rate-smoothing anchor).
             reference: (H, 3) reference states for k = 1..H.
             walls: (k, 2, 2) wall segments, k <= max_walls.
-            clearance_m: requested clearance.
+            r_tip, r_end: (H,) or scalar radii (m) the tooltip and the crossbar must keep from
+                every wall at states 1..H (``tightened_radii`` of the clearance, or the
+                ramp of ``planner.mpc.clearance.stage_radii``).
         """
         s = self.settings
         w = np.zeros((s.max_walls, 4))
@@ -102,21 +111,26 @@ class MPCProblem:
         k = walls.shape[0]
         w[:k] = walls.reshape(k, 4)
         active[:k] = 1.0
-        return np.concatenate(
-            [start, u_prev, reference.reshape(-1), w.reshape(-1), active, [clearance_m]]
-        )
+        H = s.horizon
+        tip = np.broadcast_to(np.asarray(r_tip, dtype=float), (H,))
+        end = np.broadcast_to(np.asarray(r_end, dtype=float), (H,))
+        return np.concatenate([reference.reshape(-1), w.reshape(-1), active, tip, end])
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Split a decision vector into states (H+1, 3) and controls (H, 2)."""
         H = self.settings.horizon
-        body = w[: H * (NX + NU)].reshape(H, NX + NU)
-        states = np.vstack([body[:, :NX], w[H * (NX + NU) :].reshape(1, NX)])
-        return states, body[:, NX:].copy()
+        body = w[: H * (NZ + NU)].reshape(H, NZ + NU)
+        last = w[H * (NZ + NU) :].reshape(1, NZ)
+        states = np.vstack([body[:, :NX], last[:, :NX]])
+        return states, body[:, NZ:].copy()
 
-    def pack(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`unpack`."""
-        body = np.hstack([states[:-1], controls]).reshape(-1)
-        return np.concatenate([body, states[-1]])
+    def pack(self, states: np.ndarray, controls: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`unpack` (``u_prev`` (2,): the input before the horizon, carried
+        in stage 0's state)."""
+        prev = np.vstack([u_prev[None, :], controls])  # input carried into each stage
+        z = np.hstack([states, prev])
+        body = np.hstack([z[:-1], controls]).reshape(-1)
+        return np.concatenate([body, z[-1]])
 
 
 def _softplus(z: ca.SX, delta: float) -> ca.SX:
@@ -162,48 +176,45 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
     H, nw_slots = s.horizon, s.max_walls
     half = s.tool_length_m / 2
 
-    # --- variables -------------------------------------------------------------------------
-    X = [ca.SX.sym(f"x{k}", NX) for k in range(H + 1)]
+    # --- variables: stage-ordered [z_0, u_0, z_1, u_1, ..., z_H] ------------------------
+    Z = [ca.SX.sym(f"z{k}", NZ) for k in range(H + 1)]
     U = [ca.SX.sym(f"u{k}", NU) for k in range(H)]
     w_parts: list[ca.SX] = []
     for k in range(H):
-        w_parts += [X[k], U[k]]
-    w_parts.append(X[H])
+        w_parts += [Z[k], U[k]]
+    w_parts.append(Z[H])
     w = ca.vertcat(*w_parts)
 
     # --- parameters ------------------------------------------------------------------------
-    p_start = ca.SX.sym("start", NX)
-    p_uprev = ca.SX.sym("u_prev", NU)
     p_ref = ca.SX.sym("ref", NX * H)
     p_walls = ca.SX.sym("walls", 4 * nw_slots)
     p_active = ca.SX.sym("active", nw_slots)
-    p_clear = ca.SX.sym("clearance")
-    p = ca.vertcat(p_start, p_uprev, p_ref, p_walls, p_active, p_clear)
+    p_rtip = ca.SX.sym("r_tip", H)  # radius asked of the tooltip at states 1..H
+    p_rend = ca.SX.sym("r_end", H)  # radius asked of the crossbar (ends, and to wall ends)
+    p = ca.vertcat(p_ref, p_walls, p_active, p_rtip, p_rend)
 
-    # --- objective (as residuals r, f = |r|^2, for a Gauss-Newton Hessian) ----------------
+    # --- objective (as residuals r, f = |r|^2, for a Gauss-Newton Hessian); every residual
+    # depends on one stage only (the rate term reads the carried input), so the Hessian is
+    # block diagonal by stage, as structure-exploiting QP solvers (HPIPM) need ------------
     res: list[ca.SX] = []
-    u_last = p_uprev
     for k in range(H):
         ref = p_ref[NX * k : NX * (k + 1)]
-        x = X[k + 1]
+        x = Z[k + 1]
         scale = math.sqrt(s.q_terminal if k == H - 1 else 1.0)
         res.append(scale * math.sqrt(s.q_pos) * (x[0:2] - ref[0:2]))
         res.append(scale * math.sqrt(s.q_theta) * 2 * ca.sin((x[2] - ref[2]) / 2))
         res.append(ca.vertcat(math.sqrt(s.r_v) * U[k][0], math.sqrt(s.r_omega) * U[k][1]))
-        du = U[k] - u_last
+        du = U[k] - Z[k][NX:]
         res.append(ca.vertcat(math.sqrt(s.r_dv) * du[0], math.sqrt(s.r_domega) * du[1]))
-        u_last = U[k]
     r = ca.vertcat(*res)
     f = ca.sumsqr(r)
 
     # --- dynamics and wall constraints, stage ordered: (dynamics_k, path_k) ----------------
-    r_tip, r_end = tightened_radii(s, p_clear)
-
     def clear(d2: ca.SX, rad: ca.SX, active: ca.SX) -> ca.SX:
         dist = ca.sqrt(d2 + DIST_EPS_M**2)  # smooth at d = 0, over-estimates by < eps
         return active * (dist - rad) / G_SCALE_M
 
-    def wall_terms(x: ca.SX) -> list[ca.SX]:
+    def wall_terms(x: ca.SX, r_tip: ca.SX, r_end: ca.SX) -> list[ca.SX]:
         normal = ca.vertcat(-ca.sin(x[2]), ca.cos(x[2]))
         left, right = x[0:2] + half * normal, x[0:2] - half * normal
         bar = ca.vertcat(left, right)
@@ -230,17 +241,13 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
     eq: list[bool] = []
     for k in range(H + 1):
         if k < H:
-            g_parts.append(X[k + 1] - step(X[k], U[k], s.dt_s))
-            lbg += [0.0] * NX
-            ubg += [0.0] * NX
-            eq += [True] * NX
-        if k == 0:
-            g_parts.append(X[0] - p_start)
-            lbg += [0.0] * NX
-            ubg += [0.0] * NX
-            eq += [True] * NX
-        else:
-            g_parts += wall_terms(X[k])
+            nxt = ca.vertcat(step(Z[k][:NX], U[k], s.dt_s), U[k])
+            g_parts.append(Z[k + 1] - nxt)
+            lbg += [0.0] * NZ
+            ubg += [0.0] * NZ
+            eq += [True] * NZ
+        if k > 0:
+            g_parts += wall_terms(Z[k], p_rtip[k - 1], p_rend[k - 1])
             lbg += [0.0] * n_path
             ubg += [math.inf] * n_path
             eq += [False] * n_path
@@ -256,11 +263,11 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
         "nlp_hess_l", [w, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
     )
 
-    # --- bounds ----------------------------------------------------------------------------
-    lb_stage = [-math.inf] * NX + [s.v_min_mps, -s.omega_max_rps]
-    ub_stage = [math.inf] * NX + [s.v_max_mps, s.omega_max_rps]
-    lbw = np.array(lb_stage * H + [-math.inf] * NX)
-    ubw = np.array(ub_stage * H + [math.inf] * NX)
+    # --- bounds (the start stage is fixed per call by MPCProblem.bounds) -------------------
+    lb_stage = [-math.inf] * NZ + [s.v_min_mps, -s.omega_max_rps]
+    ub_stage = [math.inf] * NZ + [s.v_max_mps, s.omega_max_rps]
+    lbw = np.array(lb_stage * H + [-math.inf] * NZ)
+    ubw = np.array(ub_stage * H + [math.inf] * NZ)
 
     return MPCProblem(
         settings=s,
@@ -273,6 +280,7 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
         lbg=np.array(lbg),
         ubg=np.array(ubg),
         equality=np.array(eq, dtype=bool),
-        g_per_stage=NX + n_path,
+        g_per_stage=NZ + n_path,
+        n_path=n_path,
         gn_hessian=hess_fn,
     )

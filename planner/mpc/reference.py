@@ -188,25 +188,37 @@ def _point_to_segments(q: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndar
     return np.linalg.norm(p0 + t[:, None] * ab - q, axis=1)
 
 
+def clearance_tracks(
+    states: np.ndarray, walls: np.ndarray, tool_length_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (m) from the tool to the nearest wall, per state and per straight piece.
+
+    Returns:
+        per_state: (n,) for the tooltip, both crossbar ends and the whole crossbar segment at
+            each state; per_piece: (n-1,) for the straight chords of the tooltip and of both
+            crossbar ends between consecutive states. ``inf`` without walls.
+    """
+    n = states.shape[0]
+    per_state = np.full(n, np.inf)
+    per_piece = np.full(max(n - 1, 0), np.inf)
+    pts = tool_points(states, tool_length_m)
+    for a, b in walls:
+        for track in pts:
+            per_state = np.minimum(per_state, point_segment_distance(track, a, b))
+            if n > 1:
+                per_piece = np.minimum(per_piece, _segments_distance(track[:-1], track[1:], a, b))
+        per_state = np.minimum(per_state, _segments_distance(pts[1], pts[2], a, b))
+    return per_state, per_piece
+
+
 def min_clearance(states: np.ndarray, walls: np.ndarray, tool_length_m: float) -> float:
     """Smallest distance (m) from the tool to any wall.
 
     Checked for the tooltip and both crossbar ends at every state and along the straight chord
     between consecutive states, and for the whole crossbar segment at every state. ``inf``
-    without walls. The start state counts too: a start closer than the clearance can never
-    give an ``optimal`` result.
+    without walls. The start state counts too.
     """
     if walls.shape[0] == 0:
         return float("inf")
-    pts = tool_points(states, tool_length_m)
-    best = float("inf")
-    for a, b in walls:
-        for track in pts:
-            if track.shape[0] == 1:
-                dist = point_segment_distance(track, a, b)
-            else:
-                dist = _segments_distance(track[:-1], track[1:], a, b)
-            best = min(best, float(dist.min()))
-        # the whole crossbar at every state (bar segment to wall segment)
-        best = min(best, float(_segments_distance(pts[1], pts[2], a, b).min()))
-    return best
+    per_state, per_piece = clearance_tracks(states, walls, tool_length_m)
+    return float(min(per_state.min(), per_piece.min(initial=np.inf)))

@@ -4,7 +4,7 @@ The tooltip follows the action tree's waypoints as a unicycle while the tooltip 
 of the T-tool's crossbar keep ``clearance`` from the walls (smooth constraints). The NLP is
 built once per ``MPCRefiner`` (``planner.mpc.problem``) and solved many times with warm starts
 (``planner.mpc.solver`` holds the solver comparison). Every answer is verified by an independent
-dense geometric check (``planner.mpc.reference.min_clearance``): a trajectory that violates the
+dense geometric check (``planner.mpc.clearance.meets_profile``): a trajectory that violates the
 clearance is never reported ``optimal``; when the solver fails, the unrefined path is returned
 as a marked fallback.
 
@@ -18,7 +18,6 @@ Usage::
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -29,8 +28,24 @@ import numpy as np
 
 from planner.errors import InvalidInput
 from planner.geometry import as_points
+from planner.mpc.clearance import (
+    MIN_START_CLEARANCE_M,
+    choose_start_heading,
+    inactive_rows,
+    meets_profile,
+    stage_radii,
+    stage_requirements,
+)
 from planner.mpc.codegen import build_codegen_solver
-from planner.mpc.problem import MPCProblem, build_problem, tightened_radii
+from planner.mpc.inputs import (
+    check_clearance,
+    check_reference,
+    check_start,
+    check_u_prev,
+    check_walls,
+)
+from planner.mpc.problem import NZ, MPCProblem, build_problem
+from planner.mpc.record import ProblemRecorder, RecordedProblem, recorder_from_env
 from planner.mpc.reference import (
     dedupe_path,
     fallback_states,
@@ -42,53 +57,18 @@ from planner.mpc.reference import (
 )
 from planner.mpc.settings import MPCSettings, RefinedTrajectory
 from planner.mpc.solver import DeadlineCallback, build_solver, solver_succeeded
-from planner.mpc.warm import WarmStart, same_pose, shift_constraint_duals, shifted_start
+from planner.mpc.warm import WarmStart, find_shift, shifted_start
 
 __all__ = ["MPCRefiner", "check_walls"]
 
 _log = logging.getLogger(__name__)
+MAX_SHIFT = 25  # a warm start is shifted by at most this many stages (half the default H)
 CHECK_TOL_M = 1e-6  # numerical slack of the verification (the tests allow 1e-4)
-REFERENCES = ("segment", "path")
-
 
 BUILD_LOCK = threading.Lock()
 """Serialises building CasADi expressions and solvers across all refiners of the process:
 CasADi's graph construction is not thread-safe (two service worker threads warming up their
 refiners at once aborted the process). Solving with separate solver objects stays parallel."""
-
-
-def check_walls(walls: object, max_walls: int) -> np.ndarray:
-    """Validate wall segments: (k, 2, 2) finite, k <= max_walls, each of positive length.
-
-    Raises:
-        InvalidInput: on a bad shape, NaN/inf, too many walls or a zero-length wall.
-    """
-    try:
-        arr = np.array(walls, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInput(f"walls must be numeric (k, 2, 2) segments: {exc}") from None
-    if arr.size == 0:
-        return np.zeros((0, 2, 2))
-    if arr.ndim != 3 or arr.shape[1:] != (2, 2):
-        raise InvalidInput(f"walls must have shape (k, 2, 2), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInput("walls hold NaN or inf")
-    if arr.shape[0] > max_walls:
-        raise InvalidInput(f"at most {max_walls} walls (MPCSettings.max_walls), got {arr.shape[0]}")
-    lengths = np.linalg.norm(arr[:, 1] - arr[:, 0], axis=1)
-    if np.any(lengths < 1e-6):
-        raise InvalidInput(f"every wall needs a length >= 1e-6 m, got lengths {lengths.tolist()}")
-    return arr
-
-
-def _check_start(start: object) -> np.ndarray:
-    try:
-        arr = np.array(start, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInput(f"start must be [x, y, theta]: {exc}") from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise InvalidInput(f"start must be 3 finite numbers [x, y, theta], got {start!r}")
-    return arr
 
 
 @dataclass
@@ -106,14 +86,20 @@ class MPCRefiner:
     Args:
         settings: the MPC settings; the problem and solvers are built lazily on first use
             (never at import), so constructing a refiner is cheap.
+        recorder: appends every ``refine`` call to a JSONL file (``planner.mpc.record``);
+            None: the one ``$SHEEPDOG_MPC_RECORD`` names, else no recording.
     """
 
-    def __init__(self, settings: MPCSettings | None = None) -> None:
+    def __init__(
+        self, settings: MPCSettings | None = None, recorder: ProblemRecorder | None = None
+    ) -> None:
         self.settings = settings if settings is not None else MPCSettings()
+        self.recorder = recorder if recorder is not None else recorder_from_env()
+        self._sequence = self.recorder.new_sequence() if self.recorder is not None else ""
+        self._calls = 0
         self._built: dict[int, _Built] = {}
         self._warm: WarmStart | None = None
         self._lock = threading.Lock()
-        self._guess_radius = self.settings.clearance_m
 
     def wall_slots(self, n_walls: int) -> int:
         """Wall slots of the problem used for ``n_walls`` walls: 2, 4, 8, ... up to
@@ -161,20 +147,29 @@ class MPCRefiner:
         clearance_m: float | None = None,
         reference: str = "segment",
         u_prev: object = (0.0, 0.0),
+        free_heading: bool = False,
     ) -> RefinedTrajectory:
         """Refine ``waypoints`` into H steps of tooltip motion that keep clear of ``walls``.
 
         Args:
             waypoints: (m, 2) tooltip waypoints, metres, table frame (m >= 1; a single point is
                 approached straight from the start).
-            start: [x, y, theta] start pose of the tooltip (theta: direction of travel).
+            start: [x, y, theta] start pose of the tooltip (theta: direction of travel), e.g.
+                the tool's measured pose; it need not point along the path.
             walls: (k, 2, 2) wall segments (e.g. ``Workspace.walls``), k <= ``max_walls``.
             clearance_m: minimum distance of the tool (tooltip, crossbar ends, and the crossbar
                 at every state) to every wall; ``settings.clearance_m`` when None. A start
-                closer than this to a wall cannot give ``optimal`` (the check includes it).
+                closer than this is allowed: the trajectory then never goes closer to a wall
+                than the start is and keeps the full clearance from state
+                ``planner.mpc.clearance.RAMP_STAGES`` on. A start touching a wall (closer than
+                ``MIN_START_CLEARANCE_M``) gives ``infeasible`` at once.
             reference: ``"segment"`` (constant reference per segment, the paper's) or
                 ``"path"`` (time-indexed reference moving along the path at v_nominal).
             u_prev: [v, omega] applied before the horizon (for the input-rate cost).
+            free_heading: the tool touches down at the start (it is lifted), so its yaw is
+                free: when ``start[2]`` would put the tool within the clearance of a wall,
+                the refinement starts from the nearest heading that keeps it
+                (``planner.mpc.clearance.choose_start_heading``); ``states[0]`` says which.
 
         Returns:
             RefinedTrajectory; ``status`` is ``optimal`` only when the solver converged and
@@ -186,19 +181,12 @@ class MPCRefiner:
         """
         s = self.settings
         pts = as_points(waypoints, "waypoints", min_points=1)
-        x0 = _check_start(start)
+        x_in = check_start(start)
         wl = check_walls(walls, s.max_walls)
-        try:
-            c = float(s.clearance_m if clearance_m is None else clearance_m)
-        except (TypeError, ValueError):
-            raise InvalidInput(f"clearance_m must be a number, got {clearance_m!r}") from None
-        if not (math.isfinite(c) and c >= 0):
-            raise InvalidInput(f"clearance_m must be a finite number >= 0, got {c!r}")
-        if reference not in REFERENCES:
-            raise InvalidInput(f"reference must be one of {REFERENCES}, got {reference!r}")
-        up = np.array(u_prev, dtype=float).reshape(-1)
-        if up.shape != (2,) or not np.all(np.isfinite(up)):
-            raise InvalidInput(f"u_prev must be 2 finite numbers [v, omega], got {u_prev!r}")
+        c = check_clearance(clearance_m, s.clearance_m)
+        mode = check_reference(reference)
+        up = check_u_prev(u_prev)
+        x0 = choose_start_heading(x_in, wl, s.tool_length_m, c) if free_heading else x_in
         path = dedupe_path(pts)
         if path.shape[0] == 1:
             if np.linalg.norm(path[0] - x0[:2]) < 1e-9:
@@ -206,11 +194,27 @@ class MPCRefiner:
             path = np.vstack([x0[:2], path])
         with self._lock:
             built = self._get(self.wall_slots(wl.shape[0]))
-            r_tip, r_end = tightened_radii(s, float(c))
-            self._guess_radius = float(max(r_tip, r_end))
-            return self._refine_locked(
-                built, path, x0, wl, float(c), reference, up, time.monotonic()
-            )
+            out = self._refine_locked(built, path, x0, wl, c, mode, up, time.monotonic())
+            if self.recorder is not None:
+                self.recorder.write(
+                    RecordedProblem(
+                        waypoints=pts,
+                        start=x_in,
+                        walls=wl,
+                        clearance_m=None if clearance_m is None else c,
+                        reference=mode,
+                        u_prev=up,
+                        free_heading=bool(free_heading),
+                        settings=s,
+                        sequence=self._sequence,
+                        index=self._calls,
+                        status=out.status,
+                        solve_time_s=out.solve_time_s,
+                        iterations=out.iterations,
+                    )
+                )
+            self._calls += 1
+            return out
 
     def warm_up(self, n_walls: int = 2) -> None:
         """Build the problem and solvers for ``n_walls`` walls now (about 0.5-1 s) instead of
@@ -239,16 +243,24 @@ class MPCRefiner:
         s = self.settings
         prob = built.problem
         H = s.horizon
+        d0 = min_clearance(x0[None, :], walls, s.tool_length_m)
+        if d0 < MIN_START_CLEARANCE_M:
+            _log.debug("MPC start touches a wall (clearance %.5f m)", d0)
+            return self._fallback(path, x0, walls, t0, timed_out=False, iterations=0)
+        required = stage_requirements(d0, clearance, H)
+        r_tip, r_end = stage_radii(prob, d0, clearance)
         speed = reference_speed(path, x0, s)
         ref = reference_states(path, x0, H, s.dt_s, speed, mode)
-        params = prob.pack_params(x0, u_prev, ref, walls, clearance)
+        params = prob.pack_params(ref, walls, r_tip, r_end)
+        lbw, ubw = prob.bounds(x0, u_prev)
+        lbg = prob.lbg.copy()
+        lbg[inactive_rows(prob, x0, walls, np.maximum(r_tip, r_end))] = -np.inf
         warm_from = self._warm.solver if self._warm is not None else ""
-        w0, lam_g0, lam_x0 = self._start_point(prob, path, x0, walls, speed)
+        w0, lam_g0, lam_x0 = self._start_point(prob, path, x0, u_prev, walls, speed, r_end)
         deadline = t0 + s.deadline_s
-        names = self._solver_names()
         timed_out = False
         iterations = 0
-        for attempt, name in enumerate(names):
+        for attempt, name in enumerate(self._solver_names()):
             if time.monotonic() >= deadline:
                 timed_out = True
                 break
@@ -257,9 +269,9 @@ class MPCRefiner:
             kwargs: dict[str, Any] = {
                 "x0": w0,
                 "p": params,
-                "lbx": prob.lbw,
-                "ubx": prob.ubw,
-                "lbg": prob.lbg,
+                "lbx": lbw,
+                "ubx": ubw,
+                "lbg": lbg,
                 "ubg": prob.ubg,
             }
             if lam_g0 is not None and lam_x0 is not None and attempt == 0 and warm_from == name:
@@ -276,9 +288,8 @@ class MPCRefiner:
                 continue
             w = np.array(sol["x"]).reshape(-1)
             states, controls = prob.unpack(w)
-            clear = min_clearance(states, walls, s.tool_length_m)
-            if clear < clearance - CHECK_TOL_M:
-                _log.info("MPC %s converged but clearance %.5f < %.5f", name, clear, clearance)
+            if not meets_profile(states, walls, s.tool_length_m, required, CHECK_TOL_M):
+                _log.info("MPC %s converged but the clearance check failed", name)
                 continue
             self._warm = WarmStart(
                 w=w,
@@ -292,17 +303,30 @@ class MPCRefiner:
                 states=states,
                 controls=controls,
                 status="optimal",
-                min_clearance=clear,
+                min_clearance=min_clearance(states, walls, s.tool_length_m),
                 solve_time_s=time.monotonic() - t0,
                 fallback=False,
                 solver=name,
                 iterations=iterations,
             )
+        return self._fallback(path, x0, walls, t0, timed_out, iterations)
+
+    def _fallback(
+        self,
+        path: np.ndarray,
+        x0: np.ndarray,
+        walls: np.ndarray,
+        t0: float,
+        timed_out: bool,
+        iterations: int,
+    ) -> RefinedTrajectory:
+        """The marked fallback: the unrefined path resampled (and the warm start dropped)."""
+        s = self.settings
         self._warm = None
-        states = fallback_states(path, x0, H)
+        states = fallback_states(path, x0, s.horizon)
         return RefinedTrajectory(
             states=states,
-            controls=np.zeros((H, 2)),
+            controls=np.zeros((s.horizon, 2)),
             status="timeout" if timed_out else "infeasible",
             min_clearance=min_clearance(states, walls, s.tool_length_m),
             solve_time_s=time.monotonic() - t0,
@@ -311,27 +335,31 @@ class MPCRefiner:
         )
 
     def _start_point(
-        self, prob: MPCProblem, path: np.ndarray, x0: np.ndarray, walls: np.ndarray, speed: float
+        self,
+        prob: MPCProblem,
+        path: np.ndarray,
+        x0: np.ndarray,
+        u_prev: np.ndarray,
+        walls: np.ndarray,
+        speed: float,
+        r_end: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """Initial primal (and dual) guess: the shifted last solution when this call
-        continues it (start at its second state, same walls), its unshifted copy when the
-        start is the same, else a guess that follows the path."""
+        """Initial primal (and dual) guess: the last solution shifted so that its stage at
+        this start comes first (same walls, up to ``MAX_SHIFT`` stages on), else a guess
+        that follows the path from the start and holds before the walls."""
         s = self.settings
         warm = self._warm
         if warm is not None and warm.walls.shape == walls.shape and np.allclose(warm.walls, walls):
-            for shift in (1, 0):
-                if same_pose(warm.states[shift], x0):
-                    return shifted_start(prob, warm, shift)
+            shift = find_shift(warm.states, x0, MAX_SHIFT)
+            if shift is not None:
+                w, lam_g, lam_x = shifted_start(prob, warm, shift)
+                lb, _ = prob.bounds(x0, u_prev)
+                w[:NZ] = lb[:NZ]
+                return w, lam_g, lam_x
         states, controls = initial_guess(
-            x0,
-            path,
-            s.horizon,
-            s.dt_s,
-            speed,
-            (s.v_min_mps, s.v_max_mps),
-            s.omega_max_rps,
+            x0, path, s.horizon, s.dt_s, speed, (s.v_min_mps, s.v_max_mps), s.omega_max_rps
         )
         states, controls = hold_before_walls(
-            states, controls, walls, s.tool_length_m, self._guess_radius
+            states, controls, walls, s.tool_length_m, float(np.max(r_end))
         )
-        return prob.pack(states, controls), None, None
+        return prob.pack(states, controls, u_prev), None, None

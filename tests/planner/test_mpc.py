@@ -18,6 +18,7 @@ from shapely.geometry import LineString, Point
 
 from planner.errors import InvalidInput
 from planner.mpc import MPCRefiner, MPCSettings, shift_constraint_duals
+from planner.mpc.problem import NZ, tightened_radii
 from planner.workspace import default_workspace
 
 WS = default_workspace()
@@ -118,11 +119,12 @@ def test_wall_end_on_the_crossbar_violates_the_constraints(refiner):
     for pt in [tip, *ends]:
         assert min(Point(pt).distance(w) for w in wall_lines) > 0.015
     H = prob.settings.horizon
-    w = prob.pack(np.tile(pose, (H + 1, 1)), np.zeros((H, 2)))
+    w = prob.pack(np.tile(pose, (H + 1, 1)), np.zeros((H, 2)), np.zeros(2))
     ref = np.tile(pose, (H, 1))
-    p = prob.pack_params(pose, np.zeros(2), ref, WALLS, 0.01)
+    r_tip, r_end = tightened_radii(prob.settings, 0.01)
+    p = prob.pack_params(ref, WALLS, r_tip, r_end)
     g = np.array(ca.Function("g", [prob.nlp["x"], prob.nlp["p"]], [prob.nlp["g"]])(w, p)).ravel()
-    stage1 = g[6 + 3 : 6 + prob.g_per_stage]  # the wall terms of state 1
+    stage1 = g[2 * NZ : NZ + prob.g_per_stage]  # the wall terms of state 1
     per_wall = stage1.reshape(prob.settings.max_walls, -1)
     assert np.all(per_wall[0, :3] > 0)  # tooltip and both ends keep their distance
     assert np.min(per_wall[0, 3:]) < 0  # the wall's end is too close to the bar
@@ -235,15 +237,15 @@ def test_concurrent_calls_are_serialised(refiner):
 def test_dual_shift_moves_stages_forward(refiner):
     prob = refiner.problem
     H, gps = prob.settings.horizon, prob.g_per_stage
-    # label every multiplier with its stage; stage 0 = 6 entries, last stage = gps - 3
-    lam = np.concatenate([np.zeros(6), np.repeat(np.arange(1, H), gps), np.full(gps - 3, H)])
+    # label every multiplier with its stage; stage 0 = NZ dynamics, last stage = walls only
+    lam = np.concatenate([np.zeros(NZ), np.repeat(np.arange(1, H), gps), np.full(gps - NZ, H)])
     assert lam.shape[0] == prob.n_g
     shifted = shift_constraint_duals(prob, lam)
     assert shifted.shape == lam.shape
-    assert np.all(shifted[:3] == 1)  # dynamics of stage 0 <- stage 1
-    mid = shifted[6 : 6 + gps * (H - 1)].reshape(H - 1, gps)
+    assert np.all(shifted[:NZ] == 1)  # dynamics of stage 0 <- stage 1
+    mid = shifted[NZ : NZ + gps * (H - 1)].reshape(H - 1, gps)
     assert np.all(mid[:-1] == np.arange(2, H)[:, None])
-    assert np.all(mid[-1, 3:] == H)
+    assert np.all(mid[-1, NZ:] == H)
 
 
 def test_bad_input(refiner):
