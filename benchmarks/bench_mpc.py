@@ -1,166 +1,243 @@
-"""MPC speed: warm receding-horizon solves of MPCRefiner vs a cold casadi.Opti + ipopt solve.
+"""MPC speed on problems recorded from real episodes: our refiner against fair cold baselines.
 
-H = 50 with the two gate walls of the default cell, tooltip and both crossbar ends constrained.
-The tool follows a push path through the gate, one receding-horizon step after another (start
-= the previous plan's second state, warm start with shifted primal and dual variables).
+Problems: ``tests/planner/data/mpc_problems.jsonl`` (every in-loop ``refine`` call of a few
+demo episodes, kinematic and arms mode, recorded with ``SHEEPDOG_MPC_RECORD``; see
+``planner.mpc.record``), or ``--problems FILE``. Each variant solves the same problems in the
+same run, one after another:
 
-Baselines, same problem (same cost, model, smooth wall constraints, built from the same
-``planner.mpc.problem`` helpers), same run, same scenario states:
-  * ``Opti built per call``: ``casadi.Opti`` problem built and solved cold with ipopt on every
-    call (the issue's baseline);
-  * ``Opti cold solve``: the Opti problem built once, each call solved cold (no warm start).
+  * ``refiner, warm``: ``MPCRefiner`` as the loop runs it: one refiner per recorded sequence
+    (one episode), calls in their order, warm-started where the start carries over;
+  * ``refiner, cold``: the same refiner with its warm start dropped before every call;
+  * ``Opti + ipopt, expand=True``: the same NLP (cost, model, merged smooth wall rows, the same
+    per-stage radii) as a ``casadi.Opti`` problem built once per wall count, solved cold per
+    problem from the refiner's cold initial guess (ipopt defaults, quiet);
+  * ``nlpsol ipopt, cold``: the refiner's own NLP through ``nlpsol("ipopt")`` with ipopt's
+    defaults, cold (no warm start), same initial guess.
 
-Prints medians (ms) and ratios; targets: warm median <= 5 ms and >= 10x faster than the
-per-call Opti baseline. Run: ``.venv/bin/python benchmarks/bench_mpc.py [--steps N]``.
+Prints p50/p95/max wall time (ms), the share of ``optimal`` answers (for the baselines:
+ipopt's success that also passes the refiner's independent clearance check) and the ratios
+baseline / ours. The machine is shared: compare the ratios of one run, not absolute times.
+Run: ``.venv/bin/python benchmarks/bench_mpc.py [--problems FILE] [--limit N]``.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import dataclasses
 import os
-import statistics
 import time
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from planner.mpc import MPCRefiner, MPCSettings
-from planner.mpc.problem import smooth_wall_distance_sq, step, tightened_radii
-from planner.mpc.reference import reference_states
-from planner.workspace import default_workspace
+from planner.mpc.clearance import meets_profile, stage_radii, stage_requirements
+from planner.mpc.problem import (
+    G_SCALE_M,
+    NU,
+    NX,
+    SOFT_MIN_M,
+    MPCProblem,
+    soft_min,
+    step,
+    wall_margins,
+)
+from planner.mpc.record import RecordedProblem, load_problems, replay_kwargs, sequences
+from planner.mpc.reference import (
+    dedupe_path,
+    hold_before_walls,
+    initial_guess,
+    min_clearance,
+    reference_speed,
+    reference_states,
+)
+
+DEFAULT_PROBLEMS = Path(__file__).resolve().parents[1] / "tests/planner/data/mpc_problems.jsonl"
+CHECK_TOL_M = 1e-6
 
 
-def build_opti(s: MPCSettings, walls: np.ndarray, clearance: float):
-    """The MPC as a casadi.Opti problem (parameters: start, u_prev, reference)."""
-    opti = ca.Opti()
-    H = s.horizon
-    X = opti.variable(3, H + 1)
-    U = opti.variable(2, H)
-    x0 = opti.parameter(3)
-    u_prev = opti.parameter(2)
-    ref = opti.parameter(3, H)
-    cost = 0
-    u_last = u_prev
-    for k in range(H):
-        w = s.q_terminal if k == H - 1 else 1.0
-        cost += w * s.q_pos * ca.sumsqr(X[0:2, k + 1] - ref[0:2, k])
-        cost += w * s.q_theta * (2 * ca.sin((X[2, k + 1] - ref[2, k]) / 2)) ** 2
-        cost += s.r_v * U[0, k] ** 2 + s.r_omega * U[1, k] ** 2
-        du = U[:, k] - u_last
-        cost += s.r_dv * du[0] ** 2 + s.r_domega * du[1] ** 2
-        u_last = U[:, k]
-    opti.minimize(cost)
-    opti.subject_to(X[:, 0] == x0)
-    r_tip, r_end = tightened_radii(s, clearance)
-    half = s.tool_length_m / 2
-    for k in range(H):
-        opti.subject_to(X[:, k + 1] == step(X[:, k], U[:, k], s.dt_s))
-        x = X[:, k + 1]
-        n = ca.vertcat(-ca.sin(x[2]), ca.cos(x[2]))
-        for wall in walls:
-            wv = ca.DM(wall.reshape(-1))
-            left, right = x[0:2] + half * n, x[0:2] - half * n
-            for pt, r in ((x[0:2], r_tip), (left, r_end), (right, r_end)):
-                d2 = smooth_wall_distance_sq(pt, wv, s.smoothing_m)
-                opti.subject_to(ca.sqrt(d2 + 1e-10) >= r)
-            bar = ca.vertcat(left, right)
-            for end in (wv[0:2], wv[2:4]):  # wall ends kept off the crossbar
-                d2 = smooth_wall_distance_sq(end, bar, s.smoothing_m)
-                opti.subject_to(ca.sqrt(d2 + 1e-10) >= r_end)
-    opti.subject_to(opti.bounded(s.v_min_mps, U[0, :], s.v_max_mps))
-    opti.subject_to(opti.bounded(-s.omega_max_rps, U[1, :], s.omega_max_rps))
-    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes"})
-    return opti, X, U, x0, u_prev, ref
+@dataclasses.dataclass
+class Prepared:
+    """One recorded problem with what the baselines need (the refiner's cold inputs)."""
+
+    rec: RecordedProblem
+    x0: np.ndarray
+    u_prev: np.ndarray
+    ref: np.ndarray
+    r_tip: np.ndarray
+    r_end: np.ndarray
+    required: np.ndarray
+    guess_states: np.ndarray
+    guess_controls: np.ndarray
 
 
-def opti_solve(handles, start, u_prev, ref_states, guess) -> bool:
-    opti, X, U, x0, up, ref = handles
-    opti.set_value(x0, start)
-    opti.set_value(up, u_prev)
-    opti.set_value(ref, ref_states.T)
-    opti.set_initial(X, guess.T)
-    opti.set_initial(U, 0)
-    try:
-        opti.solve()
-        return True
-    except RuntimeError:
-        return False
+def prepare(rec: RecordedProblem) -> Prepared:
+    """The cold problem data as the refiner builds it (start as given, no free heading)."""
+    s = rec.settings
+    path = dedupe_path(rec.waypoints)
+    x0 = rec.start
+    if path.shape[0] == 1:
+        path = np.vstack([x0[:2], path])
+    c = s.clearance_m if rec.clearance_m is None else rec.clearance_m
+    d0 = min_clearance(x0[None], rec.walls, s.tool_length_m)
+    speed = reference_speed(path, x0, s)
+    ref = reference_states(path, x0, s.horizon, s.dt_s, speed, rec.reference)
+    refiner = MPCRefiner(s)
+    r_tip, r_end = stage_radii(refiner.problem, d0, c)
+    st, co = initial_guess(
+        x0, path, s.horizon, s.dt_s, speed, (s.v_min_mps, s.v_max_mps), s.omega_max_rps
+    )
+    st, co = hold_before_walls(st, co, rec.walls, s.tool_length_m, float(np.max(r_end)))
+    req = stage_requirements(d0, c, s.horizon)
+    return Prepared(rec, x0, rec.u_prev, ref, r_tip, r_end, req, st, co)
+
+
+class OptiBaseline:
+    """The refiner's NLP as a ``casadi.Opti`` problem, built once, solved cold (expand=True)."""
+
+    def __init__(self, s: MPCSettings, n_walls: int) -> None:
+        H = s.horizon
+        opti = ca.Opti()
+        X = opti.variable(NX, H + 1)
+        U = opti.variable(NU, H)
+        self.x0, self.u_prev = opti.parameter(NX), opti.parameter(NU)
+        self.ref = opti.parameter(NX, H)
+        self.walls = opti.parameter(4, n_walls)
+        self.r_tip, self.r_end = opti.parameter(H), opti.parameter(H)
+        cost = 0
+        u_last = self.u_prev
+        for k in range(H):
+            w = s.q_terminal if k == H - 1 else 1.0
+            cost += w * s.q_pos * ca.sumsqr(X[0:2, k + 1] - self.ref[0:2, k])
+            cost += w * s.q_theta * (2 * ca.sin((X[2, k + 1] - self.ref[2, k]) / 2)) ** 2
+            cost += s.r_v * U[0, k] ** 2 + s.r_omega * U[1, k] ** 2
+            du = U[:, k] - u_last
+            cost += s.r_dv * du[0] ** 2 + s.r_domega * du[1] ** 2
+            u_last = U[:, k]
+        opti.minimize(cost)
+        opti.subject_to(X[:, 0] == self.x0)
+        for k in range(H):
+            opti.subject_to(X[:, k + 1] == step(X[:, k], U[:, k], s.dt_s))
+            for j in range(n_walls):
+                m = wall_margins(X[:, k + 1], self.walls[:, j], self.r_tip[k], self.r_end[k], s)
+                if s.merge_wall_rows:
+                    opti.subject_to(soft_min(m, SOFT_MIN_M / G_SCALE_M) >= 0)
+                else:
+                    opti.subject_to(ca.vertcat(*m) >= 0)
+        opti.subject_to(opti.bounded(s.v_min_mps, U[0, :], s.v_max_mps))
+        opti.subject_to(opti.bounded(-s.omega_max_rps, U[1, :], s.omega_max_rps))
+        opti.solver("ipopt", {"expand": True, "print_time": False}, {"print_level": 0, "sb": "yes"})
+        self.opti, self.X, self.U = opti, X, U
+
+    def solve(self, p: Prepared) -> tuple[bool, np.ndarray]:
+        o = self.opti
+        o.set_value(self.x0, p.x0)
+        o.set_value(self.u_prev, p.u_prev)
+        o.set_value(self.ref, p.ref.T)
+        o.set_value(self.walls, p.rec.walls.reshape(-1, 4).T)
+        o.set_value(self.r_tip, p.r_tip)
+        o.set_value(self.r_end, p.r_end)
+        o.set_initial(self.X, p.guess_states.T)
+        o.set_initial(self.U, p.guess_controls.T)
+        try:
+            sol = o.solve()
+            return True, np.array(sol.value(self.X)).T
+        except RuntimeError:
+            return False, p.guess_states
+
+
+class NlpsolBaseline:
+    """The refiner's own NLP through ``nlpsol("ipopt")`` with ipopt's defaults, cold."""
+
+    def __init__(self, problem: MPCProblem) -> None:
+        self.problem = problem
+        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
+        self.solver = ca.nlpsol("bench_ipopt", "ipopt", problem.nlp, opts)
+
+    def solve(self, p: Prepared) -> tuple[bool, np.ndarray]:
+        prob = self.problem
+        lbw, ubw = prob.bounds(p.x0, p.u_prev)
+        sol = self.solver(
+            x0=prob.pack(p.guess_states, p.guess_controls, p.u_prev),
+            p=prob.pack_params(p.ref, p.rec.walls, p.r_tip, p.r_end),
+            lbx=lbw,
+            ubx=ubw,
+            lbg=prob.lbg,
+            ubg=prob.ubg,
+        )
+        ok = bool(self.solver.stats()["success"])
+        return ok, prob.unpack(np.array(sol["x"]).reshape(-1))[0]
+
+
+def percentiles(times: list[float]) -> tuple[float, float, float]:
+    t = np.array(times) * 1e3
+    return float(np.percentile(t, 50)), float(np.percentile(t, 95)), float(t.max())
+
+
+def run_refiner(problems: list[RecordedProblem], warm: bool) -> tuple[list[float], float]:
+    times, ok = [], 0
+    for seq in sequences(problems):
+        refiner = MPCRefiner(seq[0].settings)
+        refiner.warm_up(seq[0].walls.shape[0])
+        for rec in seq:
+            if not warm:
+                refiner.reset()
+            t = time.perf_counter()
+            out = refiner.refine(**replay_kwargs(rec))
+            times.append(time.perf_counter() - t)
+            ok += out.status == "optimal"
+    return times, ok / len(problems)
+
+
+def run_baseline(name: str, prepared: list[Prepared]) -> tuple[list[float], float]:
+    built: dict[tuple, OptiBaseline | NlpsolBaseline] = {}
+    times, ok = [], 0
+    for p in prepared:
+        s = p.rec.settings
+        key = (s, p.rec.walls.shape[0])
+        if key not in built:
+            if name == "opti":
+                built[key] = OptiBaseline(s, p.rec.walls.shape[0])
+            else:
+                built[key] = NlpsolBaseline(MPCRefiner(s).problem)
+        t = time.perf_counter()
+        success, states = built[key].solve(p)
+        times.append(time.perf_counter() - t)
+        clear = meets_profile(states, p.rec.walls, s.tool_length_m, p.required, CHECK_TOL_M)
+        ok += success and clear
+    return times, ok / len(prepared)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=30, help="receding-horizon steps")
-    ap.add_argument("--baseline-calls", type=int, default=5, help="Opti per-call solves")
+    ap.add_argument("--problems", type=Path, default=DEFAULT_PROBLEMS)
+    ap.add_argument("--limit", type=int, default=0, help="first N problems only (0: all)")
     args = ap.parse_args()
-    ws = default_workspace()
-    walls = ws.walls  # the two gate walls
-    path = np.array([[-0.12, 0.09], [0.02, 0.04], [0.2, 0.0], [0.226, 0.0]])
-    start = np.array([*path[0], math.atan2(path[1, 1] - path[0, 1], path[1, 0] - path[0, 0])])
-
-    rows = []
-    starts = []
-    for solver in ("sqpmethod", "ipopt"):
-        s = MPCSettings(solver=solver, fallback_solver=None, deadline_s=10.0)
-        t = time.perf_counter()
-        refiner = MPCRefiner(s)
-        refiner.warm_up()
-        build = time.perf_counter() - t
-        out = refiner.refine(path, start, walls, reference="path")
-        cold = out.solve_time_s
-        times, cpu, ok, cur = [], [], 0, out
-        for _ in range(args.steps):
-            if solver == "sqpmethod":
-                starts.append((cur.states[1].copy(), cur.controls[0].copy()))
-            c0 = time.process_time()
-            cur = refiner.refine(
-                path, cur.states[1], walls, reference="path", u_prev=cur.controls[0]
-            )
-            cpu.append(time.process_time() - c0)
-            times.append(cur.solve_time_s)
-            ok += cur.status == "optimal"
-        med_cpu = statistics.median(cpu)
-        rows.append((solver, build, cold, statistics.median(times), max(times), ok, med_cpu))
-
-    s = MPCSettings()
-    handles = build_opti(s, walls, s.clearance_m)
-    once, per_call, ok_once, ok_call = [], [], 0, 0
-    for st_, up in starts[: args.baseline_calls * 2]:
-        ref = reference_states(path, st_, s.horizon, s.dt_s, 0.9 * s.v_max_mps, "path")
-        guess = np.vstack([st_, ref])
-        t = time.perf_counter()
-        ok_once += opti_solve(handles, st_, up, ref, guess)
-        once.append(time.perf_counter() - t)
-    for st_, up in starts[: args.baseline_calls]:
-        ref = reference_states(path, st_, s.horizon, s.dt_s, 0.9 * s.v_max_mps, "path")
-        t = time.perf_counter()
-        ok_call += opti_solve(
-            build_opti(s, walls, s.clearance_m), st_, up, ref, np.vstack([st_, ref])
-        )
-        per_call.append(time.perf_counter() - t)
-    base_call = statistics.median(per_call)
-    base_cold = statistics.median(once)
-
-    print(f"MPC H={s.horizon}, dt={s.dt_s}s, {walls.shape[0]} gate walls, {args.steps} warm steps")
-    print(
-        f"{'variant':34s} {'build s':>8s} {'first ms':>9s} {'warm med ms':>12s} {'max ms':>8s} ok"
-    )
-    for solver, build, cold, med, mx, ok, _ in rows:
-        print(
-            f"{'MPCRefiner ' + solver:34s} {build:8.2f} {cold * 1e3:9.1f} {med * 1e3:12.2f} "
-            f"{mx * 1e3:8.1f} {ok}/{args.steps}"
-        )
-    for label, med, ok, n in (
-        ("Opti + ipopt, built once, cold", base_cold, ok_once, len(once)),
-        ("Opti + ipopt, built per call", base_call, ok_call, len(per_call)),
-    ):
-        print(f"{label:34s} {'':18s} {med * 1e3:12.2f} {'':8s} {ok}/{n}")
-    warm = rows[0][3]
-    print(f"warm sqpmethod median: {warm * 1e3:.2f} ms wall (target <= 5 ms)")
-    print(f"  same, process CPU time: {rows[0][6] * 1e3:.2f} ms (less sensitive to other jobs)")
-    print(f"  machine load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"ratio vs Opti built per call: {base_call / warm:.1f}x (target >= 10x)")
-    print(f"ratio vs Opti cold solve (built once): {base_cold / warm:.1f}x")
+    problems = load_problems(args.problems)
+    if args.limit:
+        problems = problems[: args.limit]
+    prepared = [prepare(p) for p in problems]
+    rows = [
+        ("refiner, warm (as in the loop)", *run_refiner(problems, warm=True)),
+        ("refiner, cold", *run_refiner(problems, warm=False)),
+        ("Opti + ipopt, expand=True, cold", *run_baseline("opti", prepared)),
+        ("nlpsol ipopt, cold", *run_baseline("nlpsol", prepared)),
+    ]
+    print(f"{len(problems)} recorded MPC problems from {args.problems.name}")
+    print(f"{'variant':34s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s} {'optimal':>8s}")
+    stats = {}
+    for label, times, share in rows:
+        p50, p95, mx = percentiles(times)
+        stats[label] = (p50, p95, mx)
+        print(f"{label:34s} {p50:8.1f} {p95:8.1f} {mx:8.1f} {share * 100:7.1f}%")
+    ours = stats[rows[0][0]]
+    for label, *_ in rows[1:]:
+        base = stats[label]
+        ratios = " / ".join(f"{b / o:.1f}x" for b, o in zip(base, ours, strict=True))
+        print(f"{label} / refiner warm (p50 / p95 / max): {ratios}")
+    print("targets: in-loop p95 <= 20 ms, max <= 100 ms, >= 95 % optimal, >= 10x a fair cold Opti")
+    print(f"machine load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":

@@ -91,7 +91,7 @@ def inactive_rows(
 
     Args:
         problem: the built NLP (row layout: stage 0 dynamics; stages 1..H-1 dynamics then
-            ``n_path`` wall rows, 5 per wall slot; stage H wall rows).
+            ``n_path`` wall rows, the same number per wall slot; stage H wall rows).
         start: (3,) start pose.
         walls: (k, 2, 2) the call's walls (slots beyond k are switched off anyway).
         r_end: (H,) the crossbar-end radius of states 1..H (the larger of the two radii).

@@ -49,6 +49,9 @@ NZ = NX + NU  # stage state z = [x, y, theta, v_prev, omega_prev]: the last inpu
 G_SCALE_M = 0.01  # wall constraints are in units of this length (1 cm), to be O(1)
 POINTS_PER_WALL = 5  # tooltip, two crossbar ends (to the wall), two wall ends (to the bar)
 DIST_EPS_M = 1e-5  # regularisation of sqrt in the distance; added to the margin
+SOFT_MIN_M = 5e-4
+"""Width of the soft minimum that merges a wall's five margins into one row (conservative by
+at most ``SOFT_MIN_M ln 5`` = 0.8 mm, and only where several margins are equally small)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,6 +165,44 @@ def tightened_radii(settings: MPCSettings, clearance: ca.SX | float) -> tuple:
     return r_tip, r_end
 
 
+def wall_margins(
+    x: ca.SX, wall: ca.SX, r_tip: ca.SX, r_end: ca.SX, settings: MPCSettings
+) -> list[ca.SX]:
+    """The five clearance margins of the tool at state ``x`` to ``wall`` (4,), in units of
+    ``G_SCALE_M``, each >= 0 when kept: tooltip and both crossbar ends to the wall, and both
+    wall ends to the crossbar (so no wall end pokes into the bar between the tooltip and an
+    end; with the three points this bounds the bar-to-wall segment distance)."""
+    half = settings.tool_length_m / 2
+    normal = ca.vertcat(-ca.sin(x[2]), ca.cos(x[2]))
+    left, right = x[0:2] + half * normal, x[0:2] - half * normal
+    bar = ca.vertcat(left, right)
+
+    def margin(d2: ca.SX, rad: ca.SX) -> ca.SX:
+        dist = ca.sqrt(d2 + DIST_EPS_M**2)  # smooth at d = 0, over-estimates by < eps
+        return (dist - rad) / G_SCALE_M
+
+    out = [
+        margin(smooth_wall_distance_sq(pt, wall, settings.smoothing_m), rad)
+        for pt, rad in ((x[0:2], r_tip), (left, r_end), (right, r_end))
+    ]
+    for end in (wall[0:2], wall[2:4]):
+        out.append(margin(smooth_wall_distance_sq(end, bar, settings.smoothing_m), r_end))
+    return out
+
+
+def soft_min(values: list[ca.SX], width: float) -> ca.SX:
+    """Smooth lower bound of ``min(values)``: ``-width ln sum exp(-v / width)``, which lies
+    in ``[min - width ln n, min]``, so ``soft_min >= 0`` implies every value >= 0 (shifted by
+    the exact minimum for numerical safety; the shift cancels in value and derivative)."""
+    lo = values[0]
+    for v in values[1:]:
+        lo = ca.fmin(lo, v)
+    total = 0
+    for v in values:
+        total += ca.exp(-(v - lo) / width)
+    return lo - width * ca.log(total)
+
+
 def step(x: ca.SX, u: ca.SX, dt: float) -> ca.SX:
     """Unicycle step with midpoint heading: the tooltip moves on a straight chord."""
     th_mid = x[2] + 0.5 * dt * u[1]
@@ -174,7 +215,6 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
     """Build the parametric NLP for ``settings`` (no solver yet; see ``planner.mpc.solver``)."""
     s = settings
     H, nw_slots = s.horizon, s.max_walls
-    half = s.tool_length_m / 2
 
     # --- variables: stage-ordered [z_0, u_0, z_1, u_1, ..., z_H] ------------------------
     Z = [ca.SX.sym(f"z{k}", NZ) for k in range(H + 1)]
@@ -210,31 +250,17 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
     f = ca.sumsqr(r)
 
     # --- dynamics and wall constraints, stage ordered: (dynamics_k, path_k) ----------------
-    def clear(d2: ca.SX, rad: ca.SX, active: ca.SX) -> ca.SX:
-        dist = ca.sqrt(d2 + DIST_EPS_M**2)  # smooth at d = 0, over-estimates by < eps
-        return active * (dist - rad) / G_SCALE_M
-
     def wall_terms(x: ca.SX, r_tip: ca.SX, r_end: ca.SX) -> list[ca.SX]:
-        normal = ca.vertcat(-ca.sin(x[2]), ca.cos(x[2]))
-        left, right = x[0:2] + half * normal, x[0:2] - half * normal
-        bar = ca.vertcat(left, right)
-        points = [(x[0:2], r_tip), (left, r_end), (right, r_end)]
         out = []
         for j in range(nw_slots):
-            wall = p_walls[4 * j : 4 * (j + 1)]
-            for pt, rad in points:
-                out.append(
-                    clear(smooth_wall_distance_sq(pt, wall, s.smoothing_m), rad, p_active[j])
-                )
-            # the wall's two ends kept off the crossbar, so no wall end pokes into the bar
-            # between the tooltip and a crossbar end (with the three points above this bounds
-            # the segment-to-segment distance of bar and wall)
-            for end in (wall[0:2], wall[2:4]):
-                d2 = smooth_wall_distance_sq(end, bar, s.smoothing_m)
-                out.append(clear(d2, r_end, p_active[j]))
+            margins = wall_margins(x, p_walls[4 * j : 4 * (j + 1)], r_tip, r_end, s)
+            if s.merge_wall_rows:
+                margins = [soft_min(margins, SOFT_MIN_M / G_SCALE_M)]
+            out += [p_active[j] * m for m in margins]
         return out
 
-    n_path = POINTS_PER_WALL * nw_slots
+    rows_per_wall = 1 if s.merge_wall_rows else POINTS_PER_WALL
+    n_path = rows_per_wall * nw_slots
     g_parts: list[ca.SX] = []
     lbg: list[float] = []
     ubg: list[float] = []

@@ -222,3 +222,15 @@ def min_clearance(states: np.ndarray, walls: np.ndarray, tool_length_m: float) -
         return float("inf")
     per_state, per_piece = clearance_tracks(states, walls, tool_length_m)
     return float(min(per_state.min(), per_piece.min(initial=np.inf)))
+
+
+def dynamics_residual(states: np.ndarray, controls: np.ndarray, dt_s: float) -> float:
+    """Largest deviation (m or rad) of ``states`` (H+1, 3) from the midpoint-heading unicycle
+    driven by ``controls`` (H, 2) from ``states[0]``, step by step (numpy, independent of the
+    CasADi model)."""
+    x, v, w = states[:-1], controls[:, 0], controls[:, 1]
+    mid = x[:, 2] + 0.5 * dt_s * w
+    pred = np.column_stack(
+        [x[:, 0] + dt_s * v * np.cos(mid), x[:, 1] + dt_s * v * np.sin(mid), x[:, 2] + dt_s * w]
+    )
+    return float(np.max(np.abs(pred - states[1:]))) if states.shape[0] > 1 else 0.0

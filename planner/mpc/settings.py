@@ -48,6 +48,10 @@ class MPCSettings:
         codegen: evaluate sqpmethod's NLP functions from C compiled with gcc, cached on disk
             (``planner.mpc.codegen``); the first use of a new problem shape compiles for a
             minute or so. ipopt/fatrop stay uncompiled.
+        tol_du: sqpmethod's stationarity tolerance (cost units per decision unit).
+        merge_wall_rows: one constraint row per wall and state (a soft minimum of its five
+            margins, ``planner.mpc.problem.soft_min``) instead of five: 5x fewer inequality
+            rows for the active-set QPs.
     """
 
     horizon: int = 50
@@ -72,6 +76,8 @@ class MPCSettings:
     max_iter: int = 25
     deadline_s: float = 1.0
     codegen: bool = False
+    merge_wall_rows: bool = True
+    tol_du: float = 1e-4
 
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
@@ -87,6 +93,7 @@ class MPCSettings:
             "tool_length_m",
             "smoothing_m",
             "deadline_s",
+            "tol_du",
         )
         for name in positive:
             v = getattr(self, name)

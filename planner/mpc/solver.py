@@ -113,7 +113,7 @@ def solver_options(name: str, problem: MPCProblem, callback: DeadlineCallback) -
             "print_iteration": False,
             "print_status": False,
             "max_iter": s.max_iter,
-            "tol_du": 1e-4,
+            "tol_du": s.tol_du,
         }
     if name == "ipopt":
         return {

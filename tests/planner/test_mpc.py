@@ -18,7 +18,7 @@ from shapely.geometry import LineString, Point
 
 from planner.errors import InvalidInput
 from planner.mpc import MPCRefiner, MPCSettings, shift_constraint_duals
-from planner.mpc.problem import NZ, tightened_radii
+from planner.mpc.problem import NZ, tightened_radii, wall_margins
 from planner.workspace import default_workspace
 
 WS = default_workspace()
@@ -118,16 +118,20 @@ def test_wall_end_on_the_crossbar_violates_the_constraints(refiner):
     wall_lines = [LineString(w) for w in WALLS]
     for pt in [tip, *ends]:
         assert min(Point(pt).distance(w) for w in wall_lines) > 0.015
-    H = prob.settings.horizon
+    s = prob.settings
+    r_tip, r_end = tightened_radii(s, 0.01)
+    x, wall = ca.SX.sym("x", 3), ca.SX.sym("wall", 4)
+    margins = ca.Function("m", [x, wall], [ca.vertcat(*wall_margins(x, wall, r_tip, r_end, s))])
+    m = np.array(margins(pose, WALLS[0].reshape(-1))).ravel()
+    assert np.all(m[:3] > 0)  # tooltip and both ends keep their distance
+    assert np.min(m[3:]) < 0  # the wall's end is too close to the bar
+    # and the NLP's (merged) row of that wall at state 1 is violated too
+    H = s.horizon
     w = prob.pack(np.tile(pose, (H + 1, 1)), np.zeros((H, 2)), np.zeros(2))
-    ref = np.tile(pose, (H, 1))
-    r_tip, r_end = tightened_radii(prob.settings, 0.01)
-    p = prob.pack_params(ref, WALLS, r_tip, r_end)
+    p = prob.pack_params(np.tile(pose, (H, 1)), WALLS, r_tip, r_end)
     g = np.array(ca.Function("g", [prob.nlp["x"], prob.nlp["p"]], [prob.nlp["g"]])(w, p)).ravel()
-    stage1 = g[2 * NZ : NZ + prob.g_per_stage]  # the wall terms of state 1
-    per_wall = stage1.reshape(prob.settings.max_walls, -1)
-    assert np.all(per_wall[0, :3] > 0)  # tooltip and both ends keep their distance
-    assert np.min(per_wall[0, 3:]) < 0  # the wall's end is too close to the bar
+    stage1 = g[2 * NZ : NZ + prob.g_per_stage].reshape(s.max_walls, -1)  # walls of state 1
+    assert np.min(stage1[0]) < 0
 
 
 @pytest.mark.parametrize(
