@@ -18,6 +18,7 @@ from shapely.geometry import LineString, Point
 
 from planner.errors import InvalidInput
 from planner.mpc import MPCRefiner, MPCSettings, shift_constraint_duals
+from planner.mpc.problem import NZ, tightened_radii, wall_margins
 from planner.workspace import default_workspace
 
 WS = default_workspace()
@@ -117,15 +118,20 @@ def test_wall_end_on_the_crossbar_violates_the_constraints(refiner):
     wall_lines = [LineString(w) for w in WALLS]
     for pt in [tip, *ends]:
         assert min(Point(pt).distance(w) for w in wall_lines) > 0.015
-    H = prob.settings.horizon
-    w = prob.pack(np.tile(pose, (H + 1, 1)), np.zeros((H, 2)))
-    ref = np.tile(pose, (H, 1))
-    p = prob.pack_params(pose, np.zeros(2), ref, WALLS, 0.01)
+    s = prob.settings
+    r_tip, r_end = tightened_radii(s, 0.01)
+    x, wall = ca.SX.sym("x", 3), ca.SX.sym("wall", 4)
+    margins = ca.Function("m", [x, wall], [ca.vertcat(*wall_margins(x, wall, r_tip, r_end, s))])
+    m = np.array(margins(pose, WALLS[0].reshape(-1))).ravel()
+    assert np.all(m[:3] > 0)  # tooltip and both ends keep their distance
+    assert np.min(m[3:]) < 0  # the wall's end is too close to the bar
+    # and the NLP's (merged) row of that wall at state 1 is violated too
+    H = s.horizon
+    w = prob.pack(np.tile(pose, (H + 1, 1)), np.zeros((H, 2)), np.zeros(2))
+    p = prob.pack_params(np.tile(pose, (H, 1)), WALLS, r_tip, r_end)
     g = np.array(ca.Function("g", [prob.nlp["x"], prob.nlp["p"]], [prob.nlp["g"]])(w, p)).ravel()
-    stage1 = g[6 + 3 : 6 + prob.g_per_stage]  # the wall terms of state 1
-    per_wall = stage1.reshape(prob.settings.max_walls, -1)
-    assert np.all(per_wall[0, :3] > 0)  # tooltip and both ends keep their distance
-    assert np.min(per_wall[0, 3:]) < 0  # the wall's end is too close to the bar
+    stage1 = g[2 * NZ : NZ + prob.g_per_stage].reshape(s.max_walls, -1)  # walls of state 1
+    assert np.min(stage1[0]) < 0
 
 
 @pytest.mark.parametrize(
@@ -235,15 +241,15 @@ def test_concurrent_calls_are_serialised(refiner):
 def test_dual_shift_moves_stages_forward(refiner):
     prob = refiner.problem
     H, gps = prob.settings.horizon, prob.g_per_stage
-    # label every multiplier with its stage; stage 0 = 6 entries, last stage = gps - 3
-    lam = np.concatenate([np.zeros(6), np.repeat(np.arange(1, H), gps), np.full(gps - 3, H)])
+    # label every multiplier with its stage; stage 0 = NZ dynamics, last stage = walls only
+    lam = np.concatenate([np.zeros(NZ), np.repeat(np.arange(1, H), gps), np.full(gps - NZ, H)])
     assert lam.shape[0] == prob.n_g
     shifted = shift_constraint_duals(prob, lam)
     assert shifted.shape == lam.shape
-    assert np.all(shifted[:3] == 1)  # dynamics of stage 0 <- stage 1
-    mid = shifted[6 : 6 + gps * (H - 1)].reshape(H - 1, gps)
+    assert np.all(shifted[:NZ] == 1)  # dynamics of stage 0 <- stage 1
+    mid = shifted[NZ : NZ + gps * (H - 1)].reshape(H - 1, gps)
     assert np.all(mid[:-1] == np.arange(2, H)[:, None])
-    assert np.all(mid[-1, 3:] == H)
+    assert np.all(mid[-1, NZ:] == H)
 
 
 def test_bad_input(refiner):
@@ -285,7 +291,7 @@ def test_bad_input(refiner):
 @pytest.mark.slow
 def test_codegen_matches_sx_and_is_cached(tmp_path, monkeypatch):
     """Compiles a small (H = 5) problem with gcc into a private cache, then loads it again."""
-    from planner.mpc_codegen import library_path
+    from planner.mpc.codegen import library_path
 
     monkeypatch.setenv("SHEEPDOG_CACHE", str(tmp_path))
     small = {"horizon": 5, "fallback_solver": None, "deadline_s": 60.0}
