@@ -126,6 +126,7 @@ def plan_motion(
     reference: str | None = None,
     clearance_m: float | None = None,
     gate_align_m: float = 0.05,
+    selected: int | None = None,
 ) -> MotionPlan:
     """Plan one herd or push move for ``group`` in ``workspace``.
 
@@ -144,9 +145,12 @@ def plan_motion(
         reference: MPC reference mode; None = ``"segment"`` for herd, ``"path"`` for push.
         clearance_m: wall clearance (None = the refiner's setting).
         gate_align_m: length of the push's final straight run along the gate direction.
+        selected: the candidate to follow (the task planner's ``trajectory_index``); None =
+            :func:`select_candidate`'s choice.
 
     Raises:
-        InvalidAction: an action other than herd or push, or a herd step beyond the path.
+        InvalidAction: an action other than herd or push, a herd step beyond the path, or
+            ``selected`` out of the candidates' range.
         InvalidInput, NoParticlesFound: bad group, gate inside the group, bad start, ...
     """
     if action not in ACTIONS:
@@ -162,7 +166,16 @@ def plan_motion(
     points = select_farthest_points(group, gate, ts, workspace.tool_length_m)
     tree = build_action_tree(points, gate)
     candidates = candidate_trajectories(tree)
-    selected = select_candidate(tree, group, gate, ts)
+    if selected is None:
+        selected = select_candidate(tree, group, gate, ts)
+    elif (
+        isinstance(selected, bool)
+        or not isinstance(selected, int)
+        or not (0 <= selected < len(candidates))
+    ):
+        raise InvalidAction(
+            f"selected must be a candidate index 0..{len(candidates) - 1}, got {selected!r}"
+        )
     chosen = candidates[selected]
     if action == "herd":
         if not isinstance(herd_step, int) or not 0 <= herd_step <= chosen.shape[0] - 2:

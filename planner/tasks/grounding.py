@@ -33,8 +33,12 @@ def grounding_text(graph: SceneGraph) -> str:
             lines.append(f"The {arm} arm holds its T-tool.")
         else:
             lines.append(f"The {arm} arm is empty; its T-tool is on the {arm} rack.")
-    box = "unknown" if graph.particles_in_box is None else str(graph.particles_in_box)
-    lines.append(f"Particles: {graph.particles_on_table} on the table, {box} in the box.")
+    lines.append(f"Particles seen on the table by the camera: {graph.particles_on_table}.")
+    if graph.seen_initial is not None:
+        lines.append(
+            f"Estimated delivered (an estimate: first observation saw {graph.seen_initial} "
+            f"on the table, minus those seen now): {graph.delivered_estimate}."
+        )
     groups = graph.groups
     if groups:
         lines.append(f"Particle groups on the table (largest first): {len(groups)}.")
@@ -49,12 +53,20 @@ def grounding_text(graph: SceneGraph) -> str:
             f"{grp.cohesiveness:.2f} (density {grp.density:.2f}, regularity "
             f"{grp.regularity:.2f}), {grp.side} side."
         )
-    starts = graph.trajectory_starts
-    if graph.trajectory_count:
-        gi = int(g.graph.get("trajectories_group", 0))
-        lines.append(f"Candidate trajectories for group {gi}: {graph.trajectory_count}.")
-        for j, start in enumerate(starts):
-            lines.append(f"- trajectory {j} starts at {_xy(start)} and ends at the gate.")
+    trajectories = graph.trajectories
+    if trajectories:
+        gi = graph.trajectories_group
+        lines.append(
+            f"Candidate trajectories (action tree) for group {gi}: {len(trajectories)}; "
+            "trajectory_index picks one for a herd or push of that group."
+        )
+        for t in trajectories:
+            via = " -> ".join(_xy(p) for p in t.points)
+            rule = " (the rule's choice: starts at the most outlying particle)"
+            lines.append(
+                f"- trajectory {t.index}{rule if t.rule_choice else ''}: {len(t.points)} "
+                f"waypoints {via} (gate), length {t.length_m:.3f} m."
+            )
     if s.checked_on_table is None:
         check = "no check since the last herd/push" if s.steps else "no check yet"
     else:

@@ -1,13 +1,17 @@
 """The scene knowledge graph (the paper's ODKG, after Lee et al. 2023) as a networkx graph.
 
 Nodes (``kind`` attribute): ``arm:<side>``, ``tool:<side>``, ``rack:<side>``, ``table``,
-``gate``, ``box``, ``particles:box`` (the set already in the box), ``group:<i>`` (particle
-groups on the table, largest first, with count, centroid, cohesion and distance to the gate)
-and ``trajectory:<j>`` (candidate trajectories, when given). Edges carry a ``relation``:
-``holds`` (arm -> tool), ``on`` (tool -> rack, rack/group -> table), ``near`` (group -> gate
-within ``near_m``; box -> gate), ``inside`` (particles:box -> box), ``toward`` (trajectory ->
+``gate``, ``box``, ``group:<i>`` (particle groups on the table, largest first, with count,
+centroid, cohesion and distance to the gate) and ``trajectory:<j>`` (the action tree's
+candidate trajectories of one group: waypoints, length, whether the paper's rule picks it).
+Edges carry a ``relation``: ``holds`` (arm -> tool), ``on`` (tool -> rack, rack/group ->
+table), ``near`` (group -> gate within ``near_m``; box -> gate), ``toward`` (trajectory ->
 gate), ``herds`` (trajectory -> group). The task state and the counts sit in
 ``graph.graph``. Everything is in the table frame, metres.
+
+Only what perception and the task state know goes in: the particles seen on the table, the
+first observation's count and the delivered estimate derived from them. The cell has no
+sensor in the box, so no true in-box count ever enters the graph (or a prompt).
 
 A new graph is built from each observation (:func:`observe`); :func:`to_json` /
 :func:`from_json` round-trip it, and :func:`planner.tasks.grounding.grounding_text` renders
@@ -26,10 +30,11 @@ import numpy as np
 from planner.errors import InvalidInput
 from planner.geometry import as_points
 from planner.tasks.actions import ARMS
+from planner.tasks.candidates import CandidateSet, path_length_m
 from planner.tasks.state import TaskState
 from planner.workspace import Workspace
 
-SCHEMA = "sheepdog-odkg/1"
+SCHEMA = "sheepdog-odkg/2"
 
 
 class CohesionLike(Protocol):
@@ -74,6 +79,21 @@ class GroupNode:
 
 
 @dataclass(frozen=True)
+class TrajectoryNode:
+    """A candidate trajectory as the graph records it (table frame, metres)."""
+
+    index: int
+    points: tuple[tuple[float, float], ...]
+    length_m: float
+    group_index: int
+    rule_choice: bool
+
+    @property
+    def start(self) -> tuple[float, float]:
+        return self.points[0]
+
+
+@dataclass(frozen=True)
 class SceneGraph:
     """One observation's knowledge graph; read it through the properties."""
 
@@ -111,11 +131,25 @@ class SceneGraph:
         )
 
     @property
-    def trajectory_starts(self) -> np.ndarray:
-        """Start points (k, 2) of the candidate trajectories (k may be 0)."""
+    def trajectories(self) -> tuple[TrajectoryNode, ...]:
+        """The candidate trajectories, by index (empty when none were given)."""
         nodes = [d for _, d in self.graph.nodes(data=True) if d.get("kind") == "trajectory"]
         nodes.sort(key=lambda d: d["index"])
-        return np.array([d["start"] for d in nodes], dtype=float).reshape(-1, 2)
+        return tuple(
+            TrajectoryNode(
+                index=int(d["index"]),
+                points=tuple((float(p[0]), float(p[1])) for p in d["points"]),
+                length_m=float(d["length_m"]),
+                group_index=int(d["group_index"]),
+                rule_choice=bool(d["rule_choice"]),
+            )
+            for d in nodes
+        )
+
+    @property
+    def trajectory_starts(self) -> np.ndarray:
+        """Start points (k, 2) of the candidate trajectories (k may be 0)."""
+        return np.array([t.start for t in self.trajectories], dtype=float).reshape(-1, 2)
 
     @property
     def trajectory_count(self) -> int | None:
@@ -123,12 +157,32 @@ class SceneGraph:
         return self.graph.graph.get("trajectories")
 
     @property
+    def trajectories_group(self) -> int | None:
+        """Index of the group the candidates serve, None when none were given."""
+        v = self.graph.graph.get("trajectories_group")
+        return None if v is None or self.trajectory_count is None else int(v)
+
+    @property
+    def rule_trajectory(self) -> int | None:
+        """Index of the candidate the paper's rule picks, None when not known."""
+        v = self.graph.graph.get("trajectories_rule_choice")
+        return None if v is None else int(v)
+
+    @property
     def particles_on_table(self) -> int:
+        """Particles perception counts on the table now."""
         return int(self.graph.graph["particles_on_table"])
 
     @property
-    def particles_in_box(self) -> int | None:
-        v = self.graph.graph.get("particles_in_box")
+    def seen_initial(self) -> int | None:
+        """What the first observation counted on the table."""
+        v = self.graph.graph.get("seen_initial")
+        return None if v is None else int(v)
+
+    @property
+    def delivered_estimate(self) -> int | None:
+        """``seen_initial - particles_on_table`` (>= 0): an estimate, not a measurement."""
+        v = self.graph.graph.get("delivered_estimate")
         return None if v is None else int(v)
 
     def relations(self, relation: str) -> list[tuple[str, str]]:
@@ -153,9 +207,9 @@ def observe(
     state: TaskState,
     *,
     on_table: int | None = None,
-    in_box: int | None = None,
-    candidates: Sequence[object] | None = None,
+    candidates: CandidateSet | Sequence[object] | None = None,
     candidates_group: int = 0,
+    rule_choice: int | None = None,
     near_m: float = 0.15,
 ) -> SceneGraph:
     """Build the knowledge graph of one observation.
@@ -164,10 +218,11 @@ def observe(
         scene: the observed scene in the table frame (``planner.scene.Scene`` or alike).
         workspace: the cell geometry (gate, table, box, tool length).
         state: the task state before this observation; its counts are updated.
-        on_table: particles on the table; defaults to the scene's particle count.
-        in_box: particles in the box, when known.
-        candidates: candidate trajectories (each (m, 2), metres, ending at the gate).
-        candidates_group: index of the group the candidates herd (default the main group).
+        on_table: particles perception counts on the table; defaults to the scene's count.
+        candidates: the candidate trajectories, a :class:`CandidateSet` (which names its group
+            and rule choice) or a sequence of (m, 2) trajectories ending at the gate.
+        candidates_group: with a plain sequence, the group the candidates herd.
+        rule_choice: with a plain sequence, the index the paper's rule picks (optional).
         near_m: a group is ``near`` the gate when its centroid is within this distance.
 
     Raises:
@@ -180,8 +235,7 @@ def observe(
     groups = list(scene.groups)
     scene_count = sum(int(g.particle_count) for g in groups)
     table_count = scene_count if on_table is None else _count("on_table", on_table)
-    box_count = None if in_box is None else _count("in_box", in_box)
-    state = state.observe(table_count, box_count)
+    state = state.observe(table_count)
     gate = workspace.gate
     g = nx.DiGraph()
     g.graph.update(
@@ -189,7 +243,8 @@ def observe(
         frame="table",
         task=state.to_dict(),
         particles_on_table=table_count,
-        particles_in_box=box_count,
+        seen_initial=state.seen_initial,
+        delivered_estimate=state.delivered_estimate,
         near_m=float(near_m),
         trajectories=None,
     )
@@ -204,8 +259,6 @@ def observe(
         "gate", kind="gate", position=gate.tolist(), opening_m=float(workspace.gate_opening_m)
     )
     g.add_node("box", kind="box", x_range=list(workspace.box_x), y_range=list(workspace.box_y))
-    g.add_node("particles:box", kind="particle_set", count=box_count)
-    g.add_edge("particles:box", "box", relation="inside")
     g.add_edge("box", "gate", relation="near")
     for arm in ARMS:
         holding = state.holds(arm)
@@ -240,30 +293,51 @@ def observe(
         if dist <= near_m:
             g.add_edge(node, "gate", relation="near")
     if candidates is not None:
-        if isinstance(candidates_group, bool) or not isinstance(candidates_group, int):
-            raise InvalidInput(f"candidates_group must be a group index, got {candidates_group!r}")
-        if groups and not 0 <= candidates_group < len(groups):
-            raise InvalidInput(
-                f"candidates_group must be in 0..{len(groups) - 1}, got {candidates_group}"
-            )
-        g.graph["trajectories"] = len(candidates)
-        g.graph["trajectories_group"] = candidates_group
-        for j, traj in enumerate(candidates):
-            pts = as_points(traj, f"candidate trajectory {j}", min_points=2)
-            node = f"trajectory:{j}"
-            g.add_node(
-                node,
-                kind="trajectory",
-                index=j,
-                start=pts[0].tolist(),
-                end=pts[-1].tolist(),
-                waypoints=int(pts.shape[0]),
-                length_m=float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1))),
-            )
-            g.add_edge(node, "gate", relation="toward")
-            if candidates_group < len(groups):
-                g.add_edge(node, f"group:{candidates_group}", relation="herds")
+        _add_candidates(g, candidates, candidates_group, rule_choice, len(groups))
     return SceneGraph(g)
+
+
+def _add_candidates(
+    g: nx.DiGraph,
+    candidates: CandidateSet | Sequence[object],
+    group: int,
+    rule_choice: int | None,
+    n_groups: int,
+) -> None:
+    if isinstance(candidates, CandidateSet):
+        group, rule_choice = candidates.group_index, candidates.rule_choice
+        trajectories: Sequence[object] = candidates.trajectories
+    else:
+        trajectories = candidates
+    if isinstance(group, bool) or not isinstance(group, int):
+        raise InvalidInput(f"candidates_group must be a group index, got {group!r}")
+    if n_groups and not 0 <= group < n_groups:
+        raise InvalidInput(f"candidates_group must be in 0..{n_groups - 1}, got {group}")
+    k = len(trajectories)
+    bad = isinstance(rule_choice, bool) or not isinstance(rule_choice, int)
+    if rule_choice is not None and (bad or not 0 <= rule_choice < k):
+        raise InvalidInput(f"rule_choice must be an index in 0..{k - 1}, got {rule_choice!r}")
+    g.graph["trajectories"] = k
+    g.graph["trajectories_group"] = group
+    g.graph["trajectories_rule_choice"] = rule_choice
+    for j, traj in enumerate(trajectories):
+        pts = as_points(traj, f"candidate trajectory {j}", min_points=2)
+        node = f"trajectory:{j}"
+        g.add_node(
+            node,
+            kind="trajectory",
+            index=j,
+            group_index=group,
+            points=pts.tolist(),
+            start=pts[0].tolist(),
+            end=pts[-1].tolist(),
+            waypoints=int(pts.shape[0]),
+            length_m=path_length_m(pts),
+            rule_choice=j == rule_choice,
+        )
+        g.add_edge(node, "gate", relation="toward")
+        if group < n_groups:
+            g.add_edge(node, f"group:{group}", relation="herds")
 
 
 def to_json(graph: SceneGraph) -> dict[str, Any]:

@@ -19,7 +19,7 @@ from planner.tasks.rules import RuleSettings
 from planner.tasks.state import TaskState
 from planner.workspace import default_workspace
 
-PROMPT_VERSION = "sheepdog-task/3"
+PROMPT_VERSION = "sheepdog-task/4"
 
 _SYSTEM = """\
 You are the high-level task planner of a dual-arm robot (two UR3 arms, each with a T-shaped \
@@ -46,8 +46,10 @@ farthest from the gate) first.
 Answer with exactly one JSON object and nothing else:
 {{"action": "grasp|herd|push|check|release|done", "arm": "left|right|null", \
 "group_index": integer or null, "trajectory_index": integer or null, "reason": "short text"}}
-group_index counts groups as listed (0 is the main group); trajectory_index picks one of the \
-listed candidate trajectories (null lets the motion planner choose)."""
+group_index counts groups as listed (0 is the main group). trajectory_index picks one of the \
+listed candidate trajectories, only for a herd or push of the group they serve (null takes the \
+rule's choice); prefer the rule's choice unless another start clearly serves the group better. \
+Particle counts come from the camera; the delivered count is an estimate."""
 
 
 @dataclass(frozen=True)
@@ -81,37 +83,65 @@ def _g(n: int, x: float, y: float, density: float, regularity: float) -> _Group:
     return _Group(n, (x, y), _Cohesion(density, regularity))
 
 
-_EXAMPLES: tuple[tuple[_Scene, TaskState, int, dict[str, Any]], ...] = (
+_HERD_CANDIDATES = (
+    ((-0.24, 0.10), (-0.06, 0.05), (0.07, 0.02), (0.20, 0.0)),
+    ((-0.20, -0.01), (-0.05, 0.01), (0.07, 0.0), (0.20, 0.0)),
+    ((-0.10, 0.14), (0.02, 0.07), (0.20, 0.0)),
+)
+"""Example candidates (the action tree's shape: farthest point -> centroids -> gate)."""
+
+_EXAMPLES: tuple[tuple[_Scene, TaskState, object, int | None, dict[str, Any]], ...] = (
     (
         _Scene((_g(120, -0.15, 0.06, 0.45, 0.69),)),
         TaskState(),
-        0,
+        None,
+        None,
         {"action": "grasp", "arm": "left", "reason": "no tool held; the group is on the left"},
     ),
     (
         _Scene((_g(120, -0.15, 0.06, 0.45, 0.69),)),
-        TaskState(holding=("left",), steps=1, last_action="grasp"),
+        TaskState(holding=("left",), steps=1, last_action="grasp", seen_initial=120),
+        _HERD_CANDIDATES,
         0,
-        {"action": "herd", "arm": "left", "group_index": 0, "reason": "far from the gate, loose"},
+        {
+            "action": "herd",
+            "arm": "left",
+            "group_index": 0,
+            "trajectory_index": 0,
+            "reason": "far from the gate and loose; start at the most outlying particle",
+        },
     ),
     (
         _Scene((_g(70, 0.02, 0.03, 0.70, 0.90), _g(12, -0.25, -0.18, 0.55, 0.80))),
-        TaskState(holding=("left", "right"), steps=6, last_action="herd", herds=4),
-        38,
+        TaskState(
+            holding=("left", "right"), steps=6, last_action="herd", herds=4, seen_initial=120
+        ),
+        None,
+        None,
         {"action": "herd", "arm": "right", "group_index": 1, "reason": "outlying group first"},
     ),
     (
         _Scene((_g(9, 0.12, -0.02, 0.66, 0.88),)),
-        TaskState(holding=("left",), steps=9, last_action="push", herds=7, pushes=1),
-        111,
+        TaskState(
+            holding=("left",), steps=9, last_action="push", herds=7, pushes=1, seen_initial=120
+        ),
+        None,
+        None,
         {"action": "check", "reason": "check the progress after a push"},
     ),
     (
         _Scene(()),
         TaskState(
-            holding=("left",), checked_on_table=0, steps=12, last_action="check", herds=8, pushes=2
+            holding=("left",),
+            checked_on_table=0,
+            steps=12,
+            last_action="check",
+            herds=8,
+            pushes=2,
+            seen_initial=120,
         ),
-        120,
+        None,
+        None,
         {"action": "release", "arm": "left", "reason": "the check counted no particle left"},
     ),
 )
@@ -121,9 +151,10 @@ def examples() -> list[tuple[SceneGraph, dict[str, Any]]]:
     """The few-shot examples as (knowledge graph, answer) pairs, in the default cell."""
     ws = default_workspace()
     pairs = []
-    for scene, state, in_box, answer in _EXAMPLES:
+    for scene, state, candidates, rule, answer in _EXAMPLES:
         full = {"arm": None, "group_index": None, "trajectory_index": None, **answer}
-        pairs.append((observe(scene, ws, state, in_box=in_box), full))
+        graph = observe(scene, ws, state, candidates=candidates, rule_choice=rule)  # type: ignore[arg-type]
+        pairs.append((graph, full))
     return pairs
 
 

@@ -18,7 +18,9 @@ release"):
    ties to the larger group: the rearmost group is herded up to the others, as
    ``planner.pipeline.plan_scene`` orders them), else the main group;
    ``herd`` it while it is far from the gate or loose (cohesiveness below the threshold),
-   ``push`` it when it is close and compact.
+   ``push`` it when it is close and compact; when the graph lists candidate trajectories
+   for that group, the decision names the one the paper's rule picks (the candidate starting
+   at the most outlying farthest point).
 """
 
 from __future__ import annotations
@@ -172,12 +174,14 @@ class RulePlanner:
         compact = target.cohesiveness >= opts.cohesion_threshold
         which = "main group" if target.index == 0 else f"outlying group {target.index}"
         stalled = near and state.herds_since_check >= opts.max_shaping_herds
+        trajectory = graph.rule_trajectory if graph.trajectories_group == target.index else None
         if near and (compact or stalled):
             how = "compact" if compact else f"still loose after {state.herds_since_check} herds"
             return Decision(
                 "push",
                 arm,
                 group_index=target.index,
+                trajectory_index=trajectory,
                 reason=f"{which} is near the gate and {how} "
                 f"({target.distance_to_gate_m:.2f} m, cohesiveness {target.cohesiveness:.2f})",
             )
@@ -186,6 +190,7 @@ class RulePlanner:
             "herd",
             arm,
             group_index=target.index,
+            trajectory_index=trajectory,
             reason=f"{which} is {why} ({target.distance_to_gate_m:.2f} m, "
             f"cohesiveness {target.cohesiveness:.2f})",
         )

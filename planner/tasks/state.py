@@ -46,7 +46,9 @@ class TaskState:
     Attributes:
         holding: arms that hold their tool, in ``ARMS`` order.
         particles_on_table: latest count on the table (observation or check), or None.
-        particles_in_box: latest count in the box, or None.
+        seen_initial: what the first observation counted on the table (perception), or None
+            before it; ``seen_initial - particles_on_table`` estimates what was delivered
+            (the cell has no sensor in the box, so the planner never knows the true count).
         checked_on_table: what the latest ``check`` counted on the table, or None when no
             check ran since the last herd/push (the count is then stale).
         herds: herd actions so far.
@@ -59,7 +61,7 @@ class TaskState:
 
     holding: tuple[str, ...] = ()
     particles_on_table: int | None = None
-    particles_in_box: int | None = None
+    seen_initial: int | None = None
     checked_on_table: int | None = None
     herds: int = 0
     pushes: int = 0
@@ -74,7 +76,7 @@ class TaskState:
         if bad or len(set(holding)) != len(holding):
             raise InvalidAction(f"holding must be distinct arms from {ARMS}, got {holding!r}")
         object.__setattr__(self, "holding", tuple(a for a in ARMS if a in holding))
-        for name in ("particles_on_table", "particles_in_box", "checked_on_table"):
+        for name in ("particles_on_table", "seen_initial", "checked_on_table"):
             _count(name, getattr(self, name))
         for name in ("herds", "pushes", "herds_since_check", "steps"):
             v = getattr(self, name)
@@ -89,15 +91,22 @@ class TaskState:
         """Whether ``arm`` holds its tool."""
         return arm in self.holding
 
-    def observe(self, on_table: int | None, in_box: int | None = None) -> TaskState:
-        """The state with the counts of a new observation (None keeps the previous count)."""
+    def observe(self, on_table: int | None) -> TaskState:
+        """The state with the count of a new observation (None keeps the previous count);
+        the first count becomes ``seen_initial``."""
         on_table = _count("on_table", on_table)
-        in_box = _count("in_box", in_box)
-        return replace(
-            self,
-            particles_on_table=self.particles_on_table if on_table is None else on_table,
-            particles_in_box=self.particles_in_box if in_box is None else in_box,
-        )
+        if on_table is None:
+            return self
+        initial = on_table if self.seen_initial is None else self.seen_initial
+        return replace(self, particles_on_table=on_table, seen_initial=initial)
+
+    @property
+    def delivered_estimate(self) -> int | None:
+        """Particles presumed delivered: ``seen_initial - particles_on_table`` (>= 0), an
+        estimate from the camera's counts, None before the first observation."""
+        if self.seen_initial is None or self.particles_on_table is None:
+            return None
+        return max(0, self.seen_initial - self.particles_on_table)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (lists for tuples)."""

@@ -74,8 +74,15 @@ def decision_violations(
             problems.append(f"group_index {gi} out of range: {n} groups (0..{n - 1})")
         k = graph.trajectory_count
         ti = decision.trajectory_index
-        if ti is not None and k is not None and ti >= k:
+        if ti is not None and not k:
+            problems.append(f"trajectory_index {ti} given but no candidate trajectory is listed")
+        elif ti is not None and k is not None and ti >= k:
             problems.append(f"trajectory_index {ti} out of range: {k} candidate trajectories")
+        elif ti is not None and graph.trajectories_group != gi:
+            problems.append(
+                f"trajectory_index {ti} given for group {gi}, but the candidates serve group "
+                f"{graph.trajectories_group}"
+            )
     return tuple(problems)
 
 

@@ -26,8 +26,8 @@ def test_graph_from_a_real_scene(workspace):
     a = hex_pile(6, (-0.25, 0.05), r)  # 36 particles, left side, far
     b = hex_pile(3, (0.10, -0.12), r)  # 9 particles, right side, near the gate
     scene = scene_from_particles(np.vstack([a, b]), r)
-    state = TaskState(holding=("left",))
-    g = observe(scene, workspace, state, in_box=55, candidates=[a[:2], b[:3]])
+    state = TaskState(holding=("left",), seen_initial=100)
+    g = observe(scene, workspace, state, candidates=[a[:2], b[:3]], rule_choice=1)
     groups = g.groups
     assert [x.particle_count for x in groups] == [36, 9]
     for grp, pts in zip(groups, (a, b), strict=True):
@@ -37,9 +37,10 @@ def test_graph_from_a_real_scene(workspace):
         assert grp.distance_to_gate_m == pytest.approx(expected)
         assert 0.0 <= grp.cohesiveness <= 1.0
     assert (groups[0].side, groups[1].side) == ("left", "right")
-    assert g.particles_on_table == 45 and g.particles_in_box == 55
+    assert g.particles_on_table == 45
+    assert g.seen_initial == 100 and g.delivered_estimate == 55  # 100 seen first, 45 now
     assert g.state.particles_on_table == 45
-    rel = {r: set(g.relations(r)) for r in ("holds", "on", "near", "inside", "toward")}
+    rel = {r: set(g.relations(r)) for r in ("holds", "on", "near", "herds", "toward")}
     assert ("arm:left", "tool:left") in rel["holds"]
     assert ("tool:right", "rack:right") in rel["on"]
     assert ("tool:left", "rack:left") not in rel["on"]
@@ -47,16 +48,19 @@ def test_graph_from_a_real_scene(workspace):
     near = groups[1].distance_to_gate_m <= 0.15
     assert (("group:1", "gate") in rel["near"]) == near
     assert ("group:0", "gate") not in rel["near"]
-    assert ("particles:box", "box") in rel["inside"]
     assert g.trajectory_count == 2
     np.testing.assert_allclose(g.trajectory_starts, [a[0], b[0]])
+    trajs = g.trajectories
+    np.testing.assert_allclose(trajs[1].points, b[:3])
+    assert trajs[0].length_m == pytest.approx(np.linalg.norm(a[1] - a[0]))
+    assert [t.rule_choice for t in trajs] == [False, True] and g.rule_trajectory == 1
+    assert rel["herds"] == {("trajectory:0", "group:0"), ("trajectory:1", "group:0")}
 
 
 def test_json_round_trip_keeps_everything(cell):
     g = cell.graph(
         [cell.group(30, (-0.1, 0.02), 0.4), cell.group(4, (0.0, -0.2), 0.2)],
-        TaskState(holding=("right",), herds=2, last_action="herd", steps=3),
-        in_box=10,
+        TaskState(holding=("right",), herds=2, last_action="herd", steps=3, seen_initial=44),
         candidates=[np.array([[-0.2, 0.0], [0.2, 0.0]])],
     )
     text = json.dumps(to_json(g))
@@ -73,7 +77,7 @@ def test_from_json_rejects_garbage():
     with pytest.raises(InvalidInput):
         from_json(
             {
-                "graph": {"schema": "sheepdog-odkg/1", "task": {"holding": ["x"]}},
+                "graph": {"schema": "sheepdog-odkg/2", "task": {"holding": ["x"]}},
                 "nodes": [],
                 "edges": [],
                 "directed": True,

@@ -118,7 +118,7 @@ def test_scripted_episode_ends_done(cell):
     state, rules, trace = TaskState(), RulePlanner(), []
     for _ in range(30):
         groups = [cell.group(on_table, centre, coh)] if on_table else []
-        graph = cell.graph(groups, state, in_box=100 - on_table)
+        graph = cell.graph(groups, state)
         d = rules.decide(graph)
         assert decision_violations(d, graph) == ()
         trace.append(d.action)
