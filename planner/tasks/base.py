@@ -56,6 +56,8 @@ class Decision:
         reason: a short human-readable justification (truncated to 500 characters).
         source: who decided: ``"rules"``, ``"llm"``, ``"fallback"`` (rules after an LLM
             failure), ``"replay"`` or ``"vlm"``.
+        trajectory_source: who chose ``trajectory_index`` (one of ``SOURCES``; the VLM's
+            start choice sets ``"vlm"``), None when no index is set.
     """
 
     action: str
@@ -64,6 +66,7 @@ class Decision:
     trajectory_index: int | None = None
     reason: str = ""
     source: str = "rules"
+    trajectory_source: str | None = None
 
     def __post_init__(self) -> None:
         if self.action not in DECISION_KINDS:
@@ -79,6 +82,14 @@ class Decision:
         object.__setattr__(self, "reason", self.reason[:MAX_REASON_CHARS])
         if self.source not in SOURCES:
             raise InvalidAction(f"source must be one of {SOURCES}, got {self.source!r}")
+        ts = self.trajectory_source
+        if self.trajectory_index is None:
+            ts = None
+        elif ts is None:
+            ts = self.source
+        if ts is not None and ts not in SOURCES:
+            raise InvalidAction(f"trajectory_source must be one of {SOURCES}, got {ts!r}")
+        object.__setattr__(self, "trajectory_source", ts)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict with every field."""
@@ -89,6 +100,7 @@ class Decision:
             "trajectory_index": self.trajectory_index,
             "reason": self.reason,
             "source": self.source,
+            "trajectory_source": self.trajectory_source,
         }
 
     @classmethod

@@ -15,6 +15,7 @@ from dataclasses import replace
 
 from planner.tasks.base import Decision, TaskPlanner
 from planner.tasks.chat import LLMSettings
+from planner.tasks.deadline import StepDeadline
 from planner.tasks.exchange import ask_validated
 from planner.tasks.knowledge_graph import SceneGraph
 from planner.tasks.prompt import PROMPT_VERSION, build_messages
@@ -36,6 +37,8 @@ class LLMPlanner:
         recorder: record/replay of responses (off by default).
         fallback: planner used when the model fails; the rules by default.
         sleep: pause function for the retry backoff (injectable for tests).
+        deadline: the per-step deadline shared with the VLM (started by the caller, e.g.
+            :class:`planner.tasks.session.TaskSession`); None = per-request timeouts only.
     """
 
     def __init__(
@@ -47,8 +50,10 @@ class LLMPlanner:
         recorder: Recorder | None = None,
         fallback: TaskPlanner | None = None,
         sleep: Callable[[float], None] = time.sleep,
+        deadline: StepDeadline | None = None,
     ) -> None:
         self.settings = settings
+        self.deadline = deadline
         self.rules = rules or RuleSettings()
         self.policy = policy or TaskPolicy()
         self.recorder = recorder or Recorder()
@@ -76,11 +81,13 @@ class LLMPlanner:
             kind="task",
             prompt_version=PROMPT_VERSION,
             sleep=self._sleep,
+            deadline=self.deadline,
         )
         if decision is not None:
             log.info("LLM decision: %s", decision.to_dict())
             return decision
         fb = self.fallback.decide(graph)
+        self.recorder.note_fallback("task", str(failure))
         decision = replace(fb, source="fallback", reason=f"{fb.reason} [LLM failed: {failure}]")
         log.warning("LLM fallback decision: %s", decision.to_dict())
         return decision

@@ -36,6 +36,9 @@ class VisionSettings:
         sensitive_min_area_fraction: smallest blob of the sensitive pass, as a fraction of
             one particle's area (0.25 in the first pass).
         vlm_below: ask the VLM (when configured) when the count is <= this many.
+        vlm_pick_below: let the VLM choose the starting candidate trajectory (the paper's
+            "as the particle ensemble becomes smaller") when the particles seen on the table
+            are <= this many.
         vlm_policy: ``"max"`` keeps the larger of the image and VLM counts (never releases
             early on a missed straggler); ``"trust"`` takes the VLM's count.
         table_margin_m: with a homography, only centres this far inside the table count.
@@ -47,11 +50,12 @@ class VisionSettings:
     sensitive_value_min: float = 0.08
     sensitive_min_area_fraction: float = 0.1
     vlm_below: int = 10
+    vlm_pick_below: int = 20
     vlm_policy: str = "max"
     table_margin_m: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("sensitive_below", "vlm_below"):
+        for name in ("sensitive_below", "vlm_below", "vlm_pick_below"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise InvalidInput(f"{name} must be an integer >= 0, got {v!r}")

@@ -22,6 +22,7 @@ import numpy as np
 from planner.errors import InvalidInput
 from planner.geometry import as_points
 from planner.tasks.chat import LLMSettings
+from planner.tasks.deadline import StepDeadline
 from planner.tasks.errors import InvalidReplyError
 from planner.tasks.exchange import ask_validated
 from planner.tasks.recorder import Recorder
@@ -103,8 +104,10 @@ class VLMBackend:
 
     Args:
         settings: endpoint settings (the model must accept ``image_url`` content parts).
-        recorder: record/replay of responses.
+        recorder: record/replay of responses (and the count of fallbacks).
         sleep: pause function for the retry backoff.
+        deadline: the per-step deadline shared with the task planner (None: per-request
+            timeouts only).
     """
 
     def __init__(
@@ -112,10 +115,12 @@ class VLMBackend:
         settings: LLMSettings,
         recorder: Recorder | None = None,
         sleep: Callable[[float], None] = time.sleep,
+        deadline: StepDeadline | None = None,
     ) -> None:
         self.settings = settings
         self.recorder = recorder or Recorder()
         self._sleep = sleep
+        self.deadline = deadline
 
     def _ask(
         self, text: str, image_rgb: np.ndarray, parse: Callable[[str], int], kind: str
@@ -130,8 +135,10 @@ class VLMBackend:
             kind=kind,
             prompt_version=VLM_PROMPT_VERSION,
             sleep=self._sleep,
+            deadline=self.deadline,
         )
         if value is None:
+            self.recorder.note_fallback(kind, str(failure))
             log.warning("%s failed, falling back: %s", kind, failure)
         else:
             log.info("%s answer: %s", kind, value)

@@ -165,8 +165,13 @@ def test_record_then_replay_reproduces_decisions(fake_chat, cell, tmp_path):
     )
     first = [recorded.decide(g) for g in graphs]
     assert [d.source for d in first] == ["llm", "fallback", "fallback"]
-    lines = [json.loads(x) for x in path.read_text().splitlines()]
+    every = [json.loads(x) for x in path.read_text().splitlines()]
+    lines = [x for x in every if "event" not in x]
     assert len(lines) == 3 and "error" in lines[2] and lines[0]["prompt_version"] == PROMPT_VERSION
+    assert [x["kind"] for x in every if x.get("event") == "fallback"] == ["task", "task"]
+    assert [x["seq"] for x in every] == list(range(1, 6))
+    assert all(x["latency_s"] >= 0 and x["request"][-1]["role"] == "user" for x in lines)
+    assert recorded.recorder.summary()["fallbacks"] == 2
     assert all(KEY not in x for x in path.read_text().splitlines())
 
     n_requests = len(fake_chat.requests)
@@ -176,6 +181,7 @@ def test_record_then_replay_reproduces_decisions(fake_chat, cell, tmp_path):
     again = [replayed.decide(g) for g in graphs]
     assert len(fake_chat.requests) == n_requests  # no model contacted
     assert [d.source for d in again] == ["replay", "fallback", "fallback"]
+    assert replayed.recorder.summary()["fallbacks"] == 2
     for a, b in zip(first, again, strict=True):
         assert (a.action, a.arm, a.group_index, a.trajectory_index) == (
             b.action,
