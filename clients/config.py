@@ -149,6 +149,65 @@ class TwinConfig:
 
 
 @dataclass(frozen=True)
+class TaskPlannerConfig:
+    """The ``[task_planner]`` table: which task planner and which models (no API keys here:
+    they come from ``SHEEPDOG_LLM_API_KEY`` / ``SHEEPDOG_VLM_API_KEY`` / ``OPENAI_API_KEY``).
+
+    Attributes:
+        planner: ``"rules"`` or ``"llm"``.
+        llm_url, llm_model: the LLM's OpenAI-compatible base URL and model ("" = from the
+            environment, ``SHEEPDOG_LLM_URL`` / ``SHEEPDOG_LLM_MODEL``).
+        vlm_url, vlm_model: the VLM's (straggler check and start choice); "" = from the
+            environment, or no VLM.
+        step_deadline_s: budget of all model calls of one step, seconds.
+        record: JSONL file of every model exchange ("" = none).
+    """
+
+    planner: str = "rules"
+    llm_url: str = ""
+    llm_model: str = ""
+    vlm_url: str = ""
+    vlm_model: str = ""
+    step_deadline_s: float = 12.0
+    record: str = ""
+
+    def options(self) -> dict[str, Any]:
+        """The options of ``planner.tasks.options.task_settings_from`` (empty ones dropped)."""
+        pairs = (
+            ("llm_url", self.llm_url),
+            ("llm_model", self.llm_model),
+            ("vlm_url", self.vlm_url),
+            ("vlm_model", self.vlm_model),
+            ("record", self.record),
+        )
+        return {k: v for k, v in pairs if v} | {"step_deadline_s": self.step_deadline_s}
+
+
+def _task_planner(r: Reader) -> TaskPlannerConfig:
+    for secret in ("api_key", "llm_api_key", "vlm_api_key"):
+        if secret in r.keys():  # noqa: SIM118 (Reader is not a dict)
+            raise ConfigError(
+                r.key(secret), "API keys come from the environment only (SHEEPDOG_LLM_API_KEY)"
+            )
+    urls = {}
+    for name in ("llm_url", "vlm_url"):
+        url = r.string(name, default="")
+        if url and not url.startswith(("http://", "https://")):
+            raise ConfigError(r.key(name), f"must be an http(s):// URL, got {url!r}")
+        urls[name] = url
+    cfg = TaskPlannerConfig(
+        planner=r.choice("planner", ("rules", "llm"), default="rules"),
+        llm_model=r.string("llm_model", default=""),
+        vlm_model=r.string("vlm_model", default=""),
+        step_deadline_s=r.number("step_deadline_s", 0.1, 600.0, default=12.0),
+        record=r.string("record", default=""),
+        **urls,
+    )
+    r.done()
+    return cfg
+
+
+@dataclass(frozen=True)
 class CellConfig:
     """The whole robot cell (see ``clients/cell.example.toml``)."""
 
@@ -161,6 +220,7 @@ class CellConfig:
     camera: CameraConfig
     twin: TwinConfig
     workspace: Workspace
+    task_planner: TaskPlannerConfig = TaskPlannerConfig()
 
 
 def _arm(r: Reader, name: str) -> ArmConfig:
@@ -299,8 +359,11 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
     w.done()
 
     workspace = workspace_table(root.table("workspace", optional=True))
+    task_planner = _task_planner(root.table("task_planner", optional=True))
     root.done()
-    return CellConfig(arms, tool, motion, safety, envelope, service, camera, twin, workspace)
+    return CellConfig(
+        arms, tool, motion, safety, envelope, service, camera, twin, workspace, task_planner
+    )
 
 
 def load_config(path: str | Path) -> CellConfig:

@@ -120,12 +120,23 @@ class CellGeometry(BaseModel):
     start: Pose | None = Field(default=None, description="tool pose [x, y, theta]")
 
 
+TaskPlannerName = Literal["rules", "llm"]
+_PLANNER_FIELD = Field(
+    default="rules",
+    description='task planner: "rules", or "llm" (the model the server is configured with)',
+)
+
+
 class PlanRequest(CellGeometry, ParticlesScene):
     """JSON form of ``POST /v1/plan`` (the multipart form carries ``image`` instead)."""
+
+    planner: TaskPlannerName = _PLANNER_FIELD
 
 
 class PlanImageOptions(CellGeometry, ImageOptions):
     """Form fields allowed next to a multipart ``image`` on ``/v1/plan``."""
+
+    planner: TaskPlannerName = _PLANNER_FIELD
 
 
 class RefineRequest(BaseModel):
@@ -222,6 +233,11 @@ class PlanResponse(BaseModel):
     candidates: list[list[Pair]]
     selected: int | None
     refined: RefinedOut
+    decided_by: Literal["rules", "llm", "fallback"] = Field(
+        default="rules",
+        description="who chose the action: the rules, the LLM, or the rules "
+        "after the LLM failed or ran out of time",
+    )
 
 
 class EvaluationCreated(BaseModel):

@@ -44,6 +44,15 @@ class ServiceSettings(BaseSettings):
             ``$XDG_STATE_HOME/sheepdog/evaluations.sqlite``).
         evaluation_workers: worker processes of the evaluation engine.
         evaluation_task: ``module:function`` of the rollout each evaluation task runs.
+        llm_url: OpenAI-compatible base URL of the LLM task planner ``/v1/plan`` uses when a
+            request asks for ``"planner": "llm"`` (None: such requests answer 422). Only the
+            server's settings name endpoints; a request never carries a URL.
+        llm_model: the LLM's model name.
+        llm_api_key: its bearer token (``SHEEPDOG_LLM_API_KEY``; never logged).
+        llm_timeout_s: per-request timeout of the LLM; one plan's LLM calls also stay within
+            ``solve_deadline_s``.
+        vlm_url, vlm_model, vlm_api_key: the VLM (start choice among the candidates for an
+            image request with few particles left); None: no VLM.
     """
 
     model_config = SettingsConfigDict(env_prefix="SHEEPDOG_", frozen=True, extra="ignore")
@@ -68,6 +77,22 @@ class ServiceSettings(BaseSettings):
     evaluations_db: str | None = None
     evaluation_workers: int = Field(default=1, ge=1, le=64)
     evaluation_task: str = "twin.rollout:run_episode"
+    llm_url: str | None = None
+    llm_model: str = "gpt-4o"
+    llm_api_key: SecretStr | None = None
+    llm_timeout_s: float = Field(default=8.0, gt=0.0, le=600.0)
+    vlm_url: str | None = None
+    vlm_model: str = "gpt-4o"
+    vlm_api_key: SecretStr | None = None
+
+    @field_validator("llm_url", "vlm_url")
+    @classmethod
+    def _http_url(cls, v: str | None) -> str | None:
+        if v is not None and not v:
+            return None
+        if v is not None and not v.startswith(("http://", "https://")):
+            raise ValueError(f"must be an http(s):// URL, got {v!r}")
+        return v
 
     @field_validator("api_key")
     @classmethod

@@ -86,21 +86,28 @@ class LLMSettings:
         *,
         base_url: str | None = None,
         model: str | None = None,
+        prefix: str = "SHEEPDOG_LLM",
         **overrides: Any,
     ) -> LLMSettings:
         """Settings with the key (and, unless given, URL and model) from the environment.
 
-        Reads ``SHEEPDOG_LLM_URL``, ``SHEEPDOG_LLM_MODEL`` and ``SHEEPDOG_LLM_API_KEY`` (or
-        ``OPENAI_API_KEY``), so the key never appears on a command line.
+        Reads ``<prefix>_URL``, ``<prefix>_MODEL`` and ``<prefix>_API_KEY`` (then
+        ``SHEEPDOG_LLM_API_KEY``, then ``OPENAI_API_KEY``), so the key never appears on a
+        command line; ``prefix="SHEEPDOG_VLM"`` configures the VLM.
 
         Raises:
             InvalidInput: no base URL anywhere, or an invalid value.
         """
-        url = base_url or environ.get("SHEEPDOG_LLM_URL")
+        url = base_url or environ.get(f"{prefix}_URL")
         if not url:
-            raise InvalidInput("no LLM base URL: pass one or set SHEEPDOG_LLM_URL")
-        key = environ.get("SHEEPDOG_LLM_API_KEY") or environ.get("OPENAI_API_KEY") or ""
-        name = model or environ.get("SHEEPDOG_LLM_MODEL") or "gpt-4o"
+            raise InvalidInput(f"no base URL: pass one or set {prefix}_URL")
+        key = (
+            environ.get(f"{prefix}_API_KEY")
+            or environ.get("SHEEPDOG_LLM_API_KEY")
+            or environ.get("OPENAI_API_KEY")
+            or ""
+        )
+        name = model or environ.get(f"{prefix}_MODEL") or "gpt-4o"
         return cls(base_url=url, model=name, api_key=key, **overrides)
 
     @property

@@ -1,7 +1,10 @@
 """``sheepdog demo``: one closed-loop episode in the twin (no GUI) with its report.
 
-Writes ``DIR/report.json``, ``DIR/summary.png`` and ``DIR/episode.gif``; exits 0 when every
-particle ended in the box, 1 when not, 2 on bad arguments.
+Writes ``DIR/report.json``, ``DIR/summary.png`` and ``DIR/episode.gif``; with an LLM or a
+VLM also ``DIR/exchanges.jsonl`` (every model request and response; ``--replay`` re-runs
+the episode offline from such a file with the same decisions). Exits 0 when every particle
+ended in the box, 1 when not, 2 on bad arguments. API keys come from the environment only
+(``SHEEPDOG_LLM_API_KEY``, ``SHEEPDOG_VLM_API_KEY`` or ``OPENAI_API_KEY``).
 """
 
 from __future__ import annotations
@@ -39,8 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-actions", type=int, default=80)
     p.add_argument("--ground-truth", action="store_true", help="plan on the true state")
     p.add_argument("--planner", choices=("rules", "llm"), default="rules")
-    p.add_argument("--llm-url", default=None, help="OpenAI-compatible base URL (--planner llm)")
-    p.add_argument("--llm-model", default=None)
+    add_model_flags(p)
     p.add_argument("--no-video", action="store_true", help="skip the GIF")
     p.set_defaults(run=run)
 
@@ -57,9 +59,8 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--layout must be one of {', '.join(LAYOUTS)}, got {args.layout!r}")
     if args.max_actions < 1:
         raise CommandError(f"--max-actions must be >= 1, got {args.max_actions}")
-    task_settings = None
-    if args.planner == "llm":
-        task_settings = _llm_settings(args)
+    args.out.mkdir(parents=True, exist_ok=True)
+    task_settings = task_settings_from_args(args, default_record=args.out / "exchanges.jsonl")
     config = EpisodeConfig(
         seed=args.seed,
         strategy=args.strategy,
@@ -94,22 +95,74 @@ def run(args: argparse.Namespace) -> int:
     return 0 if row["success"] else 1
 
 
-def _llm_settings(args: argparse.Namespace) -> object:
-    """Task planner settings for ``--planner llm`` (the API key from the environment:
-    ``SHEEPDOG_LLM_API_KEY`` or ``OPENAI_API_KEY``, never the command line)."""
+def add_model_flags(p: argparse.ArgumentParser) -> None:
+    """The LLM/VLM flags shared by ``demo`` and ``eval``."""
+    p.add_argument(
+        "--llm-url",
+        default=None,
+        help="OpenAI-compatible base URL (--planner llm; or SHEEPDOG_LLM_URL)",
+    )
+    p.add_argument("--llm-model", default=None, help="LLM model name (or SHEEPDOG_LLM_MODEL)")
+    p.add_argument(
+        "--vlm-url",
+        default=None,
+        help="OpenAI-compatible base URL of a VLM: straggler check and start choice "
+        "(or SHEEPDOG_VLM_URL)",
+    )
+    p.add_argument("--vlm-model", default=None, help="VLM model name (or SHEEPDOG_VLM_MODEL)")
+    p.add_argument(
+        "--step-deadline",
+        type=float,
+        default=None,
+        metavar="S",
+        help="budget of all model calls of one step, seconds (default 12)",
+    )
+    p.add_argument("--record", type=Path, default=None, metavar="FILE", help="JSONL of exchanges")
+    p.add_argument(
+        "--replay",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="re-run offline from a recorded JSONL (no model contacted)",
+    )
+
+
+def model_options(args: argparse.Namespace) -> dict[str, object]:
+    """The task-planner options the model flags set (``planner.tasks.options``)."""
+    pairs = (
+        ("llm_url", args.llm_url),
+        ("llm_model", args.llm_model),
+        ("vlm_url", args.vlm_url),
+        ("vlm_model", args.vlm_model),
+        ("step_deadline_s", args.step_deadline),
+        ("record", None if args.record is None else str(args.record)),
+        ("replay", None if args.replay is None else str(args.replay)),
+    )
+    return {k: v for k, v in pairs if v is not None}
+
+
+def task_settings_from_args(args: argparse.Namespace, default_record: Path | None) -> object:
+    """Task planner settings from the flags and the environment; with an LLM or a VLM and
+    neither ``--record`` nor ``--replay``, the exchanges go to ``default_record``."""
     import os
 
     from planner.errors import PlannerError
-    from planner.tasks.chat import LLMSettings
-    from planner.tasks.factory import TaskPlannerSettings
+    from planner.tasks.options import task_settings_from
 
-    if not args.llm_url and "SHEEPDOG_LLM_URL" not in os.environ:
-        raise CommandError("--planner llm needs --llm-url (or SHEEPDOG_LLM_URL)")
+    options = model_options(args)
+    if args.replay is not None and not args.replay.is_file():
+        raise CommandError(f"--replay: no such file {args.replay}")
     try:
-        llm = LLMSettings.from_environ(os.environ, base_url=args.llm_url, model=args.llm_model)
+        settings = task_settings_from(args.planner, options, os.environ)
+        uses_model = settings.llm is not None or settings.vlm is not None
+        if uses_model and "record" not in options and "replay" not in options and default_record:
+            options["record"] = str(default_record)
+            settings = task_settings_from(args.planner, options, os.environ)
+        if "record" in options and default_record is not None:  # one episode: a fresh file
+            Path(str(options["record"])).unlink(missing_ok=True)
     except PlannerError as exc:
         raise CommandError(str(exc)) from None
-    return TaskPlannerSettings(llm=llm)
+    return settings
 
 
 def _fmt(v: float | None) -> str:

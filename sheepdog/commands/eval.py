@@ -6,6 +6,11 @@ The jobs live in a SQLite store next to the output (``--store``); ``--job-id`` n
 so running the same command again after an interruption resumes it instead of starting over.
 Exit 0 when every rollout finished, 1 when some failed (or the job was cancelled), 2 on bad
 arguments.
+
+``--planner llm`` / ``--llm-url`` / ``--vlm-url`` ... (or the same names as ``--param``) reach
+every rollout as parameters; with a model, every exchange is appended to ``--record`` (default
+FILE with suffix ``.exchanges.jsonl``) and ``--replay FILE`` re-runs the rollouts offline.
+API keys come from the environment of the workers only.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import sys
 from pathlib import Path
 
 from sheepdog.commands import CommandError, particle_range, positive_int, seed_range
+from sheepdog.commands.demo import add_model_flags, model_options
 from twin.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 
 
@@ -88,6 +94,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="rollout function (default twin.rollout:run_episode)",
     )
     p.add_argument("--lease-s", type=float, default=60.0, help="task lease in seconds")
+    p.add_argument("--planner", choices=("rules", "llm"), default=None, help="task planner")
+    add_model_flags(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
@@ -101,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
     params = dict(args.param)
     if len(params) != len(args.param):
         raise CommandError("each --param NAME may be given once")
+    params.update(_model_params(args, params))
     store = args.store or args.out.with_suffix(".sqlite")
     try:
         spec = JobSpec(
@@ -140,6 +149,36 @@ def run(args: argparse.Namespace) -> int:
         f"{status.failed} failed; wrote {', '.join(str(p) for p in written)}"
     )
     return 0 if status.status == "completed" else 1
+
+
+def _model_params(args: argparse.Namespace, params: dict[str, list]) -> dict[str, list]:
+    """The model flags as single-valued params, validated here (exit 2, not failed rollouts);
+    with a model and no record/replay file, ``record`` is FILE.exchanges.jsonl."""
+    import os
+
+    from planner.errors import PlannerError
+    from planner.tasks.options import split_task_options, task_settings_from
+
+    extra: dict[str, list] = {k: [v] for k, v in model_options(args).items()}
+    if args.planner is not None:
+        extra["planner"] = [args.planner]
+    clash = sorted(set(extra) & set(params))
+    if clash:
+        raise CommandError(f"{clash[0]} is given both as a flag and as --param")
+    merged = {**params, **extra}
+    if args.replay is not None and not args.replay.is_file():
+        raise CommandError(f"--replay: no such file {args.replay}")
+    for planner in merged.get("planner", ["rules"]):
+        task, _ = split_task_options({k: v[0] for k, v in merged.items() if len(v) == 1})
+        try:
+            settings = task_settings_from(str(planner), task, os.environ)
+        except PlannerError as exc:
+            raise CommandError(str(exc)) from None
+        uses_model = settings.llm is not None or settings.vlm is not None
+        if uses_model and "record" not in merged and "replay" not in merged:
+            extra["record"] = [str(args.out.with_suffix(".exchanges.jsonl"))]
+            merged["record"] = extra["record"]
+    return extra
 
 
 def _progress_bar(total: int, disabled: bool):

@@ -52,7 +52,40 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="the operator confirms the cell is inspected and clear",
     )
+    p.add_argument(
+        "--planner", choices=("rules", "llm"), default=None, help="[task_planner] planner"
+    )
+    for flag, what in (
+        ("--llm-url", "LLM base URL"),
+        ("--llm-model", "LLM model"),
+        ("--vlm-url", "VLM base URL (straggler check, start choice)"),
+        ("--vlm-model", "VLM model"),
+    ):
+        p.add_argument(flag, default=None, help=f"{what} (overrides [task_planner])")
     p.set_defaults(run=run)
+
+
+def task_settings(args: argparse.Namespace, cfg: Any) -> Any:
+    """The task planner settings: ``[task_planner]`` keys, overridden by the flags; keys from
+    the environment only.
+
+    Raises:
+        CommandError: a bad URL, model or combination (exit 2).
+    """
+    from planner.errors import PlannerError
+    from planner.tasks.options import task_settings_from
+
+    tp = cfg.task_planner
+    options = tp.options()
+    for name in ("llm_url", "llm_model", "vlm_url", "vlm_model"):
+        value = getattr(args, name, None)
+        if value:
+            options[name] = value
+    planner = getattr(args, "planner", None) or tp.planner
+    try:
+        return task_settings_from(planner, options, dict(os.environ))
+    except PlannerError as exc:
+        raise CommandError(f"bad task planner settings: {exc}") from None
 
 
 @contextlib.contextmanager
@@ -110,8 +143,12 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(
             f"bad config {args.config}: camera.source: 'twin' cannot drive real arms (--live)"
         )
+    tasks = task_settings(args, cfg)
     if args.check:
-        print(f"{args.config}: ok ({', '.join(cfg.arms)} arms, camera {cfg.camera.source})")
+        models = "".join(
+            f", {name} {m.model}" for name, m in (("llm", tasks.llm), ("vlm", tasks.vlm)) if m
+        )
+        print(f"{args.config}: ok ({', '.join(cfg.arms)} arms, camera {cfg.camera.source}{models})")
         return 0
     latch = StopLatch(path=cfg.safety.latch_file or None)
     guard = SafetyGuard(cfg)

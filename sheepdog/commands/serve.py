@@ -2,6 +2,8 @@
 
 Other settings come from ``SHEEPDOG_*`` environment variables (see
 ``service.settings.ServiceSettings``); a non-loopback ``--host`` needs ``SHEEPDOG_API_KEY``.
+``--llm-url`` / ``--vlm-url`` (or ``SHEEPDOG_LLM_URL`` / ``SHEEPDOG_VLM_URL``) name the models
+``/v1/plan`` may use; their keys come from ``SHEEPDOG_LLM_API_KEY`` / ``SHEEPDOG_VLM_API_KEY``.
 """
 
 from __future__ import annotations
@@ -15,6 +17,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="TCP port (default 8000)")
     p.add_argument("--workers", type=int, default=None, help="planning worker threads")
+    p.add_argument("--llm-url", default=None, help="LLM base URL for planner=llm requests")
+    p.add_argument("--llm-model", default=None, help="LLM model name")
+    p.add_argument("--vlm-url", default=None, help="VLM base URL (start choice on images)")
+    p.add_argument("--vlm-model", default=None, help="VLM model name")
     p.set_defaults(run=run)
 
 
@@ -33,7 +39,15 @@ def run(args: argparse.Namespace) -> int:
         ) from None
     overrides = {
         k: v
-        for k, v in (("host", args.host), ("port", args.port), ("workers", args.workers))
+        for k, v in (
+            ("host", args.host),
+            ("port", args.port),
+            ("workers", args.workers),
+            ("llm_url", args.llm_url),
+            ("llm_model", args.llm_model),
+            ("vlm_url", args.vlm_url),
+            ("vlm_model", args.vlm_model),
+        )
         if v is not None
     }
     try:
