@@ -271,10 +271,11 @@ def test_few_shot_examples_agree_with_the_rules():
     kinds = set()
     for graph, answer in pairs:
         d = RulePlanner().decide(graph)
-        assert (d.action, d.arm, d.group_index) == (
+        assert (d.action, d.arm, d.group_index, d.trajectory_index) == (
             answer["action"],
             answer["arm"],
             answer["group_index"],
+            answer["trajectory_index"],
         ), graph.state
         assert decision_violations(d, graph) == ()
         kinds.add(d.action)
