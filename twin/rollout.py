@@ -235,7 +235,6 @@ class EpisodeRunner:
             ws,
             state,
             on_table=int(seen.centres.shape[0]),
-            in_box=in_box,
         )
         decision = self.task_planner.decide(graph)
         state = graph.state
