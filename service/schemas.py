@@ -121,22 +121,19 @@ class CellGeometry(BaseModel):
 
 
 TaskPlannerName = Literal["rules", "llm"]
-_PLANNER_FIELD = Field(
-    default="rules",
-    description='task planner: "rules", or "llm" (the model the server is configured with)',
-)
+_PLANNER_DOC = 'task planner: "rules", or "llm" (the model the server is configured with)'
 
 
 class PlanRequest(CellGeometry, ParticlesScene):
     """JSON form of ``POST /v1/plan`` (the multipart form carries ``image`` instead)."""
 
-    planner: TaskPlannerName = _PLANNER_FIELD
+    planner: TaskPlannerName = Field(default="rules", description=_PLANNER_DOC)
 
 
 class PlanImageOptions(CellGeometry, ImageOptions):
     """Form fields allowed next to a multipart ``image`` on ``/v1/plan``."""
 
-    planner: TaskPlannerName = _PLANNER_FIELD
+    planner: TaskPlannerName = Field(default="rules", description=_PLANNER_DOC)
 
 
 class RefineRequest(BaseModel):

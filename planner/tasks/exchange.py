@@ -44,7 +44,11 @@ def ask(
     key = request_key(messages)
     if recorder.mode == "replay":
         return recorder.replay(key, kind=kind, model=settings.model)
-    note = {"kind": kind, "model": settings.model, "prompt_version": prompt_version}
+    note: dict[str, Any] = {
+        "kind": kind,
+        "model": settings.model,
+        "prompt_version": prompt_version,
+    }
     left = deadline.remaining() if deadline is not None else float("inf")
     if deadline is not None and deadline.expired:
         error = "the step deadline expired before the request"

@@ -127,9 +127,10 @@ def task_settings_from(
             )
             settings = replace(settings, vlm=vlm)
         vision = settings.vision
-        for name in ("vlm_below", "vlm_pick_below"):
-            if (n := _integer(options, name)) is not None:
-                vision = replace(vision, **{name: n})
+        if (n := _integer(options, "vlm_below")) is not None:
+            vision = replace(vision, vlm_below=n)
+        if (n := _integer(options, "vlm_pick_below")) is not None:
+            vision = replace(vision, vlm_pick_below=n)
         settings = replace(settings, vision=vision)
         if "step_deadline_s" in options:
             settings = replace(settings, step_deadline_s=_number(options, "step_deadline_s"))

@@ -37,6 +37,7 @@ from service.settings import ServiceSettings
 from service.workers import JobTimeout, WorkerPool
 
 router = APIRouter(tags=["plan"])
+DecidedBy = Literal["rules", "llm", "fallback"]
 
 
 def _llm_planner(settings: ServiceSettings) -> Any:
@@ -62,7 +63,7 @@ def decide(
     planner: str = "rules",
     settings: ServiceSettings | None = None,
     farthest_points: int = 5,
-) -> tuple[Literal["herd", "push"], int, int | None, str]:
+) -> tuple[Literal["herd", "push"], int, int | None, DecidedBy]:
     """The task planner's herd/push choice, target group, candidate index and who decided.
 
     The service plans one motion: both tools count as held, so the planner picks between
@@ -100,7 +101,9 @@ def decide(
         decision = _llm_planner(settings).decide(graph)
     else:
         decision = rules.RulePlanner(rule_settings).decide(graph)
-    by = "fallback" if decision.source == "fallback" else ("llm" if planner == "llm" else "rules")
+    by: DecidedBy = "llm" if planner == "llm" else "rules"
+    if decision.source == "fallback":
+        by = "fallback"
     index = decision.group_index or 0
     if index >= len(scene.groups):
         index = 0
@@ -114,7 +117,7 @@ def decide(
 
 def _scene_job(
     body: PlanRequest | ImageUpload, settings: ServiceSettings
-) -> tuple[Any, Any, Literal["herd", "push"], Any, int | None, str]:
+) -> tuple[Any, Any, Literal["herd", "push"], Any, int | None, DecidedBy]:
     scene = scene_from_request(body, settings)
     if scene.frame != "table":
         raise InvalidRequestError(
