@@ -34,85 +34,10 @@ from service.schemas import (
     workspace_from_request,
 )
 from service.settings import ServiceSettings
+from service.task_planning import DecidedBy, decide
 from service.workers import JobTimeout, WorkerPool
 
 router = APIRouter(tags=["plan"])
-DecidedBy = Literal["rules", "llm", "fallback"]
-
-
-def _llm_planner(settings: ServiceSettings) -> Any:
-    """The LLM task planner of the server's settings (its calls within the solve deadline)."""
-    chat = require("planner.tasks.chat")
-    llm = require("planner.tasks.llm")
-    deadline_mod = require("planner.tasks.deadline")
-    key = settings.llm_api_key.get_secret_value() if settings.llm_api_key else ""
-    llm_settings = chat.LLMSettings(
-        base_url=str(settings.llm_url),
-        model=settings.llm_model,
-        api_key=key,
-        timeout_s=min(settings.llm_timeout_s, settings.solve_deadline_s),
-    )
-    deadline = deadline_mod.StepDeadline(0.8 * settings.solve_deadline_s)
-    deadline.start()
-    return llm.LLMPlanner(llm_settings, deadline=deadline)
-
-
-def decide(
-    scene: Any,
-    workspace: Any,
-    planner: str = "rules",
-    settings: ServiceSettings | None = None,
-    farthest_points: int = 5,
-) -> tuple[Literal["herd", "push"], int, int | None, DecidedBy]:
-    """The task planner's herd/push choice, target group, candidate index and who decided.
-
-    The service plans one motion: both tools count as held, so the planner picks between
-    ``herd`` and ``push`` (anything else, e.g. a ``check``, falls back to herding the main
-    group). The graph lists the rules' target group's candidate trajectories, so an LLM may
-    name one.
-    """
-    kg = require("planner.tasks.knowledge_graph")
-    rules = require("planner.tasks.rules")
-    state_mod = require("planner.tasks.state")
-    actions = require("planner.tasks.actions")
-    cands = require("planner.tasks.candidates")
-    tree = require("planner.action_tree")
-    state = state_mod.TaskState(holding=tuple(actions.ARMS))
-    graph = kg.observe(scene, workspace, state)
-    rule_settings = rules.RuleSettings()
-    target = rules.target_group(graph.groups, rule_settings)
-    candidates = None
-    if target is not None:
-        try:
-            candidates = cands.candidate_set(
-                scene.groups[target.index],
-                workspace,
-                tree.TreeSettings(k=farthest_points),
-                target.index,
-            )
-        except ValueError:  # planner errors: no tree for this group (plan_motion says why)
-            candidates = None
-    graph = kg.observe(scene, workspace, state, candidates=candidates)
-    if planner == "llm":
-        if settings is None or settings.llm_url is None:
-            raise InvalidRequestError(
-                'planner "llm" is not configured on this server (SHEEPDOG_LLM_URL)'
-            )
-        decision = _llm_planner(settings).decide(graph)
-    else:
-        decision = rules.RulePlanner(rule_settings).decide(graph)
-    by: DecidedBy = "llm" if planner == "llm" else "rules"
-    if decision.source == "fallback":
-        by = "fallback"
-    index = decision.group_index or 0
-    if index >= len(scene.groups):
-        index = 0
-    trajectory = decision.trajectory_index
-    if candidates is None or index != candidates.group_index:
-        trajectory = None
-    if decision.action in ("herd", "push"):
-        return decision.action, index, trajectory, by
-    return "herd", 0, None, by
 
 
 def _scene_job(
@@ -128,8 +53,9 @@ def _scene_job(
     geom: CellGeometry = body.options if isinstance(body, ImageUpload) else body
     workspace = workspace_from_request(geom, float(scene.particle_radius))
     planner = getattr(geom, "planner", "rules")
+    image = body if isinstance(body, ImageUpload) else None
     action, index, trajectory, by = decide(
-        scene, workspace, planner, settings, geom.farthest_points
+        scene, workspace, planner, settings, geom.farthest_points, image
     )
     return geom, workspace, action, scene.groups[index], trajectory, by
 

@@ -80,3 +80,32 @@ def test_failing_llm_falls_back_to_the_rules(make_client, h, fake_chat):
     d = r.json()
     assert d["decided_by"] == "fallback"
     assert (d["action"], d["selected"]) == (rules["action"], rules["selected"])
+
+
+def test_vlm_picks_the_start_for_an_image_with_few_particles(make_client, h, fake_chat):
+    r_px = 9.0
+    centres = h.pile(15, r_px) + [250.05, 200]  # 15 particles: few (<= 20), the VLM is asked
+    png = h.encode(h.disc_image(centres, r_px))
+    H = [[0.001, 0.0, -0.4], [0.0, -0.001, 0.24], [0.0, 0.0, 1.0]]  # 1 mm / px
+    form = {"gate": "[0.2, 0.0]", "walls": str(h.GATE_WALLS), "H_table_pixel": str(H)}
+    files = {"image": ("s.png", png, "image/png")}
+    plain = make_client(warm_up=False).post("/v1/plan", files=files, data=form)
+    assert plain.status_code == 200, plain.text
+    base = plain.json()
+    k = len(base["candidates"])
+    assert k >= 2
+    other = (base["selected"] + 1) % k
+    client = make_client(warm_up=False, vlm_url=fake_chat.url, vlm_model="vlm-test")
+    fake_chat.decision(trajectory_index=other, reason="start there")
+    r = client.post("/v1/plan", files=files, data=form)
+    assert r.status_code == 200, r.text
+    assert r.json()["selected"] == other and r.json()["decided_by"] == "rules"
+    sent = fake_chat.requests[-1]["json"]
+    assert sent["model"] == "vlm-test"
+    parts = sent["messages"][-1]["content"]
+    assert parts[1]["image_url"]["url"].startswith("data:image/png;base64,")
+    # a VLM answer naming no candidate keeps the rules' choice
+    fake_chat.content("somewhere left")
+    fake_chat.content("{}")
+    r = client.post("/v1/plan", files=files, data=form)
+    assert r.status_code == 200 and r.json()["selected"] == base["selected"]
