@@ -15,6 +15,7 @@ Schema cannot state, and only on the route the rule belongs to; anything else is
 * ``/v1/refine``: the waypoints must not all sit at the start (422 ``invalid-input``);
 * ``/v1/plan``: the gate must not lie inside the main group (422 ``gate-inside-group``),
   and an image needs a homography to plan in the table frame (422 ``invalid-request``);
+  ``"planner": "llm"`` needs an LLM in the server's settings (422 ``invalid-request``);
 * ``/v1/plan``, ``/v1/refine``: a wall's two ends must differ (422 ``invalid-input``);
 * ``/v1/evaluations``: ``seeds`` [a, b] with a < b, ``particles`` [min, max] with
   min <= max, at most 200000 rollouts in all (422 ``invalid-request``);
@@ -66,6 +67,7 @@ ROUTE_RULES: dict[str, tuple[tuple[int, str, str], ...]] = {
         (422, "gate-inside-group", ""),
         (422, "invalid-input", "every wall needs a length"),
         (422, "invalid-request", "planning needs the table frame"),
+        (422, "invalid-request", 'planner "llm" is not configured'),
         (422, "invalid-input", "radius_px must be at least 1 pixel"),
     ),
     "/v1/analyze": ((422, "invalid-input", "radius_px must be at least 1 pixel"),),
