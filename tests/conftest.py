@@ -10,10 +10,12 @@ test ends, so the client times out); a ``responder`` callable may answer instead
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import threading
 from collections import deque
+from collections.abc import Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
@@ -161,9 +163,9 @@ class _Server(ThreadingHTTPServer):
     fake: FakeChat
 
 
-@pytest.fixture
-def fake_chat():
-    """A running fake chat-completions server; ``fake_chat.url`` is its ``/v1`` base URL."""
+@contextlib.contextmanager
+def serve_fake_chat() -> Iterator[FakeChat]:
+    """Run a fake chat-completions server for the duration of the block."""
     server = _Server(("127.0.0.1", 0), _Handler)
     server.fake = FakeChat()
     server.fake.url = f"http://127.0.0.1:{server.server_address[1]}/v1"
@@ -176,3 +178,17 @@ def fake_chat():
         server.shutdown()
         server.server_close()
         thread.join(timeout=5)
+
+
+@pytest.fixture
+def fake_chat():
+    """A running fake chat-completions server; ``fake_chat.url`` is its ``/v1`` base URL."""
+    with serve_fake_chat() as fake:
+        yield fake
+
+
+@pytest.fixture(scope="module")
+def fake_chat_module():
+    """A fake chat server shared by one test module (for tests that share an episode)."""
+    with serve_fake_chat() as fake:
+        yield fake

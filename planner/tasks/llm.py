@@ -72,7 +72,9 @@ class LLMPlanner:
             messages[-1]["content"],
         )
         log.debug("LLM messages: %s", messages)
-        source = "replay" if self.recorder.mode == "replay" else "llm"
+        # a replayed answer is the model's recorded answer: the same source, so a replay's
+        # action trace is the recorded run's (the report says the recorder replayed)
+        source = "llm"
         decision, failure = ask_validated(
             self.settings,
             self.recorder,

@@ -118,8 +118,10 @@ class TaskSession:
         return replace(decision, trajectory_index=pick, trajectory_source="vlm", reason=reason)
 
     def report(self) -> dict[str, Any]:
-        """The report's planner block: planner, models, prompt versions, the recorder's
-        counts (requests, failures, fallbacks) and model latency p50/p95 (seconds)."""
+        """The report row's planner fields: planner, models, prompt versions, recorder mode,
+        step deadline, model requests and failures, fallbacks (total and by kind) and the
+        episode's model latency p50/p95 (seconds, None without a model request)."""
+        s = self.recorder.summary()
         return {
             "planner": self.kind,
             "model": self.model,
@@ -128,5 +130,10 @@ class TaskSession:
             "vlm_prompt_version": VLM_PROMPT_VERSION if self.vlm_model else None,
             "recorder": self.recorder.mode,
             "step_deadline_s": self.deadline.budget_s,
-            **self.recorder.summary(),
+            "model_requests": s["requests"],
+            "model_failures": s["failures"],
+            "fallbacks": s["fallbacks"],
+            "fallbacks_by_kind": s["fallbacks_by_kind"],
+            "model_latency_p50_s": s["latency_p50_s"],
+            "model_latency_p95_s": s["latency_p95_s"],
         }

@@ -180,7 +180,7 @@ def test_record_then_replay_reproduces_decisions(fake_chat, cell, tmp_path):
     )
     again = [replayed.decide(g) for g in graphs]
     assert len(fake_chat.requests) == n_requests  # no model contacted
-    assert [d.source for d in again] == ["replay", "fallback", "fallback"]
+    assert [d.source for d in again] == ["llm", "fallback", "fallback"]
     assert replayed.recorder.summary()["fallbacks"] == 2
     for a, b in zip(first, again, strict=True):
         assert (a.action, a.arm, a.group_index, a.trajectory_index) == (
