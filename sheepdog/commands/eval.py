@@ -20,9 +20,9 @@ import json
 import sys
 from pathlib import Path
 
+from planner.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 from sheepdog.commands import CommandError, particle_range, positive_int, seed_range
 from sheepdog.commands.demo import add_model_flags, model_options
-from twin.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 
 
 def _param(text: str) -> tuple[str, list]:
