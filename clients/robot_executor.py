@@ -107,8 +107,9 @@ class RobotExecutor:
         self._latch.check()
         with self._allow(self._cfg.camera.timeout_s + 1.0):
             frame = self._camera.read()
-        if self._wd is not None:  # the loop plans in-process until its next call
-            self._wd.extend(self._cfg.service.timeout_s)
+        if self._wd is not None:  # the loop plans in-process until its next call, its model
+            # calls within the task planner's step deadline
+            self._wd.extend(self._cfg.service.timeout_s + self._cfg.task_planner.step_deadline_s)
         truth = getattr(self._backend, "truth", None)
         known: dict[str, Any] = truth() if callable(truth) else {}
         poses = getattr(self._backend, "tool_poses", None)

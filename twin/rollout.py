@@ -10,6 +10,7 @@ the task planner is done (a check found the table empty and the tool is back) or
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
@@ -28,7 +29,9 @@ from planner.loop.setup import (
     with_rule_params,
 )
 from planner.stroke.value import StrokeSettings
-from planner.tasks.factory import make_vision_check
+from planner.tasks.factory import make_task_session
+from planner.tasks.options import split_task_options, task_settings_from
+from planner.tasks.session import TaskSession
 from twin.cell import CellConfig, HerdingCell
 from twin.episode import EpisodeConfig, report_row
 from twin.executor import TwinExecutor
@@ -116,7 +119,17 @@ class EpisodeRunner:
         p = perceive(centres, ws, self.config.harmonics)
         return Perceived(p.scene, p.centres)
 
-    def loop(self, executor: Any, vision: Any) -> Loop:
+    def session(self, H_table_pixel: np.ndarray | None) -> TaskSession:
+        """The episode's task session: the planner (rules or LLM), the vision check (image
+        processing, plus the VLM when configured) and the recorder of every exchange."""
+        return make_task_session(
+            self.config.planner,
+            self.task_settings,
+            H_table_pixel=H_table_pixel,
+            workspace=self.cell_config.workspace,
+        )
+
+    def loop(self, executor: Any, session: TaskSession) -> Loop:
         """The one loop over ``executor`` with this episode's planner, strategy and budget."""
         cfg = self.config
 
@@ -125,7 +138,7 @@ class EpisodeRunner:
             sensitive pass and optional VLM), or the true count with ``ground_truth``."""
             if cfg.ground_truth or obs.image is None:
                 return int(seen.centres.shape[0])
-            return int(vision.check(obs.image).on_table)
+            return int(session.check(obs.image, obs.H_table_pixel).on_table)
 
         settings = LoopSettings(
             max_actions=cfg.max_actions,
@@ -136,7 +149,7 @@ class EpisodeRunner:
         return Loop(
             executor,
             self.cell_config.workspace,
-            self.task_planner,
+            session,
             self.strategy,
             self.see,
             count,
@@ -156,18 +169,14 @@ class EpisodeRunner:
                 seed=cfg.seed, options={"particles": cfg.particles, "layout": self.layout}
             )
             total = int(obs.particles.shape[0])
-            vision = make_vision_check(
-                self.task_settings,
-                H_table_pixel=cell.camera.H_table_pixel,
-                workspace=cell.workspace,
-            )
+            session = self.session(cell.camera.H_table_pixel)
             executor = TwinExecutor(cell, total, self.stroke_settings_for())
 
             def report(o: LoopObservation) -> None:
                 if progress is not None:
                     progress(int(o.in_box or 0), total)
 
-            result = self.loop(executor, vision).run(report)
+            result = self.loop(executor, session).run(report)
             gate, H = cell.workspace.gate, np.asarray(cell.camera.H_table_pixel)
         row = report_row(
             cfg,
@@ -180,6 +189,7 @@ class EpisodeRunner:
             layout=self.layout,
             stop_reason=result.stop_reason,
         )
+        row.update(session.report())
         return EpisodeResult(row, result.observations, result.actions, gate, H)
 
 
@@ -192,12 +202,18 @@ def run_episode(
     """One episode's report row (the batch engine's task function).
 
     ``params`` may hold the ``EpisodeConfig`` fields (``layout``, ``mode``, ``harmonics``,
-    ``farthest_points``, ``max_actions``, ``max_sim_time_s``, ``ground_truth``, ``planner``)
-    and strategy parameters.
+    ``farthest_points``, ``max_actions``, ``max_sim_time_s``, ``ground_truth``, ``planner``),
+    the task-planner options (``planner.tasks.options.TASK_OPTIONS``: ``llm_url``,
+    ``vlm_url``, ``record``, ``replay``, ...; keys from this process's environment) and
+    strategy parameters.
     """
-    params = dict(params or {})
+    task, params = split_task_options(dict(params or {}))
     fields = set(EpisodeConfig.__dataclass_fields__) - {"seed", "strategy", "particles", "params"}
-    known = {k: params.pop(k) for k in list(params) if k in fields}
+    fields.discard("task_settings")
+    known: dict[str, Any] = {k: params.pop(k) for k in list(params) if k in fields}
+    if task:
+        planner = str(known.get("planner", "rules"))
+        known["task_settings"] = task_settings_from(planner, task, os.environ)
     config = EpisodeConfig(seed=seed, strategy=strategy, particles=particles, params=params,
                            **known)  # fmt: skip
     return EpisodeRunner(config).run().row

@@ -26,7 +26,10 @@ from planner.strategies.base import Motion, MotionRequest, Strategy
 from planner.stroke import Stroke, plan_stroke
 from planner.tasks.actions import ARMS, Grasp
 from planner.tasks.base import Decision, TaskPlanner, decision_to_action
+from planner.tasks.candidates import CandidateSet, candidate_set
 from planner.tasks.knowledge_graph import observe
+from planner.tasks.rules import RulePlanner, RuleSettings, target_group
+from planner.tasks.session import TaskSession
 from planner.tasks.state import DONE, TaskState, apply_action
 from planner.workspace import Workspace
 
@@ -124,7 +127,9 @@ class Loop:
     Args:
         executor: the cell (twin kinematic, twin arms, or the UR3s).
         workspace: the cell geometry.
-        task_planner: decides the next action from the knowledge graph.
+        task_planner: decides the next action from the knowledge graph: a bare planner, or a
+            :class:`~planner.tasks.session.TaskSession` (LLM/VLM with one step deadline; its
+            VLM may choose the start among the candidates).
         strategy: turns herd/push decisions into motions.
         see: perceives an observation (image -> centres -> scene, or the true centres).
         count: ``check()``: particles left on the table for an observation.
@@ -136,7 +141,7 @@ class Loop:
         self,
         executor: Executor,
         workspace: Workspace,
-        task_planner: TaskPlanner,
+        task_planner: TaskPlanner | TaskSession,
         strategy: Strategy,
         see: Callable[[LoopObservation], Perceived],
         count: Callable[[LoopObservation, Perceived], int],
@@ -145,26 +150,60 @@ class Loop:
         self.executor = executor
         self.workspace = workspace
         self.task_planner = task_planner
+        self.session = task_planner if isinstance(task_planner, TaskSession) else None
         self.strategy = strategy
         self.see = see
         self.count = count
         self.settings = settings or LoopSettings()
         self.state = TaskState()
         self._planned: tuple[Motion, Scene | None] | None = None
+        self.candidates: CandidateSet | None = None
 
     # -- one step ----------------------------------------------------------------------------
+    def candidates_for(self, scene: Scene | None) -> CandidateSet | None:
+        """The action tree's candidates for the group the rules would work on (None when
+        nothing is seen or the group has no tree, e.g. it encloses the gate)."""
+        if scene is None or not scene.groups:
+            return None
+        probe = observe(scene, self.workspace, self.state)
+        target = target_group(probe.groups, self._rule_settings())
+        if target is None:
+            return None
+        try:
+            return candidate_set(
+                scene.groups[target.index], self.workspace, self.strategy.ctx.tree, target.index
+            )
+        except PlannerError as exc:
+            log.info("no candidate trajectories for group %d: %s", target.index, exc)
+            return None
+
+    def _rule_settings(self) -> RuleSettings:
+        """The rules' thresholds (an LLM planner's fallback rules): they pick the group whose
+        candidates the graph lists."""
+        planner = self.session.planner if self.session is not None else self.task_planner
+        planner = getattr(planner, "fallback", planner)
+        return planner.settings if isinstance(planner, RulePlanner) else RuleSettings()
+
     def decide(self, obs: LoopObservation, seen: Perceived) -> Decision:
-        """The task planner's next decision for an observation (updates the task state)."""
+        """The task planner's next decision for an observation (updates the task state).
+
+        The knowledge graph holds only what perception and the task state know (particles
+        seen, the first count seen, the candidates): never the executor's true counts."""
         scene = seen.scene
+        self.candidates = self.candidates_for(scene)
         graph = observe(
             scene if scene is not None else _EMPTY,  # type: ignore[arg-type]
             self.workspace,
             self.state,
             on_table=int(seen.centres.shape[0]),
-            in_box=int(obs.in_box or 0),
+            candidates=self.candidates,
         )
         decision = self.task_planner.decide(graph)
         self.state = graph.state
+        if self.session is not None:
+            decision = self.session.choose_start(
+                decision, self.candidates, obs.image, int(seen.centres.shape[0])
+            )
         return decision
 
     def motion(self, decision: Decision, scene: Scene, obs: LoopObservation) -> Motion:
@@ -184,8 +223,16 @@ class Loop:
             group,
             None if pose is None else pose[[0, 1, 3]],
             self.state.herds + self.state.pushes,
+            self._trajectory_index(decision, gi),
         )
         return self.strategy.plan(request)
+
+    def _trajectory_index(self, decision: Decision, group_index: int) -> int | None:
+        """The decision's candidate when it indexes this step's candidates of that group."""
+        c, ti = self.candidates, decision.trajectory_index
+        if c is None or ti is None or c.group_index != group_index or ti >= len(c):
+            return None
+        return ti
 
     def stroke(self, motion: Motion, scene: Scene | None, obs: LoopObservation) -> Stroke:
         """The executable stroke for a motion, from the arm's measured tool state."""
@@ -271,7 +318,7 @@ class Loop:
             return records, obs, str(exc)
         self.state = after
         obs = self.executor.observe()
-        records.append(_action_record(action, decision, before, obs))
+        records.append(_action_record(action, decision, before, obs, candidates=self.candidates))
         return records, obs, None
 
     def _hand_over(
@@ -309,6 +356,7 @@ def _action_record(
     before: LoopObservation,
     after: LoopObservation,
     source: str | None = None,
+    candidates: CandidateSet | None = None,
 ) -> ActionRecord:
     in_before = int(before.in_box or 0)
     total = before.particles_total
@@ -324,7 +372,11 @@ def _action_record(
     }
     if not isinstance(action, Stroke):
         return ActionRecord(**common)  # type: ignore[arg-type]
+    chosen = decision.trajectory_index is not None and action.selected == decision.trajectory_index
+    from_tree = candidates is not None and len(action.candidates) == len(candidates)
     return ActionRecord(
+        selected_by=decision.trajectory_source if chosen and from_tree else "strategy",
+        rule_choice=candidates.rule_choice if candidates is not None and from_tree else None,
         **common,  # type: ignore[arg-type]
         path=np.asarray(action.path),
         candidates=action.candidates,

@@ -52,7 +52,10 @@ class ActionRecord:
     For a herd/push: ``path`` the stroke's planned path (m, 2), its candidates, the MPC's
     status and solve time, ``duration_s`` the stroke's executed duration (s), ``lifted``
     whether it started in the air, ``timed_by_mpc`` whether the MPC's speeds timed it, and
-    the stroke's poses (k, 4) ``(x, y, z, yaw)`` and times (k,), table frame.
+    the stroke's poses (k, 4) ``(x, y, z, yaw)`` and times (k,), table frame;
+    ``selected_by`` who chose the candidate followed (``"rules"``, ``"llm"``, ``"vlm"``,
+    ``"fallback"``, or ``"strategy"`` when the strategy did not follow the planner's index,
+    e.g. a sweep) and ``rule_choice`` the paper's rule's index among the same candidates.
     """
 
     action: ActionKind
@@ -72,6 +75,8 @@ class ActionRecord:
     timed_by_mpc: bool | None = None
     stroke_poses: np.ndarray | None = None
     stroke_times: np.ndarray | None = None
+    selected_by: str | None = None
+    rule_choice: int | None = None
 
     @property
     def push_efficiency(self) -> float:
@@ -92,6 +97,9 @@ class ActionRecord:
         if self.path is not None:
             d["path"] = np.round(self.path, 5).tolist()
             d["selected"] = self.selected
+            d["selected_by"] = self.selected_by
+            d["rule_choice"] = self.rule_choice
+            d["candidate_count"] = len(self.candidates)
             d["mpc_status"] = self.mpc_status
             d["mpc_solve_s"] = self.mpc_solve_s
         if self.stroke_poses is not None and self.stroke_times is not None:

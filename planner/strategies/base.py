@@ -56,6 +56,9 @@ class MotionRequest:
         group: the group to work on (``scene.groups[i]``).
         tool_pose: the arm's tooltip pose ``[x, y, theta]`` (metres, radians) or None.
         step: how many motions the loop has executed so far.
+        trajectory_index: the action-tree candidate the task planner chose (the rules by the
+            paper's rule, the LLM by its answer, the VLM's start choice), None = the motion
+            pipeline's own choice; strategies built on the action tree follow it.
     """
 
     kind: StrokeKind
@@ -64,6 +67,7 @@ class MotionRequest:
     group: Group
     tool_pose: np.ndarray | None = None
     step: int = 0
+    trajectory_index: int | None = None
 
 
 @dataclass(frozen=True, eq=False)

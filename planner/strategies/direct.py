@@ -24,7 +24,12 @@ class DirectStrategy(Strategy):
     def plan(self, request: MotionRequest) -> Motion:
         try:
             plan = plan_motion(
-                request.group, self.ctx.workspace, "push", self.ctx.tree, self.ctx.refiner
+                request.group,
+                self.ctx.workspace,
+                "push",
+                self.ctx.tree,
+                self.ctx.refiner,
+                selected=request.trajectory_index,
             )
         except GateInsideGroup:
             return sweep_to_gate(request.group, self.ctx, request.arm)

@@ -27,7 +27,12 @@ class HerdStrategy(Strategy):
         kind = request.kind
         try:
             plan = plan_motion(
-                request.group, self.ctx.workspace, kind, self.ctx.tree, self.ctx.refiner
+                request.group,
+                self.ctx.workspace,
+                kind,
+                self.ctx.tree,
+                self.ctx.refiner,
+                selected=request.trajectory_index,
             )
         except GateInsideGroup:
             return sweep_to_gate(request.group, self.ctx, request.arm)

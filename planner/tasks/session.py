@@ -66,13 +66,31 @@ class TaskSession:
         self.model = model
         self.vlm_model = vlm_model
 
+    def set_homography(self, H_table_pixel: np.ndarray | None) -> None:
+        """Use the camera's homography (pixels -> table) from now on (e.g. once the robot's
+        camera reported it): the check counts only the table, the VLM gets pixel starts.
+
+        Raises:
+            InvalidInput: not a finite invertible 3x3, or no workspace.
+        """
+        v = self.vision
+        self.vision = VisionCheck(
+            v.settings, vlm=v.vlm, H_table_pixel=H_table_pixel, workspace=v.workspace
+        )
+
     def decide(self, graph: SceneGraph) -> Decision:
         """Start the step's deadline and ask the planner for the next decision."""
         self.deadline.start()
         return self.planner.decide(graph)
 
-    def check(self, image_rgb: np.ndarray) -> CheckResult:
-        """``check()`` on the camera image (within what is left of the step's deadline)."""
+    def check(self, image_rgb: np.ndarray, H_table_pixel: np.ndarray | None = None) -> CheckResult:
+        """``check()`` on the camera image (within what is left of the step's deadline);
+        ``H_table_pixel``, when given, is the homography of that image (adopted when it
+        differs from the one the check uses)."""
+        if H_table_pixel is not None:
+            H = np.asarray(H_table_pixel, dtype=float)
+            if self.vision.H is None or not np.array_equal(self.vision.H, H):
+                self.set_homography(H)
         return self.vision.check(image_rgb)
 
     def choose_start(

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -146,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
         with _backend(cfg, args.live, guard, latch) as backend:
             camera = open_camera(cfg.camera, getattr(backend, "cell", None))
             try:
-                row = _run_loop(cfg, backend, camera, guard, latch, args)
+                row = _run_loop(cfg, backend, camera, guard, latch, args, tasks)
             finally:
                 camera.close()
     except ClientError as exc:
@@ -170,14 +171,19 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_loop(
-    cfg: Any, backend: Any, camera: Any, guard: Any, latch: Any, args: argparse.Namespace
+    cfg: Any,
+    backend: Any,
+    camera: Any,
+    guard: Any,
+    latch: Any,
+    args: argparse.Namespace,
+    tasks: Any = None,
 ) -> dict[str, Any]:
     """Run the one loop with the cell as executor; the report row (demo fields plus
     ``live``/``stopped``/``finished``)."""
     import time
 
     from clients.robot_executor import RobotExecutor
-    from planner.tasks.factory import make_vision_check
     from twin.cell import CellConfig as TwinCellConfig
     from twin.episode import EpisodeConfig, report_row
     from twin.rollout import EpisodeRunner
@@ -191,24 +197,15 @@ def _run_loop(
         mode=t.mode,
         max_actions=args.cycles or 80,
         max_sim_time_s=float("inf") if args.live else 900.0,
+        planner="llm" if tasks is not None and tasks.llm is not None else "rules",
+        task_settings=tasks,
     )
     t0 = time.perf_counter()
     runner = EpisodeRunner(config, TwinCellConfig(workspace=cfg.workspace))
     executor = RobotExecutor(cfg, backend, camera, guard, latch, runner.stroke_settings_for())
-    vision: Any = None
-
-    class _Check:
-        def check(self, image: Any) -> Any:
-            nonlocal vision
-            if vision is None:
-                vision = make_vision_check(
-                    runner.task_settings, H_table_pixel=camera.read().H_table_pixel,
-                    workspace=cfg.workspace,
-                )  # fmt: skip
-            return vision.check(image)
-
+    session = runner.session(None)  # the check takes each frame's homography
     with executor.watching():
-        result = runner.loop(executor, _Check()).run()
+        result = runner.loop(executor, session).run()
     if result.stop_reason.startswith("refused"):  # the cell kept refusing: stop, not done
         latch.trip(result.stop_reason)
     last = result.last
@@ -225,6 +222,7 @@ def _run_loop(
         stop_reason=result.stop_reason,
     )
     rec = latch.record
+    row.update(session.report())
     row.update(
         live=bool(backend.live),
         stopped=rec.reason if rec else None,
