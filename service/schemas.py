@@ -19,8 +19,6 @@ from planner.workspace import PARTICLE_RANGE, Workspace
 #: Hard caps, published in the OpenAPI schema.
 MAX_PARTICLES = 2000
 
-ParticleCount = Annotated[StrictInt, Field(ge=PARTICLE_RANGE[0], le=PARTICLE_RANGE[1])]
-"""A scenario's particle count: ``planner.workspace.PARTICLE_RANGE`` (74..1000)."""
 MAX_HARMONICS = 32
 MIN_SAMPLES, MAX_SAMPLES = 8, 1024
 MAX_CONTOUR_POINTS = 4096
@@ -141,12 +139,20 @@ class CellGeometry(BaseModel):
     start: Pose | None = Field(default=None, description="tool pose [x, y, theta]")
 
 
+TaskPlannerName = Literal["rules", "llm"]
+_PLANNER_DOC = 'task planner: "rules", or "llm" (the model the server is configured with)'
+
+
 class PlanRequest(CellGeometry, ParticlesScene):
     """JSON form of ``POST /v1/plan`` (the multipart form carries ``image`` instead)."""
+
+    planner: TaskPlannerName = Field(default="rules", description=_PLANNER_DOC)
 
 
 class PlanImageOptions(CellGeometry, ImageOptions):
     """Form fields allowed next to a multipart ``image`` on ``/v1/plan``."""
+
+    planner: TaskPlannerName = Field(default="rules", description=_PLANNER_DOC)
 
 
 class RefineRequest(BaseModel):
@@ -284,6 +290,11 @@ class PlanResponse(BaseModel):
     candidates: list[list[Pair]]
     selected: int | None
     refined: RefinedOut
+    decided_by: Literal["rules", "llm", "fallback"] = Field(
+        default="rules",
+        description="who chose the action: the rules, the LLM, or the rules "
+        "after the LLM failed or ran out of time",
+    )
 
 
 class EvaluationCreated(BaseModel):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -55,7 +56,40 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="the operator confirms the cell is inspected and clear",
     )
+    p.add_argument(
+        "--planner", choices=("rules", "llm"), default=None, help="[task_planner] planner"
+    )
+    for flag, what in (
+        ("--llm-url", "LLM base URL"),
+        ("--llm-model", "LLM model"),
+        ("--vlm-url", "VLM base URL (straggler check, start choice)"),
+        ("--vlm-model", "VLM model"),
+    ):
+        p.add_argument(flag, default=None, help=f"{what} (overrides [task_planner])")
     p.set_defaults(run=run)
+
+
+def task_settings(args: argparse.Namespace, cfg: Any) -> Any:
+    """The task planner settings: ``[task_planner]`` keys, overridden by the flags; keys from
+    the environment only.
+
+    Raises:
+        CommandError: a bad URL, model or combination (exit 2).
+    """
+    from planner.errors import PlannerError
+    from planner.tasks.options import task_settings_from
+
+    tp = cfg.task_planner
+    options = tp.options()
+    for name in ("llm_url", "llm_model", "vlm_url", "vlm_model"):
+        value = getattr(args, name, None)
+        if value:
+            options[name] = value
+    planner = getattr(args, "planner", None) or tp.planner
+    try:
+        return task_settings_from(planner, options, dict(os.environ))
+    except PlannerError as exc:
+        raise CommandError(f"bad task planner settings: {exc}") from None
 
 
 def _backend(cfg: Any, live: bool, guard: Any, latch: Any) -> Any:
@@ -82,8 +116,12 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(
             f"bad config {args.config}: camera.source: 'twin' cannot drive real arms (--live)"
         )
+    tasks = task_settings(args, cfg)
     if args.check:
-        print(f"{args.config}: ok ({', '.join(cfg.arms)} arms, camera {cfg.camera.source})")
+        models = "".join(
+            f", {name} {m.model}" for name, m in (("llm", tasks.llm), ("vlm", tasks.vlm)) if m
+        )
+        print(f"{args.config}: ok ({', '.join(cfg.arms)} arms, camera {cfg.camera.source}{models})")
         return 0
     latch = StopLatch(path=cfg.safety.latch_file or None)
     guard = SafetyGuard(cfg)
@@ -109,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
         with _backend(cfg, args.live, guard, latch) as backend:
             camera = open_camera(cfg.camera, getattr(backend, "cell", None))
             try:
-                row = _run_loop(cfg, backend, camera, guard, latch, args)
+                row = _run_loop(cfg, backend, camera, guard, latch, args, tasks)
             finally:
                 camera.close()
     except ClientError as exc:
@@ -133,14 +171,19 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_loop(
-    cfg: Any, backend: Any, camera: Any, guard: Any, latch: Any, args: argparse.Namespace
+    cfg: Any,
+    backend: Any,
+    camera: Any,
+    guard: Any,
+    latch: Any,
+    args: argparse.Namespace,
+    tasks: Any = None,
 ) -> dict[str, Any]:
     """Run the one loop with the cell as executor; the report row (demo fields plus
     ``live``/``stopped``/``finished``)."""
     import time
 
     from clients.robot_executor import RobotExecutor
-    from planner.tasks.factory import make_vision_check
     from twin.cell import CellConfig as TwinCellConfig
     from twin.episode import EpisodeConfig, report_row
     from twin.rollout import EpisodeRunner
@@ -154,24 +197,15 @@ def _run_loop(
         mode=t.mode,
         max_actions=args.cycles or 80,
         max_sim_time_s=float("inf") if args.live else 900.0,
+        planner="llm" if tasks is not None and tasks.llm is not None else "rules",
+        task_settings=tasks,
     )
     t0 = time.perf_counter()
     runner = EpisodeRunner(config, TwinCellConfig(workspace=cfg.workspace))
     executor = RobotExecutor(cfg, backend, camera, guard, latch, runner.stroke_settings_for())
-    vision: Any = None
-
-    class _Check:
-        def check(self, image: Any) -> Any:
-            nonlocal vision
-            if vision is None:
-                vision = make_vision_check(
-                    runner.task_settings, H_table_pixel=camera.read().H_table_pixel,
-                    workspace=cfg.workspace,
-                )  # fmt: skip
-            return vision.check(image)
-
+    session = runner.session(None)  # the check takes each frame's homography
     with executor.watching():
-        result = runner.loop(executor, _Check()).run()
+        result = runner.loop(executor, session).run()
     if result.stop_reason.startswith("refused"):  # the cell kept refusing: stop, not done
         latch.trip(result.stop_reason)
     last = result.last
@@ -188,6 +222,7 @@ def _run_loop(
         stop_reason=result.stop_reason,
     )
     rec = latch.record
+    row.update(session.report())
     row.update(
         live=bool(backend.live),
         stopped=rec.reason if rec else None,
