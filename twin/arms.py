@@ -1,95 +1,110 @@
 """The ``arms`` mode: each T-tool is held by a UR3 whose joints follow analytic IK.
 
-Placement: both UR3s hang upside down from a gantry 0.55 m above the table, over the centre
-lines of the two table halves (bases at x = -0.08 m, y = +-0.14 m). Side-mounted UR3s (reach
-~0.5 m, and a ~0.11 m dead zone around the base axis) cannot cover a 0.56 m x 0.56 m table
-with the tool pointing down; from this placement every table point within 2 cm of the edges
-and the gate entry is reachable by at least one arm (``tests/twin/test_arms.py``). Each
-arm's dead zone lies in the other's reach.
+Placement: ``planner.cell_layout`` (the layout the robot config shares; its docstring gives
+the assumption and the measured reach). Every stroke is checked by
+``planner.feasibility.check_stroke`` (reach, joint limits and speeds, singularity margins,
+link clearance to the cell and the other arm) before anything moves.
 
-Motion: joint trajectories are planned completely (and checked for reach, joint limits and
-UR3 joint speed limits) before anything moves. The arm is played back exactly
-(``resetJointState`` per physics step, like a servoJ stream on the real controller); the
-tool is a dynamic body fixed to the flange by a force-limited constraint, so it meets the
-particles through real contacts. The arm links do not collide (the tool does).
+Motion: joint trajectories are planned completely before anything moves. The arm is played
+back exactly (``resetJointState`` per physics step, like a servoJ stream on the real
+controller); the tool is a dynamic body fixed to the flange by a force-limited constraint, so
+it meets the particles through real contacts. The arm links collide with the particles only
+(so a link that touches a candy pushes it, and the contact is counted in
+``ArmRig.link_touches``), not with the cell or each other (the planner keeps them apart).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from planner.kinematics import JOINT_LIMIT_RAD, VELOCITY_LIMIT_RADPS, UR3Kinematics
+from planner.cell_layout import CellLayout, default_layout
+from planner.feasibility import StrokeCheck, cell_boxes, check_stroke
+from planner.kinematics import VELOCITY_LIMIT_RADPS
+from planner.reach import ArmModel, good_solutions
 from twin.assets import urdf_path
 from twin.errors import ToolStateError, UnreachablePose
 from twin.tools import KinematicTools
-from twin.world import RACK_XY
 
-BASE_XYZ: dict[str, tuple[float, float, float]] = {
-    "left": (-0.08, 0.14, 0.55),
-    "right": (-0.08, -0.14, 0.55),
-}
-"""UR3 base origins, table frame, metres; each base is turned by Rx(pi) (hanging)."""
-TOOL_MATE_Z_M = 0.185
-"""Height of the tool's grip face (mates with the flange) in the tooltip frame (t_tool.urdf)."""
 FLANGE_LINK = 6
 """Link index of ``tool0`` in ur3.urdf."""
-TRANSIT_Z_M = 0.10
+TRANSIT_Z_M = default_layout().transit_z_m
 """Tooltip height for moves through the air (above walls and particles)."""
-
-
-def _T(x: float, y: float, z: float, yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    T = np.eye(4)
-    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-    T[:3, 3] = [x, y, z]
-    return T
-
-
-T_TIP_FLANGE = np.array(
-    [[1.0, 0, 0, 0], [0, -1.0, 0, 0], [0, 0, -1.0, TOOL_MATE_Z_M], [0, 0, 0, 1.0]]
-)
-"""Flange pose in the tooltip frame: on the grip face, z axis pointing down the handle."""
-
-
-def base_pose(arm: str) -> np.ndarray:
-    """``T_table_base`` (4, 4) of ``arm``'s UR3."""
-    T = np.diag([1.0, -1.0, -1.0, 1.0])
-    T[:3, 3] = BASE_XYZ[arm]
-    return T
+HOME_POSE = np.array([-0.08, 0.0, 0.10, 0.0])
+"""The tool pose whose best-margin joint solution picks each arm's working IK branch."""
 
 
 class ArmKinematics:
     """Tool-down IK for one arm in the table frame."""
 
-    def __init__(self, arm: str):
+    def __init__(self, arm: str, layout: CellLayout | None = None):
+        self.layout = layout or default_layout()
         self.arm = arm
-        self.kin = UR3Kinematics()
-        self.T_base_table = np.linalg.inv(base_pose(arm))
+        self.model = ArmModel(self.layout.mount(arm), self.layout)
+        self.kin = self.model.kin
+        self.T_base_table = self.model.T_base_table
 
     def flange_target(self, pose: np.ndarray) -> np.ndarray:
         """``T_base_flange`` that puts the tooltip at ``pose`` (x, y, z, yaw), tool down."""
-        return self.T_base_table @ _T(*pose) @ T_TIP_FLANGE
+        return self.model.flange_target(pose)
 
     def tooltip(self, q: np.ndarray) -> np.ndarray:
         """Tooltip position (3,) in the table frame for joints q."""
-        T = base_pose(self.arm) @ self.kin.fk(q) @ np.linalg.inv(T_TIP_FLANGE)
-        return T[:3, 3]
+        return self.model.tooltip(q)[:3, 3]
+
+    def home(self) -> np.ndarray:
+        """The working branch's joints at ``HOME_POSE`` (best singularity margins)."""
+        sols = good_solutions(self.model, HOME_POSE)
+        scores = [min(m.shoulder_m / 0.1, m.elbow, m.wrist) for m in map(self.model.margins, sols)]
+        return sols[int(np.argmax(scores))]
+
+    def park_joints(self, pose: np.ndarray, rack: np.ndarray) -> np.ndarray:
+        """The joints holding the tool at the park ``pose`` from which the vertical descent
+        to ``rack`` (a tool pose below it) stays clear of the singularities, keeping the
+        links farthest from the table's centre line (y = 0), where the other arm works.
+
+        Raises:
+            UnreachablePose: no such joint solution.
+        """
+        best, best_y = None, -1.0
+        for q0 in self.model.solutions(pose):
+            q, ok = q0, self.model.margins(q0).ok()
+            for z in np.linspace(pose[2], rack[2], 11)[1:]:
+                q_next = self.model.nearest(np.array([rack[0], rack[1], z, rack[3]]), q)
+                ok = ok and q_next is not None and self.model.margins(q_next).ok()
+                ok = ok and float(np.max(np.abs(q_next - q))) < 0.3  # type: ignore[operator]
+                if not ok:
+                    break
+                q = q_next  # type: ignore[assignment]
+            y = float(np.min(np.abs(self.model.frames(q0)[2:6, 1])))
+            if ok and y > best_y:
+                best, best_y = q0, y
+        if best is None:
+            raise UnreachablePose(
+                f"the {self.arm} arm cannot park at {pose.tolist()} over its rack"
+            )
+        return best
 
     def solve(self, pose: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
         """Joints nearest ``q_ref`` reaching ``pose``; raises ``UnreachablePose``."""
-        q = self.kin.ik_nearest(self.flange_target(pose), q_ref)
-        if q is None or np.any(np.abs(q) > JOINT_LIMIT_RAD):
-            others = [a for a in BASE_XYZ if a != self.arm and ArmKinematics(a).reachable(pose)]
+        q = self.model.nearest(pose, q_ref)
+        if q is None:
+            others = [
+                a
+                for a in self.layout.arms
+                if a != self.arm and ArmKinematics(a, self.layout).reachable(pose)
+            ]
             hint = f"; the {others[0]} arm can" if others else ""
             raise UnreachablePose(
                 f"the {self.arm} arm cannot reach tool pose x={pose[0]:.3f}, y={pose[1]:.3f}, "
-                f"z={pose[2]:.3f} m (base at {BASE_XYZ[self.arm]}, tool down){hint}"
+                f"z={pose[2]:.3f} m (base at {self.model.mount.base_xyz}, tool down){hint}"
             )
         return q
 
     def reachable(self, pose: np.ndarray) -> bool:
-        """Whether any IK solution reaches ``pose``."""
-        return len(self.kin.ik(self.flange_target(pose))) > 0
+        """Whether a joint solution clearing the singularity margins reaches ``pose``."""
+        return len(good_solutions(self.model, pose)) > 0
 
     def cartesian(self, poses: np.ndarray, q0: np.ndarray, stride: int = 4) -> np.ndarray:
         """Joint trajectory (k, 6) through tool poses (k, 4): IK every ``stride`` poses
@@ -107,11 +122,14 @@ class ArmKinematics:
         return out
 
 
-def arms_reaching(points: np.ndarray, heights: tuple[float, ...]) -> tuple[str, ...]:
+def arms_reaching(
+    points: np.ndarray, heights: tuple[float, ...], layout: CellLayout | None = None
+) -> tuple[str, ...]:
     """The arms that reach every tooltip position (n, 2) at every height, tool down."""
+    layout = layout or default_layout()
     out = []
-    for arm in BASE_XYZ:
-        kin = ArmKinematics(arm)
+    for arm in layout.arms:
+        kin = ArmKinematics(arm, layout)
         if all(kin.reachable(np.array([x, y, z, 0.0])) for x, y in points for z in heights):
             out.append(arm)
     return tuple(out)
@@ -149,26 +167,40 @@ class ArmRig:
         self._force = config.physics.tool_max_force_n
         self._lower_mps = config.physics.lower_speed_mps
         self._world = world
+        layout: CellLayout = config.cell_layout
+        self.layout = layout
         self.tools = KinematicTools(client, world.tools, world.tool_com_m, self._force)
-        self.kin = {arm: ArmKinematics(arm) for arm in world.tools}
+        self.kin = {arm: ArmKinematics(arm, layout) for arm in world.tools}
+        self.boxes = cell_boxes(config.workspace, layout)
         self.holding = {arm: False for arm in world.tools}
-        self.rack_pose = {arm: np.array([x, y, 0.0, 0.0]) for arm, (x, y) in RACK_XY.items()}
-        self.park_pose = {
-            arm: np.array([x, y, TRANSIT_Z_M, 0.0]) for arm, (x, y) in RACK_XY.items()
+        self.rack_pose = {
+            m.arm: np.array([*m.rack_xy, 0.0, 0.0]) for m in layout.mounts if m.arm in world.tools
         }
+        self.park_pose = {
+            m.arm: np.array([*m.park_xy, layout.park_z_m, 0.0])
+            for m in layout.mounts
+            if m.arm in world.tools
+        }
+        self.link_touches: dict[str, set[int]] = {arm: set() for arm in world.tools}
         self.robots: dict[str, int] = {}
         self.q: dict[str, np.ndarray] = {}
         self._grip: dict[str, int] = {}
         for arm in world.tools:
-            T = base_pose(arm)
-            quat = client.getQuaternionFromEuler([np.pi, 0, 0])
-            rid = client.loadURDF(str(urdf_path("ur3")), T[:3, 3].tolist(), quat, useFixedBase=True)
+            mount = layout.mount(arm)
+            quat = client.getQuaternionFromEuler(list(mount.base_rpy))
+            rid = client.loadURDF(
+                str(urdf_path("ur3")), list(mount.base_xyz), quat, useFixedBase=True
+            )
             for link in range(-1, client.getNumJoints(rid)):
                 client.setCollisionFilterGroupMask(rid, link, 0, 0)
             self.robots[arm] = rid
             self.tools.place(arm, self.rack_pose[arm])
-            q = self.kin[arm].solve(self.park_pose[arm], np.array([0, -np.pi / 2, 0, 0, 0, 0.0]))
-            self._set_q(arm, q)
+        self.park_q = {
+            arm: self.kin[arm].park_joints(self.park_pose[arm], self.rack_pose[arm])
+            for arm in self.robots
+        }
+        for arm in self.robots:
+            self._set_q(arm, self.park_q[arm])
 
     # -- shared rig interface ---------------------------------------------------------------
     def pose(self, arm: str) -> np.ndarray:
@@ -202,7 +234,7 @@ class ArmRig:
         yaw = float(self.pose(arm)[3])
         lift = self._vertical(arm, now[:2], yaw, now[2], TRANSIT_Z_M, self.q[arm])
         self._play(arm, lift)
-        self._play(arm, self._to(arm, self.park_pose[arm]))
+        self._play(arm, joint_move(self.q[arm], self.park_q[arm], self._dt))
 
     def grasp(self, arm: str) -> None:
         """Fetch ``arm``'s tool from its rack (approach, attach, lift)."""
@@ -220,7 +252,9 @@ class ArmRig:
             self._c.JOINT_FIXED,
             [0, 0, 0],
             parentFramePosition=[0, 0, 0],
-            childFramePosition=(np.array([0, 0, TOOL_MATE_Z_M]) - self._world.tool_com_m).tolist(),
+            childFramePosition=(
+                np.array([0, 0, self.layout.tool_mate_z_m]) - self._world.tool_com_m
+            ).tolist(),
             childFrameOrientation=[1.0, 0.0, 0.0, 0.0],
         )
         self._c.changeConstraint(self._grip[arm], maxForce=self._force)
@@ -275,23 +309,70 @@ class ArmRig:
 
     def _rack_legs(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
         rack = self.rack_pose[arm]
-        above = self._to(arm, self.park_pose[arm])
+        above = joint_move(self.q[arm], self.park_q[arm], self._dt)
         down = self._vertical(arm, rack[:2], rack[3], TRANSIT_Z_M, rack[2], above[-1])
         return above, down
 
-    def _plan_stroke(self, arm: str, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint trajectories of the transit to above ``poses[0]`` (with the drop) and of the
-        stroke. The transit unwinds wrist 3 to within +-pi of zero (the tool only spins about
-        its own axis), so the stroke's heading changes cannot run it into its +-2 pi limit,
-        where the nearest IK solution would jump to another branch."""
+    def other_capsules(self, arm: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """The link capsules of the arm that is not ``arm``, at its current joints."""
+        others = [a for a in self.kin if a != arm]
+        if not others:
+            return None
+        return self.kin[others[0]].model.capsules(self.q[others[0]])
+
+    def stroke_check(self, arm: str, poses: np.ndarray) -> StrokeCheck:
+        """``planner.feasibility`` verdict on ``arm`` executing the stroke ``poses`` (k, 4),
+        one per physics step, from above its first pose (after the transit)."""
         start = poses[0]
         above = np.array([start[0], start[1], TRANSIT_Z_M, start[3]])
-        q_ref = self.q[arm].copy()
-        q_ref[5] = (q_ref[5] + np.pi) % (2 * np.pi) - np.pi
-        transit = joint_move(self.q[arm], self.kin[arm].solve(above, q_ref), self._dt)
-        drop = self._vertical(arm, start[:2], start[3], TRANSIT_Z_M, start[2], transit[-1])
-        stroke_q = self.kin[arm].cartesian(poses, drop[-1])
-        check_speed(stroke_q, self._dt, arm)
-        end = poses[-1]
-        self.kin[arm].solve(np.array([end[0], end[1], TRANSIT_Z_M, end[3]]), stroke_q[-1])
-        return np.vstack([transit, drop]), stroke_q
+        model = self.kin[arm].model
+        starts = good_solutions(model, above)
+        if len(starts) == 0:
+            return StrokeCheck(
+                arm,
+                False,
+                f"the {arm} arm cannot reach tool pose x={above[0]:.3f}, y={above[1]:.3f}, "
+                f"z={above[2]:.3f} m (tool down, clear of singularities)",
+                None,
+            )
+        drop = self._vertical_poses(start, start[2])
+        lift = self._vertical_poses(poses[-1], TRANSIT_Z_M, z0=poses[-1][2])
+        path = np.vstack([drop, poses, lift])
+        times = np.arange(len(path)) * self._dt
+        other = self.other_capsules(arm)
+        best: StrokeCheck | None = None
+        for q_above in starts:  # one per IK branch: keep the one that executes it best
+            q_above = q_above.copy()
+            q_above[5] = (q_above[5] + np.pi) % (2 * np.pi) - np.pi
+            check = check_stroke(model, path, times, q_above, self.boxes, other)
+            if check.q is not None:
+                check = replace(check, q=np.vstack([q_above, check.q]))
+            if (
+                best is None
+                or check.score > best.score
+                or (not best.feasible and check.q is not None and best.q is None)
+            ):
+                best = check
+        assert best is not None
+        return best
+
+    def _vertical_poses(self, at: np.ndarray, z1: float, z0: float = TRANSIT_Z_M) -> np.ndarray:
+        """Tool poses (k, 4), one per physics step, moving vertically at the lowering speed
+        from height z0 to z1 over ``at``'s (x, y) with its heading (excluding z0)."""
+        k = max(1, int(np.ceil(abs(z1 - z0) / (self._lower_mps * self._dt))))
+        z = z0 + (z1 - z0) * np.arange(1, k + 1) / k
+        return np.column_stack([np.tile(at[:2], (k, 1)), z, np.full(k, at[3])])
+
+    def _plan_stroke(self, arm: str, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint trajectories of the transit to above ``poses[0]`` (with the drop) and of the
+        stroke, checked by ``stroke_check``. The transit goes to the working branch's joints
+        with wrist 3 within +-pi of zero (the tool only spins about its own axis), so the
+        stroke's heading changes cannot run it into its +-2 pi limit, where the nearest IK
+        solution would jump to another branch. Raises ``UnreachablePose`` with the reason."""
+        check = self.stroke_check(arm, poses)
+        if not check.feasible or check.q is None:
+            raise UnreachablePose(str(check.reason))
+        q = check.q
+        k = len(self._vertical_poses(poses[0], poses[0][2]))  # q = [above, drop, stroke, lift]
+        transit = joint_move(self.q[arm], q[0], self._dt)
+        return np.vstack([transit, q[1 : 1 + k]]), q[1 + k : 1 + k + len(poses)]

@@ -22,6 +22,7 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
+from planner.cell_layout import CellLayout, default_layout
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
@@ -59,6 +60,7 @@ class CellConfig:
         particles: default particle count for ``reset``.
         layout: default layout for ``reset``.
         reset_settle_s: physics time the particles settle for in ``reset``.
+        cell_layout: arm mounts, racks and park points (``planner.cell_layout``).
     """
 
     workspace: Workspace = field(default_factory=default_workspace)
@@ -70,6 +72,7 @@ class CellConfig:
     particles: int = 140
     layout: str = "blob"
     reset_settle_s: float = 0.25
+    cell_layout: CellLayout = field(default_factory=default_layout)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -184,8 +187,8 @@ class HerdingCell:
         centres = make_layout(self._rng, int(n), layout, cfg.workspace)
         c.resetSimulation()
         world.configure(c, cfg.physics)
-        table, gate, box, racks = world.build_static(c, cfg.workspace, cfg.physics)
-        tools, com = world.load_tools(c, cfg.physics, table, racks)
+        table, gate, box, racks = world.build_static(c, cfg.workspace, cfg.physics, cfg.cell_layout)
+        tools, com = world.load_tools(c, cfg.physics, table, racks, cfg.cell_layout)
         particles = world.load_particles(c, self._rng, centres, cfg.workspace, cfg.physics)
         self._world = world.World(table, gate, box, racks, tools, particles, com)
         if cfg.mode == "kinematic":
@@ -241,7 +244,9 @@ class HerdingCell:
         restrict arms). Raises ``InvalidPath``/``PathOutsideTable`` like ``step``."""
         cfg = self.config
         pts, _ = validate_path(path, headings, cfg.workspace, cfg.motion)
-        return arms_reaching(densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M))
+        return arms_reaching(
+            densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M), cfg.cell_layout
+        )
 
     def stroke_refusal(self, action: Herd | Push) -> str | None:
         """Why ``step`` would refuse the herd/push ``action``, or None when it would run.

@@ -100,8 +100,7 @@ class KinematicRig:
     """
 
     def __init__(self, client, world, config, step):
-        from twin.world import RACK_XY
-
+        rack_xy = {m.arm: m.rack_xy for m in config.cell_layout.mounts}
         self._c = client
         self._step = step
         self._motion = config.motion
@@ -109,10 +108,10 @@ class KinematicRig:
             client, world.tools, world.tool_com_m, config.physics.tool_max_force_n
         )
         self.holding = {arm: False for arm in world.tools}
-        self.rack_pose = {arm: np.array([x, y, 0.0, 0.0]) for arm, (x, y) in RACK_XY.items()}
+        self.rack_pose = {arm: np.array([x, y, 0.0, 0.0]) for arm, (x, y) in rack_xy.items()}
         self.park_pose = {
             arm: np.array([x, y, config.motion.hover_z_m + 0.05, 0.0])
-            for arm, (x, y) in RACK_XY.items()
+            for arm, (x, y) in rack_xy.items()
         }
         for arm in world.tools:
             self.tools.place(arm, self.rack_pose[arm])

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.cell_layout import CellLayout, default_layout
 from planner.workspace import Workspace, default_workspace
 from twin.assets import urdf_path
 from twin.errors import InvalidConfig
@@ -26,8 +27,9 @@ PARTICLE_COLOURS: tuple[tuple[float, float, float], ...] = (
 """Saturated candy colours (HSV saturation >= 0.85) on the grey, unsaturated table."""
 
 URDF_PARTICLE_RADIUS_M = 0.0065
-RACK_XY: dict[str, tuple[float, float]] = {"left": (-0.22, 0.37), "right": (-0.22, -0.37)}
-"""Rack top-face centres (table frame, metres): beside the table, one per arm."""
+RACK_XY: dict[str, tuple[float, float]] = {m.arm: m.rack_xy for m in default_layout().mounts}
+"""Rack top-face centres (table frame, metres) of the default layout (``planner.cell_layout``):
+behind the table's back edge, one per arm."""
 
 
 @dataclass
@@ -84,14 +86,16 @@ def configure(client, physics: PhysicsSettings) -> None:
         )
 
 
-def build_static(client, ws: Workspace, physics: PhysicsSettings):
-    """Load table, gate, box, racks and any extra walls; returns (table, gate, box, racks)."""
+def build_static(client, ws: Workspace, physics: PhysicsSettings, layout: CellLayout | None = None):
+    """Load table, gate, box, racks (at ``layout``'s rack points) and any extra walls;
+    returns (table, gate, box, racks)."""
+    rack_xy = {m.arm: m.rack_xy for m in (layout or default_layout()).mounts}
     table = client.loadURDF(str(urdf_path("table")), useFixedBase=True)
     gate = client.loadURDF(str(urdf_path("gate")), useFixedBase=True)
     box = client.loadURDF(str(urdf_path("box")), useFixedBase=True)
     racks = {
         arm: client.loadURDF(str(urdf_path("rack")), [x, y, 0.0], useFixedBase=True)
-        for arm, (x, y) in RACK_XY.items()
+        for arm, (x, y) in rack_xy.items()
     }
     for body in (table, gate, box):
         for link in range(-1, client.getNumJoints(body)):
@@ -121,14 +125,20 @@ def build_static(client, ws: Workspace, physics: PhysicsSettings):
     return table, gate, box, racks
 
 
-def load_tools(client, physics: PhysicsSettings, table: int, racks: dict[str, int]):
+def load_tools(
+    client,
+    physics: PhysicsSettings,
+    table: int,
+    racks: dict[str, int],
+    layout: CellLayout | None = None,
+):
     """Load one T-tool per arm, standing on its rack; returns (tools, tool COM offset).
 
     Tools use reduced coordinates: PyBullet cannot attach constraints to maximal-coordinate
     bodies (``createConstraint failed``), and there are only two of them.
     """
     tools = {}
-    for arm, (x, y) in RACK_XY.items():
+    for arm, (x, y) in {m.arm: m.rack_xy for m in (layout or default_layout()).mounts}.items():
         tool = client.loadURDF(str(urdf_path("t_tool")), [x, y, 0.0])
         client.changeDynamics(
             tool, -1, lateralFriction=physics.tool_friction, linearDamping=0.0, angularDamping=0.0

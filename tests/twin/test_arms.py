@@ -1,4 +1,4 @@
-"""The two UR3s: every work-area point reachable by one arm, IK within 1 mm on the URDF,
+"""The two UR3s (planner.cell_layout mounts): every work-area point reachable by an arm, IK within 1 mm on the URDF,
 limits respected, unreachable requests rejected, arms mode behaving like kinematic mode."""
 
 from __future__ import annotations
@@ -11,11 +11,16 @@ from pybullet_utils import bullet_client
 from planner.kinematics import JOINT_LIMIT_RAD
 from planner.tasks.actions import Grasp, Herd, Push, Release
 from planner.workspace import default_workspace
-from twin.arms import BASE_XYZ, T_TIP_FLANGE, TRANSIT_Z_M, ArmKinematics
+from planner.cell_layout import default_layout
+from twin.arms import TRANSIT_Z_M, ArmKinematics
 from twin.assets import urdf_path
 from twin.errors import NotReset, UnknownAction, UnreachablePose
 
 WS = default_workspace()
+LAYOUT = default_layout()
+BASE_XYZ = {m.arm: m.base_xyz for m in LAYOUT.mounts}
+T_TIP_FLANGE = LAYOUT.T_tip_flange
+FAR_RIGHT_CORNER = np.array([[0.15, -0.25], [0.17, -0.26]])  # beyond the left arm's reach
 WORK_Z = 0.002
 
 
@@ -45,7 +50,7 @@ def urdf_arms():
         arm: c.loadURDF(
             str(urdf_path("ur3")),
             BASE_XYZ[arm],
-            c.getQuaternionFromEuler([np.pi, 0, 0]),
+            c.getQuaternionFromEuler(list(LAYOUT.mount(arm).base_rpy)),
             useFixedBase=True,
         )
         for arm in BASE_XYZ
@@ -67,7 +72,7 @@ def test_ik_reaches_tool_targets_within_1mm_on_the_urdf(urdf_arms):
         for arm, k in kin.items():
             if not k.reachable(pose):
                 continue
-            q = k.solve(pose, np.array([0, -np.pi / 2, 0, 0, 0, 0.0]))
+            q = k.solve(pose, k.home())
             assert np.all(np.abs(q) <= JOINT_LIMIT_RAD)
             for j in range(6):
                 c.resetJointState(robots[arm], j, float(q[j]))
@@ -91,8 +96,7 @@ def test_far_pose_is_unreachable():
 
 def test_reachable_arms_names_the_arm_that_can(make_cell):
     cell = make_cell()
-    near_left_base = np.array([[-0.10, 0.10], [-0.06, 0.12]])  # inside the left dead zone
-    assert cell.reachable_arms(near_left_base) == ("right",)
+    assert cell.reachable_arms(FAR_RIGHT_CORNER) == ("right",)
     assert set(cell.reachable_arms(np.array([[-0.08, 0.0], [0.0, 0.0]]))) <= {"left", "right"}
 
 
@@ -102,8 +106,8 @@ def test_arms_mode_rejects_unreachable_stroke_unchanged(make_cell, state_of):
     cell.step(Grasp("left"))
     before, t0 = state_of(cell), cell.sim_time_s
     q0 = {arm: cell._rig.q[arm].copy() for arm in BASE_XYZ}
-    with pytest.raises(UnreachablePose, match="right arm can"):
-        cell.step(Herd("left", np.array([[-0.10, 0.10], [-0.06, 0.12]])))
+    with pytest.raises(UnreachablePose, match="left arm cannot reach"):
+        cell.step(Herd("left", FAR_RIGHT_CORNER))
     np.testing.assert_array_equal(state_of(cell), before)
     assert cell.sim_time_s == t0
     for arm in BASE_XYZ:
@@ -111,7 +115,7 @@ def test_arms_mode_rejects_unreachable_stroke_unchanged(make_cell, state_of):
 
 
 def test_stroke_refusal_says_why_and_moves_nothing(make_cell, state_of):
-    near_left_base = np.array([[-0.10, 0.10], [-0.06, 0.12]])
+    near_left_base = FAR_RIGHT_CORNER
     off_table = np.array([[0.0, 0.0], [0.0, 0.5]])
     arms = make_cell(mode="arms")
     arms.reset(seed=0)
@@ -153,8 +157,8 @@ def test_stroke_planning_unwinds_wrist_3(make_cell, turn):
     cell.step(Grasp("right"))
     rig = cell._rig
     q = rig.q["right"].copy()
-    q[5] += 2 * np.pi
-    assert 2 * np.pi - 0.2 < q[5] < 2 * np.pi
+    q[5] += -2 * np.pi if q[5] > 0 else 2 * np.pi  # the same pose, wrist 3 a turn away
+    assert np.pi - 0.2 < abs(q[5]) < 2 * np.pi
     rig._set_q("right", q)
     path = np.array([[0.08, -0.06], [0.14, -0.06], [0.16, 0.0]])
     assert cell.stroke_refusal(Herd("right", path, np.array([0.0, 0.0, turn]))) is None
