@@ -125,8 +125,9 @@ class UR3Kinematics:
             q = np.array([t1, t2, t3, t4, t5, t6])
             q = (q + np.pi) % (2 * np.pi) - np.pi
             F = self.fk(q)
-            if np.linalg.norm(F[:3, 3] - T[:3, 3]) < tol_m and np.allclose(
-                F[:3, :3], T[:3, :3], atol=1e-6
+            R_err = np.abs(F[:3, :3] - T[:3, :3])
+            if np.linalg.norm(F[:3, 3] - T[:3, 3]) < tol_m and np.all(
+                R_err <= 1e-6 + 1e-5 * np.abs(T[:3, :3])  # np.allclose(atol=1e-6), inlined
             ):
                 out.append(q)
         return out

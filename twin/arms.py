@@ -15,8 +15,6 @@ it meets the particles through real contacts. The arm links collide with the par
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from planner.cell_layout import CellLayout, default_layout
@@ -182,6 +180,7 @@ class ArmRig:
             if m.arm in world.tools
         }
         self.link_touches: dict[str, set[int]] = {arm: set() for arm in world.tools}
+        self._check_cache: tuple[tuple, StrokeCheck, np.ndarray | None] | None = None
         self.robots: dict[str, int] = {}
         self.q: dict[str, np.ndarray] = {}
         self._grip: dict[str, int] = {}
@@ -234,6 +233,9 @@ class ArmRig:
         yaw = float(self.pose(arm)[3])
         lift = self._vertical(arm, now[:2], yaw, now[2], TRANSIT_Z_M, self.q[arm])
         self._play(arm, lift)
+        line = self.transit_joints(arm, self.park_pose[arm])
+        if line is not None:
+            self._play(arm, line)
         self._play(arm, joint_move(self.q[arm], self.park_q[arm], self._dt))
 
     def grasp(self, arm: str) -> None:
@@ -340,21 +342,87 @@ class ArmRig:
         path = np.vstack([drop, poses, lift])
         times = np.arange(len(path)) * self._dt
         other = self.other_capsules(arm)
-        best: StrokeCheck | None = None
-        for q_above in starts:  # one per IK branch: keep the one that executes it best
+        key = (arm, path.tobytes(), self.q[arm].tobytes(), other[0].tobytes() if other else b"")
+        if self._check_cache is not None and self._check_cache[0] == key:
+            return self._check_cache[1]
+        transits: list[np.ndarray] = []
+        line = self.transit_joints(arm, above)
+        if line is not None:
+            transits.append(line)
+        for q_above in starts:  # other IK branches, reached by a joint move kept off the table
             q_above = q_above.copy()
             q_above[5] = (q_above[5] + np.pi) % (2 * np.pi) - np.pi
-            check = check_stroke(model, path, times, q_above, self.boxes, other)
-            if check.q is not None:
-                check = replace(check, q=np.vstack([q_above, check.q]))
-            if (
-                best is None
-                or check.score > best.score
-                or (not best.feasible and check.q is not None and best.q is None)
-            ):
-                best = check
-        assert best is not None
+            move = joint_move(self.q[arm], q_above, self._dt)
+            if self.keeps_clear(arm, move):
+                transits.append(move)
+        coarse = max(4, len(path) // 16)
+        ranked: list[tuple[float, int]] = []
+        first: StrokeCheck | None = None
+        for i, transit in enumerate(transits):  # rank the branches on a coarse pass
+            rough = check_stroke(model, path, times, transit[-1], self.boxes, other, stride=coarse)
+            first = first or rough
+            if rough.q is not None:
+                ranked.append((rough.score if rough.feasible else -1.0, i))
+        best: StrokeCheck = first or StrokeCheck(
+            arm, False, f"the {arm} arm has no safe transit to above the stroke's start", None
+        )
+        best_transit = None
+        for _, i in sorted(ranked, key=lambda t: -t[0])[:3]:
+            check = check_stroke(model, path, times, transits[i][-1], self.boxes, other)
+            if check.feasible or best.q is None:
+                best, best_transit = check, transits[i]
+            if check.feasible:
+                break
+        self._check_cache = (key, best, best_transit)
         return best
+
+    def transit_joints(self, arm: str, target: np.ndarray) -> np.ndarray | None:
+        """Joints, one row per physics step, moving the tool from where it is up to
+        ``TRANSIT_Z_M`` and in a straight line at that height to the tool pose ``target``
+        (heading turned on the way), continuing the current IK branch; timed so that no joint
+        exceeds half its speed limit and the tool 0.25 m/s. None when the line leaves reach."""
+        model = self.kin[arm].model
+        T = model.tooltip(self.q[arm])
+        now = np.array([T[0, 3], T[1, 3], max(T[2, 3], TRANSIT_Z_M)])
+        yaw0 = float(np.arctan2(T[1, 0], T[0, 0]))
+        dyaw = (float(target[3]) - yaw0 + np.pi) % (2 * np.pi) - np.pi
+        dist = float(np.linalg.norm(target[:2] - now[:2]))
+        n = max(2, int(np.ceil(max(dist / 0.005, abs(dyaw) / 0.05))) + 1)
+        s = np.linspace(0, 1, n)
+        poses = np.column_stack(
+            [
+                now[0] + s * (target[0] - now[0]),
+                now[1] + s * (target[1] - now[1]),
+                now[2] + s * (target[2] - now[2]),
+                yaw0 + s * dyaw,
+            ]
+        )
+        qs = [self.q[arm]]
+        for pose in poses:
+            q = model.nearest(pose, qs[-1])
+            if q is None or not model.margins(q).ok():
+                return None
+            qs.append(q)
+        q_arr = np.array(qs)
+        seg = np.max(np.abs(np.diff(q_arr, axis=0)) / (0.5 * VELOCITY_LIMIT_RADPS), axis=1)
+        seg = np.maximum(seg, np.r_[0.0, np.full(n - 1, dist / max(n - 1, 1) / 0.25)])
+        t = np.r_[0.0, np.cumsum(seg)]
+        steps = np.arange(1, max(1, int(np.ceil(t[-1] / self._dt))) + 1) * self._dt
+        out = np.empty((len(steps), 6))
+        for j in range(6):
+            out[:, j] = np.interp(steps, t, q_arr[:, j])
+        return out
+
+    def keeps_clear(self, arm: str, traj: np.ndarray, z_min: float = 0.06) -> bool:
+        """Whether the tooltip stays above ``z_min`` wherever it is over the table or the
+        box (3 cm margin) along the joint trajectory ``traj``."""
+        model = self.kin[arm].model
+        for q in traj[:: max(1, len(traj) // 40)]:
+            p = model.tooltip(q)[:3, 3]
+            over = -0.39 < p[0] < 0.39 and -0.31 < p[1] < 0.31
+            if over and p[2] < z_min:
+                return False
+        return True
 
     def _vertical_poses(self, at: np.ndarray, z1: float, z0: float = TRANSIT_Z_M) -> np.ndarray:
         """Tool poses (k, 4), one per physics step, moving vertically at the lowering speed
@@ -373,6 +441,7 @@ class ArmRig:
         if not check.feasible or check.q is None:
             raise UnreachablePose(str(check.reason))
         q = check.q
-        k = len(self._vertical_poses(poses[0], poses[0][2]))  # q = [above, drop, stroke, lift]
-        transit = joint_move(self.q[arm], q[0], self._dt)
-        return np.vstack([transit, q[1 : 1 + k]]), q[1 + k : 1 + k + len(poses)]
+        k = len(self._vertical_poses(poses[0], poses[0][2]))  # q = [drop, stroke, lift]
+        assert self._check_cache is not None and self._check_cache[2] is not None
+        transit = self._check_cache[2]
+        return np.vstack([transit, q[:k]]), q[k : k + len(poses)]

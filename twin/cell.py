@@ -15,7 +15,7 @@ same strokes (``twin.motion.stroke``).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,6 +23,7 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from planner.cell_layout import CellLayout, default_layout
+from planner.feasibility import StrokeCheck
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
@@ -270,6 +271,23 @@ class HerdingCell:
         except TwinError as exc:
             return str(exc)
         return None
+
+    def stroke_checks(self, action: Herd | Push) -> dict[str, StrokeCheck]:
+        """Each arm's ``planner.feasibility`` verdict on the herd/push ``action``'s stroke
+        (its ``arm`` field is ignored). In ``kinematic`` mode every arm can (score 1).
+
+        Raises:
+            UnknownAction: ``action`` is not a ``Herd`` or ``Push``.
+            InvalidPath, PathOutsideTable: like ``step``.
+            NotReset: before ``reset`` or after ``close``.
+        """
+        self._check_ready()
+        if not isinstance(action, Herd | Push):
+            raise UnknownAction(f"stroke_checks takes a Herd or Push, got {type(action).__name__}")
+        _, poses = self._stroke_poses(replace(action, arm=ARMS[0]))
+        if self.config.mode != "arms":
+            return {arm: StrokeCheck(arm, True, None, None, 0.0, score=1.0) for arm in ARMS}
+        return {arm: self._rig.stroke_check(arm, poses) for arm in ARMS}
 
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""

@@ -20,8 +20,9 @@ import numpy as np
 
 from planner.action_tree import TreeSettings
 from planner.errors import InvalidInput, PlannerError
+from planner.feasibility import best_arm
 from planner.mpc import MPCRefiner, MPCSettings
-from planner.tasks.actions import ARMS, Grasp
+from planner.tasks.actions import Grasp
 from planner.tasks.base import Decision, decision_to_action
 from planner.tasks.factory import TaskPlannerSettings, make_task_planner, make_vision_check
 from planner.tasks.knowledge_graph import observe
@@ -264,7 +265,10 @@ class EpisodeRunner:
         records: list[ActionRecord] = []
         try:
             if action.name in ("herd", "push") and cell.config.mode == "arms":
-                action, state, obs = self._hand_over(cell, action, state, obs, total, records)
+                cands = () if motion is None else tuple(motion.candidates)
+                action, state, obs = self._hand_over(
+                    cell, action, state, obs, total, records, cands
+                )
             check_count = None
             if action.name == "check":
                 check_count = self._check_count(obs, seen)
@@ -306,25 +310,34 @@ class EpisodeRunner:
         obs: Any,
         total: int,
         records: list[ActionRecord],
+        candidates: tuple[np.ndarray, ...] = (),
     ) -> tuple[Any, TaskState, Any]:
-        """``arms`` mode: when the chosen arm's UR3 cannot execute a herd/push stroke
-        (``HerdingCell.stroke_refusal``: reach, joint limits, joint speeds) and another's
-        can, that arm does the motion, taking its own tool from its rack first if it holds
-        none (one recorded ``grasp``; the first arm keeps its tool, as tools go back only
-        once a check found the table clear). Returns the (possibly reassigned) action, the
-        state and the observation; a stroke no arm can execute is left for the cell to
-        refuse. When the cell refuses the grasp, ``records`` is empty and nothing changed."""
-        refusal = cell.stroke_refusal(action)
-        if refusal is None:
+        """``arms`` mode: the stroke goes to the arm that executes it best (``choose_arm``);
+        when that arm holds no tool it takes its own from its rack first (one recorded
+        ``grasp``; the other arm keeps its tool, as tools go back only once a check found the
+        table clear). When no arm can execute the stroke, the strategy's other candidate
+        paths are tried, then the stroke with the crossbar turned round (reversed path).
+        Returns the (possibly replaced) action, the state and the observation; when nothing
+        is executable the action is left for the cell to refuse. When the cell refuses the
+        grasp, ``records`` is empty and nothing changed."""
+        choice = choose_arm(cell, action, state)
+        if choice is None:
+            alternatives = [replace(action, path=np.asarray(c), headings=None) for c in candidates]
+            alternatives.append(
+                replace(action, path=np.asarray(action.path)[::-1].copy(), headings=None)
+            )
+            for alt in alternatives:
+                try:
+                    choice = choose_arm(cell, alt, state)
+                except TwinError:
+                    continue
+                if choice is not None:
+                    log.info("no arm can execute the %s; a replacement path is used", action.name)
+                    action = alt
+                    break
+        if choice is None or choice == action.arm and state.holds(choice):
             return action, state, obs
-        able = [
-            arm
-            for arm in ARMS
-            if arm != action.arm and cell.stroke_refusal(replace(action, arm=arm)) is None
-        ]
-        if not able:
-            return action, state, obs
-        other = next((arm for arm in able if state.holds(arm)), able[0])
+        other = choice
         if not state.holds(other):
             grasp = Grasp(other)
             after = apply_action(grasp, state)  # validates before the cell moves
@@ -335,7 +348,7 @@ class EpisodeRunner:
                 ActionRecord(
                     action="grasp",
                     arm=other,
-                    reason=f"handing the {action.name} to the {other} arm: {refusal}",
+                    reason=f"handing the {action.name} to the {other} arm, which executes it best",
                     source="rollout",
                     sim_time_s=cell.sim_time_s - before_sim,
                     on_table_before=total - in_box,
@@ -343,6 +356,28 @@ class EpisodeRunner:
                 )
             )
         return replace(action, arm=other), state, obs
+
+
+HANDOVER_GAIN = 0.25
+"""Score margin by which an arm without its tool must beat one holding its tool to be handed
+the stroke (taking the tool from the rack costs ~10 s of cell time)."""
+
+
+def choose_arm(cell: HerdingCell, action: Any, state: TaskState) -> str | None:
+    """The arm that executes the herd/push ``action``'s stroke best (``HerdingCell.stroke_checks``
+    scores, ``planner.feasibility.best_arm``), preferring arms that hold their tool unless
+    another scores ``HANDOVER_GAIN`` more; None when no arm can."""
+    checks = cell.stroke_checks(action)
+    holding = {arm: c for arm, c in checks.items() if state.holds(arm)}
+    pick_all = best_arm(checks, prefer=action.arm)
+    pick_held = best_arm(holding, prefer=action.arm) if holding else None
+    if pick_all is None:
+        return None
+    if pick_held is None:
+        return pick_all
+    if checks[pick_all].score > checks[pick_held].score + HANDOVER_GAIN:
+        return pick_all
+    return pick_held
 
 
 def with_rule_params(
