@@ -2,7 +2,9 @@
 
 Every value is checked once here; an error names the dotted key (``arms.left.model``) and
 says what was received and what is valid. Unknown keys are errors too, so typos surface.
-Frames: ``T_base_table`` takes table-frame points (spec) into an arm's base frame; rack poses
+Frames: ``T_base_table`` takes table-frame points (spec) into an arm's base frame (derived
+from ``planner.cell_layout.default_layout()`` when omitted, the mounts the twin builds, and
+checked against it when given, unless ``custom_mount = true``); rack poses
 are UR pose vectors ``[x, y, z, rx, ry, rz]`` in that arm's base frame (as taught on the
 pendant); the envelope is in the table frame.
 """
@@ -26,6 +28,7 @@ from clients.config_reader import (
     workspace_table,
 )
 from clients.errors import ConfigError
+from planner.cell_layout import ArmMount, CellLayout, default_layout
 from planner.workspace import PARTICLE_RANGE, Workspace
 
 #: RTDE rate of each supported model: CB-series 125 Hz, e-Series 500 Hz.
@@ -163,13 +166,50 @@ class CellConfig:
     workspace: Workspace
 
 
-def _arm(r: Reader, name: str) -> ArmConfig:
+MOUNT_TOLERANCE_M = 0.05
+MOUNT_TOLERANCE_RAD = 0.10
+"""How far a calibrated ``T_base_table`` may lie from the layout's mount (calibration corrects
+millimetres and a few degrees, not a different cell)."""
+
+
+def mount_deviation(T_base_table: np.ndarray, mount: ArmMount) -> tuple[float, float]:
+    """(base position offset in metres, rotation angle in radians) between a
+    ``T_base_table`` and the layout's ``mount``."""
+    D = np.asarray(T_base_table, dtype=float) @ mount.T_table_base  # identity when equal
+    angle = math.acos(max(-1.0, min(1.0, (float(np.trace(D[:3, :3])) - 1) / 2)))
+    return float(np.linalg.norm(D[:3, 3])), angle
+
+
+def _base_transform(r: Reader, name: str, layout: CellLayout) -> np.ndarray:
+    """``T_base_table``: derived from ``layout``'s mount when absent; when given, checked
+    against it unless ``custom_mount = true`` (a cell built differently)."""
+    mount = layout.mount(name)
+    raw = r.raw("T_base_table", default=None)
+    custom = r.boolean("custom_mount", default=False)
+    if raw is None:
+        if custom:
+            raise ConfigError(r.key("T_base_table"), "is required with custom_mount = true")
+        return mount.T_base_table
+    T = rigid_matrix(raw, r.key("T_base_table"))
+    if not custom:
+        dist, angle = mount_deviation(T, mount)
+        if dist > MOUNT_TOLERANCE_M or angle > MOUNT_TOLERANCE_RAD:
+            raise ConfigError(
+                r.key("T_base_table"),
+                f"lies {dist:.3f} m / {angle:.3f} rad from planner.cell_layout's {name} mount "
+                f"(base at {mount.base_xyz}); omit it to use the layout, fix the calibration, "
+                "or set custom_mount = true for a cell built differently",
+            )
+    return T
+
+
+def _arm(r: Reader, name: str, layout: CellLayout) -> ArmConfig:
     model = r.choice("model", tuple(MODEL_RATE_HZ))
     arm = ArmConfig(
         name=name,
         host=r.string("host"),
         model=model,
-        T_base_table=rigid_matrix(r.raw("T_base_table"), r.key("T_base_table")),
+        T_base_table=_base_transform(r, name, layout),
         rack_pose=r.vector("rack_pose", 6),
         rack_approach_m=r.number("rack_approach_m", 0.0, 0.3, default=0.05),
         reach_min_m=r.number("reach_min_m", 0.0, 1.0, default=0.12),
@@ -195,7 +235,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
     for name in arms_r.keys():  # noqa: SIM118 (Reader is not a dict)
         if name not in ARM_NAMES:
             raise ConfigError(arms_r.key(name), f"arm names are {ARM_NAMES}, got {name!r}")
-        arms[name] = _arm(arms_r.table(name), name)
+        arms[name] = _arm(arms_r.table(name), name, default_layout())
     if not arms:
         raise ConfigError("arms", f"needs at least one of {ARM_NAMES}")
     arms_r.done()

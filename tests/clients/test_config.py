@@ -177,3 +177,52 @@ def test_cli_bad_arguments_exit_2(tmp_path, example_path):
     assert main(["robot", "--config", str(tmp_path / "none.toml")]) == 2
     # the twin's camera cannot drive real arms
     assert main(["robot", "--config", str(example_path), "--live", "--check"]) == 2
+
+
+def test_omitted_base_transform_comes_from_the_cell_layout(example_dict):
+    """One source: without T_base_table an arm's base frame is the twin's mount, and a
+    table point at the mount's origin maps to the base-frame origin."""
+    from planner.cell_layout import default_layout
+
+    d = copy.deepcopy(example_dict)
+    for arm in ("left", "right"):
+        del d["arms"][arm]["T_base_table"]
+        del d["arms"][arm]["custom_mount"]
+    cfg = parse_config(d)
+    for arm in ("left", "right"):
+        mount = default_layout().mount(arm)
+        T = cfg.arms[arm].T_base_table
+        np.testing.assert_allclose(T[:3, :3] @ mount.base_xyz + T[:3, 3], 0, atol=1e-12)
+        # the base z axis (joint 1) is horizontal, pointing at the table's centre line
+        z_table = T[:3, :3].T @ [0, 0, 1]
+        np.testing.assert_allclose(z_table, [0, -np.sign(mount.base_xyz[1]), 0], atol=1e-12)
+
+
+def _shifted_mount(dx: float, yaw: float) -> list[list[float]]:
+    from planner.cell_layout import default_layout
+
+    T_tb = default_layout().mount("left").T_table_base.copy()
+    c, s = np.cos(yaw), np.sin(yaw)
+    T_tb[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ T_tb[:3, :3]
+    T_tb[0, 3] += dx
+    return np.linalg.inv(T_tb).tolist()
+
+
+@pytest.mark.parametrize(
+    ("dx", "yaw", "ok"), [(0.01, 0.02, True), (0.08, 0.0, False), (0.0, 0.2, False)]
+)
+def test_calibrated_base_transform_is_checked_against_the_layout(example_dict, dx, yaw, ok):
+    d = copy.deepcopy(example_dict)
+    del d["arms"]["left"]["custom_mount"]
+    d["arms"]["left"]["T_base_table"] = _shifted_mount(dx, yaw)
+    if ok:
+        T = parse_config(d).arms["left"].T_base_table
+        np.testing.assert_allclose(T, np.array(_shifted_mount(dx, yaw)), atol=1e-12)
+    else:
+        with pytest.raises(ConfigError, match=r"arms\.left\.T_base_table.*cell_layout"):
+            parse_config(d)
+    d["arms"]["left"]["custom_mount"] = True  # a cell built differently: taken as given
+    np.testing.assert_allclose(parse_config(d).arms["left"].T_base_table, _shifted_mount(dx, yaw))
+    del d["arms"]["left"]["T_base_table"]
+    with pytest.raises(ConfigError, match="required with custom_mount"):
+        parse_config(d)
