@@ -20,7 +20,7 @@ bases sideways: base z axis horizontal, pointing at the table's centre line. Why
   Bases at |y| = 0.28 m put the shoulders at |y| = 0.128 m, just outside the view.
 Measured (``planner.reach.reach_map``, 3 cm grid over the table within 2 cm of its edges plus
 the gate entry, tooltip heights 0.002/0.06/0.10 m, 8 headings; margins >= 0.04 m from the
-shoulder singularity, |sin q3|, |sin q5| >= 0.2, one IK branch per arm): each arm reaches
+shoulder singularity, |sin q3|, |sin q5| >= 0.2, one IK branch per arm): both arms reach
 97.6 % of the points, and together they reach all of them; what one arm misses are the two
 far corners on the other arm's side (|y| > 0.23 m at x < -0.33 m or x > 0.13 m). Both arms
 reaching the whole table and the shoulders out of view exclude each other with a UR3.
