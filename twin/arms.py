@@ -29,6 +29,8 @@ FLANGE_LINK = 6
 """Link index of ``tool0`` in ur3.urdf."""
 TRANSIT_Z_M = default_layout().transit_z_m
 """Tooltip height for moves through the air (above walls and particles)."""
+TOUCH_CHECK_STEPS = 8
+"""Physics steps between two checks for particles touched by an arm's links (every 33 ms)."""
 HOME_POSE = np.array([-0.08, 0.0, 0.10, 0.0])
 """The tool pose whose best-margin joint solution picks each arm's working IK branch."""
 
@@ -180,6 +182,7 @@ class ArmRig:
             if m.arm in world.tools
         }
         self.link_touches: dict[str, set[int]] = {arm: set() for arm in world.tools}
+        self._particles = {int(b) for b in world.particles}
         self._check_cache: tuple[tuple, StrokeCheck, np.ndarray | None] | None = None
         self.robots: dict[str, int] = {}
         self.q: dict[str, np.ndarray] = {}
@@ -223,6 +226,8 @@ class ArmRig:
         for i, q in enumerate(stroke_q):
             self._set_q(arm, q)
             self._step(1)
+            if i % TOUCH_CHECK_STEPS == 0:
+                self._count_touches(arm)
             if i % 8 == 0:
                 lag = max(lag, float(np.linalg.norm(self.tools.pose(arm)[:2] - poses[i][:2])))
         return lag
@@ -291,9 +296,23 @@ class ArmRig:
         self.q[arm] = np.array(q, dtype=float)
 
     def _play(self, arm: str, traj: np.ndarray) -> None:
-        for q in traj:
+        for i, q in enumerate(traj):
             self._set_q(arm, q)
             self._step(1)
+            if i % TOUCH_CHECK_STEPS == 0:
+                self._count_touches(arm)
+
+    def _count_touches(self, arm: str) -> None:
+        """Record the particles any link of ``arm``'s UR3 (not the tool) touches now."""
+        rid = self.robots[arm]
+        for link in range(-1, FLANGE_LINK):
+            lo, hi = self._c.getAABB(rid, link)
+            near = self._c.getOverlappingObjects(lo, hi) or ()
+            for body, _ in near:
+                if body in self._particles and self._c.getClosestPoints(
+                    rid, body, 0.0, linkIndexA=link
+                ):
+                    self.link_touches[arm].add(int(body))
 
     def _to(self, arm: str, pose: np.ndarray, q0: np.ndarray | None = None) -> np.ndarray:
         """Joint move from q0 (default: now) to a pose reached tool down."""
@@ -445,3 +464,33 @@ class ArmRig:
         assert self._check_cache is not None and self._check_cache[2] is not None
         transit = self._check_cache[2]
         return np.vstack([transit, q[:k]]), q[k : k + len(poses)]
+
+
+def arm_pixels_over_work_area(client, camera, robots: dict[str, int], ws) -> int:
+    """Pixels of the camera image where an arm's link (or base) hides the table or the box
+    (a segmentation render; the tools are not counted: they are meant to be seen)."""
+    spec = camera.spec
+    _, _, _, _, seg = client.getCameraImage(
+        spec.width,
+        spec.height,
+        viewMatrix=camera.view_matrix(),
+        projectionMatrix=camera.projection_matrix(),
+        shadow=0,
+        renderer=client.ER_TINY_RENDERER,
+    )
+    seg = np.asarray(seg, dtype=np.int64).reshape(spec.height, spec.width)
+    body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
+    arm_px = np.isin(body, list(robots.values()))
+    if not arm_px.any():
+        return 0
+    v, u = np.nonzero(arm_px)
+    H = camera.H_surface_pixel
+    xyw = np.column_stack([u, v, np.ones(len(u))]) @ H.T
+    xy = xyw[:, :2] / xyw[:, 2:3]
+    over = (
+        (xy[:, 0] >= ws.table_x[0])
+        & (xy[:, 0] <= ws.box_x[1])
+        & (xy[:, 1] >= ws.table_y[0])
+        & (xy[:, 1] <= ws.table_y[1])
+    )
+    return int(np.sum(over))

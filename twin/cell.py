@@ -27,7 +27,7 @@ from planner.feasibility import StrokeCheck
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
-from twin.arms import TRANSIT_Z_M, ArmRig, arms_reaching
+from twin.arms import TRANSIT_Z_M, ArmRig, arm_pixels_over_work_area, arms_reaching
 from twin.camera import CameraSpec, TopDownCamera
 from twin.errors import (
     InvalidConfig,
@@ -149,6 +149,14 @@ class HerdingCell:
     def client(self) -> bullet_client.BulletClient:
         """This cell's PyBullet client (for tests and tools; do not share between cells)."""
         return self._client
+
+    @property
+    def link_touches(self) -> int:
+        """Distinct particles an arm's link (not a tool) has touched since ``reset`` (always 0
+        in ``kinematic`` mode, which has no arms)."""
+        self._check_ready()
+        assert self._rig is not None
+        return len(set().union(*self._rig.link_touches.values()))
 
     @property
     def sim_time_s(self) -> float:
@@ -288,6 +296,17 @@ class HerdingCell:
         if self.config.mode != "arms":
             return {arm: StrokeCheck(arm, True, None, None, 0.0, score=1.0) for arm in ARMS}
         return {arm: self._rig.stroke_check(arm, poses) for arm in ARMS}
+
+    def arm_pixels_in_view(self) -> int:
+        """Pixels of the camera image in which an arm's link hides the table or the box now
+        (0 in ``kinematic`` mode). ``arms`` mode parks the arms out of the view after every
+        motion, so an observation for ``check`` hides nothing."""
+        self._check_ready()
+        if self.config.mode != "arms":
+            return 0
+        return arm_pixels_over_work_area(
+            self._client, self.camera, self._rig.robots, self.config.workspace
+        )
 
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""

@@ -204,6 +204,7 @@ class EpisodeRunner:
                 observations.append(_record(cell, obs, seen, cfg.record_frames))
             in_box = int(np.sum(obs.in_box))
             sim_time = float(cell.sim_time_s)
+            link_touches = cell.link_touches
             gate, H = cell.workspace.gate, np.asarray(cell.camera.H_table_pixel)
         row = report_row(
             cfg,
@@ -216,6 +217,7 @@ class EpisodeRunner:
             layout=self.layout,
             stop_reason=stop_reason,
         )
+        row["link_touches"] = link_touches
         return EpisodeResult(row, tuple(observations), tuple(actions), gate, H)
 
     def _act(

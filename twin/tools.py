@@ -108,6 +108,7 @@ class KinematicRig:
             client, world.tools, world.tool_com_m, config.physics.tool_max_force_n
         )
         self.holding = {arm: False for arm in world.tools}
+        self.link_touches: dict[str, set[int]] = {arm: set() for arm in world.tools}  # no links
         self.rack_pose = {arm: np.array([x, y, 0.0, 0.0]) for arm, (x, y) in rack_xy.items()}
         self.park_pose = {
             arm: np.array([x, y, config.motion.hover_z_m + 0.05, 0.0])

@@ -209,3 +209,30 @@ def test_joint_moves_respect_ur3_speed_limits():
     check_speed(traj, dt, "left")  # does not raise
     with pytest.raises(UnreachablePose, match="rad/s"):
         check_speed(np.array([np.zeros(6), np.full(6, 0.5)]), dt, "left")
+
+
+def test_parked_arms_hide_nothing_and_link_touches_are_counted(make_cell):
+    """After a grasp and a stroke the arms are parked: a segmentation render shows no arm
+    pixel over the table or the box. A particle put inside a link is counted as touched."""
+    cell = make_cell(mode="arms", particles=74)
+    cell.reset(seed=2)
+    assert cell.arm_pixels_in_view() == 0
+    cell.step(Grasp("left"))
+    cell.step(Herd("left", np.array([[-0.20, 0.05], [-0.10, 0.05]])))
+    assert cell.arm_pixels_in_view() == 0
+    assert cell.link_touches == 0  # the links stay far above the candies
+    rig, c = cell._rig, cell.client
+    parked = rig.q["left"].copy()
+    rig._set_q(
+        "left", rig.kin["left"].solve(np.array([-0.1, 0.0, 0.1, 0.0]), rig.kin["left"].home())
+    )
+    assert cell.arm_pixels_in_view() > 1000  # an arm over the table centre hides a lot
+    rig._set_q("left", parked)
+    elbow = c.getLinkState(rig.robots["right"], 3)[4]  # forearm link frame, in its capsule
+    body = int(cell._world.particles[0])
+    c.resetBasePositionAndOrientation(body, elbow, [0, 0, 0, 1])
+    rig._play("right", np.array([rig.q["right"]]))
+    assert cell.link_touches == 1
+    kinematic = make_cell(particles=74)
+    kinematic.reset(seed=2)
+    assert kinematic.arm_pixels_in_view() == 0 and kinematic.link_touches == 0
