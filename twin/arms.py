@@ -183,7 +183,8 @@ class ArmRig:
         }
         self.link_touches: dict[str, set[int]] = {arm: set() for arm in world.tools}
         self._particles = {int(b) for b in world.particles}
-        self._check_cache: tuple[tuple, StrokeCheck, np.ndarray | None] | None = None
+        self._check_cache: dict[tuple, tuple[StrokeCheck, np.ndarray | None, int]] = {}
+        self._last_plan: dict[str, tuple[StrokeCheck, np.ndarray | None, int]] = {}
         self.robots: dict[str, int] = {}
         self.q: dict[str, np.ndarray] = {}
         self._grip: dict[str, int] = {}
@@ -345,8 +346,15 @@ class ArmRig:
         """``planner.feasibility`` verdict on ``arm`` executing the stroke ``poses`` (k, 4),
         one per physics step, from above its first pose (after the transit)."""
         start = poses[0]
-        above = np.array([start[0], start[1], TRANSIT_Z_M, start[3]])
         model = self.kin[arm].model
+        other = self.other_capsules(arm)
+        if np.linalg.norm(self.kin[arm].tooltip(self.q[arm])[:3] - start[:3]) < 2e-3:
+            # the tool is already there (a stroke that runs on from the last): no transit
+            times = np.arange(len(poses)) * self._dt
+            check = check_stroke(model, poses, times, self.q[arm], self.boxes, other)
+            self._last_plan[arm] = (check, np.zeros((0, 6)), 0)
+            return check
+        above = np.array([start[0], start[1], TRANSIT_Z_M, start[3]])
         starts = good_solutions(model, above)
         if len(starts) == 0:
             return StrokeCheck(
@@ -360,10 +368,10 @@ class ArmRig:
         lift = self._vertical_poses(poses[-1], TRANSIT_Z_M, z0=poses[-1][2])
         path = np.vstack([drop, poses, lift])
         times = np.arange(len(path)) * self._dt
-        other = self.other_capsules(arm)
         key = (arm, path.tobytes(), self.q[arm].tobytes(), other[0].tobytes() if other else b"")
-        if self._check_cache is not None and self._check_cache[0] == key:
-            return self._check_cache[1]
+        if key in self._check_cache:
+            self._last_plan[arm] = self._check_cache[key]
+            return self._check_cache[key][0]
         transits: list[np.ndarray] = []
         line = self.transit_joints(arm, above)
         if line is not None:
@@ -392,7 +400,9 @@ class ArmRig:
                 best, best_transit = check, transits[i]
             if check.feasible:
                 break
-        self._check_cache = (key, best, best_transit)
+        if len(self._check_cache) > 8:
+            self._check_cache.clear()
+        self._check_cache[key] = self._last_plan[arm] = (best, best_transit, len(drop))
         return best
 
     def transit_joints(self, arm: str, target: np.ndarray) -> np.ndarray | None:
@@ -460,9 +470,8 @@ class ArmRig:
         if not check.feasible or check.q is None:
             raise UnreachablePose(str(check.reason))
         q = check.q
-        k = len(self._vertical_poses(poses[0], poses[0][2]))  # q = [drop, stroke, lift]
-        assert self._check_cache is not None and self._check_cache[2] is not None
-        transit = self._check_cache[2]
+        _, transit, k = self._last_plan[arm]  # q = [drop (k), stroke, lift]
+        assert transit is not None
         return np.vstack([transit, q[:k]]), q[k : k + len(poses)]
 
 
