@@ -15,7 +15,7 @@ same strokes (``twin.motion.stroke``).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,11 +23,13 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from planner.calibration import CameraCalibration
+from planner.cell_layout import CellLayout, default_layout
+from planner.feasibility import StrokeCheck
 from planner.stroke.value import Stroke
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
-from twin.arms import TRANSIT_Z_M, ArmRig, arms_reaching
+from twin.arms import TRANSIT_Z_M, ArmRig, arm_pixels_over_work_area, arms_reaching
 from twin.camera import RENDERERS, CameraSpec, TopDownCamera
 from twin.camera_effects import CAMERA_PRESETS, CameraEffects, apply_effects, draw_effects
 from twin.errors import (
@@ -68,6 +70,7 @@ class CellConfig:
         camera_preset: ``"ideal"`` or ``"realistic"`` (``twin.camera_effects``); a realistic
             camera is drawn per ``reset`` from the seed, noise per frame.
         particle_kind: ``"candy"``, ``"pale"`` or ``"dark"`` (``twin.kinds``).
+        cell_layout: arm mounts, racks and park points (``planner.cell_layout``).
     """
 
     workspace: Workspace = field(default_factory=default_workspace)
@@ -82,6 +85,7 @@ class CellConfig:
     reset_settle_s: float = 0.25
     camera_preset: str = "ideal"
     particle_kind: str = "candy"
+    cell_layout: CellLayout = field(default_factory=default_layout)
 
     def __post_init__(self) -> None:
         if self.camera_preset not in CAMERA_PRESETS:
@@ -191,6 +195,14 @@ class HerdingCell:
         return self._client
 
     @property
+    def link_touches(self) -> int:
+        """Distinct particles an arm's link (not a tool) has touched since ``reset`` (always 0
+        in ``kinematic`` mode, which has no arms)."""
+        self._check_ready()
+        assert self._rig is not None
+        return len(set().union(*self._rig.link_touches.values()))
+
+    @property
     def sim_time_s(self) -> float:
         """Physics time since the last ``reset``, seconds."""
         return self._steps * self.config.physics.time_step_s
@@ -230,8 +242,10 @@ class HerdingCell:
         c.resetSimulation()
         world.configure(c, cfg.physics)
         kind = particle_kind(cfg.particle_kind)
-        table, gate, box, racks = world.build_static(c, cfg.workspace, cfg.physics, kind)
-        tools, com = world.load_tools(c, cfg.physics, table, racks)
+        table, gate, box, racks = world.build_static(
+            c, cfg.workspace, cfg.physics, kind, cfg.cell_layout
+        )
+        tools, com = world.load_tools(c, cfg.physics, table, racks, cfg.cell_layout)
         particles = world.load_particles(c, self._rng, centres, cfg.workspace, cfg.physics, kind)
         if seed is not None:  # the camera's own stream: the physics' draws stay as they were
             self._camera_seed = [int(seed), 17]
@@ -295,7 +309,9 @@ class HerdingCell:
         restrict arms). Raises ``InvalidPath``/``PathOutsideTable`` like ``step``."""
         cfg = self.config
         pts, _ = validate_path(path, headings, cfg.workspace, cfg.motion)
-        return arms_reaching(densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M))
+        return arms_reaching(
+            densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M), cfg.cell_layout
+        )
 
     def stroke_refusal(self, action: Herd | Push | Stroke) -> str | None:
         """Why ``step`` would refuse the herd/push ``action``, or None when it would run.
@@ -362,6 +378,36 @@ class HerdingCell:
         self._frame_count += 1
         rng = np.random.default_rng([*self._camera_seed, self._frame_count])
         return apply_effects(image, self.effects, self.camera.spec.K, rng)
+
+    def stroke_checks(
+        self, action: Herd | Push | Stroke, arms: tuple[str, ...] = ARMS
+    ) -> dict[str, StrokeCheck]:
+        """The ``planner.feasibility`` verdict of each of ``arms`` on the stroke of ``action``
+        (its ``arm`` field is ignored). In ``kinematic`` mode every arm can (score 1).
+
+        Raises:
+            UnknownAction: ``action`` is not a ``Herd`` or ``Push``.
+            InvalidPath, PathOutsideTable: like ``step``.
+            NotReset: before ``reset`` or after ``close``.
+        """
+        self._check_ready()
+        if not isinstance(action, Herd | Push | Stroke):
+            raise UnknownAction(f"stroke_checks takes a Herd or Push, got {type(action).__name__}")
+        _, poses = self._stroke_poses(replace(action, arm=ARMS[0]))
+        if self.config.mode != "arms":
+            return {arm: StrokeCheck(arm, True, None, None, 0.0, score=1.0) for arm in arms}
+        return {self._arm(arm): self._rig.stroke_check(arm, poses) for arm in arms}
+
+    def arm_pixels_in_view(self) -> int:
+        """Pixels of the camera image in which an arm's link hides the table or the box now
+        (0 in ``kinematic`` mode). ``arms`` mode parks the arms out of the view after every
+        motion, so an observation for ``check`` hides nothing."""
+        self._check_ready()
+        if self.config.mode != "arms":
+            return 0
+        return arm_pixels_over_work_area(
+            self._client, self.camera, self._rig.robots, self.config.workspace
+        )
 
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""

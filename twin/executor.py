@@ -69,6 +69,16 @@ class TwinExecutor:
             return None
         return self.cell.stroke_refusal(stroke)
 
+    def score(self, stroke: Stroke) -> float:
+        """How well the stroke's arm executes it, 0..1 (``planner.feasibility``; 0: it cannot;
+        1 in ``kinematic`` mode)."""
+        if self.cell.config.mode != "arms":
+            return 1.0
+        try:
+            return self.cell.stroke_checks(stroke, arms=(stroke.arm,))[stroke.arm].score
+        except TwinError:
+            return 0.0
+
     def execute(self, action: LoopAction) -> None:
         try:
             self.cell.step(action)

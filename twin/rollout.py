@@ -203,6 +203,7 @@ class EpisodeRunner:
             result = self.loop(executor, session).run(report)
             gate, H = cell.workspace.gate, np.asarray(cell.camera.H_table_pixel)
             effects = cell.effects.to_dict()
+            link_touches = cell.link_touches
         row = report_row(
             cfg,
             result.observations,
@@ -215,6 +216,7 @@ class EpisodeRunner:
             stop_reason=result.stop_reason,
         )
         row["camera_effects"] = effects
+        row["link_touches"] = link_touches  # candies an arm's link (not a tool) touched
         row.update(session.report())
         return EpisodeResult(row, result.observations, result.actions, gate, H, tuple(motion))
 

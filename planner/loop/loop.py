@@ -333,7 +333,9 @@ class Loop:
         def replan(arm: str) -> Stroke:
             return self.stroke(replace(motion, arm=arm), scene, obs)  # type: ignore[arg-type]
 
-        chosen, why = choose_arm(stroke, replan, ex.refusal, ARMS, self.state.holds)
+        chosen, why = choose_arm(
+            stroke, replan, ex.refusal, ARMS, self.state.holds, getattr(ex, "score", None)
+        )
         if chosen.arm == stroke.arm or self.state.holds(chosen.arm):
             return chosen, obs
         grasp = Grasp(chosen.arm)
