@@ -137,7 +137,8 @@ def plan_motion(
             the workspace's tool length).
         refiner: the MPC refiner to use (build one per worker and reuse it; a default one is
             built per call otherwise, which costs about a second).
-        start: [x, y, theta] tooltip start pose; None = path start, heading along the path.
+        start: [x, y, theta] tooltip start pose; None = path start, heading along the path;
+            or a callable taking the path (p, 2) and returning one of those.
         herd_step: which pair of waypoints a herd covers (0 = the first two).
         push_overshoot_m: distance beyond the gate for a push (None = 4 particle radii).
         standoff_m: how far behind the outlying particle the path starts (None = 2 radii).
@@ -178,6 +179,8 @@ def plan_motion(
         )
     if action == "push" or herd_step == 0:
         path = _with_standoff(path, standoff)
+    if callable(start):  # chosen from the path (e.g. the tool's pose when it runs on)
+        start = start(path)
     if start is None:
         d = path[1] - path[0]
         start_pose: object = np.array([path[0, 0], path[0, 1], math.atan2(d[1], d[0])])

@@ -15,7 +15,7 @@ same strokes (``twin.motion.stroke``).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -36,7 +36,14 @@ from twin.errors import (
     UnknownAction,
     UnknownArm,
 )
-from twin.motion import MotionSettings, densify, stroke, stroke_poses, validate_path
+from twin.motion import (
+    MotionSettings,
+    action_stroke,
+    densify,
+    part_ends,
+    stroke_poses,
+    validate_path,
+)
 from twin.physics import PhysicsSettings
 from twin.scenarios import LAYOUTS, make_layout
 from twin.tools import KinematicRig
@@ -316,32 +323,40 @@ class HerdingCell:
         self._steps += n
 
     def _stroke_poses(self, action: Herd | Push | Stroke) -> tuple[str, np.ndarray]:
-        """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``.
+        """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``."""
+        arm, stroke = self._timed(action)
+        return arm, stroke_poses(stroke, self.config.physics.time_step_s)
 
-        A planner ``Stroke`` is executed as it is: sampled every physics step (its path is
-        checked against the allowed region first); a ``Herd``/``Push`` value is timed here
-        at the physics settings' tool speed (``twin.motion.stroke``)."""
+    def _timed(self, action: Herd | Push | Stroke) -> tuple[str, Stroke]:
+        """(arm, the stroke to execute). A planner ``Stroke`` is executed as it is (its poses
+        are checked against the allowed region first); a ``Herd``/``Push`` value is timed here
+        at the physics settings' tool speed (``twin.motion.action_stroke``)."""
         cfg = self.config
         arm = self._arm(action.arm)
         ph = cfg.physics
         if isinstance(action, Stroke):
             validate_path(action.poses[:, :2], action.poses[:, 3], cfg.workspace, cfg.motion)
-            return arm, stroke_poses(action, ph.time_step_s)
+            return arm, action
         path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
-        poses = stroke(
-            path, headings, ph.tool_speed_mps, ph.lower_speed_mps, ph.time_step_s, cfg.motion
+        settings = replace(
+            cfg.motion, tool_speed_mps=ph.tool_speed_mps, lower_speed_mps=ph.lower_speed_mps
         )
-        return arm, poses
+        return arm, action_stroke(path, headings, settings)
 
     def _stroke(self, action: Herd | Push | Stroke) -> float:
         rig = self._rig
         assert rig is not None
-        arm, poses = self._stroke_poses(action)
+        arm, stroke = self._timed(action)
+        dt = self.config.physics.time_step_s
+        poses = stroke_poses(stroke, dt)
         rig.require_tool(arm)
-        self._lift_all(keep=None if getattr(action, "lifted", True) else arm)
+        self._lift_all(keep=None if stroke.lifted else arm)
         rig.check_reachable(arm, poses)
-        lag = rig.follow(arm, poses)
-        if not getattr(action, "ends_down", False):
+        if isinstance(rig, KinematicRig):
+            lag = rig.follow(arm, poses, hold_at=part_ends(stroke, dt))
+        else:
+            lag = rig.follow(arm, poses)
+        if not stroke.ends_down:
             rig.park(arm)
         self._settle()
         return lag

@@ -100,6 +100,23 @@ def stroke_poses(stroke: Stroke, dt_s: float) -> np.ndarray:
     return np.vstack([stroke.poses[:1], stroke.sample(dt_s)])
 
 
+def part_ends(stroke: Stroke, dt_s: float) -> tuple[int, ...]:
+    """Indices into :func:`stroke_poses` of the poses where one part of the stroke ends and
+    the next begins (touch-down, lift-off): there the tool is let arrive before it goes on."""
+    n = stroke_poses(stroke, dt_s).shape[0]
+    ends = [i for i in range(len(stroke.parts) - 1) if stroke.parts[i] != stroke.parts[i + 1]]
+    return tuple(sorted({min(n - 1, int(round(stroke.times[i] / dt_s))) for i in ends}))
+
+
+def action_stroke(path: np.ndarray, headings: np.ndarray, settings: StrokeSettings) -> Stroke:
+    """The stroke for a herd/push path given as an action value: from the air, at the
+    settings' tool speed, ending with a lift (``planner.stroke.plan.assemble_stroke``)."""
+    from dataclasses import replace
+
+    s = replace(settings, run_on_m=0.0)
+    return assemble_stroke("left", "push", np.asarray(path), np.asarray(headings), s)
+
+
 def stroke(
     path: np.ndarray,
     headings: np.ndarray,

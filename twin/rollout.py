@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.errors import InvalidInput
 from planner.loop import Loop, LoopObservation, LoopSettings, Perceived
 from planner.loop.loop import MAX_REFUSALS
 from planner.loop.records import ActionRecord, ObservationRecord
@@ -34,6 +35,10 @@ from twin.episode import EpisodeConfig, report_row
 from twin.executor import TwinExecutor
 from twin.perceive import centres_from_image, perceive
 from twin.scenarios import LAYOUTS
+
+STROKE_PARAM_PREFIX = "stroke."
+"""Episode params named ``stroke.<field>`` set that field of the loop's ``StrokeSettings``
+(e.g. ``sheepdog eval --param stroke.run_on_m=0,0.03``)."""
 
 __all__ = [
     "MAX_REFUSALS",
@@ -100,11 +105,20 @@ class EpisodeRunner:
         if self.stroke_settings is not None:
             return self.stroke_settings
         c = self.cell_config
-        return replace(
+        base = replace(
             c.motion,
             tool_speed_mps=c.physics.tool_speed_mps,
             lower_speed_mps=c.physics.lower_speed_mps,
         )
+        changes = {
+            k[len(STROKE_PARAM_PREFIX) :]: v
+            for k, v in self.config.params.items()
+            if k.startswith(STROKE_PARAM_PREFIX)
+        }
+        unknown = sorted(set(changes) - set(StrokeSettings.__dataclass_fields__))
+        if unknown:
+            raise InvalidInput(f"unknown stroke settings {unknown}")
+        return replace(base, **changes)
 
     def see(self, obs: LoopObservation) -> Perceived:
         """Perceive one observation: the image, or the true centres with ``ground_truth``."""

@@ -15,6 +15,10 @@ SETTLE_STEPS = 20  # physics steps a stroke's last pose is held for the tool to 
 ARRIVED_M = 1e-4  # the tool has reached its last pose within this distance
 
 
+SETTLE_STEPS = 20  # physics steps a stroke's last pose is held for the tool to reach it
+ARRIVED_M = 1e-4  # the tool has reached its last pose within this distance
+
+
 def yaw_quat(client, yaw: float) -> list[float]:
     """Quaternion (x, y, z, w) of a rotation about the table's z axis."""
     return list(client.getQuaternionFromEuler([0.0, 0.0, float(yaw)]))
@@ -145,25 +149,33 @@ class KinematicRig:
     def check_reachable(self, arm: str, poses: np.ndarray) -> None:
         """Every pose in the allowed region is reachable by a directly driven tool."""
 
-    def follow(self, arm: str, poses: np.ndarray) -> float:
+    def follow(self, arm: str, poses: np.ndarray, hold_at: tuple[int, ...] = ()) -> float:
         """Drive the tool through ``poses`` (k, 4), one per physics step; returns the largest
-        horizontal tracking error seen (metres, sampled every 8 steps)."""
+        horizontal tracking error seen (metres, sampled every 8 steps). At the indices in
+        ``hold_at`` (a stroke's touch-down and lift-off) and at the end the pose is held, up
+        to ``SETTLE_STEPS`` steps, until the trailing tool has reached it."""
         if np.linalg.norm(self.tools.pose(arm)[:3] - poses[0][:3]) > 2e-3:
             first = poses[0].copy()  # not running on from where the tool is: from the air
             first[2] = max(float(first[2]), self._motion.hover_z_m)
             self.tools.place(arm, first)
         lag = 0.0
+        holds = set(hold_at) | {len(poses) - 1}
         for i, pose in enumerate(poses):
             self.tools.command(arm, pose)
             self._step(1)
             if i % 8 == 0:
                 lag = max(lag, float(np.linalg.norm(self.tools.pose(arm)[:2] - pose[:2])))
-        for _ in range(SETTLE_STEPS):  # the tool trails its target: let it arrive
-            if np.linalg.norm(self.tools.pose(arm)[:3] - poses[-1][:3]) < ARRIVED_M:
-                break
-            self.tools.command(arm, poses[-1])
-            self._step(1)
+            if i in holds:
+                self._arrive(arm, pose)
         return lag
+
+    def _arrive(self, arm: str, pose: np.ndarray) -> None:
+        """Hold ``pose`` until the tool is within ``ARRIVED_M`` (at most SETTLE_STEPS)."""
+        for _ in range(SETTLE_STEPS):
+            if np.linalg.norm(self.tools.pose(arm)[:3] - pose[:3]) < ARRIVED_M:
+                break
+            self.tools.command(arm, pose)
+            self._step(1)
 
     def park(self, arm: str) -> None:
         """Move the held tool (in the air) to its park pose."""

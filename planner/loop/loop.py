@@ -176,14 +176,16 @@ class Loop:
         gi = decision.group_index or 0
         group: Group = scene.groups[min(gi, len(scene.groups) - 1)]
         arm = str(decision.arm)
-        pose = obs.tool(arm).pose
+        tool, s = obs.tool(arm), self.executor.settings
+        down = tool.pose is not None and tool.holding and tool.down(s)
         request = MotionRequest(
             decision.action,  # type: ignore[arg-type]
             arm,  # type: ignore[arg-type]
             scene,
             group,
-            None if pose is None else pose[[0, 1, 3]],
+            tool.pose[[0, 1, 3]] if down and tool.pose is not None else None,
             self.state.herds + self.state.pushes,
+            s.run_on_m,
         )
         return self.strategy.plan(request)
 

@@ -54,8 +54,11 @@ class MotionRequest:
         arm: the arm that holds a tool.
         scene: the latest observation, table frame.
         group: the group to work on (``scene.groups[i]``).
-        tool_pose: the arm's tooltip pose ``[x, y, theta]`` (metres, radians) or None.
+        tool_pose: the arm's tooltip pose ``[x, y, theta]`` (metres, radians) when its tool
+            is down on the table, else None.
         step: how many motions the loop has executed so far.
+        run_on_m: a herd starting within this distance of ``tool_pose`` runs on from the
+            tool without a lift, so its MPC refinement starts from the tool's pose (0: never).
     """
 
     kind: StrokeKind
@@ -64,6 +67,16 @@ class MotionRequest:
     group: Group
     tool_pose: np.ndarray | None = None
     step: int = 0
+    run_on_m: float = 0.0
+
+    def run_on_start(self, path_start: np.ndarray) -> np.ndarray | None:
+        """The MPC start ``[x, y, theta]`` for a herd whose path starts at ``path_start`` (2,):
+        the tool's measured pose when the stroke will run on from it, else None."""
+        pose = self.tool_pose
+        if self.kind != "herd" or pose is None or self.run_on_m <= 0:
+            return None
+        near = float(np.linalg.norm(np.asarray(pose[:2]) - path_start)) <= self.run_on_m
+        return np.asarray(pose, dtype=float) if near else None
 
 
 @dataclass(frozen=True, eq=False)

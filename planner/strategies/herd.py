@@ -3,7 +3,9 @@ push when the group is close and compact, every motion refined by the MPC.
 
 The task planner decides between herd and push; this strategy follows it. A herd moves the
 tooltip between two consecutive waypoints of the chosen candidate ("the tool moves between
-two waypoints at a time"); a push follows the whole candidate to the gate and through it.
+two waypoints at a time"); a herd that starts near the tool, which is down on the table,
+is refined from the tool's measured pose (the stroke then runs on without a lift); a push
+follows the whole candidate to the gate and through it.
 A group whose outline encloses the gate (spread along both gate walls) has no tree; it is
 swept straight at the gate from behind its outermost particle (``paths.sweep_to_gate``).
 """
@@ -11,6 +13,8 @@ swept straight at the gate from behind its outermost particle (``paths.sweep_to_
 from __future__ import annotations
 
 from typing import ClassVar
+
+import numpy as np
 
 from planner.errors import GateInsideGroup
 from planner.pipeline import plan_motion
@@ -25,10 +29,11 @@ class HerdStrategy(Strategy):
 
     def plan(self, request: MotionRequest) -> Motion:
         kind = request.kind
+        ws, tree, refiner = self.ctx.workspace, self.ctx.tree, self.ctx.refiner
         try:
-            plan = plan_motion(
-                request.group, self.ctx.workspace, kind, self.ctx.tree, self.ctx.refiner
-            )
+            # the tool down near the path's start: refine from its measured pose
+            start = lambda path: request.run_on_start(np.asarray(path[0]))  # noqa: E731
+            plan = plan_motion(request.group, ws, kind, tree, refiner, start=start)
         except GateInsideGroup:
             return sweep_to_gate(request.group, self.ctx, request.arm)
         return motion_from_plan(plan, kind, request.arm)
