@@ -21,6 +21,7 @@ import numpy as np
 
 from planner.errors import InvalidInput
 from planner.geometry import as_points
+from planner.workspace import Workspace
 
 
 def _normaliser(pts: np.ndarray) -> np.ndarray:
@@ -237,3 +238,29 @@ class CameraCalibration:
         """Image pixels (n, 2) of table points (n, 2), metres (inverse of ``to_table``)."""
         p = table_to_pixels(self.H_table_pixel, pts)
         return p if self.distortion.is_ideal else distort_pixels(self.K, self.distortion, p)
+
+
+REGION_INSET_M = 0.003
+"""How far (metres) the table region is shrunk inside the table's edges."""
+
+
+def table_region(
+    calibration: CameraCalibration | np.ndarray, workspace: Workspace, shape: tuple[int, int]
+) -> np.ndarray:
+    """uint8 (H, W) mask of the table top in the image, shrunk by ``REGION_INSET_M`` (the
+    calibration maps the plane of particle centres, where the table's edge appears a few
+    pixels farther out than on the table's surface; the floor must stay outside)."""
+    if not isinstance(calibration, CameraCalibration):
+        calibration = CameraCalibration(np.asarray(calibration, float), np.eye(3))
+    m = -REGION_INSET_M
+    (x0, x1), (y0, y1) = workspace.table_x, workspace.table_y
+    t = np.linspace(0.0, 1.0, 17)[:-1, None]
+    a = np.array([x0 - m, y0 - m])
+    b = np.array([x1 + m, y0 - m])
+    c = np.array([x1 + m, y1 + m])
+    d = np.array([x0 - m, y1 + m])
+    ring = np.vstack([p + t * (q - p) for p, q in ((a, b), (b, c), (c, d), (d, a))])
+    pixels = calibration.to_image(ring)
+    region = np.zeros(shape, np.uint8)
+    cv2.fillPoly(region, [np.rint(pixels).astype(np.int32)], 255)
+    return region

@@ -10,17 +10,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
-from planner.calibration import CameraCalibration
+from planner.calibration import CameraCalibration, table_region
 from planner.errors import NoParticlesFound
 from planner.perception import SegmentationSettings, detect_particles
 from planner.scene import Scene, scene_from_particles
 from planner.workspace import Workspace
 
 TABLE_MARGIN_M = 0.002
-REGION_INSET_M = 0.003
 
 
 @dataclass(frozen=True)
@@ -29,26 +27,6 @@ class Perceived:
 
     scene: Scene | None
     centres: np.ndarray  # (n, 2) table frame, metres, particles seen on the table
-
-
-def table_region(
-    calibration: CameraCalibration, workspace: Workspace, shape: tuple[int, int]
-) -> np.ndarray:
-    """uint8 (H, W) mask of the table top in the image, shrunk by ``REGION_INSET_M`` (the
-    calibration maps the plane of particle centres, where the table's edge appears a few
-    pixels farther out than on the table's surface; the floor must stay outside)."""
-    m = -REGION_INSET_M
-    (x0, x1), (y0, y1) = workspace.table_x, workspace.table_y
-    t = np.linspace(0.0, 1.0, 17)[:-1, None]
-    a = np.array([x0 - m, y0 - m])
-    b = np.array([x1 + m, y0 - m])
-    c = np.array([x1 + m, y1 + m])
-    d = np.array([x0 - m, y1 + m])
-    ring = np.vstack([p + t * (q - p) for p, q in ((a, b), (b, c), (c, d), (d, a))])
-    pixels = calibration.to_image(ring)
-    region = np.zeros(shape, np.uint8)
-    cv2.fillPoly(region, [np.rint(pixels).astype(np.int32)], 255)
-    return region
 
 
 def centres_from_image(

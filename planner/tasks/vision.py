@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planner.calibration import table_region
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.perception import SegmentationSettings, check_image, detect_particles
 from planner.tasks.vlm import VLMBackend
@@ -87,7 +88,7 @@ class VisionSettings:
                 saturation_min=min(c.saturation_min, self.sensitive_saturation_min),
                 value_min=min(c.value_min, self.sensitive_value_min),
             )
-            for c in self.segmentation.colours
+            for c in seg.colours
         )
         return replace(
             self.segmentation,
@@ -158,8 +159,12 @@ class VisionCheck:
         return centres_px[self.workspace.on_table(xy, self.settings.table_margin_m)]
 
     def _count(self, image: np.ndarray, seg: SegmentationSettings) -> np.ndarray:
+        region = None
+        if self.H is not None and self.workspace is not None:
+            # the same table region perception uses: the floor, walls and box stay outside
+            region = table_region(self.H, self.workspace, image.shape[:2])
         try:
-            det = detect_particles(image, seg)
+            det = detect_particles(image, seg, region)
         except NoParticlesFound:
             return np.zeros((0, 2))
         return self._on_table(det.centres_px)
