@@ -24,6 +24,7 @@ from planner.loop.records import CLUSTER_MIN_PARTICLES, ActionRecord, Observatio
 from planner.scene import Group, Scene
 from planner.strategies.base import Motion, MotionRequest, Strategy
 from planner.stroke import Stroke, plan_stroke
+from planner.stroke.rules import allowed_region, densify
 from planner.tasks.actions import ARMS, Grasp
 from planner.tasks.base import Decision, TaskPlanner, decision_to_action
 from planner.tasks.candidates import CandidateSet, candidate_set
@@ -260,12 +261,53 @@ class Loop:
         if decision.action in ("herd", "push") and scene is not None:
             try:
                 motion = self.motion(decision, scene, obs)
+                stroke = self.stroke(motion, scene, obs)
+                decision, motion, stroke = self._executable(decision, scene, obs, motion, stroke)
                 self._planned = (motion, scene)
-                return decision, seen, self.stroke(motion, scene, obs)
+                return decision, seen, stroke
             except PlannerError as exc:
                 log.warning("no motion for %s: %s", decision.action, exc)
                 decision = Decision("check", reason=f"planning failed: {exc}", source="rules")
         return decision, seen, decision_to_action(decision)  # type: ignore[return-value]
+
+    def _executable(
+        self, decision: Decision, scene: Scene, obs: LoopObservation, motion: Motion, stroke: Stroke
+    ) -> tuple[Decision, Motion, Stroke]:
+        """A model's candidate the cell would refuse for its arm, while it accepts the rule's
+        candidate, gives way to the rule's (a counted ``trajectory`` fallback); anything else
+        is kept as planned (the hand-over may still find an arm)."""
+        c = self.candidates
+        ti = self._trajectory_index(decision, decision.group_index or 0)
+        if c is None or ti is None or ti == c.rule_choice:
+            return decision, motion, stroke
+        why = self.executor.refusal(stroke) or self._region_refusal(stroke)
+        if why is None:
+            return decision, motion, stroke
+        ruled = replace(
+            decision,
+            trajectory_index=c.rule_choice,
+            trajectory_source="rules",
+            reason=f"{decision.reason} [candidate {ti} refused ({why}): the rule's candidate]",
+        )
+        alt_motion = self.motion(ruled, scene, obs)
+        alt = self.stroke(alt_motion, scene, obs)
+        if self.executor.refusal(alt) is not None or self._region_refusal(alt) is not None:
+            return decision, motion, stroke
+        log.warning("candidate %d refused by the cell, following the rule's %d", ti, c.rule_choice)
+        if self.session is not None:
+            self.session.recorder.note_fallback("trajectory", f"candidate {ti} refused: {why}")
+        return ruled, alt_motion, alt
+
+    def _region_refusal(self, stroke: Stroke) -> str | None:
+        """Why the stroke's poses leave the region the tool may visit, or None (the check
+        every executor applies before it moves)."""
+        s = self.executor.settings
+        xy = densify(np.asarray(stroke.poses)[:, :2], s.check_step_m)
+        bad = ~allowed_region(xy, self.workspace, s.gate_entry_m)
+        if not np.any(bad):
+            return None
+        p = xy[int(np.argmax(bad))]
+        return f"the stroke leaves the allowed region at ({p[0]:.4f}, {p[1]:.4f}) m"
 
     # -- the run -----------------------------------------------------------------------------
     def run(self, progress: Callable[[LoopObservation], None] | None = None) -> LoopResult:

@@ -154,16 +154,19 @@ def test_valid_answers_are_executed_and_deliver_everything(recorded):
     by_vlm = [a for a in strokes if a["selected_by"] == "vlm"]
     assert by_llm and by_vlm, [a["selected_by"] for a in strokes]
     for a in by_llm:  # the scripted LLM names the candidate after the rule's choice
-        assert a["selected"] == (a["rule_choice"] + 1) % a["candidates"]
-        assert a["candidates"] >= 2
+        assert a["selected"] == (a["rule_choice"] + 1) % a["candidate_count"]
+        assert a["candidate_count"] >= 2
     assert any(a["selected"] != a["rule_choice"] for a in by_llm)  # a non-default index ran
     for a in by_vlm:  # the scripted VLM names the last candidate's start
-        assert a["selected"] == a["candidates"] - 1
+        assert a["selected"] == a["candidate_count"] - 1
     assert all(a["source"] in ("llm", "rollout") for a in row["action_trace"])
+    ruled = [a for a in strokes if a["selected_by"] == "rules"]
+    assert all(a["selected"] == a["rule_choice"] and "refused" in a["reason"] for a in ruled)
     assert (row["model"], row["vlm_model"], row["prompt_version"]) == (
         "scripted-llm", "scripted-vlm", PROMPT_VERSION,
     )  # fmt: skip
-    assert row["fallbacks"] == 0
+    # no model answer was refused; a candidate the cell would refuse gave way to the rule's
+    assert set(row["fallbacks_by_kind"]) <= {"trajectory"}
     assert row["model_latency_p50_s"] is not None and row["model_latency_p95_s"] is not None
     lines = [json.loads(x) for x in recorded["path"].read_text().splitlines()]
     exchanges = [x for x in lines if "key" in x]
@@ -181,7 +184,7 @@ def test_replay_reproduces_the_action_trace_offline(recorded, fake_chat_module):
     assert len(fake_chat_module.requests) == n  # no model contacted
     first = recorded["result"].row
     assert _without_timings(again.row["action_trace"]) == _without_timings(first["action_trace"])
-    assert again.row["fallbacks"] == 0 and again.row["planner"] == "llm"
+    assert again.row["fallbacks"] == first["fallbacks"] and again.row["planner"] == "llm"
 
 
 _BOX_COUNT = re.compile(r"\d+\s+(?:particles\s+)?(?:are\s+)?in the box")
