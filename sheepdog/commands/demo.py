@@ -90,6 +90,20 @@ def run(args: argparse.Namespace) -> int:
         f"{row['wall_time_s']:.1f} s wall; "
         f"cohesiveness mean {_fmt(row['cohesion']['mean'])}, clusters max {row['clusters_max']}"
     )
+    if row.get("model_requests"):
+        models = ", ".join(
+            f"{what} {row[key]}"
+            for what, key in (("llm", "model"), ("vlm", "vlm_model"))
+            if row[key]
+        )
+        print(
+            f"planner {row['planner']} ({models}; prompt {row['prompt_version']}, "
+            f"{row['recorder']}): {row['model_requests']} requests, {row['fallbacks']} fallbacks, "
+            f"latency p50 {_fmt(row['model_latency_p50_s'])} s, "
+            f"p95 {_fmt(row['model_latency_p95_s'])} s"
+        )
+    if args.record is None and args.replay is None and row.get("model_requests"):
+        paths["exchanges"] = args.out / "exchanges.jsonl"
     for name, path in paths.items():
         print(f"{name}: {path}")
     return 0 if row["success"] else 1
