@@ -121,6 +121,12 @@ class RobotExecutor:
             **known,
         )
 
+    def _refused(self, why: str) -> ExecutionRefused:
+        """The refusal to raise; the loop plans again from the same observation next."""
+        if self._wd is not None:
+            self._wd.extend(self._cfg.service.timeout_s)
+        return ExecutionRefused(why)
+
     def _planned(self) -> None:
         if self._wd is not None:
             self._wd.restore()
@@ -151,14 +157,14 @@ class RobotExecutor:
             self.holding[action.arm] = grasp
             return
         if not isinstance(action, Stroke):
-            raise ExecutionRefused(f"not an executable action: {type(action).__name__}")
+            raise self._refused(f"not an executable action: {type(action).__name__}")
         if not self.holding.get(action.arm, False):
-            raise ExecutionRefused(f"the {action.arm} arm holds no tool")
+            raise self._refused(f"the {action.arm} arm holds no tool")
         try:
             poses = self.tcp_poses(action)
             self._guard.check_poses(action.arm, poses)
         except SafetyViolation as exc:
-            raise ExecutionRefused(str(exc)) from exc
+            raise self._refused(str(exc)) from exc
         with self._allow(self._budget_s(action.duration_s)):
             self._backend.execute_stroke(action.arm, poses, np.asarray(action.times))
         log.info("%s by the %s arm: %.2f s", action.kind, action.arm, action.duration_s)

@@ -216,12 +216,23 @@ class RefinedOut(BaseModel):
     fallback: bool = False
 
 
+class StrokeOut(BaseModel):
+    """The executable stroke (``planner.stroke.Stroke``), table frame."""
+
+    arm: Literal["left", "right"]
+    poses: list[list[float]] = Field(description="[x, y, z, yaw] per pose, metres / radians")
+    times: list[float] = Field(description="seconds from the stroke's start, per pose")
+    parts: list[Literal["approach", "lower", "stroke", "lift"]]
+    lifted: bool
+
+
 class PlanResponse(BaseModel):
     action: Literal["herd", "push"]
     cohesion: CohesionOut
     candidates: list[list[Pair]]
     selected: int | None
     refined: RefinedOut
+    stroke: StrokeOut | None = None
 
 
 class EvaluationCreated(BaseModel):
@@ -311,6 +322,17 @@ def refined_out(r: Any) -> RefinedOut:
         min_clearance=finite_or_none(r.min_clearance),
         solve_time_s=finite_or_none(getattr(r, "solve_time_s", None)),
         fallback=bool(getattr(r, "fallback", False)),
+    )
+
+
+def stroke_out(stroke: Any) -> StrokeOut:
+    """From ``planner.stroke.Stroke``."""
+    return StrokeOut(
+        arm=stroke.arm,
+        poses=np.asarray(stroke.poses, dtype=float).tolist(),
+        times=np.asarray(stroke.times, dtype=float).tolist(),
+        parts=list(stroke.parts),
+        lifted=bool(stroke.lifted),
     )
 
 

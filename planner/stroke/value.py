@@ -53,8 +53,8 @@ class StrokeSettings:
     tool_speed_mps: float = 0.05
     lower_speed_mps: float = 0.10
     max_speed_mps: float = 0.10
-    run_on_m: float = 0.0
-    mpc_timing: bool = False
+    run_on_m: float = 0.05
+    mpc_timing: bool = True
     check_step_m: float = 0.005
     max_points: int = 10_000
     max_length_m: float = 10.0

@@ -1,23 +1,27 @@
-"""``POST /v1/plan``: scene -> action (herd/push), candidate trajectories, MPC refinement.
+"""``POST /v1/plan``: one step of the loop (``planner.loop``): scene -> action (herd/push),
+candidate trajectories, MPC refinement and the executable stroke.
 
-Two worker jobs under the outer deadline: (1) the scene and the rule-based task decision
-(``planner.tasks``: herd while the target group is far or loose, push when it is near the
-gate and compact); (2) ``planner.pipeline.plan_motion`` (action tree + MPC). When (2) runs
-past the deadline the answer still carries the action and cohesion, with no candidates and
-``refined.status == "timeout"``.
+Two worker jobs under the outer deadline: (1) the scene and the loop's rule-based decision
+with both tools held (``planner.loop.step``: herd while the target group is far or loose,
+push when it is near the gate and compact); (2) the loop's motion and stroke (the herd
+strategy: action tree + MPC; ``planner.stroke.plan_stroke``: every rule applied, timed).
+When (2) runs past the deadline the answer still carries the action and cohesion, with no
+candidates and ``refined.status == "timeout"``.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
 from fastapi import APIRouter, Depends, Request
 
+from planner.action_tree import TreeSettings
+from planner.loop.step import decide_step, one_step_loop
 from service.bodies import ImageUpload, read_json_or_image
 from service.deps import get_pool, get_settings
 from service.errors import DeadlineExceededError, InvalidRequestError
-from service.planner_access import require
 from service.routes.analyze import scene_from_request
 from service.routes.refine import thread_refiner
 from service.schemas import (
@@ -27,6 +31,7 @@ from service.schemas import (
     PlanResponse,
     cohesion_out,
     refined_out,
+    stroke_out,
     timeout_refined,
     workspace_from_request,
 )
@@ -37,26 +42,10 @@ router = APIRouter(tags=["plan"])
 
 
 def decide(scene: Any, workspace: Any) -> tuple[Literal["herd", "push"], int]:
-    """The rule planner's herd/push choice and target group index for ``scene``.
-
-    The service plans one motion: both tools count as held, so the rules pick between
-    ``herd`` and ``push`` (anything else, e.g. a ``check``, falls back to herding the main
-    group).
-    """
-    kg = require("planner.tasks.knowledge_graph")
-    rules = require("planner.tasks.rules")
-    state_mod = require("planner.tasks.state")
-    actions = require("planner.tasks.actions")
-    graph = kg.observe(scene, workspace, state_mod.TaskState(holding=tuple(actions.ARMS)))
-    decision = rules.RulePlanner().decide(graph)
-    index = decision.group_index or 0
-    if index >= len(scene.groups):
-        index = 0
-    if decision.action == "push":
-        return "push", index
-    if decision.action == "herd":
-        return "herd", index
-    return "herd", 0
+    """The loop's herd/push choice and target group index for ``scene`` (both tools held)."""
+    loop, obs = one_step_loop(workspace, None, TreeSettings())  # type: ignore[arg-type]
+    decision = decide_step(loop, scene, obs)
+    return "push" if decision.action == "push" else "herd", int(decision.group_index or 0)
 
 
 def _scene_job(
@@ -72,24 +61,27 @@ def _scene_job(
     geom: CellGeometry = body.options if isinstance(body, ImageUpload) else body
     workspace = workspace_from_request(geom, float(scene.particle_radius))
     action, index = decide(scene, workspace)
-    return geom, workspace, action, scene.groups[index]
+    return geom, workspace, action, scene
 
 
 def _motion_job(
     geom: CellGeometry,
     workspace: Any,
     action: str,
-    group: Any,
+    scene: Any,
     pool: WorkerPool,
     settings: ServiceSettings,
 ) -> Any:
-    pipeline = require("planner.pipeline")
-    tree = require("planner.action_tree")
+    """The loop's motion and stroke for the decided action (its target group's index is
+    decided again by the same rules: the decision is deterministic)."""
     refiner = thread_refiner(pool, settings, geom.horizon, geom.tool_length)
     start = None if geom.start is None else np.array(geom.start, dtype=float)
-    return pipeline.plan_motion(
-        group, workspace, action, tree.TreeSettings(k=geom.farthest_points), refiner, start=start
-    )
+    tree = TreeSettings(k=geom.farthest_points)
+    loop, obs = one_step_loop(workspace, refiner, tree, start)
+    decision = decide_step(loop, scene, obs)
+    decision = replace(decision, action=action)
+    motion = loop.motion(decision, scene, obs)
+    return motion, loop.stroke(motion, scene, obs)
 
 
 @router.post("/v1/plan", response_model=PlanResponse)
@@ -108,15 +100,16 @@ async def plan(
     body = await read_json_or_image(request, PlanRequest, PlanImageOptions, settings.max_body_bytes)
     deadline = settings.solve_deadline_s
     try:
-        geom, workspace, action, group = await pool.run(
+        geom, workspace, action, scene = await pool.run(
             _scene_job, body, settings, timeout_s=deadline
         )
     except JobTimeout:
         raise DeadlineExceededError(f"the scene did not finish within {deadline} s") from None
-    cohesion = cohesion_out(group.cohesion)
+    _, index = decide(scene, workspace)
+    cohesion = cohesion_out(scene.groups[index].cohesion)
     try:
-        motion = await pool.run(
-            _motion_job, geom, workspace, action, group, pool, settings, timeout_s=deadline
+        motion, stroke = await pool.run(
+            _motion_job, geom, workspace, action, scene, pool, settings, timeout_s=deadline
         )
     except JobTimeout:
         return PlanResponse(
@@ -132,4 +125,5 @@ async def plan(
         candidates=[np.asarray(c, dtype=float).reshape(-1, 2).tolist() for c in motion.candidates],
         selected=None if motion.selected is None else int(motion.selected),
         refined=refined_out(motion.refined),
+        stroke=stroke_out(stroke),
     )

@@ -80,7 +80,7 @@ def test_the_mpc_speeds_time_the_slide_within_the_tool_limit(v):
     v_run = min(v, s.max_speed_mps)
     assert slide == pytest.approx((S.back_off_m + length) / v_run, rel=1e-6)
     assert stroke.timed_by_mpc and stroke.mpc_status == "optimal"
-    untimed = plan_stroke(motion, None, None, WS, StrokeSettings(), mpc_dt_s=dt)
+    untimed = plan_stroke(motion, None, None, WS, StrokeSettings(mpc_timing=False), mpc_dt_s=dt)
     assert not untimed.timed_by_mpc
 
 

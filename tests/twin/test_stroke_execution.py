@@ -57,7 +57,7 @@ def test_executed_tool_path_equals_the_planned_stroke(make_cell, monkeypatch):
     # a herding path clear of the pile, turning through 90 degrees
     path = np.array([[-0.05, 0.20], [0.05, 0.20], [0.10, 0.15], [0.10, 0.08]])
     settings = StrokeSettings()
-    stroke = plan_stroke(make_motion("herd", arm, path), None, ToolState(None), WS, settings)
+    stroke = plan_stroke(make_motion("push", arm, path), None, ToolState(None), WS, settings)
     before = len(seen)
     cell.step(stroke)
     measured = np.array(seen[before:])
