@@ -1,26 +1,31 @@
-"""``POST /v1/plan``: scene -> action (herd/push), candidate trajectories, MPC refinement.
+"""``POST /v1/plan``: one step of the loop (``planner.loop``): scene -> action (herd/push),
+candidate trajectories, MPC refinement and the executable stroke.
 
-Two worker jobs under the outer deadline: (1) the scene and the task decision (``planner.tasks``;
-``"planner": "rules"`` by default: herd while the target group is far or loose, push when it
-is near the gate and compact; ``"llm"``: the LLM the server's settings name, over the
-knowledge graph with the candidates, falling back to the rules); (2)
-``planner.pipeline.plan_motion`` (action tree + MPC) following the decision's candidate. When
-(2) runs past the deadline the answer still carries the action and cohesion, with no
+Two worker jobs under the outer deadline: (1) the scene and the task decision with both
+tools held (``service.task_planning``; ``"planner": "rules"`` by default: herd while the
+target group is far or loose, push when it is near the gate and compact; ``"llm"``: the LLM
+the server's settings name, over the knowledge graph with the candidates, falling back to
+the rules; with a VLM configured, its start choice for an image with few particles); (2) the
+loop's motion and stroke for that decision and candidate (``planner.loop.step``; the herd
+strategy: action tree + MPC; ``planner.stroke.plan_stroke``: every rule applied, timed).
+When (2) runs past the deadline the answer still carries the action and cohesion, with no
 candidates and ``refined.status == "timeout"``. A request naming ``llm`` on a server without
 one configured answers 422.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
 from fastapi import APIRouter, Depends, Request
 
+from planner.action_tree import TreeSettings
+from planner.loop.step import decide_step, one_step_loop
 from service.bodies import ImageUpload, read_json_or_image
 from service.deps import get_pool, get_settings
 from service.errors import DeadlineExceededError, InvalidRequestError
-from service.planner_access import require
 from service.routes.analyze import scene_from_request
 from service.routes.refine import thread_refiner
 from service.schemas import (
@@ -30,6 +35,7 @@ from service.schemas import (
     PlanResponse,
     cohesion_out,
     refined_out,
+    stroke_out,
     timeout_refined,
     workspace_from_request,
 )
@@ -42,7 +48,7 @@ router = APIRouter(tags=["plan"])
 
 def _scene_job(
     body: PlanRequest | ImageUpload, settings: ServiceSettings
-) -> tuple[Any, Any, Literal["herd", "push"], Any, int | None, DecidedBy]:
+) -> tuple[Any, Any, Any, tuple[Literal["herd", "push"], int, int | None, DecidedBy]]:
     scene = scene_from_request(body, settings)
     if scene.frame != "table":
         raise InvalidRequestError(
@@ -54,34 +60,28 @@ def _scene_job(
     workspace = workspace_from_request(geom, float(scene.particle_radius))
     planner = getattr(geom, "planner", "rules")
     image = body if isinstance(body, ImageUpload) else None
-    action, index, trajectory, by = decide(
-        scene, workspace, planner, settings, geom.farthest_points, image
-    )
-    return geom, workspace, action, scene.groups[index], trajectory, by
+    choice = decide(scene, workspace, planner, settings, geom.farthest_points, image)
+    return geom, workspace, scene, choice
 
 
 def _motion_job(
     geom: CellGeometry,
     workspace: Any,
-    action: str,
-    group: Any,
+    scene: Any,
+    choice: tuple[Literal["herd", "push"], int, int | None, DecidedBy],
     pool: WorkerPool,
     settings: ServiceSettings,
-    trajectory: int | None = None,
 ) -> Any:
-    pipeline = require("planner.pipeline")
-    tree = require("planner.action_tree")
+    """The loop's motion and stroke for the decided action, group and candidate."""
     refiner = thread_refiner(pool, settings, geom.horizon, geom.tool_length)
     start = None if geom.start is None else np.array(geom.start, dtype=float)
-    return pipeline.plan_motion(
-        group,
-        workspace,
-        action,
-        tree.TreeSettings(k=geom.farthest_points),
-        refiner,
-        start=start,
-        selected=trajectory,
-    )
+    tree = TreeSettings(k=geom.farthest_points)
+    loop, obs = one_step_loop(workspace, refiner, tree, start)
+    rules = decide_step(loop, scene, obs)  # the step's candidates (those the decision indexes)
+    action, index, trajectory, _ = choice
+    decision = replace(rules, action=action, group_index=index, trajectory_index=trajectory)
+    motion = loop.motion(decision, scene, obs)
+    return motion, loop.stroke(motion, scene, obs)
 
 
 @router.post("/v1/plan", response_model=PlanResponse)
@@ -100,23 +100,16 @@ async def plan(
     body = await read_json_or_image(request, PlanRequest, PlanImageOptions, settings.max_body_bytes)
     deadline = settings.solve_deadline_s
     try:
-        geom, workspace, action, group, trajectory, by = await pool.run(
+        geom, workspace, scene, choice = await pool.run(
             _scene_job, body, settings, timeout_s=deadline
         )
     except JobTimeout:
         raise DeadlineExceededError(f"the scene did not finish within {deadline} s") from None
-    cohesion = cohesion_out(group.cohesion)
+    action, index, _, by = choice
+    cohesion = cohesion_out(scene.groups[index].cohesion)
     try:
-        motion = await pool.run(
-            _motion_job,
-            geom,
-            workspace,
-            action,
-            group,
-            pool,
-            settings,
-            trajectory,
-            timeout_s=deadline,
+        motion, stroke = await pool.run(
+            _motion_job, geom, workspace, scene, choice, pool, settings, timeout_s=deadline
         )
     except JobTimeout:
         return PlanResponse(
@@ -134,4 +127,5 @@ async def plan(
         selected=None if motion.selected is None else int(motion.selected),
         refined=refined_out(motion.refined),
         decided_by=by,
+        stroke=stroke_out(stroke),
     )
