@@ -57,11 +57,11 @@ class MotionRequest:
         tool_pose: the arm's tooltip pose ``[x, y, theta]`` (metres, radians) when its tool
             is down on the table, else None.
         step: how many motions the loop has executed so far.
+        run_on_m: a herd starting within this distance of ``tool_pose`` runs on from the
+            tool without a lift, so its MPC refinement starts from the tool's pose (0: never).
         trajectory_index: the action-tree candidate the task planner chose (the rules by the
             paper's rule, the LLM by its answer, the VLM's start choice), None = the motion
             pipeline's own choice; strategies built on the action tree follow it.
-        run_on_m: a herd starting within this distance of ``tool_pose`` runs on from the
-            tool without a lift, so its MPC refinement starts from the tool's pose (0: never).
     """
 
     kind: StrokeKind
@@ -70,8 +70,8 @@ class MotionRequest:
     group: Group
     tool_pose: np.ndarray | None = None
     step: int = 0
-    trajectory_index: int | None = None
     run_on_m: float = 0.0
+    trajectory_index: int | None = None
 
     def run_on_start(self, path_start: np.ndarray) -> np.ndarray | None:
         """The MPC start ``[x, y, theta]`` for a herd whose path starts at ``path_start`` (2,):
