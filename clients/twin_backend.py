@@ -131,14 +131,15 @@ class TwinBackend:
         self._guard.check_speed(max_speed_mps(poses_base, times), self._cfg.motion.accel_mps2)
         self._guard.check_poses(arm, poses_base)
         work_z = self.cell.config.motion.work_z_m
-        ref = float(self.tool_poses().get(arm, np.zeros(4))[3])
+        # a stroke's first heading lies in (-pi, pi] (a direction of travel, or the tool's
+        # measured yaw when it runs on), so the round trip lands on the planner's branch
         poses = tcp_poses_to_stroke(
             poses_base,
             self._cfg.arms[arm].T_base_table,
             self._cfg.tool.height_m,
             work_z,
             self._cfg.tool.yaw_offset_rad,
-            yaw_ref=ref,
+            yaw_ref=0.0,
         )
         stroke = Stroke(
             arm=arm,

@@ -130,7 +130,21 @@ def plan_stroke(
         mpc_dt_s=mpc_dt_s if timed else None,
         candidates=tuple(np.asarray(c) for c in motion.candidates),
         selected=motion.selected,
+        workspace=workspace,
     )
+
+
+def touchdown_point(
+    start: np.ndarray, heading: float, s: StrokeSettings, ws: Workspace | None
+) -> np.ndarray:
+    """Where the tool is lowered: ``back_off_m`` behind ``start`` against ``heading``, or
+    closer (1 mm steps) where that point would leave the region the tool may visit."""
+    back = -np.array([np.cos(heading), np.sin(heading)])
+    for b in np.arange(s.back_off_m, -1e-9, -0.001):
+        p = start + max(float(b), 0.0) * back
+        if ws is None or allowed_region(p[None], ws, s.gate_entry_m)[0]:
+            return p
+    return np.asarray(start, dtype=float)
 
 
 def assemble_stroke(
@@ -145,11 +159,12 @@ def assemble_stroke(
     mpc_dt_s: float | None = None,
     candidates: tuple[np.ndarray, ...] = (),
     selected: int | None = None,
+    workspace: Workspace | None = None,
 ) -> Stroke:
     """Times and parts for a ruled path (m, 2) with headings (m,).
 
     From the air (``here`` None): approach at hover height ``back_off_m`` behind ``path[0]``
-    against the first heading, lower, slide to ``path[0]`` and along the path. Run on
+    against the first heading (closer where that leaves ``workspace``'s region), lower, slide to ``path[0]`` and along the path. Run on
     (``here`` the tool's (4,) pose on the table): slide from there. The slide runs at the
     MPC's speeds when ``mpc_dt_s`` is given (``refined.states`` timed every ``mpc_dt_s``),
     else at the tool speed; a push (and every stroke with ``run_on_m`` 0) ends with a lift.
@@ -163,7 +178,7 @@ def assemble_stroke(
         lead_parts: list[str] = []
     else:
         h0 = float(headings[0])
-        back = path[0] - s.back_off_m * np.array([np.cos(h0), np.sin(h0)])
+        back = touchdown_point(path[0], h0, s, workspace)
         xy = np.vstack([back, path])
         yaw = unwrap(np.concatenate([[h0], headings]))
         lead_t, lead_parts = [0.0, vertical_s(s)], ["approach", "lower"]

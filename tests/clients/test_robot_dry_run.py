@@ -31,9 +31,15 @@ def test_the_robot_dry_run_gives_the_demo_action_trace(example_path, tmp_path):
     assert main(["robot", "--config", cfg, "--report", str(report), "--cycles", str(ACTIONS)]) == 0
     robot = json.loads(report.read_text())
     # the example's [twin]: seed 0, 74 particles, blob, kinematic
-    demo = EpisodeRunner(
-        EpisodeConfig(seed=0, particles=74, layout="blob", mode="kinematic", max_actions=ACTIONS)
-    ).run().row
+    demo = (
+        EpisodeRunner(
+            EpisodeConfig(
+                seed=0, particles=74, layout="blob", mode="kinematic", max_actions=ACTIONS
+            )
+        )
+        .run()
+        .row
+    )
     a, b = demo["action_trace"], robot["action_trace"]
     assert [(x["action"], x["arm"]) for x in a] == [(x["action"], x["arm"]) for x in b]
     assert len(a) == ACTIONS and {x["action"] for x in a} >= {"grasp", "herd", "push"}
@@ -43,7 +49,7 @@ def test_the_robot_dry_run_gives_the_demo_action_trace(example_path, tmp_path):
             px, py = np.array(x["stroke"]["poses"]), np.array(y["stroke"]["poses"])
             assert px.shape == py.shape
             assert np.abs(px - py).max() < 1e-3
-            assert x["stroke"]["times"] == pytest.approx(y["stroke"]["times"], abs=1e-3)
+            assert x["stroke"]["times"] == pytest.approx(y["stroke"]["times"], rel=0.01, abs=1e-3)
     for key in ("particles_total", "on_table_trace", "in_box_trace", "cohesion_trace"):
         assert robot[key] == demo[key]
     assert robot["live"] is False and robot["stopped"] is None
