@@ -164,8 +164,9 @@ def assemble_stroke(
     """Times and parts for a ruled path (m, 2) with headings (m,).
 
     From the air (``here`` None): approach at hover height ``back_off_m`` behind ``path[0]``
-    against the first heading (closer where that leaves ``workspace``'s region), lower, slide to ``path[0]`` and along the path. Run on
-    (``here`` the tool's (4,) pose on the table): slide from there. The slide runs at the
+    against the first heading (closer where that leaves ``workspace``'s region), lower,
+    slide to ``path[0]`` and along the path. Run on (``here`` the tool's (4,) pose on the
+    table): slide from there. The slide runs at the
     MPC's speeds when ``mpc_dt_s`` is given (``refined.states`` timed every ``mpc_dt_s``),
     else at the tool speed; a push (and every stroke with ``run_on_m`` 0) ends with a lift.
     """
