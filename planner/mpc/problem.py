@@ -285,6 +285,8 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
     lam_g = ca.SX.sym("lam_g", g.numel())
     J = ca.jacobian(r, w)
     hess = 2 * lam_f * ca.mtimes(J.T, J)
+    if s.hessian_reg > 0:  # a Levenberg-Marquardt-like damping of the GN steps
+        hess = hess + s.hessian_reg * ca.SX.eye(w.numel())
     hess_fn = ca.Function(
         "nlp_hess_l", [w, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
     )

@@ -11,6 +11,9 @@ import numpy as np
 from planner.geometry import point_segment_distance
 from planner.mpc.settings import MPCSettings
 
+PURSUIT_LEAD = 3
+"""Steps ahead on the reference that the initial guess steers at."""
+
 
 def dedupe_path(waypoints: np.ndarray, eps_m: float = 1e-9) -> np.ndarray:
     """Drop consecutive waypoints closer than ``eps_m`` (a new (m', 2) array)."""
@@ -86,16 +89,30 @@ def initial_guess(
     v_bounds: tuple[float, float],
     omega_max: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """States (H+1, 3) and controls (H, 2) following the path at ``speed_mps`` from the start."""
-    ref = reference_states(path, start, horizon, dt_s, speed_mps, "path")
-    states = np.vstack([start, ref])
-    # unwrap headings relative to the start so the guess does not spin
-    dth = np.angle(np.exp(1j * np.diff(states[:, 2])))
-    states[1:, 2] = start[2] + np.cumsum(dth)
-    steps = np.linalg.norm(np.diff(states[:, :2], axis=0), axis=1) / dt_s
-    controls = np.column_stack(
-        [np.clip(steps, v_bounds[0], v_bounds[1]), np.clip(dth / dt_s, -omega_max, omega_max)]
-    )
+    """States (H+1, 3) and controls (H, 2) of the unicycle pursuing the path from the start.
+
+    A forward simulation of the model itself (midpoint heading), so the guess satisfies the
+    dynamics and the input bounds exactly even when the start heading is far from the path's
+    (the tool then turns on the spot before it moves): the tool steers at the reference point
+    ``PURSUIT_LEAD`` steps ahead, at the reference speed, slowed by the cosine of its heading
+    error.
+    """
+    ref = reference_states(path, start, horizon + PURSUIT_LEAD, dt_s, speed_mps, "path")
+    states = np.zeros((horizon + 1, 3))
+    controls = np.zeros((horizon, 2))
+    states[0] = start
+    for k in range(horizon):
+        x, y, th = states[k]
+        target = ref[k + PURSUIT_LEAD - 1, :2]
+        d = target - (x, y)
+        dist = float(np.hypot(d[0], d[1]))
+        err = float(np.angle(np.exp(1j * (np.arctan2(d[1], d[0]) - th)))) if dist > 1e-9 else 0.0
+        w = float(np.clip(err / (PURSUIT_LEAD * dt_s), -omega_max, omega_max))
+        v = dist / (PURSUIT_LEAD * dt_s) * max(np.cos(err), 0.0)
+        v = float(np.clip(v, v_bounds[0], min(v_bounds[1], max(speed_mps, v_bounds[0]))))
+        mid = th + 0.5 * dt_s * w
+        states[k + 1] = (x + dt_s * v * np.cos(mid), y + dt_s * v * np.sin(mid), th + dt_s * w)
+        controls[k] = (v, w)
     return states, controls
 
 

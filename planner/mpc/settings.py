@@ -78,6 +78,7 @@ class MPCSettings:
     codegen: bool = False
     merge_wall_rows: bool = True
     tol_du: float = 1e-4
+    hessian_reg: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
