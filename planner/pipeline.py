@@ -137,7 +137,9 @@ def plan_motion(
             the workspace's tool length).
         refiner: the MPC refiner to use (build one per worker and reuse it; a default one is
             built per call otherwise, which costs about a second).
-        start: [x, y, theta] tooltip start pose; None = path start, heading along the path.
+        start: [x, y, theta] tooltip start pose; None = path start, heading along the path
+            or, where that heading would put the tool within the clearance of a wall, the
+            nearest heading that keeps it (the tool touches down there; ``free_heading``).
         herd_step: which pair of waypoints a herd covers (0 = the first two).
         push_overshoot_m: distance beyond the gate for a push (None = 4 particle radii).
         standoff_m: how far behind the outlying particle the path starts (None = 2 radii).
@@ -184,7 +186,14 @@ def plan_motion(
     else:
         start_pose = start  # validated by the refiner
     mode = reference if reference is not None else ("segment" if action == "herd" else "path")
-    refined = ref.refine(path, start_pose, workspace.walls, clearance_m=clearance_m, reference=mode)
+    refined = ref.refine(
+        path,
+        start_pose,
+        workspace.walls,
+        clearance_m=clearance_m,
+        reference=mode,
+        free_heading=start is None,  # a made-up touch-down pose: its yaw is the tool's choice
+    )
     path.setflags(write=False)
     return MotionPlan(
         candidates=tuple(candidates),

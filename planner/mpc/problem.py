@@ -197,8 +197,8 @@ def soft_min(values: list[ca.SX], width: float) -> ca.SX:
     lo = values[0]
     for v in values[1:]:
         lo = ca.fmin(lo, v)
-    total = 0
-    for v in values:
+    total = ca.exp(-(values[0] - lo) / width)
+    for v in values[1:]:
         total += ca.exp(-(v - lo) / width)
     return lo - width * ca.log(total)
 
