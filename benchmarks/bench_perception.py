@@ -13,7 +13,12 @@ OpenCV limited to one thread, this prints the median wall time of
 * the same chain on frames of the twin's top-down camera (140 candies in the cell's
   ``blob``, ``subgroups`` and ``string`` layouts; skipped without pybullet). The synthetic
   pile is the harder scene: 31 groups spread over 60 % of the frame, where the cell's
-  layouts keep a pile within a quarter of it.
+  layouts keep a pile within a quarter of it;
+* the loop's whole perception path (``twin.perceive``: detection in the table's region,
+  undistortion and homography, every group's scene) on those twin frames through the
+  ``ideal`` and the ``realistic`` camera (target: at most 3 ms median at 140 particles),
+  against today's path measured in turn in the same run (the saturated-hue detection, the
+  homography, every group's scene at 8 pixels per radius), with both paths' counts.
 
 Run: ``.venv/bin/python benchmarks/bench_perception.py [--repeats 300] [--particles 140]``.
 """
@@ -31,9 +36,10 @@ import numpy as np
 
 from planner.calibration import pixels_to_table
 from planner.cohesion import cohesion_from_fourier
+from planner.errors import NoParticlesFound
 from planner.fourier import fit_fourier
 from planner.outline import outline_groups
-from planner.perception import SegmentationSettings, colour_mask, detect_particles
+from planner.perception import HueRange, SegmentationSettings, detect_particles, particle_mask
 from planner.scene import scene_from_image, scene_from_particles
 from planner.synthetic import make_scene_image, synthetic_homography
 
@@ -103,6 +109,50 @@ def twin_frames(settings: SegmentationSettings, repeats: int) -> None:
         )
 
 
+def todays_loop_path(image: np.ndarray, H: np.ndarray, ws) -> object:  # noqa: ANN001
+    """The loop's perception path before the camera work (main at 2a5db2a), rebuilt from the
+    same functions: saturated hues over the whole frame, homography, scene at 8 px / r."""
+    try:
+        d = detect_particles(image, SegmentationSettings(colours=(HueRange(),)))
+    except NoParticlesFound:
+        return None
+    xy = pixels_to_table(H, d.centres_px)
+    xy = xy[ws.on_table(xy, margin_m=-0.002) & ~ws.in_box(xy)]
+    return scene_from_particles(xy, ws.particle_radius_m, 5, 64, min_particles=1)
+
+
+def loop_path(repeats: int) -> None:
+    """The loop's perception path on twin frames, ideal and realistic camera, vs today's."""
+    try:
+        from twin.cell import CellConfig, HerdingCell
+        from twin.perceive import centres_from_image, perceive
+    except ImportError:
+        print("loop path: skipped (pybullet is not installed)")
+        return
+    print(f"{'loop path, 140 candies (median of rows in turn)':50s} {'wall':>9s} {'cpu':>9s}")
+    for preset in ("ideal", "realistic"):
+        for layout in ("blob", "subgroups", "string"):
+            config = CellConfig(particles=140, layout=layout, camera_preset=preset)
+            with HerdingCell(config) as cell:
+                obs, _ = cell.reset(seed=0)
+                frame, calibration, ws = cell.render(), cell.calibration, cell.workspace
+                truth = int(np.sum(obs.on_table))
+
+            def new(f=frame, c=calibration, w=ws):  # noqa: ANN001, ANN202
+                return perceive(centres_from_image(f, c, w), w, 5)
+
+            def old(f=frame, H=calibration.H_table_pixel, w=ws):  # noqa: ANN001, ANN202
+                return todays_loop_path(f, H, w)
+
+            (nw, nc), (ow, oc) = medians_ms([new, old], repeats)
+            seen_new = new().centres.shape[0]
+            old_scene = old()
+            seen_old = 0 if old_scene is None else old_scene.particle_count
+            print(f"  {preset:9s} {layout:9s} ours {nw:6.3f} ms wall {nc:6.3f} ms cpu | today "
+                  f"{ow:6.3f} / {oc:6.3f} ms | today/ours cpu {oc / nc:4.2f}x | found "
+                  f"{seen_new} (today {seen_old}) of {truth}")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=300)
@@ -127,7 +177,7 @@ def main() -> None:
         ("chain: segment+contours+main Fourier+cohesion", lambda: chain(image, estimated)),
         ("chain, radius configured", lambda: chain(image, known)),
         ("full scene (every group fitted)", lambda: scene_from_image(image)),
-        ("  colour mask", lambda: colour_mask(image, estimated)),
+        ("  particle mask (table difference)", lambda: particle_mask(image, estimated)),
         ("  detect_particles", lambda: detect_particles(image, estimated)),
     ]
     H = synthetic_homography(image.shape[:2], 1e-3)
@@ -178,6 +228,7 @@ def main() -> None:
         f"IoU of the two reconstructions {iou(fc.sample(400), efd, shape):.4f}"
     )
     twin_frames(estimated, r)
+    loop_path(r)
     end_load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average at the end {end_load:.1f}")
 

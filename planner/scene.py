@@ -157,6 +157,7 @@ def scene_from_particles(
     harmonics: int = 5,
     samples: int = 64,
     min_particles: int = 3,
+    pixels_per_radius: float = 8.0,
 ) -> Scene:
     """Scene from a sim state: particle centres and their radius (no image is rendered).
 
@@ -166,6 +167,8 @@ def scene_from_particles(
         harmonics: Fourier harmonics N, 1..64.
         samples: contour points for the cohesion metric, 3..100000.
         min_particles: fewer particles than this raise NoParticlesFound (default 3).
+        pixels_per_radius: resolution of the outlines' raster (``outlines_from_particles``),
+            1..64; 8 by default, the loop uses 6 (cohesiveness within 0.003 of 8's).
 
     Raises:
         InvalidInput: bad shapes, NaN/inf, radius, harmonics or samples.
@@ -175,9 +178,12 @@ def scene_from_particles(
     pts = check_centres(centres, _check_min(min_particles))
     r = check_radius(radius)
     disc = math.pi * r * r
+    ppr = float(pixels_per_radius)
+    if not (math.isfinite(ppr) and 1.0 <= ppr <= 64.0):
+        raise InvalidInput(f"pixels_per_radius must be in 1..64, got {pixels_per_radius!r}")
     groups = tuple(
         make_group(pts[members], r, contour, members.size * disc, h, n)
-        for contour, members in outlines_from_particles(pts, r)
+        for contour, members in outlines_from_particles(pts, r, ppr)
     )
     return Scene(groups=groups, particle_radius=r, frame="table")
 

@@ -21,6 +21,10 @@ from planner.workspace import Workspace
 
 TABLE_MARGIN_M = 0.002
 REGION_INSET_M = 0.003
+LOOP_PIXELS_PER_RADIUS = 6.0
+"""Raster resolution of the loop's group outlines: 6 pixels per radius, finer than the
+camera's 5.4 (cohesiveness within 0.003 of the default 8 on ten twin piles, about 20 %
+faster)."""
 
 
 @dataclass(frozen=True)
@@ -36,18 +40,52 @@ def table_region(
 ) -> np.ndarray:
     """uint8 (H, W) mask of the table top in the image, shrunk by ``REGION_INSET_M`` (the
     calibration maps the plane of particle centres, where the table's edge appears a few
-    pixels farther out than on the table's surface; the floor must stay outside)."""
-    m = -REGION_INSET_M
-    (x0, x1), (y0, y1) = workspace.table_x, workspace.table_y
-    t = np.linspace(0.0, 1.0, 17)[:-1, None]
-    a = np.array([x0 - m, y0 - m])
-    b = np.array([x1 + m, y0 - m])
-    c = np.array([x1 + m, y1 + m])
-    d = np.array([x0 - m, y1 + m])
-    ring = np.vstack([p + t * (q - p) for p, q in ((a, b), (b, c), (c, d), (d, a))])
-    pixels = calibration.to_image(ring)
+    pixels farther out than on the table's surface; the floor must stay outside), without
+    the walls' footprints (widened by the same inset): the gate's opening stays in."""
     region = np.zeros(shape, np.uint8)
-    cv2.fillPoly(region, [np.rint(pixels).astype(np.int32)], 255)
+    m = REGION_INSET_M
+    (x0, x1), (y0, y1) = workspace.table_x, workspace.table_y
+    cv2.fillPoly(region, [_outline(calibration, x0 + m, x1 - m, y0 + m, y1 - m)], 255)
+    half = workspace.wall_thickness_m / 2 + m
+    for a, b in workspace.walls:
+        along = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+        side = np.array([-along[1], along[0]]) * half
+        a, b = a - along * half, b + along * half
+        corners = np.array([a + side, b + side, b - side, a - side])
+        ring = np.vstack(
+            [p + _T * (q - p) for p, q in zip(corners, np.roll(corners, -1, 0), strict=True)]
+        )
+        cv2.fillPoly(region, [np.rint(calibration.to_image(ring)).astype(np.int32)], 0)
+    return region
+
+
+_T = np.linspace(0.0, 1.0, 17)[:-1, None]
+
+
+def _outline(calibration: CameraCalibration, x0: float, x1: float, y0: float, y1: float):  # noqa: ANN202
+    """int32 pixel polygon of the table rectangle (edges sampled: the lens bends them)."""
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    ring = np.vstack(
+        [p + _T * (q - p) for p, q in zip(corners, np.roll(corners, -1, 0), strict=True)]
+    )
+    return np.rint(calibration.to_image(ring)).astype(np.int32)
+
+
+_REGIONS: dict[tuple, np.ndarray] = {}
+
+
+def _cached_region(
+    calibration: CameraCalibration, workspace: Workspace, shape: tuple[int, int]
+) -> np.ndarray:
+    """``table_region`` remembered for the last few calibrations (the loop asks every frame)."""
+    key = (calibration.H_table_pixel.tobytes(), calibration.K.tobytes(),
+           calibration.distortion, workspace, tuple(shape))  # fmt: skip
+    region = _REGIONS.get(key)
+    if region is None:
+        if len(_REGIONS) >= 8:
+            _REGIONS.clear()
+        region = _REGIONS[key] = table_region(calibration, workspace, shape)
+        region.setflags(write=False)
     return region
 
 
@@ -64,7 +102,7 @@ def centres_from_image(
     """
     if not isinstance(calibration, CameraCalibration):
         calibration = CameraCalibration(np.asarray(calibration, float), np.eye(3))
-    region = table_region(calibration, workspace, image.shape[:2])
+    region = _cached_region(calibration, workspace, image.shape[:2])
     try:
         det = detect_particles(image, settings or SegmentationSettings(), region, background)
     except NoParticlesFound:
@@ -88,6 +126,7 @@ def perceive(
             harmonics=harmonics,
             samples=samples,
             min_particles=1,
+            pixels_per_radius=LOOP_PIXELS_PER_RADIUS,
         )
     except NoParticlesFound:
         return Perceived(None, centres)
