@@ -251,17 +251,19 @@ def scene_from_image(
     harmonics: int = 5,
     samples: int = 64,
     min_particles: int = 3,
+    background: np.ndarray | None = None,
 ) -> Scene:
     """Scene from a top-down RGB image (uint8 (H, W, 3)).
 
-    Pixel frame results unless ``H_table_pixel`` (pixels -> table, metres) is given.
+    Pixel frame results unless ``H_table_pixel`` (pixels -> table, metres) is given;
+    ``background`` is an optional frame of the empty table (uint8 RGB, same size).
 
     Raises:
         InvalidInput: bad image, settings values, homography, harmonics or samples.
         NoParticlesFound: no (or fewer than ``min_particles``) particles in the image.
     """
     h, n = check_harmonics(harmonics), check_samples(samples)
-    detection = detect_particles(image, settings)
+    detection = detect_particles(image, settings, background=background)
     return scene_from_detection(detection, H_table_pixel, h, n, min_particles)
 
 

@@ -31,6 +31,7 @@ class ImageUpload:
     data: bytes
     content_type: str | None
     options: Any
+    background: bytes | None = None  # optional file part ``background``: the empty table
 
 
 def media_type(request: Request) -> str:
@@ -60,8 +61,9 @@ async def read_json_or_image(
 ) -> J | ImageUpload:
     """Validate a JSON body with ``json_model`` or a multipart form with ``form_model``.
 
-    Multipart: the file part ``image`` plus optional fields, each holding a JSON value
-    (``harmonics=7``, ``gate=[0.2, 0]``), validated together as ``form_model``.
+    Multipart: the file part ``image``, an optional file part ``background`` (a frame of
+    the empty table) and optional fields, each holding a JSON value (``harmonics=7``,
+    ``gate=[0.2, 0]``), validated together as ``form_model``.
 
     Raises:
         BadRequestError: malformed JSON or multipart, no ``image`` part.
@@ -75,14 +77,19 @@ async def read_json_or_image(
         raise UnsupportedMediaError(
             f"send application/json or multipart/form-data, got {mt or 'no content type'!r}"
         )
-    form = await request.form(max_files=1, max_fields=MAX_FORM_FIELDS, max_part_size=max_part_bytes)
+    form = await request.form(max_files=2, max_fields=MAX_FORM_FIELDS, max_part_size=max_part_bytes)
     try:
         image = form.get("image")
         if not isinstance(image, UploadFile):
             raise BadRequestError("the multipart form needs a file part named 'image'")
         fields: dict[str, Any] = {}
+        background = form.get("background")
+        if background is not None and not isinstance(background, UploadFile):
+            raise InvalidRequestError("form field 'background' must be a file (the empty table)")
         for key, value in form.multi_items():
-            if key == "image":
+            if key in ("image", "background"):
+                if len(form.getlist(key)) > 1:
+                    raise InvalidRequestError(f"form field {key!r} is given more than once")
                 continue
             if key in fields:
                 raise InvalidRequestError(f"form field {key!r} is given more than once")
@@ -97,6 +104,8 @@ async def read_json_or_image(
                 ) from None
         options = form_model.model_validate(fields)
         data = await image.read()
-        return ImageUpload(data=data, content_type=image.content_type, options=options)
+        empty = None if background is None else await background.read()
+        return ImageUpload(data=data, content_type=image.content_type, options=options,
+                           background=empty)  # fmt: skip
     finally:
         await form.close()

@@ -89,3 +89,22 @@ def test_empty_table_exits_one(tmp_path, capsys):
     captured = capsys.readouterr()
     assert json.loads(captured.out) == {"groups": [], "main_group": None}
     assert "no particle" in captured.err
+
+
+def test_background_frame_of_the_empty_table(tmp_path, capsys):
+    from planner.synthetic import place_discs, render_discs
+
+    centres = place_discs(np.random.default_rng(3), 50, 6.0)
+    pale = [(40.0, 0.1, 0.9)] * 50  # pale grains on a dark table
+    full = render_discs(centres, 6.0, table_grey=50, colours_hsv=pale).image
+    empty = render_discs(np.zeros((0, 2)), 6.0, table_grey=50, seed=9).image
+    image, background = tmp_path / "pile.png", tmp_path / "empty.png"
+    cv2.imwrite(str(image), cv2.cvtColor(full, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(background), cv2.cvtColor(empty, cv2.COLOR_RGB2BGR))
+    assert main(["analyze", str(image), "--json", "--background", str(background)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert abs(sum(g["particle_count"] for g in data["groups"]) - 50) <= 1
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), cv2.cvtColor(empty[:100, :100], cv2.COLOR_RGB2BGR))
+    assert main(["analyze", str(image), "--background", str(small)]) == 2
+    assert "background frame" in capsys.readouterr().err

@@ -1,9 +1,11 @@
 """``POST /v1/analyze`` and ``POST /v1/analyze:batch``: groups, contours and cohesion.
 
 Input is a JSON sim state (particle centres in the table frame, metres) or a multipart
-``image`` (PNG/JPEG). Image results are in pixels unless a homography is given in the form
-(``H_table_pixel``) or configured (``SHEEPDOG_H_TABLE_PIXEL``); then in the table frame.
-Decoding and the scene computation run on the worker pool, under the outer deadline.
+``image`` (PNG/JPEG), optionally with a ``background`` file part: a frame of the empty
+table of the same size, which then gives the table's colour instead of the estimate.
+Image results are in pixels unless a homography is given in the form (``H_table_pixel``)
+or configured (``SHEEPDOG_H_TABLE_PIXEL``); then in the table frame. Decoding and the
+scene computation run on the worker pool, under the outer deadline.
 """
 
 from __future__ import annotations
@@ -40,9 +42,13 @@ def scene_from_request(body: ParticlesScene | ImageUpload, settings: ServiceSett
         rgb = decode_image(body.data, settings.max_image_pixels, body.content_type)
         H = opts.H_table_pixel if opts.H_table_pixel is not None else settings.H_table_pixel
         perception = require("planner.perception")
+        empty = None
+        if body.background is not None:
+            empty = decode_image(body.background, settings.max_image_pixels, None)
         return scene_mod.scene_from_image(
             rgb,
             settings=perception.SegmentationSettings(),
+            background=empty,
             H_table_pixel=None if H is None else np.array(H, dtype=float),
             harmonics=opts.harmonics,
             samples=opts.samples,

@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "analyze",
         help="contour, Fourier coefficients and cohesion of the particle groups in an image",
-        description="Analyse a top-down image of particles (saturated colours on a grey table).",
+        description="Analyse a top-down image of particles of any colour unlike the table's.",
     )
     p.add_argument("image", type=Path, help="PNG or JPEG image, top-down view")
     p.add_argument("--harmonics", type=int, default=5, help="Fourier harmonics N (1..64)")
@@ -44,6 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="particle radius in pixels (default: estimate)",
     )
     p.add_argument("--min-particles", type=int, default=3, help="fewer particles than this: exit 1")
+    p.add_argument("--background", type=Path, default=None, metavar="EMPTY.png",
+                   help="frame of the empty table, same size (default: estimated)")  # fmt: skip
     p.set_defaults(run=run)
 
 
@@ -126,10 +128,10 @@ def run(args: argparse.Namespace) -> int:
     if args.overlay is not None and args.overlay.suffix.lower() not in (".png", ".jpg", ".jpeg"):
         raise CommandError(f"--overlay must end in .png or .jpg, got {args.overlay}")
     image = read_image(args.image)
+    empty = None if args.background is None else read_image(args.background)
     try:
-        scene = scene_from_image(
-            image, settings, harmonics=harmonics, samples=samples, min_particles=args.min_particles
-        )
+        scene = scene_from_image(image, settings, harmonics=harmonics, samples=samples,
+                                 min_particles=args.min_particles, background=empty)  # fmt: skip
     except NoParticlesFound as exc:
         print(f"sheepdog analyze: {args.image}: {exc}", file=sys.stderr)
         if args.json:

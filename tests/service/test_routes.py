@@ -241,3 +241,21 @@ def test_refine_planner_rejection_is_422(client, h):
     r = client.post("/v1/refine", json=body)
     assert r.status_code == 422
     h.problem_of(r)
+
+
+def test_analyze_image_with_a_background_frame(client, h):
+    r_px = 9.0
+    pts = h.pile(30, r_px) + [300.05, 240]
+    image = h.disc_image(pts, r_px)
+    empty = h.disc_image(np.zeros((0, 2)), r_px)
+    files = {
+        "image": ("scene.png", h.encode(image), "image/png"),
+        "background": ("empty.png", h.encode(empty), "image/png"),
+    }
+    r = client.post("/v1/analyze", files=files)
+    assert r.status_code == 200, r.text
+    assert sum(g["particle_count"] for g in r.json()["groups"]) == 30
+    files["background"] = ("small.png", h.encode(empty[:100, :100]), "image/png")
+    r = client.post("/v1/analyze", files=files)
+    assert r.status_code == 422
+    assert "background frame" in r.json()["detail"]
