@@ -127,7 +127,11 @@ class ServiceConfig:
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """Camera source and its pixel-to-table homography (None: the source supplies it)."""
+    """Camera source and its pixel-to-table homography (None: the source supplies it).
+
+    ``background`` is an optional image file of the empty table (same size as the frames):
+    perception then takes the table's colour from it instead of estimating it per frame.
+    """
 
     source: str  # "twin" | "directory" | "opencv" | "realsense"
     path: str
@@ -136,6 +140,7 @@ class CameraConfig:
     height: int
     H_table_pixel: np.ndarray | None
     timeout_s: float
+    background: str = ""
 
 
 @dataclass(frozen=True)
@@ -281,7 +286,10 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         height=int(c.number("height", 16, 8192, default=480)),
         H_table_pixel=None if H is None else homography_matrix(H, "camera.H_table_pixel"),
         timeout_s=c.number("timeout_s", 0.05, 60.0, default=2.0),
+        background=c.string("background", default=""),
     )
+    if camera.background and not Path(camera.background).is_file():
+        raise ConfigError("camera.background", f"no such image file: {camera.background!r}")
     if camera.source == "directory" and not camera.path:
         raise ConfigError("camera.path", "is required when camera.source = 'directory'")
     if camera.source != "twin" and camera.H_table_pixel is None:

@@ -25,7 +25,14 @@ import numpy as np
 from clients.backend import RobotBackend
 from clients.camera import Camera, Frame
 from clients.config import CellConfig
-from clients.errors import ClientError, NothingToPlan, RobotFault, SafetyViolation, ServiceFault
+from clients.errors import (
+    ClientError,
+    ConfigError,
+    NothingToPlan,
+    RobotFault,
+    SafetyViolation,
+    ServiceFault,
+)
 from clients.planning import PlanResult
 from clients.poses import tool_path_to_tcp_poses
 from clients.safety import SafetyGuard, StopLatch
@@ -180,6 +187,20 @@ class Executor:
                 log.warning("plan attempt %d failed (%s); retrying", attempt, exc)
                 self._latch.check()
 
+    def _background(self) -> np.ndarray | None:
+        """The configured frame of the empty table (RGB), read once; None when not set."""
+        path = self._cfg.camera.background
+        if not path:
+            return None
+        if getattr(self, "_empty", None) is None:
+            import cv2
+
+            bgr = cv2.imread(path, cv2.IMREAD_COLOR)
+            if bgr is None:
+                raise ConfigError("camera.background", f"not a readable image: {path!r}")
+            self._empty = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        return self._empty
+
     def _plan_once(self, frame: Frame) -> PlanResult:
         if self._cfg.service.scene == "image":
             return self._planner.plan_image(frame.image, frame.H_table_pixel)
@@ -188,7 +209,7 @@ class Executor:
         from planner.perception import detect_particles
 
         try:
-            det = detect_particles(frame.image)
+            det = detect_particles(frame.image, background=self._background())
         except NoParticlesFound as exc:
             raise NothingToPlan(str(exc)) from None
         centres = pixels_to_table(frame.H_table_pixel, det.centres_px)

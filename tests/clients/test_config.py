@@ -177,3 +177,14 @@ def test_cli_bad_arguments_exit_2(tmp_path, example_path):
     assert main(["robot", "--config", str(tmp_path / "none.toml")]) == 2
     # the twin's camera cannot drive real arms
     assert main(["robot", "--config", str(example_path), "--live", "--check"]) == 2
+
+
+def test_camera_background_must_be_an_image_file(example_dict, tmp_path):
+    d = copy.deepcopy(example_dict)
+    d["camera"]["background"] = str(tmp_path / "missing.png")
+    with pytest.raises(ConfigError, match="camera.background"):
+        parse_config(d)
+    empty = tmp_path / "empty.png"
+    empty.write_bytes(b"\x89PNG")  # existence is checked here, decoding when first used
+    d["camera"]["background"] = str(empty)
+    assert parse_config(d).camera.background == str(empty)
