@@ -84,12 +84,16 @@ def rasterise_discs(
     r_px = radius / resolution
     reach = int(math.ceil(r_px)) + 1
     off = np.arange(-reach, reach + 1)
-    du, dv = np.meshgrid(off, off)
     base = np.floor(px).astype(np.int64)
-    u = base[:, 0, None] + du.ravel()[None, :]
-    v = base[:, 1, None] + dv.ravel()[None, :]
-    inside = (u - px[:, 0, None]) ** 2 + (v - px[:, 1, None]) ** 2 <= r_px * r_px
-    mask[v[inside], u[inside]] = 255
+    # the squared offsets per axis (n, s), summed on the (n, s, s) window: the same sums as
+    # (u - x)^2 + (v - y)^2 pixel by pixel, with one subtraction per row and per column
+    dx2 = (base[:, 0, None] + off[None, :] - px[:, 0, None]) ** 2
+    dy2 = (base[:, 1, None] + off[None, :] - px[:, 1, None]) ** 2
+    inside = dx2[:, None, :] + dy2[:, :, None] <= r_px * r_px  # [particle, v, u]
+    width = mask.shape[1]
+    window = (off[:, None] * width + off[None, :]).ravel()
+    flat = (base[:, 1] * width + base[:, 0])[:, None] + window[None, :]
+    mask.reshape(-1)[flat[inside.reshape(len(px), -1)]] = 255
     return mask, origin
 
 
