@@ -125,8 +125,8 @@ def _smooth(lab: np.ndarray, weight: np.ndarray, fallback: np.ndarray) -> np.nda
     """Normalised average of the cells with weight 1 (fallback where none is near): two
     passes of a box filter ``SMOOTH_BOX`` cells wide, close to a Gaussian of standard
     deviation ``SMOOTH_CELLS``."""
-    w = weight.astype(np.float32)
-    num = lab * w[:, :, None]
+    w: np.ndarray = weight.astype(np.float32)
+    num: np.ndarray = lab * w[:, :, None]
     for _ in range(2):
         num = cv2.blur(num, (SMOOTH_BOX, SMOOTH_BOX), borderType=cv2.BORDER_REFLECT)
         w = cv2.blur(w, (SMOOTH_BOX, SMOOTH_BOX), borderType=cv2.BORDER_REFLECT)
@@ -188,7 +188,7 @@ def estimate_model(
         allowed = np.where(share > 0, 255, 0).astype(np.uint8)
         searched = np.where(inside, 255, 0).astype(np.uint8)
     else:
-        allowed = searched = cv2.bitwise_not(_outside(non_table))
+        allowed = searched = np.asarray(cv2.bitwise_not(_outside(non_table)), np.uint8)
     table_rgb = rgb_cells[is_table].mean(axis=0) if is_table.any() else rgb_cells.mean((0, 1))
     return TableModel(
         lab=field,

@@ -230,7 +230,7 @@ def apply_effects(
     if effects.is_ideal:
         return image
     h, w = image.shape[:2]
-    img = image.astype(np.float32)
+    img: np.ndarray = image.astype(np.float32)
     if effects.vignetting > 0 or effects.shadow > 0:
         img *= illumination((h, w), effects)[:, :, None]
     if not effects.distortion.is_ideal:
@@ -251,5 +251,8 @@ def apply_effects(
         )
         if not ok:  # pragma: no cover - OpenCV encodes any uint8 frame
             raise InvalidConfig("JPEG encoding failed")
-        out = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[:, :, ::-1])
+        decoded = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        if decoded is None:  # pragma: no cover - OpenCV decodes what it encoded
+            raise InvalidConfig("JPEG decoding failed")
+        out = np.ascontiguousarray(decoded[:, :, ::-1])
     return out

@@ -83,7 +83,7 @@ class VisionSettings:
                 saturation_min=min(c.saturation_min, self.sensitive_saturation_min),
                 value_min=min(c.value_min, self.sensitive_value_min),
             )
-            for c in self.segmentation.colours
+            for c in seg.colours
         )
         return replace(
             self.segmentation,
