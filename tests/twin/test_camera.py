@@ -12,6 +12,7 @@ from planner.calibration import pixels_to_table
 from planner.perception import detect_particles
 from twin.camera import CameraSpec, TopDownCamera
 from twin.errors import InvalidConfig
+from twin.perceive import table_region
 
 
 def test_intrinsics_follow_the_d415_colour_fov():
@@ -70,7 +71,10 @@ def test_render_is_rgb_saturated_particles_on_grey_table(make_cell):
 def test_detected_particles_land_within_1p5_mm(make_cell, layout):
     cell = make_cell(particles=140, layout=layout)
     obs, _ = cell.reset(seed=3)
-    det = detect_particles(cell.render())
+    # the table's region from the calibration, as the loop segments (without it the gate's
+    # and the box's walls, unlike the table in colour, add a few false particles)
+    region = table_region(cell.calibration, cell.workspace, (480, 640))
+    det = detect_particles(cell.render(), region=region)
     assert len(det.centres_px) == 140
     found = pixels_to_table(cell.camera.H_table_pixel, det.centres_px)
     d = np.linalg.norm(obs.particles[:, None, :2] - found[None], axis=-1)
