@@ -36,7 +36,7 @@ from twin.episode import (
     report_row,
 )
 from twin.errors import TwinError
-from twin.perceive import Perceived, centres_from_image, perceive
+from twin.perceive import Perceived, centres_from_image, perceive, table_region
 from twin.scenarios import LAYOUTS
 from twin.strategies import make_strategy
 from twin.strategies.base import MotionRequest, StrategyContext
@@ -180,6 +180,11 @@ class EpisodeRunner:
                 self.task_settings,
                 H_table_pixel=cell.camera.H_table_pixel,
                 workspace=cell.workspace,
+                region=table_region(
+                    cell.calibration,
+                    cell.workspace,
+                    (cell.camera.spec.height, cell.camera.spec.width),
+                ),
             )
             obs = cell.observe(render=True)
             refusals = 0

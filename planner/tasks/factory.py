@@ -68,6 +68,7 @@ def make_vision_check(
     H_table_pixel: np.ndarray | None = None,
     workspace: Workspace | None = None,
     recorder: Recorder | None = None,
+    region: np.ndarray | None = None,
 ) -> VisionCheck:
     """The ``check()`` implementation: image processing, plus the VLM when configured.
 
@@ -77,4 +78,6 @@ def make_vision_check(
     vlm = None
     if settings.vlm is not None:
         vlm = VLMBackend(settings.vlm, recorder or Recorder(settings.recorder))
-    return VisionCheck(settings.vision, vlm=vlm, H_table_pixel=H_table_pixel, workspace=workspace)
+    return VisionCheck(
+        settings.vision, vlm=vlm, H_table_pixel=H_table_pixel, workspace=workspace, region=region
+    )

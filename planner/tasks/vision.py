@@ -124,6 +124,8 @@ class VisionCheck:
         H_table_pixel: optional homography pixels -> table (metres); with ``workspace`` it
             restricts the count to centres over the table (the box and beyond are excluded).
         workspace: the cell geometry (needed with ``H_table_pixel``).
+        region: optional uint8 (H, W) mask of the table in the image (from the calibration):
+            the segmentation looks only there, so walls and the box are never counted.
     """
 
     def __init__(
@@ -133,8 +135,10 @@ class VisionCheck:
         vlm: VLMBackend | None = None,
         H_table_pixel: np.ndarray | None = None,
         workspace: Workspace | None = None,
+        region: np.ndarray | None = None,
     ) -> None:
         self.settings = settings or VisionSettings()
+        self.region = region  # uint8 (H, W) table mask for the segmentation, or None
         self.vlm = vlm
         self.H = None
         if H_table_pixel is not None:
@@ -155,7 +159,7 @@ class VisionCheck:
 
     def _count(self, image: np.ndarray, seg: SegmentationSettings) -> np.ndarray:
         try:
-            det = detect_particles(image, seg)
+            det = detect_particles(image, seg, region=self.region)
         except NoParticlesFound:
             return np.zeros((0, 2))
         return self._on_table(det.centres_px)
