@@ -18,7 +18,8 @@ OpenCV limited to one thread, this prints the median wall time of
   undistortion and homography, every group's scene) on those twin frames through the
   ``ideal`` and the ``realistic`` camera (target: at most 3 ms median at 140 particles),
   against today's path measured in turn in the same run (the saturated-hue detection, the
-  homography, every group's scene at 8 pixels per radius), with both paths' counts.
+  homography, every group's scene at 8 pixels per radius, rebuilt from today's functions,
+  so it shares the faster disc rasteriser of this branch), with both paths' counts.
 
 Run: ``.venv/bin/python benchmarks/bench_perception.py [--repeats 300] [--particles 140]``.
 """
