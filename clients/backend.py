@@ -41,6 +41,16 @@ class ArmStatus:
             and self.program_running
         )
 
+    @property
+    def stops_clear(self) -> bool:
+        """True when the arm reports no protective stop or e-stop and a normal or reduced
+        safety mode (whether or not its link and script still run)."""
+        return (
+            not self.protective_stop
+            and not self.emergency_stop
+            and self.safety_mode in SAFETY_MODES_OK
+        )
+
     def describe(self) -> str:
         """A short human-readable reason when not ok."""
         if not self.connected:
@@ -85,6 +95,10 @@ class RobotBackend(Protocol):
         the arm (and the other arm) on any fault, raising RobotFault, DeadlineExceeded or
         SafetyViolation.
         """
+
+    def execute_stroke(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> None:
+        """Follow a planned stroke: (k, 6) TCP poses with times (k,) seconds from its start,
+        approach, lower and lift included, linear between poses; checked like a path."""
 
     def move_rack(self, arm: str, grasp: bool) -> None:
         """Take the tool from (``grasp``) or return it to the arm's rack."""

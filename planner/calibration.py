@@ -21,6 +21,7 @@ import numpy as np
 
 from planner.errors import InvalidInput
 from planner.geometry import as_points
+from planner.workspace import Workspace
 
 
 def _normaliser(pts: np.ndarray) -> np.ndarray:
@@ -237,3 +238,43 @@ class CameraCalibration:
         """Image pixels (n, 2) of table points (n, 2), metres (inverse of ``to_table``)."""
         p = table_to_pixels(self.H_table_pixel, pts)
         return p if self.distortion.is_ideal else distort_pixels(self.K, self.distortion, p)
+
+
+REGION_INSET_M = 0.003
+"""How far (metres) the table region is shrunk inside the table's edges."""
+
+
+def table_region(
+    calibration: CameraCalibration | np.ndarray, workspace: Workspace, shape: tuple[int, int]
+) -> np.ndarray:
+    """uint8 (H, W) mask of the table top in the image, shrunk by ``REGION_INSET_M`` (the
+    calibration maps the plane of particle centres, where the table's edge appears a few
+    pixels farther out than on the table's surface; the floor must stay outside), without
+    the walls' footprints (widened by the same inset): the gate's opening stays in."""
+    if not isinstance(calibration, CameraCalibration):
+        calibration = CameraCalibration(np.asarray(calibration, float), np.eye(3))
+    region = np.zeros(shape, np.uint8)
+    m = REGION_INSET_M
+    (x0, x1), (y0, y1) = workspace.table_x, workspace.table_y
+    table = np.array([[x0 + m, y0 + m], [x1 - m, y0 + m], [x1 - m, y1 - m], [x0 + m, y1 - m]])
+    cv2.fillPoly(region, [_polygon(calibration, table)], 255)
+    half = workspace.wall_thickness_m / 2 + m
+    for a, b in workspace.walls:
+        along = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+        side = np.array([-along[1], along[0]]) * half
+        a, b = a - along * half, b + along * half
+        cv2.fillPoly(
+            region, [_polygon(calibration, np.array([a + side, b + side, b - side, a - side]))], 0
+        )
+    return region
+
+
+_T = np.linspace(0.0, 1.0, 17)[:-1, None]
+
+
+def _polygon(calibration: CameraCalibration, corners: np.ndarray) -> np.ndarray:
+    """int32 pixel polygon of a table-frame polygon (edges sampled: the lens bends them)."""
+    ring = np.vstack(
+        [p + _T * (q - p) for p, q in zip(corners, np.roll(corners, -1, 0), strict=True)]
+    )
+    return np.rint(calibration.to_image(ring)).astype(np.int32)

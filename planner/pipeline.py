@@ -126,6 +126,7 @@ def plan_motion(
     reference: str | None = None,
     clearance_m: float | None = None,
     gate_align_m: float = 0.05,
+    selected: int | None = None,
 ) -> MotionPlan:
     """Plan one herd or push move for ``group`` in ``workspace``.
 
@@ -137,16 +138,20 @@ def plan_motion(
             the workspace's tool length).
         refiner: the MPC refiner to use (build one per worker and reuse it; a default one is
             built per call otherwise, which costs about a second).
-        start: [x, y, theta] tooltip start pose; None = path start, heading along the path.
+        start: [x, y, theta] tooltip start pose; None = path start, heading along the path;
+            or a callable taking the path (p, 2) and returning one of those.
         herd_step: which pair of waypoints a herd covers (0 = the first two).
         push_overshoot_m: distance beyond the gate for a push (None = 4 particle radii).
         standoff_m: how far behind the outlying particle the path starts (None = 2 radii).
         reference: MPC reference mode; None = ``"segment"`` for herd, ``"path"`` for push.
         clearance_m: wall clearance (None = the refiner's setting).
         gate_align_m: length of the push's final straight run along the gate direction.
+        selected: the candidate to follow (the task planner's ``trajectory_index``); None =
+            :func:`select_candidate`'s choice.
 
     Raises:
-        InvalidAction: an action other than herd or push, or a herd step beyond the path.
+        InvalidAction: an action other than herd or push, a herd step beyond the path, or
+            ``selected`` out of the candidates' range.
         InvalidInput, NoParticlesFound: bad group, gate inside the group, bad start, ...
     """
     if action not in ACTIONS:
@@ -162,7 +167,16 @@ def plan_motion(
     points = select_farthest_points(group, gate, ts, workspace.tool_length_m)
     tree = build_action_tree(points, gate)
     candidates = candidate_trajectories(tree)
-    selected = select_candidate(tree, group, gate, ts)
+    if selected is None:
+        selected = select_candidate(tree, group, gate, ts)
+    elif (
+        isinstance(selected, bool)
+        or not isinstance(selected, int)
+        or not (0 <= selected < len(candidates))
+    ):
+        raise InvalidAction(
+            f"selected must be a candidate index 0..{len(candidates) - 1}, got {selected!r}"
+        )
     chosen = candidates[selected]
     if action == "herd":
         if not isinstance(herd_step, int) or not 0 <= herd_step <= chosen.shape[0] - 2:
@@ -178,6 +192,8 @@ def plan_motion(
         )
     if action == "push" or herd_step == 0:
         path = _with_standoff(path, standoff)
+    if callable(start):  # chosen from the path (e.g. the tool's pose when it runs on)
+        start = start(path)
     if start is None:
         d = path[1] - path[0]
         start_pose: object = np.array([path[0, 0], path[0, 1], math.atan2(d[1], d[0])])

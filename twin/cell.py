@@ -15,7 +15,7 @@ same strokes (``twin.motion.stroke``).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,11 +23,14 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from planner.calibration import CameraCalibration
+from planner.cell_layout import CellLayout, default_layout
+from planner.feasibility import StrokeCheck
+from planner.stroke.value import Stroke
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
-from twin.arms import TRANSIT_Z_M, ArmRig, arms_reaching
-from twin.camera import CameraSpec, TopDownCamera
+from twin.arms import TRANSIT_Z_M, ArmRig, arm_pixels_over_work_area, arms_reaching
+from twin.camera import RENDERERS, CameraSpec, TopDownCamera
 from twin.camera_effects import CAMERA_PRESETS, CameraEffects, apply_effects, draw_effects
 from twin.errors import (
     InvalidConfig,
@@ -38,7 +41,14 @@ from twin.errors import (
     UnknownArm,
 )
 from twin.kinds import particle_kind
-from twin.motion import MotionSettings, densify, stroke, validate_path
+from twin.motion import (
+    MotionSettings,
+    action_stroke,
+    densify,
+    part_ends,
+    stroke_poses,
+    validate_path,
+)
 from twin.physics import PhysicsSettings
 from twin.scenarios import LAYOUTS, make_layout
 from twin.tools import KinematicRig
@@ -59,12 +69,15 @@ class CellConfig:
         camera: the top-down camera's intrinsics and mounting.
         motion: heights and clearances of a stroke.
         render_observations: put an RGB image in every ``Observation``.
+        renderer: ``"raster"`` (``twin.raster``, fast) or ``"tiny"`` (PyBullet's
+            TinyRenderer, the reference).
         particles: default particle count for ``reset``.
         layout: default layout for ``reset``.
         reset_settle_s: physics time the particles settle for in ``reset``.
         camera_preset: ``"ideal"`` or ``"realistic"`` (``twin.camera_effects``); a realistic
             camera is drawn per ``reset`` from the seed, noise per frame.
         particle_kind: ``"candy"``, ``"pale"`` or ``"dark"`` (``twin.kinds``).
+        cell_layout: arm mounts, racks and park points (``planner.cell_layout``).
     """
 
     workspace: Workspace = field(default_factory=default_workspace)
@@ -73,11 +86,13 @@ class CellConfig:
     camera: CameraSpec = field(default_factory=CameraSpec)
     motion: MotionSettings = field(default_factory=MotionSettings)
     render_observations: bool = False
+    renderer: str = "raster"
     particles: int = 140
     layout: str = "blob"
     reset_settle_s: float = 0.25
     camera_preset: str = "ideal"
     particle_kind: str = "candy"
+    cell_layout: CellLayout = field(default_factory=default_layout)
 
     def __post_init__(self) -> None:
         if self.camera_preset not in CAMERA_PRESETS:
@@ -88,6 +103,8 @@ class CellConfig:
         if self.mode not in MODES:
             raise InvalidConfig(f"mode must be one of {MODES}, got {self.mode!r}")
         world.check_geometry(self.workspace)
+        if self.renderer not in RENDERERS:
+            raise InvalidConfig(f"renderer must be one of {RENDERERS}, got {self.renderer!r}")
         _check_count(self.particles, InvalidConfig)
         if self.layout not in LAYOUTS:
             raise InvalidConfig(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
@@ -124,6 +141,23 @@ class Observation:
     image: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class CellFrame:
+    """One frame recorded while an action ran (:meth:`HerdingCell.record_frames`).
+
+    Attributes:
+        sim_time_s: physics time since ``reset``.
+        image: (h, w, 3) uint8 RGB top-down camera image.
+        tool_poses: {arm: (4,) tooltip ``(x, y, z, yaw)``, table frame}.
+        joints: {arm: (6,) UR3 joint angles, rad} in ``arms`` mode, else empty.
+    """
+
+    sim_time_s: float
+    image: np.ndarray
+    tool_poses: dict[str, np.ndarray]
+    joints: dict[str, np.ndarray]
+
+
 class HerdingCell:
     """The twin. Use as a context manager or call ``close()``.
 
@@ -137,14 +171,19 @@ class HerdingCell:
             raise InvalidConfig(f"config must be a CellConfig, got {type(config).__name__}")
         self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._rng = np.random.default_rng()
-        self.camera = TopDownCamera(self.config.camera, self.config.workspace.particle_radius_m)
+        self.camera = TopDownCamera(
+            self.config.camera, self.config.workspace.particle_radius_m, self.config.renderer
+        )
         self._world: world.World | None = None
         self._rig: Any = None
         self._steps = 0
         self._closed = False
+        self._frame_every_s: float | None = None  # record_frames: off by default
+        self._frames: list[CellFrame] = []
+        self._next_frame_s = 0.0
         self.effects = CameraEffects()
         self._camera_seed: list[int] = [0]
-        self._frames = 0
+        self._frame_count = 0
 
     # -- properties -----------------------------------------------------------------------
     @property
@@ -163,6 +202,14 @@ class HerdingCell:
         return self._client
 
     @property
+    def link_touches(self) -> int:
+        """Distinct particles an arm's link (not a tool) has touched since ``reset`` (always 0
+        in ``kinematic`` mode, which has no arms)."""
+        self._check_ready()
+        assert self._rig is not None
+        return len(set().union(*self._rig.link_touches.values()))
+
+    @property
     def sim_time_s(self) -> float:
         """Physics time since the last ``reset``, seconds."""
         return self._steps * self.config.physics.time_step_s
@@ -175,7 +222,8 @@ class HerdingCell:
 
         Args:
             seed: seeds this cell's generator (None keeps the current stream).
-            options: ``{"particles": 74..500, "layout": one of twin.scenarios.LAYOUTS}``.
+            options: ``{"particles": n in planner.workspace.PARTICLE_RANGE (74..1000),
+                "layout": one of twin.scenarios.LAYOUTS}``.
 
         Returns:
             (observation, info) with info ``{"particles", "layout", "seed"}``.
@@ -201,13 +249,15 @@ class HerdingCell:
         c.resetSimulation()
         world.configure(c, cfg.physics)
         kind = particle_kind(cfg.particle_kind)
-        table, gate, box, racks = world.build_static(c, cfg.workspace, cfg.physics, kind)
-        tools, com = world.load_tools(c, cfg.physics, table, racks)
+        table, gate, box, racks = world.build_static(
+            c, cfg.workspace, cfg.physics, kind, cfg.cell_layout
+        )
+        tools, com = world.load_tools(c, cfg.physics, table, racks, cfg.cell_layout)
         particles = world.load_particles(c, self._rng, centres, cfg.workspace, cfg.physics, kind)
         if seed is not None:  # the camera's own stream: the physics' draws stay as they were
             self._camera_seed = [int(seed), 17]
             self.effects = draw_effects(cfg.camera_preset, np.random.default_rng(self._camera_seed))
-            self._frames = 0
+            self._frame_count = 0
         self._world = world.World(table, gate, box, racks, tools, particles, com)
         if cfg.mode == "kinematic":
             self._rig = KinematicRig(c, self._world, cfg, self._step_physics)
@@ -217,6 +267,7 @@ class HerdingCell:
             c.stepSimulation()
         self._steps = 0
         self._delivered = 0
+        self._frames, self._next_frame_s = [], 0.0
         info = {"particles": int(n), "layout": layout, "seed": seed}
         return self._observe(), info
 
@@ -232,16 +283,19 @@ class HerdingCell:
         assert rig is not None  # _check_ready
         t0 = self._steps
         lag = 0.0
+        if isinstance(action, Grasp | Release | Check):
+            self._lift_all()
         if isinstance(action, Grasp | Release):
             arm = self._arm(action.arm)
             rig.grasp(arm) if isinstance(action, Grasp) else rig.release(arm)
-        elif isinstance(action, Herd | Push):
+        elif isinstance(action, Herd | Push | Stroke):
             lag = self._stroke(action)
         elif isinstance(action, Check):
             pass
         else:
             raise UnknownAction(
-                f"action must be Grasp, Herd, Push, Check or Release, got {type(action).__name__}"
+                "action must be Grasp, Herd, Push, Check, Release or a planner Stroke, got "
+                f"{type(action).__name__}"
             )
         obs = self._observe()
         delivered = int(obs.in_box.sum())
@@ -262,9 +316,11 @@ class HerdingCell:
         restrict arms). Raises ``InvalidPath``/``PathOutsideTable`` like ``step``."""
         cfg = self.config
         pts, _ = validate_path(path, headings, cfg.workspace, cfg.motion)
-        return arms_reaching(densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M))
+        return arms_reaching(
+            densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M), cfg.cell_layout
+        )
 
-    def stroke_refusal(self, action: Herd | Push) -> str | None:
+    def stroke_refusal(self, action: Herd | Push | Stroke) -> str | None:
         """Why ``step`` would refuse the herd/push ``action``, or None when it would run.
 
         Checks the arm and the path and, in ``arms`` mode, plans the arm's whole stroke
@@ -278,14 +334,41 @@ class HerdingCell:
         """
         self._check_ready()
         assert self._rig is not None
-        if not isinstance(action, Herd | Push):
-            raise UnknownAction(f"stroke_refusal takes a Herd or Push, got {type(action).__name__}")
+        if not isinstance(action, Herd | Push | Stroke):
+            raise UnknownAction(
+                f"stroke_refusal takes a Herd or Push (or a Stroke), got {type(action).__name__}"
+            )
         try:
             arm, poses = self._stroke_poses(action)
             self._rig.check_reachable(arm, poses)
         except TwinError as exc:
             return str(exc)
         return None
+
+    def record_frames(self, every_s: float | None) -> None:
+        """Record a camera frame every ``every_s`` of physics time while actions run (the
+        motion of the tool and arms, for videos); None turns it off (the default). Frames
+        wait in the cell until :meth:`take_frames`; ``reset`` drops them.
+
+        Raises:
+            InvalidOption: ``every_s`` is not a positive finite number or None.
+        """
+        if every_s is not None and not (
+            isinstance(every_s, int | float)
+            and not isinstance(every_s, bool)
+            and np.isfinite(every_s)
+            and every_s > 0
+        ):
+            raise InvalidOption(
+                f"every_s must be a positive number of seconds or None, got {every_s!r}"
+            )
+        self._frame_every_s = None if every_s is None else float(every_s)
+        self._next_frame_s = self.sim_time_s
+
+    def take_frames(self) -> list[CellFrame]:
+        """The frames recorded since the last call, oldest first."""
+        frames, self._frames = self._frames, []
+        return frames
 
     @property
     def calibration(self) -> CameraCalibration:
@@ -299,9 +382,39 @@ class HerdingCell:
         image = self.camera.render(self._client)
         if self.effects.is_ideal:
             return image
-        self._frames += 1
-        rng = np.random.default_rng([*self._camera_seed, self._frames])
+        self._frame_count += 1
+        rng = np.random.default_rng([*self._camera_seed, self._frame_count])
         return apply_effects(image, self.effects, self.camera.spec.K, rng)
+
+    def stroke_checks(
+        self, action: Herd | Push | Stroke, arms: tuple[str, ...] = ARMS
+    ) -> dict[str, StrokeCheck]:
+        """The ``planner.feasibility`` verdict of each of ``arms`` on the stroke of ``action``
+        (its ``arm`` field is ignored). In ``kinematic`` mode every arm can (score 1).
+
+        Raises:
+            UnknownAction: ``action`` is not a ``Herd`` or ``Push``.
+            InvalidPath, PathOutsideTable: like ``step``.
+            NotReset: before ``reset`` or after ``close``.
+        """
+        self._check_ready()
+        if not isinstance(action, Herd | Push | Stroke):
+            raise UnknownAction(f"stroke_checks takes a Herd or Push, got {type(action).__name__}")
+        _, poses = self._stroke_poses(replace(action, arm=ARMS[0]))
+        if self.config.mode != "arms":
+            return {arm: StrokeCheck(arm, True, None, None, 0.0, score=1.0) for arm in arms}
+        return {self._arm(arm): self._rig.stroke_check(arm, poses) for arm in arms}
+
+    def arm_pixels_in_view(self) -> int:
+        """Pixels of the camera image in which an arm's link hides the table or the box now
+        (0 in ``kinematic`` mode). ``arms`` mode parks the arms out of the view after every
+        motion, so an observation for ``check`` hides nothing."""
+        self._check_ready()
+        if self.config.mode != "arms":
+            return 0
+        return arm_pixels_over_work_area(
+            self._client, self.camera, self._rig.robots, self.config.workspace
+        )
 
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""
@@ -345,28 +458,69 @@ class HerdingCell:
         for _ in range(n):
             self._client.stepSimulation()
         self._steps += n
+        if self._frame_every_s is not None and self.sim_time_s >= self._next_frame_s:
+            self._next_frame_s = self.sim_time_s + self._frame_every_s
+            rig = self._rig
+            self._frames.append(
+                CellFrame(
+                    self.sim_time_s,
+                    self.camera.render(self._client),
+                    {arm: np.array(rig.pose(arm)) for arm in ARMS},
+                    {arm: np.array(q) for arm, q in getattr(rig, "q", {}).items()},
+                )
+            )
 
-    def _stroke_poses(self, action: Herd | Push) -> tuple[str, np.ndarray]:
+    def _stroke_poses(self, action: Herd | Push | Stroke) -> tuple[str, np.ndarray]:
         """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``."""
+        arm, stroke = self._timed(action)
+        return arm, stroke_poses(stroke, self.config.physics.time_step_s)
+
+    def _timed(self, action: Herd | Push | Stroke) -> tuple[str, Stroke]:
+        """(arm, the stroke to execute). A planner ``Stroke`` is executed as it is (its poses
+        are checked against the allowed region first); a ``Herd``/``Push`` value is timed here
+        at the physics settings' tool speed (``twin.motion.action_stroke``)."""
         cfg = self.config
         arm = self._arm(action.arm)
-        path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
         ph = cfg.physics
-        poses = stroke(
-            path, headings, ph.tool_speed_mps, ph.lower_speed_mps, ph.time_step_s, cfg.motion
+        if isinstance(action, Stroke):
+            validate_path(action.poses[:, :2], action.poses[:, 3], cfg.workspace, cfg.motion)
+            return arm, action
+        path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
+        settings = replace(
+            cfg.motion, tool_speed_mps=ph.tool_speed_mps, lower_speed_mps=ph.lower_speed_mps
         )
-        return arm, poses
+        return arm, action_stroke(path, headings, settings)
 
-    def _stroke(self, action: Herd | Push) -> float:
+    def _stroke(self, action: Herd | Push | Stroke) -> float:
         rig = self._rig
         assert rig is not None
-        arm, poses = self._stroke_poses(action)
+        arm, stroke = self._timed(action)
+        dt = self.config.physics.time_step_s
+        poses = stroke_poses(stroke, dt)
         rig.require_tool(arm)
+        self._lift_all(keep=None if stroke.lifted else arm)
         rig.check_reachable(arm, poses)
-        lag = rig.follow(arm, poses)
-        rig.park(arm)
+        if isinstance(rig, KinematicRig):
+            lag = rig.follow(arm, poses, hold_at=part_ends(stroke, dt))
+        else:
+            lag = rig.follow(arm, poses)
+        if not stroke.ends_down:
+            rig.park(arm)
         self._settle()
         return lag
+
+    def _lift_all(self, keep: str | None = None) -> None:
+        """Lift and park every held tool (but ``keep``'s) left down on the table by a
+        herding stroke that ended down (``Stroke.ends_down``)."""
+        rig = self._rig
+        assert rig is not None
+        for arm in ARMS:
+            if (
+                arm != keep
+                and rig.holding[arm]
+                and rig.pose(arm)[2] < self.config.motion.hover_z_m - 0.01
+            ):
+                rig.park(arm)
 
     def _settle(self) -> None:
         ph = self.config.physics

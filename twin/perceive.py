@@ -10,17 +10,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
-from planner.calibration import CameraCalibration
+from planner.calibration import CameraCalibration, table_region
 from planner.errors import NoParticlesFound
 from planner.perception import SegmentationSettings, detect_particles
 from planner.scene import Scene, scene_from_particles
 from planner.workspace import Workspace
 
 TABLE_MARGIN_M = 0.002
-REGION_INSET_M = 0.003
 LOOP_PIXELS_PER_RADIUS = 6.0
 """Raster resolution of the loop's group outlines: 6 pixels per radius, finer than the
 camera's 5.4 (cohesiveness within 0.003 of the default 8 on ten twin piles, about 20 %
@@ -33,42 +31,6 @@ class Perceived:
 
     scene: Scene | None
     centres: np.ndarray  # (n, 2) table frame, metres, particles seen on the table
-
-
-def table_region(
-    calibration: CameraCalibration, workspace: Workspace, shape: tuple[int, int]
-) -> np.ndarray:
-    """uint8 (H, W) mask of the table top in the image, shrunk by ``REGION_INSET_M`` (the
-    calibration maps the plane of particle centres, where the table's edge appears a few
-    pixels farther out than on the table's surface; the floor must stay outside), without
-    the walls' footprints (widened by the same inset): the gate's opening stays in."""
-    region = np.zeros(shape, np.uint8)
-    m = REGION_INSET_M
-    (x0, x1), (y0, y1) = workspace.table_x, workspace.table_y
-    cv2.fillPoly(region, [_outline(calibration, x0 + m, x1 - m, y0 + m, y1 - m)], 255)
-    half = workspace.wall_thickness_m / 2 + m
-    for a, b in workspace.walls:
-        along = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
-        side = np.array([-along[1], along[0]]) * half
-        a, b = a - along * half, b + along * half
-        corners = np.array([a + side, b + side, b - side, a - side])
-        ring = np.vstack(
-            [p + _T * (q - p) for p, q in zip(corners, np.roll(corners, -1, 0), strict=True)]
-        )
-        cv2.fillPoly(region, [np.rint(calibration.to_image(ring)).astype(np.int32)], 0)
-    return region
-
-
-_T = np.linspace(0.0, 1.0, 17)[:-1, None]
-
-
-def _outline(calibration: CameraCalibration, x0: float, x1: float, y0: float, y1: float):  # noqa: ANN202
-    """int32 pixel polygon of the table rectangle (edges sampled: the lens bends them)."""
-    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-    ring = np.vstack(
-        [p + _T * (q - p) for p, q in zip(corners, np.roll(corners, -1, 0), strict=True)]
-    )
-    return np.rint(calibration.to_image(ring)).astype(np.int32)
 
 
 _REGIONS: dict[tuple, np.ndarray] = {}

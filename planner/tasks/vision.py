@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planner.calibration import table_region
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.perception import SegmentationSettings, check_image, detect_particles
 from planner.tasks.vlm import VLMBackend
@@ -36,6 +37,9 @@ class VisionSettings:
         sensitive_min_area_fraction: smallest blob of the sensitive pass, as a fraction of
             one particle's area (0.25 in the first pass).
         vlm_below: ask the VLM (when configured) when the count is <= this many.
+        vlm_pick_below: let the VLM choose the starting candidate trajectory (the paper's
+            "as the particle ensemble becomes smaller") when the particles seen on the table
+            are <= this many.
         vlm_policy: ``"max"`` keeps the larger of the image and VLM counts (never releases
             early on a missed straggler); ``"trust"`` takes the VLM's count.
         table_margin_m: with a homography, only centres this far inside the table count.
@@ -47,11 +51,12 @@ class VisionSettings:
     sensitive_value_min: float = 0.08
     sensitive_min_area_fraction: float = 0.1
     vlm_below: int = 10
+    vlm_pick_below: int = 20
     vlm_policy: str = "max"
     table_margin_m: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("sensitive_below", "vlm_below"):
+        for name in ("sensitive_below", "vlm_below", "vlm_pick_below"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise InvalidInput(f"{name} must be an integer >= 0, got {v!r}")
@@ -124,8 +129,6 @@ class VisionCheck:
         H_table_pixel: optional homography pixels -> table (metres); with ``workspace`` it
             restricts the count to centres over the table (the box and beyond are excluded).
         workspace: the cell geometry (needed with ``H_table_pixel``).
-        region: optional uint8 (H, W) mask of the table in the image (from the calibration):
-            the segmentation looks only there, so walls and the box are never counted.
     """
 
     def __init__(
@@ -135,10 +138,8 @@ class VisionCheck:
         vlm: VLMBackend | None = None,
         H_table_pixel: np.ndarray | None = None,
         workspace: Workspace | None = None,
-        region: np.ndarray | None = None,
     ) -> None:
         self.settings = settings or VisionSettings()
-        self.region = region  # uint8 (H, W) table mask for the segmentation, or None
         self.vlm = vlm
         self.H = None
         if H_table_pixel is not None:
@@ -158,8 +159,12 @@ class VisionCheck:
         return centres_px[self.workspace.on_table(xy, self.settings.table_margin_m)]
 
     def _count(self, image: np.ndarray, seg: SegmentationSettings) -> np.ndarray:
+        region = None
+        if self.H is not None and self.workspace is not None:
+            # the same table region perception uses: the floor, walls and box stay outside
+            region = table_region(self.H, self.workspace, image.shape[:2])
         try:
-            det = detect_particles(image, seg, region=self.region)
+            det = detect_particles(image, seg, region)
         except NoParticlesFound:
             return np.zeros((0, 2))
         return self._on_table(det.centres_px)

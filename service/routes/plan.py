@@ -1,10 +1,13 @@
 """``POST /v1/plan``: scene -> action (herd/push), candidate trajectories, MPC refinement.
 
-Two worker jobs under the outer deadline: (1) the scene and the rule-based task decision
-(``planner.tasks``: herd while the target group is far or loose, push when it is near the
-gate and compact); (2) ``planner.pipeline.plan_motion`` (action tree + MPC). When (2) runs
-past the deadline the answer still carries the action and cohesion, with no candidates and
-``refined.status == "timeout"``.
+Two worker jobs under the outer deadline: (1) the scene and the task decision (``planner.tasks``;
+``"planner": "rules"`` by default: herd while the target group is far or loose, push when it
+is near the gate and compact; ``"llm"``: the LLM the server's settings name, over the
+knowledge graph with the candidates, falling back to the rules); (2)
+``planner.pipeline.plan_motion`` (action tree + MPC) following the decision's candidate. When
+(2) runs past the deadline the answer still carries the action and cohesion, with no
+candidates and ``refined.status == "timeout"``. A request naming ``llm`` on a server without
+one configured answers 422.
 """
 
 from __future__ import annotations
@@ -31,37 +34,15 @@ from service.schemas import (
     workspace_from_request,
 )
 from service.settings import ServiceSettings
+from service.task_planning import DecidedBy, decide
 from service.workers import JobTimeout, WorkerPool
 
 router = APIRouter(tags=["plan"])
 
 
-def decide(scene: Any, workspace: Any) -> tuple[Literal["herd", "push"], int]:
-    """The rule planner's herd/push choice and target group index for ``scene``.
-
-    The service plans one motion: both tools count as held, so the rules pick between
-    ``herd`` and ``push`` (anything else, e.g. a ``check``, falls back to herding the main
-    group).
-    """
-    kg = require("planner.tasks.knowledge_graph")
-    rules = require("planner.tasks.rules")
-    state_mod = require("planner.tasks.state")
-    actions = require("planner.tasks.actions")
-    graph = kg.observe(scene, workspace, state_mod.TaskState(holding=tuple(actions.ARMS)))
-    decision = rules.RulePlanner().decide(graph)
-    index = decision.group_index or 0
-    if index >= len(scene.groups):
-        index = 0
-    if decision.action == "push":
-        return "push", index
-    if decision.action == "herd":
-        return "herd", index
-    return "herd", 0
-
-
 def _scene_job(
     body: PlanRequest | ImageUpload, settings: ServiceSettings
-) -> tuple[Any, Any, Literal["herd", "push"], Any]:
+) -> tuple[Any, Any, Literal["herd", "push"], Any, int | None, DecidedBy]:
     scene = scene_from_request(body, settings)
     if scene.frame != "table":
         raise InvalidRequestError(
@@ -71,8 +52,12 @@ def _scene_job(
         )
     geom: CellGeometry = body.options if isinstance(body, ImageUpload) else body
     workspace = workspace_from_request(geom, float(scene.particle_radius))
-    action, index = decide(scene, workspace)
-    return geom, workspace, action, scene.groups[index]
+    planner = getattr(geom, "planner", "rules")
+    image = body if isinstance(body, ImageUpload) else None
+    action, index, trajectory, by = decide(
+        scene, workspace, planner, settings, geom.farthest_points, image
+    )
+    return geom, workspace, action, scene.groups[index], trajectory, by
 
 
 def _motion_job(
@@ -82,13 +67,20 @@ def _motion_job(
     group: Any,
     pool: WorkerPool,
     settings: ServiceSettings,
+    trajectory: int | None = None,
 ) -> Any:
     pipeline = require("planner.pipeline")
     tree = require("planner.action_tree")
     refiner = thread_refiner(pool, settings, geom.horizon, geom.tool_length)
     start = None if geom.start is None else np.array(geom.start, dtype=float)
     return pipeline.plan_motion(
-        group, workspace, action, tree.TreeSettings(k=geom.farthest_points), refiner, start=start
+        group,
+        workspace,
+        action,
+        tree.TreeSettings(k=geom.farthest_points),
+        refiner,
+        start=start,
+        selected=trajectory,
     )
 
 
@@ -108,7 +100,7 @@ async def plan(
     body = await read_json_or_image(request, PlanRequest, PlanImageOptions, settings.max_body_bytes)
     deadline = settings.solve_deadline_s
     try:
-        geom, workspace, action, group = await pool.run(
+        geom, workspace, action, group, trajectory, by = await pool.run(
             _scene_job, body, settings, timeout_s=deadline
         )
     except JobTimeout:
@@ -116,7 +108,15 @@ async def plan(
     cohesion = cohesion_out(group.cohesion)
     try:
         motion = await pool.run(
-            _motion_job, geom, workspace, action, group, pool, settings, timeout_s=deadline
+            _motion_job,
+            geom,
+            workspace,
+            action,
+            group,
+            pool,
+            settings,
+            trajectory,
+            timeout_s=deadline,
         )
     except JobTimeout:
         return PlanResponse(
@@ -125,6 +125,7 @@ async def plan(
             candidates=[],
             selected=None,
             refined=timeout_refined(deadline),
+            decided_by=by,
         )
     return PlanResponse(
         action=action,
@@ -132,4 +133,5 @@ async def plan(
         candidates=[np.asarray(c, dtype=float).reshape(-1, 2).tolist() for c in motion.candidates],
         selected=None if motion.selected is None else int(motion.selected),
         refined=refined_out(motion.refined),
+        decided_by=by,
     )
