@@ -249,18 +249,32 @@ def table_region(
 ) -> np.ndarray:
     """uint8 (H, W) mask of the table top in the image, shrunk by ``REGION_INSET_M`` (the
     calibration maps the plane of particle centres, where the table's edge appears a few
-    pixels farther out than on the table's surface; the floor must stay outside)."""
+    pixels farther out than on the table's surface; the floor must stay outside), without
+    the walls' footprints (widened by the same inset): the gate's opening stays in."""
     if not isinstance(calibration, CameraCalibration):
         calibration = CameraCalibration(np.asarray(calibration, float), np.eye(3))
-    m = -REGION_INSET_M
-    (x0, x1), (y0, y1) = workspace.table_x, workspace.table_y
-    t = np.linspace(0.0, 1.0, 17)[:-1, None]
-    a = np.array([x0 - m, y0 - m])
-    b = np.array([x1 + m, y0 - m])
-    c = np.array([x1 + m, y1 + m])
-    d = np.array([x0 - m, y1 + m])
-    ring = np.vstack([p + t * (q - p) for p, q in ((a, b), (b, c), (c, d), (d, a))])
-    pixels = calibration.to_image(ring)
     region = np.zeros(shape, np.uint8)
-    cv2.fillPoly(region, [np.rint(pixels).astype(np.int32)], 255)
+    m = REGION_INSET_M
+    (x0, x1), (y0, y1) = workspace.table_x, workspace.table_y
+    table = np.array([[x0 + m, y0 + m], [x1 - m, y0 + m], [x1 - m, y1 - m], [x0 + m, y1 - m]])
+    cv2.fillPoly(region, [_polygon(calibration, table)], 255)
+    half = workspace.wall_thickness_m / 2 + m
+    for a, b in workspace.walls:
+        along = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+        side = np.array([-along[1], along[0]]) * half
+        a, b = a - along * half, b + along * half
+        cv2.fillPoly(
+            region, [_polygon(calibration, np.array([a + side, b + side, b - side, a - side]))], 0
+        )
     return region
+
+
+_T = np.linspace(0.0, 1.0, 17)[:-1, None]
+
+
+def _polygon(calibration: CameraCalibration, corners: np.ndarray) -> np.ndarray:
+    """int32 pixel polygon of a table-frame polygon (edges sampled: the lens bends them)."""
+    ring = np.vstack(
+        [p + _T * (q - p) for p, q in zip(corners, np.roll(corners, -1, 0), strict=True)]
+    )
+    return np.rint(calibration.to_image(ring)).astype(np.int32)
