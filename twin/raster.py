@@ -1,7 +1,7 @@
 """A z-buffered rasteriser of the cell's primitives: the twin's fast top-down renderer.
 
-Every body in the PyBullet client is drawn from its visual shapes
-(``getVisualShapeData``: geometry type, dimensions, local visual frame, RGBA) at its pose
+Every body in the PyBullet client is drawn from its visual shapes (``twin.visual_scene``:
+``getVisualShapeData``: geometry type, dimensions, local visual frame, RGBA) at its pose
 (``getBasePositionAndOrientation`` for the base, whose frame is the centre of mass, and
 ``getLinkStates`` for the links' URDF frames), with the camera's own K and pose:
 
@@ -42,17 +42,14 @@ the cell has none.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import Any
 
 import cv2
 import numpy as np
-import pybullet
 
-from twin.errors import UnsupportedShape
+from twin.visual_scene import Primitive, polyhedron, read_scene, static_key
 
-CYLINDER_SIDES = 16
 SPHERE_CHUNK = 128
 _CUBE = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
 BACKGROUND_RGB = (178, 178, 204)
@@ -68,32 +65,6 @@ class Lighting:
     diffuse: float = 0.35
     specular: float = 0.05
     shininess: float = 8.0
-
-
-@dataclass(frozen=True)
-class _Prim:
-    """One visual shape in the world: kind, pose (R (3, 3), t (3,)), dimensions, RGB 0..1."""
-
-    kind: int
-    R: np.ndarray
-    t: np.ndarray
-    dims: tuple[float, ...]
-    rgb: np.ndarray
-
-
-def _quat_matrix(q: Any) -> np.ndarray:
-    x, y, z, w = (float(v) for v in q)
-    n = x * x + y * y + z * z + w * w
-    if not np.isfinite(n) or n < 1e-12:
-        return np.eye(3)
-    s = 2.0 / n
-    return np.array(
-        [
-            [1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
-            [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
-            [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
-        ]
-    )
 
 
 class SceneRaster:
@@ -120,87 +91,6 @@ class SceneRaster:
         self._static_key: bytes | None = None
         self._static: tuple[np.ndarray, np.ndarray] | None = None
 
-    # -- scene ----------------------------------------------------------------------------
-    def _collect(self, cid: int):
-        """(static prims, dynamic prims, sphere centres (n, 3), radii (n,), RGB (n, 3))."""
-        static: list[_Prim] = []
-        dynamic: list[_Prim] = []
-        centres: list[Any] = []
-        radii: list[float] = []
-        colours: list[Any] = []
-        for i in range(pybullet.getNumBodies(physicsClientId=cid)):
-            body = pybullet.getBodyUniqueId(i, physicsClientId=cid)
-            shapes = pybullet.getVisualShapeData(body, physicsClientId=cid)
-            if not shapes:
-                continue
-            first = shapes[0]
-            lone_sphere = len(shapes) == 1 and first[2] == pybullet.GEOM_SPHERE
-            if (
-                lone_sphere
-                and first[1] == -1
-                and not any(first[5])
-                and not any(pybullet.getDynamicsInfo(body, -1, physicsClientId=cid)[3])
-            ):  # a sphere centred on its base frame and its centre of mass: the candies
-                pos = pybullet.getBasePositionAndOrientation(body, physicsClientId=cid)[0]
-                centres.append(pos)
-                radii.append(first[3][0])
-                colours.append(first[7][:3])
-                continue
-            frames = self._link_frames(cid, body)
-            is_static = all(
-                pybullet.getDynamicsInfo(body, link, physicsClientId=cid)[0] == 0 for link in frames
-            )
-            out = static if is_static else dynamic
-            for sh in shapes:
-                Rl, tl = frames[sh[1]]
-                Rv = Rl @ _quat_matrix(sh[6])
-                tv = Rl @ np.asarray(sh[5], float) + tl
-                rgb = np.asarray(sh[7][:3], float)
-                kind = sh[2]
-                if kind == pybullet.GEOM_SPHERE:
-                    centres.append(tv)
-                    radii.append(sh[3][0])
-                    colours.append(rgb)
-                elif kind == pybullet.GEOM_CAPSULE:
-                    length, radius = sh[3][0], sh[3][1]
-                    out.append(_Prim(pybullet.GEOM_CYLINDER, Rv, tv, (length, radius), rgb))
-                    for sign in (-1, 1):
-                        centres.append(tv + sign * Rv[:, 2] * length / 2)
-                        radii.append(radius)
-                        colours.append(rgb)
-                elif kind in (pybullet.GEOM_BOX, pybullet.GEOM_CYLINDER):
-                    out.append(_Prim(kind, Rv, tv, tuple(sh[3]), rgb))
-                else:
-                    raise UnsupportedShape(
-                        f"body {body} link {sh[1]} has visual geometry type {kind}; the raster "
-                        "renderer draws spheres, boxes, cylinders and capsules (use "
-                        "renderer='tiny')"
-                    )
-        return (
-            static,
-            dynamic,
-            np.asarray(centres, float).reshape(-1, 3),
-            np.asarray(radii, float),
-            np.asarray(colours, float).reshape(-1, 3),
-        )
-
-    @staticmethod
-    def _link_frames(cid: int, body: int) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        """World (R, t) of each link's URDF frame; -1 is the base."""
-        pos, orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=cid)
-        info = pybullet.getDynamicsInfo(body, -1, physicsClientId=cid)
-        R_com = _quat_matrix(orn)
-        R_in = _quat_matrix(info[4])
-        R_base = R_com @ R_in.T
-        t_base = np.asarray(pos, float) - R_base @ np.asarray(info[3], float)
-        frames = {-1: (R_base, t_base)}
-        n = pybullet.getNumJoints(body, physicsClientId=cid)
-        if n:
-            states = pybullet.getLinkStates(body, list(range(n)), physicsClientId=cid)
-            for j, st in enumerate(states):
-                frames[j] = (_quat_matrix(st[5]), np.asarray(st[4], float))
-        return frames
-
     # -- drawing --------------------------------------------------------------------------
     def render(self, client: Any) -> np.ndarray:
         """RGB image (height, width, 3) uint8 of the client's current state.
@@ -209,8 +99,10 @@ class SceneRaster:
             client: a ``BulletClient`` or a physics client id.
         """
         cid = int(getattr(client, "_client", client))
-        static, dynamic, centres, radii, colours = self._collect(cid)
-        key = _key(static)
+        scene = read_scene(cid)
+        static, dynamic = scene.static, scene.dynamic
+        centres, radii, colours = scene.centres, scene.radii, scene.colours
+        key = static_key(static)
         if key != self._static_key or self._static is None:
             colour = np.empty((self.height, self.width, 3), np.uint8)
             colour[:] = BACKGROUND_RGB
@@ -241,8 +133,8 @@ class SceneRaster:
         spec = np.maximum(0.0, -rv) ** L.shininess
         return L.ambient + L.diffuse * np.maximum(0.0, ndl) + L.specular * spec
 
-    def _draw_polyhedron(self, colour: np.ndarray, depth: np.ndarray, prim: _Prim) -> None:
-        verts, faces, normals = _polyhedron(prim)
+    def _draw_polyhedron(self, colour: np.ndarray, depth: np.ndarray, prim: Primitive) -> None:
+        verts, faces, normals = polyhedron(prim)
         vc = (verts - self.pos) @ self.R.T  # camera frame (x right, y down, z forward)
         in_front = vc[:, 2] > self.near
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -358,55 +250,3 @@ class SceneRaster:
 
 def _to_u8(rgb: np.ndarray) -> np.ndarray:
     return np.clip(rgb * 255 + 0.5, 0, 255).astype(np.uint8)
-
-
-def _key(prims: list[_Prim]) -> bytes:
-    parts = [np.array([p.kind, *p.dims], float).tobytes() for p in prims]
-    parts += [np.concatenate([p.R.ravel(), p.t, p.rgb]).tobytes() for p in prims]
-    return b"".join(parts)
-
-
-def _polyhedron(prim: _Prim) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
-    """World vertices (m, 3), faces (vertex index arrays) and outward unit normals (f, 3)."""
-    local, faces, nl = _local_polyhedron(prim.kind, prim.dims)
-    return local @ prim.R.T + prim.t, faces, nl @ prim.R.T
-
-
-@functools.lru_cache(maxsize=256)
-def _local_polyhedron(
-    kind: int, dims: tuple[float, ...]
-) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
-    """Vertices, faces and normals of a box or cylinder in its own frame (cached: read-only)."""
-    if kind == pybullet.GEOM_BOX:
-        h = np.asarray(dims[:3], float) / 2
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-        local = signs * h
-        faces = [
-            np.array([0, 1, 3, 2]),  # -x
-            np.array([4, 5, 7, 6]),  # +x
-            np.array([0, 1, 5, 4]),  # -y
-            np.array([2, 3, 7, 6]),  # +y
-            np.array([0, 2, 6, 4]),  # -z
-            np.array([1, 3, 7, 5]),  # +z
-        ]
-        nl = np.array([[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1.0]])
-    else:  # cylinder along local z: dims (length, radius)
-        length, radius = dims[0], dims[1]
-        m = CYLINDER_SIDES
-        ang = 2 * np.pi * np.arange(m) / m
-        ring = np.column_stack([radius * np.cos(ang), radius * np.sin(ang)])
-        local = np.vstack(
-            [
-                np.column_stack([ring, np.full(m, -length / 2)]),
-                np.column_stack([ring, np.full(m, length / 2)]),
-            ]
-        )
-        idx = np.arange(m)
-        nxt = (idx + 1) % m
-        faces = [np.array([i, j, m + j, m + i]) for i, j in zip(idx, nxt, strict=True)]
-        faces += [idx[::-1].copy(), m + idx]
-        mid = ang + np.pi / m
-        nl = np.vstack(
-            [np.column_stack([np.cos(mid), np.sin(mid), np.zeros(m)]), [[0, 0, -1.0], [0, 0, 1.0]]]
-        )
-    return local, faces, nl
