@@ -1,6 +1,10 @@
 """The loop's eyes: camera image (or the true state) -> table-frame ``Scene`` of the particles
 left on the table. Particles already in the box are visible to the camera too; they are
-dropped by their table-frame position, so the planner only sees the pile it must herd."""
+dropped by their table-frame position, so the planner only sees the pile it must herd.
+
+The calibration (``planner.calibration.CameraCalibration``) tells where the table top is in
+the image (its outline, a little inset, is the segmentation's region) and
+undistorts the detected centres before the homography."""
 
 from __future__ import annotations
 
@@ -8,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.calibration import pixels_to_table
+from planner.calibration import CameraCalibration, table_region
 from planner.errors import NoParticlesFound
 from planner.perception import SegmentationSettings, detect_particles
 from planner.scene import Scene, scene_from_particles
@@ -27,18 +31,25 @@ class Perceived:
 
 def centres_from_image(
     image: np.ndarray,
-    H_table_pixel: np.ndarray,
+    calibration: CameraCalibration | np.ndarray,
     workspace: Workspace,
     settings: SegmentationSettings | None = None,
+    background: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Particle centres (n, 2) seen on the table in a top-down image, table frame, metres."""
+    """Particle centres (n, 2) seen on the table in a top-down image, table frame, metres.
+
+    ``calibration`` may be a bare ``H_table_pixel`` (an ideal lens).
+    """
+    if not isinstance(calibration, CameraCalibration):
+        calibration = CameraCalibration(np.asarray(calibration, float), np.eye(3))
+    region = table_region(calibration, workspace, image.shape[:2])
     try:
-        det = detect_particles(image, settings or SegmentationSettings())
+        det = detect_particles(image, settings or SegmentationSettings(), region, background)
     except NoParticlesFound:
         return np.zeros((0, 2))
     if det.centres_px.shape[0] == 0:
         return np.zeros((0, 2))
-    xy = pixels_to_table(H_table_pixel, det.centres_px)
+    xy = calibration.to_table(det.centres_px)
     return xy[workspace.on_table(xy, margin_m=-TABLE_MARGIN_M) & ~workspace.in_box(xy)]
 
 

@@ -11,6 +11,13 @@ import numpy as np
 
 from twin.errors import ToolStateError
 
+SETTLE_STEPS = 20  # physics steps a stroke's last pose is held for the tool to reach it
+ARRIVED_M = 1e-4  # the tool has reached its last pose within this distance
+
+
+SETTLE_STEPS = 20  # physics steps a stroke's last pose is held for the tool to reach it
+ARRIVED_M = 1e-4  # the tool has reached its last pose within this distance
+
 
 def yaw_quat(client, yaw: float) -> list[float]:
     """Quaternion (x, y, z, w) of a rotation about the table's z axis."""
@@ -100,8 +107,7 @@ class KinematicRig:
     """
 
     def __init__(self, client, world, config, step):
-        from twin.world import RACK_XY
-
+        rack_xy = {m.arm: m.rack_xy for m in config.cell_layout.mounts}
         self._c = client
         self._step = step
         self._motion = config.motion
@@ -109,10 +115,11 @@ class KinematicRig:
             client, world.tools, world.tool_com_m, config.physics.tool_max_force_n
         )
         self.holding = {arm: False for arm in world.tools}
-        self.rack_pose = {arm: np.array([x, y, 0.0, 0.0]) for arm, (x, y) in RACK_XY.items()}
+        self.link_touches: dict[str, set[int]] = {arm: set() for arm in world.tools}  # no links
+        self.rack_pose = {arm: np.array([x, y, 0.0, 0.0]) for arm, (x, y) in rack_xy.items()}
         self.park_pose = {
             arm: np.array([x, y, config.motion.hover_z_m + 0.05, 0.0])
-            for arm, (x, y) in RACK_XY.items()
+            for arm, (x, y) in rack_xy.items()
         }
         for arm in world.tools:
             self.tools.place(arm, self.rack_pose[arm])
@@ -142,19 +149,33 @@ class KinematicRig:
     def check_reachable(self, arm: str, poses: np.ndarray) -> None:
         """Every pose in the allowed region is reachable by a directly driven tool."""
 
-    def follow(self, arm: str, poses: np.ndarray) -> float:
+    def follow(self, arm: str, poses: np.ndarray, hold_at: tuple[int, ...] = ()) -> float:
         """Drive the tool through ``poses`` (k, 4), one per physics step; returns the largest
-        horizontal tracking error seen (metres, sampled every 8 steps)."""
-        first = poses[0].copy()
-        first[2] = self._motion.hover_z_m
-        self.tools.place(arm, first)
+        horizontal tracking error seen (metres, sampled every 8 steps). At the indices in
+        ``hold_at`` (a stroke's touch-down and lift-off) and at the end the pose is held, up
+        to ``SETTLE_STEPS`` steps, until the trailing tool has reached it."""
+        if np.linalg.norm(self.tools.pose(arm)[:3] - poses[0][:3]) > 2e-3:
+            first = poses[0].copy()  # not running on from where the tool is: from the air
+            first[2] = max(float(first[2]), self._motion.hover_z_m)
+            self.tools.place(arm, first)
         lag = 0.0
+        holds = set(hold_at) | {len(poses) - 1}
         for i, pose in enumerate(poses):
             self.tools.command(arm, pose)
             self._step(1)
             if i % 8 == 0:
                 lag = max(lag, float(np.linalg.norm(self.tools.pose(arm)[:2] - pose[:2])))
+            if i in holds:
+                self._arrive(arm, pose)
         return lag
+
+    def _arrive(self, arm: str, pose: np.ndarray) -> None:
+        """Hold ``pose`` until the tool is within ``ARRIVED_M`` (at most SETTLE_STEPS)."""
+        for _ in range(SETTLE_STEPS):
+            if np.linalg.norm(self.tools.pose(arm)[:3] - pose[:3]) < ARRIVED_M:
+                break
+            self.tools.command(arm, pose)
+            self._step(1)
 
     def park(self, arm: str) -> None:
         """Move the held tool (in the air) to its park pose."""

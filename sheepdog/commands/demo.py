@@ -1,7 +1,11 @@
 """``sheepdog demo``: one closed-loop episode in the twin (no GUI) with its report.
 
-Writes ``DIR/report.json``, ``DIR/summary.png`` and ``DIR/episode.gif``; exits 0 when every
-particle ended in the box, 1 when not, 2 on bad arguments.
+Writes ``DIR/report.json``, ``DIR/summary.png`` and ``DIR/episode.gif`` (observations with
+overlays, and frames of the tool and arms moving), with ``--rerun`` also ``DIR/episode.rrd``;
+with an LLM or a VLM also ``DIR/exchanges.jsonl`` (every model request and response;
+``--replay`` re-runs the episode offline from such a file with the same decisions). Exits 0
+when every particle ended in the box, 1 when not, 2 on bad arguments. API keys come from the
+environment only (``SHEEPDOG_LLM_API_KEY``, ``SHEEPDOG_VLM_API_KEY`` or ``OPENAI_API_KEY``).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ def _particles(text: str) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from twin.strategies import STRATEGY_NAMES
+    from planner.strategies import STRATEGY_NAMES
 
     p = sub.add_parser("demo", help="one closed-loop herding episode in the twin, with a report")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
@@ -37,11 +41,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--layout", default=None, help="scenario layout (default: from the seed)")
     p.add_argument("--mode", choices=("kinematic", "arms"), default="kinematic")
     p.add_argument("--max-actions", type=int, default=80)
+    p.add_argument("--camera", choices=("ideal", "realistic"), default="ideal",
+                   help="ideal, or realistic (noise, blur, JPEG, lens, light)")  # fmt: skip
+    p.add_argument("--particle-kind", choices=("candy", "pale", "dark"), default="candy",
+                   help="candy, pale (on a dark table) or dark grains")  # fmt: skip
     p.add_argument("--ground-truth", action="store_true", help="plan on the true state")
     p.add_argument("--planner", choices=("rules", "llm"), default="rules")
-    p.add_argument("--llm-url", default=None, help="OpenAI-compatible base URL (--planner llm)")
-    p.add_argument("--llm-model", default=None)
+    add_model_flags(p)
     p.add_argument("--no-video", action="store_true", help="skip the GIF")
+    p.add_argument(
+        "--rerun",
+        action="store_true",
+        help="also write DIR/episode.rrd, a Rerun episode log (needs 'sheepdog[rerun]')",
+    )
     p.set_defaults(run=run)
 
 
@@ -57,9 +69,13 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--layout must be one of {', '.join(LAYOUTS)}, got {args.layout!r}")
     if args.max_actions < 1:
         raise CommandError(f"--max-actions must be >= 1, got {args.max_actions}")
-    task_settings = None
-    if args.planner == "llm":
-        task_settings = _llm_settings(args)
+    if args.rerun:
+        import importlib.util
+
+        if importlib.util.find_spec("rerun") is None:
+            raise CommandError("--rerun needs rerun-sdk: pip install 'sheepdog[rerun]'")
+    args.out.mkdir(parents=True, exist_ok=True)
+    task_settings = task_settings_from_args(args, default_record=args.out / "exchanges.jsonl")
     config = EpisodeConfig(
         seed=args.seed,
         strategy=args.strategy,
@@ -71,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
         planner=args.planner,
         record_frames=not args.no_video,
         task_settings=task_settings,
+        camera=args.camera,
+        particle_kind=args.particle_kind,
     )
     runner = EpisodeRunner(config)
     with tqdm(total=args.particles, desc="particles in box", unit="p", file=sys.stderr) as bar:
@@ -82,6 +100,10 @@ def run(args: argparse.Namespace) -> int:
 
         result = runner.run(progress=progress)
     paths = write_report(result, args.out)
+    if args.rerun:
+        from twin.rerun_log import write_rrd
+
+        paths["rerun"] = write_rrd(result, args.out / "episode.rrd")
     row = result.row
     print(
         f"{row['particles_in_box']}/{row['particles_total']} particles in the box after "
@@ -94,22 +116,74 @@ def run(args: argparse.Namespace) -> int:
     return 0 if row["success"] else 1
 
 
-def _llm_settings(args: argparse.Namespace) -> object:
-    """Task planner settings for ``--planner llm`` (the API key from the environment:
-    ``SHEEPDOG_LLM_API_KEY`` or ``OPENAI_API_KEY``, never the command line)."""
+def add_model_flags(p: argparse.ArgumentParser) -> None:
+    """The LLM/VLM flags shared by ``demo`` and ``eval``."""
+    p.add_argument(
+        "--llm-url",
+        default=None,
+        help="OpenAI-compatible base URL (--planner llm; or SHEEPDOG_LLM_URL)",
+    )
+    p.add_argument("--llm-model", default=None, help="LLM model name (or SHEEPDOG_LLM_MODEL)")
+    p.add_argument(
+        "--vlm-url",
+        default=None,
+        help="OpenAI-compatible base URL of a VLM: straggler check and start choice "
+        "(or SHEEPDOG_VLM_URL)",
+    )
+    p.add_argument("--vlm-model", default=None, help="VLM model name (or SHEEPDOG_VLM_MODEL)")
+    p.add_argument(
+        "--step-deadline",
+        type=float,
+        default=None,
+        metavar="S",
+        help="budget of all model calls of one step, seconds (default 12)",
+    )
+    p.add_argument("--record", type=Path, default=None, metavar="FILE", help="JSONL of exchanges")
+    p.add_argument(
+        "--replay",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="re-run offline from a recorded JSONL (no model contacted)",
+    )
+
+
+def model_options(args: argparse.Namespace) -> dict[str, object]:
+    """The task-planner options the model flags set (``planner.tasks.options``)."""
+    pairs = (
+        ("llm_url", args.llm_url),
+        ("llm_model", args.llm_model),
+        ("vlm_url", args.vlm_url),
+        ("vlm_model", args.vlm_model),
+        ("step_deadline_s", args.step_deadline),
+        ("record", None if args.record is None else str(args.record)),
+        ("replay", None if args.replay is None else str(args.replay)),
+    )
+    return {k: v for k, v in pairs if v is not None}
+
+
+def task_settings_from_args(args: argparse.Namespace, default_record: Path | None) -> object:
+    """Task planner settings from the flags and the environment; with an LLM or a VLM and
+    neither ``--record`` nor ``--replay``, the exchanges go to ``default_record``."""
     import os
 
     from planner.errors import PlannerError
-    from planner.tasks.chat import LLMSettings
-    from planner.tasks.factory import TaskPlannerSettings
+    from planner.tasks.options import task_settings_from
 
-    if not args.llm_url and "SHEEPDOG_LLM_URL" not in os.environ:
-        raise CommandError("--planner llm needs --llm-url (or SHEEPDOG_LLM_URL)")
+    options = model_options(args)
+    if args.replay is not None and not args.replay.is_file():
+        raise CommandError(f"--replay: no such file {args.replay}")
     try:
-        llm = LLMSettings.from_environ(os.environ, base_url=args.llm_url, model=args.llm_model)
+        settings = task_settings_from(args.planner, options, os.environ)
+        uses_model = settings.llm is not None or settings.vlm is not None
+        if uses_model and "record" not in options and "replay" not in options and default_record:
+            options["record"] = str(default_record)
+            settings = task_settings_from(args.planner, options, os.environ)
+        if "record" in options and default_record is not None:  # one episode: a fresh file
+            Path(str(options["record"])).unlink(missing_ok=True)
     except PlannerError as exc:
         raise CommandError(str(exc)) from None
-    return TaskPlannerSettings(llm=llm)
+    return settings
 
 
 def _fmt(v: float | None) -> str:
