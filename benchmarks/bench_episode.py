@@ -15,8 +15,9 @@ adds up to the episode's wall time:
 - ``tool motion``: the rigs' ``follow``/``check_reachable``/``park`` (targets, constraints, IK);
 - ``render``: ``TopDownCamera.render``; ``perception``: detection, homography and scene
   (``centres_from_image``, ``perceive``, ``VisionCheck.check``);
-- ``task planning``: knowledge graph and task planner; ``strategy``: the strategy's ``plan``
-  without the MPC; ``MPC``: ``MPCRefiner.refine``;
+- ``task planning``: knowledge graph and task planner (``TaskSession.decide``);
+  ``strategy``: the strategy's ``plan`` without the MPC; ``MPC``: ``MPCRefiner.refine``;
+  ``stroke planning``: ``planner.stroke.plan_stroke`` (the timed stroke the loop executes);
 - ``other``: the rest (bookkeeping, records, Python).
 
 It also checks that the two renderers' report rows agree apart from wall times (and says
@@ -41,8 +42,10 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from typing import Any
 
+from planner.loop import loop as one_loop
 from planner.mpc import MPCRefiner
 from planner.tasks import vision
+from planner.tasks.session import TaskSession
 from twin import arms, camera, cell, rollout, tools, world
 from twin.episode import EpisodeConfig
 from twin.rollout import EpisodeRunner
@@ -126,7 +129,10 @@ PATCHES: list[tuple[str, Any, str]] = [
     ("perception", rollout, "centres_from_image"),
     ("perception", rollout, "perceive"),
     ("perception", vision.VisionCheck, "check"),
-    ("task planning", rollout, "observe"),
+    ("perception", TaskSession, "check"),
+    ("task planning", one_loop, "observe"),
+    ("task planning", TaskSession, "decide"),
+    ("stroke planning", one_loop, "plan_stroke"),
     ("MPC", MPCRefiner, "refine"),
 ]
 
@@ -149,10 +155,14 @@ def patched(timer: SplitTimer):
             setattr(owner, name, original)
 
 
-def run(seed: int, particles: int, renderer: str, mode: str) -> tuple[dict[str, Any], dict]:
+def run(
+    seed: int, particles: int, renderer: str, mode: str, max_actions: int = 80
+) -> tuple[dict[str, Any], dict]:
     """One episode: (report row, {part: CPU seconds} with ``total``, ``other`` and ``wall``)."""
     timer = SplitTimer()
-    config = EpisodeConfig(seed=seed, strategy="herd", particles=particles, mode=mode)
+    config = EpisodeConfig(
+        seed=seed, strategy="herd", particles=particles, mode=mode, max_actions=max_actions
+    )
     with patched(timer):
         runner = EpisodeRunner(config, cell.CellConfig(renderer=renderer))
         runner.strategy.plan = timer.wrap("strategy", runner.strategy.plan)  # type: ignore[method-assign]
@@ -184,13 +194,14 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--particles", type=int, default=140)
     ap.add_argument("--mode", default="kinematic", choices=("kinematic", "arms"))
+    ap.add_argument("--max-actions", type=int, default=80)
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     splits: dict[str, list[dict]] = {"tiny": [], "raster": []}
     for seed in seeds:
         rows = {}
         for renderer in ("tiny", "raster"):
-            row, split = run(seed, args.particles, renderer, args.mode)
+            row, split = run(seed, args.particles, renderer, args.mode, args.max_actions)
             rows[renderer] = row
             splits[renderer].append(split)
             print(
