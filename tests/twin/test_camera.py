@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from planner.calibration import pixels_to_table
+from planner.calibration import pixels_to_table, table_region
 from planner.perception import detect_particles
 from twin.camera import CameraSpec, TopDownCamera
 from twin.errors import InvalidConfig
@@ -70,7 +70,10 @@ def test_render_is_rgb_saturated_particles_on_grey_table(make_cell):
 def test_detected_particles_land_within_1p5_mm(make_cell, layout):
     cell = make_cell(particles=140, layout=layout)
     obs, _ = cell.reset(seed=3)
-    det = detect_particles(cell.render())
+    # in the loop's table region: without one, any-colour perception also takes the gate
+    # walls' lit tops (brighter than the table) for particles
+    region = table_region(cell.camera.H_table_pixel, cell.workspace, (480, 640))
+    det = detect_particles(cell.render(), region=region)
     assert len(det.centres_px) == 140
     found = pixels_to_table(cell.camera.H_table_pixel, det.centres_px)
     d = np.linalg.norm(obs.particles[:, None, :2] - found[None], axis=-1)

@@ -12,11 +12,12 @@ import cv2
 import numpy as np
 import pytest
 
+from planner.calibration import table_region
 from planner.perception import detect_particles
-from planner.scene import scene_from_image
 from planner.tasks.actions import Grasp
 from twin.camera import TopDownCamera
 from twin.errors import InvalidConfig, InvalidOption, UnsupportedShape
+from twin.perceive import centres_from_image
 
 
 def _particle_mask(img: np.ndarray) -> np.ndarray:
@@ -41,16 +42,18 @@ def test_raster_matches_tinyrenderer(make_cell, layout, n, seed):
     assert _iou(_particle_mask(tiny), _particle_mask(raster)) >= 0.9
     # per-particle centres: each detection near a projected true centre, in both frames
     truth = cell.camera.project(obs.particles)
+    H = cell.camera.H_table_pixel
+    region = table_region(H, cell.workspace, tiny.shape[:2])  # the loop's table region
     found = []
     for img in (tiny, raster):
-        det = detect_particles(img).centres_px
+        det = detect_particles(img, region=region).centres_px
         d = np.linalg.norm(truth[:, None, :] - det[None], axis=-1)
         assert len(det) == n and len(set(d.argmin(axis=1).tolist())) == n
         assert np.all(d.min(axis=1) < 0.6)
         found.append(det[d.argmin(axis=1)])
     assert np.all(np.linalg.norm(found[0] - found[1], axis=1) < 0.75)  # measured <= 0.57
-    H = cell.camera.H_table_pixel
-    counts = [scene_from_image(img, H_table_pixel=H).particle_count for img in (tiny, raster)]
+    # the loop's perception path (detection in the table region, homography)
+    counts = [len(centres_from_image(img, H, cell.workspace)) for img in (tiny, raster)]
     assert counts[0] == counts[1] == n
 
 
