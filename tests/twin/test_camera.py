@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from planner.calibration import pixels_to_table
+from planner.calibration import pixels_to_table, table_region
 from planner.perception import detect_particles
 from twin.camera import CameraSpec, TopDownCamera
 from twin.errors import InvalidConfig
