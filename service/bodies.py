@@ -16,6 +16,7 @@ from pydantic import BaseModel
 from starlette.datastructures import UploadFile
 
 from service.errors import BadRequestError, InvalidRequestError, UnsupportedMediaError
+from service.form_fields import check_form_text
 
 M = TypeVar("M", bound=BaseModel)
 J = TypeVar("J", bound=BaseModel)
@@ -88,6 +89,7 @@ async def read_json_or_image(
                 raise InvalidRequestError(f"form field {key!r} is given more than once")
             if not isinstance(value, str):
                 raise InvalidRequestError(f"form field {key!r} must be a value, not a file")
+            check_form_text(form_model, key, value)
             try:
                 fields[key] = json.loads(value)
             except (ValueError, RecursionError):

@@ -24,7 +24,7 @@ from planner.errors import PlannerError
 logger = logging.getLogger(__name__)
 
 PROBLEM_MEDIA_TYPE = "application/problem+json"
-_TYPE_PREFIX = "urn:sheepdog:problem:"
+TYPE_PREFIX = "urn:sheepdog:problem:"
 
 _HTTP_TITLES = {
     400: "Bad Request",
@@ -152,7 +152,7 @@ def problem_response(
 ) -> JSONResponse:
     """Build an ``application/problem+json`` response (RFC 9457)."""
     body: dict[str, Any] = {
-        "type": _TYPE_PREFIX + (slug or _slugify(_HTTP_TITLES.get(status, "error"))),
+        "type": TYPE_PREFIX + (slug or _slugify(_HTTP_TITLES.get(status, "error"))),
         "title": title or _HTTP_TITLES.get(status, "Error"),
         "status": status,
         "detail": detail,

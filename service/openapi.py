@@ -16,6 +16,8 @@ from fastapi.openapi.utils import get_openapi
 from pydantic import BaseModel
 
 from service.errors import PROBLEM_MEDIA_TYPE
+from service.form_fields import form_patterns
+from service.rules import RULES, describe
 from service.schemas import Problem
 
 _REF = "#/components/schemas/{model}"
@@ -48,28 +50,38 @@ def _add_model(components: dict[str, Any], model: type[BaseModel]) -> dict[str, 
 
 
 def _form_schema(model: type[BaseModel]) -> dict[str, Any]:
-    """Multipart schema: the ``image`` file plus the model's fields as form values."""
+    """Multipart schema: the ``image`` file plus the model's fields as form values.
+
+    Integer fields keep their JSON Schema (the text ``5`` is the integer 5); every other
+    field is a string whose ``pattern`` admits exactly the JSON texts the server takes
+    (:mod:`service.form_fields`).
+    """
+    schema = model.model_json_schema()
+    patterns = form_patterns(model)
     props: dict[str, Any] = {
-        "image": {"type": "string", "format": "binary", "description": "PNG or JPEG"}
+        "image": {"type": "string", "format": "binary", "description": "PNG or JPEG, >= 8x8"}
     }
-    for name, field in model.model_fields.items():
-        ann = field.annotation
-        if ann is int:
-            meta = {"type": "integer"}
-            for m in field.metadata:
-                for attr, key in (("ge", "minimum"), ("le", "maximum")):
-                    if getattr(m, attr, None) is not None:
-                        meta[key] = getattr(m, attr)
-            props[name] = meta
+    for name, prop in schema["properties"].items():
+        if name in patterns:
+            what = prop.get("description") or prop.get("title", name)
+            props[name] = {
+                "type": "string",
+                "pattern": f"^{patterns[name]}$",
+                "description": f"JSON text: {what}",
+            }
         else:
-            props[name] = {"type": "string", "description": f"JSON text of {name}"}
+            props[name] = {k: v for k, v in prop.items() if k != "title"}
     # unknown form fields are refused (the options models forbid extra fields): say so
     return {
         "type": "object",
         "properties": props,
-        "required": ["image", *(n for n, f in model.model_fields.items() if f.is_required())],
+        "required": ["image", *schema.get("required", ())],
         "additionalProperties": False,
     }
+
+
+#: The image part's media types (schemathesis and clients read them from ``encoding``).
+_IMAGE_ENCODING = {"image": {"contentType": "image/png, image/jpeg"}}
 
 
 def install_openapi(
@@ -103,7 +115,10 @@ def install_openapi(
                 "required": True,
                 "content": {
                     "application/json": {"schema": _add_model(components, json_model)},
-                    "multipart/form-data": {"schema": _form_schema(form_model)},
+                    "multipart/form-data": {
+                        "schema": _form_schema(form_model),
+                        "encoding": _IMAGE_ENCODING,
+                    },
                 },
             }
         for path, ops in doc["paths"].items():
@@ -117,6 +132,17 @@ def install_openapi(
                         resp["description"] = _DESCRIPTIONS.get(code, resp.get("description", ""))
                     if code == "429":
                         resp["headers"] = {"Retry-After": _RETRY_AFTER}
+                    rules = tuple(
+                        r for r in RULES.get((method.upper(), path), ()) if str(r.status) == code
+                    )
+                    if rules:
+                        resp["description"] += (
+                            ". A schema-valid request is still refused when a rule JSON Schema "
+                            "cannot state fails:\n" + describe(rules)
+                        )
+                rules = RULES.get((method.upper(), path), ())
+                if rules:
+                    op["x-rejections"] = [r.to_openapi() for r in rules]
         for unused in ("HTTPValidationError", "ValidationError"):
             components.pop(unused, None)
         app.openapi_schema = doc

@@ -12,7 +12,15 @@ from dataclasses import dataclass, field
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictInt, field_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictInt,
+    field_validator,
+)
 
 from planner.workspace import PARTICLE_RANGE, Workspace
 
@@ -53,7 +61,21 @@ PositiveFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0,
 NonNegFloat = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0.0, le=MAX_COORD)]
 Point = tuple[Float, Float]
 Pose = tuple[Float, Float, Float]
-Segment = tuple[Point, Point]
+
+
+def _distinct_ends(segment: tuple[Point, Point]) -> tuple[Point, Point]:
+    """A wall's ``uniqueItems``: its two ends differ."""
+    if segment[0] == segment[1]:
+        raise ValueError(f"a wall's two ends must differ, got {list(segment)} twice")
+    return segment
+
+
+#: A wall from one end to the other, table frame (m); the ends differ (``uniqueItems``).
+Segment = Annotated[
+    tuple[Point, Point],
+    Field(json_schema_extra={"uniqueItems": True}),
+    AfterValidator(_distinct_ends),
+]
 Harmonics = Annotated[StrictInt, Field(ge=1, le=MAX_HARMONICS), Integral]
 Samples = Annotated[StrictInt, Field(ge=MIN_SAMPLES, le=MAX_SAMPLES), Integral]
 Horizon = Annotated[StrictInt, Field(ge=MIN_HORIZON, le=MAX_HORIZON), Integral]
@@ -63,6 +85,13 @@ Homography = tuple[
 ]
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
+
+
+def _distinct(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The schema's ``uniqueItems``: no point given twice."""
+    if len(set(points)) != len(points):
+        raise ValueError("points must be distinct (uniqueItems): a point is given twice")
+    return points
 
 
 class Problem(BaseModel):
@@ -122,8 +151,18 @@ class CohesionRequest(BaseModel):
     """``POST /v1/cohesion``: a closed contour (first point not repeated) and alpha."""
 
     model_config = _STRICT
-    contour: list[Point] = Field(min_length=3, max_length=MAX_CONTOUR_POINTS)
+    contour: list[Point] = Field(
+        min_length=3,
+        max_length=MAX_CONTOUR_POINTS,
+        json_schema_extra={"uniqueItems": True},
+        description="polygon vertices, distinct; it must enclose an area",
+    )
     occupied_area: NonNegFloat = Field(description="area covered by particles, m^2")
+
+    @field_validator("contour")
+    @classmethod
+    def _distinct_contour(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        return _distinct(v)
 
 
 class CellGeometry(BaseModel):
@@ -150,11 +189,21 @@ class RefineRequest(BaseModel):
     """``POST /v1/refine``: MPC-refine a waypoint path."""
 
     model_config = _STRICT
-    waypoints: list[Point] = Field(min_length=2, max_length=MAX_WAYPOINTS)
+    waypoints: list[Point] = Field(
+        min_length=2,
+        max_length=MAX_WAYPOINTS,
+        json_schema_extra={"uniqueItems": True},
+        description="path points, distinct, not all at the start",
+    )
     start: Pose
     walls: list[Segment] = Field(default_factory=list, max_length=MAX_WALLS)
     clearance: NonNegFloat | None = Field(default=None, description="metres")
     horizon: Horizon = 50
+
+    @field_validator("waypoints")
+    @classmethod
+    def _distinct_waypoints(cls, v: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        return _distinct(v)
 
 
 Strategy = Literal["herd", "direct", "mpc-direct", "landmark", "strombom"]
