@@ -12,7 +12,6 @@ from planner.calibration import pixels_to_table, table_region
 from planner.perception import detect_particles
 from twin.camera import CameraSpec, TopDownCamera
 from twin.errors import InvalidConfig
-from twin.perceive import table_region
 
 
 def test_intrinsics_follow_the_d415_colour_fov():
