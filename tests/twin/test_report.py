@@ -123,3 +123,17 @@ def test_rerun_log_holds_frames_particles_paths_and_tool_poses(episode, tmp_path
         np.isfinite(o.cohesiveness) for o in episode.observations
     )
     assert "/table/gate" in rows
+
+
+def test_demo_rerun_without_rerun_sdk_is_a_clear_usage_error(monkeypatch, capsys, tmp_path):
+    import importlib.util
+
+    from sheepdog.cli import main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "rerun" else real(name, *a)
+    )
+    assert main(["demo", "--rerun", "--particles", "74", "--out", str(tmp_path)]) == 2
+    assert "sheepdog[rerun]" in capsys.readouterr().err
+    assert not (tmp_path / "report.json").exists()

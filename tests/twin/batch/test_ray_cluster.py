@@ -183,12 +183,15 @@ def test_two_node_cluster_loses_a_node_mid_job_and_keeps_every_result_once(
 
     victims: set[int] = set()
 
-    def kill_node2() -> None:  # once three rollouts have started, node 2 is busy
+    def kill_node2() -> None:  # as soon as a rollout runs in one of node 2's workers
         deadline = time.monotonic() + 120
-        while len(list(calls.iterdir())) < 3 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        victims.update(cluster.node2())
-        _kill(victims)
+        while time.monotonic() < deadline:
+            node2 = cluster.node2()
+            if any(int(f.name.split("-")[2]) in node2 for f in calls.iterdir()):
+                victims.update(node2)
+                _kill(victims)
+                return
+            time.sleep(0.02)
 
     killer = threading.Thread(target=kill_node2, daemon=True)
     killer.start()
