@@ -93,6 +93,12 @@ def kill_once_rollout(seed: int, strategy: str, particles: int, params: dict) ->
     return fake_rollout(seed, strategy, particles, params)
 
 
+def succeeding_rollout(seed: int, strategy: str, particles: int, params: dict) -> dict[str, Any]:
+    """:func:`fake_rollout` with every particle delivered: every episode is a success."""
+    row = fake_rollout(seed, strategy, particles, params)
+    return dict(row, particles_in_box=particles, success=True)
+
+
 def sleepy_rollout(seed: int, strategy: str, particles: int, params: dict) -> dict[str, Any]:
     """:func:`fake_rollout` after sleeping ``params["sleep_s"]`` (default 0.3 s)."""
     return fake_rollout(seed, strategy, particles, {"sleep_s": 0.3, **params})

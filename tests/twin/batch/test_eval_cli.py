@@ -73,6 +73,20 @@ def test_eval_sweeps_make_plots_and_a_failed_rollout_exits_one(tmp_path):
     assert (tmp_path / "e_bad_seed.png").exists()
 
 
+def test_a_sweep_where_every_episode_succeeds_plots_and_exits_zero(tmp_path, capsys):
+    """The reported defect, end to end: ``--param mode=arms,kinematic`` with 10/10 successes
+    per value wrote the JSON, then crashed drawing a Wilson bar below its mean."""
+    out = tmp_path / "e.json"
+    argv = ["eval", "--seeds", "0:10", "--param", "mode=arms,kinematic", "--out", str(out)]
+    rc = main([*argv, "--task", "twin.batch.testing:succeeding_rollout", "--workers", "2"])
+    assert rc == 0
+    data = json.loads(out.read_text())
+    rate = data["aggregates"]["herd[mode=arms]"]["success_rate"]
+    assert rate["mean"] == 1.0 and rate["ci95"][1] == 1.0
+    assert (tmp_path / "e_mode.png").read_bytes()[:4] == b"\x89PNG"
+    assert "Traceback" not in capsys.readouterr().err
+
+
 def test_a_failing_plot_is_reported_and_keeps_the_exit_code(tmp_path, capsys, monkeypatch):
     """Results written, then plotting fails: a warning, the exit code of the rollouts."""
     import twin.batch.plots
