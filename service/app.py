@@ -17,10 +17,12 @@ from typing import Any
 from fastapi import Depends, FastAPI
 
 from service.auth import require_api_key
+from service.docs import install_docs
 from service.errors import install_handlers
 from service.limits import BodySizeLimit
 from service.metrics import Metrics, MetricsMiddleware
 from service.openapi import install_openapi
+from service.quotas import RolloutQuota
 from service.routes import analyze, cohesion, evaluations, health, plan, refine
 from service.routes.refine import warm_up_refiner
 from service.schemas import (
@@ -78,13 +80,17 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
             "through a gate. SI units, table frame. Errors are RFC 9457 problem+json."
         ),
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.metrics = metrics
     app.state.pool = None
     app.state.engine = None
     app.state.engine_error = "not started"
+    app.state.quota = RolloutQuota(settings.max_queued_rollouts_per_client, settings.retry_after_s)
     install_handlers(app)
+    install_docs(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
 
@@ -102,7 +108,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         ("POST", "/v1/cohesion"): (*_BODY, *auth),
         ("POST", "/v1/plan"): (*_BODY, *auth, 503),
         ("POST", "/v1/refine"): (*_BODY, *auth, 503),
-        ("POST", "/v1/evaluations"): (*_BODY, *auth, 409, 503),
+        ("POST", "/v1/evaluations"): (*_BODY, *auth, 409, 429, 503),
         ("GET", "/v1/evaluations/{id}"): (*auth, 404, 422, 503),
         ("DELETE", "/v1/evaluations/{id}"): (*auth, 404, 422, 503),
     }

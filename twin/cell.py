@@ -22,11 +22,14 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
+from planner.calibration import CameraCalibration
+from planner.stroke.value import Stroke
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
 from twin import world
 from twin.arms import TRANSIT_Z_M, ArmRig, arms_reaching
-from twin.camera import CameraSpec, TopDownCamera
+from twin.camera import RENDERERS, CameraSpec, TopDownCamera
+from twin.camera_effects import CAMERA_PRESETS, CameraEffects, apply_effects, draw_effects
 from twin.errors import (
     InvalidConfig,
     InvalidOption,
@@ -35,7 +38,8 @@ from twin.errors import (
     UnknownAction,
     UnknownArm,
 )
-from twin.motion import MotionSettings, densify, stroke, validate_path
+from twin.kinds import particle_kind
+from twin.motion import MotionSettings, densify, stroke, stroke_poses, validate_path
 from twin.physics import PhysicsSettings
 from twin.scenarios import LAYOUTS, make_layout
 from twin.tools import KinematicRig
@@ -56,9 +60,14 @@ class CellConfig:
         camera: the top-down camera's intrinsics and mounting.
         motion: heights and clearances of a stroke.
         render_observations: put an RGB image in every ``Observation``.
+        renderer: ``"raster"`` (``twin.raster``, fast) or ``"tiny"`` (PyBullet's
+            TinyRenderer, the reference).
         particles: default particle count for ``reset``.
         layout: default layout for ``reset``.
         reset_settle_s: physics time the particles settle for in ``reset``.
+        camera_preset: ``"ideal"`` or ``"realistic"`` (``twin.camera_effects``); a realistic
+            camera is drawn per ``reset`` from the seed, noise per frame.
+        particle_kind: ``"candy"``, ``"pale"`` or ``"dark"`` (``twin.kinds``).
     """
 
     workspace: Workspace = field(default_factory=default_workspace)
@@ -67,14 +76,24 @@ class CellConfig:
     camera: CameraSpec = field(default_factory=CameraSpec)
     motion: MotionSettings = field(default_factory=MotionSettings)
     render_observations: bool = False
+    renderer: str = "raster"
     particles: int = 140
     layout: str = "blob"
     reset_settle_s: float = 0.25
+    camera_preset: str = "ideal"
+    particle_kind: str = "candy"
 
     def __post_init__(self) -> None:
+        if self.camera_preset not in CAMERA_PRESETS:
+            raise InvalidConfig(
+                f"camera_preset must be one of {CAMERA_PRESETS}, got {self.camera_preset!r}"
+            )
+        particle_kind(self.particle_kind)
         if self.mode not in MODES:
             raise InvalidConfig(f"mode must be one of {MODES}, got {self.mode!r}")
         world.check_geometry(self.workspace)
+        if self.renderer not in RENDERERS:
+            raise InvalidConfig(f"renderer must be one of {RENDERERS}, got {self.renderer!r}")
         _check_count(self.particles, InvalidConfig)
         if self.layout not in LAYOUTS:
             raise InvalidConfig(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
@@ -141,7 +160,9 @@ class HerdingCell:
             raise InvalidConfig(f"config must be a CellConfig, got {type(config).__name__}")
         self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._rng = np.random.default_rng()
-        self.camera = TopDownCamera(self.config.camera, self.config.workspace.particle_radius_m)
+        self.camera = TopDownCamera(
+            self.config.camera, self.config.workspace.particle_radius_m, self.config.renderer
+        )
         self._world: world.World | None = None
         self._rig: Any = None
         self._steps = 0
@@ -149,6 +170,9 @@ class HerdingCell:
         self._frame_every_s: float | None = None  # record_frames: off by default
         self._frames: list[CellFrame] = []
         self._next_frame_s = 0.0
+        self.effects = CameraEffects()
+        self._camera_seed: list[int] = [0]
+        self._frame_count = 0
 
     # -- properties -----------------------------------------------------------------------
     @property
@@ -179,7 +203,8 @@ class HerdingCell:
 
         Args:
             seed: seeds this cell's generator (None keeps the current stream).
-            options: ``{"particles": 74..500, "layout": one of twin.scenarios.LAYOUTS}``.
+            options: ``{"particles": n in planner.workspace.PARTICLE_RANGE (74..1000),
+                "layout": one of twin.scenarios.LAYOUTS}``.
 
         Returns:
             (observation, info) with info ``{"particles", "layout", "seed"}``.
@@ -204,9 +229,14 @@ class HerdingCell:
         centres = make_layout(self._rng, int(n), layout, cfg.workspace)
         c.resetSimulation()
         world.configure(c, cfg.physics)
-        table, gate, box, racks = world.build_static(c, cfg.workspace, cfg.physics)
+        kind = particle_kind(cfg.particle_kind)
+        table, gate, box, racks = world.build_static(c, cfg.workspace, cfg.physics, kind)
         tools, com = world.load_tools(c, cfg.physics, table, racks)
-        particles = world.load_particles(c, self._rng, centres, cfg.workspace, cfg.physics)
+        particles = world.load_particles(c, self._rng, centres, cfg.workspace, cfg.physics, kind)
+        if seed is not None:  # the camera's own stream: the physics' draws stay as they were
+            self._camera_seed = [int(seed), 17]
+            self.effects = draw_effects(cfg.camera_preset, np.random.default_rng(self._camera_seed))
+            self._frame_count = 0
         self._world = world.World(table, gate, box, racks, tools, particles, com)
         if cfg.mode == "kinematic":
             self._rig = KinematicRig(c, self._world, cfg, self._step_physics)
@@ -232,16 +262,19 @@ class HerdingCell:
         assert rig is not None  # _check_ready
         t0 = self._steps
         lag = 0.0
+        if isinstance(action, Grasp | Release | Check):
+            self._lift_all()
         if isinstance(action, Grasp | Release):
             arm = self._arm(action.arm)
             rig.grasp(arm) if isinstance(action, Grasp) else rig.release(arm)
-        elif isinstance(action, Herd | Push):
+        elif isinstance(action, Herd | Push | Stroke):
             lag = self._stroke(action)
         elif isinstance(action, Check):
             pass
         else:
             raise UnknownAction(
-                f"action must be Grasp, Herd, Push, Check or Release, got {type(action).__name__}"
+                "action must be Grasp, Herd, Push, Check, Release or a planner Stroke, got "
+                f"{type(action).__name__}"
             )
         obs = self._observe()
         delivered = int(obs.in_box.sum())
@@ -264,7 +297,7 @@ class HerdingCell:
         pts, _ = validate_path(path, headings, cfg.workspace, cfg.motion)
         return arms_reaching(densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M))
 
-    def stroke_refusal(self, action: Herd | Push) -> str | None:
+    def stroke_refusal(self, action: Herd | Push | Stroke) -> str | None:
         """Why ``step`` would refuse the herd/push ``action``, or None when it would run.
 
         Checks the arm and the path and, in ``arms`` mode, plans the arm's whole stroke
@@ -278,8 +311,10 @@ class HerdingCell:
         """
         self._check_ready()
         assert self._rig is not None
-        if not isinstance(action, Herd | Push):
-            raise UnknownAction(f"stroke_refusal takes a Herd or Push, got {type(action).__name__}")
+        if not isinstance(action, Herd | Push | Stroke):
+            raise UnknownAction(
+                f"stroke_refusal takes a Herd or Push (or a Stroke), got {type(action).__name__}"
+            )
         try:
             arm, poses = self._stroke_poses(action)
             self._rig.check_reachable(arm, poses)
@@ -312,10 +347,26 @@ class HerdingCell:
         frames, self._frames = self._frames, []
         return frames
 
+    @property
+    def calibration(self) -> CameraCalibration:
+        """What a calibrated camera tells the loop: homography, intrinsics, distortion."""
+        return CameraCalibration(
+            self.camera.H_table_pixel, self.camera.spec.K, self.effects.distortion
+        )
+
+    def _frame(self) -> np.ndarray:
+        """The rendered frame through this episode's camera effects (noise per frame)."""
+        image = self.camera.render(self._client)
+        if self.effects.is_ideal:
+            return image
+        self._frame_count += 1
+        rng = np.random.default_rng([*self._camera_seed, self._frame_count])
+        return apply_effects(image, self.effects, self.camera.spec.K, rng)
+
     def render(self) -> np.ndarray:
         """The top-down camera image (height, width, 3) uint8 RGB."""
         self._check_ready()
-        return self.camera.render(self._client)
+        return self._frame()
 
     def observe(self, render: bool | None = None) -> Observation:
         """The current observation without acting (image if ``render`` or the config says)."""
@@ -366,27 +417,49 @@ class HerdingCell:
                 )
             )
 
-    def _stroke_poses(self, action: Herd | Push) -> tuple[str, np.ndarray]:
-        """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``."""
+    def _stroke_poses(self, action: Herd | Push | Stroke) -> tuple[str, np.ndarray]:
+        """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``.
+
+        A planner ``Stroke`` is executed as it is: sampled every physics step (its path is
+        checked against the allowed region first); a ``Herd``/``Push`` value is timed here
+        at the physics settings' tool speed (``twin.motion.stroke``)."""
         cfg = self.config
         arm = self._arm(action.arm)
-        path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
         ph = cfg.physics
+        if isinstance(action, Stroke):
+            validate_path(action.poses[:, :2], action.poses[:, 3], cfg.workspace, cfg.motion)
+            return arm, stroke_poses(action, ph.time_step_s)
+        path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
         poses = stroke(
             path, headings, ph.tool_speed_mps, ph.lower_speed_mps, ph.time_step_s, cfg.motion
         )
         return arm, poses
 
-    def _stroke(self, action: Herd | Push) -> float:
+    def _stroke(self, action: Herd | Push | Stroke) -> float:
         rig = self._rig
         assert rig is not None
         arm, poses = self._stroke_poses(action)
         rig.require_tool(arm)
+        self._lift_all(keep=None if getattr(action, "lifted", True) else arm)
         rig.check_reachable(arm, poses)
         lag = rig.follow(arm, poses)
-        rig.park(arm)
+        if not getattr(action, "ends_down", False):
+            rig.park(arm)
         self._settle()
         return lag
+
+    def _lift_all(self, keep: str | None = None) -> None:
+        """Lift and park every held tool (but ``keep``'s) left down on the table by a
+        herding stroke that ended down (``Stroke.ends_down``)."""
+        rig = self._rig
+        assert rig is not None
+        for arm in ARMS:
+            if (
+                arm != keep
+                and rig.holding[arm]
+                and rig.pose(arm)[2] < self.config.motion.hover_z_m - 0.01
+            ):
+                rig.park(arm)
 
     def _settle(self) -> None:
         ph = self.config.physics
@@ -414,5 +487,5 @@ class HerdingCell:
             sim_time_s=self.sim_time_s,
             holding={arm: self._rig.holding[arm] for arm in ARMS},
             tool_poses={arm: self._rig.pose(arm) for arm in ARMS},
-            image=self.camera.render(self._client) if want else None,
+            image=self._frame() if want else None,
         )
