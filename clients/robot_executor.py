@@ -64,10 +64,22 @@ class RobotExecutor:
         self._t0 = time.monotonic()
         self._wd: Watchdog | None = None
 
+    # -- resuming after a stop (hook; the reconnect itself is the backend's) -------------
+    def resume(self) -> None:
+        """Reconnect the arms whose link or control script was lost (``backend.reconnect()``,
+        refused with StoppedLatched while the latch is tripped, so only an operator's reset
+        leads here). Called on entering :meth:`watching`; the loop then starts with
+        :meth:`observe`, a fresh observation."""
+        reconnect = getattr(self._backend, "reconnect", None)
+        if reconnect is not None:
+            self._latch.check()
+            reconnect()
+
     # -- watchdog ------------------------------------------------------------------------
     @contextlib.contextmanager
     def watching(self) -> Iterator[RobotExecutor]:
         """Run the loop inside this: the watchdog trips the latch if it stalls."""
+        self.resume()
         wd = Watchdog(
             self._cfg.safety.watchdog_timeout_s,
             on_expire=self._latch.trip,

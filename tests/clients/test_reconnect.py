@@ -176,3 +176,32 @@ def test_a_stop_whose_file_was_never_written_waits_for_a_reset_here(tmp_path):
     latch.trip("protective stop")
     assert latch.tripped
     assert latch.wait_cleared(timeout_s=0.1, poll_s=0.01) is False
+
+
+def test_the_one_loops_robot_executor_resumes_only_after_the_reset(
+    example_dict, fake_cell, make_config
+):
+    """``RobotExecutor.watching()`` (what ``sheepdog robot`` runs the loop in) reconnects the
+    stopped arm only after the operator's reset; its first observation is taken after that."""
+    from clients.robot_executor import RobotExecutor
+
+    cfg = make_config(example_dict)
+    latch, guard = StopLatch(), SafetyGuard(cfg)
+    be = UrRtdeBackend(cfg, guard, latch, fake_cell.control_factory, fake_cell.receive_factory)
+    cam = TimedCam()
+    left = fake_cell.robots[LEFT]
+    with be:
+        ex = RobotExecutor(cfg, be, cam, guard, latch)
+        left.inject("protective")
+        latch.trip("left arm protective-stopped")
+        left.clear()
+        t0 = time.monotonic()
+        with pytest.raises(StoppedLatched), ex.watching():
+            ex.observe()
+        assert after(fake_cell, t0, CONNECTS) == [] and cam.reads == []
+        latch.reset("ada", acknowledge=True, arms_clear=be.arms_clear())
+        with ex.watching():
+            ex.observe()
+        (reconnect,) = after(fake_cell, t0, {"connect_control"})
+        assert reconnect[1] == LEFT and cam.reads[0] > reconnect[0]
+        assert be.status("left").ok and not latch.tripped
