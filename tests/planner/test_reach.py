@@ -68,12 +68,12 @@ def test_every_table_point_is_reached_tool_down_by_an_arm_and_most_by_both():
     either = maps["left"].reached | maps["right"].reached
     assert either.all()
     assert both.mean() >= 0.95  # 96.0 % on this 4 cm grid, 97.6 % on a 3 cm one
-    for arm, rmap in maps.items():
+    for rmap in maps.values():
         assert np.nanmin(rmap.min_shoulder_m) >= 0.04
         assert np.nanmin(rmap.min_elbow) >= 0.2 and np.nanmin(rmap.min_wrist) >= 0.2
     rng = np.random.default_rng(0)
     for x, y in pts[rng.choice(len(pts), 25, replace=False)]:
-        for arm, model in MODELS.items():
+        for model in MODELS.values():
             pose = np.array([x, y, HEIGHTS[0], rng.uniform(-np.pi, np.pi)])
             for q in good_solutions(model, pose):
                 tip = fk_tip(model.mount, q)
@@ -96,9 +96,7 @@ def test_shoulders_and_parked_arms_stay_out_of_the_camera_view():
         shoulder = model.frames(np.zeros(6))[1]
         s = 0.75 / (0.75 - shoulder[2])  # central projection onto the table plane
         x, y, r = shoulder[0] * s, shoulder[1] * s, 0.045 * s
-        hidden = (
-            x + r > WS.table_x[0] and x - r < WS.box_x[1] and abs(y) - r < WS.table_y[1]
-        )
+        hidden = x + r > WS.table_x[0] and x - r < WS.box_x[1] and abs(y) - r < WS.table_y[1]
         assert not hidden
 
 
@@ -172,7 +170,7 @@ def test_clearance_matches_a_closed_form_box_distance():
     assert what == "slab"
     assert d == pytest.approx(expect, abs=1e-9)
     assert f[6][2] > 0.05  # the flange is above the slab
-    assert all(clearance(model, q, cell_boxes(WS, LAYOUT))[0] > 0.1 for _ in [0])
+    assert clearance(model, q, cell_boxes(WS, LAYOUT))[0] > 0.1  # links far above the cell
 
 
 def test_check_stroke_rejects_bad_input():

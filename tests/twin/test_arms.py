@@ -1,5 +1,6 @@
-"""The two UR3s (planner.cell_layout mounts): every work-area point reachable by an arm, IK within 1 mm on the URDF,
-limits respected, unreachable requests rejected, arms mode behaving like kinematic mode."""
+"""The two UR3s (planner.cell_layout mounts): every work-area point reachable by an arm,
+IK within 1 mm on the URDF, limits respected, unreachable requests rejected, arms mode
+behaving like kinematic mode, parked arms out of the camera view, link touches counted."""
 
 from __future__ import annotations
 
@@ -8,10 +9,10 @@ import pybullet
 import pytest
 from pybullet_utils import bullet_client
 
+from planner.cell_layout import default_layout
 from planner.kinematics import JOINT_LIMIT_RAD
 from planner.tasks.actions import Grasp, Herd, Push, Release
 from planner.workspace import default_workspace
-from planner.cell_layout import default_layout
 from twin.arms import TRANSIT_Z_M, ArmKinematics
 from twin.assets import urdf_path
 from twin.errors import NotReset, UnknownAction, UnreachablePose
