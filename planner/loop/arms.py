@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+import numpy as np
 
 from planner.errors import PlannerError
+from planner.strategies.base import Motion
 from planner.stroke.value import Stroke
 
 
@@ -86,3 +90,33 @@ def best_scored(
         f"the {top} arm executes it better (score {able[top]:.2f} against "
         f"{scores[stroke.arm]:.2f} for the {stroke.arm} arm)"
     )
+
+
+def alternatives(motion: Motion) -> list[Motion]:
+    """Motions to try when no arm can execute ``motion``'s stroke: the action tree's other
+    candidate paths (unrefined: the stroke planner clears walls and the touch-down), then
+    the same path with the crossbar turned half a turn (the T is symmetric, so only the
+    wrist's angle changes)."""
+    out = [
+        replace(
+            motion,
+            path=np.asarray(c),
+            headings=None,
+            refined=None,
+            selected=i,
+            clear_walls=True,
+            timed=False,
+            touchdown=True,
+        )  # fmt: skip
+        for i, c in enumerate(motion.candidates)
+        if i != motion.selected and len(c) >= 2
+    ]
+    path = np.asarray(motion.path, dtype=float)
+    if motion.headings is not None:
+        heads = np.asarray(motion.headings, dtype=float)
+    else:
+        d = np.diff(path, axis=0)
+        heads = np.arctan2(d[:, 1], d[:, 0])
+        heads = np.r_[heads, heads[-1:]]
+    out.append(replace(motion, headings=(heads + 2 * np.pi) % (2 * np.pi) - np.pi))
+    return out

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.loop.arms import choose_arm
+from planner.loop.arms import alternatives, choose_arm
 from planner.loop.protocol import ExecutionRefused, Executor, LoopAction, LoopObservation
 from planner.loop.records import CLUSTER_MIN_PARTICLES, ActionRecord, ObservationRecord
 from planner.scene import Group, Scene
@@ -286,9 +286,23 @@ class Loop:
         def replan(arm: str) -> Stroke:
             return self.stroke(replace(motion, arm=arm), scene, obs)  # type: ignore[arg-type]
 
-        chosen, why = choose_arm(
-            stroke, replan, ex.refusal, ARMS, self.state.holds, getattr(ex, "score", None)
-        )
+        score = getattr(ex, "score", None)
+        chosen, why = choose_arm(stroke, replan, ex.refusal, ARMS, self.state.holds, score)
+        if why is not None and chosen.arm == stroke.arm and ex.refusal(chosen) is not None:
+            for alt in alternatives(motion):  # no arm can: other candidates, turned crossbar
+                try:
+                    first = self.stroke(alt, scene, obs)  # type: ignore[arg-type]
+                    alt_chosen, _ = choose_arm(
+                        first,
+                        lambda arm, m=alt: self.stroke(replace(m, arm=arm), scene, obs),  # type: ignore[misc]
+                        ex.refusal, ARMS, self.state.holds, score,
+                    )  # fmt: skip
+                except PlannerError:
+                    continue
+                if ex.refusal(alt_chosen) is None:
+                    log.info("no arm can execute the %s; an alternative path is used", stroke.name)
+                    chosen, why = alt_chosen, f"{why}; replaced by an alternative path"
+                    break
         if chosen.arm == stroke.arm or self.state.holds(chosen.arm):
             return chosen, obs
         grasp = Grasp(chosen.arm)

@@ -1,0 +1,66 @@
+"""The scored arm choice and the alternatives to a stroke no arm can execute."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.loop.arms import HANDOVER_GAIN, alternatives, choose_arm
+from planner.strategies.base import Motion
+
+
+@dataclass(frozen=True)
+class FakeStroke:
+    """Stands in for a planner Stroke: only its arm matters to the choice."""
+
+    arm: str
+    name: str = "herd"
+
+
+def choose(scores: dict[str, float], planned: str, held: set[str]):
+    def score(s):
+        return scores[s.arm]
+
+    def refusal(s):
+        return None if scores[s.arm] > 0 else f"the {s.arm} arm cannot"
+
+    return choose_arm(
+        FakeStroke(planned), FakeStroke, refusal, ("left", "right"), held.__contains__, score
+    )
+
+
+def test_the_best_scoring_arm_gets_the_stroke():
+    chosen, why = choose({"left": 0.3, "right": 0.9}, "left", {"left", "right"})
+    assert chosen.arm == "right" and "better" in str(why)
+    chosen, why = choose({"left": 0.9, "right": 0.3}, "left", {"left", "right"})
+    assert chosen.arm == "left" and why is None
+
+
+def test_an_arm_without_its_tool_must_be_clearly_better():
+    small = {"left": 0.5, "right": 0.5 + HANDOVER_GAIN / 2}
+    assert choose(small, "left", {"left"})[0].arm == "left"
+    large = {"left": 0.5, "right": 0.5 + 2 * HANDOVER_GAIN}
+    assert choose(large, "left", {"left"})[0].arm == "right"
+
+
+def test_unreachable_stroke_is_handed_to_the_other_arm_and_none_stays_for_refusal():
+    chosen, _ = choose({"left": 0.0, "right": 0.2}, "left", {"left"})
+    assert chosen.arm == "right"  # even without its tool: the left arm cannot
+    chosen, why = choose({"left": 0.0, "right": 0.0}, "left", {"left", "right"})
+    assert chosen.arm == "left" and "cannot" in str(why)
+
+
+def test_alternatives_are_the_other_candidates_then_the_turned_crossbar():
+    path = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.1]])
+    cands = (path, np.array([[0.0, 0.05], [0.1, 0.05]]), np.array([[0.0, -0.05], [0.1, 0.0]]))
+    m = Motion("herd", "left", path, candidates=cands, selected=0)
+    alts = alternatives(m)
+    assert [a.selected for a in alts[:-1]] == [1, 2]
+    np.testing.assert_array_equal(alts[0].path, cands[1])
+    assert all(a.clear_walls and a.touchdown and a.refined is None for a in alts[:-1])
+    turned = alts[-1]
+    np.testing.assert_array_equal(turned.path, path)
+    travel = np.array([0.0, np.pi / 2, np.pi / 2])  # direction of travel per waypoint
+    diff = (turned.headings - travel + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_allclose(np.abs(diff), np.pi, atol=1e-12)
