@@ -1,5 +1,6 @@
-"""The two UR3s (planner.cell_layout mounts): every work-area point reachable by an arm, IK within 1 mm on the URDF,
-limits respected, unreachable requests rejected, arms mode behaving like kinematic mode."""
+"""The two UR3s (planner.cell_layout mounts): every work-area point reachable by an arm,
+IK within 1 mm on the URDF, limits respected, unreachable requests rejected, arms mode
+behaving like kinematic mode, parked arms out of the camera view, link touches counted."""
 
 from __future__ import annotations
 
