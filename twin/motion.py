@@ -101,10 +101,14 @@ def stroke_poses(stroke: Stroke, dt_s: float) -> np.ndarray:
 
 
 def part_ends(stroke: Stroke, dt_s: float) -> tuple[int, ...]:
-    """Indices into :func:`stroke_poses` of the poses where one part of the stroke ends and
-    the next begins (touch-down, lift-off): there the tool is let arrive before it goes on."""
+    """Indices into :func:`stroke_poses` of the keyframes where the tool turns from a vertical
+    move (lowering, lifting) to a move on the table or back (touch-down, lift-off): there the
+    tool is let arrive before it goes on. Read from the poses alone, so a stroke that went
+    through base-frame TCP poses (the robot's dry run) gets the same ones."""
     n = stroke_poses(stroke, dt_s).shape[0]
-    ends = [i for i in range(len(stroke.parts) - 1) if stroke.parts[i] != stroke.parts[i + 1]]
+    z = stroke.poses[:, 2]
+    vertical = np.abs(np.diff(z)) > 1e-9  # per segment
+    ends = [i for i in range(1, len(z) - 1) if vertical[i - 1] != vertical[i]]
     return tuple(sorted({min(n - 1, int(round(stroke.times[i] / dt_s))) for i in ends}))
 
 

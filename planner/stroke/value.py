@@ -22,7 +22,8 @@ Part = Literal["approach", "lower", "stroke", "lift"]
 PARTS: tuple[str, ...] = ("approach", "lower", "stroke", "lift")
 POSE_DECIMALS = 7
 """Stroke poses are kept on a 0.1 um / 0.1 urad grid, so a stroke sent as base-frame TCP
-poses and mapped back (the robot's dry run) is the same stroke bit for bit."""
+poses and mapped back (the robot's dry run) lands on the same values (unless a value sits
+within floating-point noise of a grid boundary)."""
 
 
 @dataclass(frozen=True)

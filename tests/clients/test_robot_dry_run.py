@@ -48,7 +48,9 @@ def test_the_robot_dry_run_gives_the_demo_action_trace(example_path, tmp_path):
         if "stroke" in x:
             px, py = np.array(x["stroke"]["poses"]), np.array(y["stroke"]["poses"])
             assert px.shape == py.shape
-            assert np.abs(px - py).max() < 1e-3
+            assert np.abs(px[:, :3] - py[:, :3]).max() < 1e-3  # tooltip within 1 mm
+            half_bar = 0.05  # a crossbar end moves by the yaw difference times 5 cm
+            assert half_bar * np.abs(px[:, 3] - py[:, 3]).max() < 1e-3
             assert x["stroke"]["times"] == pytest.approx(y["stroke"]["times"], rel=0.01, abs=1e-3)
     for key in ("particles_total", "on_table_trace", "in_box_trace", "cohesion_trace"):
         assert robot[key] == demo[key]
