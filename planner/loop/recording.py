@@ -60,8 +60,9 @@ def action_record(
     source: str | None = None,
     candidates: CandidateSet | None = None,
 ) -> ActionRecord:
-    """The record of one executed action; ``candidates`` (the task planner's view of the
-    action tree) tells who chose a stroke's trajectory (``selected_by``)."""
+    """The record of one executed action; for a stroke, who chose its candidate
+    (``selected_by``: the decision's ``trajectory_source`` when the stroke follows the
+    decision's index among ``candidates``, else ``"strategy"``) and the rule's choice."""
     in_before = int(before.in_box or 0)
     total = before.particles_total
     on_before = before.on_table if total is None else total - in_before
