@@ -5,9 +5,9 @@ say which strings are accepted. :func:`json_text_pattern` turns a field's JSON S
 subset the option models use: bounded numbers, fixed and bounded arrays, nullable values)
 into a regular expression of the JSON texts that satisfy it, and the service refuses form
 text that does not match (:func:`check_form_text`) before parsing it, so the published
-pattern and the server agree exactly. Numbers are plain decimals (a negative exponent is
-allowed where zero is), with at most as many integer digits as the bound allows; JSON
-whitespace may surround every token.
+pattern and the server agree exactly. Numbers are decimals as ``json.dumps`` writes them
+inside the bounds (any fraction, a negative exponent), with at most as many integer digits
+as the bound allows; JSON whitespace may surround every token.
 """
 
 from __future__ import annotations
@@ -21,7 +21,9 @@ from pydantic import BaseModel
 from service.errors import InvalidRequestError
 
 _WS = r"[ \t\n\r]*"
-_FRACTION = r"(?:\.[0-9]{1,15})?"
+_FRACTION = r"(?:\.[0-9]+)?"
+# a negative exponent down to e-307 (below it a non-zero mantissa would underflow to 0)
+_NEG_EXPONENT = r"(?:[eE]-0*(?:[0-9]{1,2}|[12][0-9]{2}|30[0-7]))?"
 
 
 def _number(schema: dict[str, Any]) -> str:
@@ -29,12 +31,16 @@ def _number(schema: dict[str, Any]) -> str:
     high = schema.get("maximum")
     if low is None or high is None or low > 0 or high <= 0:
         raise ValueError(f"form fields need numbers bounded by [-m or 0, m], got {schema}")
-    digits = max(int(math.floor(math.log10(max(abs(low), high)))), 1)
-    whole = rf"(?:0|[1-9][0-9]{{0,{digits - 1}}})"
-    if "exclusiveMinimum" in schema:  # strictly positive: no exponent (it could underflow)
-        return rf"(?:0\.[0-9]{{0,14}}[1-9]|[1-9][0-9]{{0,{digits - 1}}}{_FRACTION})"
+    if low < 0 and low != -high:
+        raise ValueError(f"form field numbers need symmetric bounds, got {schema}")
+    digits = max(int(math.floor(math.log10(high))), 1)
+    # every number below 10**digits, and the bound itself when it is a whole number
+    edge = f"|{int(high)}(?:\\.0+)?" if float(high).is_integer() else ""
+    lead = rf"(?:[1-9][0-9]{{0,{digits - 1}}}{_FRACTION}{edge})"
+    if "exclusiveMinimum" in schema:  # strictly positive: a non-zero digit somewhere
+        return rf"(?:0\.[0-9]{{0,300}}[1-9][0-9]*|{lead}{_NEG_EXPONENT})"
     sign = "-?" if low < 0 else ""
-    return rf"{sign}{whole}{_FRACTION}(?:[eE]-[0-9]{{1,3}})?"
+    return rf"{sign}(?:0{_FRACTION}|{lead})(?:[eE]-[0-9]+)?"
 
 
 def _array(items: list[str]) -> str:

@@ -100,6 +100,24 @@ def test_text_the_pattern_admits_is_json_the_model_accepts(data):
         assert name == "walls" and "two ends must differ" in str(exc), (name, text, exc)
 
 
+@settings(max_examples=200)
+@given(
+    h=st.lists(
+        st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=3, max_size=3),
+        min_size=3,
+        max_size=3,
+    ),
+    # positive lengths the pattern states: 1e-307 and up (no subnormals, which 1e-324 is not)
+    tool=st.floats(min_value=1e-307, max_value=1e6),
+)
+def test_what_json_dumps_writes_matches_the_pattern(h, tool):
+    """Clients (``clients.planning``) send ``json.dumps`` of floats: ``1.2e-05``,
+    ``0.0012065887698799091``, ``-0.0``; the patterns must admit every such text."""
+    assert re.fullmatch(PATTERNS["H_table_pixel"], json.dumps(h)), json.dumps(h)
+    assert re.fullmatch(PATTERNS["tool_length"], json.dumps(tool)), json.dumps(tool)
+    assert re.fullmatch(PATTERNS["gate"], json.dumps(h[0][:2]))
+
+
 @pytest.mark.parametrize(
     ("schema", "good", "bad"),
     [
