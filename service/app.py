@@ -19,6 +19,7 @@ from fastapi import Depends, FastAPI
 from service.auth import require_api_key
 from service.docs import install_docs
 from service.errors import install_handlers
+from service.form_fields import form_patterns
 from service.limits import BodySizeLimit
 from service.metrics import Metrics, MetricsMiddleware
 from service.openapi import install_openapi
@@ -112,6 +113,8 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         ("GET", "/v1/evaluations/{id}"): (*auth, 404, 422, 503),
         ("DELETE", "/v1/evaluations/{id}"): (*auth, 404, 422, 503),
     }
+    for form_model in (ImageOptions, PlanImageOptions):
+        form_patterns(form_model)  # a field without a JSON-text pattern fails here, loudly
     install_openapi(
         app,
         {

@@ -12,6 +12,7 @@ as the bound allows; JSON whitespace may surround every token.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from typing import Any
@@ -56,6 +57,9 @@ def json_text_pattern(schema: dict[str, Any], defs: dict[str, Any] | None = None
     defs = defs or {}
     if "$ref" in schema:
         return json_text_pattern(defs[schema["$ref"].rsplit("/", 1)[-1]], defs)
+    if "enum" in schema or "const" in schema:  # a choice of JSON values, spelled exactly
+        values = schema["enum"] if "enum" in schema else [schema["const"]]
+        return "(?:" + "|".join(re.escape(json.dumps(v)) for v in values) + ")"
     if "anyOf" in schema:
         return "(?:" + "|".join(json_text_pattern(s, defs) for s in schema["anyOf"]) + ")"
     kind = schema.get("type")

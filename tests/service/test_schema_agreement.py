@@ -135,6 +135,14 @@ def test_json_text_pattern_matches_what_the_schema_admits(schema, good, bad):
     assert not any(pattern.fullmatch(t) for t in bad), bad
 
 
+def test_enum_fields_are_their_json_spellings():
+    """e.g. a ``planner`` choice ``Literal["rules", "llm"]``: the form text is ``"llm"``."""
+    pattern = re.compile(json_text_pattern({"type": "string", "enum": ["rules", "llm"]}))
+    assert pattern.fullmatch('"llm"') and pattern.fullmatch('"rules"')
+    assert not any(pattern.fullmatch(t) for t in ("llm", '"LLM"', '"rules|llm"', ""))
+    assert re.fullmatch(json_text_pattern({"const": 3}), "3")
+
+
 def test_unsupported_field_schemas_fail_loudly():
     with pytest.raises(ValueError):
         json_text_pattern({"type": "string"})
