@@ -100,6 +100,24 @@ def test_text_the_pattern_admits_is_json_the_model_accepts(data):
         assert name == "walls" and "two ends must differ" in str(exc), (name, text, exc)
 
 
+@settings(max_examples=200)
+@given(
+    h=st.lists(
+        st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=3, max_size=3),
+        min_size=3,
+        max_size=3,
+    ),
+    # positive lengths the pattern states: 1e-307 and up (no subnormals, which 1e-324 is not)
+    tool=st.floats(min_value=1e-307, max_value=1e6),
+)
+def test_what_json_dumps_writes_matches_the_pattern(h, tool):
+    """Clients (``clients.planning``) send ``json.dumps`` of floats: ``1.2e-05``,
+    ``0.0012065887698799091``, ``-0.0``; the patterns must admit every such text."""
+    assert re.fullmatch(PATTERNS["H_table_pixel"], json.dumps(h)), json.dumps(h)
+    assert re.fullmatch(PATTERNS["tool_length"], json.dumps(tool)), json.dumps(tool)
+    assert re.fullmatch(PATTERNS["gate"], json.dumps(h[0][:2]))
+
+
 @pytest.mark.parametrize(
     ("schema", "good", "bad"),
     [
@@ -115,6 +133,14 @@ def test_json_text_pattern_matches_what_the_schema_admits(schema, good, bad):
     pattern = re.compile(json_text_pattern(schema))
     assert all(pattern.fullmatch(t) for t in good), good
     assert not any(pattern.fullmatch(t) for t in bad), bad
+
+
+def test_enum_fields_are_their_json_spellings():
+    """e.g. a ``planner`` choice ``Literal["rules", "llm"]``: the form text is ``"llm"``."""
+    pattern = re.compile(json_text_pattern({"type": "string", "enum": ["rules", "llm"]}))
+    assert pattern.fullmatch('"llm"') and pattern.fullmatch('"rules"')
+    assert not any(pattern.fullmatch(t) for t in ("llm", '"LLM"', '"rules|llm"', ""))
+    assert re.fullmatch(json_text_pattern({"const": 3}), "3")
 
 
 def test_unsupported_field_schemas_fail_loudly():
