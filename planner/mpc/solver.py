@@ -18,6 +18,14 @@ medians; measured 2026-12-13 with scratch scripts and ``benchmarks/bench_mpc.py`
 | fatrop (structure_detection="auto")           | 311 ms      | 194 ms      | 0/20    |
 | sqpmethod + qrqp GN, gcc -O1 code generation  | 11.4 vs 12.1 ms uncompiled (same run) | | |
 
+On the 217 problems recorded from demo episodes (``benchmarks/bench_mpc.py``, 2026-12-16, load
+average 26 on the 2 cores, so absolute times are inflated several-fold): GN-SQP warm p50 /
+p95 / max 86 / 1485 / 2153 ms, 71.9 % optimal; cold Opti + ipopt (expand=True) 252 / 2888 /
+14727 ms, 86.6 %; nlpsol ipopt cold 248 / 2730 / 10604 ms, 85.7 % (ratios 2.9x / 1.9x / 6.8x
+and 2.9x / 1.8x / 4.9x). GN-SQP fails mostly with ``Maximum_Iterations_Exceeded`` on
+large-residual problems (a "segment" target far away, a start near a wall): there the
+Gauss-Newton model misses the curvature and the line search backtracks every step.
+
 Code generation saves only ~6 % here (the QP dominates, not function evaluation) and costs
 ~110 s of gcc for H = 50 on the loaded machine, so it is off by default
 (``MPCSettings.codegen``, cached on disk by ``planner.mpc.codegen``). Where GN-SQP is weak:
