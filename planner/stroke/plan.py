@@ -22,6 +22,7 @@ from planner.stroke.rules import (
     allowed_region,
     clear_touchdown,
     clip_to_reach,
+    crossbar_clearance,
     densify,
     drop_short_steps,
     keep_crossbar_clear,
@@ -131,20 +132,48 @@ def plan_stroke(
         candidates=tuple(np.asarray(c) for c in motion.candidates),
         selected=motion.selected,
         workspace=workspace,
+        clearance_m=clearance_m,
     )
 
 
+TOUCHDOWN_SHIFT_M = 0.05
+"""Farthest sideways (along the crossbar) a touch-down point may move to clear a wall."""
+
+
 def touchdown_point(
-    start: np.ndarray, heading: float, s: StrokeSettings, ws: Workspace | None
+    start: np.ndarray,
+    heading: float,
+    s: StrokeSettings,
+    ws: Workspace | None,
+    clearance_m: float = 0.007,
 ) -> np.ndarray:
-    """Where the tool is lowered: ``back_off_m`` behind ``start`` against ``heading``, or
-    closer (1 mm steps) where that point would leave the region the tool may visit."""
+    """Where the tool is lowered (table frame, metres): ``back_off_m`` behind ``start``
+    against ``heading``, or closer (1 mm steps) where that point would leave the region the
+    tool may visit, or where the crossbar lowered there would come within ``clearance_m`` of a
+    gate wall's centre line (lowered onto a wall's top, the tool sticks there and the stroke
+    runs blocked); failing that, shifted sideways along the crossbar (5 mm steps, up to
+    ``TOUCHDOWN_SHIFT_M``), and failing that the allowed point with the most clearance.
+    """
+    start = np.asarray(start, dtype=float)
     back = -np.array([np.cos(heading), np.sin(heading)])
-    for b in np.arange(s.back_off_m, -1e-9, -0.001):
-        p = start + max(float(b), 0.0) * back
-        if ws is None or allowed_region(p[None], ws, s.gate_entry_m)[0]:
-            return p
-    return np.asarray(start, dtype=float)
+    side = np.array([-np.sin(heading), np.cos(heading)])
+    backs = [max(float(b), 0.0) for b in np.arange(s.back_off_m, -1e-9, -0.001)]
+    steps = np.arange(0.0, TOUCHDOWN_SHIFT_M + 1e-9, 0.005)
+    shifts = [0.0] + [float(v) for d in steps[1:] for v in (d, -d)]
+    best, best_gap = start, -np.inf
+    for shift in shifts:
+        for b in backs:
+            p = start + b * back + shift * side
+            if ws is None:
+                return p
+            if not allowed_region(p[None], ws, s.gate_entry_m)[0]:
+                continue
+            gap = crossbar_clearance(p, heading, ws.walls, ws.tool_length_m)
+            if gap >= clearance_m:
+                return p
+            if gap > best_gap:
+                best, best_gap = p, gap
+    return best
 
 
 def assemble_stroke(
@@ -160,6 +189,7 @@ def assemble_stroke(
     candidates: tuple[np.ndarray, ...] = (),
     selected: int | None = None,
     workspace: Workspace | None = None,
+    clearance_m: float = 0.007,
 ) -> Stroke:
     """Times and parts for a ruled path (m, 2) with headings (m,).
 
@@ -179,7 +209,7 @@ def assemble_stroke(
         lead_parts: list[str] = []
     else:
         h0 = float(headings[0])
-        back = touchdown_point(path[0], h0, s, workspace)
+        back = touchdown_point(path[0], h0, s, workspace, clearance_m)
         xy = np.vstack([back, path])
         yaw = unwrap(np.concatenate([[h0], headings]))
         lead_t, lead_parts = [0.0, vertical_s(s)], ["approach", "lower"]

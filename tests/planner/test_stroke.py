@@ -15,6 +15,7 @@ from planner.mpc import RefinedTrajectory
 from planner.scene import scene_from_particles
 from planner.strategies.paths import make_motion
 from planner.stroke import Stroke, StrokeSettings, ToolState, plan_stroke
+from planner.stroke.plan import touchdown_point
 from planner.stroke.rules import allowed_region, densify
 from planner.workspace import default_workspace
 
@@ -131,3 +132,38 @@ def test_bad_paths_and_bad_strokes_are_refused():
                poses[:, 3])  # fmt: skip
     with pytest.raises(InvalidInput, match="run_on_m"):
         StrokeSettings(run_on_m=-1.0)
+
+
+def _bar_gap_to_walls(point, heading, ws) -> float:
+    """Independent crossbar-to-wall distance: 201 points along the bar against each wall
+    segment's 401 points (metres)."""
+    n = np.array([-math.sin(heading), math.cos(heading)])
+    bar = np.asarray(point) + np.linspace(-0.5, 0.5, 201)[:, None] * ws.tool_length_m * n
+    gaps = []
+    for a, b in np.asarray(ws.walls):
+        seg = a + np.linspace(0.0, 1.0, 401)[:, None] * (b - a)
+        gaps.append(np.linalg.norm(bar[:, None, :] - seg[None, :, :], axis=2).min())
+    return float(min(gaps))
+
+
+def test_touchdown_never_lowers_the_crossbar_onto_a_gate_wall():
+    """Seen in arms mode (seed 0, 74 candies): a push starting beside the right gate wall,
+    heading back into the table, was lowered 15 mm behind its start with the crossbar's end
+    on the wall's top; the tool stuck there (3.3 cm tracking lag) and ten pushes in a row
+    delivered nothing."""
+    ws = default_workspace()
+    s = StrokeSettings()
+    start, heading = np.array([0.178, -0.108]), 2.787
+    naive = start - s.back_off_m * np.array([math.cos(heading), math.sin(heading)])
+    assert _bar_gap_to_walls(naive, heading, ws) < ws.wall_thickness_m / 2  # on the wall
+    p = touchdown_point(start, heading, s, ws, clearance_m=0.007)
+    assert _bar_gap_to_walls(p, heading, ws) >= 0.007 - 1e-4
+    assert np.linalg.norm(p - start) <= s.back_off_m + 0.05 + 1e-9
+
+
+def test_touchdown_far_from_walls_keeps_the_full_back_off():
+    ws, s = default_workspace(), StrokeSettings()
+    start, heading = np.array([-0.1, 0.05]), 0.3
+    p = touchdown_point(start, heading, s, ws)
+    expected = start - s.back_off_m * np.array([math.cos(heading), math.sin(heading)])
+    assert np.allclose(p, expected, atol=1e-9)
