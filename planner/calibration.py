@@ -250,7 +250,8 @@ def table_region(
     """uint8 (H, W) mask of the table top in the image, shrunk by ``REGION_INSET_M`` (the
     calibration maps the plane of particle centres, where the table's edge appears a few
     pixels farther out than on the table's surface; the floor must stay outside), without
-    the walls' footprints (widened by the same inset): the gate's opening stays in."""
+    the walls' footprints (widened by the same inset); the gate's opening stays in, to one
+    particle radius beyond the table's edge."""
     if not isinstance(calibration, CameraCalibration):
         calibration = CameraCalibration(np.asarray(calibration, float), np.eye(3))
     region = np.zeros(shape, np.uint8)
@@ -258,6 +259,11 @@ def table_region(
     (x0, x1), (y0, y1) = workspace.table_x, workspace.table_y
     table = np.array([[x0 + m, y0 + m], [x1 - m, y0 + m], [x1 - m, y1 - m], [x0 + m, y1 - m]])
     cv2.fillPoly(region, [_polygon(calibration, table)], 255)
+    # the gate's opening up to one particle radius beyond the edge: a straggler balanced on
+    # the edge stays whole (what lies beyond the edge is dropped by its table position)
+    r, w = workspace.particle_radius_m, workspace.gate_opening_m / 2
+    gate = np.array([[x1 - m, -w], [x1 + r, -w], [x1 + r, w], [x1 - m, w]])
+    cv2.fillPoly(region, [_polygon(calibration, gate)], 255)
     half = workspace.wall_thickness_m / 2 + m
     for a, b in workspace.walls:
         along = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)

@@ -79,3 +79,30 @@ def test_table1_reports_the_held_out_seeds_by_default():
     assert args.seeds == TEST_SEEDS == command.TEST_SEEDS
     assert set(range(*TEST_SEEDS)).isdisjoint(range(*DEVELOPMENT_SEEDS))
     assert parser.parse_args(["table1", "--camera", "realistic"]).camera == "realistic"
+
+
+@pytest.mark.parametrize(
+    "preset",
+    [
+        "ideal",
+        pytest.param(
+            "realistic",
+            marks=pytest.mark.xfail(
+                reason="known gap: a lone straggler on the gate's edge is missed through the "
+                "realistic camera (2 of 5 test-seed episodes ended with one candy left)",
+                strict=True,
+            ),
+        ),
+    ],
+)
+def test_a_straggler_on_the_gate_edge_is_seen(preset):
+    from twin.perceive import centres_from_image
+
+    with HerdingCell(CellConfig(particles=74, camera_preset=preset)) as cell:
+        obs, _ = cell.reset(seed=1002)
+        ws = cell.workspace
+        body = int(cell._world.particles[0])  # noqa: SLF001 - place one particle by hand
+        spot = (ws.gate_x - 0.0005, 0.01, ws.particle_radius_m)
+        cell.client.resetBasePositionAndOrientation(body, spot, (0, 0, 0, 1))
+        found = centres_from_image(cell.render(), cell.calibration, ws)
+    assert np.min(np.linalg.norm(found - np.array(spot[:2]), axis=1)) < 0.002
