@@ -54,10 +54,13 @@ def crossbar_clearance(
     point: np.ndarray, heading: float, walls: np.ndarray, tool_length_m: float
 ) -> float:
     """Smallest distance (m) from the T-tool's crossbar at ``point``/``heading`` to any wall
-    segment (k, 2, 2); the crossbar is perpendicular to the heading, centred on the point."""
+    segment (k, 2, 2), inf with no wall; the crossbar is perpendicular to the heading, centred on
+    the point."""
     n = np.array([-np.sin(heading), np.cos(heading)])
     bar = point + np.linspace(-0.5, 0.5, CROSSBAR_SAMPLES)[:, None] * tool_length_m * n
-    return min(float(point_segment_distance(bar, w[0], w[1]).min()) for w in walls)
+    return min(
+        (float(point_segment_distance(bar, w[0], w[1]).min()) for w in walls), default=np.inf
+    )
 
 
 def keep_crossbar_clear(

@@ -16,7 +16,7 @@ from planner.scene import scene_from_particles
 from planner.strategies.paths import make_motion
 from planner.stroke import Stroke, StrokeSettings, ToolState, plan_stroke
 from planner.stroke.plan import touchdown_point
-from planner.stroke.rules import allowed_region, densify
+from planner.stroke.rules import allowed_region, crossbar_clearance, densify
 from planner.workspace import default_workspace
 
 WS = default_workspace()
@@ -167,3 +167,19 @@ def test_touchdown_far_from_walls_keeps_the_full_back_off():
     p = touchdown_point(start, heading, s, ws)
     expected = start - s.back_off_m * np.array([math.cos(heading), math.sin(heading)])
     assert np.allclose(p, expected, atol=1e-9)
+
+
+def test_touchdown_without_walls_keeps_the_full_back_off():
+    """A plan request may describe a cell without walls (was a 500 on /v1/plan: the wall
+    clearance of the touch-down took the min of no walls)."""
+
+    class NoWalls(type(default_workspace())):  # the service's RequestCell does the same
+        @property
+        def walls(self) -> np.ndarray:
+            return np.zeros((0, 2, 2))
+
+    ws, s = NoWalls(), StrokeSettings()
+    start, heading = np.array([0.0, 0.0]), 0.0
+    assert crossbar_clearance(start, heading, ws.walls, ws.tool_length_m) == np.inf
+    p = touchdown_point(start, heading, s, ws)
+    assert np.allclose(p, start - np.array([s.back_off_m, 0.0]))
