@@ -5,7 +5,8 @@ poses in the executing arm's base frame with the same times, approved by the saf
 and hands them to the backend: ``UrRtdeBackend`` streams them to the arm, ``TwinBackend`` (the
 dry run) has the twin's tool or UR3 follow exactly those commands. Grasp and release are the
 taught rack moves; a check only observes. Any fault (camera lost, arm fault, overrun, a
-refused command) trips the stop latch, which stops both arms; the loop then ends. A watchdog
+refused command) trips the stop latch with its type and message, which stops both arms, and
+is raised to the loop as ``ExecutorStopped``: the loop ends keeping its records. A watchdog
 trips the latch if the loop itself stalls.
 """
 
@@ -22,11 +23,11 @@ import numpy as np
 from clients.backend import RobotBackend
 from clients.camera import Camera
 from clients.config import CellConfig
-from clients.errors import RobotFault, SafetyViolation
+from clients.errors import ClientError, RobotFault, SafetyViolation
 from clients.poses import stroke_to_tcp_poses
 from clients.safety import SafetyGuard, StopLatch
 from clients.watchdog import Watchdog
-from planner.loop.protocol import ExecutionRefused, LoopAction, LoopObservation
+from planner.loop.protocol import ExecutionRefused, ExecutorStopped, LoopAction, LoopObservation
 from planner.stroke.value import Stroke, StrokeSettings
 from planner.tasks.actions import Check, Grasp, Release
 
@@ -115,7 +116,22 @@ class RobotExecutor:
         )  # fmt: skip
 
     # -- the executor protocol -------------------------------------------------------------
+    @contextlib.contextmanager
+    def _stopping(self) -> Iterator[None]:
+        """A client fault inside trips the latch (stopping both arms) and ends the loop."""
+        try:
+            yield
+        except ClientError as exc:
+            reason = f"{type(exc).__name__}: {exc}"
+            self._latch.trip(reason)  # a no-op when already tripped (the first reason stays)
+            rec = self._latch.record
+            raise ExecutorStopped(rec.reason if rec else reason) from exc
+
     def observe(self) -> LoopObservation:
+        with self._stopping():
+            return self._observe()
+
+    def _observe(self) -> LoopObservation:
         self._latch.check()
         with self._allow(self._cfg.camera.timeout_s + 1.0):
             frame = self._camera.read()
@@ -155,6 +171,10 @@ class RobotExecutor:
         return twin(stroke.arm, poses, stroke.times) if callable(twin) else None
 
     def execute(self, action: LoopAction) -> None:
+        with self._stopping():
+            self._execute(action)
+
+    def _execute(self, action: LoopAction) -> None:
         self._planned()
         self._latch.check()
         for name in self._cfg.arms:

@@ -19,7 +19,13 @@ import numpy as np
 
 from planner.errors import PlannerError
 from planner.loop.arms import alternatives, choose_arm
-from planner.loop.protocol import ExecutionRefused, Executor, LoopAction, LoopObservation
+from planner.loop.protocol import (
+    ExecutionRefused,
+    Executor,
+    ExecutorStopped,
+    LoopAction,
+    LoopObservation,
+)
 from planner.loop.recording import action_record, observation_record
 from planner.loop.records import ActionRecord, ObservationRecord
 from planner.scene import Group, Scene
@@ -279,12 +285,16 @@ class Loop:
 
     # -- the run -----------------------------------------------------------------------------
     def run(self, progress: Callable[[LoopObservation], None] | None = None) -> LoopResult:
-        """Run until the task planner is done, a budget is spent or the cell keeps refusing."""
+        """Run until the task planner is done, a budget is spent, the cell keeps refusing or
+        the executor stops (``ExecutorStopped``: the actions executed so far are kept)."""
         cfg = self.settings
         observations: list[ObservationRecord] = []
         actions: list[ActionRecord] = []
         stop_reason = "budget: actions"
-        obs = self.executor.observe()
+        try:
+            obs = self.executor.observe()
+        except ExecutorStopped as exc:
+            return LoopResult((), (), f"stopped: {exc}", LoopObservation(0.0, None, None))
         refusals = 0
         for _ in range(cfg.max_actions):
             if obs.time_s >= cfg.max_time_s:
@@ -296,7 +306,13 @@ class Loop:
             if action is None:
                 stop_reason = "done"
                 break
-            records, obs, refused = self._execute(decision, seen, action, obs)
+            records: list[ActionRecord] = []
+            try:
+                obs, refused = self._execute(decision, seen, action, obs, records)
+            except ExecutorStopped as exc:
+                actions.extend(records)
+                stop_reason = f"stopped: {exc}"
+                break
             actions.extend(records)
             refusals = refusals + 1 if refused else 0
             if refused and refusals >= MAX_REFUSALS:
@@ -311,11 +327,33 @@ class Loop:
     def _record(self, obs: LoopObservation) -> ObservationRecord:
         return observation_record(obs, self.see(obs), self.workspace, self.settings.record_frames)
 
+    def _observe_after(
+        self, action: LoopAction, decision: Decision, before: LoopObservation,
+        records: list[ActionRecord], source: str | None = None,
+        candidates: CandidateSet | None = None,
+    ) -> LoopObservation:  # fmt: skip
+        """The observation after an executed action, recorded into ``records``; when the
+        executor stops instead, the action is still recorded (as taking no time and
+        delivering nothing: nothing was seen after it) and ExecutorStopped propagates."""
+        try:
+            obs = self.executor.observe()
+        except ExecutorStopped as exc:
+            decision = replace(decision, reason=f"{decision.reason} [no observation after: {exc}]")
+            records.append(action_record(action, decision, before, before, source, candidates))
+            raise
+        records.append(action_record(action, decision, before, obs, source, candidates))
+        return obs
+
     def _execute(
-        self, decision: Decision, seen: Perceived, action: LoopAction, obs: LoopObservation
-    ) -> tuple[list[ActionRecord], LoopObservation, str | None]:
-        """Hand over, execute and record one action; (records, new observation, refusal)."""
-        records: list[ActionRecord] = []
+        self,
+        decision: Decision,
+        seen: Perceived,
+        action: LoopAction,
+        obs: LoopObservation,
+        records: list[ActionRecord],
+    ) -> tuple[LoopObservation, str | None]:
+        """Hand over, execute and record (into ``records``) one action; (new observation,
+        refusal)."""
         try:
             if isinstance(action, Stroke):
                 action, obs = self._hand_over(action, obs, records)
@@ -325,11 +363,10 @@ class Loop:
             self.executor.execute(action)
         except ExecutionRefused as exc:
             log.warning("%s refused by the cell: %s", action.name, exc)
-            return records, obs, str(exc)
+            return obs, str(exc)
         self.state = after
-        obs = self.executor.observe()
-        records.append(action_record(action, decision, before, obs, candidates=self.candidates))
-        return records, obs, None
+        obs = self._observe_after(action, decision, before, records, candidates=self.candidates)
+        return obs, None
 
     def _hand_over(
         self, stroke: Stroke, obs: LoopObservation, records: list[ActionRecord]
@@ -366,11 +403,7 @@ class Loop:
         after = apply_action(grasp, self.state)  # validates before the cell moves
         before = obs
         ex.execute(grasp)
-        self.state, obs = after, ex.observe()
+        self.state = after
         reason = f"handing the {stroke.name} to the {chosen.arm} arm: {why}"
-        records.append(
-            action_record(
-                grasp, Decision("grasp", chosen.arm, reason=reason), before, obs, source="rollout"
-            )  # fmt: skip
-        )
-        return chosen, obs
+        decision = Decision("grasp", chosen.arm, reason=reason)
+        return chosen, self._observe_after(grasp, decision, before, records, source="rollout")

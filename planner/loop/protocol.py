@@ -25,6 +25,12 @@ class ExecutionRefused(PlannerError):
     follow); the world is unchanged and the loop observes again."""
 
 
+class ExecutorStopped(PlannerError):
+    """The executor stopped the cell (a fault: no camera frame, an arm fault, an overrun);
+    nothing more can be executed. The loop ends, keeping what it recorded, with the stop
+    reason ``"stopped: <message>"``."""
+
+
 @dataclass(frozen=True, eq=False)
 class LoopObservation:
     """What the loop sees after an action (table frame, metres, seconds).
@@ -69,7 +75,11 @@ class Executor(Protocol):
     settings: StrokeSettings
 
     def observe(self) -> LoopObservation:
-        """The cell now (renders/reads the camera)."""
+        """The cell now (renders/reads the camera).
+
+        Raises:
+            ExecutorStopped: no observation can be had (the cell is stopped).
+        """
         ...
 
     def refusal(self, stroke: Stroke) -> str | None:
@@ -82,5 +92,6 @@ class Executor(Protocol):
 
         Raises:
             ExecutionRefused: refused before anything moved.
+            ExecutorStopped: a fault stopped the cell.
         """
         ...

@@ -5,6 +5,8 @@ Dry run against the twin unless ``--live``: the twin (its ``[twin]`` section set
 particles, layout and mode) executes exactly the TCP poses and times RTDE would get. The run is
 the full task: grasp, herd, push, check, release. ``--report`` writes the demo's report.json
 fields (``action_trace`` included) plus the executor's ``live``/``stopped``/``finished``.
+A fault (no camera frame, an arm fault, an overrun) latches the stop, which stops both
+arms; the loop ends and the report is still written, ``stopped`` naming the fault.
 Exit codes: 0 the run ended normally (the task done, or the cycle budget spent), 1 a fault
 stopped the cell (or it was already stopped), 2 a bad config or bad arguments (the message
 names the bad key).
@@ -221,6 +223,7 @@ def _run_loop(
         layout=t.layout,
         stop_reason=result.stop_reason,
     )
+    row["success"] = bool(row["success"] and total > 0)  # nothing seen is no success
     rec = latch.record
     row.update(session.report())
     row.update(

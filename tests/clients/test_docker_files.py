@@ -39,8 +39,10 @@ def test_rehearsal_config_validates_for_live(capsys):
 
 @pytest.mark.slow
 def test_rehearsal_config_dry_runs_on_the_replayed_frame(tmp_path, capsys):
-    """The rehearsal config with the in-process service: the twin executes the plan made
-    from the replayed frame, then the directory is exhausted and the run stops (exit 1)."""
+    """The rehearsal config with the in-process service: the loop acts on the replayed frame
+    (the left arm, the only one, grasps its tool for the planned stroke), then the directory
+    is exhausted: a CameraFault latches the stop, the run ends (exit 1, no traceback) and the
+    report names the fault."""
     pytest.importorskip("planner.pipeline")
     text = (DOCKER / "cell.ursim.toml").read_text()
     text = text.replace('url = "http://service:8000"', 'url = "in-process"')
@@ -51,5 +53,11 @@ def test_rehearsal_config_dry_runs_on_the_replayed_frame(tmp_path, capsys):
     report = tmp_path / "r.json"
     code = main(["robot", "--config", str(cfg), "--cycles", "2", "--report", str(report)])
     err = capsys.readouterr().err
-    assert code == 1 and "exhausted" in err
-    assert json.loads(report.read_text())["cycles"][0]["arm"] == "left"
+    assert code == 1 and "exhausted" in err and "Traceback" not in err
+    row = json.loads(report.read_text())
+    assert row["live"] is False and row["finished"] is None
+    assert row["stopped"].startswith("CameraFault") and "exhausted" in row["stopped"]
+    assert row["stop_reason"] == f"stopped: {row['stopped']}" and not row["success"]
+    trace = row["action_trace"]
+    assert [(a["action"], a["arm"]) for a in trace] == [("grasp", "left")]
+    assert trace[0]["delivered"] == 0 and "no observation after" in trace[0]["reason"]

@@ -86,7 +86,15 @@ def test_cli_dry_run_with_the_in_process_service(example_path, tmp_path, capsys)
     assert code == 0, captured.err
     report = json.loads(out.read_text())
     assert report["live"] is False and report["stopped"] is None
-    assert len(report["cycles"]) == 2
-    for c in report["cycles"]:
-        assert c["action"] in ("herd", "push") and c["arm"] in ("left", "right")
-        assert 0.0 <= c["cohesiveness"] <= 1.0 and c["waypoints"] >= 2
+    assert report["finished"] == report["stop_reason"] == "budget: actions"
+    # the one loop's report: two decisions, the first stroke's arm grasping its tool first
+    trace = report["action_trace"]
+    assert report["actions"] == len(trace) == 2
+    assert trace[0]["action"] == "grasp" and trace[1]["action"] in ("herd", "push")
+    assert trace[0]["arm"] == trace[1]["arm"] and trace[0]["arm"] in ("left", "right")
+    poses = np.array(trace[1]["stroke"]["poses"])
+    assert poses.shape[0] >= 2 and poses.shape[1] == 4
+    times = np.array(trace[1]["stroke"]["times"])
+    assert times.shape == (poses.shape[0],) and np.all(np.diff(times) > 0)
+    cohesion = [c for c in report["cohesion_trace"] if c is not None]
+    assert len(cohesion) == 3 and all(0.0 <= c <= 1.0 for c in cohesion)
