@@ -108,13 +108,34 @@ def test_demo_bad_arguments_exit_two(argv, tmp_path):
 
 
 @pytest.mark.slow
-def test_arms_mode_hands_a_motion_to_the_arm_that_can_reach_it():
-    # seed 0 (near_wall): the rules pick the left arm, whose UR3 cannot reach the first herd
+def test_arms_mode_hands_a_motion_to_the_arm_that_can_reach_it(monkeypatch):
+    # The sideways-turned mounts (planner.cell_layout) let each UR3 reach 97.6 % of the table,
+    # so no early herd of a short episode is out of the left arm's reach any more; the left
+    # arm's reach is cut away here (its stroke checks fail as an unreachable pose would) and
+    # the right arm's real kinematics must take the herd, after the rollout fetches its tool.
+    from planner.feasibility import StrokeCheck
+    from twin.arms import ArmRig
+    from twin.errors import UnreachablePose
+
+    check, reachable = ArmRig.stroke_check, ArmRig.check_reachable
+    why = "the left arm cannot reach tool pose (its reach cut away by the test)"
+
+    def stroke_check(self, arm, poses):
+        return StrokeCheck(arm, False, why, None) if arm == "left" else check(self, arm, poses)
+
+    def check_reachable(self, arm, poses):
+        if arm == "left":
+            raise UnreachablePose(why)
+        return reachable(self, arm, poses)
+
+    monkeypatch.setattr(ArmRig, "stroke_check", stroke_check)
+    monkeypatch.setattr(ArmRig, "check_reachable", check_reachable)
     row = run_episode(0, "herd", 140, {"mode": "arms", "max_actions": 2})
     trace = [(a["action"], a["arm"]) for a in row["action_trace"]]
     assert trace[:3] == [("grasp", "left"), ("grasp", "right"), ("herd", "right")]
-    assert "left arm cannot reach" in row["action_trace"][1]["reason"]
-    assert row["action_trace"][1]["source"] == "rollout"
+    handover = row["action_trace"][1]
+    assert handover["source"] == "rollout"
+    assert "handing the herd to the right arm: the left arm cannot reach" in handover["reason"]
 
 
 def test_an_action_the_cell_keeps_refusing_ends_the_episode(monkeypatch):
