@@ -228,8 +228,7 @@ class Loop:
             decision = Decision("check", reason="nothing visible to move", source=decision.source)
         if decision.action in ("herd", "push") and scene is not None:
             try:
-                motion = self.motion(decision, scene, obs)
-                stroke = self.stroke(motion, scene, obs)
+                decision, motion, stroke = self._plannable(decision, scene, obs)
                 decision, motion, stroke = self._executable(decision, scene, obs, motion, stroke)
                 self._planned = (motion, scene)
                 return decision, seen, stroke
@@ -237,6 +236,38 @@ class Loop:
                 log.warning("no motion for %s: %s", decision.action, exc)
                 decision = Decision("check", reason=f"planning failed: {exc}", source="rules")
         return decision, seen, decision_to_action(decision)  # type: ignore[return-value]
+
+    def _plannable(
+        self, decision: Decision, scene: Scene, obs: LoopObservation
+    ) -> tuple[Decision, Motion, Stroke]:
+        """The decision's motion and stroke; a model's candidate that admits no stroke (e.g.
+        its path leaves the region the tool may visit) gives way to the rule's candidate (a
+        counted ``trajectory`` fallback), as a candidate the cell would refuse does.
+
+        Raises:
+            PlannerError: the rule's candidate (or a decision naming none) admits no stroke.
+        """
+        try:
+            motion = self.motion(decision, scene, obs)
+            return decision, motion, self.stroke(motion, scene, obs)
+        except PlannerError as exc:
+            c = self.candidates
+            ti = self._trajectory_index(decision, decision.group_index or 0)
+            if c is None or ti is None or ti == c.rule_choice:
+                raise
+            why = str(exc)
+        ruled = replace(
+            decision,
+            trajectory_index=c.rule_choice,
+            trajectory_source="rules",
+            reason=f"{decision.reason} [candidate {ti} refused ({why}): the rule's candidate]",
+        )
+        motion = self.motion(ruled, scene, obs)
+        stroke = self.stroke(motion, scene, obs)
+        log.warning("candidate %d admits no stroke, following the rule's %d", ti, c.rule_choice)
+        if self.session is not None:
+            self.session.recorder.note_fallback("trajectory", f"candidate {ti} refused: {why}")
+        return ruled, motion, stroke
 
     def _executable(
         self, decision: Decision, scene: Scene, obs: LoopObservation, motion: Motion, stroke: Stroke
