@@ -250,8 +250,9 @@ def table_region(
     """uint8 (H, W) mask of the table top in the image, shrunk by ``REGION_INSET_M`` (the
     calibration maps the plane of particle centres, where the table's edge appears a few
     pixels farther out than on the table's surface; the floor must stay outside), without
-    the walls' footprints (widened by the same inset); the gate's opening stays in, to one
-    particle radius beyond the table's edge."""
+    the walls' footprints (widened by the same inset, also past a wall's ends: a particle
+    pressed against a wall's end in the gate's opening stays in); the gate's opening stays
+    in, to one particle radius beyond the table's edge."""
     if not isinstance(calibration, CameraCalibration):
         calibration = CameraCalibration(np.asarray(calibration, float), np.eye(3))
     region = np.zeros(shape, np.uint8)
@@ -268,7 +269,7 @@ def table_region(
     for a, b in workspace.walls:
         along = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
         side = np.array([-along[1], along[0]]) * half
-        a, b = a - along * half, b + along * half
+        a, b = a - along * m, b + along * m
         cv2.fillPoly(
             region, [_polygon(calibration, np.array([a + side, b + side, b - side, a - side]))], 0
         )
