@@ -106,3 +106,27 @@ def test_point_on_the_horizon():
     H = np.array([[1.0, 0, 0], [0, 1.0, 0], [1.0, 0, -5.0]])  # w = u - 5
     with pytest.raises(InvalidInput, match="infinity"):
         pixels_to_table(H, [[5.0, 3.0]])
+
+
+def test_table_region_keeps_a_particle_against_a_wall_end_in_the_opening():
+    # 0.5 mm pixels over the table; a particle pressed against the upper gate wall's end, in
+    # the opening (the case of the episode-models test), and one on the wall's footprint
+    from planner.calibration import CameraCalibration, table_region
+    from planner.workspace import default_workspace
+
+    ws = default_workspace()
+    H = synthetic_homography((1200, 1200), 0.0005)
+    region = table_region(H, ws, (1200, 1200))
+    cal = CameraCalibration(H, np.eye(3))
+    (wx, wy), r = ws.walls[0][0], ws.particle_radius_m  # the wall's end at the opening
+    t = ws.wall_thickness_m / 2
+    g = np.linspace(-r, r, 21)
+    dx, dy = (a.ravel() for a in np.meshgrid(g, g))
+    inside = dx**2 + dy**2 <= r**2
+    disk = np.c_[wx - t + dx[inside], wy - r + dy[inside]]  # touching the end, in the gap
+    u, v = np.rint(cal.to_image(disk)).astype(int).T
+    assert np.mean(region[v, u] == 255) > 0.8  # most of the particle is seen, its centre too
+    u, v = np.rint(cal.to_image(np.array([[wx - t, wy - r]]))).astype(int).T
+    assert region[v[0], u[0]] == 255
+    u, v = np.rint(cal.to_image(np.array([[wx, wy + 0.01]]))).astype(int).T
+    assert np.all(region[v, u] == 0)  # the wall itself stays out
