@@ -90,3 +90,35 @@ def test_a_cell_that_keeps_refusing_ends_the_run():
     result = _loop(ex, 20).run()
     assert result.stop_reason.startswith("refused:")
     assert [a.action for a in result.actions] == ["grasp"]
+
+
+def test_a_model_candidate_that_admits_no_stroke_gives_way_to_the_rule_candidate():
+    from dataclasses import replace
+
+    from planner.errors import InvalidInput
+
+    loop = _loop(FakeExecutor(), 2)
+    rules, named = loop.task_planner, []
+
+    class Naming:  # a model naming the candidate after the rule's choice
+        def decide(self, graph):
+            d, c = rules.decide(graph), loop.candidates
+            if d.action in ("herd", "push") and c is not None and len(c) >= 2:
+                named.append(((c.rule_choice + 1) % len(c), c.rule_choice))
+                d = replace(d, trajectory_index=named[-1][0], trajectory_source="llm")
+            return d
+
+    plan = loop.stroke
+
+    def stroke(motion, scene, obs):  # the named candidate's path leaves the allowed region
+        if named and motion.selected == named[-1][0]:
+            raise InvalidInput("the stroke path leaves the region the tool may visit")
+        return plan(motion, scene, obs)
+
+    loop.task_planner, loop.stroke = Naming(), stroke  # type: ignore[method-assign]
+    result = loop.run()
+    assert named, "no herd/push with candidates"
+    stroke_rec = result.actions[1]
+    assert stroke_rec.action in ("herd", "push")  # not turned into a check
+    assert stroke_rec.selected == named[0][1] and stroke_rec.selected_by == "rules"
+    assert "candidate" in stroke_rec.reason and "refused" in stroke_rec.reason
