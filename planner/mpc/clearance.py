@@ -26,6 +26,7 @@ import numpy as np
 from planner.geometry import point_segment_distance
 from planner.mpc.problem import NZ, MPCProblem, tightened_radii
 from planner.mpc.reference import clearance_tracks, min_clearance
+from planner.mpc.settings import MPCSettings
 
 RAMP_STAGES = 10
 """States over which the clearance requirement rises from the start's own to the requested."""
@@ -112,6 +113,26 @@ def inactive_rows(
             row += j * per_wall
             mask[row : row + per_wall] = True
     return mask
+
+
+def reachable_walls(
+    settings: MPCSettings, start: np.ndarray, walls: np.ndarray, clearance: float
+) -> np.ndarray:
+    """Boolean mask (k,) of the walls some dynamically feasible trajectory can come near.
+
+    The bound of :func:`inactive_rows` at the last stage, with the full (untightened-ramp)
+    crossbar-end radius: a wall farther from the start's tooltip than the tool can travel in
+    H steps plus half the crossbar plus that radius cannot constrain any state, so the NLP
+    need not carry it (a request naming many far walls would otherwise build a problem with
+    a slot for each: 64 slots took 46 s to build).
+    """
+    if walls.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    s = settings
+    reach = s.dt_s * max(abs(s.v_min_mps), s.v_max_mps) * s.horizon + s.tool_length_m / 2
+    r = max(float(x) for x in tightened_radii(s, clearance))
+    d = np.array([float(point_segment_distance(start[None, :2], a, b)[0]) for a, b in walls])
+    return np.asarray(d <= reach + r + 1e-3, dtype=bool)
 
 
 HEADING_SAMPLES = 72

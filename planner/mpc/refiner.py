@@ -33,6 +33,7 @@ from planner.mpc.clearance import (
     choose_start_heading,
     inactive_rows,
     meets_profile,
+    reachable_walls,
     stage_radii,
     stage_requirements,
 )
@@ -192,29 +193,51 @@ class MPCRefiner:
             if np.linalg.norm(path[0] - x0[:2]) < 1e-9:
                 raise InvalidInput("waypoints coincide with the start: nothing to refine")
             path = np.vstack([x0[:2], path])
+        active = wl[reachable_walls(s, x0, wl, c)]  # far walls need no slot in the NLP
         with self._lock:
-            built = self._get(self.wall_slots(wl.shape[0]))
-            out = self._refine_locked(built, path, x0, wl, c, mode, up, time.monotonic())
-            if self.recorder is not None:
-                self.recorder.write(
-                    RecordedProblem(
-                        waypoints=pts,
-                        start=x_in,
-                        walls=wl,
-                        clearance_m=None if clearance_m is None else c,
-                        reference=mode,
-                        u_prev=up,
-                        free_heading=bool(free_heading),
-                        settings=s,
-                        sequence=self._sequence,
-                        index=self._calls,
-                        status=out.status,
-                        solve_time_s=out.solve_time_s,
-                        iterations=out.iterations,
-                    )
-                )
-            self._calls += 1
+            if min_clearance(x0[None, :], wl, s.tool_length_m) < MIN_START_CLEARANCE_M:
+                # infeasible at once: answer before building a problem size for it
+                _log.debug("MPC start touches a wall")
+                out = self._fallback(path, x0, wl, time.monotonic(), False, 0)
+                self._record(pts, x_in, wl, clearance_m, c, mode, up, free_heading, out)
+                return out
+            built = self._get(self.wall_slots(active.shape[0]))
+            out = self._refine_locked(built, path, x0, wl, active, c, mode, up, time.monotonic())
+            self._record(pts, x_in, wl, clearance_m, c, mode, up, free_heading, out)
             return out
+
+    def _record(
+        self,
+        pts: np.ndarray,
+        x_in: np.ndarray,
+        wl: np.ndarray,
+        clearance_m: float | None,
+        c: float,
+        mode: str,
+        up: np.ndarray,
+        free_heading: bool,
+        out: RefinedTrajectory,
+    ) -> None:
+        """Count the call and append it to the recorder (if any); call under the lock."""
+        if self.recorder is not None:
+            self.recorder.write(
+                RecordedProblem(
+                    waypoints=pts,
+                    start=x_in,
+                    walls=wl,
+                    clearance_m=None if clearance_m is None else c,
+                    reference=mode,
+                    u_prev=up,
+                    free_heading=bool(free_heading),
+                    settings=self.settings,
+                    sequence=self._sequence,
+                    index=self._calls,
+                    status=out.status,
+                    solve_time_s=out.solve_time_s,
+                    iterations=out.iterations,
+                )
+            )
+        self._calls += 1
 
     def warm_up(self, n_walls: int = 2) -> None:
         """Build the problem and solvers for ``n_walls`` walls now (about 0.5-1 s) instead of
@@ -235,11 +258,14 @@ class MPCRefiner:
         path: np.ndarray,
         x0: np.ndarray,
         walls: np.ndarray,
+        active: np.ndarray,
         clearance: float,
         mode: str,
         u_prev: np.ndarray,
         t0: float,
     ) -> RefinedTrajectory:
+        """One solve; ``active``: the walls the NLP carries (``reachable_walls``), ``walls``:
+        all of them (the start check, the independent verification and the reports)."""
         s = self.settings
         prob = built.problem
         H = s.horizon
@@ -251,12 +277,12 @@ class MPCRefiner:
         r_tip, r_end = stage_radii(prob, d0, clearance)
         speed = reference_speed(path, x0, s)
         ref = reference_states(path, x0, H, s.dt_s, speed, mode)
-        params = prob.pack_params(ref, walls, r_tip, r_end)
+        params = prob.pack_params(ref, active, r_tip, r_end)
         lbw, ubw = prob.bounds(x0, u_prev)
         lbg = prob.lbg.copy()
-        lbg[inactive_rows(prob, x0, walls, np.maximum(r_tip, r_end))] = -np.inf
+        lbg[inactive_rows(prob, x0, active, np.maximum(r_tip, r_end))] = -np.inf
         warm_from = self._warm.solver if self._warm is not None else ""
-        w0, lam_g0, lam_x0 = self._start_point(prob, path, x0, u_prev, walls, speed, r_end)
+        w0, lam_g0, lam_x0 = self._start_point(prob, path, x0, u_prev, active, speed, r_end)
         deadline = t0 + s.deadline_s
         timed_out = False
         iterations = 0
@@ -296,7 +322,7 @@ class MPCRefiner:
                 lam_g=np.array(sol["lam_g"]).reshape(-1),
                 lam_x=np.array(sol["lam_x"]).reshape(-1),
                 states=states,
-                walls=walls.copy(),
+                walls=active.copy(),
                 solver=name,
             )
             return RefinedTrajectory(

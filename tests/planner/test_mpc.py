@@ -79,6 +79,28 @@ def test_through_the_gate_keeps_clearance(refiner):
     assert_honest(out, 0.01)
 
 
+def test_walls_out_of_reach_change_nothing():
+    """Walls farther than the tool can travel in the horizon (here 1 km away) get no slot in
+    the NLP: the answer equals the one without them, and the problem stays the 2-slot one."""
+    path = np.array([[0.0, 0.05], [0.2, 0.0], [0.26, 0.0]])
+    start = [0.0, 0.05, heading(path[0], path[1])]
+    far = np.array([[[1000.0 + i, 500.0], [1000.0 + i, 501.0]] for i in range(30)])
+    plain = MPCRefiner(MPCSettings(deadline_s=30.0, max_walls=64)).refine(path, start, WALLS)
+    padded = MPCRefiner(MPCSettings(deadline_s=30.0, max_walls=64))
+    out = padded.refine(path, start, np.concatenate([WALLS, far]))
+    assert set(padded._built) == {2}
+    assert out.status == plain.status == "optimal"
+    np.testing.assert_allclose(out.states, plain.states, atol=1e-9)
+    assert out.min_clearance == pytest.approx(shapely_clearance(out.states, WALLS, 0.10))
+
+
+def test_a_start_touching_a_wall_is_infeasible_without_building():
+    refiner = MPCRefiner(MPCSettings(deadline_s=30.0))
+    out = refiner.refine([[0.3, 0.1]], [0.2, 0.1, 0.0], WALLS)  # the tip on the upper wall
+    assert out.status == "infeasible" and out.fallback
+    assert refiner._built == {}
+
+
 def test_a_path_clipping_the_wall_end_is_detoured(refiner):
     # the straight line would take the crossbar's upper end into the wall end at y = 0.075
     path = np.array([[0.05, 0.06], [0.26, 0.06]])

@@ -129,3 +129,39 @@ def test_motion_past_the_deadline_reports_timeout(make_client, h, monkeypatch):
     assert d["refined"]["status"] == "timeout"
     assert d["candidates"] == [] and d["selected"] is None
     assert d["action"] in ("herd", "push")
+
+
+# Schemathesis's body: three particles at one point, the gate among them, one 88 km wall.
+FUZZED_PLAN = {
+    "farthest_points": 5,
+    "gate": [0.0, 0.0],
+    "harmonics": 5,
+    "horizon": 50,
+    "particle_radius": 1e-05,
+    "particles": [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
+    "planner": "rules",
+    "samples": 64,
+    "start": None,
+    "tool_length": None,
+    "walls": [
+        [
+            [-87987.6992361137, 2.5890419884777833e-42],
+            [2.5189852063298393e-175, -1.1653754856425306e-07],
+        ]
+    ],
+}
+
+
+def test_plan_after_a_request_with_many_far_walls_is_not_a_server_error(make_client):
+    """A request naming 64 walls kilometres away answered within its deadline (a timeout
+    refinement) but kept the only worker building a 64-slot MPC for ~46 s, so the next
+    request's scene job waited in the queue and answered 503. Walls no trajectory can reach
+    get no slot in the NLP now; both answers are 200 (or a documented 4xx), never 5xx."""
+    client = make_client(workers=1, solve_deadline_s=5.0, mpc_deadline_s=2.0)
+    far = [[[1000.0 + i, 500.0], [1000.0 + i, 501.0]] for i in range(63)]
+    first = dict(FUZZED_PLAN, walls=FUZZED_PLAN["walls"] + far)
+    for body in (first, FUZZED_PLAN):
+        r = client.post("/v1/plan", json=body)
+        assert r.status_code in (200, 422), r.text
+        if r.status_code == 200:
+            assert r.json()["action"] in ("herd", "push")
