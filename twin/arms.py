@@ -15,6 +15,8 @@ it meets the particles through real contacts. The arm links collide with the par
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from planner.cell_layout import CellLayout, default_layout
@@ -400,6 +402,15 @@ class ArmRig:
                 best, best_transit = check, transits[i]
             if check.feasible:
                 break
+        if best_transit is None and best.feasible:
+            # only the coarse pass passed: no branch survives the full check, so the stroke
+            # has no plan (a coarse verdict alone once reached execution without a transit)
+            best = replace(
+                best,
+                feasible=False,
+                reason=f"the {arm} arm has no joint branch that passes the full stroke check",
+                score=0.0,
+            )
         if len(self._check_cache) > 8:
             self._check_cache.clear()
         self._check_cache[key] = self._last_plan[arm] = (best, best_transit, len(drop))
@@ -471,7 +482,8 @@ class ArmRig:
             raise UnreachablePose(str(check.reason))
         q = check.q
         _, transit, k = self._last_plan[arm]  # q = [drop (k), stroke, lift]
-        assert transit is not None
+        if transit is None:
+            raise UnreachablePose(f"the {arm} arm has no transit to above the stroke's start")
         return np.vstack([transit, q[:k]]), q[k : k + len(poses)]
 
 

@@ -237,3 +237,29 @@ def test_parked_arms_hide_nothing_and_link_touches_are_counted(make_cell):
     kinematic = make_cell(particles=74)
     kinematic.reset(seed=2)
     assert kinematic.arm_pixels_in_view() == 0 and kinematic.link_touches == 0
+
+
+def test_a_stroke_only_the_coarse_pass_accepts_is_refused_not_a_crash(make_cell, monkeypatch):
+    """Seen in arms mode (test seed 1002): a stroke whose joint branches all passed the coarse
+    ranking pass but failed the full check was reported feasible without a transit and the
+    episode died on an assertion; it must be an ordinary refusal (the loop then tries the
+    other arm or another candidate)."""
+    from dataclasses import replace
+
+    import twin.arms as arms_module
+
+    path = np.array([[-0.2, 0.1], [-0.1, 0.1]])
+    plain = make_cell(mode="arms")
+    plain.reset(seed=0)
+    assert plain.stroke_refusal(Herd("left", path)) is None  # reachable as it is
+    real = arms_module.check_stroke
+
+    def full_pass_fails(*args, **kwargs):
+        verdict = real(*args, **kwargs)
+        return verdict if "stride" in kwargs else replace(verdict, feasible=False, reason="x")
+
+    monkeypatch.setattr(arms_module, "check_stroke", full_pass_fails)
+    cell = make_cell(mode="arms")
+    cell.reset(seed=0)
+    refusal = cell.stroke_refusal(Herd("left", path))
+    assert refusal is not None and "left arm" in refusal
