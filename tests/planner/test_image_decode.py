@@ -159,7 +159,9 @@ def test_random_bytes_raise_planner_errors_only(prefix, body):
 @settings(max_examples=200)
 @given(data=st.data())
 def test_corrupted_bytes_never_crash(data):
-    """Flip bytes of a valid image: a planner error or an image of the declared size."""
+    """Flip bytes of a valid image: a planner error or an image of the size its (possibly
+    corrupted) header declares, within the pixel cap (a flipped byte in a JPEG's frame
+    header can declare 276 rows instead of 20: that is then the image's size)."""
     raw = bytearray(ENCODED[data.draw(st.sampled_from(sorted(ENCODED)))])
     for _ in range(data.draw(st.integers(1, 4))):
         raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
@@ -167,7 +169,9 @@ def test_corrupted_bytes_never_crash(data):
         out = decode_image(bytes(raw))
     except PlannerError:
         return
-    assert out.shape == (20, 24, 3) and out.dtype == np.uint8
+    header = read_header(bytes(raw))
+    assert out.shape == (header.height, header.width, 3) and out.dtype == np.uint8
+    assert header.pixels <= DEFAULT_MAX_PIXELS
 
 
 def _peak_rss_of(code: str, env_drop: str = "OPENCV_IO_MAX_IMAGE_PIXELS") -> tuple[str, int]:
