@@ -262,12 +262,7 @@ class Loop:
             if c is None or ti is None or ti == c.rule_choice:
                 raise
             why = str(exc)
-        ruled = replace(
-            decision,
-            trajectory_index=c.rule_choice,
-            trajectory_source="rules",
-            reason=f"{decision.reason} [candidate {ti} refused ({why}): the rule's candidate]",
-        )
+        ruled = self._to_rule_candidate(decision, ti, c.rule_choice, why)
         motion = self.motion(ruled, scene, obs)
         stroke = self.stroke(motion, scene, obs)
         log.warning("candidate %d admits no stroke, following the rule's %d", ti, c.rule_choice)
@@ -288,12 +283,7 @@ class Loop:
         why = self.executor.refusal(stroke) or self._region_refusal(stroke)
         if why is None:
             return decision, motion, stroke
-        ruled = replace(
-            decision,
-            trajectory_index=c.rule_choice,
-            trajectory_source="rules",
-            reason=f"{decision.reason} [candidate {ti} refused ({why}): the rule's candidate]",
-        )
+        ruled = self._to_rule_candidate(decision, ti, c.rule_choice, why)
         alt_motion = self.motion(ruled, scene, obs)
         alt = self.stroke(alt_motion, scene, obs)
         if self.executor.refusal(alt) is not None or self._region_refusal(alt) is not None:
@@ -302,6 +292,16 @@ class Loop:
         if self.session is not None:
             self.session.recorder.note_fallback("trajectory", f"candidate {ti} refused: {why}")
         return ruled, alt_motion, alt
+
+    def _to_rule_candidate(self, decision: Decision, ti: int, rule: int, why: str) -> Decision:
+        """``decision`` following the rule's candidate ``rule`` instead of the refused
+        candidate ``ti`` (``why``); the caller records the fallback once it is taken."""
+        return replace(
+            decision,
+            trajectory_index=rule,
+            trajectory_source="rules",
+            reason=f"{decision.reason} [candidate {ti} refused ({why}): the rule's candidate]",
+        )
 
     def _region_refusal(self, stroke: Stroke) -> str | None:
         """Why the stroke's poses leave the region the tool may visit, or None (the check
