@@ -2,6 +2,7 @@
 executable, timed :class:`~planner.stroke.value.Stroke` with every rule applied.
 
 Order of the rules: the crossbar-end wall shift on an unrefined path (``motion.clear_walls``),
+at its points and swept between them,
 short steps dropped, a stroke that would not move nudged one tool width along its heading,
 reach clipping, touch-down clearing (unless the stroke runs on from a tool already on the
 table), the region check; then the times (the MPC's speeds when the slide is the MPC's own
@@ -26,6 +27,7 @@ from planner.stroke.rules import (
     densify,
     drop_short_steps,
     keep_crossbar_clear,
+    keep_sweep_clear,
     path_headings,
 )
 from planner.stroke.timing import mpc_speeds, slide_times, unwrap, vertical_s
@@ -70,6 +72,7 @@ def rule_path(
         path = densify(path, DENSIFY_STEP_M)
         headings = path_headings(path)
         path = keep_crossbar_clear(path, headings, ws.walls, ws.tool_length_m, clearance_m)
+        path, headings = keep_sweep_clear(path, headings, ws.walls, ws.tool_length_m, clearance_m)
     path, headings = drop_short_steps(path, np.asarray(headings, dtype=float))
     if path.shape[0] < 2 or np.linalg.norm(path[-1] - path[0]) < MIN_STEP_M:
         h = headings[0]  # a motion that would not move: nudge one tool width along the heading

@@ -2,7 +2,8 @@
 
 Reach clipping (the table and, past the gate plane, the opening), the touch-down clearing
 (the crossbar is lowered where it covers no particle), the sideways crossbar-end shift that
-keeps the crossbar clear of the walls on an unrefined path, and the region check. The stroke
+keeps the crossbar clear of the walls on an unrefined path (at its points and swept between
+them), and the region check. The stroke
 planner (``planner.stroke.plan``) applies them; executors never change a path.
 """
 
@@ -75,15 +76,75 @@ def keep_crossbar_clear(
     crossbar's end at the wall instead of through it. Points already clear stay put; a point
     no shift up to one tool length can clear stays put too (the MPC status says why)."""
     out = path.copy()
-    shifts = np.concatenate([[0.0], np.repeat(np.arange(1, 41) * tool_length_m / 40, 2)])
-    shifts[2::2] *= -1
     for i, (p, h) in enumerate(zip(path, headings, strict=True)):
-        n = np.array([-np.sin(h), np.cos(h)])
-        for s in shifts:
-            if crossbar_clearance(p + s * n, h, walls, tool_length_m) >= clearance_m:
-                out[i] = p + s * n
-                break
+        out[i] = _shifted_clear(p, float(h), walls, tool_length_m, clearance_m)
     return out
+
+
+def _shifted_clear(
+    p: np.ndarray, h: float, walls: np.ndarray, tool_length_m: float, clearance_m: float
+) -> np.ndarray:
+    """``p`` shifted along the crossbar by the least amount (1/40 tool length steps, up to
+    one tool length) that clears every wall by ``clearance_m``; ``p`` itself when none does."""
+    n = np.array([-np.sin(h), np.cos(h)])
+    for k in range(81):
+        s = 0.0 if k == 0 else (1 if k % 2 else -1) * ((k + 1) // 2) * tool_length_m / 40
+        if crossbar_clearance(p + s * n, h, walls, tool_length_m) >= clearance_m:
+            return p + s * n
+    return p
+
+
+SWEEP_STEP_M = 0.0025
+"""Sampling step along a segment of the swept-crossbar rule (the robot's guard samples 5 mm)."""
+SWEEP_SLACK_M = 0.001
+"""How much less than ``clearance_m`` a swept crossbar may come to a wall between points."""
+
+
+def keep_sweep_clear(
+    path: np.ndarray,
+    headings: np.ndarray,
+    walls: np.ndarray,
+    tool_length_m: float,
+    clearance_m: float,
+    passes: int = 4,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points (and their headings) inserted where the crossbar, swept straight from one path
+    point to the next, would come within ``clearance_m - SWEEP_SLACK_M`` of a wall.
+
+    The executors move the tool in a straight line between poses, with the heading switching
+    halfway (as the robot's safety guard checks it), so two points that are each clear can
+    still have the crossbar cut a wall's end between them (e.g. where the sideways shift of
+    :func:`keep_crossbar_clear` starts). Each offending sample, ``SWEEP_STEP_M`` apart, is
+    inserted shifted as that rule shifts a point; repeated up to ``passes`` times. Samples no
+    shift can clear are left out (the path keeps its points).
+
+    Returns:
+        (path (m', 2), headings (m',)), m' >= m.
+    """
+    path = np.asarray(path, dtype=float)
+    headings = np.asarray(headings, dtype=float)
+    if walls.shape[0] == 0 or path.shape[0] < 2:
+        return path, headings
+    limit = clearance_m - SWEEP_SLACK_M
+    for _ in range(passes):
+        pts, hs = [path[0]], [float(headings[0])]
+        for a, b, ha, hb in zip(path[:-1], path[1:], headings[:-1], headings[1:], strict=True):
+            k = max(1, int(np.ceil(np.linalg.norm(b - a) / SWEEP_STEP_M)))
+            for t in np.linspace(0.0, 1.0, k + 1)[1:-1]:
+                h = float(ha if t < 0.5 else hb)
+                p = a + t * (b - a)
+                if crossbar_clearance(p, h, walls, tool_length_m) >= limit:
+                    continue
+                q = _shifted_clear(p, h, walls, tool_length_m, clearance_m)
+                if q is not p:
+                    pts.append(q)
+                    hs.append(h)
+            pts.append(b)
+            hs.append(float(hb))
+        if len(pts) == path.shape[0]:
+            break
+        path, headings = np.array(pts), np.array(hs)
+    return path, headings
 
 
 def clear_touchdown(

@@ -15,7 +15,10 @@ from planner.stroke import plan_stroke
 from planner.stroke.rules import (
     clear_touchdown,
     clip_to_reach,
+    SWEEP_SLACK_M,
+    densify,
     keep_crossbar_clear,
+    keep_sweep_clear,
     path_headings,
 )
 from planner.workspace import default_workspace
@@ -51,6 +54,51 @@ def test_keep_crossbar_clear_moves_the_bar_off_the_walls(x, y, heading):
         assert abs(moved[0] * along[1] - moved[1] * along[0]) < 1e-12  # along the crossbar only
         if not np.array_equal(out, path):
             assert shapely_clearance(out[0], heading) >= 0.007 - 1e-9
+
+
+def swept_clearance(path, headings, step=0.0005):
+    """Least shapely clearance of the crossbar moved straight between consecutive points, the
+    heading switching halfway (as the executors and the robot's guard move it)."""
+    worst = np.inf
+    for i in range(path.shape[0] - 1):
+        a, b = path[i], path[i + 1]
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        for t in np.linspace(0, 1, n + 1):
+            h = headings[i] if t < 0.5 else headings[i + 1]
+            worst = min(worst, shapely_clearance(a + t * (b - a), h))
+    return worst
+
+
+@settings(max_examples=40, deadline=None)
+@given(x=st.floats(0.10, 0.17), y0=st.floats(0.12, 0.20), heading=st.floats(-2.2, -1.4))
+def test_the_swept_crossbar_stays_off_the_walls_between_points(x, y0, heading):
+    """A push sliding past a gate wall's end: each point shifted clear (keep_crossbar_clear)
+    can still have the bar cut the wall's end between two points; with keep_sweep_clear the
+    straight sweep between every pair of points keeps (clearance - slack)."""
+    path = densify(np.array([[x, y0], [x, -0.02]]), 0.01)
+    headings = np.full(path.shape[0], heading)
+    shifted = keep_crossbar_clear(path, headings, WS.walls, WS.tool_length_m, 0.007)
+    out, heads = keep_sweep_clear(shifted, headings, WS.walls, WS.tool_length_m, 0.007)
+    assert out.shape[0] >= path.shape[0] and heads.shape == (out.shape[0],)
+    points_clear = all(shapely_clearance(p, heading) >= 0.007 - 1e-9 for p in shifted)
+    if points_clear:
+        assert swept_clearance(out, heads) >= 0.007 - SWEEP_SLACK_M - 1e-6
+    for p in shifted:  # every original point is kept, in order
+        assert np.min(np.linalg.norm(out - p, axis=1)) < 1e-12
+
+
+def test_the_demo_push_that_cut_a_wall_end_is_swept_clear():
+    """Seed 0's 23rd action (the dry run's guard refused it: the crossbar's end cut the left
+    wall's end by 0.8 mm between two shifted points) now sweeps clear."""
+    shifted = np.array(  # the planned slide (table frame, m), as the dry run's report had it
+        [[0.1437, 0.1698], [0.1439, 0.1599], [0.1442, 0.1499], [0.1419, 0.1405],
+         [0.1422, 0.1306], [0.1424, 0.1206], [0.1426, 0.1107], [0.1428, 0.1007],
+         [0.1431, 0.0908], [0.1676, 0.0751], [0.1654, 0.0657], [0.1632, 0.0563]]
+    )  # fmt: skip
+    headings = np.full(shifted.shape[0], -1.8016)
+    assert swept_clearance(shifted, headings) < WS.wall_thickness_m / 2  # the defect
+    out, heads = keep_sweep_clear(shifted, headings, WS.walls, WS.tool_length_m, 0.007)
+    assert swept_clearance(out, heads) >= 0.007 - SWEEP_SLACK_M - 1e-6
 
 
 def test_touchdown_moves_back_until_the_crossbar_covers_no_particle():
