@@ -6,14 +6,15 @@ Frames: ``T_base_table`` takes table-frame points (spec) into an arm's base fram
 from ``planner.cell_layout.default_layout()`` when omitted, the mounts the twin builds, and
 checked against it when given, unless ``custom_mount = true``); rack poses
 are UR pose vectors ``[x, y, z, rx, ry, rz]`` in that arm's base frame (as taught on the
-pendant); the envelope is in the table frame.
+pendant; derived from the layout's rack point when omitted with the layout's mount); the
+envelope is in the table frame.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,7 @@ from clients.config_reader import (
     workspace_table,
 )
 from clients.errors import ConfigError
+from clients.poses import tool_path_to_tcp_poses
 from planner.cell_layout import ArmMount, CellLayout, default_layout
 from planner.workspace import PARTICLE_RANGE, Workspace
 
@@ -45,7 +47,7 @@ class ArmConfig:
     host: str
     model: str
     T_base_table: np.ndarray
-    rack_pose: tuple[float, ...]
+    rack_pose: tuple[float, ...]  # () until parse_config derives it from the layout
     rack_approach_m: float
     reach_min_m: float
     reach_max_m: float
@@ -268,6 +270,36 @@ def _base_transform(r: Reader, name: str, layout: CellLayout) -> np.ndarray:
     return T
 
 
+REACH_MAX_M = 0.70
+"""Default outer radius of an arm's reach annulus: the TCP's distance from joint 1's axis
+(a UR3's 0.50 m flange reach plus the 0.15 m tool, rounded up). With the layout's bases turned
+sideways 0.55 m above the table, table points at TCP heights 0.008-0.12 m lie 0.43-0.64 m from
+that axis; the IK check (``safety.ik_check``) is the exact test."""
+
+
+def _rack_pose(r: Reader) -> tuple[float, ...]:
+    """The taught rack pose, or ``()`` when omitted: derived from the layout (needs the mount's
+    rack point, so ``custom_mount = true`` requires it)."""
+    if r.raw("rack_pose", default=None) is None:
+        if r.boolean("custom_mount", default=False):
+            raise ConfigError(r.key("rack_pose"), "is required with custom_mount = true")
+        return ()
+    return r.vector("rack_pose", 6)
+
+
+def layout_rack_pose(
+    T_base_table: np.ndarray, mount: ArmMount, tool: ToolConfig
+) -> tuple[float, ...]:
+    """The rack pose (UR pose vector, base frame) of a layout mount: the TCP ``tool.height_m``
+    above the centre of the rack's top face (``mount.rack_xy``), pointing down, crossbar at
+    heading 0 (as the twin stands the tool in its rack)."""
+    x, y = mount.rack_xy
+    pose = tool_path_to_tcp_poses(
+        np.array([[x, y, 0.0]]), T_base_table, tool.height_m, tool.yaw_offset_rad
+    )[0]
+    return tuple(float(v) for v in pose)
+
+
 def _arm(r: Reader, name: str, layout: CellLayout) -> ArmConfig:
     model = r.choice("model", tuple(MODEL_RATE_HZ))
     arm = ArmConfig(
@@ -275,10 +307,10 @@ def _arm(r: Reader, name: str, layout: CellLayout) -> ArmConfig:
         host=r.string("host"),
         model=model,
         T_base_table=_base_transform(r, name, layout),
-        rack_pose=r.vector("rack_pose", 6),
+        rack_pose=_rack_pose(r),
         rack_approach_m=r.number("rack_approach_m", 0.0, 0.3, default=0.05),
         reach_min_m=r.number("reach_min_m", 0.0, 1.0, default=0.12),
-        reach_max_m=r.number("reach_max_m", 0.05, 1.5, default=0.50),
+        reach_max_m=r.number("reach_max_m", 0.05, 1.5, default=REACH_MAX_M),
     )
     if arm.reach_min_m >= arm.reach_max_m:
         raise ConfigError(r.key("reach_min_m"), "must be less than reach_max_m")
@@ -314,6 +346,13 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         yaw_offset_rad=t.number("yaw_offset_rad", -math.pi, math.pi, default=0.0),
     )
     t.done()
+    layout = default_layout()
+    arms = {
+        name: arm
+        if arm.rack_pose
+        else replace(arm, rack_pose=layout_rack_pose(arm.T_base_table, layout.mount(name), tool))
+        for name, arm in arms.items()
+    }
 
     s = root.table("safety")
     safety = SafetyConfig(

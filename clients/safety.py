@@ -189,11 +189,12 @@ class SafetyGuard:
                         )
 
     def rack_poses(self, arm: str) -> np.ndarray:
-        """The two taught rack poses (2, 6) of ``arm``: approach (above), then the rack itself."""
+        """The two taught rack poses (2, 6) of ``arm``: approach (``rack_approach_m`` above,
+        along the table's up axis: the base's z only for an upright base), then the rack."""
         a = self._cfg.arms[arm]
         rack = np.array(a.rack_pose)
         above = rack.copy()
-        above[2] += a.rack_approach_m
+        above[:3] += a.rack_approach_m * np.asarray(a.T_base_table)[:3, 2]
         return np.stack([above, rack])
 
     def check_rack(self, arm: str, poses_base: np.ndarray) -> None:

@@ -37,6 +37,49 @@ def example_dict() -> dict:
     return tomllib.loads(EXAMPLE.read_text())
 
 
+#: The custom mount the example documents in a comment (a cell built differently: bases
+#: standing upright on the table at (-0.08, +-0.38, 0)), for both arms.
+CUSTOM_MOUNTS = {
+    "left": {
+        "custom_mount": True,
+        "T_base_table": [
+            [0.0, -1.0, 0.0, 0.38],
+            [1.0, 0.0, 0.0, 0.08],
+            [0, 0, 1.0, 0],
+            [0, 0, 0, 1.0],
+        ],
+        "rack_pose": [0.10, -0.25, 0.05, 3.1416, 0.0, 0.0],
+        "reach_max_m": 0.50,
+    },
+    "right": {
+        "custom_mount": True,
+        "T_base_table": [
+            [0.0, 1.0, 0.0, 0.38],
+            [-1.0, 0.0, 0.0, -0.08],
+            [0, 0, 1.0, 0],
+            [0, 0, 0, 1.0],
+        ],
+        "rack_pose": [0.10, 0.25, 0.05, 3.1416, 0.0, 0.0],
+        "reach_max_m": 0.50,
+    },
+}
+
+
+def with_custom_mounts(data: dict) -> dict:
+    """The example config on the cell with custom (upright) mounts."""
+    d = copy.deepcopy(data)
+    for arm, keys in CUSTOM_MOUNTS.items():
+        d["arms"][arm].update(copy.deepcopy(keys))
+    return d
+
+
+@pytest.fixture
+def custom_dict(example_dict) -> dict:
+    """The example config with ``CUSTOM_MOUNTS``: tests whose hand-built poses and golden
+    files describe that cell."""
+    return with_custom_mounts(example_dict)
+
+
 def fast_config(data: dict) -> CellConfig:
     """The example config with short deadlines for tests."""
     d = copy.deepcopy(data)

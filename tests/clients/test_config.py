@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import tomllib
 
+import cv2
 import numpy as np
 import pytest
 
@@ -14,14 +15,38 @@ from sheepdog.cli import main
 
 
 def test_example_config_is_complete(example_dict):
+    from planner.cell_layout import default_layout
+
     cfg = parse_config(example_dict)
     assert set(cfg.arms) == {"left", "right"}
     assert cfg.arms["left"].rate_hz == 125.0  # CB-series UR3
     assert MODEL_RATE_HZ["UR3e"] == 500.0
     assert cfg.camera.source == "twin" and cfg.service.url == "in-process"
-    # the base of the left arm sits at table (-0.08, 0.38, 0): T maps it to the origin
-    T = cfg.arms["left"].T_base_table
-    np.testing.assert_allclose(T[:3, :3] @ [-0.08, 0.38, 0] + T[:3, 3], 0, atol=1e-12)
+    for arm in ("left", "right"):  # the mounts and racks are the layout's (the twin's)
+        mount = default_layout().mount(arm)
+        assert "T_base_table" not in example_dict["arms"][arm]
+        T = cfg.arms[arm].T_base_table
+        np.testing.assert_allclose(T[:3, :3] @ mount.base_xyz + T[:3, 3], 0, atol=1e-12)
+        # the rack pose: TCP tool.height_m above the rack point, tool z straight down
+        T_tb = np.linalg.inv(T)
+        rack = np.array(cfg.arms[arm].rack_pose)
+        np.testing.assert_allclose(
+            T_tb[:3, :3] @ rack[:3] + T_tb[:3, 3], [*mount.rack_xy, cfg.tool.height_m], atol=1e-12
+        )
+        tool_z = T_tb[:3, :3] @ cv2.Rodrigues(rack[3:])[0][:, 2]
+        np.testing.assert_allclose(tool_z, [0, 0, -1], atol=1e-9)
+
+
+def test_the_documented_custom_mount_is_the_tests_custom_mount(example_path):
+    """The custom mount the example documents in a comment parses as given (and is the one
+    ``conftest.CUSTOM_MOUNTS`` tests run on)."""
+    from tests.clients.conftest import CUSTOM_MOUNTS
+
+    text = example_path.read_text()
+    block = text[text.index("#   custom_mount") : text.index("[arms.right]")]
+    snippet = "\n".join(line.removeprefix("#   ") for line in block.splitlines() if line.strip())
+    left = tomllib.loads(snippet)
+    assert left == CUSTOM_MOUNTS["left"]
 
 
 def _set(d, dotted, value):
@@ -46,7 +71,7 @@ BAD = [
     ("arms.left.T_base_table", [[-1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),
     ("arms.left.rack_pose", [0.1, 0.2, 0.3]),
     ("arms.left.rack_pose", [0.1, 0.2, 0.3, 0, 0, float("nan")]),
-    ("arms.left.reach_min_m", 0.6),
+    ("arms.left.reach_min_m", 0.8),  # above reach_max_m
     ("arms.left.colour", "red"),
     ("tool.height_m", -0.01),
     ("tool.height_m", "low"),
@@ -196,9 +221,7 @@ def test_omitted_base_transform_comes_from_the_cell_layout(example_dict):
     from planner.cell_layout import default_layout
 
     d = copy.deepcopy(example_dict)
-    for arm in ("left", "right"):
-        del d["arms"][arm]["T_base_table"]
-        del d["arms"][arm]["custom_mount"]
+    assert "T_base_table" not in d["arms"]["left"]  # the example itself
     cfg = parse_config(d)
     for arm in ("left", "right"):
         mount = default_layout().mount(arm)
@@ -224,7 +247,6 @@ def _shifted_mount(dx: float, yaw: float) -> list[list[float]]:
 )
 def test_calibrated_base_transform_is_checked_against_the_layout(example_dict, dx, yaw, ok):
     d = copy.deepcopy(example_dict)
-    del d["arms"]["left"]["custom_mount"]
     d["arms"]["left"]["T_base_table"] = _shifted_mount(dx, yaw)
     if ok:
         T = parse_config(d).arms["left"].T_base_table
@@ -233,6 +255,9 @@ def test_calibrated_base_transform_is_checked_against_the_layout(example_dict, d
         with pytest.raises(ConfigError, match=r"arms\.left\.T_base_table.*cell_layout"):
             parse_config(d)
     d["arms"]["left"]["custom_mount"] = True  # a cell built differently: taken as given
+    with pytest.raises(ConfigError, match=r"arms\.left\.rack_pose.*required with custom_mount"):
+        parse_config(d)  # its rack is taught, not the layout's
+    d["arms"]["left"]["rack_pose"] = [0.1, -0.25, 0.05, 3.1416, 0.0, 0.0]
     np.testing.assert_allclose(parse_config(d).arms["left"].T_base_table, _shifted_mount(dx, yaw))
     del d["arms"]["left"]["T_base_table"]
     with pytest.raises(ConfigError, match="required with custom_mount"):

@@ -109,7 +109,8 @@ def test_protocol_is_satisfied(example_dict, make_config):
     assert isinstance(UrRtdeBackend(cfg, SafetyGuard(cfg), latch), RobotBackend)
 
 
-def test_arms_are_chosen_by_reach_and_the_tool_is_handed_over(example_dict, make_config):
+def test_arms_are_chosen_by_reach_and_the_tool_is_handed_over(custom_dict, make_config):
+    example_dict = custom_dict
     cfg = make_config(example_dict)
     ex, be, latch = make(cfg, Plans([straight(0.15), straight(0.12), straight(-0.15)]))
     report = ex.run(3)

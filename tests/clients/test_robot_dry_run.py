@@ -1,6 +1,7 @@
 """`sheepdog robot` runs the one loop: its dry run (the twin executing the TCP poses and times
 RTDE would get) gives the demo's action trace for the same scenario and mode, and on the
-example config the full task ends with every particle in the box and the tools released."""
+example config as shipped the full task ends with every particle in the box and the tools
+released."""
 
 from __future__ import annotations
 
@@ -13,36 +14,31 @@ from sheepdog.cli import main
 from twin.episode import EpisodeConfig
 from twin.rollout import EpisodeRunner
 
-ACTIONS = 9  # before the robot's reach check (cell.example.toml's mounts) hands a stroke over
-
-
-def _config(example_path, tmp_path, mode: str) -> str:
-    text = example_path.read_text()
-    text = text.replace('mode = "kinematic"', f'mode = "{mode}"')
-    path = tmp_path / "cell.toml"
-    path.write_text(text)
-    return str(path)
+AGREE = 25
+"""Actions over which the two runs must agree. On seed 0 they agree on every action up to the
+check after the 25th (a herd that ends with the tool down): the twin's check parks a tool left
+down on the table (``HerdingCell._lift_all``), the robot executor's check only observes, so
+the next frame differs (the kinematic tool stays beside the last candy) and so does the push
+planned from it. Both runs still end with every particle in the box and a release."""
 
 
 @pytest.mark.slow
-def test_the_robot_dry_run_gives_the_demo_action_trace(example_path, tmp_path):
+def test_the_example_dry_run_ends_in_the_box_with_the_demo_action_trace(example_path, tmp_path):
     report = tmp_path / "robot.json"
-    cfg = _config(example_path, tmp_path, "kinematic")
-    assert main(["robot", "--config", cfg, "--report", str(report), "--cycles", str(ACTIONS)]) == 0
+    assert main(["robot", "--config", str(example_path), "--report", str(report)]) == 0
     robot = json.loads(report.read_text())
     # the example's [twin]: seed 0, 74 particles, blob, kinematic
-    demo = (
-        EpisodeRunner(
-            EpisodeConfig(
-                seed=0, particles=74, layout="blob", mode="kinematic", max_actions=ACTIONS
-            )
-        )
-        .run()
-        .row
-    )
-    a, b = demo["action_trace"], robot["action_trace"]
+    demo = EpisodeRunner(EpisodeConfig(seed=0, particles=74, layout="blob", mode="kinematic")).run()
+    demo_row = demo.row
+    # the dry run on the example as shipped: the whole task, every particle in, a release
+    assert robot["live"] is False and robot["stopped"] is None
+    assert robot["stop_reason"] == "done" and robot["finished"] is not None
+    assert robot["particles_in_box"] == robot["particles_total"] == 74
+    assert robot["action_trace"][-1]["action"] == "release"
+    assert demo_row["stop_reason"] == "done" and demo_row["particles_in_box"] == 74
+    a, b = demo_row["action_trace"][:AGREE], robot["action_trace"][:AGREE]
     assert [(x["action"], x["arm"]) for x in a] == [(x["action"], x["arm"]) for x in b]
-    assert len(a) == ACTIONS and {x["action"] for x in a} >= {"grasp", "herd", "push"}
+    assert len(a) == AGREE and {x["action"] for x in a} >= {"grasp", "herd", "push", "check"}
     for x, y in zip(a, b, strict=True):
         assert ("stroke" in x) == ("stroke" in y)
         if "stroke" in x:
@@ -52,6 +48,5 @@ def test_the_robot_dry_run_gives_the_demo_action_trace(example_path, tmp_path):
             half_bar = 0.05  # a crossbar end moves by the yaw difference times 5 cm
             assert half_bar * np.abs(px[:, 3] - py[:, 3]).max() < 1e-3
             assert x["stroke"]["times"] == pytest.approx(y["stroke"]["times"], rel=0.01, abs=1e-3)
-    for key in ("particles_total", "on_table_trace", "in_box_trace", "cohesion_trace"):
-        assert robot[key] == demo[key]
-    assert robot["live"] is False and robot["stopped"] is None
+    for key in ("on_table_trace", "in_box_trace", "cohesion_trace"):
+        assert robot[key][: AGREE + 1] == demo_row[key][: AGREE + 1]

@@ -15,6 +15,12 @@ from clients.safety import SafetyGuard, StopLatch
 from clients.watchdog import Watchdog
 
 
+@pytest.fixture
+def example_dict(custom_dict):
+    """The guard's hand-built poses here describe the example's custom (upright) mounts."""
+    return custom_dict
+
+
 def pose_at(cfg, arm, x, y, z, tilt=0.0):
     T = cfg.arms[arm].T_base_table
     R_table_tool = np.diag([1.0, -1.0, -1.0])  # tool down, heading +x
@@ -140,6 +146,22 @@ def test_crossbar_must_clear_the_gate_walls(example_dict):
         g.check_poses("right", off)  # the bar's end reaches y = -0.09, into the lower wall
     over = np.vstack([pose_at(cfg, "right", x, -0.04, 0.06) for x in (0.15, 0.22)])
     g.check_poses("right", over)  # above the 0.04 m wall tops
+
+
+def test_layout_rack_approach_is_straight_up_the_table(example_path):
+    """With the layout's sideways bases the approach pose lies ``rack_approach_m`` above the
+    rack along the table's z (the base z axis is horizontal there)."""
+    import tomllib
+
+    d = tomllib.loads(example_path.read_text())
+    cfg = parse_config(d)
+    g = SafetyGuard(cfg)
+    for arm in ("left", "right"):
+        T_tb = np.linalg.inv(cfg.arms[arm].T_base_table)
+        above, rack = (T_tb[:3, :3] @ p[:3] + T_tb[:3, 3] for p in g.rack_poses(arm))
+        np.testing.assert_allclose(
+            above - rack, [0, 0, d["arms"][arm]["rack_approach_m"]], atol=1e-12
+        )
 
 
 def test_poses_beyond_the_arm_are_refused_by_ik(example_dict):

@@ -22,6 +22,12 @@ from clients.ur_rtde_backend import UrRtdeBackend
 LEFT, RIGHT = "192.0.2.11", "192.0.2.12"
 
 
+@pytest.fixture
+def example_dict(custom_dict):
+    """The hand-built poses here describe the example's custom (upright) mounts."""
+    return custom_dict
+
+
 def base_poses(cfg, arm: str, table_xyz: np.ndarray, heading: float = 0.0) -> np.ndarray:
     T = cfg.arms[arm].T_base_table
     out = []

@@ -32,14 +32,16 @@ def planned_script(cfg) -> str:
     return urscript(movel_path_list(with_transit(stroke, up), 0.05, 0.3, 0.005))
 
 
-def test_urscript_matches_golden(example_dict):
+def test_urscript_matches_golden(custom_dict):
+    example_dict = custom_dict
     script = planned_script(parse_config(example_dict))
     if os.environ.get("SHEEPDOG_REGEN_GOLDEN"):
         GOLDEN.write_text(script)
     assert script == GOLDEN.read_text()
 
 
-def test_urscript_targets_by_hand(example_dict):
+def test_urscript_targets_by_hand(custom_dict):
+    example_dict = custom_dict
     script = planned_script(parse_config(example_dict))
     moves = re.findall(r"movel\(p\[([^\]]+)\],a=([\d.e-]+),v=([\d.e-]+),r=([\d.e-]+)\)", script)
     assert len(moves) == 6  # down, 4 stroke waypoints, up
