@@ -86,19 +86,14 @@ class RobotBackend(Protocol):
     def status(self, arm: str) -> ArmStatus:
         """The arm's current safety state."""
 
-    def execute_path(
-        self, arm: str, poses_base: np.ndarray, speed_mps: float, accel_mps2: float
-    ) -> None:
-        """Move the TCP through ``poses_base`` (n, 6) as one blended linear path.
+    def execute_stroke(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> None:
+        """Follow a planned stroke: (k, 6) TCP poses with times (k,) seconds from its start,
+        approach, lower and lift included, linear between poses.
 
         The backend re-checks every pose with the safety guard before sending it, and stops
         the arm (and the other arm) on any fault, raising RobotFault, DeadlineExceeded or
         SafetyViolation.
         """
-
-    def execute_stroke(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> None:
-        """Follow a planned stroke: (k, 6) TCP poses with times (k,) seconds from its start,
-        approach, lower and lift included, linear between poses; checked like a path."""
 
     def move_rack(self, arm: str, grasp: bool) -> None:
         """Take the tool from (``grasp``) or return it to the arm's rack."""

@@ -6,9 +6,9 @@ reach, with the tool pointing down; speeds and accelerations must be within the 
 :class:`StopLatch` holds the stopped state after a fault; only an explicit operator reset
 clears it, and never while an arm still reports a protective stop or e-stop. Resuming after
 a stop: ``latch.wait_cleared()`` (the operator's reset, here or in another process over the
-same stop file), then ``Executor.run`` again: the backend reconnects the arms whose link or
-script was lost (``UrRtdeBackend.reconnect``, refused while tripped) and the first cycle
-starts from a fresh observation.
+same stop file), then the loop again in ``RobotExecutor.watching()``: the backend reconnects
+the arms whose link or script was lost (``UrRtdeBackend.reconnect``, refused while tripped)
+and the first step starts from a fresh observation.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ import numpy as np
 from clients.backend import ArmStatus
 from clients.config import CellConfig
 from clients.errors import RobotFault
-from clients.poses import tcp_poses_to_stroke, tcp_poses_to_tool_path
+from clients.poses import tcp_poses_to_stroke
 from clients.safety import SafetyGuard, StopLatch
 from clients.ur_motion import max_speed_mps
 
@@ -105,21 +105,6 @@ class TwinBackend:
             raise
         self.last_observation, self.last_info = obs, info
 
-    def execute_path(
-        self, arm: str, poses_base: np.ndarray, speed_mps: float, accel_mps2: float
-    ) -> None:
-        """Approve the poses, map them to a table-frame path and run it as a twin Push."""
-        from planner.tasks.actions import Push
-
-        self._latch.check()
-        self._guard.check_speed(speed_mps, accel_mps2)
-        self._guard.check_poses(arm, poses_base)
-        xyz, headings = tcp_poses_to_tool_path(
-            poses_base, self._cfg.arms[arm].T_base_table, self._cfg.tool.yaw_offset_rad
-        )
-        path = xyz[:, :2]
-        self._step(Push(arm, path, _travel_sense(path, headings)), f"{arm} path")
-
     def execute_stroke(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> None:
         """Approve a timed stroke (k, 6) base-frame TCP poses with times (k,) s, map it to
         table-frame tooltip poses and have the twin follow them at those times."""
@@ -201,15 +186,3 @@ class TwinBackend:
 
     def keepalive(self) -> None:
         pass
-
-
-def _travel_sense(path: np.ndarray, headings: np.ndarray) -> np.ndarray:
-    """Headings shifted by multiples of pi to point along the direction of travel.
-
-    A tool yaw and the yaw plus pi are the same crossbar (the arm may turn either way), but
-    the twin reads the heading as the direction of travel (``twin.motion``).
-    """
-    seg = np.diff(path, axis=0)
-    travel = np.arctan2(seg[:, 1], seg[:, 0])
-    travel = np.append(travel, travel[-1])
-    return headings - np.pi * np.round((headings - travel) / np.pi)

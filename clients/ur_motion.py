@@ -34,18 +34,6 @@ def expected_duration_s(poses: np.ndarray, speed_mps: float, accel_mps2: float) 
     return length / speed_mps + ramp + 0.1 * np.asarray(poses).shape[0]
 
 
-def drop_short_steps(poses: np.ndarray, min_step_m: float) -> np.ndarray:
-    """Remove waypoints closer than ``min_step_m`` to the previous kept one (keep the last)."""
-    p = np.asarray(poses, dtype=float)
-    keep = [0]
-    for i in range(1, p.shape[0]):
-        if np.linalg.norm(p[i, :3] - p[keep[-1], :3]) >= min_step_m:
-            keep.append(i)
-    if keep[-1] != p.shape[0] - 1:
-        keep[-1] = p.shape[0] - 1
-    return p[keep]
-
-
 def servo_samples(poses: np.ndarray, speed_mps: float, dt_s: float) -> np.ndarray:
     """Poses (m, 6) spaced ``speed * dt`` apart along the path, for servoL at rate 1/dt.
 

@@ -73,6 +73,22 @@ def with_custom_mounts(data: dict) -> dict:
     return d
 
 
+def tcp_path(cfg: CellConfig, states, arm: str = "left"):
+    """TCP poses (n, 6) in ``arm``'s base frame for a table path (n, 3) ``[x, y, heading]``
+    at working height, approved by the guard together with its lifted ends."""
+    import numpy as np
+
+    from clients.poses import tool_path_to_tcp_poses
+    from clients.safety import SafetyGuard
+
+    a, tool = cfg.arms[arm], cfg.tool
+    poses = tool_path_to_tcp_poses(states, a.T_base_table, tool.height_m, tool.yaw_offset_rad)
+    lifted = poses[[0, -1]].copy()
+    lifted[:, :3] += a.T_base_table[:3, 2] * tool.lift_m
+    SafetyGuard(cfg).check_poses(arm, np.concatenate([poses, lifted]))
+    return poses
+
+
 @pytest.fixture
 def custom_dict(example_dict) -> dict:
     """The example config with ``CUSTOM_MOUNTS``: tests whose hand-built poses and golden

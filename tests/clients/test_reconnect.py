@@ -15,10 +15,13 @@ import pytest
 
 from clients.camera import Frame
 from clients.errors import RobotFault, StoppedLatched
-from clients.executor import Executor
-from clients.planning import PlanResult
+from clients.robot_executor import RobotExecutor
 from clients.safety import SafetyGuard, StopLatch
 from clients.ur_rtde_backend import UrRtdeBackend
+from planner.loop.protocol import ExecutorStopped
+from planner.stroke.plan import assemble_stroke
+from planner.stroke.value import StrokeSettings
+from planner.tasks.actions import Grasp, Release
 
 LEFT, RIGHT = "192.0.2.11", "192.0.2.12"
 CONNECTS = {"connect_control", "connect_receive"}
@@ -38,16 +41,10 @@ class TimedCam:
         pass
 
 
-class LeftStrokes:
-    """Always the same herd stroke, reached by the left arm (y = +0.15 m)."""
-
-    def plan_image(self, image, H, start=None):
-        xs = np.linspace(-0.25, -0.05, 10)
-        states = np.column_stack([xs, np.full(10, 0.15), np.zeros(10)])
-        return PlanResult("herd", 0.5, states, "optimal", 0.1, ())
-
-    def plan_particles(self, centres, radius, start=None):
-        return self.plan_image(None, None)
+def left_stroke():
+    """A planned push by the left arm along +x at y = 0.10 m (approach, lower, slide, lift)."""
+    path = np.column_stack([np.linspace(-0.25, -0.05, 10), np.full(10, 0.10)])
+    return assemble_stroke("left", "push", path, np.zeros(10), StrokeSettings())
 
 
 def after(fake, t0, names, host=None):
@@ -60,40 +57,38 @@ def rig(example_dict, fake_cell, make_config):
     latch, guard = StopLatch(), SafetyGuard(cfg)
     be = UrRtdeBackend(cfg, guard, latch, fake_cell.control_factory, fake_cell.receive_factory)
     cam = TimedCam()
-    ex = Executor(cfg, be, cam, LeftStrokes(), guard, latch)
+    ex = RobotExecutor(cfg, be, cam, guard, latch)
     be.connect()
     yield ex, be, latch, cam
     be.close()
 
 
-def fault_on_second_move(robot, kind):
-    """Inject ``kind`` while the left arm runs its second moveL (the stroke after the rack)."""
-    orig, moves = robot.record, [0]
+def fault_mid_stroke(robot, kind):
+    """Inject ``kind`` while the left arm streams its stroke (at the fifth servoL)."""
+    orig, servos = robot.record, [0]
 
     def record(name, *args):
         orig(name, *args)
-        if name == "moveL":
-            moves[0] += 1
-            if moves[0] == 2:
+        if name == "servoL":
+            servos[0] += 1
+            if servos[0] == 5:
                 robot.fault_after_polls = (robot.polls + 2, kind)
 
     robot.record = record
     return lambda: setattr(robot, "record", orig)
 
 
-@pytest.mark.parametrize(
-    ("kind", "said"), [("protective", "protective"), ("estop", "emergency"), ("disconnect", "disc")]
-)
-def test_resume_needs_the_operators_reset_then_reconnects_and_observes_first(
-    rig, fake_cell, kind, said
-):
+@pytest.mark.parametrize("kind", ["protective", "estop", "disconnect"])
+def test_resume_needs_the_operators_reset_then_reconnects_and_observes_first(rig, fake_cell, kind):
     ex, be, latch, cam = rig
     left = fake_cell.robots[LEFT]
-    undo = fault_on_second_move(left, kind)
-    report = ex.run(3)
-    undo()
-    assert report.stopped and said in report.stopped and report.cycles == ()
-    assert ex.holding == "left"
+    with ex.watching():
+        ex.execute(Grasp("left"))
+        undo = fault_mid_stroke(left, kind)
+        with pytest.raises(ExecutorStopped):
+            ex.execute(left_stroke())
+        undo()
+    assert latch.tripped and ex.holding["left"]
     assert not be.arms_clear()  # the stop shows on the arm, or it cannot be read at all
     if kind == "disconnect":
         left.restore_network()
@@ -104,8 +99,8 @@ def test_resume_needs_the_operators_reset_then_reconnects_and_observes_first(
     # cleared on the arm but not by the operator: nothing connects, nothing moves
     t_wait = time.monotonic()
     reads = len(cam.reads)
-    again = ex.run(1)
-    assert again.stopped == report.stopped and again.cycles == ()
+    with pytest.raises(StoppedLatched), ex.watching():
+        ex.observe()
     with pytest.raises(StoppedLatched):
         be.reconnect()
     assert after(fake_cell, t_wait, CONNECTS | fake_cell.MOTION_COMMANDS) == []
@@ -116,14 +111,17 @@ def test_resume_needs_the_operators_reset_then_reconnects_and_observes_first(
     assert after(fake_cell, t_wait, {"connect_control"}) == []
     latch.reset("ada", acknowledge=True, arms_clear=be.arms_clear())
     t_reset = time.monotonic()
-    resumed = ex.run(1)
-    assert resumed.stopped is None and len(resumed.cycles) == 1
+    with ex.watching():  # what `sheepdog robot` runs the loop in
+        ex.observe()
+        ex.execute(left_stroke())  # the tool is still on the left arm: no grasp
+        ex.execute(Release("left"))
+    assert not latch.tripped and not ex.holding["left"]
     reconnects = after(fake_cell, t_reset, {"connect_control"})
     assert [e[1] for e in reconnects] == [LEFT]  # only the arm that lost its script or link
     set_tcp = after(fake_cell, t_reset, {"setTcp"}, LEFT)
-    strokes = after(fake_cell, t_reset, {"moveL"}, LEFT)
-    # the tool was still on the left arm: no grasp, the stroke, then the tool back at the end
-    assert len(strokes) == 2 and ex.holding is None
+    strokes = after(fake_cell, t_reset, {"servoL"}, LEFT)
+    racks = after(fake_cell, t_reset, {"moveL"}, LEFT)
+    assert strokes and len(racks) == 1
     # a fresh observation, taken after the reconnect and before the stroke
     fresh = [t for t in cam.reads if t > t_reset]
     assert fresh and set_tcp[0][0] < fresh[0] < strokes[0][0]
@@ -176,32 +174,3 @@ def test_a_stop_whose_file_was_never_written_waits_for_a_reset_here(tmp_path):
     latch.trip("protective stop")
     assert latch.tripped
     assert latch.wait_cleared(timeout_s=0.1, poll_s=0.01) is False
-
-
-def test_the_one_loops_robot_executor_resumes_only_after_the_reset(
-    example_dict, fake_cell, make_config
-):
-    """``RobotExecutor.watching()`` (what ``sheepdog robot`` runs the loop in) reconnects the
-    stopped arm only after the operator's reset; its first observation is taken after that."""
-    from clients.robot_executor import RobotExecutor
-
-    cfg = make_config(example_dict)
-    latch, guard = StopLatch(), SafetyGuard(cfg)
-    be = UrRtdeBackend(cfg, guard, latch, fake_cell.control_factory, fake_cell.receive_factory)
-    cam = TimedCam()
-    left = fake_cell.robots[LEFT]
-    with be:
-        ex = RobotExecutor(cfg, be, cam, guard, latch)
-        left.inject("protective")
-        latch.trip("left arm protective-stopped")
-        left.clear()
-        t0 = time.monotonic()
-        with pytest.raises(StoppedLatched), ex.watching():
-            ex.observe()
-        assert after(fake_cell, t0, CONNECTS) == [] and cam.reads == []
-        latch.reset("ada", acknowledge=True, arms_clear=be.arms_clear())
-        with ex.watching():
-            ex.observe()
-        (reconnect,) = after(fake_cell, t0, {"connect_control"})
-        assert reconnect[1] == LEFT and cam.reads[0] > reconnect[0]
-        assert be.status("left").ok and not latch.tripped

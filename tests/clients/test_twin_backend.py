@@ -20,6 +20,9 @@ def poses(cfg, arm, table_xy, z=0.008):
     return np.array(out)
 
 
+TIMES = np.array([0.0, 3.0])  # seconds: well under the speed limit
+
+
 @pytest.fixture
 def twin(example_dict):
     cfg = parse_config(example_dict)
@@ -33,7 +36,7 @@ def test_twin_refusal_is_a_fault_and_latches(twin):
     be.move_rack("left", grasp=True)
     # inside our envelope (y up to 0.29) but off the twin's table (y up to 0.28)
     with pytest.raises(RobotFault, match="twin refused"):
-        be.execute_path("left", poses(cfg, "left", [(-0.25, 0.2), (-0.25, 0.285)]), 0.05, 0.3)
+        be.execute_stroke("left", poses(cfg, "left", [(-0.25, 0.2), (-0.25, 0.285)]), TIMES)
     assert latch.tripped and be.stops
     with pytest.raises(StoppedLatched):
         be.move_rack("left", grasp=False)
@@ -43,7 +46,7 @@ def test_guard_applies_to_the_twin_too(twin):
     cfg, be, latch = twin
     be.move_rack("left", grasp=True)
     with pytest.raises(SafetyViolation):
-        be.execute_path("left", poses(cfg, "left", [(-0.1, 0.1), (-0.1, 0.1)], z=0.2), 0.05, 0.3)
+        be.execute_stroke("left", poses(cfg, "left", [(-0.1, 0.1), (-0.1, 0.1)], z=0.2), TIMES)
 
 
 def test_injected_arm_fault(twin):

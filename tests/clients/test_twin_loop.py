@@ -1,9 +1,9 @@
-"""The whole loop against the twin backend (kinematic mode, 74 particles, a couple of cycles).
+"""The robot executor against the twin backend (kinematic mode, 74 particles).
 
-The first test plans with a test double reading the twin's true state, so it checks the
-chain camera -> executor -> TCP poses (base frames) -> twin independently of the service:
-the twin must receive exactly the planned table-frame path. The second runs the real
-command, with the planning service in-process, as ``sheepdog robot`` does.
+The first test hands ``RobotExecutor`` a stroke planned through the pile toward the gate, so it
+checks the chain executor -> TCP poses (base frames) -> twin: the twin must receive exactly the
+planned table-frame stroke at its times. The second runs the real command, the one loop, as
+``sheepdog robot`` does.
 """
 
 from __future__ import annotations
@@ -15,39 +15,28 @@ import pytest
 
 from clients.camera import open_camera
 from clients.config import parse_config
-from clients.executor import Executor
-from clients.planning import PlanResult
+from clients.robot_executor import RobotExecutor
 from clients.safety import SafetyGuard, StopLatch
 from clients.twin_backend import TwinBackend
+from planner.stroke.plan import assemble_stroke
+from planner.stroke.value import Stroke
+from planner.tasks.actions import Grasp, Release
 from sheepdog.cli import main
 
 
-class TowardGate:
-    """Plans a short straight stroke through the pile's centroid toward the gate."""
-
-    def __init__(self, backend):
-        self.backend = backend
-        self.planned = []
-        self.images = 0
-
-    def plan_image(self, image, H, start=None):
-        assert image.shape == (480, 640, 3) and H.shape == (3, 3)
-        self.images += 1
-        obs = self.backend.last_observation
-        pts = obs.particles[obs.on_table][:, :2]
-        c = pts.mean(axis=0)
-        gate = np.array([0.20, 0.0])
-        d = (gate - c) / np.linalg.norm(gate - c)
-        xy = np.linspace(c - 0.09 * d, c + 0.03 * d, 13)
-        states = np.column_stack([xy, np.full(13, np.arctan2(d[1], d[0]))])
-        self.planned.append(states)
-        return PlanResult("herd", 0.5, states, "optimal", 0.1, ())
-
-    def plan_particles(self, centres, radius, start=None):
-        raise AssertionError("scene = image in the example config")
+def toward_gate(backend, arm: str) -> Stroke:
+    """A push through the pile's centroid toward the gate (true state), planned as the loop
+    plans a stroke (approach, lower, slide, lift)."""
+    obs = backend.last_observation
+    c = obs.particles[obs.on_table][:, :2].mean(axis=0)
+    gate = np.array([0.20, 0.0])
+    d = (gate - c) / np.linalg.norm(gate - c)
+    path = np.linspace(c - 0.09 * d, c + 0.03 * d, 13)
+    heading = np.full(13, np.arctan2(d[1], d[0]))
+    return assemble_stroke(arm, "push", path, heading, backend.cell.config.motion)
 
 
-def test_loop_against_the_twin(example_dict):
+def test_robot_executor_against_the_twin(example_dict):
     cfg = parse_config(example_dict)
     latch = StopLatch()
     guard = SafetyGuard(cfg)
@@ -61,25 +50,29 @@ def test_loop_against_the_twin(example_dict):
 
         be.cell.step = spy
         start = be.last_observation.particles.copy()
-        planner = TowardGate(be)
         camera = open_camera(cfg.camera, be.cell)
-        report = Executor(cfg, be, camera, planner, guard, latch).run(2)
+        ex = RobotExecutor(cfg, be, camera, guard, latch, settings=be.cell.config.motion)
+        obs = ex.observe()
+        assert obs.image.shape == (480, 640, 3) and obs.H_table_pixel.shape == (3, 3)
+        ex.execute(Grasp("left"))
+        planned = [toward_gate(be, "left"), None]
+        ex.execute(planned[0])
+        planned[1] = toward_gate(be, "left")
+        ex.execute(planned[1])
+        ex.execute(Release("left"))
         end = be.last_observation.particles
-    assert report.stopped is None and report.finished == "cycles" and not report.live
-    assert planner.images == 2
-    names = [a.name for a in sent]
-    assert names == ["grasp", "push", "push", "release"]
-    for action, states in zip([a for a in sent if a.name == "push"], planner.planned, strict=True):
-        # what reached the twin is the planned path, after two rigid transforms and back
-        np.testing.assert_allclose(action.path, states[:, :2], atol=1e-9)
-        np.testing.assert_allclose(action.headings, states[:, 2], atol=1e-9)
+    assert not latch.tripped
+    assert [a.name for a in sent] == ["grasp", "herd", "herd", "release"]
+    for action, stroke in zip([a for a in sent if isinstance(a, Stroke)], planned, strict=True):
+        # what reached the twin is the planned stroke, after two rigid transforms and back
+        np.testing.assert_allclose(action.poses, stroke.poses, atol=1e-9)
+        np.testing.assert_array_equal(action.times, stroke.times)
     moved = np.linalg.norm(end[:, :2] - start[:, :2], axis=1)
     assert moved.max() > 0.005  # the strokes pushed particles
 
 
 @pytest.mark.slow
-def test_cli_dry_run_with_the_in_process_service(example_path, tmp_path, capsys):
-    pytest.importorskip("planner.pipeline")
+def test_cli_dry_run_two_actions(example_path, tmp_path, capsys):
     out = tmp_path / "report.json"
     code = main(["robot", "--config", str(example_path), "--cycles", "2", "--report", str(out)])
     captured = capsys.readouterr()

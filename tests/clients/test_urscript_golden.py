@@ -15,9 +15,8 @@ import numpy as np
 import pytest
 
 from clients.config import parse_config
-from clients.executor import Executor
-from clients.safety import SafetyGuard, StopLatch
 from clients.ur_motion import movel_path_list, urscript, with_transit
+from tests.clients.conftest import tcp_path
 
 pytest.importorskip("rtde_control")
 
@@ -26,8 +25,7 @@ GOLDEN = Path(__file__).parent / "golden" / "left_stroke.urscript"
 
 def planned_script(cfg) -> str:
     states = np.column_stack([np.linspace(-0.20, -0.05, 4), np.full(4, 0.12), np.zeros(4)])
-    ex = Executor(cfg, None, None, None, SafetyGuard(cfg), StopLatch())  # type: ignore[arg-type]
-    stroke = ex.stroke_for("left", states)
+    stroke = tcp_path(cfg, states)
     up = cfg.arms["left"].T_base_table[:3, 2] * cfg.tool.lift_m
     return urscript(movel_path_list(with_transit(stroke, up), 0.05, 0.3, 0.005))
 

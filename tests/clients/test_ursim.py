@@ -18,6 +18,9 @@ import time
 import numpy as np
 import pytest
 
+from clients.safety import SafetyGuard, StopLatch
+from tests.clients.conftest import tcp_path
+
 HOST = os.environ.get("SHEEPDOG_URSIM_HOST", "")
 pytestmark = [
     pytest.mark.slow,
@@ -44,10 +47,11 @@ def ursim_ready():
 
 
 @pytest.fixture
-def one_arm_config(example_dict):
+def one_arm_config(custom_dict):
+    """One arm of the example's custom (upright) mount: the ready pose below is for it."""
     from clients.config import parse_config
 
-    d = copy.deepcopy(example_dict)
+    d = copy.deepcopy(custom_dict)
     d["arms"] = {"left": dict(d["arms"]["left"], host=HOST)}
     d["safety"].update(connect_timeout_s=30.0, motion_timeout_min_s=20.0)
     return parse_config(d)
@@ -65,18 +69,13 @@ def _ready_pose(cfg, backend):
 
 
 def _stroke(cfg):
-    from clients.executor import Executor
-    from clients.safety import SafetyGuard, StopLatch
-
     states = np.column_stack([np.linspace(-0.20, -0.05, 5), np.full(5, 0.12), np.zeros(5)])
-    ex = Executor(cfg, None, None, None, SafetyGuard(cfg), StopLatch())  # type: ignore[arg-type]
-    return ex.stroke_for("left", states)
+    return tcp_path(cfg, states)
 
 
 def test_stroke_reaches_its_target(ursim_ready, one_arm_config):
     import rtde_receive
 
-    from clients.safety import SafetyGuard, StopLatch
     from clients.ur_rtde_backend import UrRtdeBackend
 
     cfg = one_arm_config
@@ -97,7 +96,6 @@ def test_program_stopped_mid_path_is_seen_and_latched(ursim_ready, one_arm_confi
     import threading
 
     from clients.errors import RobotFault, StoppedLatched
-    from clients.safety import SafetyGuard, StopLatch
     from clients.ur_rtde_backend import UrRtdeBackend
 
     cfg = one_arm_config
