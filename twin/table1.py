@@ -32,7 +32,9 @@ import numpy as np
 
 from planner.cohesion import Cohesion, cohesion_from_polygon
 from planner.geometry import signed_area
+from twin.batch.aggregate import METRICS as BATCH_METRICS
 from twin.batch.aggregate import summarize, summarize_proportion
+from twin.report_row import ReportRow
 
 STRATEGIES = ("herd", "direct", "mpc-direct", "landmark", "strombom")
 PAPER = {  # Table I of the paper: (density, regularity, cohesiveness)
@@ -53,7 +55,7 @@ PAPER_COLUMN = {"herd": "Ours", "mpc-direct": "MPC", "landmark": "Landmark"}
 TERMS = ("density", "regularity", "cohesiveness")
 SWEEPS = {"harmonics": (3, 5, 8, 12), "farthest_points": (3, 5, 7)}
 
-Row = Mapping[str, Any]
+Row = Mapping[str, Any] | ReportRow
 
 
 DEVELOPMENT_SEEDS = (0, 50)
@@ -82,37 +84,22 @@ def regular_shapes(density: float = 0.5, samples: int = 256) -> dict[str, Cohesi
     return {k: cohesion_from_polygon(p, density * abs(signed_area(p))) for k, p in shapes.items()}
 
 
-def _get(row: Row, path: str) -> float | None:
-    v: Any = row
-    for part in path.split("."):
-        v = v.get(part) if isinstance(v, Mapping) else None
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        return None
-    return float(v)
-
-
-METRICS: dict[str, Callable[[Row], float | None]] = {
-    "density": lambda r: _get(r, "cohesion.density_mean"),
-    "regularity": lambda r: _get(r, "cohesion.regularity_mean"),
-    "cohesiveness": lambda r: _get(r, "cohesion.mean"),
-    "particles_in_box": lambda r: _get(r, "particles_in_box"),
-    "delivered_fraction": lambda r: (
-        r["particles_in_box"] / r["particles_total"] if r.get("particles_total") else None
-    ),
-    "clusters_max": lambda r: _get(r, "clusters_max"),
-    "actions": lambda r: _get(r, "actions"),
-    "sim_time_s": lambda r: _get(r, "sim_time_s"),
-    "wall_time_s": lambda r: _get(r, "wall_time_s"),
-}
+METRICS: dict[str, Callable[[ReportRow], float | None]] = {
+    name: BATCH_METRICS[name]
+    for name in ("density", "regularity", "cohesiveness", "particles_in_box",
+                 "delivered_fraction", "clusters_max", "actions", "sim_time_s", "wall_time_s")
+}  # fmt: skip
+"""Table I's metrics: the batch aggregates' extractors (one definition of each)."""
 
 
 def strategy_stats(rows: Sequence[Row]) -> dict[str, dict[str, Any]]:
     """``{strategy: {"episodes", "success": stats, metric: stats}}`` (aggregate's summaries)."""
     out: dict[str, dict[str, Any]] = {}
-    for name in dict.fromkeys(str(r.get("strategy")) for r in rows):
-        mine = [r for r in rows if str(r.get("strategy")) == name]
+    typed = [ReportRow.of(r) for r in rows]
+    for name in dict.fromkeys(r.strategy for r in typed):
+        mine = [r for r in typed if r.strategy == name]
         s: dict[str, Any] = {"episodes": len(mine)}
-        s["success"] = summarize_proportion(bool(r.get("success")) for r in mine)
+        s["success"] = summarize_proportion(r.success for r in mine)
         for key, fn in METRICS.items():
             s[key] = summarize(v for v in map(fn, mine) if v is not None)
         out[name] = s
@@ -229,22 +216,27 @@ def write_outcomes_csv(stats: Mapping[str, Mapping[str, Any]], path: Path) -> Pa
     return path
 
 
-def _trace(row: Row, key: str) -> np.ndarray:
-    vals = row.get(key) or []
-    return np.array([np.nan if v is None else float(v) for v in vals], dtype=float)
+def _trace(values: Sequence[float | None]) -> np.ndarray:
+    return np.array([np.nan if v is None else float(v) for v in values], dtype=float)
 
 
-TRACES = (("density_trace", "density"), ("regularity_trace", "regularity"),
-          ("cohesion_trace", "cohesiveness"))  # fmt: skip
+TRACES: tuple[tuple[Callable[[ReportRow], Sequence[float | None]], str], ...] = (
+    (lambda r: r.density_trace, "density"),
+    (lambda r: r.regularity_trace, "regularity"),
+    (lambda r: r.cohesion_trace, "cohesiveness"),
+)
+"""(a row's trace, its title) of Fig. 6's panels."""
 
 
-def mean_traces(rows: Sequence[Row], key: str, points: int = 21) -> np.ndarray:
-    """The traces of ``key`` resampled to ``points`` steps of episode progress [0, 1] and
+def mean_traces(
+    rows: Sequence[Row], trace: Callable[[ReportRow], Sequence[float | None]], points: int = 21
+) -> np.ndarray:
+    """The rows' ``trace`` resampled to ``points`` steps of episode progress [0, 1] and
     averaged over episodes (NaN where no episode has a value); (points,)."""
     grid = np.linspace(0.0, 1.0, points)
     stack = []
-    for r in rows:
-        t = _trace(r, key)
+    for r in map(ReportRow.of, rows):
+        t = _trace(trace(r))
         ok = np.isfinite(t)
         if ok.sum() < 1:
             continue
@@ -268,15 +260,16 @@ def evolution_figure(rows: Sequence[Row], path: Path, averaged: bool) -> Path:
     """The paper's Fig. 6: density, regularity and cohesiveness over the episode, one line
     per strategy; for the lowest seed (x: observation) or averaged over seeds (x: progress)."""
     fig, axes = _figure(3)
-    for name in dict.fromkeys(str(r.get("strategy")) for r in rows):
-        mine = [r for r in rows if str(r.get("strategy")) == name]
-        for ax, (key, title) in zip(axes[0], TRACES, strict=True):
+    typed = [ReportRow.of(r) for r in rows]
+    for name in dict.fromkeys(r.strategy for r in typed):
+        mine = [r for r in typed if r.strategy == name]
+        for ax, (trace, title) in zip(axes[0], TRACES, strict=True):
             if averaged:
-                y = mean_traces(mine, key)
+                y = mean_traces(mine, trace)
                 ax.plot(np.linspace(0, 1, y.size), y, marker=".", label=f"{name} ({len(mine)})")
             else:
-                first = min(mine, key=lambda r: int(r.get("seed", 0)))
-                ax.plot(_trace(first, key), marker=".", label=f"{name} seed {first.get('seed')}")
+                first = min(mine, key=lambda r: r.seed or 0)
+                ax.plot(_trace(trace(first)), marker=".", label=f"{name} seed {first.seed}")
             ax.set_title(title)
             ax.set_ylim(0, 1.05)
             ax.set_xlabel("episode progress" if averaged else "observation")
@@ -291,11 +284,12 @@ def evolution_figure(rows: Sequence[Row], path: Path, averaged: bool) -> Path:
 def sweep_figure(rows: Sequence[Row], path: Path) -> Path:
     """Success rate and cohesiveness of ``herd`` against harmonics N and farthest points k."""
     fig, axes = _figure(2, 2, (9, 6))
+    typed = [ReportRow.of(r) for r in rows]
     for j, (key, values) in enumerate(SWEEPS.items()):
         succ, coh = [], []
         for v in values:
-            mine = [r for r in rows if _param(r, key) == v]
-            succ.append(summarize_proportion(bool(r.get("success")) for r in mine))
+            mine = [r for r in typed if r.param(key) == v]  # None: a row of the other sweep
+            succ.append(summarize_proportion(r.success for r in mine))
             coh.append(summarize(c for c in map(METRICS["cohesiveness"], mine) if c is not None))
         for i, (series, label) in enumerate(((succ, "success rate"), (coh, "cohesiveness"))):
             ax = axes[i][j]
@@ -317,11 +311,6 @@ def sweep_figure(rows: Sequence[Row], path: Path) -> Path:
 
 def _nn(series: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     return [s for s in series if s["mean"] is not None]
-
-
-def _param(row: Row, key: str) -> Any:
-    """The swept value of ``key`` in a sweep row (None for rows of the other sweep)."""
-    return (row.get("params") or {}).get(key)
 
 
 def generate(rows: Sequence[Row], sweep_rows: Sequence[Row], out_dir: str | Path) -> dict:
@@ -348,7 +337,11 @@ def generate(rows: Sequence[Row], sweep_rows: Sequence[Row], out_dir: str | Path
         paths["evolution_mean"] = evolution_figure(rows, out / "cohesion_evolution_mean.png", True)
     if sweep_rows:
         paths["sweep"] = sweep_figure(sweep_rows, out / "sweep.png")
-    data = {"episodes": list(rows), "sweep": list(sweep_rows), "stats": stats}
+    data = {
+        "episodes": [dict(ReportRow.of(r).fields) for r in rows],
+        "sweep": [dict(ReportRow.of(r).fields) for r in sweep_rows],
+        "stats": stats,
+    }
     paths["episodes"] = out / "episodes.json"
     paths["episodes"].write_text(json.dumps(data, indent=1, default=_jsonable))
     return paths

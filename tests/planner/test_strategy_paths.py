@@ -13,9 +13,9 @@ from planner.strategies.base import StrategyContext
 from planner.strategies.paths import sweep_to_gate
 from planner.stroke import plan_stroke
 from planner.stroke.rules import (
+    SWEEP_SLACK_M,
     clear_touchdown,
     clip_to_reach,
-    SWEEP_SLACK_M,
     densify,
     keep_crossbar_clear,
     keep_sweep_clear,

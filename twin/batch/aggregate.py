@@ -13,6 +13,8 @@ import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
+from twin.report_row import ReportRow
+
 _Z975 = 1.959963984540054
 _T975 = (
     12.706,
@@ -108,45 +110,28 @@ def summarize_proportion(successes: Iterable[bool]) -> dict[str, Any]:
     return out
 
 
-def _get(row: Mapping[str, Any], *paths: str) -> float | None:
-    """First numeric value found at one of the dotted ``paths`` (None if none)."""
-    for path in paths:
-        v: Any = row
-        for part in path.split("."):
-            v = v.get(part) if isinstance(v, Mapping) else None
-        if isinstance(v, bool):
-            return float(v)
-        if isinstance(v, int | float) and math.isfinite(v):
-            return float(v)
-    return None
-
-
-def _delivered(row: Mapping[str, Any]) -> float | None:
-    n, k = _get(row, "particles_total"), _get(row, "particles_in_box")
-    return k / n if n and k is not None else None
-
-
-METRICS: dict[str, Callable[[Mapping[str, Any]], float | None]] = {
-    "particles_in_box": lambda r: _get(r, "particles_in_box"),
-    "particles_total": lambda r: _get(r, "particles_total"),
-    "delivered_fraction": _delivered,
-    "actions": lambda r: _get(r, "actions"),
-    "sim_time_s": lambda r: _get(r, "sim_time_s"),
-    "wall_time_s": lambda r: _get(r, "wall_time_s"),
-    "density": lambda r: _get(
-        r, "cohesion.density_mean", "density.mean", "density_mean", "density"
-    ),
-    "regularity": lambda r: _get(
-        r, "cohesion.regularity_mean", "regularity.mean", "regularity_mean", "regularity"
-    ),
-    "cohesiveness": lambda r: _get(r, "cohesion.mean"),
-    "cohesion_initial": lambda r: _get(r, "cohesion.initial"),
-    "cohesion_final": lambda r: _get(r, "cohesion.final"),
-    "cohesion_min": lambda r: _get(r, "cohesion.min"),
-    "cohesion_peak": lambda r: _get(r, "cohesion.peak"),
-    "clusters_max": lambda r: _get(r, "clusters_max"),
+METRICS: dict[str, Callable[[ReportRow], float | None]] = {
+    "particles_in_box": lambda r: _f(r.particles_in_box),
+    "particles_total": lambda r: _f(r.particles_total),
+    "delivered_fraction": lambda r: r.delivered_fraction,
+    "actions": lambda r: _f(r.actions),
+    "sim_time_s": lambda r: r.sim_time_s,
+    "wall_time_s": lambda r: r.wall_time_s,
+    "density": lambda r: r.cohesion.density_mean,
+    "regularity": lambda r: r.cohesion.regularity_mean,
+    "cohesiveness": lambda r: r.cohesion.mean,
+    "cohesion_initial": lambda r: r.cohesion.initial,
+    "cohesion_final": lambda r: r.cohesion.final,
+    "cohesion_min": lambda r: r.cohesion.min,
+    "cohesion_peak": lambda r: r.cohesion.peak,
+    "clusters_max": lambda r: _f(r.clusters_max),
 }
-"""Metric name -> extractor from an episode row (spec report.json fields)."""
+"""Metric name -> its value in an episode row (``twin.report_row.ReportRow``), None when the
+row has none."""
+
+
+def _f(v: int | None) -> float | None:
+    return None if v is None else float(v)
 
 
 def group_label(strategy: str, params: Mapping[str, Any], single_set: bool) -> str:
@@ -157,14 +142,15 @@ def group_label(strategy: str, params: Mapping[str, Any], single_set: bool) -> s
 
 
 def aggregate(
-    episodes: Sequence[Mapping[str, Any]],
+    episodes: Sequence[Mapping[str, Any] | ReportRow],
     failures: Sequence[Mapping[str, Any]] = (),
     single_set: bool = True,
 ) -> dict[str, dict[str, Any]]:
     """Aggregates per strategy (and parameter set).
 
     Args:
-        episodes: finished rows (each with ``strategy`` and ``params``).
+        episodes: finished rows (each with ``strategy`` and ``params``), read as
+            :class:`~twin.report_row.ReportRow`.
         failures: failed tasks (each with ``strategy`` and ``params``), counted per group.
         single_set: the job has one parameter set, so groups are keyed by strategy only.
 
@@ -172,22 +158,25 @@ def aggregate(
         ``{label: {"strategy", "params", "episodes", "failed", "success_rate": stats,
         metric: stats, ...}}`` with ``stats`` from :func:`summarize`, in first-seen order.
     """
-    groups: dict[str, list[Mapping[str, Any]]] = {}
+    groups: dict[str, list[ReportRow]] = {}
     meta: dict[str, dict[str, Any]] = {}
-    for item, is_failure in [(e, False) for e in episodes] + [(f, True) for f in failures]:
-        params = dict(item.get("params") or {})
-        label = group_label(str(item.get("strategy")), params, single_set)
-        meta.setdefault(label, {"strategy": item.get("strategy"), "params": params, "failed": 0})
+
+    def group(strategy: Any, params: dict[str, Any]) -> str:
+        label = group_label(str(strategy), params, single_set)
+        meta.setdefault(label, {"strategy": strategy, "params": params, "failed": 0})
         groups.setdefault(label, [])
-        if is_failure:
-            meta[label]["failed"] += 1
-        else:
-            groups[label].append(item)
+        return label
+
+    rows = [ReportRow.of(e) for e in episodes]
+    for row in rows:
+        groups[group(row.strategy, dict(row.params))].append(row)
+    for f in failures:  # failed tasks: not rows, just their strategy and parameter set
+        meta[group(f.get("strategy"), dict(f.get("params") or {}))]["failed"] += 1
     out: dict[str, dict[str, Any]] = {}
-    for label, rows in groups.items():
-        agg: dict[str, Any] = dict(meta[label], episodes=len(rows))
-        agg["success_rate"] = summarize_proportion(bool(r.get("success")) for r in rows)
+    for label, mine in groups.items():
+        agg: dict[str, Any] = dict(meta[label], episodes=len(mine))
+        agg["success_rate"] = summarize_proportion(r.success for r in mine)
         for name, fn in METRICS.items():
-            agg[name] = summarize(v for v in (fn(r) for r in rows) if v is not None)
+            agg[name] = summarize(v for v in (fn(r) for r in mine) if v is not None)
         out[label] = agg
     return out

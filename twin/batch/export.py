@@ -8,6 +8,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from twin.report_row import ReportRow
+
 # (column title, aggregate metric, decimals, scale)
 _TABLE = (
     ("density", "density", 3, 1.0),
@@ -41,11 +43,12 @@ def write_json(results: Mapping[str, Any], path: str | Path) -> Path:
     return path
 
 
-def write_csv(episodes: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
-    """One line per episode, columns = union of the flattened keys in first-seen order."""
+def write_csv(episodes: Sequence[Mapping[str, Any] | ReportRow], path: str | Path) -> Path:
+    """One line per episode (:class:`~twin.report_row.ReportRow`, every field as written),
+    columns = union of the flattened keys in first-seen order."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    flat = [flatten(e) for e in episodes]
+    flat = [flatten(ReportRow.of(e).fields) for e in episodes]
     columns: dict[str, None] = {}
     for f in flat:
         columns.update(dict.fromkeys(f))

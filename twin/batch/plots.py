@@ -13,35 +13,31 @@ from pathlib import Path
 from typing import Any
 
 from twin.batch.aggregate import METRICS, summarize, summarize_proportion
+from twin.report_row import ReportRow
+
+Rows = Sequence[Mapping[str, Any] | ReportRow]
 
 
-def swept_parameters(episodes: Sequence[Mapping[str, Any]]) -> dict[str, list[Any]]:
+def swept_parameters(episodes: Rows) -> dict[str, list[Any]]:
     """Parameters taking more than one value over the episodes, values in first-seen order."""
     seen: dict[str, dict[str, Any]] = {}
-    for e in episodes:
-        for k, v in (e.get("params") or {}).items():
+    for e in map(ReportRow.of, episodes):
+        for k, v in e.params.items():
             seen.setdefault(k, {})[json.dumps(v)] = v
     return {k: list(vs.values()) for k, vs in seen.items() if len(vs) > 1}
 
 
-def sweep_series(
-    episodes: Sequence[Mapping[str, Any]], key: str
-) -> dict[str, list[tuple[Any, dict, dict]]]:
+def sweep_series(episodes: Rows, key: str) -> dict[str, list[tuple[Any, dict, dict]]]:
     """``{strategy: [(value, cohesion stats, success stats), ...]}`` for parameter ``key``."""
-    values = swept_parameters(episodes).get(key, [])
+    rows = [ReportRow.of(e) for e in episodes]
+    values = swept_parameters(rows).get(key, [])
     out: dict[str, list[tuple[Any, dict, dict]]] = {}
-    for strategy in dict.fromkeys(str(e.get("strategy")) for e in episodes):
+    for strategy in dict.fromkeys(r.strategy for r in rows):
         series = []
         for v in values:
-            rows = [
-                e
-                for e in episodes
-                if str(e.get("strategy")) == strategy and (e.get("params") or {}).get(key) == v
-            ]
-            coh = [c for c in (METRICS["cohesiveness"](r) for r in rows) if c is not None]
-            series.append(
-                (v, summarize(coh), summarize_proportion(bool(r.get("success")) for r in rows))
-            )
+            mine = [r for r in rows if r.strategy == strategy and r.param(key) == v]
+            coh = [c for c in (METRICS["cohesiveness"](r) for r in mine) if c is not None]
+            series.append((v, summarize(coh), summarize_proportion(r.success for r in mine)))
         out[strategy] = series
     return out
 
@@ -62,9 +58,7 @@ def _error_bars(
     return lo, hi
 
 
-def plot_sweeps(
-    episodes: Sequence[Mapping[str, Any]], out_dir: str | Path, stem: str = "sweep"
-) -> list[Path]:
+def plot_sweeps(episodes: Rows, out_dir: str | Path, stem: str = "sweep") -> list[Path]:
     """Write ``{stem}_{param}.png`` for every swept parameter; returns the paths written."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -72,6 +66,7 @@ def plot_sweeps(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
+    episodes = [ReportRow.of(e) for e in episodes]
     for key, values in swept_parameters(episodes).items():
         numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
         fig = Figure(figsize=(9, 3.6), dpi=100)

@@ -64,9 +64,9 @@ def fake_rollout(seed: int, strategy: str, particles: int, params: dict) -> dict
             "mean": float(np.mean(trace[:half])),
             "min": float(np.min(trace[:half])),
             "peak": float(np.max(trace)),
+            "density_mean": float(rng.uniform(0.5, 0.8)),
+            "regularity_mean": float(rng.uniform(0.8, 1.0)),
         },
-        "density": {"mean": float(rng.uniform(0.5, 0.8))},
-        "regularity": {"mean": float(rng.uniform(0.8, 1.0))},
         "clusters_max": int(rng.integers(1, 4)),
         "cohesion_trace": trace,
         "action_trace": [
