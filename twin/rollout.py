@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.camera_scene import perceive, perceive_image
 from planner.errors import InvalidInput
 from planner.loop import Loop, LoopObservation, LoopSettings, Perceived
 from planner.loop.loop import MAX_REFUSALS
@@ -36,7 +37,6 @@ from planner.tasks.session import TaskSession
 from twin.cell import CellConfig, CellFrame, HerdingCell
 from twin.episode import EpisodeConfig, report_row
 from twin.executor import TwinExecutor
-from twin.perceive import centres_from_image, perceive
 from twin.scenarios import LAYOUTS
 
 STROKE_PARAM_PREFIX = "stroke."
@@ -144,11 +144,9 @@ class EpisodeRunner:
         ws = self.cell_config.workspace
         if self.config.ground_truth or obs.image is None or obs.H_table_pixel is None:
             centres = np.zeros((0, 2)) if obs.true_centres is None else obs.true_centres
-        else:
-            calibration = obs.H_table_pixel if obs.calibration is None else obs.calibration
-            centres = centres_from_image(obs.image, calibration, ws)
-        p = perceive(centres, ws, self.config.harmonics)
-        return Perceived(p.scene, p.centres)
+            return perceive(centres, ws, self.config.harmonics)
+        calibration = obs.H_table_pixel if obs.calibration is None else obs.calibration
+        return perceive_image(obs.image, calibration, ws, self.config.harmonics)
 
     def session(self, H_table_pixel: np.ndarray | None) -> TaskSession:
         """The episode's task session: the planner (rules or LLM), the vision check (image

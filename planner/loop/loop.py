@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from planner.camera_scene import Perceived
 from planner.errors import PlannerError
 from planner.loop.arms import alternatives, choose_arm
 from planner.loop.protocol import (
@@ -46,15 +47,6 @@ log = logging.getLogger(__name__)
 MAX_REFUSALS = 3
 """Consecutive actions the cell may refuse before the loop stops (the world is unchanged by a
 refusal, so the same decision would be refused again until the budget ran out)."""
-
-
-@dataclass(frozen=True)
-class Perceived:
-    """One perception result: the scene (None when nothing is on the table) and the centres
-    (n, 2) of the particles seen on the table, table frame, metres."""
-
-    scene: Scene | None
-    centres: np.ndarray
 
 
 @dataclass(frozen=True)

@@ -34,22 +34,39 @@ from service.workers import JobTimeout, WorkerPool
 router = APIRouter(tags=["analyze"])
 
 
+def image_homography(opts: ImageOptions, settings: ServiceSettings) -> np.ndarray | None:
+    """The image's ``H_table_pixel``: the form's, else the server's configured one, else None."""
+    H = opts.H_table_pixel if opts.H_table_pixel is not None else settings.H_table_pixel
+    return None if H is None else np.array(H, dtype=float)
+
+
+def decode_upload(
+    body: ImageUpload, settings: ServiceSettings
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The uploaded image and the optional ``background`` frame, decoded (RGB uint8) under the
+    pixel cap."""
+    rgb = decode_image(body.data, settings.max_image_pixels, body.content_type)
+    empty = None
+    if body.background is not None:
+        empty = decode_image(body.background, settings.max_image_pixels, None)
+    return rgb, empty
+
+
 def scene_from_request(body: ParticlesScene | ImageUpload, settings: ServiceSettings) -> Any:
-    """Build a ``planner.scene.Scene`` from either request form (runs on a worker)."""
+    """Build a ``planner.scene.Scene`` from either request form (runs on a worker): for
+    ``/v1/analyze``, an image gives pixel-frame groups without a homography (the spec), the
+    table frame with one."""
     scene_mod = require("planner.scene")
     if isinstance(body, ImageUpload):
         opts: ImageOptions = body.options
-        rgb = decode_image(body.data, settings.max_image_pixels, body.content_type)
-        H = opts.H_table_pixel if opts.H_table_pixel is not None else settings.H_table_pixel
+        rgb, empty = decode_upload(body, settings)
+        H = image_homography(opts, settings)
         perception = require("planner.perception")
-        empty = None
-        if body.background is not None:
-            empty = decode_image(body.background, settings.max_image_pixels, None)
         return scene_mod.scene_from_image(
             rgb,
             settings=perception.SegmentationSettings(),
             background=empty,
-            H_table_pixel=None if H is None else np.array(H, dtype=float),
+            H_table_pixel=H,
             harmonics=opts.harmonics,
             samples=opts.samples,
         )

@@ -22,17 +22,20 @@ import numpy as np
 from fastapi import APIRouter, Depends, Request
 
 from planner.action_tree import TreeSettings
+from planner.camera_scene import perceive_image
+from planner.errors import NoParticlesFound
 from planner.loop.step import decide_step, one_step_loop
 from service.bodies import ImageUpload, read_json_or_image
 from service.deps import get_pool, get_settings
 from service.errors import DeadlineExceededError, InvalidRequestError
-from service.routes.analyze import scene_from_request
+from service.routes.analyze import decode_upload, image_homography, scene_from_request
 from service.routes.refine import thread_refiner
 from service.schemas import (
     CellGeometry,
     PlanImageOptions,
     PlanRequest,
     PlanResponse,
+    RequestCell,
     cohesion_out,
     refined_out,
     stroke_out,
@@ -46,17 +49,45 @@ from service.workers import JobTimeout, WorkerPool
 router = APIRouter(tags=["plan"])
 
 
+def plan_scene(body: ImageUpload, settings: ServiceSettings) -> Any:
+    """The table-frame scene of a ``/v1/plan`` image by the loop's own route
+    (``planner.camera_scene.perceive_image``: the table region, the particles on the table
+    outside the box, groups outlined from their centres), with the radius perception
+    estimates from the image (the request states none).
+
+    Raises:
+        InvalidRequestError: no homography (given or configured).
+        NoParticlesFound: no particle seen on the table.
+    """
+    opts: PlanImageOptions = body.options  # type: ignore[assignment]
+    H = image_homography(opts, settings)
+    if H is None:
+        raise InvalidRequestError(
+            "planning needs the table frame: give the homography H_table_pixel with the image "
+            "or configure SHEEPDOG_H_TABLE_PIXEL"
+        )
+    rgb, empty = decode_upload(body, settings)
+    seen = perceive_image(
+        rgb,
+        H,
+        workspace_from_request(opts, RequestCell.particle_radius_m),
+        harmonics=opts.harmonics,
+        samples=opts.samples,
+        background=empty,
+        known_radius=False,
+    )
+    if seen.scene is None:
+        raise NoParticlesFound("no particle seen on the table in the image")
+    return seen.scene
+
+
 def _scene_job(
     body: PlanRequest | ImageUpload, settings: ServiceSettings
 ) -> tuple[Any, Any, Any, tuple[Literal["herd", "push"], int, int | None, DecidedBy]]:
-    scene = scene_from_request(body, settings)
-    if scene.frame != "table":
-        raise InvalidRequestError(
-            "planning needs the table frame: give the homography H_table_pixel with the image "
-            "or configure "
-            "SHEEPDOG_H_TABLE_PIXEL"
-        )
     geom: CellGeometry = body.options if isinstance(body, ImageUpload) else body
+    scene = plan_scene(body, settings) if isinstance(body, ImageUpload) else None
+    if scene is None:
+        scene = scene_from_request(body, settings)
     workspace = workspace_from_request(geom, float(scene.particle_radius))
     planner = getattr(geom, "planner", "rules")
     image = body if isinstance(body, ImageUpload) else None

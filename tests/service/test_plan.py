@@ -165,3 +165,38 @@ def test_plan_after_a_request_with_many_far_walls_is_not_a_server_error(make_cli
         assert r.status_code in (200, 422), r.text
         if r.status_code == 200:
             assert r.json()["action"] in ("herd", "push")
+
+
+def test_an_image_reaches_the_loops_scene(plan_client, h):
+    """One route from an image to a Scene (``planner.camera_scene.perceive_image``): the
+    service plans on the scene the loop perceives, particles in the box left out."""
+    from planner.camera_scene import perceive_image
+    from service.schemas import RequestCell
+
+    r_px = 9.0
+    pile = h.pile(40, r_px) + [300.05, 240]  # on the table: table (-0.1, 0.0) at 1 mm / px
+    in_box = np.array([[620.0, 200.0], [620.0, 260.0]])  # table (0.22, +-0.03): in the box
+    png = h.encode(h.disc_image(np.vstack([pile, in_box]), r_px))
+    H = [[0.001, 0.0, -0.4], [0.0, -0.001, 0.24], [0.0, 0.0, 1.0]]
+    form = {"gate": "[0.2, 0.0]", "walls": str(h.GATE_WALLS), "H_table_pixel": str(H)}
+    r = plan_client.post("/v1/plan", files={"image": ("s.png", png, "image/png")}, data=form)
+    assert r.status_code == 200, r.text
+    seen = perceive_image(
+        h.disc_image(np.vstack([pile, in_box]), r_px),
+        np.array(H),
+        RequestCell(
+            gate_point=(0.2, 0.0), wall_segments=tuple(tuple(map(tuple, w)) for w in h.GATE_WALLS)
+        ),
+        known_radius=False,
+    )
+    # independent of the code: the 40 discs drawn on the table, at the homography's positions
+    table = np.column_stack([pile[:, 0] * 0.001 - 0.4, 0.24 - pile[:, 1] * 0.001])
+    assert seen.centres.shape == (40, 2)
+    d = np.linalg.norm(seen.centres[:, None] - table[None], axis=2).min(axis=1)
+    assert d.max() < 0.0015
+    assert seen.scene is not None and len(seen.scene.groups) == 1
+    assert seen.scene.particle_radius == pytest.approx(0.009, rel=0.15)
+    got = r.json()["cohesion"]
+    want = seen.scene.groups[0].cohesion
+    assert got["cohesiveness"] == pytest.approx(want.cohesiveness, abs=1e-9)
+    assert got["density"] == pytest.approx(want.density, abs=1e-9)
