@@ -14,183 +14,66 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from clients.config_arms import (
+    MOUNT_TOLERANCE_M,
+    MOUNT_TOLERANCE_RAD,
+    REACH_MAX_M,
+    arm_config,
+    layout_rack_pose,
+    mount_deviation,
+)
 from clients.config_reader import (
     Reader,
     band,
     homography_matrix,
-    rigid_matrix,
     solver_statuses,
     workspace_table,
 )
+from clients.config_values import (
+    ARM_NAMES,
+    MODEL_RATE_HZ,
+    TWIN_LAYOUTS,
+    ArmConfig,
+    CameraConfig,
+    CellConfig,
+    EnvelopeConfig,
+    MotionConfig,
+    SafetyConfig,
+    ServiceConfig,
+    TaskPlannerConfig,
+    ToolConfig,
+    TwinConfig,
+)
 from clients.errors import ConfigError
-from clients.poses import tool_path_to_tcp_poses
-from planner.cell_layout import ArmMount, CellLayout, default_layout
-from planner.workspace import PARTICLE_RANGE, Workspace
+from planner.cell_layout import default_layout
+from planner.workspace import PARTICLE_RANGE
 
-#: RTDE rate of each supported model: CB-series 125 Hz, e-Series 500 Hz.
-MODEL_RATE_HZ = {"UR3": 125.0, "UR3e": 500.0}
-ARM_NAMES = ("left", "right")
-TWIN_LAYOUTS = ("blob", "string", "subgroups", "near_wall", "random")
-
-
-@dataclass(frozen=True)
-class ArmConfig:
-    """One arm. ``T_base_table`` (4, 4) maps table-frame points into this arm's base frame."""
-
-    name: str
-    host: str
-    model: str
-    T_base_table: np.ndarray
-    rack_pose: tuple[float, ...]  # () until parse_config derives it from the layout
-    rack_approach_m: float
-    reach_min_m: float
-    reach_max_m: float
-
-    @property
-    def rate_hz(self) -> float:
-        """RTDE control rate of the controller, Hz."""
-        return MODEL_RATE_HZ[self.model]
-
-
-@dataclass(frozen=True)
-class ToolConfig:
-    """T-tool geometry. ``tcp`` is the flange-to-TCP pose sent with ``setTcp``."""
-
-    tcp: tuple[float, ...]
-    crossbar_length_m: float
-    height_m: float
-    lift_m: float
-    yaw_offset_rad: float
-
-
-@dataclass(frozen=True)
-class MotionConfig:
-    """How paths are executed and how fast (TCP speed m/s, acceleration m/s^2)."""
-
-    mode: str  # "movel_path" | "servol"
-    speed_mps: float
-    accel_mps2: float
-    blend_m: float
-    servo_lookahead_s: float
-    servo_gain: float
-    min_step_m: float
-
-
-@dataclass(frozen=True)
-class SafetyConfig:
-    """Hard limits and our own deadlines (seconds)."""
-
-    max_speed_mps: float
-    max_accel_mps2: float
-    connect_timeout_s: float
-    motion_timeout_min_s: float
-    motion_timeout_factor: float
-    call_timeout_s: float
-    watchdog_timeout_s: float
-    rtde_watchdog_hz: float
-    poll_period_s: float
-    latch_file: str
-    ik_check: bool
-
-
-@dataclass(frozen=True)
-class EnvelopeConfig:
-    """The box every commanded TCP position must lie in (table frame, metres)."""
-
-    x: tuple[float, float]
-    y: tuple[float, float]
-    z: tuple[float, float]
-    max_tilt_rad: float
-
-
-@dataclass(frozen=True)
-class ServiceConfig:
-    """Planning service: ``url`` ``"in-process"`` runs the service inside the executor."""
-
-    url: str
-    api_key: str
-    api_key_env: str
-    timeout_s: float
-    scene: str  # "image" | "particles"
-    horizon: int
-    farthest_points: int
-    accept_status: tuple[str, ...]
-    retries: int
-
-    def resolved_api_key(self, environ: dict[str, str]) -> str:
-        """The key itself, or the value of the ``api_key_env`` variable when that is set."""
-        if self.api_key_env:
-            return environ.get(self.api_key_env, "")
-        return self.api_key
-
-
-@dataclass(frozen=True)
-class CameraConfig:
-    """Camera source and its pixel-to-table homography (None: the source supplies it).
-
-    ``background`` is an optional image file of the empty table (same size as the frames):
-    perception then takes the table's colour from it instead of estimating it per frame.
-    """
-
-    source: str  # "twin" | "directory" | "opencv" | "realsense"
-    path: str
-    device: int
-    width: int
-    height: int
-    H_table_pixel: np.ndarray | None
-    timeout_s: float
-    background: str = ""
-
-
-@dataclass(frozen=True)
-class TwinConfig:
-    """The dry-run twin."""
-
-    mode: str  # "kinematic" | "arms"
-    particles: int
-    seed: int
-    layout: str
-
-
-@dataclass(frozen=True)
-class TaskPlannerConfig:
-    """The ``[task_planner]`` table: which task planner and which models (no API keys here:
-    they come from ``SHEEPDOG_LLM_API_KEY`` / ``SHEEPDOG_VLM_API_KEY`` / ``OPENAI_API_KEY``).
-
-    Attributes:
-        planner: ``"rules"`` or ``"llm"``.
-        llm_url, llm_model: the LLM's OpenAI-compatible base URL and model ("" = from the
-            environment, ``SHEEPDOG_LLM_URL`` / ``SHEEPDOG_LLM_MODEL``).
-        vlm_url, vlm_model: the VLM's (straggler check and start choice); "" = from the
-            environment, or no VLM.
-        step_deadline_s: budget of all model calls of one step, seconds.
-        record: JSONL file of every model exchange ("" = none).
-    """
-
-    planner: str = "rules"
-    llm_url: str = ""
-    llm_model: str = ""
-    vlm_url: str = ""
-    vlm_model: str = ""
-    step_deadline_s: float = 12.0
-    record: str = ""
-
-    def options(self) -> dict[str, Any]:
-        """The options of ``planner.tasks.options.task_settings_from`` (empty ones dropped)."""
-        pairs = (
-            ("llm_url", self.llm_url),
-            ("llm_model", self.llm_model),
-            ("vlm_url", self.vlm_url),
-            ("vlm_model", self.vlm_model),
-            ("record", self.record),
-        )
-        return {k: v for k, v in pairs if v} | {"step_deadline_s": self.step_deadline_s}
+__all__ = [
+    "ARM_NAMES",
+    "MODEL_RATE_HZ",
+    "MOUNT_TOLERANCE_M",
+    "MOUNT_TOLERANCE_RAD",
+    "REACH_MAX_M",
+    "TWIN_LAYOUTS",
+    "ArmConfig",
+    "CameraConfig",
+    "CellConfig",
+    "EnvelopeConfig",
+    "MotionConfig",
+    "SafetyConfig",
+    "ServiceConfig",
+    "TaskPlannerConfig",
+    "ToolConfig",
+    "TwinConfig",
+    "layout_rack_pose",
+    "load_config",
+    "mount_deviation",
+    "parse_config",
+]
 
 
 def _task_planner(r: Reader) -> TaskPlannerConfig:
@@ -217,109 +100,6 @@ def _task_planner(r: Reader) -> TaskPlannerConfig:
     return cfg
 
 
-@dataclass(frozen=True)
-class CellConfig:
-    """The whole robot cell (see ``clients/cell.example.toml``)."""
-
-    arms: dict[str, ArmConfig]
-    tool: ToolConfig
-    motion: MotionConfig
-    safety: SafetyConfig
-    envelope: EnvelopeConfig
-    service: ServiceConfig
-    camera: CameraConfig
-    twin: TwinConfig
-    workspace: Workspace
-    task_planner: TaskPlannerConfig = TaskPlannerConfig()
-
-
-MOUNT_TOLERANCE_M = 0.05
-MOUNT_TOLERANCE_RAD = 0.10
-"""How far a calibrated ``T_base_table`` may lie from the layout's mount (calibration corrects
-millimetres and a few degrees, not a different cell)."""
-
-
-def mount_deviation(T_base_table: np.ndarray, mount: ArmMount) -> tuple[float, float]:
-    """(base position offset in metres, rotation angle in radians) between a
-    ``T_base_table`` and the layout's ``mount``."""
-    D = np.asarray(T_base_table, dtype=float) @ mount.T_table_base  # identity when equal
-    angle = math.acos(max(-1.0, min(1.0, (float(np.trace(D[:3, :3])) - 1) / 2)))
-    return float(np.linalg.norm(D[:3, 3])), angle
-
-
-def _base_transform(r: Reader, name: str, layout: CellLayout) -> np.ndarray:
-    """``T_base_table``: derived from ``layout``'s mount when absent; when given, checked
-    against it unless ``custom_mount = true`` (a cell built differently)."""
-    mount = layout.mount(name)
-    raw = r.raw("T_base_table", default=None)
-    custom = r.boolean("custom_mount", default=False)
-    if raw is None:
-        if custom:
-            raise ConfigError(r.key("T_base_table"), "is required with custom_mount = true")
-        return mount.T_base_table
-    T = rigid_matrix(raw, r.key("T_base_table"))
-    if not custom:
-        dist, angle = mount_deviation(T, mount)
-        if dist > MOUNT_TOLERANCE_M or angle > MOUNT_TOLERANCE_RAD:
-            raise ConfigError(
-                r.key("T_base_table"),
-                f"lies {dist:.3f} m / {angle:.3f} rad from planner.cell_layout's {name} mount "
-                f"(base at {mount.base_xyz}); omit it to use the layout, fix the calibration, "
-                "or set custom_mount = true for a cell built differently",
-            )
-    return T
-
-
-REACH_MAX_M = 0.70
-"""Default outer radius of an arm's reach annulus: the TCP's distance from joint 1's axis
-(a UR3's 0.50 m flange reach plus the 0.15 m tool, rounded up). With the layout's bases turned
-sideways 0.55 m above the table, table points at TCP heights 0.008-0.12 m lie 0.43-0.64 m from
-that axis; the IK check (``safety.ik_check``) is the exact test."""
-
-
-def _rack_pose(r: Reader) -> tuple[float, ...]:
-    """The taught rack pose, or ``()`` when omitted: derived from the layout (needs the mount's
-    rack point, so ``custom_mount = true`` requires it)."""
-    if r.raw("rack_pose", default=None) is None:
-        if r.boolean("custom_mount", default=False):
-            raise ConfigError(r.key("rack_pose"), "is required with custom_mount = true")
-        return ()
-    return r.vector("rack_pose", 6)
-
-
-def layout_rack_pose(
-    T_base_table: np.ndarray, mount: ArmMount, tool: ToolConfig
-) -> tuple[float, ...]:
-    """The rack pose (UR pose vector, base frame) of a layout mount: the TCP ``tool.height_m``
-    above the centre of the rack's top face (``mount.rack_xy``), pointing down, crossbar at
-    heading 0 (as the twin stands the tool in its rack)."""
-    x, y = mount.rack_xy
-    pose = tool_path_to_tcp_poses(
-        np.array([[x, y, 0.0]]), T_base_table, tool.height_m, tool.yaw_offset_rad
-    )[0]
-    return tuple(float(v) for v in pose)
-
-
-def _arm(r: Reader, name: str, layout: CellLayout) -> ArmConfig:
-    model = r.choice("model", tuple(MODEL_RATE_HZ))
-    arm = ArmConfig(
-        name=name,
-        host=r.string("host"),
-        model=model,
-        T_base_table=_base_transform(r, name, layout),
-        rack_pose=_rack_pose(r),
-        rack_approach_m=r.number("rack_approach_m", 0.0, 0.3, default=0.05),
-        reach_min_m=r.number("reach_min_m", 0.0, 1.0, default=0.12),
-        reach_max_m=r.number("reach_max_m", 0.05, 1.5, default=REACH_MAX_M),
-    )
-    if arm.reach_min_m >= arm.reach_max_m:
-        raise ConfigError(r.key("reach_min_m"), "must be less than reach_max_m")
-    if not arm.host:
-        raise ConfigError(r.key("host"), "must be a host name or IP address, got ''")
-    r.done()
-    return arm
-
-
 def parse_config(data: dict[str, Any]) -> CellConfig:
     """Validate a parsed TOML document into a :class:`CellConfig`.
 
@@ -332,7 +112,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
     for name in arms_r.keys():  # noqa: SIM118 (Reader is not a dict)
         if name not in ARM_NAMES:
             raise ConfigError(arms_r.key(name), f"arm names are {ARM_NAMES}, got {name!r}")
-        arms[name] = _arm(arms_r.table(name), name, default_layout())
+        arms[name] = arm_config(arms_r.table(name), name, default_layout())
     if not arms:
         raise ConfigError("arms", f"needs at least one of {ARM_NAMES}")
     arms_r.done()
