@@ -98,6 +98,10 @@ class RobotBackend(Protocol):
     def move_rack(self, arm: str, grasp: bool) -> None:
         """Take the tool from (``grasp``) or return it to the arm's rack."""
 
+    def park(self, arm: str, pose_base: np.ndarray) -> None:
+        """Lift the held tool off the table from ``pose_base`` (6,) (where a stroke that ended
+        down left it) and move it to its park pose, out of the camera's view."""
+
     def stop_all(self, reason: str) -> None:
         """Stop every arm now (best effort, never raises)."""
 

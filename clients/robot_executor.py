@@ -4,7 +4,8 @@
 poses in the executing arm's base frame with the same times, approved by the safety guard,
 and hands them to the backend: ``UrRtdeBackend`` streams them to the arm, ``TwinBackend`` (the
 dry run) has the twin's tool or UR3 follow exactly those commands. Grasp and release are the
-taught rack moves; a check only observes. Any fault (camera lost, arm fault, overrun, a
+taught rack moves; before a check (and a rack move) a tool a herding stroke left down on the
+table is parked, out of the camera's view. Any fault (camera lost, arm fault, overrun, a
 refused command) trips the stop latch with its type and message, which stops both arms, and
 is raised to the loop as ``ExecutorStopped``: the loop ends keeping its records. A watchdog
 trips the latch if the loop itself stalls.
@@ -62,6 +63,7 @@ class RobotExecutor:
         self._latch = latch
         self.settings = settings or StrokeSettings()
         self.holding = {arm: False for arm in config.arms}
+        self.down: dict[str, np.ndarray] = {}  # arm -> TCP pose where a stroke left it down
         self._t0 = time.monotonic()
         self._wd: Watchdog | None = None
 
@@ -181,6 +183,8 @@ class RobotExecutor:
             st = self._backend.status(name)
             if not st.ok:
                 raise RobotFault(st.describe())
+        if isinstance(action, Check | Grasp | Release):
+            self._park_down_tools()  # the camera sees the table; no tool is left on it
         if isinstance(action, Check):
             return
         if isinstance(action, Grasp | Release):
@@ -200,7 +204,18 @@ class RobotExecutor:
             raise self._refused(str(exc)) from exc
         with self._allow(self._budget_s(action.duration_s)):
             self._backend.execute_stroke(action.arm, poses, np.asarray(action.times))
+        self.down.pop(action.arm, None)
+        if action.ends_down:
+            self.down[action.arm] = poses[-1]
         log.info("%s by the %s arm: %.2f s", action.kind, action.arm, action.duration_s)
+
+    def _park_down_tools(self) -> None:
+        """Park every held tool a herding stroke left down on the table (a check must see the
+        whole table, and a rack move must not leave the other tool where it stopped)."""
+        for arm, pose in list(self.down.items()):
+            with self._allow(self._budget_s(self._cfg.safety.motion_timeout_min_s * 2)):
+                self._backend.park(arm, pose)
+            del self.down[arm]
 
 
 __all__ = ["RobotExecutor"]

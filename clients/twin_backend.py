@@ -172,6 +172,15 @@ class TwinBackend:
             "time_s": float(self.cell.sim_time_s),
         }
 
+    def park(self, arm: str, pose_base: np.ndarray) -> None:
+        """Lift and park the held tools the twin has down on the table (its own park, as
+        ``HerdingCell`` does before a check: the twin's step of a ``Check``)."""
+        from planner.tasks.actions import Check
+
+        self._latch.check()
+        self._guard.check_poses(arm, np.asarray(pose_base, dtype=float)[None])
+        self._step(Check(), f"{arm} park")
+
     def move_rack(self, arm: str, grasp: bool) -> None:
         """Grasp or release the arm's tool in the twin."""
         from planner.tasks.actions import Grasp, Release

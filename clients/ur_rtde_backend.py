@@ -306,6 +306,19 @@ class UrRtdeBackend:
         m = self._cfg.motion
         self._run_motion(arm, poses, m.speed_mps, m.accel_mps2, "grasp" if grasp else "release")
 
+    def park(self, arm: str, pose_base: np.ndarray) -> None:
+        """Lift the held tool from ``pose_base`` (6,) (where a stroke left it on the table)
+        ``tool.lift_m`` along the table's normal, then go to the taught approach pose above
+        the rack, out of the camera's view (one blended ``moveL`` path)."""
+        self._latch.check()
+        up = np.asarray(pose_base, dtype=float).copy()
+        up[:3] += self._cfg.arms[arm].T_base_table[:3, 2] * self._cfg.tool.lift_m
+        self._guard.check_poses(arm, up[None])
+        above = self._guard.rack_poses(arm)[:1]
+        self._guard.check_rack(arm, above)
+        m = self._cfg.motion
+        self._run_motion(arm, np.vstack([up, above]), m.speed_mps, m.accel_mps2, "park")
+
     def _run_motion(
         self,
         arm: str,

@@ -1,7 +1,8 @@
 """`sheepdog robot` runs the one loop: its dry run (the twin executing the TCP poses and times
 RTDE would get) gives the demo's action trace for the same scenario and mode, and on the
 example config as shipped the full task ends with every particle in the box and the tools
-released."""
+released (seed 0: 29 actions, every one the same in both runs; a tool a herd left down is
+parked before a check in both, so the camera sees the same table)."""
 
 from __future__ import annotations
 
@@ -13,13 +14,6 @@ import pytest
 from sheepdog.cli import main
 from twin.episode import EpisodeConfig
 from twin.rollout import EpisodeRunner
-
-AGREE = 25
-"""Actions over which the two runs must agree. On seed 0 they agree on every action up to the
-check after the 25th (a herd that ends with the tool down): the twin's check parks a tool left
-down on the table (``HerdingCell._lift_all``), the robot executor's check only observes, so
-the next frame differs (the kinematic tool stays beside the last candy) and so does the push
-planned from it. Both runs still end with every particle in the box and a release."""
 
 
 @pytest.mark.slow
@@ -36,9 +30,9 @@ def test_the_example_dry_run_ends_in_the_box_with_the_demo_action_trace(example_
     assert robot["particles_in_box"] == robot["particles_total"] == 74
     assert robot["action_trace"][-1]["action"] == "release"
     assert demo_row["stop_reason"] == "done" and demo_row["particles_in_box"] == 74
-    a, b = demo_row["action_trace"][:AGREE], robot["action_trace"][:AGREE]
+    a, b = demo_row["action_trace"], robot["action_trace"]
     assert [(x["action"], x["arm"]) for x in a] == [(x["action"], x["arm"]) for x in b]
-    assert len(a) == AGREE and {x["action"] for x in a} >= {"grasp", "herd", "push", "check"}
+    assert {x["action"] for x in a} >= {"grasp", "herd", "push", "check", "release"}
     for x, y in zip(a, b, strict=True):
         assert ("stroke" in x) == ("stroke" in y)
         if "stroke" in x:
@@ -48,5 +42,5 @@ def test_the_example_dry_run_ends_in_the_box_with_the_demo_action_trace(example_
             half_bar = 0.05  # a crossbar end moves by the yaw difference times 5 cm
             assert half_bar * np.abs(px[:, 3] - py[:, 3]).max() < 1e-3
             assert x["stroke"]["times"] == pytest.approx(y["stroke"]["times"], rel=0.01, abs=1e-3)
-    for key in ("on_table_trace", "in_box_trace", "cohesion_trace"):
-        assert robot[key][: AGREE + 1] == demo_row[key][: AGREE + 1]
+    for key in ("particles_total", "on_table_trace", "in_box_trace", "cohesion_trace"):
+        assert robot[key] == demo_row[key]

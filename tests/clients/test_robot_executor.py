@@ -55,6 +55,9 @@ class RecordingBackend:
     def move_rack(self, arm, grasp):
         self.calls.append(("grasp" if grasp else "release", arm))
 
+    def park(self, arm, pose_base):
+        self.calls.append(("park", arm, np.array(pose_base)))
+
     def stop_all(self, reason=""):
         self.calls.append(("stop", reason))
 
@@ -220,3 +223,58 @@ def test_a_protective_stop_mid_stroke_over_fake_rtde_stops_the_cell(
         with pytest.raises(ExecutorStopped):
             ex.execute(Release("left"))
     assert [e[2] for e in fake_cell.log if e[2] in ("stopL", "servoStop", "stopScript")]
+
+
+def test_a_tool_a_herd_left_down_is_parked_before_a_check_and_a_rack_move(
+    example_dict, make_config
+):
+    """As the twin does: a check sees the whole table, and a grasp of the other tool does not
+    leave this one where it stopped."""
+    cfg = make_config(example_dict)
+    ex, be, latch = make(cfg)
+    ex.execute(Grasp("left"))
+    path = np.column_stack([np.linspace(-0.20, -0.05, 6), np.full(6, 0.10)])
+    herd = assemble_stroke("left", "herd", path, np.zeros(6), StrokeSettings(run_on_m=0.05))
+    assert herd.ends_down
+    ex.execute(herd)
+    ex.execute(Check())
+    ex.execute(Check())  # parked once
+    parks = [c for c in be.calls if c[0] == "park"]
+    assert len(parks) == 1
+    np.testing.assert_array_equal(parks[0][2], moving(be)[-1][2][-1])  # from the stroke's end
+    ex.execute(herd)
+    ex.execute(Grasp("right"))
+    assert [c[0] for c in be.calls if c[0] in ("park", "grasp")][-2:] == ["park", "grasp"]
+    ex.execute(stroke())  # a push ends lifted: nothing to park
+    ex.execute(Check())
+    assert len([c for c in be.calls if c[0] == "park"]) == 2
+
+
+def test_park_over_fake_rtde_lifts_then_goes_above_the_rack(example_dict, fake_cell, make_config):
+    cfg = make_config(example_dict)
+    latch, guard = StopLatch(), SafetyGuard(cfg)
+    be = UrRtdeBackend(cfg, guard, latch, fake_cell.control_factory, fake_cell.receive_factory)
+    with be:
+        ex = RobotExecutor(cfg, be, Cam(), guard, latch)
+        ex.execute(Grasp("left"))
+        path = np.column_stack([np.linspace(-0.20, -0.05, 6), np.full(6, 0.10)])
+        ex.execute(
+            assemble_stroke("left", "herd", path, np.zeros(6), StrokeSettings(run_on_m=0.05))
+        )
+        end = ex.down["left"].copy()
+        t0 = time.monotonic()
+        ex.execute(Check())
+    (call,) = [e for e in fake_cell.log if e[0] > t0 and e[1] == LEFT and e[2] == "moveL"]
+    sent = np.array(call[3][0])[:, :6]
+    T_tb = invert_transform(cfg.arms["left"].T_base_table)
+    lifted, above = transform_points(T_tb, sent[:, :3])
+    np.testing.assert_allclose(
+        lifted - transform_points(T_tb, end[None, :3])[0], [0, 0, cfg.tool.lift_m], atol=1e-9
+    )
+    np.testing.assert_allclose(sent[1], guard.rack_poses("left")[0], atol=1e-12)
+    # above the layout's rack point, behind the table's back edge (out of the camera's view)
+    from planner.cell_layout import default_layout
+
+    rack = default_layout().mount("left").rack_xy
+    np.testing.assert_allclose(above, [*rack, cfg.tool.height_m + 0.05], atol=1e-9)
+    assert not latch.tripped and ex.down == {}
