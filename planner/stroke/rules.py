@@ -94,10 +94,13 @@ def _shifted_clear(
     return p
 
 
-SWEEP_STEP_M = 0.0025
+SWEEP_STEP_M = 0.002
 """Sampling step along a segment of the swept-crossbar rule (the robot's guard samples 5 mm)."""
-SWEEP_SLACK_M = 0.001
-"""How much less than ``clearance_m`` a swept crossbar may come to a wall between points."""
+SWEEP_SLACK_M = 0.0005
+"""How much less than ``clearance_m`` a swept crossbar may come to a wall at a sample between
+points. Between samples the bar is at most ``SWEEP_STEP_M / 2`` from one, so the sweep keeps
+``clearance_m - SWEEP_SLACK_M - SWEEP_STEP_M / 2`` (5.5 mm for 7 mm): clear of a 1 cm wall's
+face, the robot guard's limit (half the wall's thickness from its centre line)."""
 
 
 def keep_sweep_clear(
@@ -119,7 +122,8 @@ def keep_sweep_clear(
     shift can clear are left out (the path keeps its points).
 
     Returns:
-        (path (m', 2), headings (m',)), m' >= m.
+        (path (m', 2), headings (m',)), m' >= m: when no pass needed to insert a point, the
+        whole sweep keeps ``clearance_m - SWEEP_SLACK_M - SWEEP_STEP_M / 2`` (see there).
     """
     path = np.asarray(path, dtype=float)
     headings = np.asarray(headings, dtype=float)

@@ -14,6 +14,7 @@ from planner.strategies.paths import sweep_to_gate
 from planner.stroke import plan_stroke
 from planner.stroke.rules import (
     SWEEP_SLACK_M,
+    SWEEP_STEP_M,
     clear_touchdown,
     clip_to_reach,
     densify,
@@ -69,7 +70,7 @@ def swept_clearance(path, headings, step=0.0005):
     return worst
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(x=st.floats(0.10, 0.17), y0=st.floats(0.12, 0.20), heading=st.floats(-2.2, -1.4))
 def test_the_swept_crossbar_stays_off_the_walls_between_points(x, y0, heading):
     """A push sliding past a gate wall's end: each point shifted clear (keep_crossbar_clear)
@@ -81,8 +82,10 @@ def test_the_swept_crossbar_stays_off_the_walls_between_points(x, y0, heading):
     out, heads = keep_sweep_clear(shifted, headings, WS.walls, WS.tool_length_m, 0.007)
     assert out.shape[0] >= path.shape[0] and heads.shape == (out.shape[0],)
     points_clear = all(shapely_clearance(p, heading) >= 0.007 - 1e-9 for p in shifted)
-    if points_clear:
-        assert swept_clearance(out, heads) >= 0.007 - SWEEP_SLACK_M - 1e-6
+    if points_clear:  # between the rule's samples the bar is at most half a step from one
+        swept = swept_clearance(out, heads)
+        assert swept >= 0.007 - SWEEP_SLACK_M - SWEEP_STEP_M / 2 - 1e-9
+        assert swept > WS.wall_thickness_m / 2  # what the robot's guard requires
     for p in shifted:  # every original point is kept, in order
         assert np.min(np.linalg.norm(out - p, axis=1)) < 1e-12
 
@@ -98,7 +101,7 @@ def test_the_demo_push_that_cut_a_wall_end_is_swept_clear():
     headings = np.full(shifted.shape[0], -1.8016)
     assert swept_clearance(shifted, headings) < WS.wall_thickness_m / 2  # the defect
     out, heads = keep_sweep_clear(shifted, headings, WS.walls, WS.tool_length_m, 0.007)
-    assert swept_clearance(out, heads) >= 0.007 - SWEEP_SLACK_M - 1e-6
+    assert swept_clearance(out, heads) >= 0.007 - SWEEP_SLACK_M - SWEEP_STEP_M / 2 - 1e-9
 
 
 def test_touchdown_moves_back_until_the_crossbar_covers_no_particle():
