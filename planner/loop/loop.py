@@ -384,19 +384,27 @@ class Loop:
         records: list[ActionRecord],
     ) -> tuple[LoopObservation, str | None]:
         """Hand over, execute and record (into ``records``) one action; (new observation,
-        refusal)."""
+        refusal).
+
+        A ``check`` counts on the observation taken after the cell executed it (the cell
+        lifts and parks every tool for it), never on the one before: a herd that ends with
+        the tool down leaves its arm over the table, and a frame in which the arm hides the
+        pile counted 0 (development seed 0, arms: released with 89 candies on the table)."""
+        is_check = action.name == "check"
         try:
             if isinstance(action, Stroke):
                 action, obs = self._hand_over(action, obs, records)
-            check_count = self.count(obs, seen) if action.name == "check" else None
-            after = apply_action(action, self.state, check_count=check_count)  # type: ignore[arg-type]
+            # validated before the cell moves (a check's real count is taken after it)
+            after = apply_action(action, self.state, check_count=0 if is_check else None)  # type: ignore[arg-type]
             before = obs
             self.executor.execute(action)
         except ExecutionRefused as exc:
             log.warning("%s refused by the cell: %s", action.name, exc)
             return obs, str(exc)
-        self.state = after
         obs = self._observe_after(action, decision, before, records, candidates=self.candidates)
+        if is_check:
+            after = apply_action(action, self.state, check_count=self.count(obs, self.see(obs)))  # type: ignore[arg-type]
+        self.state = after
         return obs, None
 
     def _hand_over(

@@ -122,3 +122,46 @@ def test_a_model_candidate_that_admits_no_stroke_gives_way_to_the_rule_candidate
     assert stroke_rec.action in ("herd", "push")  # not turned into a check
     assert stroke_rec.selected == named[0][1] and stroke_rec.selected_by == "rules"
     assert "candidate" in stroke_rec.reason and "refused" in stroke_rec.reason
+
+
+class OccludingExecutor(FakeExecutor):
+    """A cell whose arm stays over the pile after a stroke (a herd that ends down), so the
+    frame taken then shows no particle; any other action parks the arm (the view clears)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.hidden = False
+
+    def observe(self) -> LoopObservation:
+        obs = super().observe()
+        if self.hidden:
+            return LoopObservation(
+                time_s=obs.time_s, image=None, H_table_pixel=None, holding=obs.holding,
+                on_table=obs.on_table, in_box=0, true_centres=np.zeros((0, 2)),
+                particles_total=obs.particles_total,
+            )  # fmt: skip
+        return obs
+
+    def execute(self, action: object) -> None:
+        super().execute(action)
+        self.hidden = isinstance(action, Stroke)
+
+
+def test_a_check_counts_on_the_frame_after_the_arms_parked_not_the_occluded_one():
+    ex = OccludingExecutor()
+    planning = make_planning(WS, seed=0)
+
+    def see(obs: LoopObservation) -> Perceived:  # what the camera shows
+        c = obs.true_centres
+        return Perceived(scene_from_particles(c, WS.particle_radius_m) if len(c) else None, c)
+
+    def count(obs: LoopObservation, seen: Perceived) -> int:
+        return int(seen.centres.shape[0])
+
+    loop = Loop(ex, WS, planning.task_planner, planning.strategy, see, count,
+                LoopSettings(max_actions=6))  # fmt: skip
+    result = loop.run()
+    kinds = [a.action for a in result.actions]
+    assert "check" in kinds  # the occluded frame (0 seen) asks for a check
+    assert "release" not in kinds and result.stop_reason != "done"  # 20 are still there
+    assert loop.state.checked_on_table in (None, PILE.shape[0])
