@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from planner.errors import PlannerError
 from planner.strategies.base import Motion
 from planner.stroke.value import Stroke
+
+log = logging.getLogger(__name__)
 
 
 def choose_arm(
@@ -120,3 +123,90 @@ def alternatives(motion: Motion) -> list[Motion]:
         heads = np.r_[heads, heads[-1:]]
     out.append(replace(motion, headings=(heads + 2 * np.pi) % (2 * np.pi) - np.pi))
     return out
+
+
+MAX_SLOWDOWN = 4.0
+"""Most a stroke is slowed (its times stretched) to bring an arm's joint speeds within limits."""
+SLOWDOWN_MARGIN = 1.1
+"""Slowing factor over the peak joint-speed fraction (10 % under the limit)."""
+
+
+@dataclass(frozen=True)
+class ArmChooser:
+    """Finds the arm and the stroke the cell executes for a motion (one loop step's view).
+
+    Attributes:
+        plan: the stroke planner for a motion at this step (the loop's ``stroke``).
+        refusal: the executor's ``refusal``.
+        holds: whether an arm holds its tool.
+        score: the executor's feasibility score (``choose_arm``), or None.
+        speed: the executor's ``speed_fraction`` (peak joint speed over its limit for the
+            stroke's arm, > 1 too fast), or None when it cannot tell.
+        arms: every arm of the cell.
+    """
+
+    plan: Callable[[Motion], Stroke]
+    refusal: Callable[[Stroke], str | None]
+    holds: Callable[[str], bool]
+    score: Callable[[Stroke], float] | None
+    speed: Callable[[Stroke], float] | None
+    arms: Sequence[str]
+
+    def choose(
+        self, motion: Motion, first: Stroke, factor: float = 1.0
+    ) -> tuple[Stroke, str | None]:
+        """``choose_arm`` for ``motion`` planned as ``first``, every arm's stroke slowed by
+        ``factor``."""
+
+        def replan(arm: str) -> Stroke:
+            s = self.plan(replace(motion, arm=arm))  # type: ignore[arg-type]
+            return s if factor == 1 else s.slowed(factor)
+
+        first = first if factor == 1 else first.slowed(factor)
+        return choose_arm(first, replan, self.refusal, self.arms, self.holds, self.score)
+
+    def slowdowns(self, motion: Motion, first: Stroke) -> list[float]:
+        """Factors that bring each arm's peak joint speed on the stroke within its limit
+        (``SLOWDOWN_MARGIN`` under it, at most ``MAX_SLOWDOWN``), smallest first; none when
+        the executor cannot tell joint speeds."""
+        if self.speed is None:
+            return []
+        factors = set()
+        for arm in self.arms:
+            try:
+                s = first if arm == first.arm else self.plan(replace(motion, arm=arm))  # type: ignore[arg-type]
+            except PlannerError:
+                continue
+            peak = float(self.speed(s))
+            if peak > 1 and peak * SLOWDOWN_MARGIN <= MAX_SLOWDOWN:
+                factors.add(round(peak * SLOWDOWN_MARGIN, 3))
+        return sorted(factors)
+
+    def executable(self, motion: Motion, stroke: Stroke) -> tuple[Stroke, str | None]:
+        """The stroke to execute for ``motion`` (planned as ``stroke``) and why the first
+        choice was not taken (None when it was). When no arm can execute it, in order: the
+        same stroke slowed where only a joint's speed was too high (near a singularity a
+        path turns a wrist fast); each of ``alternatives(motion)`` (the action tree's other
+        candidates, the crossbar turned half a turn), as planned and slowed likewise. When
+        nothing helps, the planned stroke stays with its refusal, for the executor to
+        refuse."""
+        chosen, why = self.choose(motion, stroke)
+        if why is None or chosen.arm != stroke.arm or self.refusal(chosen) is None:
+            return chosen, why
+        for f in self.slowdowns(motion, stroke):
+            slowed, _ = self.choose(motion, stroke, f)
+            if self.refusal(slowed) is None:
+                log.info("the %s is slowed %.2fx to keep joint speeds in limit", stroke.name, f)
+                return slowed, f"{why}; slowed {f:.2f}x to keep the joint speeds within limits"
+        for alt in alternatives(motion):
+            try:
+                first = self.plan(alt)
+                for f in (1.0, *self.slowdowns(alt, first)):
+                    other, _ = self.choose(alt, first, f)
+                    if self.refusal(other) is None:
+                        log.info("no arm can execute the %s; an alternative is used", stroke.name)
+                        slow = "" if f == 1 else f", slowed {f:.2f}x"
+                        return other, f"{why}; replaced by an alternative path{slow}"
+            except PlannerError:
+                continue
+        return chosen, why

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.loop.arms import alternatives, choose_arm
+from planner.loop.arms import ArmChooser
 from planner.loop.protocol import (
     ExecutionRefused,
     Executor,
@@ -411,31 +411,20 @@ class Loop:
         self, stroke: Stroke, obs: LoopObservation, records: list[ActionRecord]
     ) -> tuple[Stroke, LoopObservation]:
         """The stroke for the arm that can execute it, taking that arm's tool from its rack
-        first if it holds none (one recorded ``grasp``; the first arm keeps its tool)."""
+        first if it holds none (one recorded ``grasp``; the first arm keeps its tool); a
+        stroke no arm can execute is slowed or replaced first (``ArmChooser.executable``)."""
         ex = self.executor
         assert self._planned is not None  # a stroke comes from plan()
         motion, scene = self._planned
-
-        def replan(arm: str) -> Stroke:
-            return self.stroke(replace(motion, arm=arm), scene, obs)  # type: ignore[arg-type]
-
-        score = getattr(ex, "score", None)
-        chosen, why = choose_arm(stroke, replan, ex.refusal, ARMS, self.state.holds, score)
-        if why is not None and chosen.arm == stroke.arm and ex.refusal(chosen) is not None:
-            for alt in alternatives(motion):  # no arm can: other candidates, turned crossbar
-                try:
-                    first = self.stroke(alt, scene, obs)  # type: ignore[arg-type]
-                    alt_chosen, _ = choose_arm(
-                        first,
-                        lambda arm, m=alt: self.stroke(replace(m, arm=arm), scene, obs),  # type: ignore[misc]
-                        ex.refusal, ARMS, self.state.holds, score,
-                    )  # fmt: skip
-                except PlannerError:
-                    continue
-                if ex.refusal(alt_chosen) is None:
-                    log.info("no arm can execute the %s; an alternative path is used", stroke.name)
-                    chosen, why = alt_chosen, f"{why}; replaced by an alternative path"
-                    break
+        chooser = ArmChooser(
+            lambda m: self.stroke(m, scene, obs),
+            ex.refusal,
+            self.state.holds,
+            getattr(ex, "score", None),
+            getattr(ex, "speed_fraction", None),
+            ARMS,
+        )
+        chosen, why = chooser.executable(motion, stroke)
         if chosen.arm == stroke.arm or self.state.holds(chosen.arm):
             return chosen, obs
         grasp = Grasp(chosen.arm)

@@ -177,3 +177,17 @@ class Stroke:
         from dataclasses import replace
 
         return replace(self, arm=arm)
+
+    def slowed(self, factor: float) -> Stroke:
+        """The same poses with every time stretched by ``factor`` (>= 1): an arm following
+        it passes through the same joints, each joint ``factor`` times slower (the retiming
+        of a stroke that would turn a joint faster than its limit near a singularity).
+
+        Raises:
+            InvalidInput: ``factor`` is not a finite number >= 1.
+        """
+        from dataclasses import replace
+
+        if isinstance(factor, bool) or not (np.isfinite(factor) and factor >= 1):
+            raise InvalidInput(f"a stroke is slowed by a finite factor >= 1, got {factor!r}")
+        return replace(self, times=self.times * float(factor), timed_by_mpc=False)

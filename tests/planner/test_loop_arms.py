@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.loop.arms import HANDOVER_GAIN, alternatives, choose_arm
+from planner.loop.arms import HANDOVER_GAIN, SLOWDOWN_MARGIN, alternatives, choose_arm
 from planner.strategies.base import Motion
 
 
@@ -64,3 +64,71 @@ def test_alternatives_are_the_other_candidates_then_the_turned_crossbar():
     travel = np.array([0.0, np.pi / 2, np.pi / 2])  # direction of travel per waypoint
     diff = (turned.headings - travel + np.pi) % (2 * np.pi) - np.pi
     np.testing.assert_allclose(np.abs(diff), np.pi, atol=1e-12)
+
+
+def _plan(motion: Motion):
+    from planner.stroke import plan_stroke
+    from planner.workspace import default_workspace
+
+    return plan_stroke(motion, None, None, default_workspace())
+
+
+def _chooser(refusal, speed=None, held=("left",)):
+    from planner.loop.arms import ArmChooser
+
+    return ArmChooser(_plan, refusal, set(held).__contains__, None, speed, ("left", "right"))
+
+
+PATH = np.array([[-0.2, 0.0], [-0.1, 0.0], [-0.05, 0.02]])
+
+
+def test_a_stroke_too_fast_for_a_joint_near_a_singularity_is_slowed_not_refused():
+    motion = Motion("herd", "left", PATH)
+    planned = _plan(motion)
+    need = 2.0 * planned.duration_s  # the wrist would turn twice its limit at planned speed
+
+    def refusal(s):
+        return None if s.duration_s >= need - 1e-9 else f"the {s.arm} arm would need joint 6 fast"
+
+    def speed(s):  # joint speed scales as 1 / duration along the same joint path
+        return need / s.duration_s
+
+    chosen, why = _chooser(refusal, speed).executable(motion, planned)
+    assert refusal(chosen) is None and "slowed" in str(why)
+    np.testing.assert_array_equal(chosen.poses, planned.poses)  # the same path, retimed
+    np.testing.assert_allclose(chosen.times, planned.times * 2.0 * SLOWDOWN_MARGIN)
+
+
+def test_a_stroke_no_arm_reaches_is_replaced_by_another_candidate():
+    other = np.array([[-0.2, 0.1], [-0.1, 0.1]])
+    motion = Motion("herd", "left", PATH, candidates=(PATH, other), selected=0)
+
+    def refusal(s):  # the planned path passes a singularity for both arms; the other does not
+        return "too near a singularity" if abs(s.poses[0, 1]) < 0.05 else None
+
+    chosen, why = _chooser(refusal, lambda s: 0.5).executable(motion, _plan(motion))
+    assert refusal(chosen) is None and "alternative" in str(why)
+    assert chosen.selected == 1 and chosen.arm == "left"
+
+
+def test_a_stroke_nothing_rescues_stays_with_its_refusal():
+    motion = Motion("herd", "left", PATH)
+    planned = _plan(motion)
+    chosen, why = _chooser(lambda s: "cannot reach", lambda s: float("inf")).executable(
+        motion, planned
+    )
+    assert chosen is planned and why == "cannot reach"
+
+
+def test_slowed_stretches_times_and_rejects_a_speed_up():
+    import pytest
+
+    from planner.errors import InvalidInput
+
+    s = _plan(Motion("herd", "left", PATH))
+    slow = s.slowed(3.0)
+    np.testing.assert_allclose(slow.times, 3.0 * s.times)
+    np.testing.assert_array_equal(slow.poses, s.poses)
+    for bad in (0.5, float("nan"), True):
+        with pytest.raises(InvalidInput):
+            s.slowed(bad)
