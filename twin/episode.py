@@ -35,7 +35,8 @@ class EpisodeConfig:
         strategy: one of ``planner.strategies.STRATEGY_NAMES``.
         particles: particle count (planner.workspace.PARTICLE_RANGE, 74..1000).
         layout: scenario layout name, or None to draw one from the seed.
-        mode: twin tool-motion mode, ``"kinematic"`` or ``"arms"``.
+        mode: twin tool-motion mode, ``"arms"`` (the default: two UR3s move the tools, as
+            on the real cell) or ``"kinematic"`` (tools without arms).
         harmonics: Fourier harmonics N of the contours.
         farthest_points: k of the action tree.
         max_actions: budget of executed actions.
@@ -54,7 +55,7 @@ class EpisodeConfig:
     strategy: str = "herd"
     particles: int = 140
     layout: str | None = None
-    mode: str = "kinematic"
+    mode: str = "arms"
     harmonics: int = 5
     farthest_points: int = 5
     max_actions: int = 80

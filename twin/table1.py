@@ -106,11 +106,20 @@ METRICS: dict[str, Callable[[Row], float | None]] = {
 }
 
 
+def column(row: Row) -> str:
+    """The Table I column of an episode row: its strategy, followed by its mode in
+    parentheses when that is not ``arms`` (the default), e.g. ``herd (kinematic)``."""
+    name = str(row.get("strategy"))
+    mode = row.get("mode") or (row.get("params") or {}).get("mode")
+    return name if mode in (None, "arms") else f"{name} ({mode})"
+
+
 def strategy_stats(rows: Sequence[Row]) -> dict[str, dict[str, Any]]:
-    """``{strategy: {"episodes", "success": stats, metric: stats}}`` (aggregate's summaries)."""
+    """``{column: {"episodes", "success": stats, metric: stats}}`` (aggregate's summaries),
+    one column per strategy and mode (``column``)."""
     out: dict[str, dict[str, Any]] = {}
-    for name in dict.fromkeys(str(r.get("strategy")) for r in rows):
-        mine = [r for r in rows if str(r.get("strategy")) == name]
+    for name in dict.fromkeys(column(r) for r in rows):
+        mine = [r for r in rows if column(r) == name]
         s: dict[str, Any] = {"episodes": len(mine)}
         s["success"] = summarize_proportion(bool(r.get("success")) for r in mine)
         for key, fn in METRICS.items():
@@ -266,10 +275,11 @@ def _figure(ncols: int, nrows: int = 1, size: tuple[float, float] = (12, 3.6)) -
 
 def evolution_figure(rows: Sequence[Row], path: Path, averaged: bool) -> Path:
     """The paper's Fig. 6: density, regularity and cohesiveness over the episode, one line
-    per strategy; for the lowest seed (x: observation) or averaged over seeds (x: progress)."""
+    per strategy and mode; for the lowest seed (x: observation) or averaged over seeds (x:
+    progress)."""
     fig, axes = _figure(3)
-    for name in dict.fromkeys(str(r.get("strategy")) for r in rows):
-        mine = [r for r in rows if str(r.get("strategy")) == name]
+    for name in dict.fromkeys(column(r) for r in rows):
+        mine = [r for r in rows if column(r) == name]
         for ax, (key, title) in zip(axes[0], TRACES, strict=True):
             if averaged:
                 y = mean_traces(mine, key)

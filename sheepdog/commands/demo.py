@@ -1,5 +1,8 @@
 """``sheepdog demo``: one closed-loop episode in the twin (no GUI) with its report.
 
+The twin runs in ``arms`` mode by default (two UR3s move the tools, as on the real cell);
+``--mode kinematic`` moves the tools without arms.
+
 Writes ``DIR/report.json``, ``DIR/summary.png`` and ``DIR/episode.gif`` (observations with
 overlays, and frames of the tool and arms moving), with ``--rerun`` also ``DIR/episode.rrd``;
 with an LLM or a VLM also ``DIR/exchanges.jsonl`` (every model request and response;
@@ -39,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--strategy", choices=STRATEGY_NAMES, default="herd")
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder")
     p.add_argument("--layout", default=None, help="scenario layout (default: from the seed)")
-    p.add_argument("--mode", choices=("kinematic", "arms"), default="kinematic")
+    p.add_argument("--mode", choices=("arms", "kinematic"), default="arms",
+                   help="arms (default): two UR3s move the tools; kinematic: no arms")  # fmt: skip
     p.add_argument("--max-actions", type=int, default=80)
     p.add_argument("--camera", choices=("ideal", "realistic"), default="ideal",
                    help="ideal, or realistic (noise, blur, JPEG, lens, light)")  # fmt: skip

@@ -5,8 +5,10 @@ with the same stem, and one sweep plot per parameter given with several values (
 The jobs live in a SQLite store next to the output (``--store``); ``--job-id`` names the job,
 so running the same command again after an interruption resumes it instead of starting over.
 Exit 0 when every rollout finished, 1 when some failed (or the job was cancelled), 2 on bad
-arguments. The exit code is the rollouts': a sweep plot that cannot be drawn is reported on
-stderr and in the closing line, never a crash after the results are written.
+arguments. Rollouts run in ``arms`` mode (two UR3s move the tools) unless ``--param
+mode=kinematic`` (or ``mode=arms,kinematic``, both) says otherwise. The exit code is the
+rollouts': a sweep plot that cannot be drawn is reported on stderr and in the closing line,
+never a crash after the results are written.
 
 ``--planner llm`` / ``--llm-url`` / ``--vlm-url`` ... (or the same names as ``--param``) reach
 every rollout as parameters; with a model, every exchange is appended to ``--record`` (default
@@ -81,7 +83,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="NAME=V1,V2",
-        help="sweep a rollout parameter over values (repeatable; makes a grid)",
+        help="sweep a rollout parameter over values (repeatable; makes a grid), e.g. "
+        "mode=arms,kinematic (default mode: arms)",
     )
     p.add_argument(
         "--store",

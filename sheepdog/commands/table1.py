@@ -1,10 +1,12 @@
 """`sheepdog table1`: the paper's Table I regenerated in the twin (see ``twin.table1``).
 
-Runs seeds x strategies through the batch engine (``--in-process`` runs them here, one after
-another, for tiny runs), then the ``herd`` sweep of harmonics N and farthest points k, and
-writes ``table1.md``, ``table1.csv``, ``outcomes.csv``, the cohesion-evolution figures,
-``sweep.png`` and ``episodes.json`` into ``--out``. Exit 0 when every rollout produced a row,
-1 when some are missing, 2 on bad arguments.
+Runs seeds x strategies x modes (``arms`` by default; ``--mode`` repeats, e.g. ``--mode arms
+--mode kinematic`` for the tools without arms as columns of their own) through the batch
+engine (``--in-process`` runs them here, one after another, for tiny runs), then the ``herd``
+sweep of harmonics N and farthest points k, and writes ``table1.md``, ``table1.csv``,
+``outcomes.csv``, the cohesion-evolution figures, ``sweep.png`` and ``episodes.json`` into
+``--out``. Exit 0 when every rollout produced a row, 1 when some are missing, 2 on bad
+arguments.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from planner.strategies import STRATEGY_NAMES as STRATEGIES  # the spec's names
 from sheepdog.commands import CommandError, particle_range, positive_int, seed_range
 
 TEST_SEEDS = (1000, 1050)  # twin.table1.TEST_SEEDS (not imported: keeps the CLI start light)
+MODES = ("arms", "kinematic")  # twin.cell.MODES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,6 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--particles", type=particle_range, default=(74, 140), metavar="MIN:MAX")
     p.add_argument("--strategy", action="append", choices=STRATEGIES, dest="strategies",
                    metavar="NAME", help=f"repeatable; default all of {STRATEGIES}")  # fmt: skip
+    p.add_argument("--mode", action="append", choices=MODES, dest="modes",
+                   help="repeatable; default arms (two UR3s); --mode arms --mode kinematic "
+                   "adds the kinematic columns, e.g. 'herd (kinematic)'")  # fmt: skip
     p.add_argument("--sweep-seeds", type=seed_range, default=None, metavar="A:B",
                    help="seeds of the herd sweep (default: the first 10 of --seeds)")  # fmt: skip
     p.add_argument("--no-sweep", action="store_true", help="skip the N / k sweep")
@@ -61,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
     from twin.table1 import SWEEPS, generate, run_rows
 
     strategies = tuple(args.strategies or STRATEGIES)
-    fixed: dict[str, list] = {}
+    modes = list(dict.fromkeys(args.modes or ["arms"]))
+    fixed: dict[str, list] = {"mode": modes}
     if args.max_actions is not None:
         fixed["max_actions"] = [args.max_actions]
     if args.ground_truth:
@@ -72,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     store = None if args.in_process else out / "table1.sqlite"
     a, b = args.seeds
     sweep_seeds = args.sweep_seeds or (a, min(b, a + 10))
-    expected = (b - a) * len(strategies)
+    expected = (b - a) * len(strategies) * len(modes)
     try:
         rows = run_rows(args.seeds, strategies, args.particles, fixed, store=store,
                         workers=args.workers, task=args.task,
@@ -81,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.no_sweep:
             for key, values in SWEEPS.items():
                 sweep_rows += run_rows(sweep_seeds, ("herd",), args.particles,
-                                       {**fixed, key: list(values)}, store=store,
+                                       {**fixed, "mode": modes[:1], key: list(values)},
+                                       store=store,
                                        workers=args.workers, task=args.task,
                                        progress=_progress(not args.no_progress, key))  # fmt: skip
                 expected += (sweep_seeds[1] - sweep_seeds[0]) * len(values)

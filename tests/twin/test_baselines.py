@@ -273,7 +273,7 @@ def test_baseline_episode_moves_particles_toward_the_gate(name: str) -> None:
     from twin.rollout import EpisodeRunner
 
     config = EpisodeConfig(seed=1, strategy=name, particles=74, layout="blob",
-                           max_actions=7, ground_truth=True)  # fmt: skip
+                           max_actions=7, ground_truth=True, mode="kinematic")  # fmt: skip
     result = EpisodeRunner(config).run()
     obs = result.observations
     first = obs[0].centroid_gate_m

@@ -23,7 +23,8 @@ STROKE = np.array([[-0.30, 0.05], [-0.10, 0.05]])
 @pytest.fixture(scope="module")
 def episode() -> EpisodeResult:
     """Four actions of seed 0 with frames recorded (a grasp and herd strokes)."""
-    cfg = EpisodeConfig(seed=0, particles=74, max_actions=4, record_frames=True)
+    cfg = EpisodeConfig(seed=0, particles=74, max_actions=4, record_frames=True,
+                        mode="kinematic")  # fmt: skip
     return EpisodeRunner(cfg).run()
 
 

@@ -40,7 +40,9 @@ def check_schema(row: dict) -> None:
 
 @pytest.mark.slow
 def test_short_episode_moves_particles_into_the_box():
-    result = EpisodeRunner(EpisodeConfig(seed=3, particles=74, layout="blob", max_actions=8)).run()
+    result = EpisodeRunner(
+        EpisodeConfig(seed=3, particles=74, layout="blob", max_actions=8, mode="kinematic")
+    ).run()
     row = result.row
     check_schema(row)
     assert row["particles_in_box"] > 0
@@ -58,7 +60,8 @@ def test_short_episode_moves_particles_into_the_box():
 @pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["herd", "direct"])
 def test_both_strategies_run_an_episode(strategy):
-    row = run_episode(7, strategy, 74, {"max_actions": 3, "ground_truth": True})
+    params = {"mode": "kinematic", "max_actions": 3, "ground_truth": True}
+    row = run_episode(7, strategy, 74, params)
     check_schema(row)
     assert row["strategy"] == strategy
     assert row["actions"] == 3
@@ -84,7 +87,8 @@ def test_run_episode_rejects_unknown_strategy():
 
 @pytest.mark.slow
 def test_demo_command_writes_report_summary_and_video(tmp_path):
-    code = main(["demo", "--particles", "74", "--max-actions", "3", "--out", str(tmp_path)])
+    code = main(["demo", "--mode", "kinematic", "--particles", "74", "--max-actions", "3",
+                 "--out", str(tmp_path)])  # fmt: skip
     assert code in (0, 1)
     row = json.loads((tmp_path / "report.json").read_text())
     check_schema(row)
@@ -105,6 +109,20 @@ def test_demo_command_writes_report_summary_and_video(tmp_path):
 )
 def test_demo_bad_arguments_exit_two(argv, tmp_path):
     assert main([*argv, "--out", str(tmp_path)]) == 2
+
+
+def test_arms_is_the_default_mode_of_demo_eval_and_table1():
+    import argparse
+
+    from sheepdog.commands import demo, table1
+
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers()
+    demo.register(sub)
+    table1.register(sub)
+    assert parser.parse_args(["demo"]).mode == "arms"
+    assert parser.parse_args(["demo", "--mode", "kinematic"]).mode == "kinematic"
+    assert EpisodeConfig().mode == "arms"  # eval's rollouts without --param mode=...
 
 
 @pytest.mark.slow
@@ -153,7 +171,8 @@ def test_an_action_the_cell_keeps_refusing_ends_the_episode(monkeypatch):
         return step(self, action)
 
     monkeypatch.setattr(HerdingCell, "step", refusing)
-    result = EpisodeRunner(EpisodeConfig(seed=3, particles=74, max_actions=20)).run()
+    config = EpisodeConfig(seed=3, particles=74, max_actions=20, mode="kinematic")
+    result = EpisodeRunner(config).run()
     assert result.row["stop_reason"] == "refused: no arm can follow this path"
     assert [a["action"] for a in result.row["action_trace"]] == ["grasp"]
     assert len(result.observations) == 1 + MAX_REFUSALS
@@ -171,7 +190,7 @@ def _without_wall(row: dict) -> dict:
 @pytest.mark.parametrize("renderer", ["raster", "tiny"])
 def test_same_seed_same_report_row(renderer):
     # perception from the image with either renderer: two runs agree in everything but time
-    config = EpisodeConfig(seed=5, particles=74, layout="blob", max_actions=4)
+    config = EpisodeConfig(seed=5, particles=74, layout="blob", max_actions=4, mode="kinematic")
     cell_config = CellConfig(renderer=renderer)
     rows = [EpisodeRunner(config, cell_config).run().row for _ in range(2)]
     assert rows[0]["actions"] > 0
@@ -190,7 +209,8 @@ def test_ground_truth_episodes_render_only_for_the_video(monkeypatch):
         return original(self, client, renderer)
 
     monkeypatch.setattr(TopDownCamera, "render", counting)
-    base = EpisodeConfig(seed=2, particles=74, layout="blob", max_actions=3, ground_truth=True)
+    base = EpisodeConfig(seed=2, particles=74, layout="blob", max_actions=3, ground_truth=True,
+                         mode="kinematic")  # fmt: skip
     plain = EpisodeRunner(base).run().row
     assert calls == []
     video = EpisodeRunner(replace(base, record_frames=True)).run().row

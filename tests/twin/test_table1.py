@@ -15,6 +15,7 @@ from twin.table1 import (
     PAPER_SHAPES,
     STRATEGIES,
     SWEEPS,
+    column,
     generate,
     regular_shapes,
     run_rows,
@@ -143,6 +144,22 @@ def test_cli_table1_writes_everything(tmp_path, capsys) -> None:
     assert "paper: Manual" in capsys.readouterr().out
 
 
+def test_cli_table1_runs_arms_mode_by_default_and_kinematic_as_its_own_column(tmp_path) -> None:
+    common = ["--seeds", "0:2", "--no-sweep", "--in-process", "--task", FAKE, "--no-progress"]
+    assert main(["table1", *common, "--out", str(tmp_path / "a")]) == 0
+    rows = json.loads((tmp_path / "a" / "episodes.json").read_text())
+    rows = rows["episodes"] if isinstance(rows, dict) else rows
+    assert {r["params"]["mode"] for r in rows} == {"arms"}
+    both = ["--mode", "arms", "--mode", "kinematic"]
+    assert main(["table1", *common, *both, "--out", str(tmp_path / "b")]) == 0
+    rows = json.loads((tmp_path / "b" / "episodes.json").read_text())
+    rows = rows["episodes"] if isinstance(rows, dict) else rows
+    assert sorted(column(r) for r in rows if r["strategy"] == "herd") == [
+        "herd", "herd", "herd (kinematic)", "herd (kinematic)"
+    ]  # fmt: skip
+    assert "herd (kinematic)" in (tmp_path / "b" / "table1.md").read_text()
+
+
 def test_cli_table1_rejects_bad_arguments(capsys) -> None:
     assert main(["table1", "--seeds", "5:2"]) == 2
     assert main(["table1", "--strategy", "sheep"]) == 2
@@ -151,7 +168,8 @@ def test_cli_table1_rejects_bad_arguments(capsys) -> None:
 
 def test_tiny_real_run_fills_the_cohesion_terms() -> None:
     rows = run_rows((0, 1), ("mpc-direct",), (74, 74),
-                    {"max_actions": [3], "ground_truth": [True], "layout": ["blob"]})  # fmt: skip
+                    {"max_actions": [3], "ground_truth": [True], "layout": ["blob"],
+                     "mode": ["kinematic"]})  # fmt: skip
     stats = strategy_stats(rows)["mpc-direct"]
     for term in ("density", "regularity", "cohesiveness"):
         assert 0.0 < stats[term]["mean"] <= 1.0

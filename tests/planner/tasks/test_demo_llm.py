@@ -16,7 +16,8 @@ def test_demo_with_llm_planner_follows_the_model_then_falls_back(fake_chat, tmp_
     out = tmp_path / "demo"
     code = main(
         [
-            "demo", "--planner", "llm", "--llm-url", fake_chat.url, "--particles", "74",
+            "demo", "--mode", "kinematic", "--planner", "llm", "--llm-url", fake_chat.url,
+            "--particles", "74",
             "--max-actions", "3", "--ground-truth", "--no-video", "--out", str(out),
         ]
     )  # fmt: skip
@@ -52,7 +53,8 @@ def _scripted(request):
 def test_demo_records_every_exchange_and_replays_offline(fake_chat, tmp_path):
     fake_chat.responder = _scripted
     out = tmp_path / "rec"
-    args = ["demo", "--particles", "74", "--layout", "near_wall", "--seed", "1",
+    args = ["demo", "--mode", "kinematic", "--particles", "74", "--layout", "near_wall",
+            "--seed", "1",
             "--max-actions", "3", "--no-video"]  # fmt: skip
     code = main([*args, "--planner", "llm", "--llm-url", fake_chat.url, "--llm-model", "m-1",
                  "--vlm-url", fake_chat.url, "--out", str(out)])  # fmt: skip

@@ -28,7 +28,8 @@ def _trace(path):
 def test_eval_records_and_replays(fake_chat, tmp_path):
     fake_chat.responder = _answer
     common = ["eval", "--seeds", "1:2", "--particles", "74:74", "--workers", "1", "--no-progress",
-              "--param", "layout=near_wall", "--param", "max_actions=3"]  # fmt: skip
+              "--param", "layout=near_wall", "--param", "max_actions=3",
+              "--param", "mode=kinematic"]  # fmt: skip
     out = tmp_path / "e.json"
     code = main([*common, "--planner", "llm", "--llm-url", fake_chat.url, "--llm-model", "m-2",
                  "--out", str(out)])  # fmt: skip
