@@ -236,15 +236,67 @@ class ArmRig:
         return lag
 
     def park(self, arm: str) -> None:
-        """Lift and move the held tool to its park pose above the rack."""
+        """Lift and move the held tool to its park pose above the rack (``park_route``)."""
         now = self.kin[arm].tooltip(self.q[arm])
         yaw = float(self.pose(arm)[3])
         lift = self._vertical(arm, now[:2], yaw, now[2], TRANSIT_Z_M, self.q[arm])
         self._play(arm, lift)
-        line = self.transit_joints(arm, self.park_pose[arm])
+        for leg in self.park_route(arm):
+            self._play(arm, leg)
+
+    def park_route(self, arm: str, q0: np.ndarray | None = None) -> list[np.ndarray]:
+        """Joint trajectories from q0 (default: now; the tool lifted to ``TRANSIT_Z_M``) to
+        the park joints that keep the tool clear of the table (``keeps_clear``): a straight
+        line at transit height to the park pose, else through one of ``park_vias``, each
+        followed by the joint move to ``park_q``; else that joint move alone, from transit
+        height, through the working branch at ``HOME_POSE``, or from higher up. A joint move between IK branches can swing the tool far
+        below the line between its ends: from over the table's right half the left arm's
+        dipped to 2.5 cm and flung a candy off the table (test seed 1000, arms)."""
+        q = self.q[arm] if q0 is None else np.asarray(q0, dtype=float)
+        park_q = self.park_q[arm]
+        for via in (None, *self.park_vias(arm)):
+            legs: list[np.ndarray] = []
+            at = q
+            for target in ([] if via is None else [via]) + [self.park_pose[arm]]:
+                line = self.transit_joints(arm, target, at)
+                if line is None:
+                    break
+                legs.append(line)
+                at = line[-1]
+            else:
+                move = joint_move(at, park_q, self._dt)
+                if self.keeps_clear(arm, np.vstack([*legs, move])):
+                    return [*legs, move]
+        move = joint_move(q, park_q, self._dt)
+        if self.keeps_clear(arm, move):
+            return [move]
+        home = self.kin[arm].home()  # change branch where the tool is high, then go on
+        to_home = joint_move(q, home, self._dt)
+        line = self.transit_joints(arm, self.park_pose[arm], home)
         if line is not None:
-            self._play(arm, line)
-        self._play(arm, joint_move(self.q[arm], self.park_q[arm], self._dt))
+            legs = [to_home, line, joint_move(line[-1], park_q, self._dt)]
+            if self.keeps_clear(arm, np.vstack(legs)):
+                return legs
+        tip = self.kin[arm].model.tooltip(q)
+        xy, yaw = tip[:2, 3], float(np.arctan2(tip[1, 0], tip[0, 0]))
+        for z in (0.2, 0.3):
+            try:
+                up = self._vertical(arm, xy, yaw, float(tip[2, 3]), z, q)
+            except UnreachablePose:
+                continue
+            move = joint_move(up[-1], park_q, self._dt)
+            if self.keeps_clear(arm, move):
+                return [up, move]
+        return [joint_move(q, park_q, self._dt)]  # nothing better: as before
+
+    def park_vias(self, arm: str) -> tuple[np.ndarray, ...]:
+        """Tool poses at transit height on ``arm``'s side of the table that ``park_route``
+        may pass through on its way to the park pose."""
+        px, py = self.park_pose[arm][:2]
+        return tuple(
+            np.array([x, f * py, TRANSIT_Z_M, 0.0])
+            for x, f in ((-0.10, 0.5), (0.05, 0.5), (-0.25, 0.6), (-0.10, 0.0))
+        )
 
     def grasp(self, arm: str) -> None:
         """Fetch ``arm``'s tool from its rack (approach, attach, lift)."""
@@ -416,13 +468,17 @@ class ArmRig:
         self._check_cache[key] = self._last_plan[arm] = (best, best_transit, len(drop))
         return best
 
-    def transit_joints(self, arm: str, target: np.ndarray) -> np.ndarray | None:
-        """Joints, one row per physics step, moving the tool from where it is up to
-        ``TRANSIT_Z_M`` and in a straight line at that height to the tool pose ``target``
-        (heading turned on the way), continuing the current IK branch; timed so that no joint
-        exceeds half its speed limit and the tool 0.25 m/s. None when the line leaves reach."""
+    def transit_joints(
+        self, arm: str, target: np.ndarray, q0: np.ndarray | None = None
+    ) -> np.ndarray | None:
+        """Joints, one row per physics step, moving the tool from where it is (at joints q0,
+        default now) up to ``TRANSIT_Z_M`` and in a straight line at that height to the tool
+        pose ``target`` (heading turned on the way), continuing the current IK branch; timed
+        so that no joint exceeds half its speed limit and the tool 0.25 m/s. None when the
+        line leaves reach."""
         model = self.kin[arm].model
-        T = model.tooltip(self.q[arm])
+        q_start = self.q[arm] if q0 is None else np.asarray(q0, dtype=float)
+        T = model.tooltip(q_start)
         now = np.array([T[0, 3], T[1, 3], max(T[2, 3], TRANSIT_Z_M)])
         yaw0 = float(np.arctan2(T[1, 0], T[0, 0]))
         dyaw = (float(target[3]) - yaw0 + np.pi) % (2 * np.pi) - np.pi
@@ -437,7 +493,7 @@ class ArmRig:
                 yaw0 + s * dyaw,
             ]
         )
-        qs = [self.q[arm]]
+        qs = [q_start]
         for pose in poses:
             q = model.nearest(pose, qs[-1])
             if q is None or not model.margins(q).ok():

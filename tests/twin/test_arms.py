@@ -263,3 +263,31 @@ def test_a_stroke_only_the_coarse_pass_accepts_is_refused_not_a_crash(make_cell,
     cell.reset(seed=0)
     refusal = cell.stroke_refusal(Herd("left", path))
     assert refusal is not None and "left arm" in refusal
+
+
+@pytest.mark.parametrize(
+    ("arm", "pose"),
+    [("left", (0.028, -0.072, 0.372)), ("left", (0.15, -0.25, 1.0)), ("right", (0.0, 0.25, -2.5))],
+)
+def test_parking_keeps_the_tool_clear_of_the_table_from_every_joint_branch(make_cell, arm, pose):
+    """Seen in arms mode (test seed 1000): with no straight line to the park pose the arm
+    took a plain joint move to its park joints, which swung the tool from over the table's
+    far half down to 2.5 cm and flung a candy off the table. From every IK branch (the
+    branch a stroke left the arm in) the park route must keep the tooltip 6 cm above the
+    table, checked by forward kinematics at every step, and end at the park joints."""
+    cell = make_cell(mode="arms")
+    cell.reset(seed=0)
+    rig = cell._rig
+    model = rig.kin[arm].model
+    lo, hi = np.array([WS.table_x[0], WS.table_y[0]]), np.array([WS.box_x[1], WS.table_y[1]])
+    x, y, yaw = pose
+    branches = [
+        q for q in model.solutions(np.array([x, y, TRANSIT_Z_M, yaw])) if model.margins(q).ok()
+    ]
+    assert len(branches) >= 2
+    for q in branches:
+        route = np.vstack(rig.park_route(arm, q))
+        tips = np.array([model.tooltip(qi)[:3, 3] for qi in route])
+        over = np.all((tips[:, :2] >= lo - 0.03) & (tips[:, :2] <= hi + 0.03), axis=1)
+        assert over.any() and tips[over, 2].min() >= 0.06, (q, tips[over, 2].min())
+        np.testing.assert_allclose(route[-1], rig.park_q[arm], atol=1e-9)
