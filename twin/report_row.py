@@ -73,6 +73,8 @@ class ReportRow:
 
     Attributes:
         strategy: the herding strategy's name (``"None"`` when absent).
+        mode: the twin's mode (``arms`` | ``kinematic``; the row's own field, else its
+            sweep parameter; None when neither says).
         seed: the scenario seed.
         params: the batch job's parameter set for this episode (empty outside a sweep).
         success: every particle ended in the box.
@@ -86,6 +88,7 @@ class ReportRow:
     """
 
     strategy: str
+    mode: str | None = None
     seed: int | None = None
     params: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     success: bool = False
@@ -113,10 +116,13 @@ class ReportRow:
         if not isinstance(row, Mapping):
             raise TypeError(f"an episode row must be a JSON object, got {type(row).__name__}")
         params = row.get("params")
+        params = dict(params) if isinstance(params, Mapping) else {}
+        mode = row.get("mode") or params.get("mode")
         return cls(
             strategy=str(row.get("strategy")),
+            mode=None if mode is None else str(mode),
             seed=_int(row.get("seed")),
-            params=MappingProxyType(dict(params) if isinstance(params, Mapping) else {}),
+            params=MappingProxyType(params),
             success=bool(row.get("success")),
             particles_total=_int(row.get("particles_total")),
             particles_in_box=_int(row.get("particles_in_box")),

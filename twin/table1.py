@@ -92,12 +92,20 @@ METRICS: dict[str, Callable[[ReportRow], float | None]] = {
 """Table I's metrics: the batch aggregates' extractors (one definition of each)."""
 
 
+def column(row: Row | ReportRow) -> str:
+    """The Table I column of an episode row: its strategy, followed by its mode in
+    parentheses when that is not ``arms`` (the default), e.g. ``herd (kinematic)``."""
+    r = ReportRow.of(row)
+    return r.strategy if r.mode in (None, "arms") else f"{r.strategy} ({r.mode})"
+
+
 def strategy_stats(rows: Sequence[Row]) -> dict[str, dict[str, Any]]:
-    """``{strategy: {"episodes", "success": stats, metric: stats}}`` (aggregate's summaries)."""
+    """``{column: {"episodes", "success": stats, metric: stats}}`` (aggregate's summaries),
+    one column per strategy and mode (``column``)."""
     out: dict[str, dict[str, Any]] = {}
     typed = [ReportRow.of(r) for r in rows]
-    for name in dict.fromkeys(r.strategy for r in typed):
-        mine = [r for r in typed if r.strategy == name]
+    for name in dict.fromkeys(column(r) for r in typed):
+        mine = [r for r in typed if column(r) == name]
         s: dict[str, Any] = {"episodes": len(mine)}
         s["success"] = summarize_proportion(r.success for r in mine)
         for key, fn in METRICS.items():
@@ -258,11 +266,12 @@ def _figure(ncols: int, nrows: int = 1, size: tuple[float, float] = (12, 3.6)) -
 
 def evolution_figure(rows: Sequence[Row], path: Path, averaged: bool) -> Path:
     """The paper's Fig. 6: density, regularity and cohesiveness over the episode, one line
-    per strategy; for the lowest seed (x: observation) or averaged over seeds (x: progress)."""
+    per strategy and mode; for the lowest seed (x: observation) or averaged over seeds (x:
+    progress)."""
     fig, axes = _figure(3)
     typed = [ReportRow.of(r) for r in rows]
-    for name in dict.fromkeys(r.strategy for r in typed):
-        mine = [r for r in typed if r.strategy == name]
+    for name in dict.fromkeys(column(r) for r in typed):
+        mine = [r for r in typed if column(r) == name]
         for ax, (trace, title) in zip(axes[0], TRACES, strict=True):
             if averaged:
                 y = mean_traces(mine, trace)

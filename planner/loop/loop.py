@@ -18,7 +18,7 @@ from dataclasses import replace
 
 from planner.camera_scene import Perceived
 from planner.errors import PlannerError
-from planner.loop.arms import alternatives, choose_arm
+from planner.loop.arms import ArmChooser
 from planner.loop.plan_step import StepPlanning
 from planner.loop.protocol import (
     ExecutionRefused,
@@ -153,50 +153,47 @@ class Loop(StepPlanning):
         records: list[ActionRecord],
     ) -> tuple[LoopObservation, str | None]:
         """Hand over, execute and record (into ``records``) one action; (new observation,
-        refusal)."""
+        refusal).
+
+        A ``check`` counts on the observation taken after the cell executed it (the cell
+        lifts and parks every tool for it), never on the one before: a herd that ends with
+        the tool down leaves its arm over the table, and a frame in which the arm hides the
+        pile counted 0 (development seed 0, arms: released with 89 candies on the table)."""
+        is_check = action.name == "check"
         try:
             if isinstance(action, Stroke):
                 action, obs = self._hand_over(action, obs, records)
-            check_count = self.count(obs, seen) if action.name == "check" else None
-            after = apply_action(action, self.state, check_count=check_count)  # type: ignore[arg-type]
+            # validated before the cell moves (a check's real count is taken after it)
+            after = apply_action(action, self.state, check_count=0 if is_check else None)  # type: ignore[arg-type]
             before = obs
             self.executor.execute(action)
         except ExecutionRefused as exc:
             log.warning("%s refused by the cell: %s", action.name, exc)
             return obs, str(exc)
-        self.state = after
         obs = self._observe_after(action, decision, before, records, candidates=self.candidates)
+        if is_check:
+            after = apply_action(action, self.state, check_count=self.count(obs, self.see(obs)))  # type: ignore[arg-type]
+        self.state = after
         return obs, None
 
     def _hand_over(
         self, stroke: Stroke, obs: LoopObservation, records: list[ActionRecord]
     ) -> tuple[Stroke, LoopObservation]:
         """The stroke for the arm that can execute it, taking that arm's tool from its rack
-        first if it holds none (one recorded ``grasp``; the first arm keeps its tool)."""
+        first if it holds none (one recorded ``grasp``; the first arm keeps its tool); a
+        stroke no arm can execute is slowed or replaced first (``ArmChooser.executable``)."""
         ex = self.executor
         assert self._planned is not None  # a stroke comes from plan()
         motion, scene = self._planned
-
-        def replan(arm: str) -> Stroke:
-            return self.stroke(replace(motion, arm=arm), scene, obs)  # type: ignore[arg-type]
-
-        score = getattr(ex, "score", None)
-        chosen, why = choose_arm(stroke, replan, ex.refusal, ARMS, self.state.holds, score)
-        if why is not None and chosen.arm == stroke.arm and ex.refusal(chosen) is not None:
-            for alt in alternatives(motion):  # no arm can: other candidates, turned crossbar
-                try:
-                    first = self.stroke(alt, scene, obs)  # type: ignore[arg-type]
-                    alt_chosen, _ = choose_arm(
-                        first,
-                        lambda arm, m=alt: self.stroke(replace(m, arm=arm), scene, obs),  # type: ignore[misc]
-                        ex.refusal, ARMS, self.state.holds, score,
-                    )  # fmt: skip
-                except PlannerError:
-                    continue
-                if ex.refusal(alt_chosen) is None:
-                    log.info("no arm can execute the %s; an alternative path is used", stroke.name)
-                    chosen, why = alt_chosen, f"{why}; replaced by an alternative path"
-                    break
+        chooser = ArmChooser(
+            lambda m: self.stroke(m, scene, obs),
+            ex.refusal,
+            self.state.holds,
+            getattr(ex, "score", None),
+            getattr(ex, "speed_fraction", None),
+            ARMS,
+        )
+        chosen, why = chooser.executable(motion, stroke)
         if chosen.arm == stroke.arm or self.state.holds(chosen.arm):
             return chosen, obs
         grasp = Grasp(chosen.arm)
