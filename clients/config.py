@@ -152,7 +152,6 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
 
     m = root.table("motion")
     motion = MotionConfig(
-        mode=m.choice("mode", ("movel_path", "servol"), default="movel_path"),
         speed_mps=m.number("speed_mps", 0.001, safety.max_speed_mps, hint="[safety] max_speed_mps"),
         accel_mps2=m.number(
             "accel_mps2", 0.01, safety.max_accel_mps2, hint="[safety] max_accel_mps2"
@@ -160,7 +159,6 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         blend_m=m.number("blend_m", 0.0, 0.05, default=0.005),
         servo_lookahead_s=m.number("servo_lookahead_s", 0.03, 0.2, default=0.1),
         servo_gain=m.number("servo_gain", 100.0, 2000.0, default=300.0),
-        min_step_m=m.number("min_step_m", 0.0, 0.05, default=0.001),
     )
     m.done()
 

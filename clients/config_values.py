@@ -49,15 +49,16 @@ class ToolConfig:
 
 @dataclass(frozen=True)
 class MotionConfig:
-    """How paths are executed and how fast (TCP speed m/s, acceleration m/s^2)."""
+    """How the arms move: rack and park moves as a blended ``moveL`` path at ``speed_mps`` /
+    ``accel_mps2`` (TCP m/s, m/s^2; blend radius ``blend_m``, m); planned strokes streamed with
+    ``servoL`` at their own times (``servo_lookahead_s`` s, ``servo_gain``); ``accel_mps2``
+    also bounds a stroke's checked acceleration."""
 
-    mode: str  # "movel_path" | "servol"
     speed_mps: float
     accel_mps2: float
     blend_m: float
     servo_lookahead_s: float
     servo_gain: float
-    min_step_m: float
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,11 @@
 """UR3 / UR3e arms over RTDE with ``ur_rtde`` (imported lazily, only when connecting).
 
 Every call to an arm runs on that arm's :class:`~clients.deadline.CallWorker` with our own
-deadline. Paths are sent as an asynchronous blended ``moveL`` path list (or streamed with
-``servoL`` at the controller rate, timed with ``initPeriod``/``waitPeriod``, then
-``servoStop``) and supervised: while an arm moves, the caller polls every arm's safety state
-and stops both arms on a protective stop, e-stop, disconnect, refused command or overrun.
+deadline. A planned stroke is streamed with ``servoL`` at the controller rate and at the
+stroke's own times (``initPeriod``/``waitPeriod``, then ``servoStop``); rack and park moves
+are an asynchronous blended ``moveL`` path list. Every motion is supervised: while an arm
+moves, the caller polls every arm's safety state (and checks them all once more after it) and
+stops both arms on a protective stop, e-stop, disconnect, refused command or overrun.
 A fault trips the stop latch; we never unlock a protective stop ourselves.
 """
 
@@ -30,9 +31,7 @@ from clients.ur_motion import (
     expected_duration_s,
     max_speed_mps,
     movel_path_list,
-    servo_samples,
     timed_samples,
-    with_transit,
 )
 
 log = logging.getLogger(__name__)
@@ -266,24 +265,6 @@ class UrRtdeBackend:
                 raise RobotFault(st.describe())
 
     # -- motion -------------------------------------------------------------------------
-    def execute_path(
-        self, arm: str, poses_base: np.ndarray, speed_mps: float, accel_mps2: float
-    ) -> None:
-        """Approve, send and supervise one stroke (see the module docstring).
-
-        ``poses_base`` (n, 6) is the stroke at working height; the arm comes down onto its
-        first pose from ``tool.lift_m`` above and goes back up after the last one (along the
-        table normal). Every pose, the lifted ones included, is checked before sending.
-        """
-        self._latch.check()
-        self._guard.check_speed(speed_mps, accel_mps2)
-        stroke = np.asarray(poses_base, dtype=float)
-        self._guard.check_poses(arm, stroke)
-        up = self._cfg.arms[arm].T_base_table[:3, 2] * self._cfg.tool.lift_m
-        poses = with_transit(stroke, up)
-        self._guard.check_poses(arm, poses)
-        self._run_motion(arm, poses, speed_mps, accel_mps2, "path")
-
     def execute_stroke(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> None:
         """Approve, stream (servoL at the controller rate, at the stroke's own times) and
         supervise one planned stroke: (k, 6) base-frame TCP poses with times (k,) seconds,
@@ -329,7 +310,7 @@ class UrRtdeBackend:
         servo_dt_s: float | None = None,
     ) -> None:
         a = self._arms[arm]
-        s, m = self._cfg.safety, self._cfg.motion
+        s = self._cfg.safety
         if servo_dt_s is not None:  # pre-timed samples, one per controller period
             duration = servo_dt_s * poses.shape[0]
         else:
@@ -340,8 +321,6 @@ class UrRtdeBackend:
             a.abort.clear()
             if servo_dt_s is not None:
                 job = self._timed_servo_job(a, poses, servo_dt_s, deadline_s)
-            elif m.mode == "servol" and what == "path":
-                job = self._servo_job(a, poses, speed, deadline_s)
             else:
                 job = self._movel_job(a, poses, speed, accel, deadline_s)
             a.busy = True  # before queueing: keepalive must not queue kicks behind the job
@@ -351,6 +330,7 @@ class UrRtdeBackend:
                 a.busy = False
                 raise
             self._supervise(a, fut, deadline_s, what)
+            self._require_ok()  # a fault of any arm during a motion too short for the poll
         except ClientError as exc:
             self._latch.trip(f"{arm} {what}: {exc}")
             raise
@@ -383,22 +363,6 @@ class UrRtdeBackend:
         kick = make_kicker(s.rtde_watchdog_hz)
         return functools.partial(
             movel_job, a, path, deadline_s, s.poll_period_s, s.max_accel_mps2, kick
-        )
-
-    def _servo_job(
-        self, a: ArmLink, poses: np.ndarray, speed: float, deadline_s: float
-    ) -> Callable[[], None]:
-        dt = 1.0 / self._cfg.arms[a.name].rate_hz
-        m, s = self._cfg.motion, self._cfg.safety
-        return functools.partial(
-            servo_job,
-            a,
-            servo_samples(poses, speed, dt),
-            dt,
-            (m.servo_lookahead_s, m.servo_gain),
-            deadline_s,
-            s.max_accel_mps2,
-            make_kicker(s.rtde_watchdog_hz),
         )
 
     def _timed_servo_job(

@@ -91,8 +91,8 @@ def tcp_path(cfg: CellConfig, states, arm: str = "left"):
 
 @pytest.fixture
 def custom_dict(example_dict) -> dict:
-    """The example config with ``CUSTOM_MOUNTS``: tests whose hand-built poses and golden
-    files describe that cell."""
+    """The example config with ``CUSTOM_MOUNTS``: tests whose hand-built poses describe that
+    cell."""
     return with_custom_mounts(example_dict)
 
 

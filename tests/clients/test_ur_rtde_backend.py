@@ -46,6 +46,16 @@ def line(cfg, arm="left", n=5, y=0.1):
     return base_poses(cfg, arm, pts)
 
 
+def timed(poses, speed_mps):
+    """Times (k,) s for base-frame poses (k, 6) followed at ``speed_mps``."""
+    d = np.linalg.norm(np.diff(np.asarray(poses)[:, :3], axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(d) / speed_mps])
+
+
+def stroke(be, arm, poses, speed_mps=0.05):
+    be.execute_stroke(arm, poses, timed(poses, speed_mps))
+
+
 def make(cfg, fake):
     latch = StopLatch()
     be = UrRtdeBackend(cfg, SafetyGuard(cfg), latch, fake.control_factory, fake.receive_factory)
@@ -56,29 +66,30 @@ def moves_after(fake, t0):
     return [e for e in fake.log if e[0] > t0 and e[2] in fake.MOTION_COMMANDS]
 
 
-def test_normal_path_is_one_blended_movel(example_dict, fake_cell, make_config):
+def test_a_stroke_streams_servol_at_its_own_times_then_servostop(
+    example_dict, fake_cell, make_config
+):
     cfg = make_config(example_dict)
     be, latch = make(cfg, fake_cell)
-    poses = line(cfg)
+    poses = line(cfg, n=3)
+    times = timed(poses, 0.2)  # 0.2 m at 0.2 m/s: 1 s
     with be:
-        be.execute_path("left", poses, 0.05, 0.3)
-    (call,) = fake_cell.calls(LEFT, {"moveL"})
-    path, asynchronous = call[3]
-    assert asynchronous is True
-    assert len(path) == 7 and all(len(p) == 9 for p in path)
-    sent = np.array(path)
-    np.testing.assert_allclose(sent[1:-1, :6], poses, atol=1e-12)
-    # down onto the first pose from lift_m above (base z is the table normal), up after the last
-    lift = example_dict["tool"]["lift_m"]
-    np.testing.assert_allclose(sent[0, :6], poses[0] + [0, 0, lift, 0, 0, 0], atol=1e-12)
-    np.testing.assert_allclose(sent[-1, :6], poses[-1] + [0, 0, lift, 0, 0, 0], atol=1e-12)
-    np.testing.assert_allclose(sent[:, 6:8], [[0.05, 0.3]] * 7)
-    blends = sent[:, 8]
-    assert np.all(blends[[0, 1, -2, -1]] == 0)
-    step = 0.2 / 4  # the stroke's waypoint spacing
-    assert np.all((blends[2:-2] > 0) & (blends[2:-2] <= min(0.005, 0.45 * step) + 1e-12))
+        be.execute_stroke("left", poses, times)
+    servo = fake_cell.calls(LEFT, {"servoL"})
+    assert len(servo) == int(np.ceil(1.0 * 125)) + 1  # one per controller period, both ends
+    assert all(abs(e[3][1] - 1 / 125) < 1e-12 for e in servo)  # time = one controller period
+    sent = np.array([e[3][0] for e in servo])
+    np.testing.assert_allclose(sent[0], poses[0], atol=1e-12)
+    np.testing.assert_allclose(sent[-1], poses[-1], atol=1e-12)
+    # positions linear in time along the straight line: sample i at i / 125 s
+    u = np.minimum(np.arange(len(sent)) / 125, 1.0)[:, None]
+    np.testing.assert_allclose(
+        sent[:, :3], poses[0, :3] + u * (poses[-1, :3] - poses[0, :3]), atol=1e-9
+    )
+    stop_idx = [i for i, e in enumerate(fake_cell.log) if e[2] == "servoStop" and e[1] == LEFT]
+    last_servo = max(i for i, e in enumerate(fake_cell.log) if e[2] == "servoL")
+    assert stop_idx and stop_idx[0] > last_servo
     assert fake_cell.calls(LEFT, {"setTcp"})[0][3][0] == list(cfg.tool.tcp)
-    assert fake_cell.calls(LEFT, {"stopL"}) and fake_cell.calls(RIGHT, {"stopL"})
     assert not latch.tripped
 
 
@@ -91,8 +102,8 @@ def test_connect_hang_hits_our_deadline(example_dict, fake_cell, make_config):
     assert latch.tripped
     assert fake_cell.calls(LEFT, {"stopL"}), "the connected arm must be stopped"
     with pytest.raises(StoppedLatched):
-        be.execute_path("left", line(cfg), 0.05, 0.3)
-    assert not fake_cell.calls(None, {"moveL"})
+        stroke(be, "left", line(cfg))
+    assert not fake_cell.calls(None, {"moveL", "servoL"})
     be.close()
 
 
@@ -114,12 +125,12 @@ def test_fault_mid_path_stops_both_and_sends_nothing_more(
 
         def record(name, *args, _orig=orig):
             _orig(name, *args)
-            if name == "moveL":
+            if name == "servoL":
                 fake_cell.robots[RIGHT].inject(kind)
 
         fake_cell.robots[LEFT].record = record
     with pytest.raises(RobotFault):
-        be.execute_path("left", line(cfg, n=8), 0.05, 0.3)
+        stroke(be, "left", line(cfg, n=8))
     assert latch.tripped
     t_fault = latch.record.at_s
     for host in (LEFT, RIGHT):
@@ -127,21 +138,21 @@ def test_fault_mid_path_stops_both_and_sends_nothing_more(
             assert fake_cell.calls(host, {"stopL", "servoStop"}), f"{host} not stopped"
     t0 = fake_cell.log[-1][0]
     with pytest.raises(StoppedLatched):
-        be.execute_path("left", line(cfg), 0.05, 0.3)
+        stroke(be, "left", line(cfg))
     with pytest.raises(StoppedLatched):
         be.move_rack("right", grasp=True)
     be.close()
     assert not moves_after(fake_cell, t0)
-    assert len(fake_cell.calls(None, {"moveL"})) == 1
+    assert not fake_cell.calls(None, {"moveL"})
     assert t_fault > 0
 
 
 def test_refused_command_is_a_fault(example_dict, fake_cell, make_config):
     cfg = make_config(example_dict)
-    fake_cell.robots[LEFT].refuse = {"moveL"}
+    fake_cell.robots[LEFT].refuse = {"servoL"}
     be, latch = make(cfg, fake_cell)
-    with be, pytest.raises(RobotFault, match="refused moveL"):
-        be.execute_path("left", line(cfg), 0.05, 0.3)
+    with be, pytest.raises(RobotFault, match="refused servoL"):
+        stroke(be, "left", line(cfg))
     assert latch.tripped
     assert fake_cell.calls(RIGHT, {"stopL"})
 
@@ -162,11 +173,11 @@ def test_hung_call_wedges_the_arm(example_dict, fake_cell, make_config):
     cfg = make_config(d)
     be, latch = make(cfg, fake_cell)
     be.connect()
-    fake_cell.robots[LEFT].hang_calls = {"moveL"}
+    fake_cell.robots[LEFT].hang_calls = {"servoL"}
     with pytest.raises(DeadlineExceeded):
-        be.execute_path("left", line(cfg), 0.25, 1.2)
+        stroke(be, "left", line(cfg), 0.25)
     with pytest.raises(StoppedLatched):
-        be.execute_path("left", line(cfg), 0.25, 1.2)
+        stroke(be, "left", line(cfg), 0.25)
     assert latch.tripped
     assert fake_cell.calls(RIGHT, {"stopL"})
     fake_cell.robots[LEFT].release.set()
@@ -184,46 +195,24 @@ def test_protective_stop_on_connect_is_not_unlocked(example_dict, fake_cell, mak
     # the arm is cleared on the pendant; still nothing moves until an operator resets
     fake_cell.robots[LEFT].protective, fake_cell.robots[LEFT].safety_mode = False, 1
     with pytest.raises(StoppedLatched):
-        be.execute_path("left", line(cfg), 0.05, 0.3)
+        stroke(be, "left", line(cfg))
     with pytest.raises(StoppedLatched, match="acknowledgement"):
         latch.reset("ada", acknowledge=False, arms_clear=True)
     assert not be.status("left").ok  # the stop ended the script: only a reconnect restarts it
     latch.reset("ada", acknowledge=True, arms_clear=be.arms_clear())
     be.connect()
-    be.execute_path("left", line(cfg), 0.05, 0.3)
-    assert len(fake_cell.calls(LEFT, {"moveL"})) == 1
+    stroke(be, "left", line(cfg))
+    assert fake_cell.calls(LEFT, {"servoL"}) and not latch.tripped
     be.close()
 
 
-def test_servol_streams_then_servostop(example_dict, fake_cell, make_config):
-    d = copy.deepcopy(example_dict)
-    d["motion"]["mode"] = "servol"
-    cfg = make_config(d)
-    be, latch = make(cfg, fake_cell)
-    poses = line(cfg, n=3)
-    with be:
-        be.execute_path("left", poses, 0.2, 0.3)
-    servo = fake_cell.calls(LEFT, {"servoL"})
-    lift = example_dict["tool"]["lift_m"]
-    length = 0.2 + 2 * lift  # down, 0.2 m along table x, up
-    assert len(servo) == int(np.ceil(length / (0.2 / 125))) + 1
-    assert all(abs(e[3][1] - 1 / 125) < 1e-12 for e in servo)  # time = one controller period
-    np.testing.assert_allclose(servo[-1][3][0], poses[-1] + [0, 0, lift, 0, 0, 0], atol=1e-12)
-    stop_idx = [i for i, e in enumerate(fake_cell.log) if e[2] == "servoStop" and e[1] == LEFT]
-    last_servo = max(i for i, e in enumerate(fake_cell.log) if e[2] == "servoL")
-    assert stop_idx and stop_idx[0] > last_servo
-    assert not latch.tripped
-
-
 def test_servol_protective_stop_mid_stream(example_dict, fake_cell, make_config):
-    d = copy.deepcopy(example_dict)
-    d["motion"]["mode"] = "servol"
-    cfg = make_config(d)
+    cfg = make_config(example_dict)
     be, latch = make(cfg, fake_cell)
     be.connect()
     fake_cell.robots[LEFT].fault_after_polls = (10, "protective")
     with pytest.raises(RobotFault):
-        be.execute_path("left", line(cfg, n=3), 0.2, 0.3)
+        stroke(be, "left", line(cfg, n=3), 0.2)
     assert latch.tripped
     n_servo = len(fake_cell.calls(LEFT, {"servoL"}))
     assert n_servo == 10  # the refused one is the last ever sent
@@ -236,12 +225,12 @@ def test_unsafe_speed_and_pose_are_refused_before_sending(example_dict, fake_cel
     be, latch = make(cfg, fake_cell)
     be.connect()
     with pytest.raises(SafetyViolation, match="max_speed_mps"):
-        be.execute_path("left", line(cfg), 1.0, 0.3)
+        stroke(be, "left", line(cfg), 1.0)
     high = line(cfg)
     high[2, 2] += 0.5
     with pytest.raises(SafetyViolation, match="envelope"):
-        be.execute_path("left", high, 0.05, 0.3)
-    assert not fake_cell.calls(None, {"moveL"})
+        stroke(be, "left", high)
+    assert not fake_cell.calls(None, {"moveL", "servoL"})
     be.close()
 
 
@@ -259,7 +248,7 @@ def test_no_pose_outside_the_envelope_is_ever_sent(example_dict, fake_cell, make
     be.connect()
     poses = np.vstack([base_poses(cfg, arm, np.array(p[:3]), p[3]) for p in pts])
     with contextlib.suppress(SafetyViolation, RobotFault):
-        be.execute_path(arm, poses, 0.05, 0.3)
+        stroke(be, arm, poses)
     be.close()
     env = example_dict["envelope"]
     T = np.array(example_dict["arms"][arm]["T_base_table"])
@@ -285,7 +274,7 @@ def test_a_motion_that_never_ends_hits_our_deadline(example_dict, fake_cell, mak
     be.connect()
     fake_cell.robots[LEFT].stuck = True
     with pytest.raises(DeadlineExceeded, match="overran"):
-        be.execute_path("left", line(cfg, n=3), 0.25, 1.2)
+        be.move_rack("left", grasp=True)
     assert latch.tripped
     assert fake_cell.calls(LEFT, {"stopL"}) and fake_cell.calls(RIGHT, {"stopL"})
     be.close()

@@ -69,8 +69,18 @@ def _ready_pose(cfg, backend):
 
 
 def _stroke(cfg):
+    """A straight 0.15 m stroke's TCP poses at working height, lowered onto from the ready
+    pose (base (0.26, -0.12, 0.10), straight above its start) so the stream starts there."""
     states = np.column_stack([np.linspace(-0.20, -0.05, 5), np.full(5, 0.12), np.zeros(5)])
-    return tcp_path(cfg, states)
+    poses = tcp_path(cfg, states)
+    lead = poses[:1].copy()
+    lead[0, 2] = 0.10
+    return np.vstack([lead, poses])
+
+
+def _times(poses, speed_mps):
+    d = np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(d) / speed_mps])
 
 
 def test_stroke_reaches_its_target(ursim_ready, one_arm_config):
@@ -83,12 +93,12 @@ def test_stroke_reaches_its_target(ursim_ready, one_arm_config):
     latch = StopLatch()
     stroke = _stroke(cfg)
     with UrRtdeBackend(cfg, SafetyGuard(cfg), latch) as be:
-        be.execute_path("left", stroke, 0.1, 0.5)
+        be.execute_stroke("left", stroke, _times(stroke, 0.05))
     assert not latch.tripped
     r = rtde_receive.RTDEReceiveInterface(HOST)
     tcp = np.array(r.getActualTCPPose())
     r.disconnect()
-    expect = stroke[-1, :3] + [0, 0, cfg.tool.lift_m]
+    expect = stroke[-1, :3]
     np.testing.assert_allclose(tcp[:3], expect, atol=0.002)
 
 
@@ -109,7 +119,7 @@ def test_program_stopped_mid_path_is_seen_and_latched(ursim_ready, one_arm_confi
 
         threading.Thread(target=stop_from_the_dashboard, daemon=True).start()
         with pytest.raises(RobotFault):
-            be.execute_path("left", _stroke(cfg), 0.02, 0.3)
+            be.execute_stroke("left", _stroke(cfg), _times(_stroke(cfg), 0.02))
         assert latch.tripped
         with pytest.raises(StoppedLatched):
-            be.execute_path("left", _stroke(cfg), 0.02, 0.3)
+            be.execute_stroke("left", _stroke(cfg), _times(_stroke(cfg), 0.02))
