@@ -249,9 +249,10 @@ class ArmRig:
         the park joints that keep the tool clear of the table (``keeps_clear``): a straight
         line at transit height to the park pose, else through one of ``park_vias``, each
         followed by the joint move to ``park_q``; else that joint move alone, from transit
-        height, through the working branch at ``HOME_POSE``, or from higher up. A joint move between IK branches can swing the tool far
-        below the line between its ends: from over the table's right half the left arm's
-        dipped to 2.5 cm and flung a candy off the table (test seed 1000, arms)."""
+        height, through the working branch at ``HOME_POSE``, or from higher up. A joint move
+        between IK branches can swing the tool far below the line between its ends: from
+        over the table's right half the left arm's dipped to 2.5 cm and flung a candy off
+        the table (test seed 1000, arms)."""
         q = self.q[arm] if q0 is None else np.asarray(q0, dtype=float)
         park_q = self.park_q[arm]
         for via in (None, *self.park_vias(arm)):
