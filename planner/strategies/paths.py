@@ -15,8 +15,26 @@ from planner.scene import Group
 from planner.strategies.base import Motion, StrategyContext
 from planner.stroke.plan import all_particles
 from planner.stroke.rules import path_headings, sweep_path
+from planner.workspace import Workspace
 
-__all__ = ["all_particles", "make_motion", "motion_from_plan", "path_headings", "sweep_to_gate"]
+__all__ = [
+    "all_particles",
+    "along_wall",
+    "make_motion",
+    "motion_from_plan",
+    "path_headings",
+    "sweep_to_gate",
+]
+
+HUG_M = 0.012
+"""A particle whose centre is within this distance of a gate wall's face (beside the wall,
+on the table side, not in front of the opening) hugs the wall: a crossbar square to the
+push direction cannot reach it without touching the wall."""
+ALONG_OFFSET_M = 0.0125
+"""The along-wall sweep runs the crossbar's line this far from the wall's face (17.5 mm from
+the wall's centre line, clear of the walls' 7 mm margin)."""
+BEYOND_END_M = 0.025
+"""How far past a wall's end, into the opening, the along-wall sweep carries the particles."""
 
 
 def make_motion(
@@ -81,3 +99,34 @@ def _from_refined(
                            timed=True, touchdown=True)  # fmt: skip
     return make_motion(kind, arm, path, candidates=tuple(candidates), selected=selected,
                        refined=refined, clear_walls=True, touchdown=True)  # fmt: skip
+
+
+def along_wall(points: np.ndarray, ws: Workspace) -> tuple[np.ndarray, np.ndarray] | None:
+    """The sweep for particles (n, 2) that all hug the same gate wall (``HUG_M``), or None.
+
+    Such particles lie in the wall's shadow: a push square to them needs the crossbar's end
+    at the wall, which the wall clearance forbids, so the pushes repeat without moving them
+    (development seed 0, arms: one candy 2.6 cm from the right wall's end, pushed 25 times
+    to the end of the budget). The sweep instead turns the crossbar parallel to the wall
+    (heading +x) and slides it along the wall toward the opening, from 4 cm beyond the
+    particle farthest from the opening to ``BEYOND_END_M`` past the wall's end: the
+    crossbar's leading end carries the particles out of the shadow to the opening, where a
+    push delivers them. Returns (path (2, 2), headings (2,)), table frame.
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[0] == 0 or pts.shape[1] != 2:
+        return None
+    face = ws.gate_x - ws.wall_thickness_m / 2
+    half = ws.gate_opening_m / 2
+    beside = np.abs(pts[:, 1]) > half
+    hugging = beside & (pts[:, 0] >= face - HUG_M) & (pts[:, 0] <= face)
+    side = np.sign(pts[:, 1])
+    if not np.all(hugging) or not np.all(side == side[0]):
+        return None
+    s = float(side[0])
+    far = float(np.max(np.abs(pts[:, 1])))
+    edge = ws.table_y[1] if s > 0 else -ws.table_y[0]
+    start = min(far + 0.04, edge - 0.005)
+    x = face - ALONG_OFFSET_M
+    path = np.array([[x, s * start], [x, s * (half - BEYOND_END_M)]])
+    return path, np.zeros(2)
