@@ -170,7 +170,7 @@ def test_tiny_real_run_fills_the_cohesion_terms() -> None:
     rows = run_rows((0, 1), ("mpc-direct",), (74, 74),
                     {"max_actions": [3], "ground_truth": [True], "layout": ["blob"],
                      "mode": ["kinematic"]})  # fmt: skip
-    stats = strategy_stats(rows)["mpc-direct"]
+    stats = strategy_stats(rows)["mpc-direct (kinematic)"]  # its own column (arms: default)
     for term in ("density", "regularity", "cohesiveness"):
         assert 0.0 < stats[term]["mean"] <= 1.0
     assert "n/a" not in table1_markdown(regular_shapes(), {"mpc-direct": stats}).split("\n")[5]
