@@ -32,6 +32,7 @@ from twin import world
 from twin.arms import TRANSIT_Z_M, ArmRig, arm_pixels_over_work_area, arms_reaching
 from twin.camera import RENDERERS, CameraSpec, TopDownCamera
 from twin.camera_effects import CAMERA_PRESETS, CameraEffects, apply_effects, draw_effects
+from twin.dormancy import Dormancy
 from twin.errors import (
     InvalidConfig,
     InvalidOption,
@@ -176,6 +177,7 @@ class HerdingCell:
         )
         self._world: world.World | None = None
         self._rig: Any = None
+        self._dormancy: Dormancy | None = None
         self._steps = 0
         self._closed = False
         self._frame_every_s: float | None = None  # record_frames: off by default
@@ -265,6 +267,13 @@ class HerdingCell:
             self._rig = ArmRig(c, self._world, cfg, self._step_physics)
         for _ in range(int(round(cfg.reset_settle_s / cfg.physics.time_step_s))):
             c.stepSimulation()
+        self._dormancy = None
+        if cfg.physics.dormancy:
+            movers: list[tuple[int, tuple[int, ...]]] = [(t, (-1,)) for t in tools.values()]
+            for rid in getattr(self._rig, "robots", {}).values():
+                movers.append((rid, tuple(range(-1, c.getNumJoints(rid)))))
+            self._dormancy = Dormancy(c, particles, movers, cfg.workspace, cfg.physics)
+            self._dormancy.update()
         self._steps = 0
         self._delivered = 0
         self._frames, self._next_frame_s = [], 0.0
@@ -455,8 +464,11 @@ class HerdingCell:
         return str(arm)
 
     def _step_physics(self, n: int = 1) -> None:
+        dormancy = self._dormancy
         for _ in range(n):
             self._client.stepSimulation()
+            if dormancy is not None:
+                dormancy.tick()
         self._steps += n
         if self._frame_every_s is not None and self.sim_time_s >= self._next_frame_s:
             self._next_frame_s = self.sim_time_s + self._frame_every_s
@@ -528,10 +540,13 @@ class HerdingCell:
         every = max(1, int(round(ph.settle_check_s / ph.time_step_s)))
         limit = int(round(ph.settle_max_s / ph.time_step_s))
         done = 0
+        ids = self._world.particles
         while done < limit:
             self._step_physics(every)
             done += every
-            if world.particle_max_speed(self._client, self._world.particles) < ph.settle_speed_mps:
+            if self._dormancy is not None:  # frozen particles are at rest
+                ids = self._world.particles[self._dormancy.awake]
+            if world.particle_max_speed(self._client, ids) < ph.settle_speed_mps:
                 break
 
     def _observe(self, render: bool | None = None) -> Observation:

@@ -101,6 +101,13 @@ class PhysicsSettings:
         settle_speed_mps: particles count as settled when all move slower than this.
         settle_max_s: upper bound on the settling time after an action.
         settle_check_s: interval between settle checks.
+        dormancy: freeze resting particles far from anything moving (``twin.dormancy``).
+        dormant_speed_mps: a particle slower than this counts as resting (dormancy).
+        dormant_clearance_m: a resting particle is frozen only this far (horizontally) from
+            every moving particle, tool or arm link; a frozen one is woken when closer.
+        dormancy_check_steps: physics steps between two dormancy updates.
+        dormant_wake_force_n: a particle in a contact pressed harder than this counts as
+            moving (dormancy); about 3.4 candy weights.
     """
 
     time_step_s: float = 1.0 / 180.0
@@ -127,6 +134,11 @@ class PhysicsSettings:
     settle_speed_mps: float = 0.005
     settle_max_s: float = 1.5
     settle_check_s: float = 0.05
+    dormancy: bool = True
+    dormant_speed_mps: float = 0.01
+    dormant_clearance_m: float = 0.03
+    dormancy_check_steps: int = 6
+    dormant_wake_force_n: float = 0.05
 
     def __post_init__(self) -> None:
         positive = (
@@ -137,6 +149,9 @@ class PhysicsSettings:
             "lower_speed_mps",
             "settle_speed_mps",
             "settle_check_s",
+            "dormant_speed_mps",
+            "dormant_clearance_m",
+            "dormant_wake_force_n",
         )
         for name in positive:
             v = getattr(self, name)
@@ -163,6 +178,12 @@ class PhysicsSettings:
             raise InvalidConfig(
                 f"solver_iterations must be an int in 1..500, got {self.solver_iterations!r}"
             )
+        if not (
+            isinstance(self.dormancy_check_steps, int) and 1 <= self.dormancy_check_steps <= 100
+        ):
+            raise InvalidConfig(
+                f"dormancy_check_steps must be an int in 1..100, got {self.dormancy_check_steps!r}"
+            )
         if self.particle_shape not in ("sphere", "cylinder"):
             raise InvalidConfig(
                 f"particle_shape must be 'sphere' or 'cylinder', got {self.particle_shape!r}"
@@ -183,6 +204,7 @@ class PhysicsSettings:
             maximal_coordinates=False,
             enable_sleeping=False,
             contact_breaking_threshold_m=None,
+            dormancy=False,
         )
 
     def with_changes(self, **changes: object) -> PhysicsSettings:

@@ -37,7 +37,12 @@ from twin.cell import CellConfig, CellFrame, HerdingCell
 from twin.episode import EpisodeConfig, report_row
 from twin.executor import TwinExecutor
 from twin.perceive import centres_from_image, perceive
+from twin.physics import PhysicsSettings
 from twin.scenarios import LAYOUTS
+
+PHYSICS_PARAM_PREFIX = "physics."
+"""Episode params named ``physics.<field>`` set that field of the twin's ``PhysicsSettings``
+(e.g. ``sheepdog eval --param physics.dormancy=false``, the settings before dormancy)."""
 
 STROKE_PARAM_PREFIX = "stroke."
 """Episode params named ``stroke.<field>`` set that field of the loop's ``StrokeSettings``
@@ -100,8 +105,20 @@ class EpisodeRunner:
         self.config = config
         self.layout = choose_layout(config.seed, config.layout)
         base = cell_config or CellConfig()
+        physics = {
+            k[len(PHYSICS_PARAM_PREFIX) :]: v
+            for k, v in config.params.items()
+            if k.startswith(PHYSICS_PARAM_PREFIX)
+        }
+        unknown = sorted(set(physics) - set(PhysicsSettings.__dataclass_fields__))
+        if unknown:
+            raise InvalidInput(f"unknown physics settings {unknown}")
         self.cell_config = replace(
-            base, mode=config.mode, camera_preset=config.camera, particle_kind=config.particle_kind
+            base,
+            mode=config.mode,
+            camera_preset=config.camera,
+            particle_kind=config.particle_kind,
+            physics=base.physics.with_changes(**physics) if physics else base.physics,
         )
         self.stroke_settings = stroke_settings
         ws = self.cell_config.workspace

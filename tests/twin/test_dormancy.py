@@ -1,0 +1,148 @@
+"""Dormant particles (``twin.dormancy``): frozen when resting far from motion, woken in time.
+
+The expected masses and inertias come from the particle URDF and the closed form of a solid
+sphere (2/5 m r^2); the comparisons run the same scene with dormancy off.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from planner.errors import InvalidInput
+from planner.tasks.actions import Grasp, Push
+from twin.assets import urdf_path
+from twin.episode import EpisodeConfig
+from twin.errors import InvalidConfig
+from twin.physics import PhysicsSettings
+from twin.rollout import EpisodeRunner
+
+ON = PhysicsSettings()
+OFF = PhysicsSettings(dormancy=False)
+
+
+def _urdf_mass() -> float:
+    text = urdf_path("particle", "particle").read_text()
+    return float(re.search(r'<mass value="([0-9.eE+-]+)"', text).group(1))
+
+
+def _masses(cell) -> np.ndarray:
+    c = cell.client
+    return np.array([c.getDynamicsInfo(int(b), -1)[0] for b in cell._world.particles])
+
+
+def test_a_resting_pile_is_frozen_where_it_lies(make_cell, state_of):
+    on = make_cell(physics=ON)
+    off = make_cell(physics=OFF)
+    on.reset(seed=3, options={"particles": 120, "layout": "blob"})
+    off.reset(seed=3, options={"particles": 120, "layout": "blob"})
+    np.testing.assert_array_equal(state_of(on), state_of(off))
+    assert on._dormancy.frozen.all() and (_masses(on) == 0).all()
+    before = state_of(on)
+    on._step_physics(60)
+    np.testing.assert_array_equal(state_of(on), before)  # static: not even solver jitter
+
+
+def test_woken_particles_get_their_mass_and_inertia_back(make_cell, push_through_gate):
+    cell = make_cell(physics=ON)
+    obs, _ = cell.reset(seed=4, options={"particles": 100, "layout": "blob"})
+    cell.step(Grasp("right"))
+    d = cell._dormancy
+    seen_awake = np.zeros(len(d.frozen), dtype=bool)
+    inner = d.update
+
+    def update() -> None:
+        inner()
+        seen_awake[~d.frozen] = True
+
+    d.update = update
+    obs, *_ = cell.step(Push("right", push_through_gate(obs)))
+    assert seen_awake.sum() > 20  # the push woke the particles it moved
+    m, r = _urdf_mass(), cell.workspace.particle_radius_m
+    c = cell.client
+    for i in np.flatnonzero(~d.frozen):
+        info = c.getDynamicsInfo(int(cell._world.particles[i]), -1)
+        assert info[0] == pytest.approx(m)
+        np.testing.assert_allclose(info[2], [0.4 * m * r * r] * 3, rtol=1e-6)
+    assert (_masses(cell)[d.frozen] == 0).all()
+
+
+def _push_a_row(cell, jitter_m: float = 0.0) -> np.ndarray:
+    """Lay 12 touching candies in a row along y = 0 (the rest out of the way), let them rest,
+    push the row along x with the tool; returns the row's x after the push."""
+    cell.reset(seed=0, options={"particles": 74, "layout": "blob"})
+    c, ids = cell.client, cell._world.particles
+    r = cell.workspace.particle_radius_m
+    d = cell._dormancy
+    if d is not None:
+        for i in range(len(ids)):
+            d._wake(i)
+    for k, body in enumerate(ids):
+        if k < 12:
+            xy = (-0.20 + k * 2.02 * r, jitter_m if k == 3 else 0.0)
+        else:
+            xy = (-0.30 + 0.02 * (k % 20), 0.2 + 0.02 * (k // 20))
+        c.resetBasePositionAndOrientation(int(body), [*xy, r], [0, 0, 0, 1])
+    cell._step_physics(90)
+    if d is not None:
+        d._pos[:] = [c.getBasePositionAndOrientation(int(b))[0] for b in ids]
+        d.update()
+        assert d.frozen[:12].all()
+    cell.step(Grasp("left"))
+    obs, *_ = cell.step(Push("left", np.array([[-0.25, 0.0], [-0.02, 0.0]])))
+    return obs.particles[:12, 0].copy()
+
+
+def test_a_push_moves_a_frozen_row_as_without_dormancy(make_cell):
+    """Every frozen candy of the row is woken before the push reaches it: the row's front
+    ends where it ends with dormancy off. The row buckles chaotically (moving one candy by
+    10 um moves the front by 7 mm), so the reference is the spread of three runs with dormancy
+    off, the candy moved by 0, 10 um and 100 um."""
+    r = 0.0065
+    off = [_push_a_row(make_cell(physics=OFF), j) for j in (0.0, 1e-5, 1e-4)]
+    on = _push_a_row(make_cell(physics=ON))
+    fronts = [x.max() for x in off]
+    assert min(fronts) > -0.20 + 11 * 2.02 * r + 0.05  # the row was pushed (a sanity check)
+    assert min(fronts) - r / 2 <= on.max() <= max(fronts) + r / 2
+    assert (on > -0.02 - 2 * r).all()  # no candy was left behind
+
+
+def test_delivered_particles_stay_frozen(make_cell, push_through_gate):
+    """Candies resting in the box stay put while more candies drop in on top of them."""
+    cell = make_cell(physics=ON)
+    obs, _ = cell.reset(seed=4, options={"particles": 100, "layout": "blob"})
+    cell.step(Grasp("right"))
+    obs, *_ = cell.step(Push("right", push_through_gate(obs)))
+    cell._step_physics(360)  # 2 s: every delivered candy is at rest
+    obs = cell.observe()
+    d = cell._dormancy
+    delivered = obs.in_box.copy()
+    assert delivered.sum() > 5 and d.frozen[delivered].all()
+    obs, *_ = cell.step(Push("right", push_through_gate(obs)))
+    assert obs.in_box.sum() > delivered.sum()  # more candies fell in on top
+    np.testing.assert_array_equal(obs.particles[delivered], cell.observe().particles[delivered])
+    assert d.frozen[delivered].all()
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [
+        {"dormancy_check_steps": 0},
+        {"dormancy_check_steps": 2.5},
+        {"dormant_clearance_m": 0.0},
+        {"dormant_speed_mps": -1.0},
+        {"dormant_wake_force_n": float("nan")},
+    ],
+)
+def test_bad_dormancy_settings_are_rejected(fields):
+    with pytest.raises(InvalidConfig):
+        PhysicsSettings(**fields)
+
+
+def test_episode_params_set_the_physics():
+    runner = EpisodeRunner(EpisodeConfig(seed=0, params={"physics.dormancy": False}))
+    assert runner.cell_config.physics.dormancy is False
+    with pytest.raises(InvalidInput, match="unknown physics settings"):
+        EpisodeRunner(EpisodeConfig(seed=0, params={"physics.nope": 1}))
