@@ -1,11 +1,13 @@
 """Benchmark of one closed-loop episode's wall time, split by what it is spent on.
 
 Runs ``twin.rollout.EpisodeRunner`` episodes (herd strategy, 140 candies by default,
-kinematic mode, perception from the image) with the renderer ``tiny`` (PyBullet's
-TinyRenderer, the baseline and main's renderer) and ``raster`` (``twin.raster``), on the same
-seeds in the same run, alternating. Timers wrap the loop's parts from outside (nothing in the
-twin is changed) and are exclusive: a part's time excludes the parts it calls, so the split
-adds up to the episode's wall time:
+kinematic mode, perception from the image) in two configurations on the same seeds in the
+same run, alternating: with ``--compare physics`` (the default) ``before`` (the tuned physics
+without dormant particles, ``PhysicsSettings(dormancy=False)``) and ``after`` (the tuned
+physics, ``twin.dormancy``); with ``--compare renderer`` the renderer ``tiny`` (PyBullet's
+TinyRenderer) and ``raster`` (``twin.raster``). Timers wrap the loop's parts from outside
+(nothing in the twin is changed) and are exclusive: a part's time excludes the parts it
+calls, so the split adds up to the episode's wall time:
 
 - ``physics``: ``HerdingCell._step_physics`` (every ``stepSimulation`` of a stroke, a grasp
   and the settling waits);
@@ -20,16 +22,18 @@ adds up to the episode's wall time:
   ``stroke planning``: ``planner.stroke.plan_stroke`` (the timed stroke the loop executes);
 - ``other``: the rest (bookkeeping, records, Python).
 
-It also checks that the two renderers' report rows agree apart from wall times (and says
-where they differ: the frames differ in shading and a few boundary pixels, so perception may
-see a contour differently and the loop may take another path). Times are CPU seconds of
+It also checks whether the two configurations' report rows agree apart from wall times (and
+says where they differ: dormancy changes the chaotic granular flow a little, and the
+renderers' frames differ in shading and a few boundary pixels, so the loop may take another
+path). Times are CPU seconds of
 the episode's thread (robust to the other jobs on a shared machine; wall and the CPU time of
 worker threads are printed too); the ratio is measured side by side. Table I projects 320
 episodes (the paper's strategies x 50 seeds at the current mode) x the median episode CPU
 time (all threads) / 2 workers (NOTES.md: two processes on the 2 cores give 1.56-1.87x one,
 so the real wall is up to ~25 % longer).
 
-Run: ``.venv/bin/python benchmarks/bench_episode.py [--seeds 0,1] [--particles 140]``.
+Run: ``.venv/bin/python benchmarks/bench_episode.py [--seeds 0,1] [--particles 140]
+[--compare physics|renderer]``.
 """
 
 from __future__ import annotations
@@ -48,9 +52,19 @@ from planner.tasks import vision
 from planner.tasks.session import TaskSession
 from twin import arms, camera, cell, rollout, tools, world
 from twin.episode import EpisodeConfig
+from twin.physics import PhysicsSettings
 from twin.rollout import EpisodeRunner
 
 TABLE1_EPISODES = 320
+
+VARIANTS: dict[str, dict[str, cell.CellConfig]] = {
+    "physics": {
+        "before": cell.CellConfig(physics=PhysicsSettings(dormancy=False)),
+        "after": cell.CellConfig(),
+    },
+    "renderer": {"tiny": cell.CellConfig(renderer="tiny"), "raster": cell.CellConfig()},
+}
+"""The configurations each ``--compare`` runs side by side (baseline first)."""
 
 
 class SplitTimer:
@@ -156,7 +170,7 @@ def patched(timer: SplitTimer):
 
 
 def run(
-    seed: int, particles: int, renderer: str, mode: str, max_actions: int = 80
+    seed: int, particles: int, cell_config: cell.CellConfig, mode: str, max_actions: int = 80
 ) -> tuple[dict[str, Any], dict]:
     """One episode: (report row, {part: CPU seconds} with ``total``, ``other`` and ``wall``)."""
     timer = SplitTimer()
@@ -164,7 +178,7 @@ def run(
         seed=seed, strategy="herd", particles=particles, mode=mode, max_actions=max_actions
     )
     with patched(timer):
-        runner = EpisodeRunner(config, cell.CellConfig(renderer=renderer))
+        runner = EpisodeRunner(config, cell_config)
         runner.strategy.plan = timer.wrap("strategy", runner.strategy.plan)  # type: ignore[method-assign]
         runner.task_planner.decide = timer.wrap("task planning", runner.task_planner.decide)  # type: ignore[method-assign]
         t0, p0, w0 = time.thread_time(), time.process_time(), time.perf_counter()
@@ -195,51 +209,61 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=140)
     ap.add_argument("--mode", default="kinematic", choices=("kinematic", "arms"))
     ap.add_argument("--max-actions", type=int, default=80)
+    ap.add_argument(
+        "--compare",
+        default="physics",
+        choices=("physics", "renderer"),
+        help="physics: without vs with dormant particles (raster renderer); renderer: tiny vs "
+        "raster (tuned physics)",
+    )
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
-    splits: dict[str, list[dict]] = {"tiny": [], "raster": []}
+    variants = VARIANTS[args.compare]
+    splits: dict[str, list[dict]] = {name: [] for name in variants}
     for seed in seeds:
         rows = {}
-        for renderer in ("tiny", "raster"):
-            row, split = run(seed, args.particles, renderer, args.mode, args.max_actions)
-            rows[renderer] = row
-            splits[renderer].append(split)
+        for name, config in variants.items():
+            row, split = run(seed, args.particles, config, args.mode, args.max_actions)
+            rows[name] = row
+            splits[name].append(split)
             print(
-                f"seed {seed} {renderer:>6}: {split['total']:6.1f} s CPU ({split['wall']:.1f} s "
+                f"seed {seed} {name:>6}: {split['total']:6.1f} s CPU ({split['wall']:.1f} s "
                 f"wall), sim "
                 f"{row['sim_time_s']:6.1f} s, in box {row['particles_in_box']}/"
                 f"{row['particles_total']}, actions {row['actions']}, {row['stop_reason']}"
             )
-        a, b = strip_wall(rows["tiny"]), strip_wall(rows["raster"])
+        first, second = variants
+        a, b = strip_wall(rows[first]), strip_wall(rows[second])
         diff = sorted(k for k in a if a[k] != b[k])
         verdict = "identical" if not diff else "differ in " + ", ".join(diff)
-        print(f"seed {seed}: rows tiny vs raster {verdict}")
+        print(f"seed {seed}: rows {first} vs {second} {verdict}")
+    first, second = variants
     skip = {"total", "wall", "other threads"}
-    parts = sorted({p for s in splits["tiny"] + splits["raster"] for p in s} - skip)
-    parts.sort(key=lambda p: -statistics.median(s.get(p, 0.0) for s in splits["tiny"]))
+    parts = sorted({p for s in splits[first] + splits[second] for p in s} - skip)
+    parts.sort(key=lambda p: -statistics.median(s.get(p, 0.0) for s in splits[first]))
     print(f"\nper-episode split, median over seeds {seeds} (CPU seconds, share)")
-    print(f"{'part':>14} {'tiny':>14} {'raster':>14}")
+    print(f"{'part':>17} {first:>14} {second:>14}")
     for part in [*parts, "total", "other threads"]:
         cells = []
-        for renderer in ("tiny", "raster"):
-            v = statistics.median(s.get(part, 0.0) for s in splits[renderer])
-            tot = statistics.median(s["total"] for s in splits[renderer])
+        for name in variants:
+            v = statistics.median(s.get(part, 0.0) for s in splits[name])
+            tot = statistics.median(s["total"] for s in splits[name])
             cells.append(f"{v:7.2f} {100 * v / tot:5.1f}%")
-        print(f"{part:>14} {cells[0]:>14} {cells[1]:>14}")
+        print(f"{part:>17} {cells[0]:>14} {cells[1]:>14}")
 
     def cpu(s: dict) -> float:
         return s["total"] + s["other threads"]
 
     ratio = statistics.median(
-        cpu(a) / cpu(b) for a, b in zip(splits["tiny"], splits["raster"], strict=True)
+        cpu(a) / cpu(b) for a, b in zip(splits[first], splits[second], strict=True)
     )
-    for renderer in ("tiny", "raster"):
-        med = statistics.median(cpu(s) for s in splits[renderer])
+    for name in variants:
+        med = statistics.median(cpu(s) for s in splits[name])
         print(
-            f"Table I projected ({renderer}): {TABLE1_EPISODES} x {med:.1f} s CPU / 2 workers = "
+            f"Table I projected ({name}): {TABLE1_EPISODES} x {med:.1f} s CPU / 2 workers = "
             f"{TABLE1_EPISODES * med / 2 / 60:.1f} min"
         )
-    print(f"episode CPU time (all threads) tiny/raster: {ratio:.2f}x")
+    print(f"episode CPU time (all threads) {first}/{second}: {ratio:.2f}x")
 
 
 if __name__ == "__main__":

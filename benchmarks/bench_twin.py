@@ -1,16 +1,18 @@
 """Benchmark of the twin's physics: steps/s and real-time factor while the tool ploughs.
 
-For 74, 140 and 500 particles (a compact blob), one ``Push`` runs from behind the pile
-through it to the gate in ``kinematic`` mode, with the project's tuned ``PhysicsSettings``
-and with PyBullet's defaults (``PhysicsSettings.pybullet_defaults()``: 1/240 s, 50 solver
-iterations, reduced coordinates, no sleeping) on the same scene in the same run, alternating,
-``--repeats`` times; medians are printed with the ratio tuned/default, the particles each
+For 74, 140, 500 and 1000 particles (a compact blob), one ``Push`` runs from behind the pile
+through it to the gate in ``kinematic`` mode, with the project's tuned ``PhysicsSettings``,
+with the previous tuned settings (the same without dormant particles, ``dormancy=False``:
+``twin.dormancy``) and with PyBullet's defaults (``PhysicsSettings.pybullet_defaults()``:
+1/240 s, 50 solver iterations, reduced coordinates, no sleeping) on the same scene in the same
+run, alternating, ``--repeats`` times (a third of them above 200 particles); medians are
+printed with the ratios tuned/previous and tuned/default, the particles each
 delivered and the largest overlap of two particles while the tool moved (how far the
 solver lets candies of 13 mm interpenetrate: the realism check of the settings).
 RTF = simulated seconds of the action (stroke plus settling) / CPU seconds of this process
 (PyBullet runs on one thread, so this is "on one core" and is robust to the other jobs
 sharing the machine); the wall-clock RTF is printed too. Above ``--baseline-max`` particles
-(default 500) only the tuned settings run (the defaults take minutes a push at 1000). Also
+(default 500) the defaults do not run (they take minutes a push at 1000). Also
 prints the CPU time to render one 640x480 frame at 140 and 500 particles with PyBullet's
 TinyRenderer (the baseline) and ``twin.raster`` (alternating, same scene) and their ratio and,
 with ``--arms``, the RTF of the same push in ``arms`` mode.
@@ -113,35 +115,38 @@ def main() -> None:
     ap.add_argument("--shapes", action="store_true", help="also time disc particles at 140")
     args = ap.parse_args()
     tuned, default = PhysicsSettings(), PhysicsSettings.pybullet_defaults()
+    previous = tuned.with_changes(dormancy=False)
     print(f"tuned:    {tuned}")
+    print("previous: the same without dormancy (dormancy=False)")
     print(f"defaults: {default}")
     print(
-        f"{'n':>4} {'tuned steps/s':>14} {'tuned RTF':>10} {'default steps/s':>16} "
-        f"{'default RTF':>12} {'ratio':>6} {'in box t/d':>11} {'wall RTF t/d':>13} "
-        f"{'overlap mm t/d':>15}"
+        f"{'n':>4} {'tuned RTF':>10} {'prev RTF':>9} {'t/p':>5} {'default RTF':>12} "
+        f"{'t/d':>6} {'tuned steps/s':>14} {'in box t/p/d':>15} {'wall RTF t/p':>13} "
+        f"{'overlap mm t/p/d':>17}"
     )
     for n in (int(x) for x in args.counts.split(",")):
         reps = args.repeats if n <= 200 else max(1, args.repeats // 3)
-        if n > args.baseline_max:
-            rows = [plough(tuned, n, seed=k) for k in range(max(1, args.repeats // 3))]
-            st, r1, b1, w1, o1 = (statistics.median(r[i] for r in rows) for i in range(5))
-            print(
-                f"{n:>4} {st:>14.0f} {r1:>10.2f} {'-':>16} {'-':>12} {'-':>6} "
-                f"{b1:>5.0f}/{'-':<5} {w1:>6.2f}/{'-':<6} {o1:>7.2f}/{'-':<7}"
-            )
-            continue
-        rows_t, rows_d = [], []
-        for k in range(reps):  # alternate tuned/default on the same seeds
-            rows_t.append(plough(tuned, n, seed=k))
-            rows_d.append(plough(default, n, seed=k))
-        med = [
-            [statistics.median(r[i] for r in rows) for i in range(5)] for rows in (rows_t, rows_d)
-        ]
-        ratio = statistics.median(a[1] / b[1] for a, b in zip(rows_t, rows_d, strict=True))
-        (st, r1, b1, w1, o1), (sd, r2, b2, w2, o2) = med
+        rows: dict[str, list] = {"t": [], "p": [], "d": []}
+        for k in range(reps):  # alternate the settings on the same seeds
+            rows["t"].append(plough(tuned, n, seed=k))
+            rows["p"].append(plough(previous, n, seed=k))
+            if n <= args.baseline_max:
+                rows["d"].append(plough(default, n, seed=k))
+
+        def med(key: str, i: int, rows: dict[str, list] = rows) -> float:
+            return statistics.median(r[i] for r in rows[key]) if rows[key] else float("nan")
+
+        def ratio(a: str, b: str, rows: dict[str, list] = rows) -> float:
+            if not rows[b]:
+                return float("nan")
+            return statistics.median(x[1] / y[1] for x, y in zip(rows[a], rows[b], strict=True))
+
         print(
-            f"{n:>4} {st:>14.0f} {r1:>10.2f} {sd:>16.0f} {r2:>12.2f} {ratio:>6.2f} "
-            f"{b1:>5.0f}/{b2:<5.0f} {w1:>6.2f}/{w2:<6.2f} {o1:>7.2f}/{o2:<7.2f}"
+            f"{n:>4} {med('t', 1):>10.2f} {med('p', 1):>9.2f} {ratio('t', 'p'):>5.2f} "
+            f"{med('d', 1):>12.2f} {ratio('t', 'd'):>6.2f} {med('t', 0):>14.0f} "
+            f"{med('t', 2):>5.0f}/{med('p', 2):<4.0f}/{med('d', 2):<4.0f} "
+            f"{med('t', 3):>6.2f}/{med('p', 3):<6.2f} "
+            f"{med('t', 4):>5.2f}/{med('p', 4):<5.2f}/{med('d', 4):<5.2f}"
         )
     if args.arms:
         arm_rtf = [plough(tuned, 140, seed=k, mode="arms")[1] for k in range(args.repeats)]
@@ -150,11 +155,11 @@ def main() -> None:
         print(f"arms mode, 140 particles: RTF {statistics.median(arm_rtf):.2f}")
     if args.shapes:
         disc = tuned.with_changes(particle_shape="cylinder")
-        rows = [(plough(tuned, 140, seed=k)[1], plough(disc, 140, seed=k)[1]) for k in range(2)]
+        pairs = [(plough(tuned, 140, seed=k)[1], plough(disc, 140, seed=k)[1]) for k in range(2)]
         print(
-            f"140 particles, sphere RTF {statistics.median(a for a, _ in rows):.2f}, disc RTF "
-            f"{statistics.median(b for _, b in rows):.2f}, sphere/disc "
-            f"{statistics.median(a / b for a, b in rows):.2f}"
+            f"140 particles, sphere RTF {statistics.median(a for a, _ in pairs):.2f}, disc RTF "
+            f"{statistics.median(b for _, b in pairs):.2f}, sphere/disc "
+            f"{statistics.median(a / b for a, b in pairs):.2f}"
         )
     for n, mode in ((140, "kinematic"), (500, "kinematic"), (140, "arms")):
         t = render_times(n, 7, mode)
