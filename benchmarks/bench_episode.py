@@ -3,9 +3,10 @@
 Runs ``twin.rollout.EpisodeRunner`` episodes (herd strategy, 140 candies by default,
 kinematic mode, perception from the image) in two configurations on the same seeds in the
 same run, alternating: with ``--compare physics`` (the default) ``before`` (the tuned physics
-without dormant particles, ``PhysicsSettings(dormancy=False)``) and ``after`` (the tuned
-physics, ``twin.dormancy``); with ``--compare renderer`` the renderer ``tiny`` (PyBullet's
-TinyRenderer) and ``raster`` (``twin.raster``). Timers wrap the loop's parts from outside
+as it was: no dormant particles, settling on velocities; ``PhysicsSettings(dormancy=False,
+settle_on_displacement=False)``) and ``after`` (the tuned physics, ``twin.dormancy``); with
+``--compare renderer`` the renderer ``tiny`` (PyBullet's TinyRenderer) and ``raster``
+(``twin.raster``). Timers wrap the loop's parts from outside
 (nothing in the twin is changed) and are exclusive: a part's time excludes the parts it
 calls, so the split adds up to the episode's wall time:
 
@@ -59,7 +60,9 @@ TABLE1_EPISODES = 320
 
 VARIANTS: dict[str, dict[str, cell.CellConfig]] = {
     "physics": {
-        "before": cell.CellConfig(physics=PhysicsSettings(dormancy=False)),
+        "before": cell.CellConfig(
+            physics=PhysicsSettings(dormancy=False, settle_on_displacement=False)
+        ),
         "after": cell.CellConfig(),
     },
     "renderer": {"tiny": cell.CellConfig(renderer="tiny"), "raster": cell.CellConfig()},

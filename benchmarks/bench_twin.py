@@ -115,9 +115,9 @@ def main() -> None:
     ap.add_argument("--shapes", action="store_true", help="also time disc particles at 140")
     args = ap.parse_args()
     tuned, default = PhysicsSettings(), PhysicsSettings.pybullet_defaults()
-    previous = tuned.with_changes(dormancy=False)
+    previous = tuned.with_changes(dormancy=False, settle_on_displacement=False)
     print(f"tuned:    {tuned}")
-    print("previous: the same without dormancy (dormancy=False)")
+    print("previous: the same without dormancy and with velocity settling (main before)")
     print(f"defaults: {default}")
     print(
         f"{'n':>4} {'tuned RTF':>10} {'prev RTF':>9} {'t/p':>5} {'default RTF':>12} "

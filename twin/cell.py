@@ -535,18 +535,31 @@ class HerdingCell:
                 rig.park(arm)
 
     def _settle(self) -> None:
+        """Step until the particles are at rest (or ``settle_max_s``): every check, the
+        fastest particle is slower than ``settle_speed_mps``; with
+        ``settle_on_displacement`` its speed is its displacement since the last check over
+        the time between (solver jitter of candies pressed by a lowered tool does not count),
+        else its velocity. Frozen (dormant) particles are at rest and not read."""
         ph = self.config.physics
         assert self._world is not None
         every = max(1, int(round(ph.settle_check_s / ph.time_step_s)))
         limit = int(round(ph.settle_max_s / ph.time_step_s))
         done = 0
-        ids = self._world.particles
+        all_ids = self._world.particles
+        before = world.particle_positions(self._client, all_ids)
         while done < limit:
             self._step_physics(every)
             done += every
-            if self._dormancy is not None:  # frozen particles are at rest
-                ids = self._world.particles[self._dormancy.awake]
-            if world.particle_max_speed(self._client, ids) < ph.settle_speed_mps:
+            awake = slice(None) if self._dormancy is None else self._dormancy.awake
+            ids = all_ids[awake]
+            if ph.settle_on_displacement:
+                now = world.particle_positions(self._client, ids)
+                moved = np.linalg.norm(now - before[awake], axis=1)
+                before[awake] = now
+                speed = float(moved.max(initial=0.0)) / (every * ph.time_step_s)
+            else:
+                speed = world.particle_max_speed(self._client, ids)
+            if speed < ph.settle_speed_mps:
                 break
 
     def _observe(self, render: bool | None = None) -> Observation:

@@ -34,6 +34,15 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   [25, 47, 27, 41, 48] against [23, 45, 28, 38, 46] at 20 mm (seeds 0-4), largest overlap
   3.3 against 3.7 mm, a flicked candy stops after 3.05 against 2.96 cm, and the resting
   pile is the same (centres 6.49 mm above the table, closest pair 13.47 mm apart).
+- dormant particles (``twin.dormancy``): Bullet sleeps only whole islands, and a pile of
+  touching candies is one island, so a tool at one end of a 1000-candy pile kept all 1000
+  awake and every candy dropping into the box woke the heap there. Resting candies farther
+  than 3 cm from anything moving are frozen (mass 0) and woken when motion or a contact
+  force (> 0.05 N) reaches them; candies resting in the box stay frozen. Measured in
+  ``benchmarks/bench_twin.py`` (tuned vs previous) and on development seeds (the report).
+- settling: the settle check reads the particles' displacement between two checks instead
+  of their velocity (``settle_on_displacement``): candies pressed by a tool left down jitter
+  at 1-3 cm/s without going anywhere, and kept every settle at 1000 candies at its 1.5 s cap.
 - table, gate and box stay fixed-base multibodies: loading them in maximal coordinates was
   ~1.24x faster but delivered ~10 more particles per push (another contact path), rejected.
 - spheres, not cylinders: discs cost about 2x per step with a tool in contact (NOTES.md
@@ -101,6 +110,8 @@ class PhysicsSettings:
         settle_speed_mps: particles count as settled when all move slower than this.
         settle_max_s: upper bound on the settling time after an action.
         settle_check_s: interval between settle checks.
+        settle_on_displacement: a particle's settle speed is its displacement between two
+            checks over the time between (else its velocity, which counts solver jitter).
         dormancy: freeze resting particles far from anything moving (``twin.dormancy``).
         dormant_speed_mps: a particle slower than this counts as resting (dormancy).
         dormant_clearance_m: a resting particle is frozen only this far (horizontally) from
@@ -134,6 +145,7 @@ class PhysicsSettings:
     settle_speed_mps: float = 0.005
     settle_max_s: float = 1.5
     settle_check_s: float = 0.05
+    settle_on_displacement: bool = True
     dormancy: bool = True
     dormant_speed_mps: float = 0.01
     dormant_clearance_m: float = 0.03
@@ -205,6 +217,7 @@ class PhysicsSettings:
             enable_sleeping=False,
             contact_breaking_threshold_m=None,
             dormancy=False,
+            settle_on_displacement=False,
         )
 
     def with_changes(self, **changes: object) -> PhysicsSettings:
