@@ -146,3 +146,28 @@ def test_episode_params_set_the_physics():
     assert runner.cell_config.physics.dormancy is False
     with pytest.raises(InvalidInput, match="unknown physics settings"):
         EpisodeRunner(EpisodeConfig(seed=0, params={"physics.nope": 1}))
+
+
+def test_settling_ends_when_nothing_travels(make_cell, push_through_gate):
+    """After a push (settling on displacement), no candy travels faster than the settle speed
+    over the next check interval either, and the settle stayed under its cap."""
+    cell = make_cell(physics=ON)
+    obs, _ = cell.reset(seed=4, options={"particles": 100, "layout": "blob"})
+    cell.step(Grasp("right"))
+    waits = []
+    inner = cell._settle
+
+    def settle() -> None:
+        t0 = cell.sim_time_s
+        inner()
+        waits.append(cell.sim_time_s - t0)
+
+    cell._settle = settle
+    obs, *_ = cell.step(Push("right", push_through_gate(obs)))
+    ph = cell.config.physics
+    assert 0 < waits[0] <= ph.settle_max_s + 1e-9
+    before = cell.observe().particles
+    every = round(ph.settle_check_s / ph.time_step_s)
+    cell._step_physics(every)
+    moved = np.linalg.norm(cell.observe().particles - before, axis=1)
+    assert moved.max() / (every * ph.time_step_s) < 2 * ph.settle_speed_mps
