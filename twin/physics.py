@@ -38,8 +38,15 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   touching candies is one island, so a tool at one end of a 1000-candy pile kept all 1000
   awake and every candy dropping into the box woke the heap there. Resting candies farther
   than 3 cm from anything moving are frozen (mass 0) and woken when motion or a contact
-  force (> 0.05 N) reaches them; candies resting in the box stay frozen. Measured in
-  ``benchmarks/bench_twin.py`` (tuned vs previous) and on development seeds (the report).
+  force (> 0.05 N) reaches them; candies resting in the box stay frozen. Measured on a
+  loaded machine (load ~8 on 2 cores), CPU time: one push through a blob
+  (``bench_twin.py``, same run) RTF 6.39 / 2.33 / 0.64 at 140 / 500 / 1000 candies against
+  5.68 / 1.02 / 0.34 without (ratios 0.99 / 2.28 / 1.88: a push through 140 candies moves
+  almost all of them); closed-loop herd episodes at 140 (``bench_episode.py``, seeds 0, 1):
+  physics 15.9 -> 8.7 s CPU, the episode 19.8 -> 11.6 s; development seeds 0..9 (herd,
+  74..140 candies, ``eval --param physics.dormancy=false`` before): every candy in the box
+  8/10 -> 7/10 (the misses end ``done`` with one candy left on the table, as before),
+  cohesiveness 0.705 -> 0.709, median actions 29 -> 24.5, sim time 83.6 -> 70.6 s.
 - settling: the settle check reads the particles' displacement between two checks instead
   of their velocity (``settle_on_displacement``): candies pressed by a tool left down jitter
   at 1-3 cm/s without going anywhere, and kept every settle at 1000 candies at its 1.5 s cap.
