@@ -88,7 +88,7 @@ class Dormancy:
         self.frozen = np.zeros(n, dtype=bool)
         self._pos = np.array([self._c.getBasePositionAndOrientation(b)[0] for b in self._ids])
         self._force = physics.dormant_wake_force_n
-        self._index = np.full(client.getNumBodies() + 1, -1)
+        self._index = np.full(max(self._ids, default=0) + 1, -1)  # body id -> particle
         self._index[self._ids] = np.arange(n)
         clearance = physics.dormant_clearance_m
         self._cell = GRID_CELL_M
