@@ -34,6 +34,22 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   [25, 47, 27, 41, 48] against [23, 45, 28, 38, 46] at 20 mm (seeds 0-4), largest overlap
   3.3 against 3.7 mm, a flicked candy stops after 3.05 against 2.96 cm, and the resting
   pile is the same (centres 6.49 mm above the table, closest pair 13.47 mm apart).
+- dormant particles (``twin.dormancy``): Bullet sleeps only whole islands, and a pile of
+  touching candies is one island, so a tool at one end of a 1000-candy pile kept all 1000
+  awake and every candy dropping into the box woke the heap there. Resting candies farther
+  than 3 cm from anything moving are frozen (mass 0) and woken when motion or a contact
+  force (> 0.05 N) reaches them; candies resting in the box stay frozen. Measured on a
+  loaded machine (load ~8 on 2 cores), CPU time: one push through a blob
+  (``bench_twin.py``, same run) RTF 6.39 / 2.33 / 0.64 at 140 / 500 / 1000 candies against
+  5.68 / 1.02 / 0.34 without (ratios 0.99 / 2.28 / 1.88: a push through 140 candies moves
+  almost all of them); closed-loop herd episodes at 140 (``bench_episode.py``, seeds 0, 1):
+  physics 15.9 -> 8.7 s CPU, the episode 19.8 -> 11.6 s; development seeds 0..9 (herd,
+  74..140 candies, ``eval --param physics.dormancy=false`` before): every candy in the box
+  8/10 -> 7/10 (the misses end ``done`` with one candy left on the table, as before),
+  cohesiveness 0.705 -> 0.709, median actions 29 -> 24.5, sim time 83.6 -> 70.6 s.
+- settling: the settle check reads the particles' displacement between two checks instead
+  of their velocity (``settle_on_displacement``): candies pressed by a tool left down jitter
+  at 1-3 cm/s without going anywhere, and kept every settle at 1000 candies at its 1.5 s cap.
 - table, gate and box stay fixed-base multibodies: loading them in maximal coordinates was
   ~1.24x faster but delivered ~10 more particles per push (another contact path), rejected.
 - spheres, not cylinders: discs cost about 2x per step with a tool in contact (NOTES.md
@@ -101,6 +117,15 @@ class PhysicsSettings:
         settle_speed_mps: particles count as settled when all move slower than this.
         settle_max_s: upper bound on the settling time after an action.
         settle_check_s: interval between settle checks.
+        settle_on_displacement: a particle's settle speed is its displacement between two
+            checks over the time between (else its velocity, which counts solver jitter).
+        dormancy: freeze resting particles far from anything moving (``twin.dormancy``).
+        dormant_speed_mps: a particle slower than this counts as resting (dormancy).
+        dormant_clearance_m: a resting particle is frozen only this far (horizontally) from
+            every moving particle, tool or arm link; a frozen one is woken when closer.
+        dormancy_check_steps: physics steps between two dormancy updates.
+        dormant_wake_force_n: a particle in a contact pressed harder than this counts as
+            moving (dormancy); about 3.4 candy weights.
     """
 
     time_step_s: float = 1.0 / 180.0
@@ -127,6 +152,12 @@ class PhysicsSettings:
     settle_speed_mps: float = 0.005
     settle_max_s: float = 1.5
     settle_check_s: float = 0.05
+    settle_on_displacement: bool = True
+    dormancy: bool = True
+    dormant_speed_mps: float = 0.01
+    dormant_clearance_m: float = 0.03
+    dormancy_check_steps: int = 6
+    dormant_wake_force_n: float = 0.05
 
     def __post_init__(self) -> None:
         positive = (
@@ -137,6 +168,9 @@ class PhysicsSettings:
             "lower_speed_mps",
             "settle_speed_mps",
             "settle_check_s",
+            "dormant_speed_mps",
+            "dormant_clearance_m",
+            "dormant_wake_force_n",
         )
         for name in positive:
             v = getattr(self, name)
@@ -163,6 +197,12 @@ class PhysicsSettings:
             raise InvalidConfig(
                 f"solver_iterations must be an int in 1..500, got {self.solver_iterations!r}"
             )
+        if not (
+            isinstance(self.dormancy_check_steps, int) and 1 <= self.dormancy_check_steps <= 100
+        ):
+            raise InvalidConfig(
+                f"dormancy_check_steps must be an int in 1..100, got {self.dormancy_check_steps!r}"
+            )
         if self.particle_shape not in ("sphere", "cylinder"):
             raise InvalidConfig(
                 f"particle_shape must be 'sphere' or 'cylinder', got {self.particle_shape!r}"
@@ -183,6 +223,8 @@ class PhysicsSettings:
             maximal_coordinates=False,
             enable_sleeping=False,
             contact_breaking_threshold_m=None,
+            dormancy=False,
+            settle_on_displacement=False,
         )
 
     def with_changes(self, **changes: object) -> PhysicsSettings:
