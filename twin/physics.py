@@ -46,7 +46,11 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   physics 15.9 -> 8.7 s CPU, the episode 19.8 -> 11.6 s; development seeds 0..9 (herd,
   74..140 candies, ``eval --param physics.dormancy=false`` before): every candy in the box
   8/10 -> 7/10 (the misses end ``done`` with one candy left on the table, as before),
-  cohesiveness 0.705 -> 0.709, median actions 29 -> 24.5, sim time 83.6 -> 70.6 s.
+  cohesiveness 0.705 -> 0.709, median actions 29 -> 24.5, sim time 83.6 -> 70.6 s. The
+  same recorded actions replayed open loop with and without (a closed-loop herd episode's
+  first actions, recorded without): 500 candies, 25 actions: RTF 1.24 -> 2.44, in the box 268
+  / 275, off the table 20 / 16; 1000 candies, 8 actions: RTF 0.44 -> 0.83, off the table
+  58 / 59 (herd pushes candies off the table's sides at these sizes with or without).
 - settling: the settle check reads the particles' displacement between two checks instead
   of their velocity (``settle_on_displacement``): candies pressed by a tool left down jitter
   at 1-3 cm/s without going anywhere, and kept every settle at 1000 candies at its 1.5 s cap.
