@@ -32,7 +32,12 @@ import casadi as ca
 import numpy as np
 
 from planner.mpc import MPCRefiner, MPCSettings
-from planner.mpc.clearance import meets_profile, stage_radii, stage_requirements
+from planner.mpc.clearance import (
+    choose_start_heading,
+    meets_profile,
+    stage_radii,
+    stage_requirements,
+)
 from planner.mpc.problem import (
     G_SCALE_M,
     NU,
@@ -73,13 +78,16 @@ class Prepared:
 
 
 def prepare(rec: RecordedProblem) -> Prepared:
-    """The cold problem data as the refiner builds it (start as given, no free heading)."""
+    """The cold problem data as the refiner builds it (the free start heading chosen as the
+    refiner chooses it)."""
     s = rec.settings
     path = dedupe_path(rec.waypoints)
+    c = s.clearance_m if rec.clearance_m is None else rec.clearance_m
     x0 = rec.start
+    if rec.free_heading:
+        x0 = choose_start_heading(x0, rec.walls, s.tool_length_m, c)
     if path.shape[0] == 1:
         path = np.vstack([x0[:2], path])
-    c = s.clearance_m if rec.clearance_m is None else rec.clearance_m
     d0 = min_clearance(x0[None], rec.walls, s.tool_length_m)
     speed = reference_speed(path, x0, s)
     ref = reference_states(path, x0, s.horizon, s.dt_s, speed, rec.reference)

@@ -68,7 +68,10 @@ class MPCProblem:
         g_per_stage: constraints per stage k = 1..H-1 (dynamics then walls); stage 0 holds
             only its dynamics and stage H only walls (for shifting duals).
         n_path: wall constraints per stage k >= 1.
-        gn_hessian: Gauss-Newton Hessian of the Lagrangian (upper triangle) for sqpmethod.
+        gn_hessian: Gauss-Newton Hessian of the Lagrangian for sqpmethod.
+        dyn_hessian: Hessian of the Lagrangian without the wall rows' curvature: exact for
+            the cost and the dynamics (whose multipliers are large when the target is far,
+            which the Gauss-Newton model misses), for sqpmethod with convexification.
     """
 
     settings: MPCSettings
@@ -84,6 +87,7 @@ class MPCProblem:
     g_per_stage: int
     n_path: int
     gn_hessian: ca.Function
+    dyn_hessian: ca.Function
 
     def bounds(self, start: np.ndarray, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Decision-vector bounds (lbw, ubw) with the start stage fixed to ``start``
@@ -290,6 +294,17 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
     hess_fn = ca.Function(
         "nlp_hess_l", [w, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
     )
+    # The same with the exact curvature of the cost and of the dynamics rows (cheap: the wall
+    # rows' second derivatives are most of the exact Hessian's cost and are left out).
+    dyn_rows = [i for i, e in enumerate(eq) if e]
+    lag = lam_f * f + ca.dot(lam_g[dyn_rows], g[dyn_rows])
+    dyn_fn = ca.Function(
+        "nlp_hess_l",
+        [w, p, lam_f, lam_g],
+        [ca.hessian(lag, w)[0]],
+        ["x", "p", "lam_f", "lam_g"],
+        ["hess_gamma_x_x"],
+    )
 
     # --- bounds (the start stage is fixed per call by MPCProblem.bounds) -------------------
     lb_stage = [-math.inf] * NZ + [s.v_min_mps, -s.omega_max_rps]
@@ -311,4 +326,5 @@ def build_problem(settings: MPCSettings) -> MPCProblem:
         g_per_stage=NZ + n_path,
         n_path=n_path,
         gn_hessian=hess_fn,
+        dyn_hessian=dyn_fn,
     )

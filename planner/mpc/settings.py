@@ -11,6 +11,8 @@ import numpy as np
 from planner.errors import InvalidInput
 
 SOLVERS = ("sqpmethod", "ipopt", "fatrop")
+QP_SOLVERS = ("hpipm", "qrqp")
+HESSIANS = ("dynamics", "gauss-newton")
 STATUSES = ("optimal", "infeasible", "timeout")
 
 
@@ -49,6 +51,11 @@ class MPCSettings:
             (``planner.mpc.codegen``); the first use of a new problem shape compiles for a
             minute or so. ipopt/fatrop stay uncompiled.
         tol_du: sqpmethod's stationarity tolerance (cost units per decision unit).
+        qpsol: sqpmethod's QP solver: ``"hpipm"`` (Riccati-based interior point that uses
+            the stage structure, default) or ``"qrqp"`` (CasADi's sparse active set).
+        hessian: sqpmethod's Hessian: ``"dynamics"`` (exact curvature of the cost and of the
+            dynamics, none of the wall rows, convexified blockwise by eigenvalue clipping;
+            default) or ``"gauss-newton"`` (``2 J_r^T J_r`` of the cost residuals only).
         merge_wall_rows: one constraint row per wall and state (a soft minimum of its five
             margins, ``planner.mpc.problem.soft_min``) instead of five: 5x fewer inequality
             rows for the active-set QPs.
@@ -79,6 +86,8 @@ class MPCSettings:
     merge_wall_rows: bool = True
     tol_du: float = 1e-4
     hessian_reg: float = 0.0
+    qpsol: str = "hpipm"
+    hessian: str = "dynamics"
 
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
@@ -120,6 +129,10 @@ class MPCSettings:
             raise InvalidInput(
                 f"fallback_solver must be None or one of {SOLVERS}, got {self.fallback_solver!r}"
             )
+        if self.qpsol not in QP_SOLVERS:
+            raise InvalidInput(f"qpsol must be one of {QP_SOLVERS}, got {self.qpsol!r}")
+        if self.hessian not in HESSIANS:
+            raise InvalidInput(f"hessian must be one of {HESSIANS}, got {self.hessian!r}")
         if not 1 <= self.max_iter <= 10_000:
             raise InvalidInput(f"max_iter must be 1..10000, got {self.max_iter}")
 

@@ -51,11 +51,16 @@ from typing import Any
 
 import casadi as ca
 
-from planner.mpc.problem import MPCProblem
+from planner.mpc.problem import NU, NZ, MPCProblem
 
 # qrqp's default of 1000 active-set iterations let one QP run for 40 s when warm-started from
 # another solver's multipliers; a bounded QP keeps the deadline check responsive.
 QP_MAX_ITER = 100
+HPIPM_INF = 1e3
+"""Stand-in for an infinite bound in HPIPM's QPs (metres, radians, or centimetres of wall
+margin: never reached on the table)."""
+CONVEXIFY_MARGIN = 1e-7
+"""Smallest eigenvalue the convexified Hessian blocks keep (sqpmethod ``eigen-clip``)."""
 
 
 class DeadlineCallback(ca.Callback):
@@ -98,6 +103,36 @@ class DeadlineCallback(ca.Callback):
         return [0]
 
 
+def qp_options(problem: MPCProblem) -> dict[str, Any]:
+    """Options of sqpmethod's QP solver (``settings.qpsol``), quiet and bounded.
+
+    HPIPM is told the stage structure of the decision vector ``[z_0, u_0, ..., z_H]``
+    (NZ states and NU inputs per stage, none at the last) and of the constraints (stage 0:
+    dynamics only; stages 1..H: ``n_path`` wall rows after the dynamics), see
+    ``planner.mpc.problem``. Its infinite bounds are replaced by ``HPIPM_INF``: far beyond any
+    value a state (m, rad) or a wall row (cm) takes on the table, so no such bound is ever
+    active, while a true ``inf`` stalled HPIPM's interior point (100 iterations, no answer).
+    """
+    s = problem.settings
+    if s.qpsol == "hpipm":
+        H = s.horizon
+        return {
+            "N": H,
+            "nx": [NZ] * (H + 1),
+            "nu": [NU] * H + [0],
+            "ng": [0] + [problem.n_path] * H,
+            "inf": HPIPM_INF,
+            "error_on_fail": False,
+            "hpipm": {"mode": "speed", "iter_max": QP_MAX_ITER},
+        }
+    return {
+        "print_iter": False,
+        "print_header": False,
+        "error_on_fail": False,
+        "max_iter": QP_MAX_ITER,
+    }
+
+
 def solver_options(name: str, problem: MPCProblem, callback: DeadlineCallback) -> dict:
     """nlpsol options for ``name`` ("sqpmethod", "ipopt" or "fatrop"), quiet."""
     s = problem.settings
@@ -107,22 +142,23 @@ def solver_options(name: str, problem: MPCProblem, callback: DeadlineCallback) -
         "iteration_callback": callback,
     }
     if name == "sqpmethod":
-        return {
+        opts: dict[str, Any] = {
             **common,
-            "hess_lag": problem.gn_hessian,
-            "qpsol": "qrqp",
-            "qpsol_options": {
-                "print_iter": False,
-                "print_header": False,
-                "error_on_fail": False,
-                "max_iter": QP_MAX_ITER,
-            },
+            "qpsol": s.qpsol,
+            "qpsol_options": qp_options(problem),
             "print_header": False,
             "print_iteration": False,
             "print_status": False,
             "max_iter": s.max_iter,
             "tol_du": s.tol_du,
         }
+        if s.hessian == "gauss-newton":
+            opts["hess_lag"] = problem.gn_hessian
+        else:
+            opts["hess_lag"] = problem.dyn_hessian
+            opts["convexify_strategy"] = "eigen-clip"
+            opts["convexify_margin"] = CONVEXIFY_MARGIN
+        return opts
     if name == "ipopt":
         return {
             **common,
