@@ -8,6 +8,8 @@ same run, one after another:
   * ``refiner, warm``: ``MPCRefiner`` as the loop runs it: one refiner per recorded sequence
     (one episode), calls in their order, warm-started where the start carries over;
   * ``refiner, cold``: the same refiner with its warm start dropped before every call;
+  * ``before: qrqp + Gauss-Newton, warm``: the refiner as it was before HPIPM and the
+    cost+dynamics Hessian (``MPCSettings(qpsol="qrqp", hessian="gauss-newton")``), warm;
   * ``Opti + ipopt, expand=True``: the same NLP (cost, model, merged smooth wall rows, the same
     per-stage radii) as a ``casadi.Opti`` problem built once per wall count, solved cold per
     problem from the refiner's cold initial guess (ipopt defaults, quiet);
@@ -183,10 +185,12 @@ def percentiles(times: list[float]) -> tuple[float, float, float]:
     return float(np.percentile(t, 50)), float(np.percentile(t, 95)), float(t.max())
 
 
-def run_refiner(problems: list[RecordedProblem], warm: bool) -> tuple[list[float], float]:
+def run_refiner(
+    problems: list[RecordedProblem], warm: bool, **overrides: object
+) -> tuple[list[float], float]:
     times, ok = [], 0
     for seq in sequences(problems):
-        refiner = MPCRefiner(seq[0].settings)
+        refiner = MPCRefiner(dataclasses.replace(seq[0].settings, **overrides))  # type: ignore[arg-type]
         refiner.warm_up(seq[0].walls.shape[0])
         for rec in seq:
             if not warm:
@@ -229,6 +233,10 @@ def main() -> None:
     rows = [
         ("refiner, warm (as in the loop)", *run_refiner(problems, warm=True)),
         ("refiner, cold", *run_refiner(problems, warm=False)),
+        (
+            "before: qrqp + Gauss-Newton, warm",
+            *run_refiner(problems, warm=True, qpsol="qrqp", hessian="gauss-newton"),
+        ),
         ("Opti + ipopt, expand=True, cold", *run_baseline("opti", prepared)),
         ("nlpsol ipopt, cold", *run_baseline("nlpsol", prepared)),
     ]

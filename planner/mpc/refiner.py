@@ -57,7 +57,7 @@ from planner.mpc.reference import (
     reference_states,
 )
 from planner.mpc.settings import MPCSettings, RefinedTrajectory
-from planner.mpc.solver import DeadlineCallback, build_solver, solver_succeeded
+from planner.mpc.solver import DeadlineCallback, build_solver, solver_stats, solver_succeeded
 from planner.mpc.warm import WarmStart, find_shift, shifted_start
 
 __all__ = ["MPCRefiner", "check_walls"]
@@ -304,7 +304,7 @@ class MPCRefiner:
                 kwargs["lam_g0"] = lam_g0
                 kwargs["lam_x0"] = lam_x0
             sol = solver(**kwargs)
-            stats = solver.stats()
+            stats = solver_stats(solver)
             iterations = int(stats.get("iter_count", 0))
             if built.callback.stopped or time.monotonic() > deadline:
                 timed_out = True

@@ -183,6 +183,15 @@ def build_solver(name: str, problem: MPCProblem, callback: DeadlineCallback) -> 
     return ca.nlpsol(f"mpc_{name}", name, problem.nlp, solver_options(name, problem, callback))
 
 
+def solver_stats(solver: ca.Function) -> dict:
+    """``solver.stats()``, or a failed stand-in when CasADi cannot report them (sqpmethod
+    raises on a return status without a name, seen after an HPIPM failure in its QP)."""
+    try:
+        return dict(solver.stats())
+    except RuntimeError:
+        return {"success": False, "return_status": "Unknown_Status", "iter_count": 0}
+
+
 def solver_succeeded(name: str, stats: dict) -> bool:
     """Whether the solver reports convergence (not just an acceptable stop)."""
     if not stats.get("success", False):

@@ -103,6 +103,28 @@ def test_recorded_outputs_keep_their_clearance(solved):
 
 
 @pytest.mark.slow
+def test_recorded_outputs_keep_the_speed_limits(solved):
+    """Every optimal answer moves the tooltip no faster than v_max and turns no faster than
+    omega_max, measured from the states alone (chord length / dt, heading change / dt), and
+    starts at the tool's start pose."""
+    checked = 0
+    for rec, out in solved:
+        if out.status != "optimal":
+            continue
+        s = rec.settings
+        st = out.states
+        speed = np.linalg.norm(np.diff(st[:, :2], axis=0), axis=1) / s.dt_s
+        turn = np.abs(np.diff(st[:, 2])) / s.dt_s
+        assert speed.max() <= s.v_max_mps + 1e-6
+        assert turn.max() <= s.omega_max_rps + 1e-6
+        assert np.allclose(st[0, :2], rec.start[:2], atol=1e-9)
+        if not rec.free_heading:
+            assert abs(math.remainder(st[0, 2] - rec.start[2], 2 * math.pi)) < 1e-9
+        checked += 1
+    assert checked > 0
+
+
+@pytest.mark.slow
 def test_recorded_problems_meet_a_floor(solved):
     share = np.mean([out.status == "optimal" for _, out in solved])
     assert share >= FLOOR_OPTIMAL
