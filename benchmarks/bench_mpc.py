@@ -52,9 +52,8 @@ from planner.mpc.problem import (
 )
 from planner.mpc.record import RecordedProblem, load_problems, replay_kwargs, sequences
 from planner.mpc.reference import (
+    cold_guess,
     dedupe_path,
-    hold_before_walls,
-    initial_guess,
     min_clearance,
     reference_speed,
     reference_states,
@@ -95,10 +94,7 @@ def prepare(rec: RecordedProblem) -> Prepared:
     ref = reference_states(path, x0, s.horizon, s.dt_s, speed, rec.reference)
     refiner = MPCRefiner(s)
     r_tip, r_end = stage_radii(refiner.problem, d0, c)
-    st, co = initial_guess(
-        x0, path, s.horizon, s.dt_s, speed, (s.v_min_mps, s.v_max_mps), s.omega_max_rps
-    )
-    st, co = hold_before_walls(st, co, rec.walls, s.tool_length_m, float(np.max(r_end)))
+    st, co = cold_guess(x0, path, s, speed, rec.walls, float(np.max(r_end)))
     req = stage_requirements(d0, c, s.horizon)
     return Prepared(rec, x0, rec.u_prev, ref, r_tip, r_end, req, st, co)
 

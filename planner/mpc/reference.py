@@ -88,8 +88,10 @@ def initial_guess(
     speed_mps: float,
     v_bounds: tuple[float, float],
     omega_max: float,
+    straight_steps: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """States (H+1, 3) and controls (H, 2) of the unicycle pursuing the path from the start.
+    """States (H+1, 3) and controls (H, 2) of the unicycle pursuing the path from the start
+    (after ``straight_steps`` steps straight ahead at the reference speed).
 
     A forward simulation of the model itself (midpoint heading), so the guess satisfies the
     dynamics and the input bounds exactly even when the start heading is far from the path's
@@ -109,6 +111,8 @@ def initial_guess(
         err = float(np.angle(np.exp(1j * (np.arctan2(d[1], d[0]) - th)))) if dist > 1e-9 else 0.0
         w = float(np.clip(err / (PURSUIT_LEAD * dt_s), -omega_max, omega_max))
         v = dist / (PURSUIT_LEAD * dt_s) * max(np.cos(err), 0.0)
+        if k < straight_steps:
+            v, w = speed_mps, 0.0
         v = float(np.clip(v, v_bounds[0], min(v_bounds[1], max(speed_mps, v_bounds[0]))))
         mid = th + 0.5 * dt_s * w
         states[k + 1] = (x + dt_s * v * np.cos(mid), y + dt_s * v * np.sin(mid), th + dt_s * w)
@@ -144,6 +148,44 @@ def hold_before_walls(
         states[k:] = states[k - 1]
         controls[k - 1 :] = 0.0
     return states, controls
+
+
+LEAD_INS = (0, 4, 8, 12)
+"""Straight lead-ins (steps) tried by :func:`cold_guess`."""
+
+
+def cold_guess(
+    start: np.ndarray,
+    path: np.ndarray,
+    settings: MPCSettings,
+    speed_mps: float,
+    walls: np.ndarray,
+    radius_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The initial guess of a cold solve: :func:`initial_guess` cut by
+    :func:`hold_before_walls`, with the straight lead-in of ``LEAD_INS`` that runs longest
+    before it must hold (ties: the shortest lead-in).
+
+    A tool near a wall whose crossbar would hit it when turning on the spot toward the path
+    (e.g. just after a push, heading away from the gate) otherwise gets a guess that holds
+    still at the start, from which the SQP does not find the way around.
+    """
+    s = settings
+    best: tuple[int, np.ndarray, np.ndarray] | None = None
+    for lead in LEAD_INS:
+        st, co = initial_guess(
+            start, path, s.horizon, s.dt_s, speed_mps, (s.v_min_mps, s.v_max_mps),
+            s.omega_max_rps, straight_steps=lead,
+        )  # fmt: skip
+        st, co = hold_before_walls(st, co, walls, s.tool_length_m, radius_m)
+        moving = np.flatnonzero(np.any(co != 0.0, axis=1))
+        runs = int(moving[-1]) + 1 if moving.size else 0
+        if best is None or runs > best[0]:
+            best = (runs, st, co)
+        if runs == s.horizon:
+            break
+    assert best is not None
+    return best[1], best[2]
 
 
 def fallback_states(path: np.ndarray, start: np.ndarray, horizon: int) -> np.ndarray:

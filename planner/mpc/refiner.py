@@ -48,10 +48,9 @@ from planner.mpc.inputs import (
 from planner.mpc.problem import NZ, MPCProblem, build_problem
 from planner.mpc.record import ProblemRecorder, RecordedProblem, recorder_from_env
 from planner.mpc.reference import (
+    cold_guess,
     dedupe_path,
     fallback_states,
-    hold_before_walls,
-    initial_guess,
     min_clearance,
     reference_speed,
     reference_states,
@@ -382,10 +381,5 @@ class MPCRefiner:
                 lb, _ = prob.bounds(x0, u_prev)
                 w[:NZ] = lb[:NZ]
                 return w, lam_g, lam_x
-        states, controls = initial_guess(
-            x0, path, s.horizon, s.dt_s, speed, (s.v_min_mps, s.v_max_mps), s.omega_max_rps
-        )
-        states, controls = hold_before_walls(
-            states, controls, walls, s.tool_length_m, float(np.max(r_end))
-        )
+        states, controls = cold_guess(x0, path, s, speed, walls, float(np.max(r_end)))
         return prob.pack(states, controls, u_prev), None, None

@@ -35,7 +35,11 @@ after ``max_iter`` and the ipopt fallback solves it (10-40x slower).
 
 The exact Hessian of the non-convex wall constraints makes qrqp's QPs indefinite; the
 Gauss-Newton Hessian (``2 J_r^T J_r`` of the least-squares cost, see ``mpc_problem``) keeps
-them convex, and that is the default (``solver="sqpmethod"``), with ipopt as the fallback.
+them convex. Since 2026-12-16 (``docs/mpc.md``) the default is sqpmethod with HPIPM told the
+stage structure (``qp_options``; 1-2 ms per QP against qrqp's 11-15 ms) and the exact
+curvature of the cost and the dynamics, wall rows' curvature left out, convexified by
+``eigen-clip`` (``MPCSettings(qpsol="hpipm", hessian="dynamics")``): the Gauss-Newton model
+misses the dynamics rows' curvature, whose multipliers are large when the target is far.
 
 Outer deadline: IPOPT's ``max_wall_time`` overshoots, so an ``iteration_callback`` checks a
 monotonic clock after every iteration and asks the solver to stop; a single iteration (one QP)
