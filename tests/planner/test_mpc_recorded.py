@@ -38,7 +38,7 @@ TOL = 1e-4
 SETTINGS = MPCSettings(deadline_s=30.0)  # generous: the machine is shared (a safety net only)
 LOOPLIKE = MPCSettings(fallback_solver=None, deadline_s=30.0)
 TARGET_OPTIMAL = 0.95
-FLOOR_OPTIMAL = 0.62  # measured 0.66-0.70 on this fixture (2026-12-16); a regression guard
+FLOOR_OPTIMAL = 0.72  # measured 0.774 on this fixture (HPIPM + dynamics Hessian, 2026-12-16)
 
 
 def tool_clearance(states: np.ndarray, walls: np.ndarray, tool_length: float) -> np.ndarray:
@@ -131,7 +131,9 @@ def test_recorded_problems_meet_a_floor(solved):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="target of issues 15/19 not reached: 0.66-0.70 measured")
+@pytest.mark.xfail(
+    strict=True, reason="target of issues 15/19 not reached: 0.774 measured (docs/mpc.md)"
+)
 def test_recorded_problems_meet_the_target(solved):
     share = np.mean([out.status == "optimal" for _, out in solved])
     assert share >= TARGET_OPTIMAL
