@@ -256,3 +256,22 @@ def test_non_finite_input_rejected(bad):
         r.refine([[0.1, 0.0]], [0.0, 0.0, 0.0], WALLS, clearance_m=bad)
     with pytest.raises(InvalidInput):
         r.refine([[0.1, 0.0]], [0.0, 0.0, 0.0], WALLS, u_prev=[0.0, bad])
+
+
+def test_push_from_beside_the_gate_wall_backs_off():
+    """Recorded on development seed 2 (main 1dd37a8, infeasible there): a lifted tool
+    touching down 1 cm left of the lower gate wall, pushing up to the gate. Its free heading
+    is turned away from the gate (the crossbar would cross the wall otherwise); the old guess
+    turned on the spot, hit the wall and held still, and sqpmethod stopped after 25
+    iterations. The cold guess now drives off first: the answer is optimal, keeps the
+    clearance (shapely) and ends near the path's end."""
+    x, y = 0.19040040392090715, -0.1547550140263337
+    path = np.array([[x, y], [0.15, 0.0], [0.2, 0.0], [0.226, 0.0]])
+    settings = replace(LOOPLIKE, clearance_m=0.007)
+    out = MPCRefiner(settings).refine(
+        path, [x, y, 1.8261573727310816], WALLS, reference="path", free_heading=True
+    )
+    assert out.status == "optimal"
+    d = tool_clearance(out.states, WALLS, 0.10)
+    assert np.all(d >= 0.007 - TOL)
+    assert np.linalg.norm(out.states[-1, :2] - path[-1]) < 0.02
