@@ -8,6 +8,8 @@ same run, one after another:
   * ``refiner, warm``: ``MPCRefiner`` as the loop runs it: one refiner per recorded sequence
     (one episode), calls in their order, warm-started where the start carries over;
   * ``refiner, cold``: the same refiner with its warm start dropped before every call;
+  * ``before: qrqp + Gauss-Newton, warm``: the refiner as it was before HPIPM and the
+    cost+dynamics Hessian (``MPCSettings(qpsol="qrqp", hessian="gauss-newton")``), warm;
   * ``Opti + ipopt, expand=True``: the same NLP (cost, model, merged smooth wall rows, the same
     per-stage radii) as a ``casadi.Opti`` problem built once per wall count, solved cold per
     problem from the refiner's cold initial guess (ipopt defaults, quiet);
@@ -32,7 +34,12 @@ import casadi as ca
 import numpy as np
 
 from planner.mpc import MPCRefiner, MPCSettings
-from planner.mpc.clearance import meets_profile, stage_radii, stage_requirements
+from planner.mpc.clearance import (
+    choose_start_heading,
+    meets_profile,
+    stage_radii,
+    stage_requirements,
+)
 from planner.mpc.problem import (
     G_SCALE_M,
     NU,
@@ -45,9 +52,8 @@ from planner.mpc.problem import (
 )
 from planner.mpc.record import RecordedProblem, load_problems, replay_kwargs, sequences
 from planner.mpc.reference import (
+    cold_guess,
     dedupe_path,
-    hold_before_walls,
-    initial_guess,
     min_clearance,
     reference_speed,
     reference_states,
@@ -73,22 +79,22 @@ class Prepared:
 
 
 def prepare(rec: RecordedProblem) -> Prepared:
-    """The cold problem data as the refiner builds it (start as given, no free heading)."""
+    """The cold problem data as the refiner builds it (the free start heading chosen as the
+    refiner chooses it)."""
     s = rec.settings
     path = dedupe_path(rec.waypoints)
+    c = s.clearance_m if rec.clearance_m is None else rec.clearance_m
     x0 = rec.start
+    if rec.free_heading:
+        x0 = choose_start_heading(x0, rec.walls, s.tool_length_m, c)
     if path.shape[0] == 1:
         path = np.vstack([x0[:2], path])
-    c = s.clearance_m if rec.clearance_m is None else rec.clearance_m
     d0 = min_clearance(x0[None], rec.walls, s.tool_length_m)
     speed = reference_speed(path, x0, s)
     ref = reference_states(path, x0, s.horizon, s.dt_s, speed, rec.reference)
     refiner = MPCRefiner(s)
     r_tip, r_end = stage_radii(refiner.problem, d0, c)
-    st, co = initial_guess(
-        x0, path, s.horizon, s.dt_s, speed, (s.v_min_mps, s.v_max_mps), s.omega_max_rps
-    )
-    st, co = hold_before_walls(st, co, rec.walls, s.tool_length_m, float(np.max(r_end)))
+    st, co = cold_guess(x0, path, s, speed, rec.walls, float(np.max(r_end)))
     req = stage_requirements(d0, c, s.horizon)
     return Prepared(rec, x0, rec.u_prev, ref, r_tip, r_end, req, st, co)
 
@@ -175,10 +181,12 @@ def percentiles(times: list[float]) -> tuple[float, float, float]:
     return float(np.percentile(t, 50)), float(np.percentile(t, 95)), float(t.max())
 
 
-def run_refiner(problems: list[RecordedProblem], warm: bool) -> tuple[list[float], float]:
+def run_refiner(
+    problems: list[RecordedProblem], warm: bool, **overrides: object
+) -> tuple[list[float], float]:
     times, ok = [], 0
     for seq in sequences(problems):
-        refiner = MPCRefiner(seq[0].settings)
+        refiner = MPCRefiner(dataclasses.replace(seq[0].settings, **overrides))  # type: ignore[arg-type]
         refiner.warm_up(seq[0].walls.shape[0])
         for rec in seq:
             if not warm:
@@ -221,6 +229,10 @@ def main() -> None:
     rows = [
         ("refiner, warm (as in the loop)", *run_refiner(problems, warm=True)),
         ("refiner, cold", *run_refiner(problems, warm=False)),
+        (
+            "before: qrqp + Gauss-Newton, warm",
+            *run_refiner(problems, warm=True, qpsol="qrqp", hessian="gauss-newton"),
+        ),
         ("Opti + ipopt, expand=True, cold", *run_baseline("opti", prepared)),
         ("nlpsol ipopt, cold", *run_baseline("nlpsol", prepared)),
     ]

@@ -48,16 +48,15 @@ from planner.mpc.inputs import (
 from planner.mpc.problem import NZ, MPCProblem, build_problem
 from planner.mpc.record import ProblemRecorder, RecordedProblem, recorder_from_env
 from planner.mpc.reference import (
+    cold_guess,
     dedupe_path,
     fallback_states,
-    hold_before_walls,
-    initial_guess,
     min_clearance,
     reference_speed,
     reference_states,
 )
 from planner.mpc.settings import MPCSettings, RefinedTrajectory
-from planner.mpc.solver import DeadlineCallback, build_solver, solver_succeeded
+from planner.mpc.solver import DeadlineCallback, build_solver, solver_stats, solver_succeeded
 from planner.mpc.warm import WarmStart, find_shift, shifted_start
 
 __all__ = ["MPCRefiner", "check_walls"]
@@ -304,7 +303,7 @@ class MPCRefiner:
                 kwargs["lam_g0"] = lam_g0
                 kwargs["lam_x0"] = lam_x0
             sol = solver(**kwargs)
-            stats = solver.stats()
+            stats = solver_stats(solver)
             iterations = int(stats.get("iter_count", 0))
             if built.callback.stopped or time.monotonic() > deadline:
                 timed_out = True
@@ -382,10 +381,5 @@ class MPCRefiner:
                 lb, _ = prob.bounds(x0, u_prev)
                 w[:NZ] = lb[:NZ]
                 return w, lam_g, lam_x
-        states, controls = initial_guess(
-            x0, path, s.horizon, s.dt_s, speed, (s.v_min_mps, s.v_max_mps), s.omega_max_rps
-        )
-        states, controls = hold_before_walls(
-            states, controls, walls, s.tool_length_m, float(np.max(r_end))
-        )
+        states, controls = cold_guess(x0, path, s, speed, walls, float(np.max(r_end)))
         return prob.pack(states, controls, u_prev), None, None

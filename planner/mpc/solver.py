@@ -35,7 +35,11 @@ after ``max_iter`` and the ipopt fallback solves it (10-40x slower).
 
 The exact Hessian of the non-convex wall constraints makes qrqp's QPs indefinite; the
 Gauss-Newton Hessian (``2 J_r^T J_r`` of the least-squares cost, see ``mpc_problem``) keeps
-them convex, and that is the default (``solver="sqpmethod"``), with ipopt as the fallback.
+them convex. Since 2026-12-16 (``docs/mpc.md``) the default is sqpmethod with HPIPM told the
+stage structure (``qp_options``; 1-2 ms per QP against qrqp's 11-15 ms) and the exact
+curvature of the cost and the dynamics, wall rows' curvature left out, convexified by
+``eigen-clip`` (``MPCSettings(qpsol="hpipm", hessian="dynamics")``): the Gauss-Newton model
+misses the dynamics rows' curvature, whose multipliers are large when the target is far.
 
 Outer deadline: IPOPT's ``max_wall_time`` overshoots, so an ``iteration_callback`` checks a
 monotonic clock after every iteration and asks the solver to stop; a single iteration (one QP)
@@ -51,11 +55,16 @@ from typing import Any
 
 import casadi as ca
 
-from planner.mpc.problem import MPCProblem
+from planner.mpc.problem import NU, NZ, MPCProblem
 
 # qrqp's default of 1000 active-set iterations let one QP run for 40 s when warm-started from
 # another solver's multipliers; a bounded QP keeps the deadline check responsive.
 QP_MAX_ITER = 100
+HPIPM_INF = 1e3
+"""Stand-in for an infinite bound in HPIPM's QPs (metres, radians, or centimetres of wall
+margin: never reached on the table)."""
+CONVEXIFY_MARGIN = 1e-7
+"""Smallest eigenvalue the convexified Hessian blocks keep (sqpmethod ``eigen-clip``)."""
 
 
 class DeadlineCallback(ca.Callback):
@@ -98,6 +107,36 @@ class DeadlineCallback(ca.Callback):
         return [0]
 
 
+def qp_options(problem: MPCProblem) -> dict[str, Any]:
+    """Options of sqpmethod's QP solver (``settings.qpsol``), quiet and bounded.
+
+    HPIPM is told the stage structure of the decision vector ``[z_0, u_0, ..., z_H]``
+    (NZ states and NU inputs per stage, none at the last) and of the constraints (stage 0:
+    dynamics only; stages 1..H: ``n_path`` wall rows after the dynamics), see
+    ``planner.mpc.problem``. Its infinite bounds are replaced by ``HPIPM_INF``: far beyond any
+    value a state (m, rad) or a wall row (cm) takes on the table, so no such bound is ever
+    active, while a true ``inf`` stalled HPIPM's interior point (100 iterations, no answer).
+    """
+    s = problem.settings
+    if s.qpsol == "hpipm":
+        H = s.horizon
+        return {
+            "N": H,
+            "nx": [NZ] * (H + 1),
+            "nu": [NU] * H + [0],
+            "ng": [0] + [problem.n_path] * H,
+            "inf": HPIPM_INF,
+            "error_on_fail": False,
+            "hpipm": {"mode": "speed", "iter_max": QP_MAX_ITER},
+        }
+    return {
+        "print_iter": False,
+        "print_header": False,
+        "error_on_fail": False,
+        "max_iter": QP_MAX_ITER,
+    }
+
+
 def solver_options(name: str, problem: MPCProblem, callback: DeadlineCallback) -> dict:
     """nlpsol options for ``name`` ("sqpmethod", "ipopt" or "fatrop"), quiet."""
     s = problem.settings
@@ -107,22 +146,23 @@ def solver_options(name: str, problem: MPCProblem, callback: DeadlineCallback) -
         "iteration_callback": callback,
     }
     if name == "sqpmethod":
-        return {
+        opts: dict[str, Any] = {
             **common,
-            "hess_lag": problem.gn_hessian,
-            "qpsol": "qrqp",
-            "qpsol_options": {
-                "print_iter": False,
-                "print_header": False,
-                "error_on_fail": False,
-                "max_iter": QP_MAX_ITER,
-            },
+            "qpsol": s.qpsol,
+            "qpsol_options": qp_options(problem),
             "print_header": False,
             "print_iteration": False,
             "print_status": False,
             "max_iter": s.max_iter,
             "tol_du": s.tol_du,
         }
+        if s.hessian == "gauss-newton":
+            opts["hess_lag"] = problem.gn_hessian
+        else:
+            opts["hess_lag"] = problem.dyn_hessian
+            opts["convexify_strategy"] = "eigen-clip"
+            opts["convexify_margin"] = CONVEXIFY_MARGIN
+        return opts
     if name == "ipopt":
         return {
             **common,
@@ -145,6 +185,15 @@ def solver_options(name: str, problem: MPCProblem, callback: DeadlineCallback) -
 def build_solver(name: str, problem: MPCProblem, callback: DeadlineCallback) -> ca.Function:
     """Create the nlpsol for ``problem`` (SX functions, no code generation)."""
     return ca.nlpsol(f"mpc_{name}", name, problem.nlp, solver_options(name, problem, callback))
+
+
+def solver_stats(solver: ca.Function) -> dict:
+    """``solver.stats()``, or a failed stand-in when CasADi cannot report them (sqpmethod
+    raises on a return status without a name, seen after an HPIPM failure in its QP)."""
+    try:
+        return dict(solver.stats())
+    except RuntimeError:
+        return {"success": False, "return_status": "Unknown_Status", "iter_count": 0}
 
 
 def solver_succeeded(name: str, stats: dict) -> bool:

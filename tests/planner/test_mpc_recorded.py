@@ -38,7 +38,7 @@ TOL = 1e-4
 SETTINGS = MPCSettings(deadline_s=30.0)  # generous: the machine is shared (a safety net only)
 LOOPLIKE = MPCSettings(fallback_solver=None, deadline_s=30.0)
 TARGET_OPTIMAL = 0.95
-FLOOR_OPTIMAL = 0.62  # measured 0.66-0.70 on this fixture (2026-12-16); a regression guard
+FLOOR_OPTIMAL = 0.72  # measured 0.774 on this fixture (HPIPM + dynamics Hessian, 2026-12-16)
 
 
 def tool_clearance(states: np.ndarray, walls: np.ndarray, tool_length: float) -> np.ndarray:
@@ -103,13 +103,37 @@ def test_recorded_outputs_keep_their_clearance(solved):
 
 
 @pytest.mark.slow
+def test_recorded_outputs_keep_the_speed_limits(solved):
+    """Every optimal answer moves the tooltip no faster than v_max and turns no faster than
+    omega_max, measured from the states alone (chord length / dt, heading change / dt), and
+    starts at the tool's start pose."""
+    checked = 0
+    for rec, out in solved:
+        if out.status != "optimal":
+            continue
+        s = rec.settings
+        st = out.states
+        speed = np.linalg.norm(np.diff(st[:, :2], axis=0), axis=1) / s.dt_s
+        turn = np.abs(np.diff(st[:, 2])) / s.dt_s
+        assert speed.max() <= s.v_max_mps + 1e-6
+        assert turn.max() <= s.omega_max_rps + 1e-6
+        assert np.allclose(st[0, :2], rec.start[:2], atol=1e-9)
+        if not rec.free_heading:
+            assert abs(math.remainder(st[0, 2] - rec.start[2], 2 * math.pi)) < 1e-9
+        checked += 1
+    assert checked > 0
+
+
+@pytest.mark.slow
 def test_recorded_problems_meet_a_floor(solved):
     share = np.mean([out.status == "optimal" for _, out in solved])
     assert share >= FLOOR_OPTIMAL
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="target of issues 15/19 not reached: 0.66-0.70 measured")
+@pytest.mark.xfail(
+    strict=True, reason="target of issues 15/19 not reached: 0.774 measured (docs/mpc.md)"
+)
 def test_recorded_problems_meet_the_target(solved):
     share = np.mean([out.status == "optimal" for _, out in solved])
     assert share >= TARGET_OPTIMAL
@@ -232,3 +256,22 @@ def test_non_finite_input_rejected(bad):
         r.refine([[0.1, 0.0]], [0.0, 0.0, 0.0], WALLS, clearance_m=bad)
     with pytest.raises(InvalidInput):
         r.refine([[0.1, 0.0]], [0.0, 0.0, 0.0], WALLS, u_prev=[0.0, bad])
+
+
+def test_push_from_beside_the_gate_wall_backs_off():
+    """Recorded on development seed 2 (main 1dd37a8, infeasible there): a lifted tool
+    touching down 1 cm left of the lower gate wall, pushing up to the gate. Its free heading
+    is turned away from the gate (the crossbar would cross the wall otherwise); the old guess
+    turned on the spot, hit the wall and held still, and sqpmethod stopped after 25
+    iterations. The cold guess now drives off first: the answer is optimal, keeps the
+    clearance (shapely) and ends near the path's end."""
+    x, y = 0.19040040392090715, -0.1547550140263337
+    path = np.array([[x, y], [0.15, 0.0], [0.2, 0.0], [0.226, 0.0]])
+    settings = replace(LOOPLIKE, clearance_m=0.007)
+    out = MPCRefiner(settings).refine(
+        path, [x, y, 1.8261573727310816], WALLS, reference="path", free_heading=True
+    )
+    assert out.status == "optimal"
+    d = tool_clearance(out.states, WALLS, 0.10)
+    assert np.all(d >= 0.007 - TOL)
+    assert np.linalg.norm(out.states[-1, :2] - path[-1]) < 0.02
