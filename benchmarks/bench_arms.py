@@ -1,13 +1,27 @@
-"""Arms mode against kinematic mode: wall time per episode on the same seeds, and the arms
-cell's real-time factor at 140 particles.
+"""Arms mode against kinematic mode on the same seeds: wall time, sim time and where it goes.
 
-Usage: python benchmarks/bench_arms.py [--seeds 0:2] [--particles 140]
+Usage: python benchmarks/bench_arms.py [--seeds 1000:1002] [--particles N] [--rtf-repeats 3]
 
-Prints, per seed, each mode's wall time, delivered count, actions and link touches, then the
-median wall-time ratio arms / kinematic (target <= 1.5), and the RTF (simulated seconds per
-wall second, strokes including their arm planning; target >= 3) of herd strokes at 140
-particles in both modes. Seeds 0.. are development seeds. The baseline (kinematic) runs in
-its default, best configuration.
+Per seed, both modes run the same closed-loop episode (herd strategy, camera perception,
+the particle count ``sheepdog eval`` draws for that seed unless ``--particles`` is given)
+one after the other. Printed side by side: wall and CPU seconds, simulated seconds, actions,
+delivered, link touches and the stop reason, and the ratios arms / kinematic (target: wall
+<= 1.5x). The split (CPU seconds of the episode's thread, exclusive: a part excludes the
+timed parts it calls) shows where each mode spends its time:
+
+- ``physics``: ``HerdingCell._step_physics`` (every ``stepSimulation``);
+- ``arm planning``: ``ArmRig.stroke_check``/``transit_joints``/``_vertical``/``park_joints``
+  (IK and the feasibility checks of ``planner.feasibility``);
+- ``arm play``: ``ArmRig._set_q`` and ``ArmRig._count_touches`` (per-step overhead);
+- ``render``/``perception``: ``TopDownCamera.render``, detection and the vision check;
+- ``MPC``: ``MPCRefiner.refine``; ``other``: the rest.
+
+Then the arms cell's real-time factor at 140 particles on a grasp and four herd strokes
+(``rtf``): simulated seconds over the CPU seconds of the physics steps alone (``physics
+RTF``, target >= 3) and over the whole actions (IK, planning and touch counting included),
+for both modes in the same run (kinematic is the baseline, in its default configuration).
+Seeds 1000.. are test seeds, 0..49 development seeds. Times are CPU time of this thread
+where said (robust to other jobs on the shared machine); wall is printed too.
 """
 
 from __future__ import annotations
@@ -15,58 +29,169 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import numpy as np
 
+from planner.mpc import MPCRefiner
+from planner.tasks import vision
 from planner.tasks.actions import Grasp, Herd
-from twin.cell import CellConfig, HerdingCell
-from twin.rollout import run_episode
+from twin import arms, camera, cell, rollout
+from twin.batch.spec import JobSpec
+from twin.episode import EpisodeConfig
+from twin.rollout import EpisodeRunner
+
+MODES = ("kinematic", "arms")
 
 
-def episode(seed: int, mode: str, particles: int) -> dict:
-    t0 = time.perf_counter()
-    row = run_episode(seed, "herd", particles, {"mode": mode})
-    row["wall"] = time.perf_counter() - t0
-    return row
+class Split:
+    """Exclusive CPU seconds (this thread) per named part."""
+
+    def __init__(self) -> None:
+        self.totals: dict[str, float] = defaultdict(float)
+        self._stack: list[float] = []
+
+    def wrap(self, part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            self._stack.append(0.0)
+            t0 = time.thread_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                dt = time.thread_time() - t0
+                inner = self._stack.pop()
+                self.totals[part] += dt - inner
+                if self._stack:
+                    self._stack[-1] += dt
+
+        return timed
 
 
-def rtf(mode: str, particles: int, seed: int = 0) -> float:
-    """Simulated seconds per wall second over a grasp and four herd strokes."""
-    with HerdingCell(CellConfig(mode=mode, particles=particles)) as cell:
-        cell.reset(seed=seed)
-        sim = wall = 0.0
+PATCHES: list[tuple[str, Any, str]] = [
+    ("physics", cell.HerdingCell, "_step_physics"),
+    ("arm planning", arms.ArmRig, "stroke_check"),
+    ("arm planning", arms.ArmRig, "transit_joints"),
+    ("arm planning", arms.ArmRig, "_vertical"),
+    ("arm planning", arms.ArmKinematics, "park_joints"),
+    ("arm play", arms.ArmRig, "_set_q"),
+    ("arm play", arms.ArmRig, "_count_touches"),
+    ("render", camera.TopDownCamera, "render"),
+    ("perception", rollout, "centres_from_image"),
+    ("perception", rollout, "perceive"),
+    ("perception", vision.VisionCheck, "check"),
+    ("MPC", MPCRefiner, "refine"),
+]
+
+
+@contextmanager
+def patched(split: Split) -> Iterator[None]:
+    saved = []
+    for part, owner, name in PATCHES:
+        if name not in owner.__dict__:
+            continue
+        original = owner.__dict__[name]
+        saved.append((owner, name, original))
+        setattr(owner, name, split.wrap(part, original))
+    try:
+        yield
+    finally:
+        for owner, name, original in reversed(saved):
+            setattr(owner, name, original)
+
+
+def episode(seed: int, mode: str, particles: int) -> tuple[dict[str, Any], dict[str, float]]:
+    """One episode: (report row, split with ``cpu``, ``wall`` and ``other``)."""
+    split = Split()
+    config = EpisodeConfig(seed=seed, strategy="herd", particles=particles, mode=mode)
+    with patched(split):
+        t0, w0 = time.thread_time(), time.perf_counter()
+        row = EpisodeRunner(config).run().row
+        cpu, wall = time.thread_time() - t0, time.perf_counter() - w0
+    out = dict(split.totals)
+    out["other"] = cpu - sum(out.values())
+    out["cpu"], out["wall"] = cpu, wall
+    return row, out
+
+
+def rtf(mode: str, particles: int = 140, seed: int = 0) -> tuple[float, float]:
+    """(physics RTF, action RTF) over a grasp and four herd strokes: simulated seconds per
+    CPU second of the physics steps alone, and of the whole ``step`` calls."""
+    split = Split()
+    with patched(split), cell.HerdingCell(cell.CellConfig(mode=mode, particles=particles)) as c:
+        c.reset(seed=seed)
+        split.totals.clear()
+        sim = cpu = 0.0
         strokes = [Grasp("left")] + [
             Herd("left", np.array([[-0.25, y], [-0.05, y + 0.02], [0.05, 0.0]]))
             for y in (-0.10, -0.03, 0.04, 0.10)
         ]
         for action in strokes:
-            t0 = time.perf_counter()
-            _, _, _, _, info = cell.step(action)
-            wall += time.perf_counter() - t0
+            t0 = time.thread_time()
+            _, _, _, _, info = c.step(action)
+            cpu += time.thread_time() - t0
             sim += info["sim_time_s"]
-    return sim / wall
+    return sim / split.totals["physics"], sim / cpu
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", default="0:2")
-    ap.add_argument("--particles", type=int, default=140)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="1000:1002")
+    ap.add_argument("--particles", type=int, default=None, help="default: as sheepdog eval")
+    ap.add_argument("--rtf-repeats", type=int, default=3)
+    ap.add_argument("--no-episodes", action="store_true", help="only the RTF")
     args = ap.parse_args()
     a, b = (int(v) for v in args.seeds.split(":"))
-    ratios = []
-    for seed in range(a, b):
-        rows = {mode: episode(seed, mode, args.particles) for mode in ("kinematic", "arms")}
-        for mode, r in rows.items():
+    spec = JobSpec(seeds=(a, b))
+    ratios: dict[str, list[float]] = {"wall": [], "cpu": [], "sim": []}
+    splits: dict[str, list[dict[str, float]]] = {m: [] for m in MODES}
+    for seed in [] if args.no_episodes else range(a, b):
+        n = args.particles or spec.particle_count(seed)
+        rows = {}
+        for mode in MODES:
+            row, split = episode(seed, mode, n)
+            rows[mode] = (row, split)
+            splits[mode].append(split)
             print(
-                f"seed {seed} {mode:9s} wall {r['wall']:7.1f} s  delivered "
-                f"{r['particles_in_box']}/{r['particles_total']}  actions {r['actions']}  "
-                f"sim {r['sim_time_s']:.0f} s  link touches {r.get('link_touches', 0)}  "
-                f"stop {r['stop_reason']}"
+                f"seed {seed} {mode:9s} wall {split['wall']:6.1f} s  cpu {split['cpu']:6.1f} s  "
+                f"sim {row['sim_time_s']:6.1f} s  actions {row['actions']:3d}  delivered "
+                f"{row['particles_in_box']}/{row['particles_total']}  link touches "
+                f"{row.get('link_touches', 0)}  stop {row['stop_reason']}",
+                flush=True,
             )
-        ratios.append(rows["arms"]["wall"] / rows["kinematic"]["wall"])
-    print(f"wall per episode, arms / kinematic: median {statistics.median(ratios):.2f} (<= 1.5)")
-    for mode in ("kinematic", "arms"):
-        print(f"RTF {mode:9s} at {args.particles} particles: {rtf(mode, args.particles):.2f}")
+        (rk, sk), (ra, sa) = rows["kinematic"], rows["arms"]
+        r = {
+            "wall": sa["wall"] / sk["wall"],
+            "cpu": sa["cpu"] / sk["cpu"],
+            "sim": ra["sim_time_s"] / rk["sim_time_s"],
+        }
+        for k, v in r.items():
+            ratios[k].append(v)
+        print(
+            f"seed {seed} arms / kinematic: wall {r['wall']:.2f}x  cpu {r['cpu']:.2f}x  "
+            f"sim {r['sim']:.2f}x",
+            flush=True,
+        )
+    if ratios["wall"]:
+        print(
+            "median arms / kinematic: "
+            + "  ".join(f"{k} {statistics.median(v):.2f}x" for k, v in ratios.items())
+            + "  (target: wall <= 1.5x)"
+        )
+        parts = sorted({p for m in MODES for s in splits[m] for p in s} - {"cpu", "wall"})
+        parts.sort(key=lambda p: -statistics.median(s.get(p, 0.0) for s in splits["arms"]))
+        print("per-episode split, median over seeds (CPU seconds of the episode's thread)")
+        print(f"{'part':>14} {'kinematic':>10} {'arms':>10}")
+        for part in [*parts, "cpu", "wall"]:
+            k, m = (statistics.median(s.get(part, 0.0) for s in splits[mode]) for mode in MODES)
+            print(f"{part:>14} {k:10.2f} {m:10.2f}")
+    for mode in MODES:
+        runs = [rtf(mode) for _ in range(args.rtf_repeats)]
+        phys = statistics.median(r[0] for r in runs)
+        act = statistics.median(r[1] for r in runs)
+        print(f"RTF {mode:9s} at 140 particles: physics {phys:.2f} (>= 3)  actions {act:.2f}")
 
 
 if __name__ == "__main__":

@@ -126,15 +126,9 @@ def joint_trajectory(
     """Joints (n, 6) through ``poses`` continued from q0 (IK every ``stride`` poses, joints
     interpolated between), or (None, index of the first pose without a solution)."""
     idx = np.unique(np.r_[np.arange(0, len(poses), stride), len(poses) - 1])
-    qs = []
-    q = np.asarray(q0, dtype=float)
-    for i in idx:
-        q_next = model.nearest(poses[i], q)
-        if q_next is None:
-            return None, int(i)
-        q = q_next
-        qs.append(q)
-    arr = np.array(qs)
+    arr, bad = model.nearest_path(poses[idx], np.asarray(q0, dtype=float))
+    if arr is None:
+        return None, int(idx[bad])
     out = np.empty((len(poses), 6))
     for j in range(6):
         out[:, j] = np.interp(np.arange(len(poses)), idx, arr[:, j])
@@ -183,10 +177,8 @@ def check_stroke(
     frac = v / VELOCITY_LIMIT_RADPS
     peak = float(np.max(frac))
     checked = np.unique(np.r_[np.arange(0, len(q), stride), len(q) - 1])
-    ms = [model.margins(q[i]) for i in checked]
-    worst = Margins(
-        min(m.shoulder_m for m in ms), min(m.elbow for m in ms), min(m.wrist for m in ms)
-    )
+    ms = model.margins_many(q[checked]).min(axis=0)
+    worst = Margins(float(ms[0]), float(ms[1]), float(ms[2]))
     manip = min(model.manipulability(q[i]) for i in checked[:: max(1, len(checked) // 16)])
     clear, what = float("inf"), ""
     for i in checked[:: max(1, len(checked) // 24)]:

@@ -144,3 +144,157 @@ class UR3Kinematics:
         shifted = np.where(over, shifted - np.sign(shifted) * 2 * np.pi, shifted)
         cost = np.sum((shifted - q_ref) ** 2 * np.array([3, 3, 2, 1, 1, 1.0]), axis=1)
         return shifted[int(np.argmin(cost))]
+
+
+def dh_batch(theta: np.ndarray, d: float, a: float, alpha: float) -> np.ndarray:
+    """:func:`dh` for many angles: transforms (..., 4, 4) for ``theta`` (...)."""
+    theta = np.asarray(theta, dtype=float)
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    out = np.zeros((*theta.shape, 4, 4))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2], out[..., 0, 3] = ct, -st * ca, st * sa, a * ct
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2], out[..., 1, 3] = st, ct * ca, -ct * sa, a * st
+    out[..., 2, 1], out[..., 2, 2], out[..., 2, 3] = sa, ca, d
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _inv_batch(T: np.ndarray) -> np.ndarray:
+    R = np.swapaxes(T[..., :3, :3], -1, -2)
+    out = np.zeros_like(T)
+    out[..., :3, :3] = R
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", R, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def fk_batch(kin: UR3Kinematics, q: np.ndarray) -> np.ndarray:
+    """Flange poses (..., 4, 4) of ``kin`` for joint angles q (..., 6)."""
+    q = np.asarray(q, dtype=float)
+    T = dh_batch(q[..., 0], *kin.table[0])
+    for j in range(1, 6):
+        T = T @ dh_batch(q[..., j], *kin.table[j])
+    return T
+
+
+def ik_batch(
+    kin: UR3Kinematics, T: np.ndarray, tol_m: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`UR3Kinematics.ik` for many flange targets at once.
+
+    Args:
+        kin: the arm's kinematics.
+        T: targets ``T_base_flange`` (n, 4, 4).
+        tol_m: FK agreement every returned solution satisfies (as ``ik``).
+
+    Returns:
+        (solutions (n, k, 6), valid (n, k)): per target the valid solutions first, in
+        ``ik``'s order (shoulder, wrist, elbow branches), then NaN; k = 8, or more when a
+        target lies at a wrist singularity (``sin theta5`` ~ 0): those are solved by ``ik``
+        itself, which samples joint 6 there.
+    """
+    T = np.asarray(T, dtype=float).reshape(-1, 4, 4)
+    n = T.shape[0]
+    d1, a2, a3, d4, d5, d6 = kin.d1, kin.a2, kin.a3, kin.d4, kin.d5, kin.d6
+    p06 = T[:, :3, 3]
+    p05 = p06 - d6 * T[:, :3, 2]
+    r = np.hypot(p05[:, 0], p05[:, 1])
+    ok_r = r >= abs(d4) + 1e-12
+    psi = np.arctan2(p05[:, 1], p05[:, 0])
+    phi = np.arccos(np.clip(d4 / np.where(ok_r, r, 1.0), -1, 1))
+    t1 = np.stack([psi + phi + np.pi / 2, psi - phi + np.pi / 2], axis=1)  # (n, 2)
+    s1, c1 = np.sin(t1), np.cos(t1)
+    c5 = (p06[:, None, 0] * s1 - p06[:, None, 1] * c1 - d4) / d6
+    ok_5 = ok_r[:, None] & (np.abs(c5) <= 1 + 1e-9)
+    a5 = np.arccos(np.clip(c5, -1, 1))
+    t5 = np.stack([a5, -a5], axis=2)  # (n, 2, 2)
+    s5 = np.sin(t5)
+    singular = np.any(ok_5[:, :, None] & (np.abs(s5) < 1e-7), axis=(1, 2))
+    s5_safe = np.where(np.abs(s5) < 1e-7, 1.0, s5)
+    X, Y = T[:, :3, 0], T[:, :3, 1]
+    s1e, c1e = s1[:, :, None], c1[:, :, None]
+    t6 = np.arctan2(
+        (-Y[:, None, None, 0] * s1e + Y[:, None, None, 1] * c1e) / s5_safe,
+        (X[:, None, None, 0] * s1e - X[:, None, None, 1] * c1e) / s5_safe,
+    )
+    t1e = np.broadcast_to(t1[:, :, None], t5.shape)
+    T14 = (
+        _inv_batch(dh_batch(t1e, d1, 0, np.pi / 2))
+        @ T[:, None, None]
+        @ _inv_batch(dh_batch(t5, d5, 0, -np.pi / 2) @ dh_batch(t6, d6, 0, 0))
+    )  # (n, 2, 2, 4, 4)
+    p13 = T14 @ np.array([0.0, -d4, 0.0, 1.0])
+    c3 = (p13[..., 0] ** 2 + p13[..., 1] ** 2 - a2**2 - a3**2) / (2 * a2 * a3)
+    ok_3 = ok_5[:, :, None] & (np.abs(c3) <= 1 + 1e-9)
+    a3c = np.arccos(np.clip(c3, -1, 1))
+    t3 = np.stack([a3c, -a3c], axis=3)  # (n, 2, 2, 2)
+    t2 = np.arctan2(p13[..., 1], p13[..., 0])[..., None] - np.arctan2(
+        a3 * np.sin(t3), a2 + a3 * np.cos(t3)
+    )
+    T34 = _inv_batch(dh_batch(t2, 0, a2, 0) @ dh_batch(t3, 0, a3, 0)) @ T14[:, :, :, None]
+    t4 = np.arctan2(T34[..., 1, 0], T34[..., 0, 0])
+    shape = t3.shape
+    q = np.stack(
+        [
+            np.broadcast_to(t1[:, :, None, None], shape),
+            t2,
+            t3,
+            t4,
+            np.broadcast_to(t5[..., None], shape),
+            np.broadcast_to(t6[..., None], shape),
+        ],
+        axis=-1,
+    )
+    q = ((q + np.pi) % (2 * np.pi) - np.pi).reshape(n, 8, 6)
+    F = fk_batch(kin, q)
+    Tt = T[:, None]
+    pos_ok = np.linalg.norm(F[..., :3, 3] - Tt[..., :3, 3], axis=-1) < tol_m
+    rot_ok = np.all(
+        np.abs(F[..., :3, :3] - Tt[..., :3, :3]) <= 1e-6 + 1e-5 * np.abs(Tt[..., :3, :3]),
+        axis=(-1, -2),
+    )
+    valid = np.broadcast_to(ok_3[..., None], shape).reshape(n, 8) & pos_ok & rot_ok
+    # keep ik's order of the valid solutions, compacted to the front
+    order = np.argsort(~valid, axis=1, kind="stable")
+    q = np.take_along_axis(q, order[:, :, None], axis=1)
+    valid = np.take_along_axis(valid, order, axis=1)
+    extra = {int(i): kin.ik(T[i]) for i in np.flatnonzero(singular)}
+    k = max([8, *(len(s) for s in extra.values())])
+    if k > 8:
+        q = np.concatenate([q, np.full((n, k - 8, 6), np.nan)], axis=1)
+        valid = np.concatenate([valid, np.zeros((n, k - 8), dtype=bool)], axis=1)
+    for i, sols in extra.items():
+        q[i], valid[i] = np.nan, False
+        q[i, : len(sols)], valid[i, : len(sols)] = sols, True
+    q[~valid] = np.nan
+    return q, valid
+
+
+def nearest_chain(
+    sols: np.ndarray, valid: np.ndarray, q0: np.ndarray, limit: float = JOINT_LIMIT_RAD
+) -> tuple[np.ndarray | None, int]:
+    """Joints (n, 6) through solution sets, each the one nearest the previous joints (as
+    :meth:`UR3Kinematics.ik_nearest`, starting from ``q0``), or (None, index of the first
+    set with no solution within ``limit``).
+
+    Args:
+        sols, valid: (n, k, 6) and (n, k), e.g. from :func:`ik_batch`.
+        q0: (6,) the joints before the first set.
+        limit: joint limit (rad) every chosen solution respects.
+    """
+    w = np.array([3, 3, 2, 1, 1, 1.0])
+    out = np.empty((sols.shape[0], 6))
+    q_ref = np.asarray(q0, dtype=float)
+    for i in range(sols.shape[0]):
+        cand = sols[i][valid[i]]
+        if cand.shape[0] == 0:
+            return None, i
+        shifted = q_ref + (cand - q_ref + np.pi) % (2 * np.pi) - np.pi
+        over = np.abs(shifted) > JOINT_LIMIT_RAD
+        shifted = np.where(over, shifted - np.sign(shifted) * 2 * np.pi, shifted)
+        q = shifted[int(np.argmin(np.sum((shifted - q_ref) ** 2 * w, axis=1)))]
+        if np.any(np.abs(q) > limit):
+            return None, i
+        out[i] = q
+        q_ref = q
+    return out, -1

@@ -18,7 +18,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.cell_layout import ArmMount, CellLayout
-from planner.kinematics import JOINT_LIMIT_RAD, UR3Kinematics, dh
+from planner.kinematics import (
+    JOINT_LIMIT_RAD,
+    UR3Kinematics,
+    dh,
+    fk_batch,
+    ik_batch,
+    nearest_chain,
+)
 
 LINK_RADII_M = (0.045, 0.04, 0.032, 0.032, 0.032, 0.032)
 """Capsule radius of each link (shoulder, upper arm, forearm, wrist 1-3), from urdf/ur3."""
@@ -89,6 +96,19 @@ class ArmModel:
             return None
         return q
 
+    def nearest_path(self, poses: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray | None, int]:
+        """:meth:`nearest` along tool poses (n, 4), each from the previous solution (the
+        first from ``q0``), solved at once (``planner.kinematics.ik_batch``): joints (n, 6),
+        or (None, index of the first pose without a solution within the joint limits)."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 4)
+        c, s = np.cos(poses[:, 3]), np.sin(poses[:, 3])
+        T = np.zeros((len(poses), 4, 4))
+        T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+        T[:, 2, 2] = T[:, 3, 3] = 1.0
+        T[:, :3, 3] = poses[:, :3]
+        sols, valid = ik_batch(self.kin, self.T_base_table @ T @ self.T_tip_flange)
+        return nearest_chain(sols, valid, q0, JOINT_LIMIT_RAD)
+
     def tooltip(self, q: np.ndarray) -> np.ndarray:
         """``T_table_tip`` (4, 4) for joints q, by FK."""
         return self.T_table_base @ self.kin.fk(q) @ self.T_flange_tip
@@ -118,6 +138,24 @@ class ArmModel:
             float(np.hypot(p05[0], p05[1]) - abs(self.kin.d4)),
             float(abs(np.sin(q[2]))),
             float(abs(np.sin(q[4]))),
+        )
+
+    def margins_many(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`margins` of joint solutions (n, 6) at once: (n, 3) shoulder (m), elbow,
+        wrist."""
+        q = np.asarray(q, dtype=float).reshape(-1, 6)
+        T = fk_batch(self.kin, q)
+        p05 = T[:, :3, 3] - self.kin.d6 * T[:, :3, 2]
+        return np.column_stack(
+            [np.hypot(p05[:, 0], p05[:, 1]) - abs(self.kin.d4), np.abs(np.sin(q[:, 2])),
+             np.abs(np.sin(q[:, 4]))]
+        )  # fmt: skip
+
+    def margins_ok(self, q: np.ndarray) -> np.ndarray:
+        """(n,) whether each joint solution (n, 6) clears every singularity margin."""
+        m = self.margins_many(q)
+        return (
+            (m[:, 0] >= SHOULDER_MARGIN_M) & (m[:, 1] >= ELBOW_MARGIN) & (m[:, 2] >= WRIST_MARGIN)
         )
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:

@@ -112,12 +112,12 @@ class ArmKinematics:
         """Joint trajectory (k, 6) through tool poses (k, 4): IK every ``stride`` poses
         (continuing from the previous solution), joints interpolated in between."""
         idx = np.unique(np.r_[np.arange(0, len(poses), stride), len(poses) - 1])
-        qs = []
-        q = q0
-        for i in idx:
-            q = self.solve(poses[i], q)
-            qs.append(q)
-        qs_arr = np.array(qs)
+        qs_arr, bad = self.model.nearest_path(poses[idx], q0)
+        if qs_arr is None:  # say why, pose by pose (``solve`` raises with the reason)
+            q = q0
+            for i in idx[: bad + 1]:
+                q = self.solve(poses[i], q)
+            raise UnreachablePose(f"the {self.arm} arm cannot reach tool pose {poses[idx[bad]]}")
         out = np.empty((len(poses), 6))
         for j in range(6):
             out[:, j] = np.interp(np.arange(len(poses)), idx, qs_arr[:, j])
@@ -437,13 +437,10 @@ class ArmRig:
                 yaw0 + s * dyaw,
             ]
         )
-        qs = [self.q[arm]]
-        for pose in poses:
-            q = model.nearest(pose, qs[-1])
-            if q is None or not model.margins(q).ok():
-                return None
-            qs.append(q)
-        q_arr = np.array(qs)
+        path, _ = model.nearest_path(poses, self.q[arm])
+        if path is None or not np.all(model.margins_ok(path)):
+            return None
+        q_arr = np.vstack([self.q[arm], path])
         seg = np.max(np.abs(np.diff(q_arr, axis=0)) / (0.5 * VELOCITY_LIMIT_RADPS), axis=1)
         seg = np.maximum(seg, np.r_[0.0, np.full(n - 1, dist / max(n - 1, 1) / 0.25)])
         t = np.r_[0.0, np.cumsum(seg)]

@@ -83,3 +83,53 @@ def test_out_of_reach_pose_has_no_solution():
     T[:3, 3] = [0.8, 0.0, 0.1]  # beyond |a2| + |a3| + offsets
     assert KIN.ik(T).shape == (0, 6)
     assert KIN.ik_nearest(T, np.zeros(6)) is None
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(angles, min_size=1, max_size=12))
+def test_batched_ik_gives_ik_solutions_in_ik_order(qs):
+    """``ik_batch`` on many targets returns, per target, exactly the solutions of the scalar
+    ``ik`` in the same order; each one's FK reproduces the target (independent check)."""
+    from planner.kinematics import fk_batch, ik_batch
+
+    T = np.array([KIN.fk(q) for q in qs])
+    sols, valid = ik_batch(KIN, T)
+    for i, target in enumerate(T):
+        ref = KIN.ik(target)
+        got = sols[i][valid[i]]
+        assert got.shape == ref.shape
+        np.testing.assert_allclose(got, ref, atol=1e-6)  # arccos near 1: ~1e-8 apart
+        if len(got):
+            np.testing.assert_allclose(
+                fk_batch(KIN, got), np.broadcast_to(target, (len(got), 4, 4)), atol=1e-6
+            )
+        assert np.all(np.isnan(sols[i][~valid[i]]))
+
+
+def test_batched_nearest_path_equals_pose_by_pose_ik_nearest():
+    """Along a stroke-like tool path the chained batch IK picks the same joints as calling
+    ``ArmModel.nearest`` pose by pose from the previous solution; a pose out of reach is
+    reported by its index."""
+    from planner.cell_layout import default_layout
+    from planner.reach import ArmModel
+
+    layout = default_layout()
+    model = ArmModel(layout.mount("left"), layout)
+    n = 300
+    poses = np.column_stack(
+        [np.linspace(-0.25, 0.15, n), np.linspace(-0.05, 0.12, n), np.full(n, 0.002),
+         np.linspace(-1.0, 2.5, n)]
+    )  # fmt: skip
+    q = model.nearest(poses[0], np.zeros(6))
+    expected = []
+    for p in poses:
+        q = model.nearest(p, q)
+        expected.append(q)
+    q0 = expected[0]
+    got, bad = model.nearest_path(poses, q0)
+    assert bad == -1
+    np.testing.assert_allclose(got, np.array(expected), atol=1e-9)
+    far = poses.copy()
+    far[200:, 0] = 1.5  # out of reach from pose 200 on
+    none, bad = model.nearest_path(far, q0)
+    assert none is None and bad == 200
