@@ -22,6 +22,7 @@ from planner.kinematics import (
     JOINT_LIMIT_RAD,
     UR3Kinematics,
     dh,
+    dh_batch,
     fk_batch,
     ik_batch,
     nearest_chain,
@@ -121,6 +122,21 @@ class ArmModel:
             T = T @ dh(theta, d, a, alpha)
             pts.append(T[:3, 3].copy())
         return np.array(pts)
+
+    def frames_many(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`frames` of joint solutions (k, 6) at once: origins (k, 7, 3)."""
+        q = np.asarray(q, dtype=float).reshape(-1, 6)
+        T = np.broadcast_to(self.T_table_base, (len(q), 4, 4))
+        pts = [T[:, :3, 3]]
+        for j, (d, a, alpha) in enumerate(self.kin.table):
+            T = T @ dh_batch(q[:, j], d, a, alpha)
+            pts.append(T[:, :3, 3])
+        return np.stack(pts, axis=1)
+
+    def tooltips_z(self, q: np.ndarray) -> np.ndarray:
+        """Tooltip heights (k,) above the table for joint solutions (k, 6)."""
+        T = self.T_table_base @ fk_batch(self.kin, np.asarray(q, dtype=float).reshape(-1, 6))
+        return (T @ self.T_flange_tip)[:, 2, 3]
 
     def capsules(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Link capsules for joints q: segment ends (6, 2, 3) (table frame) and radii (6,).

@@ -22,7 +22,7 @@ import numpy as np
 from planner.cell_layout import CellLayout, default_layout
 from planner.feasibility import StrokeCheck, cell_boxes, check_stroke
 from planner.kinematics import VELOCITY_LIMIT_RADPS
-from planner.reach import ArmModel, good_solutions
+from planner.reach import LINK_RADII_M, ArmModel, good_solutions
 from twin.assets import urdf_path
 from twin.errors import ToolStateError, UnreachablePose
 from twin.tools import KinematicTools
@@ -31,6 +31,9 @@ FLANGE_LINK = 6
 """Link index of ``tool0`` in ur3.urdf."""
 TRANSIT_Z_M = default_layout().transit_z_m
 """Tooltip height for moves through the air (above walls and particles)."""
+FREE_MARGIN_M = 0.02
+"""A move is in free space when the tooltip and every link capsule stay this far above the
+highest particle and the gate walls' tops along it."""
 TOUCH_CHECK_STEPS = 8
 """Physics steps between two checks for particles touched by an arm's links (every 33 ms)."""
 HOME_POSE = np.array([-0.08, 0.0, 0.10, 0.0])
@@ -162,9 +165,18 @@ def check_speed(traj: np.ndarray, dt_s: float, arm: str) -> None:
 class ArmRig:
     """Two UR3s holding the tools (``arms`` mode); same methods as ``KinematicRig``."""
 
-    def __init__(self, client, world, config, step):
+    def __init__(self, client, world, config, step, idle=None, recording=None):
         self._c = client
         self._step = step
+        self._idle = idle
+        self._recording = recording or (lambda: False)
+        self._settle_speed = config.physics.settle_speed_mps
+        self._settle_every = max(
+            1, int(round(config.physics.settle_check_s / config.physics.time_step_s))
+        )
+        self._clear_z = max(config.workspace.wall_height_m, 0.0) + FREE_MARGIN_M
+        self._pr = config.workspace.particle_radius_m
+        self.skipped_steps = 0
         self._dt = config.physics.time_step_s
         self._force = config.physics.tool_max_force_n
         self._lower_mps = config.physics.lower_speed_mps
@@ -223,8 +235,9 @@ class ArmRig:
 
     def follow(self, arm: str, poses: np.ndarray) -> float:
         """Execute the planned stroke; returns the largest tooltip tracking error (m)."""
-        transit, stroke_q = self._plan
-        self._play(arm, transit)
+        transit, drop, stroke_q = self._plan
+        self._play(arm, transit, free=True)
+        self._play(arm, drop)
         lag = 0.0
         for i, q in enumerate(stroke_q):
             self._set_q(arm, q)
@@ -243,15 +256,15 @@ class ArmRig:
         self._play(arm, lift)
         line = self.transit_joints(arm, self.park_pose[arm])
         if line is not None:
-            self._play(arm, line)
-        self._play(arm, joint_move(self.q[arm], self.park_q[arm], self._dt))
+            self._play(arm, line, free=True)
+        self._play(arm, joint_move(self.q[arm], self.park_q[arm], self._dt), free=True)
 
     def grasp(self, arm: str) -> None:
         """Fetch ``arm``'s tool from its rack (approach, attach, lift)."""
         if self.holding[arm]:
             raise ToolStateError(f"the {arm} arm already holds its tool")
         above, down = self._rack_legs(arm)
-        self._play(arm, above)
+        self._play(arm, above, free=True)
         self._play(arm, down)
         self.tools.detach(arm)
         self._grip[arm] = self._c.createConstraint(
@@ -275,7 +288,7 @@ class ArmRig:
         """Put ``arm``'s tool back on its rack and return above it."""
         self.require_tool(arm)
         above, down = self._rack_legs(arm)
-        self._play(arm, above)
+        self._play(arm, above, free=True)
         self._play(arm, down)
         self._c.removeConstraint(self._grip.pop(arm))
         self.tools.attach(arm)
@@ -298,12 +311,68 @@ class ArmRig:
         )
         self.q[arm] = np.array(q, dtype=float)
 
-    def _play(self, arm: str, traj: np.ndarray) -> None:
+    def _play(self, arm: str, traj: np.ndarray, free: bool = False) -> None:
+        """Play a joint trajectory, one row per physics step. A ``free`` move (through the
+        air) is simulated until the particles are at rest; its remaining steps then only
+        advance the clock (nothing on the table can move: no particle moves, and the tool and
+        links stay ``FREE_MARGIN_M`` above every particle and wall), and the held tool is put
+        on the flange at the end, where its constraint holds it."""
         for i, q in enumerate(traj):
+            check = free and self._idle is not None and i % self._settle_every == 0
+            if check and self._at_rest() and self._clears(arm, traj[i:]):
+                self._fast_forward(arm, traj[i:])
+                return
             self._set_q(arm, q)
             self._step(1)
             if i % TOUCH_CHECK_STEPS == 0:
                 self._count_touches(arm)
+
+    def _at_rest(self) -> bool:
+        """Whether every particle still in the cell (not fallen below the box floor) moves
+        slower than the settling speed."""
+        c = self._c
+        for body in self._particles:
+            v = c.getBaseVelocity(body)[0]
+            fast = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > self._settle_speed**2
+            if fast and c.getBasePositionAndOrientation(body)[0][2] > -0.2:
+                return False
+        return True
+
+    def _clears(self, arm: str, traj: np.ndarray) -> bool:
+        """Whether the tooltip and every link capsule of ``arm`` along ``traj`` (and of the
+        other arms where they are) stay ``FREE_MARGIN_M`` above the highest particle and the
+        walls (then no particle can be touched by them)."""
+        c = self._c
+        top = max((c.getBasePositionAndOrientation(b)[0][2] for b in self._particles), default=0.0)
+        floor = max(self._clear_z, top + self._pr + FREE_MARGIN_M)
+        model = self.kin[arm].model
+        frames = model.frames_many(traj)  # (k, 7, 3)
+        low = np.minimum(frames[:, 1:-1, 2], frames[:, 2:, 2]) - np.asarray(LINK_RADII_M[1:])
+        tip = model.tooltips_z(traj)
+        return bool(np.min(low) > floor and np.min(tip) > floor)
+
+    def _fast_forward(self, arm: str, traj: np.ndarray) -> None:
+        """Advance the clock over ``traj`` without physics steps (see ``_play``)."""
+        assert self._idle is not None
+        if self._recording():  # the video shows the arm moving
+            for q in traj:
+                self._set_q(arm, q)
+                self._idle(1)
+        else:
+            self._idle(len(traj))
+        self._set_q(arm, traj[-1])
+        self.skipped_steps += len(traj)
+        if self.holding[arm]:
+            self._carry(arm)
+
+    def _carry(self, arm: str) -> None:
+        """Put ``arm``'s held tool where the flange holds it (at rest)."""
+        T = self.kin[arm].model.tooltip(self.q[arm])
+        body = self._world.tools[arm]
+        com = T[:3, 3] + T[:3, :3] @ self._world.tool_com_m
+        quat = self._c.getQuaternionFromEuler([0.0, 0.0, float(np.arctan2(T[1, 0], T[0, 0]))])
+        self._c.resetBasePositionAndOrientation(body, com.tolist(), quat)
+        self._c.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
 
     def _count_touches(self, arm: str) -> None:
         """Record the particles any link of ``arm``'s UR3 (not the tool) touches now."""
@@ -468,9 +537,11 @@ class ArmRig:
         z = z0 + (z1 - z0) * np.arange(1, k + 1) / k
         return np.column_stack([np.tile(at[:2], (k, 1)), z, np.full(k, at[3])])
 
-    def _plan_stroke(self, arm: str, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint trajectories of the transit to above ``poses[0]`` (with the drop) and of the
-        stroke, checked by ``stroke_check``. The transit goes to the working branch's joints
+    def _plan_stroke(
+        self, arm: str, poses: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint trajectories of the transit to above ``poses[0]``, of the drop from there and
+        of the stroke, checked by ``stroke_check``. The transit goes to the working branch's joints
         with wrist 3 within +-pi of zero (the tool only spins about its own axis), so the
         stroke's heading changes cannot run it into its +-2 pi limit, where the nearest IK
         solution would jump to another branch. Raises ``UnreachablePose`` with the reason."""
@@ -481,7 +552,7 @@ class ArmRig:
         _, transit, k = self._last_plan[arm]  # q = [drop (k), stroke, lift]
         if transit is None:
             raise UnreachablePose(f"the {arm} arm has no transit to above the stroke's start")
-        return np.vstack([transit, q[:k]]), q[k : k + len(poses)]
+        return transit, q[:k], q[k : k + len(poses)]
 
 
 def arm_pixels_over_work_area(client, camera, robots: dict[str, int], ws) -> int:

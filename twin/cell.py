@@ -262,7 +262,14 @@ class HerdingCell:
         if cfg.mode == "kinematic":
             self._rig = KinematicRig(c, self._world, cfg, self._step_physics)
         else:
-            self._rig = ArmRig(c, self._world, cfg, self._step_physics)
+            self._rig = ArmRig(
+                c,
+                self._world,
+                cfg,
+                self._step_physics,
+                idle=self._advance_clock,
+                recording=lambda: self._frame_every_s is not None,
+            )
         for _ in range(int(round(cfg.reset_settle_s / cfg.physics.time_step_s))):
             c.stepSimulation()
         self._steps = 0
@@ -457,6 +464,11 @@ class HerdingCell:
     def _step_physics(self, n: int = 1) -> None:
         for _ in range(n):
             self._client.stepSimulation()
+        self._advance_clock(n)
+
+    def _advance_clock(self, n: int = 1) -> None:
+        """Count ``n`` physics steps of time (stepped, or skipped by the arms while nothing
+        on the table can move: ``ArmRig._play``) and record a due motion frame."""
         self._steps += n
         if self._frame_every_s is not None and self.sim_time_s >= self._next_frame_s:
             self._next_frame_s = self.sim_time_s + self._frame_every_s

@@ -13,7 +13,7 @@ from planner.cell_layout import default_layout
 from planner.kinematics import JOINT_LIMIT_RAD
 from planner.tasks.actions import Grasp, Herd, Push, Release
 from planner.workspace import default_workspace
-from twin.arms import TRANSIT_Z_M, ArmKinematics
+from twin.arms import TRANSIT_Z_M, ArmKinematics, joint_move
 from twin.assets import urdf_path
 from twin.errors import NotReset, UnknownAction, UnreachablePose
 
@@ -163,7 +163,7 @@ def test_stroke_planning_unwinds_wrist_3(make_cell, turn):
     rig._set_q("right", q)
     path = np.array([[0.08, -0.06], [0.14, -0.06], [0.16, 0.0]])
     assert cell.stroke_refusal(Herd("right", path, np.array([0.0, 0.0, turn]))) is None
-    transit, stroke_q = rig._plan
+    transit, _drop, stroke_q = rig._plan
     assert abs(transit[-1][5]) <= np.pi + 0.05
     assert np.all(np.abs(stroke_q) <= JOINT_LIMIT_RAD)
 
@@ -263,3 +263,60 @@ def test_a_stroke_only_the_coarse_pass_accepts_is_refused_not_a_crash(make_cell,
     cell.reset(seed=0)
     refusal = cell.stroke_refusal(Herd("left", path))
     assert refusal is not None and "left arm" in refusal
+
+
+def _herd_and_park(cell, skip: bool):
+    """Grasp, one herd through the pile's edge and the park after it, with the free moves'
+    fast-forward on or off; (particle centres, tool pose, arm joints, steps skipped)."""
+    cell.reset(seed=4)
+    if not skip:
+        cell._rig._idle = None
+    cell.step(Grasp("left"))
+    cell.step(Herd("left", np.array([[-0.25, 0.06], [-0.12, 0.06], [-0.05, 0.03]])))
+    obs = cell.observe()
+    return obs.particles, obs.tool_poses["left"], cell._rig.q["left"].copy(), cell._rig
+
+
+def test_free_moves_skip_physics_only_where_nothing_can_move(make_cell):
+    """The arms' moves through the air skip their physics steps once the particles rest
+    (the clock still runs): every particle ends where stepping those moves leaves it
+    (within 0.5 mm), the held tool sits on the flange, and the sim time is the same."""
+    stepped, skipped = make_cell(mode="arms"), make_cell(mode="arms")
+    p_ref, tool_ref, q_ref, rig_ref = _herd_and_park(stepped, skip=False)
+    p, tool, q, rig = _herd_and_park(skipped, skip=True)
+    assert rig_ref.skipped_steps == 0 and rig.skipped_steps > 180  # over a second skipped
+    assert skipped.sim_time_s == pytest.approx(stepped.sim_time_s)
+    np.testing.assert_array_equal(q, q_ref)
+    assert np.max(np.linalg.norm(p - p_ref, axis=1)) < 0.5e-3
+    np.testing.assert_allclose(tool[:3], tool_ref[:3], atol=1e-3)
+    tip = rig.kin["left"].tooltip(q)
+    np.testing.assert_allclose(tool[:3], tip, atol=1e-3)
+
+
+def _flick_during_a_free_move(cell, skip: bool):
+    cell.reset(seed=4)
+    cell.step(Grasp("left"))
+    rig, c = cell._rig, cell.client
+    if not skip:
+        rig._idle = None
+    body = int(cell._world.particles[0])
+    start = np.array(c.getBasePositionAndOrientation(body)[0])
+    c.changeDynamics(body, -1, activationState=c.ACTIVATION_STATE_WAKE_UP)
+    c.resetBaseVelocity(body, [0.3, 0.0, 0.0], [0.0, 0.0, 0.0])
+    target = rig.kin["left"].solve(np.array([-0.1, 0.2, TRANSIT_Z_M, 0.0]), rig.q["left"])
+    move = joint_move(rig.q["left"], target, cell.config.physics.time_step_s)
+    t0, skipped = cell.sim_time_s, rig.skipped_steps
+    rig._play("left", move, free=True)
+    assert cell.sim_time_s - t0 == pytest.approx(len(move) * cell.config.physics.time_step_s)
+    end = np.array(c.getBasePositionAndOrientation(body)[0])
+    return start, end, rig.skipped_steps - skipped
+
+
+def test_no_step_is_skipped_while_a_particle_moves(make_cell):
+    """A candy flicked over the table as a free move starts is simulated until it stops: it
+    ends where the fully stepped move leaves it, not frozen where it was."""
+    start, ref, none = _flick_during_a_free_move(make_cell(mode="arms"), skip=False)
+    _, end, skipped = _flick_during_a_free_move(make_cell(mode="arms"), skip=True)
+    assert none == 0 and skipped > 0
+    assert np.linalg.norm(ref[:2] - start[:2]) > 0.002  # it slid
+    assert np.linalg.norm(end - ref) < 0.5e-3
