@@ -7,10 +7,15 @@ link clearance to the cell and the other arm) before anything moves.
 
 Motion: joint trajectories are planned completely before anything moves. The arm is played
 back exactly (``resetJointState`` per physics step, like a servoJ stream on the real
-controller); the tool is a dynamic body fixed to the flange by a force-limited constraint, so
-it meets the particles through real contacts. The arm links collide with the particles only
-(so a link that touches a candy pushes it, and the contact is counted in
-``ArmRig.link_touches``), not with the cell or each other (the planner keeps them apart).
+controller); the held tool is a dynamic body driven every step to the pose the flange holds
+it at (FK of the played joints) by the same force-limited constraint as ``kinematic`` mode,
+so it meets the particles through real contacts and trails by the same few steps. (A
+constraint between the flange link and the tool left the tool tilted by ~1.4 mrad, its tip
+0.5-0.7 mm off the flange's pose: the solver's error between a 1 g link and the 250 g tool.)
+The arm links do not collide with anything (the planner keeps them clear of the cell and of
+each other); a particle a link touches is detected geometrically and counted in
+``ArmRig.link_touches``. Moves through the air skip their physics steps once nothing on the
+table can move (``ArmRig._play``).
 """
 
 from __future__ import annotations
@@ -21,11 +26,11 @@ import numpy as np
 
 from planner.cell_layout import CellLayout, default_layout
 from planner.feasibility import StrokeCheck, cell_boxes, check_stroke
-from planner.kinematics import VELOCITY_LIMIT_RADPS
+from planner.kinematics import VELOCITY_LIMIT_RADPS, fk_batch
 from planner.reach import LINK_RADII_M, ArmModel, good_solutions
 from twin.assets import urdf_path
 from twin.errors import ToolStateError, UnreachablePose
-from twin.tools import KinematicTools
+from twin.tools import ARRIVED_M, SETTLE_STEPS, KinematicTools
 
 FLANGE_LINK = 6
 """Link index of ``tool0`` in ur3.urdf."""
@@ -201,7 +206,6 @@ class ArmRig:
         self._last_plan: dict[str, tuple[StrokeCheck, np.ndarray | None, int]] = {}
         self.robots: dict[str, int] = {}
         self.q: dict[str, np.ndarray] = {}
-        self._grip: dict[str, int] = {}
         for arm in world.tools:
             mount = layout.mount(arm)
             quat = client.getQuaternionFromEuler(list(mount.base_rpy))
@@ -233,20 +237,47 @@ class ArmRig:
         """Plan the whole stroke (transit, stroke, retreat); raise before anything moves."""
         self._plan = self._plan_stroke(arm, poses)
 
-    def follow(self, arm: str, poses: np.ndarray) -> float:
-        """Execute the planned stroke; returns the largest tooltip tracking error (m)."""
+    def follow(self, arm: str, poses: np.ndarray, hold_at: tuple[int, ...] = ()) -> float:
+        """Execute the planned stroke; returns the largest tooltip tracking error (m). At
+        the indices in ``hold_at`` (a stroke's touch-down and lift-off) and at the end the
+        arm holds still, up to ``SETTLE_STEPS`` steps, until the tool trailing the flange
+        has reached the pose (as ``KinematicRig.follow``), so no corner is cut."""
         transit, drop, stroke_q = self._plan
+        holds = set(hold_at) | {len(stroke_q) - 1}
+        stroke_q = self._pinned(arm, stroke_q, poses, holds)
         self._play(arm, transit, free=True)
         self._play(arm, drop)
         lag = 0.0
+        tips = self._tips(arm, stroke_q)
         for i, q in enumerate(stroke_q):
-            self._set_q(arm, q)
+            self._set_q(arm, q, tips[i])
             self._step(1)
             if i % TOUCH_CHECK_STEPS == 0:
                 self._count_touches(arm)
             if i % 8 == 0:
                 lag = max(lag, float(np.linalg.norm(self.tools.pose(arm)[:2] - poses[i][:2])))
+            if i in holds:
+                for _ in range(SETTLE_STEPS):
+                    if np.linalg.norm(self.tools.pose(arm)[:3] - poses[i][:3]) < ARRIVED_M:
+                        break
+                    self._step(1)
         return lag
+
+    def _pinned(
+        self, arm: str, stroke_q: np.ndarray, poses: np.ndarray, at: set[int]
+    ) -> np.ndarray:
+        """The planned stroke's joints with exact IK at the poses ``at`` too (the corners of
+        touch-down and lift-off): the plan solves IK every 4th pose and interpolates the
+        joints in between, which would cut a corner that falls between two of them."""
+        n = len(stroke_q)
+        idx = np.unique(np.r_[np.arange(0, n, 4), n - 1, [i for i in at if 0 <= i < n]])
+        q, _ = self.kin[arm].model.nearest_path(poses[idx], stroke_q[0])
+        if q is None or np.max(np.abs(q - stroke_q[idx])) > 0.05:
+            return stroke_q  # keep the checked plan (never seen: the same poses were solved)
+        out = np.empty_like(stroke_q)
+        for j in range(6):
+            out[:, j] = np.interp(np.arange(n), idx, q[:, j])
+        return out
 
     def park(self, arm: str) -> None:
         """Lift and move the held tool to its park pose above the rack."""
@@ -266,21 +297,6 @@ class ArmRig:
         above, down = self._rack_legs(arm)
         self._play(arm, above, free=True)
         self._play(arm, down)
-        self.tools.detach(arm)
-        self._grip[arm] = self._c.createConstraint(
-            self.robots[arm],
-            FLANGE_LINK,
-            self._world.tools[arm],
-            -1,
-            self._c.JOINT_FIXED,
-            [0, 0, 0],
-            parentFramePosition=[0, 0, 0],
-            childFramePosition=(
-                np.array([0, 0, self.layout.tool_mate_z_m]) - self._world.tool_com_m
-            ).tolist(),
-            childFrameOrientation=[1.0, 0.0, 0.0, 0.0],
-        )
-        self._c.changeConstraint(self._grip[arm], maxForce=self._force)
         self.holding[arm] = True
         self._play(arm, down[::-1])
 
@@ -290,18 +306,19 @@ class ArmRig:
         above, down = self._rack_legs(arm)
         self._play(arm, above, free=True)
         self._play(arm, down)
-        self._c.removeConstraint(self._grip.pop(arm))
-        self.tools.attach(arm)
-        self.tools.place(arm, self.rack_pose[arm])
         self.holding[arm] = False
+        self.tools.place(arm, self.rack_pose[arm])
         self._play(arm, down[::-1])
 
     # -- internals --------------------------------------------------------------------------
-    def _set_q(self, arm: str, q: np.ndarray) -> None:
-        """Put the arm at q and hold it there (position motors) until the next command."""
+    def _set_q(self, arm: str, q: np.ndarray, tip: np.ndarray | None = None) -> None:
+        """Put the arm at q and hold it there (position motors) until the next command; a
+        held tool is driven to the flange's tool pose (``tip``, (4,), by FK when None)."""
         rid = self.robots[arm]
         for j in range(6):
             self._c.resetJointState(rid, j, float(q[j]))
+        if self.holding[arm]:
+            self.tools.command(arm, self._tips(arm, q[None])[0] if tip is None else tip)
         self._c.setJointMotorControlArray(
             rid,
             list(range(6)),
@@ -317,12 +334,13 @@ class ArmRig:
         advance the clock (nothing on the table can move: no particle moves, and the tool and
         links stay ``FREE_MARGIN_M`` above every particle and wall), and the held tool is put
         on the flange at the end, where its constraint holds it."""
+        tips = self._tips(arm, traj) if self.holding[arm] else [None] * len(traj)
         for i, q in enumerate(traj):
             check = free and self._idle is not None and i % self._settle_every == 0
             if check and self._at_rest() and self._clears(arm, traj[i:]):
                 self._fast_forward(arm, traj[i:])
                 return
-            self._set_q(arm, q)
+            self._set_q(arm, q, tips[i])
             self._step(1)
             if i % TOUCH_CHECK_STEPS == 0:
                 self._count_touches(arm)
@@ -367,12 +385,13 @@ class ArmRig:
 
     def _carry(self, arm: str) -> None:
         """Put ``arm``'s held tool where the flange holds it (at rest)."""
-        T = self.kin[arm].model.tooltip(self.q[arm])
-        body = self._world.tools[arm]
-        com = T[:3, 3] + T[:3, :3] @ self._world.tool_com_m
-        quat = self._c.getQuaternionFromEuler([0.0, 0.0, float(np.arctan2(T[1, 0], T[0, 0]))])
-        self._c.resetBasePositionAndOrientation(body, com.tolist(), quat)
-        self._c.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
+        self.tools.place(arm, self._tips(arm, self.q[arm][None])[0])
+
+    def _tips(self, arm: str, q: np.ndarray) -> np.ndarray:
+        """Tool poses (k, 4) ``(x, y, z, yaw)`` the flange holds at joints q (k, 6)."""
+        model = self.kin[arm].model
+        T = model.T_table_base @ fk_batch(model.kin, q) @ model.T_flange_tip
+        return np.column_stack([T[:, :3, 3], np.arctan2(T[:, 1, 0], T[:, 0, 0])])
 
     def _count_touches(self, arm: str) -> None:
         """Record the particles any link of ``arm``'s UR3 (not the tool) touches now."""

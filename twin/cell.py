@@ -512,10 +512,7 @@ class HerdingCell:
         rig.require_tool(arm)
         self._lift_all(keep=None if stroke.lifted else arm)
         rig.check_reachable(arm, poses)
-        if isinstance(rig, KinematicRig):
-            lag = rig.follow(arm, poses, hold_at=part_ends(stroke, dt))
-        else:
-            lag = rig.follow(arm, poses)
+        lag = rig.follow(arm, poses, hold_at=part_ends(stroke, dt))
         if not stroke.ends_down:
             rig.park(arm)
         self._settle()

@@ -48,14 +48,18 @@ def _distance_to_polyline(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return d
 
 
-def test_executed_tool_path_equals_the_planned_stroke(make_cell, monkeypatch):
-    cell = make_cell(mode="kinematic", layout="blob")
-    arm = "right"
+@pytest.mark.parametrize(
+    ("mode", "arm", "side"),
+    [("kinematic", "right", 1.0), ("arms", "right", -1.0), ("arms", "left", 1.0)],
+)
+def test_executed_tool_path_equals_the_planned_stroke(make_cell, monkeypatch, mode, arm, side):
+    """In both modes (in ``arms`` mode by the UR3 that holds the tool, on its own side)."""
+    cell = make_cell(mode=mode, layout="blob")
     seen = _record_tool(cell, arm, monkeypatch)
     cell.reset(seed=3)
     cell.step(Grasp(arm))
     # a herding path clear of the pile, turning through 90 degrees
-    path = np.array([[-0.05, 0.20], [0.05, 0.20], [0.10, 0.15], [0.10, 0.08]])
+    path = np.array([[-0.05, 0.20], [0.05, 0.20], [0.10, 0.15], [0.10, 0.08]]) * [1.0, side]
     settings = StrokeSettings()
     stroke = plan_stroke(make_motion("push", arm, path), None, ToolState(None), WS, settings)
     before = len(seen)
@@ -71,7 +75,7 @@ def test_executed_tool_path_equals_the_planned_stroke(make_cell, monkeypatch):
                        for a, b in zip(slide[:-1, :3], slide[1:, :3], strict=True)])  # fmt: skip
     missed = _distance_to_polyline(dense, on_table[:, :3])
     assert missed.max() < TOL_M, f"a planned pose was missed by {missed.max() * 1e3:.2f} mm"
-    # the headings follow the plan along the path: at the end of the turn the yaw is -90 deg
+    # the headings follow the plan along the path: at the end of the turn the yaw is -+90 deg
     assert on_table[-1, 3] == pytest.approx(stroke.poses[-1, 3], abs=0.01)
     # the slide takes the planned time, plus at most the arrival holds at touch-down and
     # lift-off (the trailing tool reaches each part's last pose before the next part)
