@@ -120,6 +120,50 @@ def clearance(
     return best, what
 
 
+def clearance_many(
+    model: ArmModel,
+    qs: np.ndarray,
+    boxes: tuple[Box, ...],
+    other: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, list[str]]:
+    """:func:`clearance` of many joint solutions (k, 6) at once: distances (k,) and what each
+    is to (the same values and names, first minimum first, in the same order)."""
+    qs = np.asarray(qs, dtype=float).reshape(-1, 6)
+    f = model.frames_many(qs)  # (k, 7, 3)
+    seg_a, seg_b = f[:, :-1], f[:, 1:]
+    lengths = np.linalg.norm(seg_b[0] - seg_a[0], axis=1)  # rigid links: the same for every q
+    pts, rad = [], []
+    for j, r in enumerate(np.asarray(model.capsules(qs[0])[1]) if len(qs) else ()):
+        n = max(2, int(np.ceil(lengths[j] / SAMPLE_M)) + 1)
+        t = np.linspace(0, 1, n)[None, :, None]
+        pts.append(seg_a[:, j, None] + t * (seg_b[:, j] - seg_a[:, j])[:, None])
+        rad.append(np.full(n, r))
+    if not pts:
+        return np.zeros(0), []
+    P, R = np.concatenate(pts, axis=1), np.concatenate(rad)  # (k, p, 3), (p,)
+    cols, names = [], []
+    for box in boxes:
+        lo, hi = np.asarray(box.lo), np.asarray(box.hi)
+        d = np.maximum(np.maximum(lo - P, 0), np.maximum(P - hi, 0))
+        outside = np.linalg.norm(d, axis=2)
+        inside = np.min(np.minimum(P - lo, hi - P), axis=2)
+        dist = np.where(np.all((lo <= P) & (hi >= P), axis=2), -inside, outside)
+        cols.append(np.min(dist - R, axis=1))
+        names.append(box.name)
+    if other is not None:
+        for (a, b), r in zip(*other, strict=True):
+            ab = b - a
+            t = np.clip(((P - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
+            dist = np.linalg.norm(P - (a + t[..., None] * ab), axis=2)
+            cols.append(np.min(dist - R - r, axis=1))
+            names.append("the other arm")
+    if not cols:
+        return np.full(len(qs), np.inf), [""] * len(qs)
+    M = np.column_stack(cols)
+    j = np.argmin(M, axis=1)
+    return M[np.arange(len(qs)), j], [names[i] for i in j]
+
+
 def joint_trajectory(
     model: ArmModel, poses: np.ndarray, q0: np.ndarray, stride: int = 4
 ) -> tuple[np.ndarray | None, int]:
@@ -179,12 +223,10 @@ def check_stroke(
     checked = np.unique(np.r_[np.arange(0, len(q), stride), len(q) - 1])
     ms = model.margins_many(q[checked]).min(axis=0)
     worst = Margins(float(ms[0]), float(ms[1]), float(ms[2]))
-    manip = min(model.manipulability(q[i]) for i in checked[:: max(1, len(checked) // 16)])
-    clear, what = float("inf"), ""
-    for i in checked[:: max(1, len(checked) // 24)]:
-        d, w = clearance(model, q[i], boxes, other)
-        if d < clear:
-            clear, what = d, w
+    manip = float(np.min(model.manipulability_many(q[checked[:: max(1, len(checked) // 16)]])))
+    dists, whats = clearance_many(model, q[checked[:: max(1, len(checked) // 24)]], boxes, other)
+    first = int(np.argmin(dists))
+    clear, what = float(dists[first]), whats[first]
     reason = None
     if peak > 1.0001:
         j = int(np.argmax(frac))

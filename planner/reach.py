@@ -189,6 +189,23 @@ class ArmModel:
             J[3:, i] = z
         return J
 
+    def manipulability_many(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`manipulability` of joint solutions (k, 6) at once: (k,)."""
+        q = np.asarray(q, dtype=float).reshape(-1, 6)
+        k = len(q)
+        T = np.broadcast_to(np.eye(4), (k, 4, 4))
+        origins, axes = [], []
+        for j, (d, a, alpha) in enumerate(self.kin.table):
+            origins.append(T[:, :3, 3])
+            axes.append(T[:, :3, 2])
+            T = T @ dh_batch(q[:, j], d, a, alpha)
+        p = T[:, :3, 3]
+        J = np.zeros((k, 6, 6))
+        for i, (o, z) in enumerate(zip(origins, axes, strict=True)):
+            J[:, :3, i] = np.cross(z, p - o)
+            J[:, 3:, i] = z
+        return np.sqrt(np.maximum(0.0, np.linalg.det(J @ np.swapaxes(J, 1, 2))))
+
     def manipulability(self, q: np.ndarray) -> float:
         """Yoshikawa's measure ``sqrt(det(J J^T))`` of the flange (0 at a singularity)."""
         J = self.jacobian(q)

@@ -246,7 +246,7 @@ class ArmRig:
         holds = set(hold_at) | {len(stroke_q) - 1}
         stroke_q = self._pinned(arm, stroke_q, poses, holds)
         self._play(arm, transit, free=True)
-        self._play(arm, drop)
+        self._play(arm, drop, free=True)
         lag = 0.0
         tips = self._tips(arm, stroke_q)
         for i, q in enumerate(stroke_q):
@@ -284,7 +284,7 @@ class ArmRig:
         now = self.kin[arm].tooltip(self.q[arm])
         yaw = float(self.pose(arm)[3])
         lift = self._vertical(arm, now[:2], yaw, now[2], TRANSIT_Z_M, self.q[arm])
-        self._play(arm, lift)
+        self._play(arm, lift, free=True)
         line = self.transit_joints(arm, self.park_pose[arm])
         if line is not None:
             self._play(arm, line, free=True)

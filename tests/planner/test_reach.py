@@ -188,3 +188,34 @@ def test_check_stroke_rejects_bad_input():
         LAYOUT.mount("middle")
     with pytest.raises(InvalidInput, match="unique"):
         CellLayout(mounts=(LAYOUT.mounts[0], LAYOUT.mounts[0]))
+
+
+def test_batched_clearance_margins_and_manipulability_equal_the_per_solution_ones():
+    """The batched forms ``check_stroke`` uses give the per-solution functions' values (and
+    the clearance's obstacle names) for random joints, with and without the other arm."""
+    from planner.feasibility import cell_boxes, clearance, clearance_many
+    from planner.workspace import default_workspace
+
+    layout = default_layout()
+    model = ArmModel(layout.mount("left"), layout)
+    other = ArmModel(layout.mount("right"), layout)
+    boxes = cell_boxes(default_workspace(), layout)
+    rng = np.random.default_rng(3)
+    qs = rng.uniform(-np.pi, np.pi, (60, 6))
+    for capsules in (None, other.capsules(rng.uniform(-np.pi, np.pi, 6))):
+        dists, names = clearance_many(model, qs, boxes, capsules)
+        for q, d, name in zip(qs, dists, names, strict=True):
+            ref_d, ref_name = clearance(model, q, boxes, capsules)
+            assert d == pytest.approx(ref_d, abs=1e-12) and name == ref_name
+    np.testing.assert_allclose(
+        model.manipulability_many(qs), [model.manipulability(q) for q in qs], atol=1e-12
+    )
+    margins = model.margins_many(qs)
+    for q, m in zip(qs, margins, strict=True):
+        ref = model.margins(q)
+        np.testing.assert_allclose(m, [ref.shoulder_m, ref.elbow, ref.wrist], atol=1e-12)
+        assert model.margins_ok(q[None])[0] == ref.ok()
+    np.testing.assert_allclose(model.frames_many(qs)[7], model.frames(qs[7]), atol=1e-12)
+    np.testing.assert_allclose(
+        model.tooltips_z(qs[:5]), [model.tooltip(q)[2, 3] for q in qs[:5]], atol=1e-12
+    )
