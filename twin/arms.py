@@ -20,9 +20,11 @@ table can move (``ArmRig._play``).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
+import pybullet
 
 from planner.cell_layout import CellLayout, default_layout
 from planner.feasibility import StrokeCheck, cell_boxes, check_stroke
@@ -33,6 +35,8 @@ from twin.errors import ToolStateError, UnreachablePose
 from twin.tools import ARRIVED_M, SETTLE_STEPS, KinematicTools
 
 FLANGE_LINK = 6
+JOINTS = [0, 1, 2, 3, 4, 5]
+"""The UR3's revolute joints in ur3.urdf."""
 """Link index of ``tool0`` in ur3.urdf."""
 TRANSIT_Z_M = default_layout().transit_z_m
 """Tooltip height for moves through the air (above walls and particles)."""
@@ -172,6 +176,9 @@ class ArmRig:
 
     def __init__(self, client, world, config, step, idle=None, recording=None):
         self._c = client
+        self._reset_joints = functools.partial(
+            pybullet.resetJointStatesMultiDof, physicsClientId=client._client
+        )  # one call per step for the six joints (6 resetJointState calls cost 8x more)
         self._step = step
         self._idle = idle
         self._recording = recording or (lambda: False)
@@ -214,6 +221,9 @@ class ArmRig:
             )
             for link in range(-1, client.getNumJoints(rid)):
                 client.setCollisionFilterGroupMask(rid, link, 0, 0)
+            client.setJointMotorControlArray(  # hold still between two joint resets
+                rid, JOINTS, client.VELOCITY_CONTROL, targetVelocities=[0.0] * 6, forces=[500.0] * 6
+            )
             self.robots[arm] = rid
             self.tools.place(arm, self.rack_pose[arm])
         self.park_q = {
@@ -312,20 +322,12 @@ class ArmRig:
 
     # -- internals --------------------------------------------------------------------------
     def _set_q(self, arm: str, q: np.ndarray, tip: np.ndarray | None = None) -> None:
-        """Put the arm at q and hold it there (position motors) until the next command; a
-        held tool is driven to the flange's tool pose (``tip``, (4,), by FK when None)."""
-        rid = self.robots[arm]
-        for j in range(6):
-            self._c.resetJointState(rid, j, float(q[j]))
+        """Put the arm at q (at rest; its joint motors hold it still until the next
+        command); a held tool is driven to the flange's tool pose (``tip``, (4,), by FK when
+        None)."""
+        self._reset_joints(self.robots[arm], JOINTS, [[v] for v in q.tolist()])
         if self.holding[arm]:
             self.tools.command(arm, self._tips(arm, q[None])[0] if tip is None else tip)
-        self._c.setJointMotorControlArray(
-            rid,
-            list(range(6)),
-            self._c.POSITION_CONTROL,
-            targetPositions=[float(v) for v in q],
-            forces=[500.0] * 6,
-        )
         self.q[arm] = np.array(q, dtype=float)
 
     def _play(self, arm: str, traj: np.ndarray, free: bool = False) -> None:
