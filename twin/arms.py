@@ -33,6 +33,7 @@ from planner.reach import LINK_RADII_M, ArmModel, good_solutions
 from twin.assets import urdf_path
 from twin.errors import ToolStateError, UnreachablePose
 from twin.tools import ARRIVED_M, SETTLE_STEPS, KinematicTools
+from twin.visual_scene import _link_frames, _quat_matrix
 
 FLANGE_LINK = 6
 JOINTS = [0, 1, 2, 3, 4, 5]
@@ -43,6 +44,10 @@ TRANSIT_Z_M = default_layout().transit_z_m
 FREE_MARGIN_M = 0.02
 """A move is in free space when the tooltip and every link capsule stay this far above the
 highest particle and the gate walls' tops along it."""
+VIEW_MARGIN_M = 0.01
+"""A shape's projection within this of the work area counts as hiding it (``hides_view``)."""
+SIDE_OUT_M = 0.035
+"""How far beyond the table's side edge the tool waits between strokes (out of the view)."""
 TOUCH_CHECK_STEPS = 8
 """Physics steps between two checks for particles touched by an arm's links (every 33 ms)."""
 HOME_POSE = np.array([-0.08, 0.0, 0.10, 0.0])
@@ -187,8 +192,14 @@ class ArmRig:
             1, int(round(config.physics.settle_check_s / config.physics.time_step_s))
         )
         self._clear_z = max(config.workspace.wall_height_m, 0.0) + FREE_MARGIN_M
+        ws = config.workspace
+        self._eye = np.array([*config.camera.centre_xy, config.camera.height_m])
+        self._area = (ws.table_x[0], ws.box_x[1], ws.table_y[0], ws.table_y[1])
+        self._side_x = (ws.table_x[0] - 0.04, ws.table_x[1] - 0.05)
+        self._tool_len = ws.tool_length_m
         self._pr = config.workspace.particle_radius_m
         self.skipped_steps = 0
+        self._shapes: dict[str, tuple] = {}  # visual shapes of each arm and its tool
         self._dt = config.physics.time_step_s
         self._force = config.physics.tool_max_force_n
         self._lower_mps = config.physics.lower_speed_mps
@@ -290,15 +301,85 @@ class ArmRig:
         return out
 
     def park(self, arm: str) -> None:
-        """Lift and move the held tool to its park pose above the rack."""
+        """Lift the held tool and move it out of the camera's view: in a straight line at
+        transit height to just beyond the table's side edge on the arm's own side (the
+        nearest such pose, ``side_pose``) when the arm and tool hide nothing there
+        (``hides_view``), else to the park pose above the rack."""
         now = self.kin[arm].tooltip(self.q[arm])
         yaw = float(self.pose(arm)[3])
         lift = self._vertical(arm, now[:2], yaw, now[2], TRANSIT_Z_M, self.q[arm])
         self._play(arm, lift, free=True)
+        side = self.transit_joints(arm, self.side_pose(arm))
+        if side is not None and self.keeps_clear(arm, side) and not self.hides_view(arm, side[-1]):
+            self._play(arm, side, free=True)
+            return
         line = self.transit_joints(arm, self.park_pose[arm])
         if line is not None:
             self._play(arm, line, free=True)
         self._play(arm, joint_move(self.q[arm], self.park_q[arm], self._dt), free=True)
+
+    def clear_view(self) -> bool:
+        """Move every arm that may hide part of the table or the box (``hides_view``) out
+        of the view (``park``; an arm without its tool straight to its park joints), so the
+        next image hides nothing; whether any arm moved. After every action the arms are
+        already out of the view, so this normally moves nothing."""
+        moved = False
+        for arm in self.robots:
+            if not self.hides_view(arm, self.q[arm]):
+                continue
+            moved = True
+            if self.holding[arm]:
+                self.park(arm)
+            else:
+                self._play(arm, joint_move(self.q[arm], self.park_q[arm], self._dt), free=True)
+        return moved
+
+    def side_pose(self, arm: str) -> np.ndarray:
+        """The tool pose (4,) out of the view nearest the tool: at transit height,
+        ``SIDE_OUT_M`` beyond the table's side edge on the arm's own side, the crossbar
+        turned along that edge (heading +-pi/2, the one nearer the tool's)."""
+        x, _, _, yaw = self.pose(arm)
+        sign = 1.0 if self.layout.mount(arm).base_xyz[1] > 0 else -1.0
+        edge = self._area[3] if sign > 0 else -self._area[2]
+        heading = min((np.pi / 2, -np.pi / 2), key=lambda h: abs(np.angle(np.exp(1j * (h - yaw)))))
+        x = float(np.clip(x, *self._side_x))
+        return np.array([x, sign * (edge + SIDE_OUT_M), TRANSIT_Z_M, heading])
+
+    def hides_view(self, arm: str, q: np.ndarray) -> bool:
+        """Whether ``arm`` at joints q, with its tool if it holds it, may hide part of the
+        table or the box from the camera. The URDF's visual shapes of the arm's links (at q)
+        and of the tool (where the flange holds it) are sampled on their surfaces (every
+        ~5 mm along, 24 points around) and projected from the camera's optical centre onto
+        the table plane; any point within 1 cm of the work area (table and box) counts.
+        Nothing in the simulation changes (the joints are put back)."""
+        rid, cid = self.robots[arm], self._c._client
+        self._reset_joints(rid, JOINTS, [[v] for v in np.asarray(q, float).tolist()])
+        try:
+            frames = _link_frames(cid, rid)
+        finally:
+            self._reset_joints(rid, JOINTS, [[v] for v in self.q[arm].tolist()])
+        if arm not in self._shapes:
+            self._shapes[arm] = (
+                pybullet.getVisualShapeData(rid, physicsClientId=cid),
+                pybullet.getVisualShapeData(self._world.tools[arm], physicsClientId=cid),
+            )
+        pts = [_surface_points(sh, *frames[sh[1]]) for sh in self._shapes[arm][0]]
+        if self.holding[arm]:
+            tip = self._tips(arm, np.asarray(q, float)[None])[0]
+            c, s_ = np.cos(tip[3]), np.sin(tip[3])
+            R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+            pts += [_surface_points(sh, R, tip[:3]) for sh in self._shapes[arm][1]]
+        P = np.vstack(pts)
+        H = self._eye[2]
+        P = P[P[:, 2] < H - 1e-3]
+        rel = P - self._eye
+        xy = self._eye[:2] + rel[:, :2] * (H / -rel[:, 2])[:, None]
+        x0, x1, y0, y1 = self._area
+        m = VIEW_MARGIN_M
+        inside = (
+            (xy[:, 0] > x0 - m) & (xy[:, 0] < x1 + m) & (xy[:, 1] > y0 - m) & (xy[:, 1] < y1 + m)
+        )
+        return bool(np.any(inside))
 
     def grasp(self, arm: str) -> None:
         """Fetch ``arm``'s tool from its rack (approach, attach, lift)."""
@@ -574,6 +655,41 @@ class ArmRig:
         if transit is None:
             raise UnreachablePose(f"the {arm} arm has no transit to above the stroke's start")
         return transit, q[:k], q[k : k + len(poses)]
+
+
+def _surface_points(shape: tuple, R_link: np.ndarray, t_link: np.ndarray) -> np.ndarray:
+    """Points (k, 3) on the surface of one visual shape (``getVisualShapeData`` row: box,
+    cylinder, capsule or sphere), its link's URDF frame at (R_link, t_link), table frame."""
+    kind, dims = shape[2], shape[3]
+    R = R_link @ _quat_matrix(shape[6])
+    t = R_link @ np.asarray(shape[5], float) + t_link
+    ring = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    if kind in (pybullet.GEOM_CYLINDER, pybullet.GEOM_CAPSULE):
+        length, radius = float(dims[0]), float(dims[1])
+        half = length / 2 + (radius if kind == pybullet.GEOM_CAPSULE else 0.0)
+        z = np.linspace(-half, half, max(2, int(np.ceil(2 * half / 0.005)) + 1))
+        local = np.stack(
+            np.broadcast_arrays(
+                radius * np.cos(ring)[None], radius * np.sin(ring)[None], z[:, None]
+            ),
+            axis=-1,
+        ).reshape(-1, 3)
+    elif kind == pybullet.GEOM_SPHERE:
+        r = float(dims[0])
+        el = np.linspace(-np.pi / 2, np.pi / 2, 13)[:, None]
+        local = np.stack(
+            np.broadcast_arrays(
+                r * np.cos(el) * np.cos(ring), r * np.cos(el) * np.sin(ring), r * np.sin(el)
+            ),
+            axis=-1,
+        ).reshape(-1, 3)
+    else:  # a box: a grid on each face
+        h = np.asarray(dims[:3], float) / 2
+        g = [np.linspace(-v, v, max(2, int(np.ceil(2 * v / 0.005)) + 1)) for v in h]
+        X, Y, Z = np.meshgrid(*g, indexing="ij")
+        grid = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+        local = grid[np.any(np.isclose(np.abs(grid), h), axis=1)]
+    return local @ R.T + t
 
 
 def arm_pixels_over_work_area(client, camera, robots: dict[str, int], ws) -> int:

@@ -414,8 +414,10 @@ class HerdingCell:
 
     def arm_pixels_in_view(self) -> int:
         """Pixels of the camera image in which an arm's link hides the table or the box now
-        (0 in ``kinematic`` mode). ``arms`` mode parks the arms out of the view after every
-        motion, so an observation for ``check`` hides nothing."""
+        (0 in ``kinematic`` mode). ``arms`` mode moves the arms out of the view after every
+        motion (beside the table or over the racks), and an observation with an image first
+        moves any arm that may still hide something (``ArmRig.clear_view``), so no image the
+        loop perceives or checks hides a candy."""
         self._check_ready()
         if self.config.mode != "arms":
             return 0
@@ -546,10 +548,12 @@ class HerdingCell:
     def _observe(self, render: bool | None = None) -> Observation:
         assert self._world is not None and self._rig is not None
         ws = self.config.workspace
+        want = self.config.render_observations if render is None else render
+        if want and isinstance(self._rig, ArmRig):
+            self._rig.clear_view()  # no image with an arm over the table (issue 16)
         pos = world.particle_positions(self._client, self._world.particles)
         in_box = ws.in_box(pos[:, :2]) & (pos[:, 2] < 0.0)
         on_table = ws.on_table(pos[:, :2]) & (pos[:, 2] > 0.0) & ~in_box
-        want = self.config.render_observations if render is None else render
         return Observation(
             particles=pos,
             in_box=in_box,

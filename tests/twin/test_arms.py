@@ -320,3 +320,83 @@ def test_no_step_is_skipped_while_a_particle_moves(make_cell):
     assert none == 0 and skipped > 0
     assert np.linalg.norm(ref[:2] - start[:2]) > 0.002  # it slid
     assert np.linalg.norm(end - ref) < 0.5e-3
+
+
+def _hidden_px(cell) -> int:
+    """Work-area pixels an arm's link or a held tool hides (a segmentation render)."""
+    from twin.arms import arm_pixels_over_work_area
+
+    rig = cell._rig
+    bodies = dict(rig.robots)
+    bodies.update({f"{a} tool": cell._world.tools[a] for a in rig.robots if rig.holding[a]})
+    return arm_pixels_over_work_area(cell.client, cell.camera, bodies, cell.workspace)
+
+
+@pytest.mark.parametrize("arm", ["left", "right"])
+def test_after_a_stroke_the_arm_waits_beside_the_table_hiding_nothing(make_cell, arm):
+    """From stroke ends all over the table the arm lifts and moves to its side of the table
+    (not back to the rack), where neither its links nor its tool hide a pixel of the table
+    or the box; the conservative projection check agrees (sound: it says "clear" only where
+    the segmentation render shows nothing)."""
+    cell = make_cell(mode="arms")
+    cell.reset(seed=2)
+    cell.step(Grasp(arm))
+    rig = cell._rig
+    sign = 1.0 if arm == "left" else -1.0
+    for x, y in [(-0.3, 0.0), (-0.1, 0.2), (0.1, -0.05), (0.18, 0.1), (0.22, 0.0)]:
+        q = rig.kin[arm].solve(np.array([x, sign * y, 0.06, 0.3]), rig.q[arm])
+        rig._set_q(arm, q)
+        rig._carry(arm)
+        assert _hidden_px(cell) > 0 and rig.hides_view(arm, q)
+        rig.park(arm)
+        tool = rig.pose(arm)
+        assert sign * tool[1] > WS.table_y[1] and tool[2] == pytest.approx(TRANSIT_Z_M, abs=2e-3)
+        assert abs(tool[0] - np.clip(x, WS.table_x[0] - 0.04, WS.table_x[1] - 0.05)) < 2e-3
+        assert not rig.hides_view(arm, rig.q[arm])
+        assert _hidden_px(cell) == 0
+    rng = np.random.default_rng(5)
+    clear = 0
+    for _ in range(40):
+        pose = np.array([rng.uniform(-0.45, 0.3), sign * rng.uniform(-0.1, 0.42), 0.1, 0.0])
+        pose[3] = rng.uniform(-np.pi, np.pi)
+        if not rig.kin[arm].reachable(pose):
+            continue
+        rig._set_q(arm, rig.kin[arm].solve(pose, rig.q[arm]))
+        rig._carry(arm)
+        if not rig.hides_view(arm, rig.q[arm]):
+            clear += 1
+            assert _hidden_px(cell) == 0, pose
+    assert clear >= 5
+
+
+def test_an_occluded_candy_is_seen_not_declared_done(make_cell):
+    """The last candy on the table lies under an arm (tool lowered over it, links above),
+    where the camera does not see it: the observation the loop perceives and checks first
+    moves the arm out of the view, so its image shows the candy (perception finds it, and
+    nothing else) and no check can count an empty table."""
+    from twin.executor import TwinExecutor
+    from twin.perceive import centres_from_image
+
+    cell = make_cell(mode="arms")
+    cell.reset(seed=2)
+    cell.step(Grasp("left"))
+    c, rig = cell.client, cell._rig
+    last = int(cell._world.particles[0])
+    spot = np.array([-0.12, 0.10])
+    for i, body in enumerate(cell._world.particles[1:]):  # every other candy is delivered
+        xy = [0.24 + 0.016 * (i % 7), -0.05 + 0.016 * (i // 7 % 7)]
+        c.resetBasePositionAndOrientation(int(body), [*xy, -0.05 + 0.014 * (i // 49)], [0, 0, 0, 1])
+    c.resetBasePositionAndOrientation(last, [*spot, WS.particle_radius_m], [0, 0, 0, 1])
+    for _ in range(90):
+        c.stepSimulation()
+    rig._set_q("left", rig.kin["left"].solve(np.array([*spot, 0.03, 0.0]), rig.q["left"]))
+    rig._carry("left")
+    assert _hidden_px(cell) > 0  # the candy is hidden now
+    hidden = cell.camera.render(c)  # what a camera would see without the guard
+    found = centres_from_image(hidden, cell.calibration, WS).reshape(-1, 2)
+    assert not np.any(np.linalg.norm(found - spot, axis=1) < 0.005)  # the candy is not seen
+    obs = TwinExecutor(cell, 74).observe()
+    assert _hidden_px(cell) == 0 and not rig.hides_view("left", rig.q["left"])
+    seen = centres_from_image(obs.image, cell.calibration, WS)
+    assert len(seen) == 1 and np.linalg.norm(seen[0] - spot) < 0.005
+    assert obs.on_table == 1
