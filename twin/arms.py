@@ -338,7 +338,7 @@ class ArmRig:
         """The tool pose (4,) out of the view nearest the tool: at transit height,
         ``SIDE_OUT_M`` beyond the table's side edge on the arm's own side, the crossbar
         turned along that edge (heading +-pi/2, the one nearer the tool's)."""
-        x, _, _, yaw = self.pose(arm)
+        x, _, _, yaw = self._tips(arm, self.q[arm][None])[0]  # where the flange holds it
         sign = 1.0 if self.layout.mount(arm).base_xyz[1] > 0 else -1.0
         edge = self._area[3] if sign > 0 else -self._area[2]
         heading = min((np.pi / 2, -np.pi / 2), key=lambda h: abs(np.angle(np.exp(1j * (h - yaw)))))
