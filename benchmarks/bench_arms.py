@@ -17,9 +17,10 @@ timed parts it calls) shows where each mode spends its time:
 - ``MPC``: ``MPCRefiner.refine``; ``other``: the rest.
 
 Then the arms cell's real-time factor at 140 particles on a grasp and four herd strokes
-(``rtf``): simulated seconds over the CPU seconds of the physics steps alone (``physics
-RTF``, target >= 3) and over the whole actions (IK, planning and touch counting included),
-for both modes in the same run (kinematic is the baseline, in its default configuration).
+(``rtf``): stepped simulated seconds over the CPU seconds of the physics steps alone
+(``physics RTF``, target >= 3), all simulated seconds (with the air moves' skipped steps)
+over the same, and over the whole actions (IK, planning and touch counting included), for
+both modes in the same run (kinematic is the baseline, in its default configuration).
 Seeds 1000.. are test seeds, 0..49 development seeds. Times are CPU time of this thread
 where said (robust to other jobs on the shared machine); wall is printed too.
 """
@@ -116,9 +117,12 @@ def episode(seed: int, mode: str, particles: int) -> tuple[dict[str, Any], dict[
     return row, out
 
 
-def rtf(mode: str, particles: int = 140, seed: int = 0) -> tuple[float, float]:
-    """(physics RTF, action RTF) over a grasp and four herd strokes: simulated seconds per
-    CPU second of the physics steps alone, and of the whole ``step`` calls."""
+def rtf(mode: str, particles: int = 140, seed: int = 0) -> tuple[float, float, float]:
+    """(physics RTF, physics RTF with skipped steps, action RTF) over a grasp and four herd
+    strokes: the simulated seconds that were stepped per CPU second of the physics steps;
+    all simulated seconds (those the arms' moves through the air skip too) per CPU second
+    of the physics steps; and all simulated seconds per CPU second of the whole ``step``
+    calls (IK, planning and touch counting included)."""
     split = Split()
     with patched(split), cell.HerdingCell(cell.CellConfig(mode=mode, particles=particles)) as c:
         c.reset(seed=seed)
@@ -133,7 +137,9 @@ def rtf(mode: str, particles: int = 140, seed: int = 0) -> tuple[float, float]:
             _, _, _, _, info = c.step(action)
             cpu += time.thread_time() - t0
             sim += info["sim_time_s"]
-    return sim / split.totals["physics"], sim / cpu
+        skipped = getattr(c._rig, "skipped_steps", 0) * c.config.physics.time_step_s
+    phys = split.totals["physics"]
+    return (sim - skipped) / phys, sim / phys, sim / cpu
 
 
 def main() -> None:
@@ -189,9 +195,11 @@ def main() -> None:
             print(f"{part:>14} {k:10.2f} {m:10.2f}")
     for mode in MODES:
         runs = [rtf(mode) for _ in range(args.rtf_repeats)]
-        phys = statistics.median(r[0] for r in runs)
-        act = statistics.median(r[1] for r in runs)
-        print(f"RTF {mode:9s} at 140 particles: physics {phys:.2f} (>= 3)  actions {act:.2f}")
+        phys, skip, act = (statistics.median(r[i] for r in runs) for i in range(3))
+        print(
+            f"RTF {mode:9s} at 140 particles: physics {phys:.2f} (>= 3; stepped seconds), "
+            f"with skipped air moves {skip:.2f}, whole actions {act:.2f}"
+        )
 
 
 if __name__ == "__main__":
