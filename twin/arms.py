@@ -30,10 +30,11 @@ from planner.cell_layout import CellLayout, default_layout
 from planner.feasibility import StrokeCheck, cell_boxes, check_stroke
 from planner.kinematics import VELOCITY_LIMIT_RADPS, fk_batch
 from planner.reach import LINK_RADII_M, ArmModel, good_solutions
+from twin.arm_view import arm_pixels_over_work_area, shades_area, surface_points
 from twin.assets import urdf_path
 from twin.errors import ToolStateError, UnreachablePose
 from twin.tools import ARRIVED_M, SETTLE_STEPS, KinematicTools
-from twin.visual_scene import _link_frames, _quat_matrix
+from twin.visual_scene import _link_frames
 
 FLANGE_LINK = 6
 JOINTS = [0, 1, 2, 3, 4, 5]
@@ -46,6 +47,7 @@ FREE_MARGIN_M = 0.02
 highest particle and the gate walls' tops along it."""
 VIEW_MARGIN_M = 0.01
 """A shape's projection within this of the work area counts as hiding it (``hides_view``)."""
+__all__ = ["ArmKinematics", "ArmRig", "arm_pixels_over_work_area", "arms_reaching"]
 SIDE_OUT_M = 0.035
 """How far beyond the table's side edge the tool waits between strokes (out of the view)."""
 TOUCH_CHECK_STEPS = 8
@@ -363,23 +365,13 @@ class ArmRig:
                 pybullet.getVisualShapeData(rid, physicsClientId=cid),
                 pybullet.getVisualShapeData(self._world.tools[arm], physicsClientId=cid),
             )
-        pts = [_surface_points(sh, *frames[sh[1]]) for sh in self._shapes[arm][0]]
+        pts = [surface_points(sh, *frames[sh[1]]) for sh in self._shapes[arm][0]]
         if self.holding[arm]:
             tip = self._tips(arm, np.asarray(q, float)[None])[0]
             c, s_ = np.cos(tip[3]), np.sin(tip[3])
             R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
-            pts += [_surface_points(sh, R, tip[:3]) for sh in self._shapes[arm][1]]
-        P = np.vstack(pts)
-        H = self._eye[2]
-        P = P[P[:, 2] < H - 1e-3]
-        rel = P - self._eye
-        xy = self._eye[:2] + rel[:, :2] * (H / -rel[:, 2])[:, None]
-        x0, x1, y0, y1 = self._area
-        m = VIEW_MARGIN_M
-        inside = (
-            (xy[:, 0] > x0 - m) & (xy[:, 0] < x1 + m) & (xy[:, 1] > y0 - m) & (xy[:, 1] < y1 + m)
-        )
-        return bool(np.any(inside))
+            pts += [surface_points(sh, R, tip[:3]) for sh in self._shapes[arm][1]]
+        return shades_area(np.vstack(pts), self._eye, self._area, VIEW_MARGIN_M)
 
     def grasp(self, arm: str) -> None:
         """Fetch ``arm``'s tool from its rack (approach, attach, lift)."""
@@ -655,68 +647,3 @@ class ArmRig:
         if transit is None:
             raise UnreachablePose(f"the {arm} arm has no transit to above the stroke's start")
         return transit, q[:k], q[k : k + len(poses)]
-
-
-def _surface_points(shape: tuple, R_link: np.ndarray, t_link: np.ndarray) -> np.ndarray:
-    """Points (k, 3) on the surface of one visual shape (``getVisualShapeData`` row: box,
-    cylinder, capsule or sphere), its link's URDF frame at (R_link, t_link), table frame."""
-    kind, dims = shape[2], shape[3]
-    R = R_link @ _quat_matrix(shape[6])
-    t = R_link @ np.asarray(shape[5], float) + t_link
-    ring = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-    if kind in (pybullet.GEOM_CYLINDER, pybullet.GEOM_CAPSULE):
-        length, radius = float(dims[0]), float(dims[1])
-        half = length / 2 + (radius if kind == pybullet.GEOM_CAPSULE else 0.0)
-        z = np.linspace(-half, half, max(2, int(np.ceil(2 * half / 0.005)) + 1))
-        local = np.stack(
-            np.broadcast_arrays(
-                radius * np.cos(ring)[None], radius * np.sin(ring)[None], z[:, None]
-            ),
-            axis=-1,
-        ).reshape(-1, 3)
-    elif kind == pybullet.GEOM_SPHERE:
-        r = float(dims[0])
-        el = np.linspace(-np.pi / 2, np.pi / 2, 13)[:, None]
-        local = np.stack(
-            np.broadcast_arrays(
-                r * np.cos(el) * np.cos(ring), r * np.cos(el) * np.sin(ring), r * np.sin(el)
-            ),
-            axis=-1,
-        ).reshape(-1, 3)
-    else:  # a box: a grid on each face
-        h = np.asarray(dims[:3], float) / 2
-        g = [np.linspace(-v, v, max(2, int(np.ceil(2 * v / 0.005)) + 1)) for v in h]
-        X, Y, Z = np.meshgrid(*g, indexing="ij")
-        grid = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
-        local = grid[np.any(np.isclose(np.abs(grid), h), axis=1)]
-    return local @ R.T + t
-
-
-def arm_pixels_over_work_area(client, camera, robots: dict[str, int], ws) -> int:
-    """Pixels of the camera image where an arm's link (or base) hides the table or the box
-    (a segmentation render; the tools are not counted: they are meant to be seen)."""
-    spec = camera.spec
-    _, _, _, _, seg = client.getCameraImage(
-        spec.width,
-        spec.height,
-        viewMatrix=camera.view_matrix(),
-        projectionMatrix=camera.projection_matrix(),
-        shadow=0,
-        renderer=client.ER_TINY_RENDERER,
-    )
-    seg = np.asarray(seg, dtype=np.int64).reshape(spec.height, spec.width)
-    body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
-    arm_px = np.isin(body, list(robots.values()))
-    if not arm_px.any():
-        return 0
-    v, u = np.nonzero(arm_px)
-    H = camera.H_surface_pixel
-    xyw = np.column_stack([u, v, np.ones(len(u))]) @ H.T
-    xy = xyw[:, :2] / xyw[:, 2:3]
-    over = (
-        (xy[:, 0] >= ws.table_x[0])
-        & (xy[:, 0] <= ws.box_x[1])
-        & (xy[:, 1] >= ws.table_y[0])
-        & (xy[:, 1] <= ws.table_y[1])
-    )
-    return int(np.sum(over))
