@@ -50,6 +50,9 @@ VIEW_MARGIN_M = 0.01
 __all__ = ["ArmKinematics", "ArmRig", "arm_pixels_over_work_area", "arms_reaching"]
 SIDE_OUT_M = 0.035
 """How far beyond the table's side edge the tool waits between strokes (out of the view)."""
+TOUCH_MARGIN_M = 0.05
+"""Touches are counted only while a link's capsule comes this close to the highest particle's
+top (a particle moves far less than this during one motion)."""
 TOUCH_CHECK_STEPS = 8
 """Physics steps between two checks for particles touched by an arm's links (every 33 ms)."""
 HOME_POSE = np.array([-0.08, 0.0, 0.10, 0.0])
@@ -267,15 +270,16 @@ class ArmRig:
         has reached the pose (as ``KinematicRig.follow``), so no corner is cut."""
         transit, drop, stroke_q = self._plan
         holds = set(hold_at) | {len(stroke_q) - 1}
-        stroke_q = self._pinned(arm, stroke_q, poses, holds)
+        stroke_q = self._pinned(arm, stroke_q, poses, holds, len(drop))
         self._play(arm, transit, free=True)
         self._play(arm, drop, free=True)
         lag = 0.0
         tips = self._tips(arm, stroke_q)
+        near = self._near_particles(arm, stroke_q)
         for i, q in enumerate(stroke_q):
             self._set_q(arm, q, tips[i])
             self._step(1)
-            if i % TOUCH_CHECK_STEPS == 0:
+            if i % TOUCH_CHECK_STEPS == 0 and near[i]:
                 self._count_touches(arm)
             if i % 8 == 0:
                 lag = max(lag, float(np.linalg.norm(self.tools.pose(arm)[:2] - poses[i][:2])))
@@ -287,19 +291,27 @@ class ArmRig:
         return lag
 
     def _pinned(
-        self, arm: str, stroke_q: np.ndarray, poses: np.ndarray, at: set[int]
+        self, arm: str, stroke_q: np.ndarray, poses: np.ndarray, at: set[int], offset: int
     ) -> np.ndarray:
         """The planned stroke's joints with exact IK at the poses ``at`` too (the corners of
-        touch-down and lift-off): the plan solves IK every 4th pose and interpolates the
-        joints in between, which would cut a corner that falls between two of them."""
-        n = len(stroke_q)
-        idx = np.unique(np.r_[np.arange(0, n, 4), n - 1, [i for i in at if 0 <= i < n]])
-        q, _ = self.kin[arm].model.nearest_path(poses[idx], stroke_q[0])
-        if q is None or np.max(np.abs(q - stroke_q[idx])) > 0.05:
-            return stroke_q  # keep the checked plan (never seen: the same poses were solved)
-        out = np.empty_like(stroke_q)
-        for j in range(6):
-            out[:, j] = np.interp(np.arange(n), idx, q[:, j])
+        touch-down and lift-off). The plan solved IK at every 4th pose of its path (the
+        stroke starts at path index ``offset``) and interpolated the joints in between,
+        which cuts a corner falling between two of them; here each such corner is solved
+        and the joints between its two neighbouring solved poses are re-interpolated through
+        it (a hat-shaped correction, zero at the neighbours)."""
+        out = stroke_q.copy()
+        n = len(out)
+        model = self.kin[arm].model
+        idx = np.arange(n)
+        for h in sorted(i for i in at if 0 <= i < n and (i + offset) % 4 != 0):
+            q_h = model.nearest(poses[h], out[h])
+            if q_h is None or np.max(np.abs(q_h - out[h])) > 0.05:
+                continue  # keep the checked plan (never seen: the same pose was solved)
+            a = h - (h + offset) % 4
+            b = a + 4
+            hat = np.where(idx <= h, (idx - a) / (h - a), (b - idx) / (b - h))
+            hat = np.clip(np.where((idx < max(a, 0)) | (idx > b), 0.0, hat), 0.0, 1.0)
+            out += hat[:, None] * (q_h - out[h])[None, :]
         return out
 
     def park(self, arm: str) -> None:
@@ -410,6 +422,7 @@ class ArmRig:
         links stay ``FREE_MARGIN_M`` above every particle and wall), and the held tool is put
         on the flange at the end, where its constraint holds it."""
         tips = self._tips(arm, traj) if self.holding[arm] else [None] * len(traj)
+        near = self._near_particles(arm, traj)
         for i, q in enumerate(traj):
             check = free and self._idle is not None and i % self._settle_every == 0
             if check and self._at_rest() and self._clears(arm, traj[i:]):
@@ -417,7 +430,7 @@ class ArmRig:
                 return
             self._set_q(arm, q, tips[i])
             self._step(1)
-            if i % TOUCH_CHECK_STEPS == 0:
+            if i % TOUCH_CHECK_STEPS == 0 and near[i]:
                 self._count_touches(arm)
 
     def _at_rest(self) -> bool:
@@ -430,6 +443,18 @@ class ArmRig:
             if fast and c.getBasePositionAndOrientation(body)[0][2] > -0.2:
                 return False
         return True
+
+    def _near_particles(self, arm: str, traj: np.ndarray) -> np.ndarray:
+        """(k,) whether a link of ``arm`` comes within ``TOUCH_MARGIN_M`` of the height of
+        the highest particle at each row of ``traj``: only there can a link touch one, so
+        only there are touches counted (``_count_touches``)."""
+        if len(traj) == 0:
+            return np.zeros(0, dtype=bool)
+        c = self._c
+        top = max((c.getBasePositionAndOrientation(b)[0][2] for b in self._particles), default=0.0)
+        frames = self.kin[arm].model.frames_many(traj)
+        low = np.minimum(frames[:, :-1, 2], frames[:, 1:, 2]) - np.asarray(LINK_RADII_M)
+        return np.min(low, axis=1) < top + self._pr + TOUCH_MARGIN_M
 
     def _clears(self, arm: str, traj: np.ndarray) -> bool:
         """Whether the tooltip and every link capsule of ``arm`` along ``traj`` (and of the
