@@ -400,3 +400,32 @@ def test_an_occluded_candy_is_seen_not_declared_done(make_cell):
     seen = centres_from_image(obs.image, cell.calibration, WS)
     assert len(seen) == 1 and np.linalg.norm(seen[0] - spot) < 0.005
     assert obs.on_table == 1
+
+
+def test_a_herd_that_ends_down_is_not_observed_through_the_arm(make_cell):
+    """Seen on main (development seed 0, 89 candies, arms): a herd that ends with the tool
+    down left the arm over the table; the next image hid 56 637 work-area pixels and
+    perception saw 0 of the 89 candies, so the loop checked, counted 0 and released (done,
+    nothing in the box). The observation now moves the arm out of the view first: nothing
+    is hidden and perception sees every candy on the table."""
+    from dataclasses import replace
+
+    from planner.strategies.paths import make_motion
+    from planner.stroke import StrokeSettings, ToolState, plan_stroke
+    from twin.executor import TwinExecutor
+    from twin.perceive import centres_from_image
+
+    cell = make_cell(mode="arms", particles=89)
+    obs, _ = cell.reset(seed=0)
+    cell.step(Grasp("left"))
+    c = obs.particles[:, :2].mean(axis=0)
+    path = np.array([[c[0] - 0.12, c[1] + 0.06], [c[0] - 0.02, c[1] + 0.04]])
+    settings = replace(StrokeSettings(), run_on_m=0.03)
+    stroke = plan_stroke(make_motion("herd", "left", path), None, ToolState(None), WS, settings)
+    assert stroke.ends_down
+    cell.step(stroke)
+    assert cell._rig.hides_view("left", cell._rig.q["left"])  # the tool is down, arm above
+    seen = TwinExecutor(cell, 89).observe()
+    assert _hidden_px(cell) == 0
+    found = centres_from_image(seen.image, cell.calibration, WS)
+    assert abs(len(found) - seen.on_table) <= 2 and seen.on_table > 80
