@@ -23,6 +23,13 @@ over the same, and over the whole actions (IK, planning and touch counting inclu
 both modes in the same run (kinematic is the baseline, in its default configuration).
 Seeds 1000.. are test seeds, 0..49 development seeds. Times are CPU time of this thread
 where said (robust to other jobs on the shared machine); wall is printed too.
+
+Measured (test seeds 1000..1002, machine loaded to 6-9 on 2 cores, so wall is noisy):
+main at 1dd37a8: arms / kinematic CPU 5.20x and 2.44x (seeds 1000, 1001), sim 3.42x and
+2.00x, arm planning 32.7 s and physics 21.2 s of the arms episode's CPU. This branch: CPU
+1.55x / 1.26x / 1.14x (median 1.26x), wall 1.08x median, sim 2.29x / 1.99x / 1.90x, arm
+planning 2.0 s, physics 15.7 s (kinematic 13.5 s); physics RTF at 140: arms 7.97 (stepped
+seconds), 10.9 with the skipped air moves, whole actions 9.5 (kinematic 8.25 / 7.87).
 """
 
 from __future__ import annotations
