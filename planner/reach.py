@@ -18,7 +18,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.cell_layout import ArmMount, CellLayout
-from planner.kinematics import JOINT_LIMIT_RAD, UR3Kinematics, dh
+from planner.kinematics import (
+    JOINT_LIMIT_RAD,
+    UR3Kinematics,
+    dh,
+    dh_batch,
+    fk_batch,
+    ik_batch,
+    nearest_chain,
+)
 
 LINK_RADII_M = (0.045, 0.04, 0.032, 0.032, 0.032, 0.032)
 """Capsule radius of each link (shoulder, upper arm, forearm, wrist 1-3), from urdf/ur3."""
@@ -89,6 +97,19 @@ class ArmModel:
             return None
         return q
 
+    def nearest_path(self, poses: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray | None, int]:
+        """:meth:`nearest` along tool poses (n, 4), each from the previous solution (the
+        first from ``q0``), solved at once (``planner.kinematics.ik_batch``): joints (n, 6),
+        or (None, index of the first pose without a solution within the joint limits)."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 4)
+        c, s = np.cos(poses[:, 3]), np.sin(poses[:, 3])
+        T = np.zeros((len(poses), 4, 4))
+        T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+        T[:, 2, 2] = T[:, 3, 3] = 1.0
+        T[:, :3, 3] = poses[:, :3]
+        sols, valid = ik_batch(self.kin, self.T_base_table @ T @ self.T_tip_flange)
+        return nearest_chain(sols, valid, q0, JOINT_LIMIT_RAD)
+
     def tooltip(self, q: np.ndarray) -> np.ndarray:
         """``T_table_tip`` (4, 4) for joints q, by FK."""
         return self.T_table_base @ self.kin.fk(q) @ self.T_flange_tip
@@ -101,6 +122,21 @@ class ArmModel:
             T = T @ dh(theta, d, a, alpha)
             pts.append(T[:3, 3].copy())
         return np.array(pts)
+
+    def frames_many(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`frames` of joint solutions (k, 6) at once: origins (k, 7, 3)."""
+        q = np.asarray(q, dtype=float).reshape(-1, 6)
+        T = np.broadcast_to(self.T_table_base, (len(q), 4, 4))
+        pts = [T[:, :3, 3]]
+        for j, (d, a, alpha) in enumerate(self.kin.table):
+            T = T @ dh_batch(q[:, j], d, a, alpha)
+            pts.append(T[:, :3, 3])
+        return np.stack(pts, axis=1)
+
+    def tooltips_z(self, q: np.ndarray) -> np.ndarray:
+        """Tooltip heights (k,) above the table for joint solutions (k, 6)."""
+        T = self.T_table_base @ fk_batch(self.kin, np.asarray(q, dtype=float).reshape(-1, 6))
+        return (T @ self.T_flange_tip)[:, 2, 3]
 
     def capsules(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Link capsules for joints q: segment ends (6, 2, 3) (table frame) and radii (6,).
@@ -120,6 +156,24 @@ class ArmModel:
             float(abs(np.sin(q[4]))),
         )
 
+    def margins_many(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`margins` of joint solutions (n, 6) at once: (n, 3) shoulder (m), elbow,
+        wrist."""
+        q = np.asarray(q, dtype=float).reshape(-1, 6)
+        T = fk_batch(self.kin, q)
+        p05 = T[:, :3, 3] - self.kin.d6 * T[:, :3, 2]
+        return np.column_stack(
+            [np.hypot(p05[:, 0], p05[:, 1]) - abs(self.kin.d4), np.abs(np.sin(q[:, 2])),
+             np.abs(np.sin(q[:, 4]))]
+        )  # fmt: skip
+
+    def margins_ok(self, q: np.ndarray) -> np.ndarray:
+        """(n,) whether each joint solution (n, 6) clears every singularity margin."""
+        m = self.margins_many(q)
+        return (
+            (m[:, 0] >= SHOULDER_MARGIN_M) & (m[:, 1] >= ELBOW_MARGIN) & (m[:, 2] >= WRIST_MARGIN)
+        )
+
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Geometric Jacobian (6, 6) of the flange in the base frame (linear; angular)."""
         T = np.eye(4)
@@ -134,6 +188,23 @@ class ArmModel:
             J[:3, i] = np.cross(z, p - o)
             J[3:, i] = z
         return J
+
+    def manipulability_many(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`manipulability` of joint solutions (k, 6) at once: (k,)."""
+        q = np.asarray(q, dtype=float).reshape(-1, 6)
+        k = len(q)
+        T = np.broadcast_to(np.eye(4), (k, 4, 4))
+        origins, axes = [], []
+        for j, (d, a, alpha) in enumerate(self.kin.table):
+            origins.append(T[:, :3, 3])
+            axes.append(T[:, :3, 2])
+            T = T @ dh_batch(q[:, j], d, a, alpha)
+        p = T[:, :3, 3]
+        J = np.zeros((k, 6, 6))
+        for i, (o, z) in enumerate(zip(origins, axes, strict=True)):
+            J[:, :3, i] = np.cross(z, p - o)
+            J[:, 3:, i] = z
+        return np.sqrt(np.maximum(0.0, np.linalg.det(J @ np.swapaxes(J, 1, 2))))
 
     def manipulability(self, q: np.ndarray) -> float:
         """Yoshikawa's measure ``sqrt(det(J J^T))`` of the flange (0 at a singularity)."""

@@ -7,30 +7,52 @@ link clearance to the cell and the other arm) before anything moves.
 
 Motion: joint trajectories are planned completely before anything moves. The arm is played
 back exactly (``resetJointState`` per physics step, like a servoJ stream on the real
-controller); the tool is a dynamic body fixed to the flange by a force-limited constraint, so
-it meets the particles through real contacts. The arm links collide with the particles only
-(so a link that touches a candy pushes it, and the contact is counted in
-``ArmRig.link_touches``), not with the cell or each other (the planner keeps them apart).
+controller); the held tool is a dynamic body driven every step to the pose the flange holds
+it at (FK of the played joints) by the same force-limited constraint as ``kinematic`` mode,
+so it meets the particles through real contacts and trails by the same few steps. (A
+constraint between the flange link and the tool left the tool tilted by ~1.4 mrad, its tip
+0.5-0.7 mm off the flange's pose: the solver's error between a 1 g link and the 250 g tool.)
+The arm links do not collide with anything (the planner keeps them clear of the cell and of
+each other); a particle a link touches is detected geometrically and counted in
+``ArmRig.link_touches``. Moves through the air skip their physics steps once nothing on the
+table can move (``ArmRig._play``).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
+import pybullet
 
 from planner.cell_layout import CellLayout, default_layout
 from planner.feasibility import StrokeCheck, cell_boxes, check_stroke
-from planner.kinematics import VELOCITY_LIMIT_RADPS
-from planner.reach import ArmModel, good_solutions
+from planner.kinematics import VELOCITY_LIMIT_RADPS, fk_batch
+from planner.reach import LINK_RADII_M, ArmModel, good_solutions
+from twin.arm_view import arm_pixels_over_work_area, shades_area, surface_points
 from twin.assets import urdf_path
 from twin.errors import ToolStateError, UnreachablePose
-from twin.tools import KinematicTools
+from twin.tools import ARRIVED_M, SETTLE_STEPS, KinematicTools
+from twin.visual_scene import _link_frames
 
 FLANGE_LINK = 6
+JOINTS = [0, 1, 2, 3, 4, 5]
+"""The UR3's revolute joints in ur3.urdf."""
 """Link index of ``tool0`` in ur3.urdf."""
 TRANSIT_Z_M = default_layout().transit_z_m
 """Tooltip height for moves through the air (above walls and particles)."""
+FREE_MARGIN_M = 0.02
+"""A move is in free space when the tooltip and every link capsule stay this far above the
+highest particle and the gate walls' tops along it."""
+VIEW_MARGIN_M = 0.01
+"""A shape's projection within this of the work area counts as hiding it (``hides_view``)."""
+__all__ = ["ArmKinematics", "ArmRig", "arm_pixels_over_work_area", "arms_reaching"]
+SIDE_OUT_M = 0.035
+"""How far beyond the table's side edge the tool waits between strokes (out of the view)."""
+TOUCH_MARGIN_M = 0.05
+"""Touches are counted only while a link's capsule comes this close to the highest particle's
+top (a particle moves far less than this during one motion)."""
 TOUCH_CHECK_STEPS = 8
 """Physics steps between two checks for particles touched by an arm's links (every 33 ms)."""
 HOME_POSE = np.array([-0.08, 0.0, 0.10, 0.0])
@@ -112,12 +134,12 @@ class ArmKinematics:
         """Joint trajectory (k, 6) through tool poses (k, 4): IK every ``stride`` poses
         (continuing from the previous solution), joints interpolated in between."""
         idx = np.unique(np.r_[np.arange(0, len(poses), stride), len(poses) - 1])
-        qs = []
-        q = q0
-        for i in idx:
-            q = self.solve(poses[i], q)
-            qs.append(q)
-        qs_arr = np.array(qs)
+        qs_arr, bad = self.model.nearest_path(poses[idx], q0)
+        if qs_arr is None:  # say why, pose by pose (``solve`` raises with the reason)
+            q = q0
+            for i in idx[: bad + 1]:
+                q = self.solve(poses[i], q)
+            raise UnreachablePose(f"the {self.arm} arm cannot reach tool pose {poses[idx[bad]]}")
         out = np.empty((len(poses), 6))
         for j in range(6):
             out[:, j] = np.interp(np.arange(len(poses)), idx, qs_arr[:, j])
@@ -162,9 +184,27 @@ def check_speed(traj: np.ndarray, dt_s: float, arm: str) -> None:
 class ArmRig:
     """Two UR3s holding the tools (``arms`` mode); same methods as ``KinematicRig``."""
 
-    def __init__(self, client, world, config, step):
+    def __init__(self, client, world, config, step, idle=None, recording=None):
         self._c = client
+        self._reset_joints = functools.partial(
+            pybullet.resetJointStatesMultiDof, physicsClientId=client._client
+        )  # one call per step for the six joints (6 resetJointState calls cost 8x more)
         self._step = step
+        self._idle = idle
+        self._recording = recording or (lambda: False)
+        self._settle_speed = config.physics.settle_speed_mps
+        self._settle_every = max(
+            1, int(round(config.physics.settle_check_s / config.physics.time_step_s))
+        )
+        self._clear_z = max(config.workspace.wall_height_m, 0.0) + FREE_MARGIN_M
+        ws = config.workspace
+        self._eye = np.array([*config.camera.centre_xy, config.camera.height_m])
+        self._area = (ws.table_x[0], ws.box_x[1], ws.table_y[0], ws.table_y[1])
+        self._side_x = (ws.table_x[0] - 0.04, ws.table_x[1] - 0.05)
+        self._tool_len = ws.tool_length_m
+        self._pr = config.workspace.particle_radius_m
+        self.skipped_steps = 0
+        self._shapes: dict[str, tuple] = {}  # visual shapes of each arm and its tool
         self._dt = config.physics.time_step_s
         self._force = config.physics.tool_max_force_n
         self._lower_mps = config.physics.lower_speed_mps
@@ -189,7 +229,6 @@ class ArmRig:
         self._last_plan: dict[str, tuple[StrokeCheck, np.ndarray | None, int]] = {}
         self.robots: dict[str, int] = {}
         self.q: dict[str, np.ndarray] = {}
-        self._grip: dict[str, int] = {}
         for arm in world.tools:
             mount = layout.mount(arm)
             quat = client.getQuaternionFromEuler(list(mount.base_rpy))
@@ -198,6 +237,9 @@ class ArmRig:
             )
             for link in range(-1, client.getNumJoints(rid)):
                 client.setCollisionFilterGroupMask(rid, link, 0, 0)
+            client.setJointMotorControlArray(  # hold still between two joint resets
+                rid, JOINTS, client.VELOCITY_CONTROL, targetVelocities=[0.0] * 6, forces=[500.0] * 6
+            )
             self.robots[arm] = rid
             self.tools.place(arm, self.rack_pose[arm])
         self.park_q = {
@@ -221,28 +263,73 @@ class ArmRig:
         """Plan the whole stroke (transit, stroke, retreat); raise before anything moves."""
         self._plan = self._plan_stroke(arm, poses)
 
-    def follow(self, arm: str, poses: np.ndarray) -> float:
-        """Execute the planned stroke; returns the largest tooltip tracking error (m)."""
-        transit, stroke_q = self._plan
-        self._play(arm, transit)
+    def follow(self, arm: str, poses: np.ndarray, hold_at: tuple[int, ...] = ()) -> float:
+        """Execute the planned stroke; returns the largest tooltip tracking error (m). At
+        the indices in ``hold_at`` (a stroke's touch-down and lift-off) and at the end the
+        arm holds still, up to ``SETTLE_STEPS`` steps, until the tool trailing the flange
+        has reached the pose (as ``KinematicRig.follow``), so no corner is cut."""
+        transit, drop, stroke_q = self._plan
+        holds = set(hold_at) | {len(stroke_q) - 1}
+        stroke_q = self._pinned(arm, stroke_q, poses, holds, len(drop))
+        self._play(arm, transit, free=True)
+        self._play(arm, drop, free=True)
         lag = 0.0
+        tips = self._tips(arm, stroke_q)
+        near = self._near_particles(arm, stroke_q)
         for i, q in enumerate(stroke_q):
-            self._set_q(arm, q)
+            self._set_q(arm, q, tips[i])
             self._step(1)
-            if i % TOUCH_CHECK_STEPS == 0:
+            if i % TOUCH_CHECK_STEPS == 0 and near[i]:
                 self._count_touches(arm)
             if i % 8 == 0:
                 lag = max(lag, float(np.linalg.norm(self.tools.pose(arm)[:2] - poses[i][:2])))
+            if i in holds:
+                for _ in range(SETTLE_STEPS):
+                    if np.linalg.norm(self.tools.pose(arm)[:3] - poses[i][:3]) < ARRIVED_M:
+                        break
+                    self._step(1)
         return lag
 
+    def _pinned(
+        self, arm: str, stroke_q: np.ndarray, poses: np.ndarray, at: set[int], offset: int
+    ) -> np.ndarray:
+        """The planned stroke's joints with exact IK at the poses ``at`` too (the corners of
+        touch-down and lift-off). The plan solved IK at every 4th pose of its path (the
+        stroke starts at path index ``offset``) and interpolated the joints in between,
+        which cuts a corner falling between two of them; here each such corner is solved
+        and the joints between its two neighbouring solved poses are re-interpolated through
+        it (a hat-shaped correction, zero at the neighbours)."""
+        out = stroke_q.copy()
+        n = len(out)
+        model = self.kin[arm].model
+        idx = np.arange(n)
+        for h in sorted(i for i in at if 0 <= i < n and (i + offset) % 4 != 0):
+            q_h = model.nearest(poses[h], out[h])
+            if q_h is None or np.max(np.abs(q_h - out[h])) > 0.05:
+                continue  # keep the checked plan (never seen: the same pose was solved)
+            a = h - (h + offset) % 4
+            b = a + 4
+            hat = np.where(idx <= h, (idx - a) / (h - a), (b - idx) / (b - h))
+            hat = np.clip(np.where((idx < max(a, 0)) | (idx > b), 0.0, hat), 0.0, 1.0)
+            out += hat[:, None] * (q_h - out[h])[None, :]
+        return out
+
     def park(self, arm: str) -> None:
-        """Lift and move the held tool to its park pose above the rack (``park_route``)."""
+        """Lift the held tool and move it out of the camera's view: in a straight line at
+        transit height to just beyond the table's side edge on the arm's own side (the
+        nearest such pose, ``side_pose``) when the arm and tool hide nothing there
+        (``hides_view``), else to the park pose above the rack."""
         now = self.kin[arm].tooltip(self.q[arm])
         yaw = float(self.pose(arm)[3])
         lift = self._vertical(arm, now[:2], yaw, now[2], TRANSIT_Z_M, self.q[arm])
-        self._play(arm, lift)
+        self._play(arm, lift, free=True)
+        side = self.transit_joints(arm, self.side_pose(arm))
+        if side is not None and self.keeps_clear(arm, side) and not self.hides_view(arm, side[-1]):
+            self._play(arm, side, free=True)
+            return
         for leg in self.park_route(arm):
-            self._play(arm, leg)
+            self._play(arm, leg, free=True)
+
 
     def park_route(self, arm: str, q0: np.ndarray | None = None) -> list[np.ndarray]:
         """Joint trajectories from q0 (default: now; the tool lifted to ``TRANSIT_Z_M``) to
@@ -299,28 +386,66 @@ class ArmRig:
             for x, f in ((-0.10, 0.5), (0.05, 0.5), (-0.25, 0.6), (-0.10, 0.0))
         )
 
+    def clear_view(self) -> bool:
+        """Move every arm that may hide part of the table or the box (``hides_view``) out
+        of the view (``park``; an arm without its tool straight to its park joints), so the
+        next image hides nothing; whether any arm moved. After every action the arms are
+        already out of the view, so this normally moves nothing."""
+        moved = False
+        for arm in self.robots:
+            if not self.hides_view(arm, self.q[arm]):
+                continue
+            moved = True
+            if self.holding[arm]:
+                self.park(arm)
+            else:
+                self._play(arm, joint_move(self.q[arm], self.park_q[arm], self._dt), free=True)
+        return moved
+
+    def side_pose(self, arm: str) -> np.ndarray:
+        """The tool pose (4,) out of the view nearest the tool: at transit height,
+        ``SIDE_OUT_M`` beyond the table's side edge on the arm's own side, the crossbar
+        turned along that edge (heading +-pi/2, the one nearer the tool's)."""
+        x, _, _, yaw = self._tips(arm, self.q[arm][None])[0]  # where the flange holds it
+        sign = 1.0 if self.layout.mount(arm).base_xyz[1] > 0 else -1.0
+        edge = self._area[3] if sign > 0 else -self._area[2]
+        heading = min((np.pi / 2, -np.pi / 2), key=lambda h: abs(np.angle(np.exp(1j * (h - yaw)))))
+        x = float(np.clip(x, *self._side_x))
+        return np.array([x, sign * (edge + SIDE_OUT_M), TRANSIT_Z_M, heading])
+
+    def hides_view(self, arm: str, q: np.ndarray) -> bool:
+        """Whether ``arm`` at joints q, with its tool if it holds it, may hide part of the
+        table or the box from the camera. The URDF's visual shapes of the arm's links (at q)
+        and of the tool (where the flange holds it) are sampled on their surfaces (every
+        ~5 mm along, 24 points around) and projected from the camera's optical centre onto
+        the table plane; any point within 1 cm of the work area (table and box) counts.
+        Nothing in the simulation changes (the joints are put back)."""
+        rid, cid = self.robots[arm], self._c._client
+        self._reset_joints(rid, JOINTS, [[v] for v in np.asarray(q, float).tolist()])
+        try:
+            frames = _link_frames(cid, rid)
+        finally:
+            self._reset_joints(rid, JOINTS, [[v] for v in self.q[arm].tolist()])
+        if arm not in self._shapes:
+            self._shapes[arm] = (
+                pybullet.getVisualShapeData(rid, physicsClientId=cid),
+                pybullet.getVisualShapeData(self._world.tools[arm], physicsClientId=cid),
+            )
+        pts = [surface_points(sh, *frames[sh[1]]) for sh in self._shapes[arm][0]]
+        if self.holding[arm]:
+            tip = self._tips(arm, np.asarray(q, float)[None])[0]
+            c, s_ = np.cos(tip[3]), np.sin(tip[3])
+            R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+            pts += [surface_points(sh, R, tip[:3]) for sh in self._shapes[arm][1]]
+        return shades_area(np.vstack(pts), self._eye, self._area, VIEW_MARGIN_M)
+
     def grasp(self, arm: str) -> None:
         """Fetch ``arm``'s tool from its rack (approach, attach, lift)."""
         if self.holding[arm]:
             raise ToolStateError(f"the {arm} arm already holds its tool")
         above, down = self._rack_legs(arm)
-        self._play(arm, above)
+        self._play(arm, above, free=True)
         self._play(arm, down)
-        self.tools.detach(arm)
-        self._grip[arm] = self._c.createConstraint(
-            self.robots[arm],
-            FLANGE_LINK,
-            self._world.tools[arm],
-            -1,
-            self._c.JOINT_FIXED,
-            [0, 0, 0],
-            parentFramePosition=[0, 0, 0],
-            childFramePosition=(
-                np.array([0, 0, self.layout.tool_mate_z_m]) - self._world.tool_com_m
-            ).tolist(),
-            childFrameOrientation=[1.0, 0.0, 0.0, 0.0],
-        )
-        self._c.changeConstraint(self._grip[arm], maxForce=self._force)
         self.holding[arm] = True
         self._play(arm, down[::-1])
 
@@ -328,35 +453,99 @@ class ArmRig:
         """Put ``arm``'s tool back on its rack and return above it."""
         self.require_tool(arm)
         above, down = self._rack_legs(arm)
-        self._play(arm, above)
+        self._play(arm, above, free=True)
         self._play(arm, down)
-        self._c.removeConstraint(self._grip.pop(arm))
-        self.tools.attach(arm)
-        self.tools.place(arm, self.rack_pose[arm])
         self.holding[arm] = False
+        self.tools.place(arm, self.rack_pose[arm])
         self._play(arm, down[::-1])
 
     # -- internals --------------------------------------------------------------------------
-    def _set_q(self, arm: str, q: np.ndarray) -> None:
-        """Put the arm at q and hold it there (position motors) until the next command."""
-        rid = self.robots[arm]
-        for j in range(6):
-            self._c.resetJointState(rid, j, float(q[j]))
-        self._c.setJointMotorControlArray(
-            rid,
-            list(range(6)),
-            self._c.POSITION_CONTROL,
-            targetPositions=[float(v) for v in q],
-            forces=[500.0] * 6,
-        )
+    def _set_q(self, arm: str, q: np.ndarray, tip: np.ndarray | None = None) -> None:
+        """Put the arm at q (at rest; its joint motors hold it still until the next
+        command); a held tool is driven to the flange's tool pose (``tip``, (4,), by FK when
+        None)."""
+        self._reset_joints(self.robots[arm], JOINTS, [[v] for v in q.tolist()])
+        if self.holding[arm]:
+            self.tools.command(arm, self._tips(arm, q[None])[0] if tip is None else tip)
         self.q[arm] = np.array(q, dtype=float)
 
-    def _play(self, arm: str, traj: np.ndarray) -> None:
+    def _play(self, arm: str, traj: np.ndarray, free: bool = False) -> None:
+        """Play a joint trajectory, one row per physics step. A ``free`` move (through the
+        air) is simulated until the particles are at rest; its remaining steps then only
+        advance the clock (nothing on the table can move: no particle moves, and the tool and
+        links stay ``FREE_MARGIN_M`` above every particle and wall), and the held tool is put
+        on the flange at the end, where its constraint holds it."""
+        tips = self._tips(arm, traj) if self.holding[arm] else [None] * len(traj)
+        near = self._near_particles(arm, traj)
         for i, q in enumerate(traj):
-            self._set_q(arm, q)
+            check = free and self._idle is not None and i % self._settle_every == 0
+            if check and self._at_rest() and self._clears(arm, traj[i:]):
+                self._fast_forward(arm, traj[i:])
+                return
+            self._set_q(arm, q, tips[i])
             self._step(1)
-            if i % TOUCH_CHECK_STEPS == 0:
+            if i % TOUCH_CHECK_STEPS == 0 and near[i]:
                 self._count_touches(arm)
+
+    def _at_rest(self) -> bool:
+        """Whether every particle still in the cell (not fallen below the box floor) moves
+        slower than the settling speed."""
+        c = self._c
+        for body in self._particles:
+            v = c.getBaseVelocity(body)[0]
+            fast = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > self._settle_speed**2
+            if fast and c.getBasePositionAndOrientation(body)[0][2] > -0.2:
+                return False
+        return True
+
+    def _near_particles(self, arm: str, traj: np.ndarray) -> np.ndarray:
+        """(k,) whether a link of ``arm`` comes within ``TOUCH_MARGIN_M`` of the height of
+        the highest particle at each row of ``traj``: only there can a link touch one, so
+        only there are touches counted (``_count_touches``)."""
+        if len(traj) == 0:
+            return np.zeros(0, dtype=bool)
+        c = self._c
+        top = max((c.getBasePositionAndOrientation(b)[0][2] for b in self._particles), default=0.0)
+        frames = self.kin[arm].model.frames_many(traj)
+        low = np.minimum(frames[:, :-1, 2], frames[:, 1:, 2]) - np.asarray(LINK_RADII_M)
+        return np.min(low, axis=1) < top + self._pr + TOUCH_MARGIN_M
+
+    def _clears(self, arm: str, traj: np.ndarray) -> bool:
+        """Whether the tooltip and every link capsule of ``arm`` along ``traj`` (and of the
+        other arms where they are) stay ``FREE_MARGIN_M`` above the highest particle and the
+        walls (then no particle can be touched by them)."""
+        c = self._c
+        top = max((c.getBasePositionAndOrientation(b)[0][2] for b in self._particles), default=0.0)
+        floor = max(self._clear_z, top + self._pr + FREE_MARGIN_M)
+        model = self.kin[arm].model
+        frames = model.frames_many(traj)  # (k, 7, 3)
+        low = np.minimum(frames[:, 1:-1, 2], frames[:, 2:, 2]) - np.asarray(LINK_RADII_M[1:])
+        tip = model.tooltips_z(traj)
+        return bool(np.min(low) > floor and np.min(tip) > floor)
+
+    def _fast_forward(self, arm: str, traj: np.ndarray) -> None:
+        """Advance the clock over ``traj`` without physics steps (see ``_play``)."""
+        assert self._idle is not None
+        if self._recording():  # the video shows the arm moving
+            for q in traj:
+                self._set_q(arm, q)
+                self._idle(1)
+        else:
+            self._idle(len(traj))
+        self._set_q(arm, traj[-1])
+        self.skipped_steps += len(traj)
+        if self.holding[arm]:
+            self._carry(arm)
+
+    def _carry(self, arm: str) -> None:
+        """Put ``arm``'s held tool where the flange holds it (at rest)."""
+        self.tools.place(arm, self._tips(arm, self.q[arm][None])[0])
+
+    def _tips(self, arm: str, q: np.ndarray) -> np.ndarray:
+        """Tool poses (k, 4) ``(x, y, z, yaw)`` the flange holds at joints q (k, 6)."""
+        model = self.kin[arm].model
+        T = model.T_table_base @ fk_batch(model.kin, q) @ model.T_flange_tip
+        return np.column_stack([T[:, :3, 3], np.arctan2(T[:, 1, 0], T[:, 0, 0])])
 
     def _count_touches(self, arm: str) -> None:
         """Record the particles any link of ``arm``'s UR3 (not the tool) touches now."""
@@ -494,13 +683,10 @@ class ArmRig:
                 yaw0 + s * dyaw,
             ]
         )
-        qs = [q_start]
-        for pose in poses:
-            q = model.nearest(pose, qs[-1])
-            if q is None or not model.margins(q).ok():
-                return None
-            qs.append(q)
-        q_arr = np.array(qs)
+        path, _ = model.nearest_path(poses, q_start)
+        if path is None or not np.all(model.margins_ok(path)):
+            return None
+        q_arr = np.vstack([q_start, path])
         seg = np.max(np.abs(np.diff(q_arr, axis=0)) / (0.5 * VELOCITY_LIMIT_RADPS), axis=1)
         seg = np.maximum(seg, np.r_[0.0, np.full(n - 1, dist / max(n - 1, 1) / 0.25)])
         t = np.r_[0.0, np.cumsum(seg)]
@@ -528,9 +714,11 @@ class ArmRig:
         z = z0 + (z1 - z0) * np.arange(1, k + 1) / k
         return np.column_stack([np.tile(at[:2], (k, 1)), z, np.full(k, at[3])])
 
-    def _plan_stroke(self, arm: str, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint trajectories of the transit to above ``poses[0]`` (with the drop) and of the
-        stroke, checked by ``stroke_check``. The transit goes to the working branch's joints
+    def _plan_stroke(
+        self, arm: str, poses: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint trajectories of the transit to above ``poses[0]``, of the drop from there and
+        of the stroke, checked by ``stroke_check``. The transit goes to the working branch's joints
         with wrist 3 within +-pi of zero (the tool only spins about its own axis), so the
         stroke's heading changes cannot run it into its +-2 pi limit, where the nearest IK
         solution would jump to another branch. Raises ``UnreachablePose`` with the reason."""
@@ -541,34 +729,4 @@ class ArmRig:
         _, transit, k = self._last_plan[arm]  # q = [drop (k), stroke, lift]
         if transit is None:
             raise UnreachablePose(f"the {arm} arm has no transit to above the stroke's start")
-        return np.vstack([transit, q[:k]]), q[k : k + len(poses)]
-
-
-def arm_pixels_over_work_area(client, camera, robots: dict[str, int], ws) -> int:
-    """Pixels of the camera image where an arm's link (or base) hides the table or the box
-    (a segmentation render; the tools are not counted: they are meant to be seen)."""
-    spec = camera.spec
-    _, _, _, _, seg = client.getCameraImage(
-        spec.width,
-        spec.height,
-        viewMatrix=camera.view_matrix(),
-        projectionMatrix=camera.projection_matrix(),
-        shadow=0,
-        renderer=client.ER_TINY_RENDERER,
-    )
-    seg = np.asarray(seg, dtype=np.int64).reshape(spec.height, spec.width)
-    body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
-    arm_px = np.isin(body, list(robots.values()))
-    if not arm_px.any():
-        return 0
-    v, u = np.nonzero(arm_px)
-    H = camera.H_surface_pixel
-    xyw = np.column_stack([u, v, np.ones(len(u))]) @ H.T
-    xy = xyw[:, :2] / xyw[:, 2:3]
-    over = (
-        (xy[:, 0] >= ws.table_x[0])
-        & (xy[:, 0] <= ws.box_x[1])
-        & (xy[:, 1] >= ws.table_y[0])
-        & (xy[:, 1] <= ws.table_y[1])
-    )
-    return int(np.sum(over))
+        return transit, q[:k], q[k : k + len(poses)]

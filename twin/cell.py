@@ -264,7 +264,14 @@ class HerdingCell:
         if cfg.mode == "kinematic":
             self._rig = KinematicRig(c, self._world, cfg, self._step_physics)
         else:
-            self._rig = ArmRig(c, self._world, cfg, self._step_physics)
+            self._rig = ArmRig(
+                c,
+                self._world,
+                cfg,
+                self._step_physics,
+                idle=self._advance_clock,
+                recording=lambda: self._frame_every_s is not None,
+            )
         for _ in range(int(round(cfg.reset_settle_s / cfg.physics.time_step_s))):
             c.stepSimulation()
         self._dormancy = None
@@ -416,8 +423,10 @@ class HerdingCell:
 
     def arm_pixels_in_view(self) -> int:
         """Pixels of the camera image in which an arm's link hides the table or the box now
-        (0 in ``kinematic`` mode). ``arms`` mode parks the arms out of the view after every
-        motion, so an observation for ``check`` hides nothing."""
+        (0 in ``kinematic`` mode). ``arms`` mode moves the arms out of the view after every
+        motion (beside the table or over the racks), and an observation with an image first
+        moves any arm that may still hide something (``ArmRig.clear_view``), so no image the
+        loop perceives or checks hides a candy."""
         self._check_ready()
         if self.config.mode != "arms":
             return 0
@@ -469,6 +478,11 @@ class HerdingCell:
             self._client.stepSimulation()
             if dormancy is not None:
                 dormancy.tick()
+        self._advance_clock(n)
+
+    def _advance_clock(self, n: int = 1) -> None:
+        """Count ``n`` physics steps of time (stepped, or skipped by the arms while nothing
+        on the table can move: ``ArmRig._play``) and record a due motion frame."""
         self._steps += n
         if self._frame_every_s is not None and self.sim_time_s >= self._next_frame_s:
             self._next_frame_s = self.sim_time_s + self._frame_every_s
@@ -512,10 +526,7 @@ class HerdingCell:
         rig.require_tool(arm)
         self._lift_all(keep=None if stroke.lifted else arm)
         rig.check_reachable(arm, poses)
-        if isinstance(rig, KinematicRig):
-            lag = rig.follow(arm, poses, hold_at=part_ends(stroke, dt))
-        else:
-            lag = rig.follow(arm, poses)
+        lag = rig.follow(arm, poses, hold_at=part_ends(stroke, dt))
         if not stroke.ends_down:
             rig.park(arm)
         self._settle()
@@ -565,10 +576,12 @@ class HerdingCell:
     def _observe(self, render: bool | None = None) -> Observation:
         assert self._world is not None and self._rig is not None
         ws = self.config.workspace
+        want = self.config.render_observations if render is None else render
+        if want and isinstance(self._rig, ArmRig):
+            self._rig.clear_view()  # no image with an arm over the table (issue 16)
         pos = world.particle_positions(self._client, self._world.particles)
         in_box = ws.in_box(pos[:, :2]) & (pos[:, 2] < 0.0)
         on_table = ws.on_table(pos[:, :2]) & (pos[:, 2] > 0.0) & ~in_box
-        want = self.config.render_observations if render is None else render
         return Observation(
             particles=pos,
             in_box=in_box,

@@ -13,7 +13,7 @@ from planner.cell_layout import default_layout
 from planner.kinematics import JOINT_LIMIT_RAD
 from planner.tasks.actions import Grasp, Herd, Push, Release
 from planner.workspace import default_workspace
-from twin.arms import TRANSIT_Z_M, ArmKinematics
+from twin.arms import TRANSIT_Z_M, ArmKinematics, joint_move
 from twin.assets import urdf_path
 from twin.errors import NotReset, UnknownAction, UnreachablePose
 
@@ -163,7 +163,7 @@ def test_stroke_planning_unwinds_wrist_3(make_cell, turn):
     rig._set_q("right", q)
     path = np.array([[0.08, -0.06], [0.14, -0.06], [0.16, 0.0]])
     assert cell.stroke_refusal(Herd("right", path, np.array([0.0, 0.0, turn]))) is None
-    transit, stroke_q = rig._plan
+    transit, _drop, stroke_q = rig._plan
     assert abs(transit[-1][5]) <= np.pi + 0.05
     assert np.all(np.abs(stroke_q) <= JOINT_LIMIT_RAD)
 
@@ -291,3 +291,169 @@ def test_parking_keeps_the_tool_clear_of_the_table_from_every_joint_branch(make_
         over = np.all((tips[:, :2] >= lo - 0.03) & (tips[:, :2] <= hi + 0.03), axis=1)
         assert over.any() and tips[over, 2].min() >= 0.06, (q, tips[over, 2].min())
         np.testing.assert_allclose(route[-1], rig.park_q[arm], atol=1e-9)
+
+
+def _herd_and_park(cell, skip: bool):
+    """Grasp, one herd through the pile's edge and the park after it, with the free moves'
+    fast-forward on or off; (particle centres, tool pose, arm joints, steps skipped)."""
+    cell.reset(seed=4)
+    if not skip:
+        cell._rig._idle = None
+    cell.step(Grasp("left"))
+    cell.step(Herd("left", np.array([[-0.25, 0.06], [-0.12, 0.06], [-0.05, 0.03]])))
+    obs = cell.observe()
+    return obs.particles, obs.tool_poses["left"], cell._rig.q["left"].copy(), cell._rig
+
+
+def test_free_moves_skip_physics_only_where_nothing_can_move(make_cell):
+    """The arms' moves through the air skip their physics steps once the particles rest
+    (the clock still runs): every particle ends where stepping those moves leaves it
+    (within 0.5 mm), the held tool sits on the flange, and the sim time is the same."""
+    stepped, skipped = make_cell(mode="arms"), make_cell(mode="arms")
+    p_ref, tool_ref, q_ref, rig_ref = _herd_and_park(stepped, skip=False)
+    p, tool, q, rig = _herd_and_park(skipped, skip=True)
+    assert rig_ref.skipped_steps == 0 and rig.skipped_steps > 180  # over a second skipped
+    assert skipped.sim_time_s == pytest.approx(stepped.sim_time_s)
+    np.testing.assert_array_equal(q, q_ref)
+    assert np.max(np.linalg.norm(p - p_ref, axis=1)) < 0.5e-3
+    np.testing.assert_allclose(tool[:3], tool_ref[:3], atol=1e-3)
+    tip = rig.kin["left"].tooltip(q)
+    np.testing.assert_allclose(tool[:3], tip, atol=1e-3)
+
+
+def _flick_during_a_free_move(cell, skip: bool):
+    cell.reset(seed=4)
+    cell.step(Grasp("left"))
+    rig, c = cell._rig, cell.client
+    if not skip:
+        rig._idle = None
+    body = int(cell._world.particles[0])
+    start = np.array(c.getBasePositionAndOrientation(body)[0])
+    c.changeDynamics(body, -1, activationState=c.ACTIVATION_STATE_WAKE_UP)
+    c.resetBaseVelocity(body, [0.3, 0.0, 0.0], [0.0, 0.0, 0.0])
+    target = rig.kin["left"].solve(np.array([-0.1, 0.2, TRANSIT_Z_M, 0.0]), rig.q["left"])
+    move = joint_move(rig.q["left"], target, cell.config.physics.time_step_s)
+    t0, skipped = cell.sim_time_s, rig.skipped_steps
+    rig._play("left", move, free=True)
+    assert cell.sim_time_s - t0 == pytest.approx(len(move) * cell.config.physics.time_step_s)
+    end = np.array(c.getBasePositionAndOrientation(body)[0])
+    return start, end, rig.skipped_steps - skipped
+
+
+def test_no_step_is_skipped_while_a_particle_moves(make_cell):
+    """A candy flicked over the table as a free move starts is simulated until it stops: it
+    ends where the fully stepped move leaves it, not frozen where it was."""
+    start, ref, none = _flick_during_a_free_move(make_cell(mode="arms"), skip=False)
+    _, end, skipped = _flick_during_a_free_move(make_cell(mode="arms"), skip=True)
+    assert none == 0 and skipped > 0
+    assert np.linalg.norm(ref[:2] - start[:2]) > 0.002  # it slid
+    assert np.linalg.norm(end - ref) < 0.5e-3
+
+
+def _hidden_px(cell) -> int:
+    """Work-area pixels an arm's link or a held tool hides (a segmentation render)."""
+    from twin.arms import arm_pixels_over_work_area
+
+    rig = cell._rig
+    bodies = dict(rig.robots)
+    bodies.update({f"{a} tool": cell._world.tools[a] for a in rig.robots if rig.holding[a]})
+    return arm_pixels_over_work_area(cell.client, cell.camera, bodies, cell.workspace)
+
+
+@pytest.mark.parametrize("arm", ["left", "right"])
+def test_after_a_stroke_the_arm_waits_beside_the_table_hiding_nothing(make_cell, arm):
+    """From stroke ends all over the table the arm lifts and moves to its side of the table
+    (not back to the rack), where neither its links nor its tool hide a pixel of the table
+    or the box; the conservative projection check agrees (sound: it says "clear" only where
+    the segmentation render shows nothing)."""
+    cell = make_cell(mode="arms")
+    cell.reset(seed=2)
+    cell.step(Grasp(arm))
+    rig = cell._rig
+    sign = 1.0 if arm == "left" else -1.0
+    for x, y in [(-0.3, 0.0), (-0.1, 0.2), (0.1, -0.05), (0.18, 0.1), (0.22, 0.0)]:
+        q = rig.kin[arm].solve(np.array([x, sign * y, 0.06, 0.3]), rig.q[arm])
+        rig._set_q(arm, q)
+        rig._carry(arm)
+        assert _hidden_px(cell) > 0 and rig.hides_view(arm, q)
+        rig.park(arm)
+        tool = rig.pose(arm)
+        assert sign * tool[1] > WS.table_y[1] and tool[2] == pytest.approx(TRANSIT_Z_M, abs=2e-3)
+        assert abs(tool[0] - np.clip(x, WS.table_x[0] - 0.04, WS.table_x[1] - 0.05)) < 2e-3
+        assert not rig.hides_view(arm, rig.q[arm])
+        assert _hidden_px(cell) == 0
+    rng = np.random.default_rng(5)
+    clear = 0
+    for _ in range(40):
+        pose = np.array([rng.uniform(-0.45, 0.3), sign * rng.uniform(-0.1, 0.42), 0.1, 0.0])
+        pose[3] = rng.uniform(-np.pi, np.pi)
+        if not rig.kin[arm].reachable(pose):
+            continue
+        rig._set_q(arm, rig.kin[arm].solve(pose, rig.q[arm]))
+        rig._carry(arm)
+        if not rig.hides_view(arm, rig.q[arm]):
+            clear += 1
+            assert _hidden_px(cell) == 0, pose
+    assert clear >= 5
+
+
+def test_an_occluded_candy_is_seen_not_declared_done(make_cell):
+    """The last candy on the table lies under an arm (tool lowered over it, links above),
+    where the camera does not see it: the observation the loop perceives and checks first
+    moves the arm out of the view, so its image shows the candy (perception finds it, and
+    nothing else) and no check can count an empty table."""
+    from twin.executor import TwinExecutor
+    from twin.perceive import centres_from_image
+
+    cell = make_cell(mode="arms")
+    cell.reset(seed=2)
+    cell.step(Grasp("left"))
+    c, rig = cell.client, cell._rig
+    last = int(cell._world.particles[0])
+    spot = np.array([-0.12, 0.10])
+    for i, body in enumerate(cell._world.particles[1:]):  # every other candy is delivered
+        xy = [0.24 + 0.016 * (i % 7), -0.05 + 0.016 * (i // 7 % 7)]
+        c.resetBasePositionAndOrientation(int(body), [*xy, -0.05 + 0.014 * (i // 49)], [0, 0, 0, 1])
+    c.resetBasePositionAndOrientation(last, [*spot, WS.particle_radius_m], [0, 0, 0, 1])
+    for _ in range(90):
+        c.stepSimulation()
+    rig._set_q("left", rig.kin["left"].solve(np.array([*spot, 0.03, 0.0]), rig.q["left"]))
+    rig._carry("left")
+    assert _hidden_px(cell) > 0  # the candy is hidden now
+    hidden = cell.camera.render(c)  # what a camera would see without the guard
+    found = centres_from_image(hidden, cell.calibration, WS).reshape(-1, 2)
+    assert not np.any(np.linalg.norm(found - spot, axis=1) < 0.005)  # the candy is not seen
+    obs = TwinExecutor(cell, 74).observe()
+    assert _hidden_px(cell) == 0 and not rig.hides_view("left", rig.q["left"])
+    seen = centres_from_image(obs.image, cell.calibration, WS)
+    assert len(seen) == 1 and np.linalg.norm(seen[0] - spot) < 0.005
+    assert obs.on_table == 1
+
+
+def test_a_herd_that_ends_down_is_not_observed_through_the_arm(make_cell):
+    """Seen on main (development seed 0, 89 candies, arms): a herd that ends with the tool
+    down left the arm over the table; the next image hid 56 637 work-area pixels and
+    perception saw 0 of the 89 candies, so the loop checked, counted 0 and released (done,
+    nothing in the box). The observation now moves the arm out of the view first: nothing
+    is hidden and perception sees every candy on the table."""
+    from dataclasses import replace
+
+    from planner.strategies.paths import make_motion
+    from planner.stroke import StrokeSettings, ToolState, plan_stroke
+    from twin.executor import TwinExecutor
+    from twin.perceive import centres_from_image
+
+    cell = make_cell(mode="arms", particles=89)
+    obs, _ = cell.reset(seed=0)
+    cell.step(Grasp("left"))
+    c = obs.particles[:, :2].mean(axis=0)
+    path = np.array([[c[0] - 0.12, c[1] + 0.06], [c[0] - 0.02, c[1] + 0.04]])
+    settings = replace(StrokeSettings(), run_on_m=0.03)
+    stroke = plan_stroke(make_motion("herd", "left", path), None, ToolState(None), WS, settings)
+    assert stroke.ends_down
+    cell.step(stroke)
+    assert cell._rig.hides_view("left", cell._rig.q["left"])  # the tool is down, arm above
+    seen = TwinExecutor(cell, 89).observe()
+    assert _hidden_px(cell) == 0
+    found = centres_from_image(seen.image, cell.calibration, WS)
+    assert abs(len(found) - seen.on_table) <= 2 and seen.on_table > 80
