@@ -16,6 +16,7 @@ from planner.workspace import default_workspace
 from twin.arms import TRANSIT_Z_M, ArmKinematics, joint_move
 from twin.assets import urdf_path
 from twin.errors import NotReset, UnknownAction, UnreachablePose
+from twin.physics import PhysicsSettings
 
 WS = default_workspace()
 LAYOUT = default_layout()
@@ -343,8 +344,11 @@ def _flick_during_a_free_move(cell, skip: bool):
 def test_no_step_is_skipped_while_a_particle_moves(make_cell):
     """A candy flicked over the table as a free move starts is simulated until it stops: it
     ends where the fully stepped move leaves it, not frozen where it was."""
-    start, ref, none = _flick_during_a_free_move(make_cell(mode="arms"), skip=False)
-    _, end, skipped = _flick_during_a_free_move(make_cell(mode="arms"), skip=True)
+    # dormancy off: the flick sets a velocity by hand, which a frozen (static) candy keeps
+    # without moving; dormancy has its own tests (tests/twin/test_dormancy.py)
+    still = PhysicsSettings(dormancy=False)
+    start, ref, none = _flick_during_a_free_move(make_cell(mode="arms", physics=still), skip=False)
+    _, end, skipped = _flick_during_a_free_move(make_cell(mode="arms", physics=still), skip=True)
     assert none == 0 and skipped > 0
     assert np.linalg.norm(ref[:2] - start[:2]) > 0.002  # it slid
     assert np.linalg.norm(end - ref) < 0.5e-3
