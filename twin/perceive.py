@@ -14,6 +14,7 @@ import numpy as np
 
 from planner.calibration import CameraCalibration, table_region
 from planner.errors import NoParticlesFound
+from planner.on_table import centres_on_table
 from planner.perception import SegmentationSettings, detect_particles
 from planner.scene import Scene, scene_from_particles
 from planner.workspace import Workspace
@@ -69,10 +70,10 @@ def centres_from_image(
         det = detect_particles(image, settings or SegmentationSettings(), region, background)
     except NoParticlesFound:
         return np.zeros((0, 2))
-    if det.centres_px.shape[0] == 0:
-        return np.zeros((0, 2))
-    xy = calibration.to_table(det.centres_px)
-    return xy[workspace.on_table(xy, margin_m=-TABLE_MARGIN_M) & ~workspace.in_box(xy)]
+    xy, _ = centres_on_table(
+        det.centres_px, det.mask, calibration, workspace, -TABLE_MARGIN_M, det.radius_px
+    )
+    return xy
 
 
 def perceive(

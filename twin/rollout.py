@@ -169,7 +169,7 @@ class EpisodeRunner:
             sensitive pass and optional VLM), or the true count with ``ground_truth``."""
             if cfg.ground_truth or obs.image is None:
                 return int(seen.centres.shape[0])
-            return int(session.check(obs.image, obs.H_table_pixel).on_table)
+            return int(session.check(obs.image, obs.H_table_pixel, obs.calibration).on_table)
 
         settings = LoopSettings(
             max_actions=cfg.max_actions,

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planner.calibration import CameraCalibration
 from planner.errors import InvalidInput
 from planner.tasks.base import TaskPlanner
 from planner.tasks.chat import LLMSettings
@@ -93,16 +94,19 @@ def make_vision_check(
     workspace: Workspace | None = None,
     recorder: Recorder | None = None,
     deadline: StepDeadline | None = None,
+    calibration: CameraCalibration | None = None,
 ) -> VisionCheck:
     """The ``check()`` implementation: image processing, plus the VLM when configured.
 
-    Pass the task planner's ``recorder`` to keep task and VLM exchanges in one file.
+    Pass the task planner's ``recorder`` to keep task and VLM exchanges in one file, and the
+    camera's ``calibration`` (lens distortion included) when it is known.
     """
     settings = settings or TaskPlannerSettings()
     vlm = None
     if settings.vlm is not None:
         vlm = VLMBackend(settings.vlm, recorder or Recorder(settings.recorder), deadline=deadline)
-    return VisionCheck(settings.vision, vlm=vlm, H_table_pixel=H_table_pixel, workspace=workspace)
+    return VisionCheck(settings.vision, vlm=vlm, H_table_pixel=H_table_pixel, workspace=workspace,
+                       calibration=calibration)  # fmt: skip
 
 
 def make_task_session(

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.calibration import CameraCalibration
 from planner.tasks.base import Decision, TaskPlanner
 from planner.tasks.candidates import CandidateSet
 from planner.tasks.deadline import StepDeadline
@@ -78,16 +79,43 @@ class TaskSession:
             v.settings, vlm=v.vlm, H_table_pixel=H_table_pixel, workspace=v.workspace
         )
 
+    def set_calibration(self, calibration: CameraCalibration) -> None:
+        """Use the camera's calibration (homography and lens distortion) from now on: the
+        check's table region and positions are then perception's (undistorted).
+
+        Raises:
+            InvalidInput: not a calibration with a finite invertible homography, or no
+                workspace.
+        """
+        v = self.vision
+        self.vision = VisionCheck(
+            v.settings, vlm=v.vlm, workspace=v.workspace, calibration=calibration
+        )
+
     def decide(self, graph: SceneGraph) -> Decision:
         """Start the step's deadline and ask the planner for the next decision."""
         self.deadline.start()
         return self.planner.decide(graph)
 
-    def check(self, image_rgb: np.ndarray, H_table_pixel: np.ndarray | None = None) -> CheckResult:
+    def check(
+        self,
+        image_rgb: np.ndarray,
+        H_table_pixel: np.ndarray | None = None,
+        calibration: CameraCalibration | None = None,
+    ) -> CheckResult:
         """``check()`` on the camera image (within what is left of the step's deadline);
-        ``H_table_pixel``, when given, is the homography of that image (adopted when it
-        differs from the one the check uses)."""
-        if H_table_pixel is not None:
+        ``H_table_pixel``, when given, is the homography of that image, and ``calibration``
+        its full calibration (with the lens's distortion; it takes precedence), each adopted
+        when it differs from the one the check uses."""
+        if calibration is not None:
+            held = self.vision.calibration
+            if held is None or not (
+                np.array_equal(held.H_table_pixel, calibration.H_table_pixel)
+                and np.array_equal(held.K, calibration.K)
+                and held.distortion == calibration.distortion
+            ):
+                self.set_calibration(calibration)
+        elif H_table_pixel is not None:
             H = np.asarray(H_table_pixel, dtype=float)
             if self.vision.H is None or not np.array_equal(self.vision.H, H):
                 self.set_homography(H)

@@ -15,8 +15,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from planner.calibration import table_region
+from planner.calibration import CameraCalibration, table_region
 from planner.errors import InvalidInput, NoParticlesFound
+from planner.on_table import centres_on_table
 from planner.perception import SegmentationSettings, check_image, detect_particles
 from planner.tasks.vlm import VLMBackend
 from planner.workspace import Workspace
@@ -128,7 +129,10 @@ class VisionCheck:
         vlm: optional VLM backend to confirm low counts and pick starting points.
         H_table_pixel: optional homography pixels -> table (metres); with ``workspace`` it
             restricts the count to centres over the table (the box and beyond are excluded).
-        workspace: the cell geometry (needed with ``H_table_pixel``).
+        workspace: the cell geometry (needed with ``H_table_pixel`` or ``calibration``).
+        calibration: optional camera calibration (homography and lens distortion), used
+            instead of ``H_table_pixel``: the table's region and the centres' table positions
+            are those perception uses (``planner.on_table``, with its gate-edge rule).
     """
 
     def __init__(
@@ -138,10 +142,19 @@ class VisionCheck:
         vlm: VLMBackend | None = None,
         H_table_pixel: np.ndarray | None = None,
         workspace: Workspace | None = None,
+        calibration: CameraCalibration | None = None,
     ) -> None:
         self.settings = settings or VisionSettings()
         self.vlm = vlm
         self.H = None
+        self.calibration: CameraCalibration | None = None
+        self._region: np.ndarray | None = None
+        if calibration is not None:
+            if not isinstance(calibration, CameraCalibration):
+                raise InvalidInput(
+                    f"calibration must be a CameraCalibration, got {type(calibration).__name__}"
+                )
+            H_table_pixel = calibration.H_table_pixel
         if H_table_pixel is not None:
             H = np.asarray(H_table_pixel, dtype=float)
             if H.shape != (3, 3) or not np.all(np.isfinite(H)) or abs(np.linalg.det(H)) < 1e-15:
@@ -149,25 +162,26 @@ class VisionCheck:
             if workspace is None:
                 raise InvalidInput("H_table_pixel needs the workspace to know the table")
             self.H = H
+            self.calibration = calibration or CameraCalibration(H, np.eye(3))
         self.workspace = workspace
-
-    def _on_table(self, centres_px: np.ndarray) -> np.ndarray:
-        if self.H is None or self.workspace is None or centres_px.shape[0] == 0:
-            return centres_px
-        p = np.c_[centres_px, np.ones(len(centres_px))] @ self.H.T
-        xy = p[:, :2] / p[:, 2:3]
-        return centres_px[self.workspace.on_table(xy, self.settings.table_margin_m)]
 
     def _count(self, image: np.ndarray, seg: SegmentationSettings) -> np.ndarray:
         region = None
-        if self.H is not None and self.workspace is not None:
+        cal, ws = self.calibration, self.workspace
+        if cal is not None and ws is not None:
             # the same table region perception uses: the floor, walls and box stay outside
-            region = table_region(self.H, self.workspace, image.shape[:2])
+            if self._region is None or self._region.shape != image.shape[:2]:
+                self._region = table_region(cal, ws, image.shape[:2])
+            region = self._region
         try:
             det = detect_particles(image, seg, region)
         except NoParticlesFound:
             return np.zeros((0, 2))
-        return self._on_table(det.centres_px)
+        if cal is None or ws is None or det.centres_px.shape[0] == 0:
+            return det.centres_px
+        margin = self.settings.table_margin_m
+        _, px = centres_on_table(det.centres_px, det.mask, cal, ws, margin, det.radius_px)
+        return px
 
     def check(self, image_rgb: np.ndarray) -> CheckResult:
         """Count the particles on the table in ``image_rgb`` (uint8 (H, W, 3) RGB).

@@ -81,28 +81,25 @@ def test_table1_reports_the_held_out_seeds_by_default():
     assert parser.parse_args(["table1", "--camera", "realistic"]).camera == "realistic"
 
 
-@pytest.mark.parametrize(
-    "preset",
-    [
-        "ideal",
-        pytest.param(
-            "realistic",
-            marks=pytest.mark.xfail(
-                reason="known gap: a lone straggler on the gate's edge is missed through the "
-                "realistic camera (2 of 5 test-seed episodes ended with one candy left)",
-                strict=True,
-            ),
-        ),
-    ],
-)
-def test_a_straggler_on_the_gate_edge_is_seen(preset):
+@pytest.mark.parametrize("preset", ["ideal", "realistic"])
+@pytest.mark.parametrize("seed", [1000, 1002, 1004])
+def test_a_straggler_on_the_gate_edge_is_seen(preset, seed):
+    """A lone candy balanced on the gate's edge (its centre 0.5-2 mm inside, anywhere along
+    the opening) is seen on the table by perception and by the vision check, through each
+    seed's own realistic camera (once 2 of 5 test-seed episodes ended with it left)."""
+    from planner.tasks.vision import VisionCheck
     from twin.perceive import centres_from_image
 
     with HerdingCell(CellConfig(particles=74, camera_preset=preset)) as cell:
-        obs, _ = cell.reset(seed=1002)
-        ws = cell.workspace
-        body = int(cell._world.particles[0])  # noqa: SLF001 - place one particle by hand
-        spot = (ws.gate_x - 0.0005, 0.01, ws.particle_radius_m)
-        cell.client.resetBasePositionAndOrientation(body, spot, (0, 0, 0, 1))
-        found = centres_from_image(cell.render(), cell.calibration, ws)
-    assert np.min(np.linalg.norm(found - np.array(spot[:2]), axis=1)) < 0.002
+        for inside, y in [(0.0005, 0.01), (0.002, -0.068), (0.0005, 0.05), (0.002, -0.03)]:
+            cell.reset(seed=seed)
+            ws = cell.workspace
+            body = int(cell._world.particles[0])  # noqa: SLF001 - place one particle by hand
+            spot = (ws.gate_x - inside, y, ws.particle_radius_m)
+            cell.client.resetBasePositionAndOrientation(body, spot, (0, 0, 0, 1))
+            frame, calibration = cell.render(), cell.calibration
+            found = centres_from_image(frame, calibration, ws)
+            assert np.min(np.linalg.norm(found - np.array(spot[:2]), axis=1)) < 0.003
+            check = VisionCheck(workspace=ws, calibration=calibration).check(frame)
+            seen = calibration.to_table(check.centres_px)
+            assert np.min(np.linalg.norm(seen - np.array(spot[:2]), axis=1)) < 0.003

@@ -1,0 +1,78 @@
+"""A straggler on the gate's edge, next to the candies already delivered, in the twin's frames.
+
+Test seed 1008 (``string`` layout) once ended ``done`` with a candy on the table: balanced on
+the gate's edge, it touched the delivered candies in the image, its blob's peak was pulled
+past the gate and the vision check (and the loop's perception) took it for a delivered one.
+Here the twin renders that situation by hand: one candy on the edge, two rows of delivered
+candies in the box behind it (their heights chosen so they show right at the table's edge),
+and the truth is the twin's own count of candies on the table.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.tasks.vision import VisionCheck
+from twin.cell import CellConfig, HerdingCell
+from twin.perceive import centres_from_image
+
+# (how far inside the edge, y, height of the first delivered row, gap behind the gate), metres;
+# the old code missed the straggler in each (ideal camera)
+CASES = [
+    (0.0005, -0.06, -0.0275, 0.0003),
+    (0.0014, 0.0, -0.015, 0.002),
+    (0.003, 0.03, -0.0275, 0.002),
+]
+
+
+def frame_with_straggler(preset, inside, y, z, gap, straggler=True):
+    """The cell's observation, calibration, workspace and the straggler's (x, y); without
+    ``straggler`` that candy joins the delivered ones."""
+    with HerdingCell(CellConfig(particles=74, camera_preset=preset)) as cell:
+        cell.reset(seed=1002)
+        ws, r = cell.workspace, cell.workspace.particle_radius_m
+        bodies = [int(b) for b in cell._world.particles]  # noqa: SLF001 - place them by hand
+        spot = (ws.gate_x - inside, y, r) if straggler else (ws.gate_x + 0.1, y, -0.05)
+        cell.client.resetBasePositionAndOrientation(bodies[0], spot, (0, 0, 0, 1))
+        k = 1
+        for row in range(2):
+            for yy in np.arange(-0.07, 0.0701, 2 * r):
+                p = (ws.gate_x + r + gap + 2 * r * row, float(yy) + r * row, z - 2 * r * row)
+                cell.client.resetBasePositionAndOrientation(bodies[k], p, (0, 0, 0, 1))
+                k += 1
+        obs = cell.observe(render=True)
+        return obs, cell.calibration, ws, np.array(spot[:2])
+
+
+def near_gate(xy, ws):
+    r = ws.particle_radius_m
+    return (xy[:, 0] > ws.gate_x - 3 * r) & (np.abs(xy[:, 1]) < ws.gate_opening_m / 2)
+
+
+@pytest.mark.parametrize("preset", ["ideal", "realistic"])
+@pytest.mark.parametrize("case", CASES)
+def test_a_straggler_touching_delivered_candies_is_seen(preset, case):
+    obs, calibration, ws, spot = frame_with_straggler(preset, *case)
+    truth = int(np.sum(obs.on_table))
+    assert truth == 74 - 22  # the straggler and the pile; 22 delivered
+    found = centres_from_image(obs.image, calibration, ws)
+    assert np.min(np.linalg.norm(found - spot, axis=1)) < ws.particle_radius_m
+    assert int(np.sum(near_gate(found, ws))) == 1  # no delivered candy taken for one
+    assert abs(found.shape[0] - truth) <= 0.02 * truth
+    # the vision check sees what perception sees, through the same calibration
+    check = VisionCheck(workspace=ws, calibration=calibration).check(obs.image)
+    assert abs(check.on_table - truth) <= 0.02 * truth
+    seen = calibration.to_table(check.centres_px)
+    assert np.min(np.linalg.norm(seen - spot, axis=1)) < 2 * ws.particle_radius_m
+
+
+@pytest.mark.parametrize("preset", ["ideal", "realistic"])
+def test_delivered_candies_alone_are_not_on_the_table(preset):
+    obs, calibration, ws, _ = frame_with_straggler(preset, *CASES[0], straggler=False)
+    truth = int(np.sum(obs.on_table))
+    assert truth == 74 - 23
+    found = centres_from_image(obs.image, calibration, ws)
+    assert not np.any(near_gate(found, ws))
+    check = VisionCheck(workspace=ws, calibration=calibration).check(obs.image)
+    assert not np.any(near_gate(calibration.to_table(check.centres_px), ws))
