@@ -57,55 +57,64 @@ CLOSE = np.ones((3, 3), np.uint8)
 
 def edge_reach(dt: np.ndarray, start_px: np.ndarray, direction: np.ndarray, length_px: float,
                offset_px: float) -> float:  # fmt: skip
-    """Distance (pixels) from ``start_px`` along ``direction`` to the particle's boundary:
-    the median over three parallel rays (from the start and +-``offset_px`` across the
-    direction) of where the ray leaves the mask (``EDGE_DT``) or, first, crosses a neck
-    into a touching particle (``_neck``); a ray that starts off the mask reaches 0. The
-    median keeps one ray through a speck or a hole from deciding.
+    """``edge_reaches`` for one start."""
+    starts = np.asarray(start_px, float).reshape(1, 2)
+    return float(edge_reaches(dt, starts, np.reshape(direction, (1, 2)), length_px, offset_px)[0])
+
+
+def edge_reaches(dt: np.ndarray, starts_px: np.ndarray, directions: np.ndarray,
+                 length_px: float, offset_px: float) -> np.ndarray:  # fmt: skip
+    """Distances (m,) in pixels from each start along its direction to the particle's
+    boundary: the median over three parallel rays (from the start and +-``offset_px``
+    across the direction) of where the ray leaves the mask (``EDGE_DT``) or, first, crosses
+    a neck into a touching particle (``necks``); a ray that starts off the mask reaches 0.
+    The median keeps one ray through a speck or a hole from deciding.
 
     Args:
         dt: float32 (H, W) distance transform of the particle mask, pixels.
-        start_px: (2,) (u, v) the start, pixels in ``dt``'s frame.
-        direction: (2,) unit vector in the image, pixels.
+        starts_px: (m, 2) (u, v) the starts, pixels in ``dt``'s frame.
+        directions: (m, 2) unit vectors in the image, pixels.
         length_px: longest distance looked at, pixels.
         offset_px: offset of the two side rays, pixels.
     """
     steps = np.arange(int(math.ceil(length_px / STEP_PX)) + 1) * STEP_PX
-    across = np.array([-direction[1], direction[0]])
-    reaches = []
-    for off in (0.0, -offset_px, offset_px):
-        pts = (start_px + off * across + steps[:, None] * direction).astype(np.float32)
-        d = cv2.remap(dt, pts[:, :1], pts[:, 1:], cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)[:, 0]  # fmt: skip
-        if d[0] < EDGE_DT:
-            reaches.append(0.0)
-            continue
-        out = np.flatnonzero(d < EDGE_DT)
-        n = int(out[0]) if out.size else d.size  # samples on the mask
-        reach = float(steps[n - 1])
-        if n < d.size:  # where the interpolated distance crosses the pixels' edge
-            reach += STEP_PX * float((d[n - 1] - EDGE_DT) / (d[n - 1] - d[n]))
-        neck = _neck(d[:n])
-        reaches.append(reach if neck is None else float(steps[neck]))
-    return float(np.median(reaches))
+    across = np.column_stack([-directions[:, 1], directions[:, 0]])
+    offsets = np.array([0.0, -offset_px, offset_px])
+    # (m, 3, s, 2): start + offset * across + step * direction
+    pts = (starts_px[:, None, None, :] + offsets[None, :, None, None] * across[:, None, None, :]
+           + steps[None, None, :, None] * directions[:, None, None, :])  # fmt: skip
+    flat = pts.reshape(-1, 1, 2).astype(np.float32)
+    d = cv2.remap(dt, flat[:, :, 0], flat[:, :, 1], cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)  # fmt: skip
+    d = d.reshape(-1, steps.size)  # one row per ray
+    off = d < EDGE_DT
+    n = np.where(off.any(axis=1), off.argmax(axis=1), steps.size)  # samples on the mask
+    rows = np.arange(d.shape[0])
+    last = np.maximum(n - 1, 0)
+    nxt = np.minimum(n, steps.size - 1)
+    a, b = d[rows, last], d[rows, nxt]
+    frac = np.where((n < steps.size) & (a > b), (a - EDGE_DT) / np.maximum(a - b, 1e-6), 0.0)
+    reach = steps[last] + STEP_PX * frac  # where the interpolated distance crosses the edge
+    neck = necks(d, n)
+    reach = np.where(neck >= 0, steps[np.maximum(neck, 0)], reach)
+    reach = np.where(n > 0, reach, 0.0)
+    return np.median(reach.reshape(-1, 3), axis=1)
 
 
-def _neck(d: np.ndarray) -> int | None:
-    """Index of the first neck along a ray's distance-transform samples: the lowest point
-    of a dip below ``NECK_FRACTION`` of the highest value before it, once the samples rise
-    ``NECK_RISE_PX`` above it again (a convex particle's profile never dips and rises)."""
-    peak = low = float(d[0])
-    low_i = 0
-    for k in range(1, d.size):
-        v = float(d[k])
-        if v > low + NECK_RISE_PX and low < NECK_FRACTION * peak:
-            return low_i
-        if v > peak:
-            peak = low = v
-            low_i = k
-        elif v < low:
-            low, low_i = v, k
-    return None
+def necks(d: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Per row of distance-transform samples along a ray (the first ``n`` on the mask), the
+    index of the first neck, -1 for none: the lowest dip below ``NECK_FRACTION`` of the
+    highest value before it, once a later sample rises ``NECK_RISE_PX`` above it (a convex
+    particle's profile never dips and rises)."""
+    k = np.arange(d.shape[1])
+    on = k[None, :] < n[:, None]
+    dip = on & (d < NECK_FRACTION * np.maximum.accumulate(d, axis=1))
+    dipped = np.where(dip, d, np.inf)
+    low = np.minimum.accumulate(dipped, axis=1)
+    at = np.maximum.accumulate(np.where(dip & (dipped <= low), k[None, :], 0), axis=1)
+    rise = on & (d > low + NECK_RISE_PX)
+    first = np.where(rise.any(axis=1), rise.argmax(axis=1), -1)
+    return np.where(first >= 0, at[np.arange(d.shape[0]), np.maximum(first, 0)], -1)
 
 
 def centres_on_table(
@@ -144,25 +153,23 @@ def centres_on_table(
     zone = order[np.argsort(x[order])]  # the table's side first: duplicates come after
     if zone.size == 0:
         return xy[keep], centres_px[keep]
-    dt, origin, _ = _local_dt(mask, centres_px[zone], calibration, r)
-    for i in zone:
-        c = xy[i]
-        ends = calibration.to_image(np.array([c, c - np.array([r, 0.0])]))
-        d = ends[1] - ends[0]
-        r_px = float(np.linalg.norm(d))
-        if r_px <= 0:
+    c = xy[zone]
+    ends = calibration.to_image(np.vstack([c, c - np.array([r, 0.0])]))
+    toward = ends[zone.size :] - ends[: zone.size]  # toward the table's side, one radius
+    r_px = np.maximum(np.linalg.norm(toward, axis=1), 1e-9)
+    toward /= r_px[:, None]
+    length = (GATE_ZONE_RADII + 1.5) * float(r_px.max())  # past a pulled peak's own disc
+    dt, origin = _local_dt(mask, centres_px[zone], int(math.ceil(length + RAY_OFFSET_PX)) + 2)
+    reach = edge_reaches(dt, centres_px[zone] - origin, toward, length, RAY_OFFSET_PX)
+    edge = calibration.to_table(centres_px[zone] + reach[:, None] * toward)
+    seen_r = r if radius_px is None else r * radius_px / r_px  # the mask's radius, metres
+    edge_x = edge[:, 0] + seen_r
+    # a delivered particle's blob starts at the table's edge: beyond the tolerance
+    on = (reach > 0) & (edge_x <= gx + GATE_TOLERANCE_RADII * r)
+    for i, ex, ok in zip(zone, edge_x, on, strict=True):
+        if not ok:
             continue
-        d = d / r_px
-        reach = edge_reach(dt, centres_px[i] - origin, d, (GATE_ZONE_RADII + 1.5) * r_px,
-                           RAY_OFFSET_PX)  # fmt: skip
-        if reach <= 0:
-            continue
-        edge = calibration.to_table((centres_px[i] + reach * d)[None, :])[0]
-        seen_r = r if radius_px is None else r * radius_px / r_px  # the mask's radius, m
-        edge_x = float(edge[0]) + seen_r
-        if edge_x > gx + GATE_TOLERANCE_RADII * r:
-            continue  # a delivered particle's blob, starting at the table's edge
-        p = np.array([min(edge_x, gx), c[1]])
+        p = np.array([min(float(ex), gx), xy[i, 1]])
         if kept.shape[0] and float(np.min(np.linalg.norm(kept - p, axis=1))) < r:
             continue  # the same particle as one already on the table
         kept = np.vstack([kept, p])
@@ -171,16 +178,10 @@ def centres_on_table(
     return np.vstack(out_xy), np.vstack(out_px)
 
 
-def _local_dt(
-    mask: np.ndarray, starts_px: np.ndarray, calibration: CameraCalibration, r: float
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """``(dt, origin, r_px)``: the distance transform of the mask (closed by 3x3, so
-    one-pixel holes do not look like necks) over the box around ``starts_px`` that the rays
-    can reach, its top-left pixel (u, v), and the particle radius in pixels there."""
-    xy = calibration.to_table(starts_px)
-    ends = calibration.to_image(np.vstack([xy, xy + np.array([r, 0.0])]))
-    r_px = float(np.max(np.linalg.norm(ends[len(xy) :] - ends[: len(xy)], axis=1)))
-    pad = int(math.ceil((GATE_ZONE_RADII + 2.5) * r_px)) + 2
+def _local_dt(mask: np.ndarray, starts_px: np.ndarray, pad: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(dt, origin)``: the distance transform of the mask (closed by 3x3, so one-pixel
+    holes do not look like necks) over the box ``pad`` pixels around ``starts_px``, and its
+    top-left pixel (u, v)."""
     h, w = mask.shape
     u0 = max(0, int(np.floor(starts_px[:, 0].min())) - pad)
     v0 = max(0, int(np.floor(starts_px[:, 1].min())) - pad)
@@ -188,4 +189,4 @@ def _local_dt(
     v1 = min(h, int(np.ceil(starts_px[:, 1].max())) + pad + 1)
     piece = cv2.morphologyEx(mask[v0:v1, u0:u1], cv2.MORPH_CLOSE, CLOSE)
     dt = cv2.distanceTransform(piece, cv2.DIST_L2, cv2.DIST_MASK_5)
-    return dt, np.array([u0, v0], float), r_px
+    return dt, np.array([u0, v0], float)
