@@ -60,6 +60,10 @@ class TableModel:
         candidates: uint8 (h, w), 255 on the region's cells that differ from the table.
         shape: (H, W) of the frame the model is for, pixels.
         pixel_region: optional uint8 (H, W): the caller's region at full resolution.
+        searched: uint8 (h, w), 255 on the cells searched for particles (None: ``region``).
+        support: bool (h, w), the table cells the field was fitted on (None: unknown).
+        full_rgb: optional float32 (H, W, 3), ``rgb`` at full resolution (``field_in`` of
+            the whole frame), kept by ``planner.table_tracker`` for the frames that follow.
     """
 
     lab: np.ndarray
@@ -71,6 +75,14 @@ class TableModel:
     candidates: np.ndarray
     shape: tuple[int, int]
     pixel_region: np.ndarray | None = None
+    searched: np.ndarray | None = None
+    support: np.ndarray | None = None
+    full_rgb: np.ndarray | None = None
+
+
+def lab_distance(lab: np.ndarray, field: np.ndarray) -> np.ndarray:
+    """float32 (h, w) CIELab distance (Delta E 1976) between two (h, w, 3) colour fields."""
+    return _distance(lab, field)
 
 
 def to_lab(rgb: np.ndarray) -> np.ndarray:
@@ -190,9 +202,10 @@ def estimate_model(
     else:
         allowed = searched = np.asarray(cv2.bitwise_not(_outside(non_table)), np.uint8)
     table_rgb = rgb_cells[is_table].mean(axis=0) if is_table.any() else rgb_cells.mean((0, 1))
+    fitted = support if support.any() else is_table
     return TableModel(
         lab=field,
-        rgb=_smooth(rgb_cells, support if support.any() else is_table, table_rgb),
+        rgb=_smooth(rgb_cells, fitted, table_rgb),
         jacobian=lab_jacobian(table_rgb),
         cell=CELL,
         table=table,
@@ -200,6 +213,8 @@ def estimate_model(
         candidates=cv2.bitwise_and(non_table, searched),
         shape=(h, w),
         pixel_region=region,
+        searched=searched,
+        support=fitted,
     )
 
 
@@ -255,6 +270,8 @@ def field_in(model: TableModel, x0: int, y0: int, x1: int, y1: int) -> np.ndarra
     (bilinear between cell centres)."""
     if model.cell == 1:
         return model.rgb[y0:y1, x0:x1]
+    if model.full_rgb is not None:
+        return model.full_rgb[y0:y1, x0:x1]
     c = model.cell
     cx0, cy0 = max(0, x0 // c - 1), max(0, y0 // c - 1)
     cx1 = min(model.rgb.shape[1], -(-x1 // c) + 1)

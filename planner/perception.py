@@ -36,6 +36,7 @@ import numpy as np
 from planner.background import TableModel, cells, difference_mask, estimate_model, reference_model
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.peaks import candidate_maxima, drop_junctions, median, peaks, window_maxima
+from planner.table_tracker import TableTracker
 
 TOO_THICK = 1.6
 """Peaks of the distance transform above this many radii are no particle (the densest
@@ -202,6 +203,7 @@ def particle_mask(
     settings: SegmentationSettings,
     region: np.ndarray | None = None,
     background: np.ndarray | None = None,
+    tracker: TableTracker | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """``(mask, weight)``: uint8 (H, W), 255 on particle pixels, and float32 (H, W) weights
     of the distance transform (relative contrast, ``core_fraction``), None for hue ranges.
@@ -211,6 +213,8 @@ def particle_mask(
         settings: the segmentation settings.
         region: optional uint8 (H, W), non-zero where the table is (the rest is ignored).
         background: optional uint8 (H, W, 3) RGB frame of the empty table.
+        tracker: optional ``TableTracker`` of this camera: the table's colour field is kept
+            from earlier frames while the table still matches it (without ``background``).
 
     Raises:
         InvalidInput: a region or background of the wrong shape or type.
@@ -235,6 +239,8 @@ def particle_mask(
             model = replace(
                 model, pixel_region=region, candidates=cv2.bitwise_and(model.candidates, region)
             )
+    elif tracker is not None:
+        model = tracker.model(image_rgb, region, settings.table_tolerance, rgb_cells)
     else:
         model = estimate_model(image_rgb, region, settings.table_tolerance, rgb_cells)
     fractions = (settings.contrast_fraction, settings.gap_contrast)
@@ -288,6 +294,7 @@ def detect_particles(
     settings: SegmentationSettings | None = None,
     region: np.ndarray | None = None,
     background: np.ndarray | None = None,
+    tracker: TableTracker | None = None,
 ) -> Detection:
     """Find the particles in a top-down RGB image.
 
@@ -297,6 +304,8 @@ def detect_particles(
             estimated).
         region: optional uint8 (H, W) mask of the table (particles only where non-zero).
         background: optional uint8 (H, W, 3) RGB frame of the empty table.
+        tracker: optional ``planner.table_tracker.TableTracker`` of this camera (keeps the
+            table's colour field between the frames of an episode).
 
     Returns:
         The Detection, pixel frame.
@@ -310,7 +319,7 @@ def detect_particles(
     if not isinstance(settings, SegmentationSettings):
         raise InvalidInput(f"settings must be SegmentationSettings, got {type(settings).__name__}")
     image = check_image(image_rgb)
-    mask, core = particle_mask(image, settings, region, background)
+    mask, core = particle_mask(image, settings, region, background, tracker)
     x, y, w, h = cv2.boundingRect(mask)
     if w == 0:  # no particle pixel at all
         raise NoParticlesFound(

@@ -17,6 +17,7 @@ from planner.errors import NoParticlesFound
 from planner.on_table import centres_on_table
 from planner.perception import SegmentationSettings, detect_particles
 from planner.scene import Scene, scene_from_particles
+from planner.table_tracker import TableTracker
 from planner.workspace import Workspace
 
 TABLE_MARGIN_M = 0.002
@@ -58,16 +59,20 @@ def centres_from_image(
     workspace: Workspace,
     settings: SegmentationSettings | None = None,
     background: np.ndarray | None = None,
+    tracker: TableTracker | None = None,
 ) -> np.ndarray:
     """Particle centres (n, 2) seen on the table in a top-down image, table frame, metres.
 
-    ``calibration`` may be a bare ``H_table_pixel`` (an ideal lens).
+    ``calibration`` may be a bare ``H_table_pixel`` (an ideal lens); ``tracker`` keeps the
+    table's colour model between the frames of one episode (``planner.table_tracker``).
     """
     if not isinstance(calibration, CameraCalibration):
         calibration = CameraCalibration(np.asarray(calibration, float), np.eye(3))
     region = _cached_region(calibration, workspace, image.shape[:2])
     try:
-        det = detect_particles(image, settings or SegmentationSettings(), region, background)
+        det = detect_particles(
+            image, settings or SegmentationSettings(), region, background, tracker
+        )
     except NoParticlesFound:
         return np.zeros((0, 2))
     xy, _ = centres_on_table(

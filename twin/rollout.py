@@ -30,6 +30,7 @@ from planner.loop.setup import (
     with_rule_params,
 )
 from planner.stroke.value import StrokeSettings
+from planner.table_tracker import TableTracker
 from planner.tasks.factory import make_task_session
 from planner.tasks.options import split_task_options, task_settings_from
 from planner.tasks.session import TaskSession
@@ -117,6 +118,7 @@ class EpisodeRunner:
         self.planning = planning
         self.tree, self.refiner, self.strategy = planning.tree, planning.refiner, planning.strategy
         self.task_settings, self.task_planner = planning.task_settings, planning.task_planner
+        self.table = TableTracker()  # the table's colour model, kept from frame to frame
 
     def stroke_settings_for(self) -> StrokeSettings:
         """The stroke settings the loop plans with: the given ones, else the cell's motion
@@ -146,7 +148,7 @@ class EpisodeRunner:
             centres = np.zeros((0, 2)) if obs.true_centres is None else obs.true_centres
         else:
             calibration = obs.H_table_pixel if obs.calibration is None else obs.calibration
-            centres = centres_from_image(obs.image, calibration, ws)
+            centres = centres_from_image(obs.image, calibration, ws, tracker=self.table)
         p = perceive(centres, ws, self.config.harmonics)
         return Perceived(p.scene, p.centres)
 
