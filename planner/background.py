@@ -321,9 +321,10 @@ def difference_mask(
     sample = sample[sample > floor]
     if sample.size:  # far below the particles' typical contrast is table (noise, a stain)
         floor = max(floor, PILE_FRACTION * float(np.median(sample)))
-    above = delta > floor
-    roi = np.where(above & (delta > fractions[0] * peak), 255, 0).astype(np.uint8)
-    relative = np.minimum(delta / np.maximum(peak, floor), 1.0)
+    # cv2's element-wise ops, the same float32 arithmetic as numpy's, about 3x faster
+    roi = cv2.compare(delta, float(np.float32(floor)), cv2.CMP_GT)
+    cv2.bitwise_and(roi, cv2.compare(delta, peak * np.float32(fractions[0]), cv2.CMP_GT), roi)
+    relative = cv2.min(cv2.divide(delta, cv2.max(peak, float(np.float32(floor)))), 1.0)
     if model.pixel_region is not None:
         allowed = model.pixel_region[y0:y1, x0:x1]
     elif c > 1:
@@ -336,5 +337,5 @@ def difference_mask(
         allowed = model.region[y0:y1, x0:x1]
     cv2.bitwise_and(roi, allowed, dst=roi)
     mask[y0:y1, x0:x1] = roi
-    weight[y0:y1, x0:x1] = np.minimum(relative * np.float32(1.0 / fractions[1]), 1.0)
+    weight[y0:y1, x0:x1] = cv2.min(relative * np.float32(1.0 / fractions[1]), 1.0)
     return mask, weight

@@ -158,6 +158,18 @@ def centres_on_table(
     toward = ends[zone.size :] - ends[: zone.size]  # toward the table's side, one radius
     r_px = np.maximum(np.linalg.norm(toward, axis=1), 1e-9)
     toward /= r_px[:, None]
+    # a centre past the tolerance needs its blob one radius toward the table (a pulled
+    # straggler's own disc is there; a delivered candy's blob, e.g. the box's floor seen
+    # through a realistic camera, ends at the table's edge): one pixel tells, before the rays
+    probe = np.rint(centres_px[zone] + r_px[:, None] * toward).astype(int)
+    h, w = mask.shape
+    inside = (probe[:, 0] >= 0) & (probe[:, 0] < w) & (probe[:, 1] >= 0) & (probe[:, 1] < h)
+    probe_on = np.zeros(zone.size, bool)
+    probe_on[inside] = mask[probe[inside, 1], probe[inside, 0]] > 0
+    near = probe_on | (x[zone] <= gx + GATE_TOLERANCE_RADII * r)
+    if not near.any():
+        return xy[keep], centres_px[keep]
+    zone, toward, r_px = zone[near], toward[near], r_px[near]
     length = (GATE_ZONE_RADII + 1.5) * float(r_px.max())  # past a pulled peak's own disc
     dt, origin = _local_dt(mask, centres_px[zone], int(math.ceil(length + RAY_OFFSET_PX)) + 2)
     reach = edge_reaches(dt, centres_px[zone] - origin, toward, length, RAY_OFFSET_PX)
