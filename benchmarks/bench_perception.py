@@ -15,11 +15,14 @@ OpenCV limited to one thread, this prints the median wall time of
   pile is the harder scene: 31 groups spread over 60 % of the frame, where the cell's
   layouts keep a pile within a quarter of it;
 * the loop's whole perception path (``twin.perceive``: detection in the table's region,
-  undistortion and homography, every group's scene) on those twin frames through the
-  ``ideal`` and the ``realistic`` camera (target: at most 3 ms median at 140 particles),
-  against today's path measured in turn in the same run (the saturated-hue detection, the
-  homography, every group's scene at 8 pixels per radius, rebuilt from today's functions,
-  so it shares the faster disc rasteriser of this branch), with both paths' counts.
+  undistortion and homography with the gate-edge rule, every group's scene) on those twin
+  frames through the ``ideal`` and the ``realistic`` camera (target: at most 3 ms median at
+  140 particles), as the loop runs it (a ``TableTracker`` keeps the table's colour field
+  from frame to frame after its drift check) and for an episode's first frame (the field
+  fitted anew), against today's path measured in turn in the same run (the saturated-hue
+  detection, the homography, every group's scene at 8 pixels per radius, rebuilt from
+  today's functions, so it shares the faster disc rasteriser of this branch), with the
+  paths' counts.
 
 Run: ``.venv/bin/python benchmarks/bench_perception.py [--repeats 300] [--particles 140]``.
 """
@@ -130,7 +133,13 @@ def loop_path(repeats: int) -> None:
     except ImportError:
         print("loop path: skipped (pybullet is not installed)")
         return
-    print(f"{'loop path, 140 candies (median of rows in turn)':50s} {'wall':>9s} {'cpu':>9s}")
+    from planner.table_tracker import TableTracker
+
+    print(
+        "loop path, 140 candies, rows measured in turn (median, ms): ours = as the loop runs "
+        "it (table field kept), first = an episode's first frame (field fitted), today = the "
+        "saturated-hue path"
+    )
     for preset in ("ideal", "realistic"):
         for layout in ("blob", "subgroups", "string"):
             config = CellConfig(particles=140, layout=layout, camera_preset=preset)
@@ -139,19 +148,26 @@ def loop_path(repeats: int) -> None:
                 frame, calibration, ws = cell.render(), cell.calibration, cell.workspace
                 truth = int(np.sum(obs.on_table))
 
-            def new(f=frame, c=calibration, w=ws):  # noqa: ANN001, ANN202
+            tracker = TableTracker()
+
+            def new(f=frame, c=calibration, w=ws, t=tracker):  # noqa: ANN001, ANN202
+                return perceive(centres_from_image(f, c, w, tracker=t), w, 5)
+
+            def first(f=frame, c=calibration, w=ws):  # noqa: ANN001, ANN202
                 return perceive(centres_from_image(f, c, w), w, 5)
 
             def old(f=frame, H=calibration.H_table_pixel, w=ws):  # noqa: ANN001, ANN202
                 return todays_loop_path(f, H, w)
 
-            (nw, nc), (ow, oc) = medians_ms([new, old], repeats)
-            seen_new = new().centres.shape[0]
+            (nw, nc), (fw, fc), (ow, oc) = medians_ms([new, first, old], repeats)
+            seen_new, seen_first = new().centres.shape[0], first().centres.shape[0]
             old_scene = old()
             seen_old = 0 if old_scene is None else old_scene.particle_count
-            print(f"  {preset:9s} {layout:9s} ours {nw:6.3f} ms wall {nc:6.3f} ms cpu | today "
-                  f"{ow:6.3f} / {oc:6.3f} ms | today/ours cpu {oc / nc:4.2f}x | found "
-                  f"{seen_new} (today {seen_old}) of {truth}")  # fmt: skip
+            print(f"  {preset:9s} {layout:9s} ours {nw:6.3f} wall {nc:6.3f} cpu | first "
+                  f"{fw:6.3f} / {fc:6.3f} | today {ow:6.3f} / {oc:6.3f} | today/ours cpu "
+                  f"{oc / nc:4.2f}x, today/first {oc / fc:4.2f}x | found {seen_new} "
+                  f"(first {seen_first}, today {seen_old}) of {truth}; field fitted "
+                  f"{tracker.fits}x, kept {tracker.reuses}x")  # fmt: skip
 
 
 def main() -> None:

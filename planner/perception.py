@@ -281,7 +281,9 @@ def check_exposure(small: np.ndarray) -> None:
     """
     if float(small.max()) <= 8.0:
         raise NoParticlesFound("the image is black (every level <= 8): no particle can be seen")
-    clipped = np.count_nonzero(small.min(axis=2) >= 250)
+    # the darkest channel of each cell (element-wise: several times a reduction's speed)
+    darkest = np.minimum(np.minimum(small[:, :, 0], small[:, :, 1]), small[:, :, 2])
+    clipped = np.count_nonzero(darkest >= 250)
     if clipped > 0.5 * small.shape[0] * small.shape[1]:
         raise NoParticlesFound(
             f"the image is saturated ({100 * clipped / (small.shape[0] * small.shape[1]):.0f} % "
