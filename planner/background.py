@@ -321,9 +321,11 @@ def difference_mask(
     sample = sample[sample > floor]
     if sample.size:  # far below the particles' typical contrast is table (noise, a stain)
         floor = max(floor, PILE_FRACTION * float(np.median(sample)))
-    # cv2's element-wise ops, the same float32 arithmetic as numpy's, about 3x faster
-    roi = cv2.compare(delta, float(np.float32(floor)), cv2.CMP_GT)
-    cv2.bitwise_and(roi, cv2.compare(delta, peak * np.float32(fractions[0]), cv2.CMP_GT), roi)
+    # element-wise, in float32 as before but without where/astype (about 3x faster)
+    sharp = cv2.compare(delta, peak * np.float32(fractions[0]), cv2.CMP_GT)
+    roi = cv2.bitwise_and(
+        sharp, np.greater(delta, np.float32(floor)).view(np.uint8) * np.uint8(255)
+    )
     relative = cv2.min(cv2.divide(delta, cv2.max(peak, float(np.float32(floor)))), 1.0)
     if model.pixel_region is not None:
         allowed = model.pixel_region[y0:y1, x0:x1]
