@@ -242,6 +242,10 @@ class CameraCalibration:
 
 REGION_INSET_M = 0.003
 """How far (metres) the table region is shrunk inside the table's edges."""
+GATE_STRIP = 128
+"""``table_region``'s value on the gate's opening beyond the table's edge: a particle seen
+on the table may reach into it; what lies there alone (the box's floor, delivered candies)
+is no particle (``planner.perception`` drops it)."""
 
 
 def table_region(
@@ -252,7 +256,8 @@ def table_region(
     pixels farther out than on the table's surface; the floor must stay outside), without
     the walls' footprints (widened by the same inset, also past a wall's ends: a particle
     pressed against a wall's end in the gate's opening stays in); the gate's opening stays
-    in, to one particle radius beyond the table's edge."""
+    in, to one particle radius beyond the table's edge, marked ``GATE_STRIP`` (128) instead
+    of 255 beyond the inset edge."""
     if not isinstance(calibration, CameraCalibration):
         calibration = CameraCalibration(np.asarray(calibration, float), np.eye(3))
     region = np.zeros(shape, np.uint8)
@@ -264,7 +269,9 @@ def table_region(
     # the edge stays whole (what lies beyond the edge is dropped by its table position)
     r, w = workspace.particle_radius_m, workspace.gate_opening_m / 2
     gate = np.array([[x1 - m, -w], [x1 + r, -w], [x1 + r, w], [x1 - m, w]])
-    cv2.fillPoly(region, [_polygon(calibration, gate)], 255)
+    strip = np.zeros(shape, np.uint8)
+    cv2.fillPoly(strip, [_polygon(calibration, gate)], 255)
+    region[(strip > 0) & (region == 0)] = GATE_STRIP
     half = workspace.wall_thickness_m / 2 + m
     for a, b in workspace.walls:
         along = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)

@@ -38,6 +38,9 @@ GATE_ZONE_RADII = 2.0
 """Centres up to this many radii beyond the gate's x (in the opening) get the gate rule."""
 GATE_INNER_RADII = 1.0
 """... and from this many radii before it."""
+DUP_RADII = 1.5
+"""A peak past the gate this close to another particle's peak is the same particle (distinct
+particles' peaks are at least 2 r apart; ``planner.peaks.drop_junctions`` keeps 1.5 r)."""
 GATE_TOLERANCE_RADII = 0.25
 """A centre the edge rule puts at most this many radii past the gate's x is on the table."""
 STEP_PX = 0.5
@@ -148,7 +151,6 @@ def centres_on_table(
     zone = opening & (x > gx - GATE_INNER_RADII * r) & (x <= gx + GATE_ZONE_RADII * r)
     keep &= ~zone
     out_xy, out_px = [xy[keep]], [centres_px[keep]]
-    kept = xy[keep]
     order = np.flatnonzero(zone)
     zone = order[np.argsort(x[order])]  # the table's side first: duplicates come after
     if zone.size == 0:
@@ -178,13 +180,23 @@ def centres_on_table(
     edge_x = edge[:, 0] + seen_r
     # a delivered particle's blob starts at the table's edge: beyond the tolerance
     on = (reach > 0) & (edge_x <= gx + GATE_TOLERANCE_RADII * r)
+    raw = [xy[keep]]  # detected positions of the particles on the table, for the duplicates
     for i, ex, ok in zip(zone, edge_x, on, strict=True):
         if not ok:
             continue
-        p = np.array([min(float(ex), gx), xy[i, 1]])
-        if kept.shape[0] and float(np.min(np.linalg.norm(kept - p, axis=1))) < r:
-            continue  # the same particle as one already on the table
-        kept = np.vstack([kept, p])
+        if xy[i, 0] <= gx:  # a peak of its own over the table; x from the edge unless the
+            # rays ran on into a touching neighbour (then as detected)
+            x_i = float(ex) if abs(float(ex) - xy[i, 0]) <= r else float(xy[i, 0])
+            p = np.array([min(x_i, gx), xy[i, 1]])
+        else:  # pulled past the gate: its x from the edge; a duplicate of a particle's peak?
+            near = np.vstack(raw)
+            if (
+                near.shape[0]
+                and float(np.min(np.linalg.norm(near - xy[i], axis=1))) < DUP_RADII * r
+            ):
+                continue
+            p = np.array([min(float(ex), gx), xy[i, 1]])
+        raw.append(xy[i][None, :])
         out_xy.append(p[None, :])
         out_px.append(centres_px[i][None, :])
     return np.vstack(out_xy), np.vstack(out_px)

@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from planner.background import TableModel, cells, difference_mask, estimate_model, reference_model
+from planner.calibration import GATE_STRIP
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.peaks import candidate_maxima, drop_junctions, median, peaks, window_maxima
 from planner.table_tracker import TableTracker
@@ -228,7 +229,7 @@ def particle_mask(
     if settings.colours is not None:
         check_exposure(image_rgb[::8, ::8].astype(np.float32))
         mask = colour_mask(image_rgb, settings)
-        mask = mask if region is None else cv2.bitwise_and(mask, region)
+        mask = mask if region is None else attached_strip(cv2.bitwise_and(mask, region), region)
         return mask, None
     model: TableModel
     rgb_cells = cells(image_rgb)
@@ -247,7 +248,46 @@ def particle_mask(
     mask, weight = difference_mask(image_rgb, model, settings.colour_distance, fractions)
     if region is None and background is None:
         mask = _drop_border_strips(mask)
+    elif region is not None:
+        mask = attached_strip(mask, region)
     return mask, weight
+
+
+def attached_strip(mask: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """The mask where the region is ``GATE_STRIP`` (the gate's opening beyond the table's
+    edge) kept only next to a blob on the table's part of the region (a straggler balanced
+    on the edge: its disc reaches at most a diameter, about 1.5 strip widths, past the
+    table's part), and set to 255 there; the box's floor or delivered candies seen along
+    the strip are dropped (their ridge would outnumber the particles' peaks and set the
+    radius, and the particles on the table would be taken for walls).
+
+    Args:
+        mask: uint8 (H, W), non-zero on particle pixels (modified in place and returned).
+        region: uint8 (H, W), 255 on the table, ``GATE_STRIP`` on the strip, 0 elsewhere.
+    """
+    strip = cv2.compare(region, np.full_like(region, GATE_STRIP), cv2.CMP_EQ)
+    x, y, w, h = cv2.boundingRect(strip)
+    if w == 0:
+        return mask
+    width = cv2.countNonZero(strip) / max(w, h)  # the strip's width across, pixels
+    limit = 1.5 * width
+    pad = int(math.ceil(limit)) + 1
+    H, W = mask.shape
+    x0, y0, x1, y1 = max(0, x - pad), max(0, y - pad), min(W, x + w + pad), min(H, y + h + pad)
+    sub = mask[y0:y1, x0:x1]
+    table_side = (region[y0:y1, x0:x1] == 255) & (sub > 0)
+    in_strip = strip[y0:y1, x0:x1] > 0
+    if not table_side.any():
+        sub[in_strip] = 0
+        return mask
+    far = cv2.distanceTransform(np.where(table_side, 0, 255).astype(np.uint8), cv2.DIST_L2, 3)
+    count, labels = cv2.connectedComponents(np.where(sub > 0, 255, 0).astype(np.uint8))
+    reach = np.zeros(count, bool)
+    reach[labels[table_side]] = True
+    reach[0] = False
+    keep = reach[labels[in_strip]] & (far[in_strip] <= limit)
+    sub[in_strip] = np.where(keep, 255, 0).astype(np.uint8)
+    return mask
 
 
 def _drop_border_strips(mask: np.ndarray) -> np.ndarray:

@@ -125,7 +125,7 @@ def test_table_region_keeps_a_particle_against_a_wall_end_in_the_opening():
     inside = dx**2 + dy**2 <= r**2
     disk = np.c_[wx - t + dx[inside], wy - r + dy[inside]]  # touching the end, in the gap
     u, v = np.rint(cal.to_image(disk)).astype(int).T
-    assert np.mean(region[v, u] == 255) > 0.8  # most of the particle is seen, its centre too
+    assert np.mean(region[v, u] > 0) > 0.8  # most of the particle is seen, its centre too
     u, v = np.rint(cal.to_image(np.array([[wx - t, wy - r]]))).astype(int).T
     assert region[v[0], u[0]] == 255
     u, v = np.rint(cal.to_image(np.array([[wx, wy + 0.01]]))).astype(int).T

@@ -76,3 +76,40 @@ def test_delivered_candies_alone_are_not_on_the_table(preset):
     assert not np.any(near_gate(found, ws))
     check = VisionCheck(workspace=ws, calibration=calibration).check(obs.image)
     assert not np.any(near_gate(calibration.to_table(check.centres_px), ws))
+
+
+@pytest.mark.parametrize("preset", ["ideal", "realistic"])
+def test_few_candies_left_beside_a_full_gate_are_all_seen(preset):
+    """Test seed 1008 (kinematic, ``string``): 13 candies left, the delivered ones seen all
+    along the gate's opening; their ridge in the strip beyond the table's edge outnumbered the
+    13 candies' peaks, set the radius, and the 13 were dropped as too thick (walls): the
+    check saw none and the episode ended ``done`` with 11 on the table."""
+    with HerdingCell(CellConfig(particles=74, camera_preset=preset)) as cell:
+        obs, _ = cell.reset(seed=1002)
+        ws, r = cell.workspace, cell.workspace.particle_radius_m
+        bodies = [int(b) for b in cell._world.particles]  # noqa: SLF001 - place them by hand
+        on_table = obs.particles[:, :2]
+        keep = np.argsort(on_table[:, 0])[:10]  # ten stay where they are
+        spots = [(ws.gate_x - 0.001, 0.066, r), (ws.gate_x - 0.001, -0.066, r)]  # at the ends
+        k = 0
+        for i, body in enumerate(bodies):
+            if i in keep:
+                continue
+            if k < len(spots):
+                p = spots[k]
+            elif k < len(spots) + 3 * 18:  # three rows heaped up along the opening
+                row, col = divmod(k - len(spots), 18)
+                p = (ws.gate_x + r + 0.0005 + 1.6 * r * row, -0.072 + 0.144 * col / 17,
+                     -0.005 - 1.2 * r * row)  # fmt: skip
+            else:  # deeper in the box, out of sight
+                p = (ws.gate_x + 0.08, -0.1 + 0.004 * (k % 50), -0.05)
+            cell.client.resetBasePositionAndOrientation(body, p, (0, 0, 0, 1))
+            k += 1
+        obs = cell.observe(render=True)
+        calibration = cell.calibration
+    truth = int(np.sum(obs.on_table))
+    assert truth == 12
+    found = centres_from_image(obs.image, calibration, ws)
+    assert found.shape[0] == truth
+    check = VisionCheck(workspace=ws, calibration=calibration).check(obs.image)
+    assert check.on_table == truth
