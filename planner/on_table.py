@@ -38,6 +38,8 @@ GATE_ZONE_RADII = 2.0
 """Centres up to this many radii beyond the gate's x (in the opening) get the gate rule."""
 GATE_INNER_RADII = 1.0
 """... and from this many radii before it."""
+MASK_RADII = (0.8, 1.0)
+"""Bounds of the mask's radius as a share of the particle's, for the edge rule."""
 DUP_RADII = 1.5
 """A peak past the gate this close to another particle's peak is the same particle (distinct
 particles' peaks are at least 2 r apart; ``planner.peaks.drop_junctions`` keeps 1.5 r)."""
@@ -176,7 +178,11 @@ def centres_on_table(
     dt, origin = _local_dt(mask, centres_px[zone], int(math.ceil(length + RAY_OFFSET_PX)) + 2)
     reach = edge_reaches(dt, centres_px[zone] - origin, toward, length, RAY_OFFSET_PX)
     edge = calibration.to_table(centres_px[zone] + reach[:, None] * toward)
-    seen_r = r if radius_px is None else r * radius_px / r_px  # the mask's radius, metres
+    # the mask's radius, metres: the detection's (a shaded sphere's mask is a little smaller
+    # than its outline), within MASK_RADII of the particle's (with few particles left the
+    # detection's area-based radius also holds whatever else its mask holds)
+    share = 1.0 if radius_px is None else np.clip(radius_px / r_px, *MASK_RADII)
+    seen_r = r * share
     edge_x = edge[:, 0] + seen_r
     # a delivered particle's blob starts at the table's edge: beyond the tolerance
     on = (reach > 0) & (edge_x <= gx + GATE_TOLERANCE_RADII * r)

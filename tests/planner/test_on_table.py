@@ -49,23 +49,26 @@ def delivered_row(mask, ys):
     return [(EDGE + 0.45 * R, y) for y in ys]
 
 
-def run(mask, detected, margin=0.0):
+def run(mask, detected, margin=0.0, radius_px=None):
     pixels = np.array([px(x, y) for x, y in detected])
-    xy, found_px = centres_on_table(pixels, mask, CAL, WS, margin)
+    xy, found_px = centres_on_table(pixels, mask, CAL, WS, margin, radius_px)
     assert found_px.shape == xy.shape
     return xy
 
 
 @pytest.mark.parametrize("inside_mm", [0.0, 0.5, 1.4, 3.0, 6.0])
 @pytest.mark.parametrize("pull_mm", [0.0, 1.0, 2.2, 3.5])
+@pytest.mark.parametrize("radius_px", [None, R / MM, 2.0 * R / MM])
 def test_a_straggler_pulled_past_the_gate_by_delivered_candies_stays_on_the_table(
-    inside_mm, pull_mm
+    inside_mm, pull_mm, radius_px
 ):
+    # radius_px: the detection's radius; with one particle left it can hold the area of
+    # whatever else the mask holds (seed 1008, realistic: 11 px for 5.4)
     mask = np.zeros((480, 640), np.uint8)
     x, y = GX - inside_mm * MM, -0.06
     draw(mask, x, y)
     box = delivered_row(mask, [-0.072, -0.06 + 2.1 * R, -0.035, 0.0, 0.03])
-    xy = run(mask, [(x + pull_mm * MM, y), *box])
+    xy = run(mask, [(x + pull_mm * MM, y), *box], radius_px=radius_px)
     assert xy.shape == (1, 2)  # the straggler, and none of the delivered candies
     assert xy[0] == pytest.approx([x, y], abs=1.0 * MM)
 
