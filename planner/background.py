@@ -60,6 +60,10 @@ class TableModel:
         candidates: uint8 (h, w), 255 on the region's cells that differ from the table.
         shape: (H, W) of the frame the model is for, pixels.
         pixel_region: optional uint8 (H, W): the caller's region at full resolution.
+        searched: uint8 (h, w), 255 on the cells searched for particles (None: ``region``).
+        support: bool (h, w), the table cells the field was fitted on (None: unknown).
+        full_rgb: optional float32 (H, W, 3), ``rgb`` at full resolution (``field_in`` of
+            the whole frame), kept by ``planner.table_tracker`` for the frames that follow.
     """
 
     lab: np.ndarray
@@ -71,6 +75,14 @@ class TableModel:
     candidates: np.ndarray
     shape: tuple[int, int]
     pixel_region: np.ndarray | None = None
+    searched: np.ndarray | None = None
+    support: np.ndarray | None = None
+    full_rgb: np.ndarray | None = None
+
+
+def lab_distance(lab: np.ndarray, field: np.ndarray) -> np.ndarray:
+    """float32 (h, w) CIELab distance (Delta E 1976) between two (h, w, 3) colour fields."""
+    return _distance(lab, field)
 
 
 def to_lab(rgb: np.ndarray) -> np.ndarray:
@@ -190,9 +202,10 @@ def estimate_model(
     else:
         allowed = searched = np.asarray(cv2.bitwise_not(_outside(non_table)), np.uint8)
     table_rgb = rgb_cells[is_table].mean(axis=0) if is_table.any() else rgb_cells.mean((0, 1))
+    fitted = support if support.any() else is_table
     return TableModel(
         lab=field,
-        rgb=_smooth(rgb_cells, support if support.any() else is_table, table_rgb),
+        rgb=_smooth(rgb_cells, fitted, table_rgb),
         jacobian=lab_jacobian(table_rgb),
         cell=CELL,
         table=table,
@@ -200,6 +213,8 @@ def estimate_model(
         candidates=cv2.bitwise_and(non_table, searched),
         shape=(h, w),
         pixel_region=region,
+        searched=searched,
+        support=fitted,
     )
 
 
@@ -255,6 +270,8 @@ def field_in(model: TableModel, x0: int, y0: int, x1: int, y1: int) -> np.ndarra
     (bilinear between cell centres)."""
     if model.cell == 1:
         return model.rgb[y0:y1, x0:x1]
+    if model.full_rgb is not None:
+        return model.full_rgb[y0:y1, x0:x1]
     c = model.cell
     cx0, cy0 = max(0, x0 // c - 1), max(0, y0 // c - 1)
     cx1 = min(model.rgb.shape[1], -(-x1 // c) + 1)
@@ -304,9 +321,12 @@ def difference_mask(
     sample = sample[sample > floor]
     if sample.size:  # far below the particles' typical contrast is table (noise, a stain)
         floor = max(floor, PILE_FRACTION * float(np.median(sample)))
-    above = delta > floor
-    roi = np.where(above & (delta > fractions[0] * peak), 255, 0).astype(np.uint8)
-    relative = np.minimum(delta / np.maximum(peak, floor), 1.0)
+    # element-wise, in float32 as before but without where/astype (about 3x faster)
+    sharp = cv2.compare(delta, peak * np.float32(fractions[0]), cv2.CMP_GT)
+    roi = cv2.bitwise_and(
+        sharp, np.greater(delta, np.float32(floor)).view(np.uint8) * np.uint8(255)
+    )
+    relative = cv2.min(cv2.divide(delta, cv2.max(peak, float(np.float32(floor)))), 1.0)
     if model.pixel_region is not None:
         allowed = model.pixel_region[y0:y1, x0:x1]
     elif c > 1:
@@ -319,5 +339,5 @@ def difference_mask(
         allowed = model.region[y0:y1, x0:x1]
     cv2.bitwise_and(roi, allowed, dst=roi)
     mask[y0:y1, x0:x1] = roi
-    weight[y0:y1, x0:x1] = np.minimum(relative * np.float32(1.0 / fractions[1]), 1.0)
+    weight[y0:y1, x0:x1] = cv2.min(relative * np.float32(1.0 / fractions[1]), 1.0)
     return mask, weight

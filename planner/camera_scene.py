@@ -20,8 +20,10 @@ import numpy as np
 
 from planner.calibration import CameraCalibration, table_region
 from planner.errors import NoParticlesFound
+from planner.on_table import centres_on_table
 from planner.perception import SegmentationSettings, detect_particles
 from planner.scene import Scene, scene_from_particles
+from planner.table_tracker import TableTracker
 from planner.workspace import Workspace
 
 TABLE_MARGIN_M = 0.002
@@ -79,24 +81,30 @@ def detect_on_table(
     workspace: Workspace,
     settings: SegmentationSettings | None = None,
     background: np.ndarray | None = None,
+    tracker: TableTracker | None = None,
 ) -> TableDetection:
     """The particles seen on the table in a top-down image (``calibration`` may be a bare
-    ``H_table_pixel``, an ideal lens); the radius is perception's, in metres at the pile."""
+    ``H_table_pixel``, an ideal lens); the radius is perception's, in metres at the pile.
+    ``tracker`` keeps the table's colour model between the frames of one episode
+    (``planner.table_tracker``). Which detections are on the table: ``planner.on_table``."""
     calibration = _calibration(calibration)
     region = _cached_region(calibration, workspace, image.shape[:2])
     try:
-        det = detect_particles(image, settings or SegmentationSettings(), region, background)
+        det = detect_particles(
+            image, settings or SegmentationSettings(), region, background, tracker
+        )
     except NoParticlesFound:
         return TableDetection(np.zeros((0, 2)), None)
     if det.centres_px.shape[0] == 0:
         return TableDetection(np.zeros((0, 2)), None)
-    xy = calibration.to_table(det.centres_px)
-    keep = workspace.on_table(xy, margin_m=-TABLE_MARGIN_M) & ~workspace.in_box(xy)
+    xy, _ = centres_on_table(
+        det.centres_px, det.mask, calibration, workspace, -TABLE_MARGIN_M, det.radius_px
+    )
     c = det.centres_px.mean(axis=0)
     r = det.radius_px
     ends = calibration.to_table(np.array([c - (r, 0), c + (r, 0), c - (0, r), c + (0, r)]))
     radius = float(np.linalg.norm(ends[1] - ends[0]) + np.linalg.norm(ends[3] - ends[2])) / 4
-    return TableDetection(xy[keep], radius)
+    return TableDetection(xy, radius)
 
 
 def centres_from_image(
@@ -105,12 +113,14 @@ def centres_from_image(
     workspace: Workspace,
     settings: SegmentationSettings | None = None,
     background: np.ndarray | None = None,
+    tracker: TableTracker | None = None,
 ) -> np.ndarray:
     """Particle centres (n, 2) seen on the table in a top-down image, table frame, metres.
 
-    ``calibration`` may be a bare ``H_table_pixel`` (an ideal lens).
+    ``calibration`` may be a bare ``H_table_pixel`` (an ideal lens); ``tracker``: as in
+    ``detect_on_table``.
     """
-    return detect_on_table(image, calibration, workspace, settings, background).centres
+    return detect_on_table(image, calibration, workspace, settings, background, tracker).centres
 
 
 def perceive(
@@ -147,6 +157,7 @@ def perceive_image(
     settings: SegmentationSettings | None = None,
     background: np.ndarray | None = None,
     known_radius: bool = True,
+    tracker: TableTracker | None = None,
 ) -> Perceived:
     """The scene of the particles on the table in a top-down RGB image (uint8 (H, W, 3)).
 
@@ -160,11 +171,12 @@ def perceive_image(
         background: an optional frame of the empty table (same size).
         known_radius: group with the workspace's particle radius (the loop: the cell's
             candies); False: with the radius perception estimated from the image.
+        tracker: the episode's table colour model (``planner.table_tracker``), or None.
 
     Raises:
         planner.errors.InvalidInput: a bad image, background, calibration or options.
     """
-    seen = detect_on_table(image, calibration, workspace, settings, background)
+    seen = detect_on_table(image, calibration, workspace, settings, background, tracker)
     radius = None if known_radius else seen.radius_m
     return perceive(seen.centres, workspace, harmonics, samples, radius)
 

@@ -31,6 +31,7 @@ from planner.loop.setup import (
     with_rule_params,
 )
 from planner.stroke.value import StrokeSettings
+from planner.table_tracker import TableTracker
 from planner.tasks.factory import make_task_session
 from planner.tasks.options import split_task_options, task_settings_from
 from planner.tasks.session import TaskSession
@@ -134,6 +135,7 @@ class EpisodeRunner:
         self.planning = planning
         self.tree, self.refiner, self.strategy = planning.tree, planning.refiner, planning.strategy
         self.task_settings, self.task_planner = planning.task_settings, planning.task_planner
+        self.table = TableTracker()  # the table's colour model, kept from frame to frame
 
     def stroke_settings_for(self) -> StrokeSettings:
         """The stroke settings the loop plans with: the given ones, else the cell's motion
@@ -163,7 +165,9 @@ class EpisodeRunner:
             centres = np.zeros((0, 2)) if obs.true_centres is None else obs.true_centres
             return perceive(centres, ws, self.config.harmonics)
         calibration = obs.H_table_pixel if obs.calibration is None else obs.calibration
-        return perceive_image(obs.image, calibration, ws, self.config.harmonics)
+        return perceive_image(
+            obs.image, calibration, ws, self.config.harmonics, tracker=self.table
+        )
 
     def session(self, H_table_pixel: np.ndarray | None) -> TaskSession:
         """The episode's task session: the planner (rules or LLM), the vision check (image
@@ -184,7 +188,7 @@ class EpisodeRunner:
             sensitive pass and optional VLM), or the true count with ``ground_truth``."""
             if cfg.ground_truth or obs.image is None:
                 return int(seen.centres.shape[0])
-            return int(session.check(obs.image, obs.H_table_pixel).on_table)
+            return int(session.check(obs.image, obs.H_table_pixel, obs.calibration).on_table)
 
         settings = LoopSettings(
             max_actions=cfg.max_actions,
