@@ -330,7 +330,6 @@ class ArmRig:
         for leg in self.park_route(arm):
             self._play(arm, leg, free=True)
 
-
     def park_route(self, arm: str, q0: np.ndarray | None = None) -> list[np.ndarray]:
         """Joint trajectories from q0 (default: now; the tool lifted to ``TRANSIT_Z_M``) to
         the park joints that keep the tool clear of the table (``keeps_clear``): a straight

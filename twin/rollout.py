@@ -165,9 +165,7 @@ class EpisodeRunner:
             centres = np.zeros((0, 2)) if obs.true_centres is None else obs.true_centres
             return perceive(centres, ws, self.config.harmonics)
         calibration = obs.H_table_pixel if obs.calibration is None else obs.calibration
-        return perceive_image(
-            obs.image, calibration, ws, self.config.harmonics, tracker=self.table
-        )
+        return perceive_image(obs.image, calibration, ws, self.config.harmonics, tracker=self.table)
 
     def session(self, H_table_pixel: np.ndarray | None) -> TaskSession:
         """The episode's task session: the planner (rules or LLM), the vision check (image

@@ -17,7 +17,6 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from planner.camera_scene import Perceived
-from planner.errors import PlannerError
 from planner.loop.arms import ArmChooser
 from planner.loop.plan_step import StepPlanning
 from planner.loop.protocol import (
