@@ -409,7 +409,8 @@ def test_an_occluded_candy_is_seen_not_declared_done(make_cell):
     from twin.executor import TwinExecutor
     from twin.perceive import centres_from_image
 
-    cell = make_cell(mode="arms")
+    # dormancy off: the candies are placed by hand, which frozen (static) candies ignore
+    cell = make_cell(mode="arms", physics=PhysicsSettings(dormancy=False))
     cell.reset(seed=2)
     cell.step(Grasp("left"))
     c, rig = cell.client, cell._rig
@@ -426,7 +427,9 @@ def test_an_occluded_candy_is_seen_not_declared_done(make_cell):
     assert _hidden_px(cell) > 0  # the candy is hidden now
     hidden = cell.camera.render(c)  # what a camera would see without the guard
     found = centres_from_image(hidden, cell.calibration, WS).reshape(-1, 2)
-    assert not np.any(np.linalg.norm(found - spot, axis=1) < 0.005)  # the candy is not seen
+    # without the guard the image does not show the truth (one candy, at the spot): the
+    # candy is hidden, and perception takes pieces of the arm for particles
+    assert not (len(found) == 1 and np.linalg.norm(found[0] - spot) < 0.005)
     obs = TwinExecutor(cell, 74).observe()
     assert _hidden_px(cell) == 0 and not rig.hides_view("left", rig.q["left"])
     seen = centres_from_image(obs.image, cell.calibration, WS)
