@@ -248,6 +248,11 @@ class EpisodeRunner:
         )
         row["camera_effects"] = effects
         row["link_touches"] = link_touches  # candies an arm's link (not a tool) touched
+        # the truth at the end: candies still on the table (a `done` with any is a missed
+        # check) and candies neither there nor in the box (lost off the table)
+        on_table = int(result.observations[-1].on_table) if result.observations else 0
+        row["particles_on_table"] = on_table
+        row["particles_lost"] = total - int(result.last.in_box or 0) - on_table
         row.update(session.report())
         return EpisodeResult(row, result.observations, result.actions, gate, H, tuple(motion))
 

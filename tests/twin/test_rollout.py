@@ -47,6 +47,10 @@ def test_short_episode_moves_particles_into_the_box():
     check_schema(row)
     assert row["particles_in_box"] > 0
     assert row["actions"] <= 8
+    # the end's accounting: 8 actions cannot deliver all 74, so some are still on the table
+    assert row["particles_on_table"] > 0 and row["particles_lost"] >= 0
+    total = row["particles_in_box"] + row["particles_on_table"] + row["particles_lost"]
+    assert total == row["particles_total"] == 74
     kinds = [a["action"] for a in row["action_trace"]]
     assert kinds[0] == "grasp"
     assert {"herd", "push"} & set(kinds)
