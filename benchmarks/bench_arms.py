@@ -87,7 +87,7 @@ PATCHES: list[tuple[str, Any, str]] = [
     ("arm play", arms.ArmRig, "_set_q"),
     ("arm play", arms.ArmRig, "_count_touches"),
     ("render", camera.TopDownCamera, "render"),
-    ("perception", rollout, "centres_from_image"),
+    ("perception", rollout, "perceive_image"),
     ("perception", rollout, "perceive"),
     ("perception", vision.VisionCheck, "check"),
     ("MPC", MPCRefiner, "refine"),

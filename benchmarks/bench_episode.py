@@ -17,7 +17,7 @@ calls, so the split adds up to the episode's wall time:
   ``twin.world.particle_positions``;
 - ``tool motion``: the rigs' ``follow``/``check_reachable``/``park`` (targets, constraints, IK);
 - ``render``: ``TopDownCamera.render``; ``perception``: detection, homography and scene
-  (``centres_from_image``, ``perceive``, ``VisionCheck.check``);
+  (``perceive_image``, ``perceive``, ``VisionCheck.check``);
 - ``task planning``: knowledge graph and task planner (``TaskSession.decide``);
   ``strategy``: the strategy's ``plan`` without the MPC; ``MPC``: ``MPCRefiner.refine``;
   ``stroke planning``: ``planner.stroke.plan_stroke`` (the timed stroke the loop executes);
@@ -47,7 +47,7 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from typing import Any
 
-from planner.loop import loop as one_loop
+from planner.loop import plan_step as one_loop
 from planner.mpc import MPCRefiner
 from planner.tasks import vision
 from planner.tasks.session import TaskSession
@@ -143,7 +143,7 @@ PATCHES: list[tuple[str, Any, str]] = [
     ("tool motion", arms.ArmRig, "park"),
     ("tool motion", arms.ArmRig, "check_reachable"),
     ("render", camera.TopDownCamera, "render"),
-    ("perception", rollout, "centres_from_image"),
+    ("perception", rollout, "perceive_image"),
     ("perception", rollout, "perceive"),
     ("perception", vision.VisionCheck, "check"),
     ("perception", TaskSession, "check"),
