@@ -18,6 +18,7 @@ import numpy as np
 
 from planner.camera_scene import Perceived
 from planner.errors import PlannerError
+from planner.loop.arms import alternatives
 from planner.loop.protocol import Executor, LoopAction, LoopObservation
 from planner.loop.settings import LoopSettings
 from planner.scene import Group, Scene
@@ -176,27 +177,56 @@ class StepPlanning:
     ) -> tuple[Decision, Motion, Stroke]:
         """The decision's motion and stroke; a model's candidate that admits no stroke (e.g.
         its path leaves the region the tool may visit) gives way to the rule's candidate (a
-        counted ``trajectory`` fallback), as a candidate the cell would refuse does.
+        counted ``trajectory`` fallback), as a candidate the cell would refuse does; the
+        rule's candidate that admits none gives way to an alternative (``_alternative_stroke``).
 
         Raises:
-            PlannerError: the rule's candidate (or a decision naming none) admits no stroke.
+            PlannerError: no motion, or neither the motion nor any alternative admits a stroke.
         """
+        planned: Motion | None = None
         try:
-            motion = self.motion(decision, scene, obs)
-            return decision, motion, self.stroke(motion, scene, obs)
+            planned = self.motion(decision, scene, obs)
+            return decision, planned, self.stroke(planned, scene, obs)
         except PlannerError as exc:
             c = self.candidates
             ti = self._trajectory_index(decision, decision.group_index or 0)
             if c is None or ti is None or ti == c.rule_choice:
-                raise
+                if planned is None:
+                    raise
+                return decision, *self._alternative_stroke(planned, scene, obs, exc)
             why = str(exc)
         ruled = self._to_rule_candidate(decision, ti, c.rule_choice, why)
         motion = self.motion(ruled, scene, obs)
-        stroke = self.stroke(motion, scene, obs)
+        try:
+            stroke = self.stroke(motion, scene, obs)
+        except PlannerError as exc:
+            return ruled, *self._alternative_stroke(motion, scene, obs, exc)
         log.warning("candidate %d admits no stroke, following the rule's %d", ti, c.rule_choice)
         if self.session is not None:
             self.session.recorder.note_fallback("trajectory", f"candidate {ti} refused: {why}")
         return ruled, motion, stroke
+
+    def _alternative_stroke(
+        self, motion: Motion, scene: Scene, obs: LoopObservation, exc: PlannerError
+    ) -> tuple[Motion, Stroke]:
+        """The first of ``alternatives(motion)`` (the action tree's other candidate paths,
+        then the crossbar turned half a turn) that admits a stroke, when ``motion``'s own
+        does not (``exc``: e.g. its path leaves the region the tool may visit). Without it a
+        herd whose chosen path cannot be planned became a check, again at every step: test
+        seed 1006 (arms) spent 60 of its 80 actions so with 16 candies on the table.
+
+        Raises:
+            PlannerError: ``exc``, when no alternative admits a stroke either.
+        """
+        for alt in alternatives(motion):
+            try:
+                stroke = self.stroke(alt, scene, obs)
+            except PlannerError:
+                continue
+            log.warning("the %s's path admits no stroke (%s); candidate %s is used",
+                        motion.kind, exc, alt.selected)  # fmt: skip
+            return alt, stroke
+        raise exc
 
     def _executable(
         self, decision: Decision, scene: Scene, obs: LoopObservation, motion: Motion, stroke: Stroke

@@ -165,3 +165,30 @@ def test_a_check_counts_on_the_frame_after_the_arms_parked_not_the_occluded_one(
     assert "check" in kinds  # the occluded frame (0 seen) asks for a check
     assert "release" not in kinds and result.stop_reason != "done"  # 20 are still there
     assert loop.state.checked_on_table in (None, PILE.shape[0])
+
+
+def test_a_rule_candidate_that_admits_no_stroke_gives_way_to_another_candidate():
+    """Seen on test seed 1006 (arms): the rule's candidate path left the region the tool may
+    visit, so every herd became a check, 60 times, until the budget ran out. The action tree's
+    other candidates (or the turned crossbar) are tried first; a herd/push is executed."""
+    from planner.errors import InvalidInput
+
+    ex = FakeExecutor()
+    loop = _loop(ex, 3)
+    refused: list[int | None] = []
+    plan = loop.stroke
+
+    def stroke(motion, scene, obs):  # the rule's candidate's path leaves the allowed region
+        c = loop.candidates
+        if c is not None and motion.selected == c.rule_choice:
+            refused.append(motion.selected)
+            raise InvalidInput("the stroke path leaves the region the tool may visit")
+        return plan(motion, scene, obs)
+
+    loop.stroke = stroke  # type: ignore[method-assign]
+    result = loop.run()
+    assert refused, "the rule's candidate was never planned"
+    moves = [a for a in result.actions if a.action in ("herd", "push")]
+    assert moves and all(a.action != "check" for a in result.actions[:2])
+    assert moves[0].selected != refused[0]  # another candidate was executed
+    assert any(isinstance(a, Stroke) for a in ex.executed)
