@@ -383,6 +383,12 @@ def detect_particles(
         raise NoParticlesFound(
             f"no blob is thicker than min_radius_px={settings.min_radius_px} pixels"
         )
+    if region is not None and values.size:
+        # the typical peak of a whole disc: delivered candies show on the gate's strip only
+        # as slivers cut by the table's edge, so peaks there count only when none lies on
+        # the table proper, and then the largest (a straggler overhanging the edge is whole)
+        on_strip = region[y0:y1, x0:x1][cv, cu] == GATE_STRIP
+        values = values[~on_strip] if not on_strip.all() else values.max(keepdims=True)
     core_radius = max(_typical(values), settings.min_radius_px)  # the cores' DT peak
     radius = settings.particle_radius_px or core_radius
     if settings.min_area_fraction > 0:

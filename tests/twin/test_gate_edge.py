@@ -16,6 +16,9 @@ import pytest
 from planner.tasks.vision import VisionCheck
 from twin.cell import CellConfig, HerdingCell
 from twin.perceive import centres_from_image
+from twin.physics import PhysicsSettings
+
+STILL = PhysicsSettings(dormancy=False)  # candies placed by hand (frozen ones ignore it)
 
 # (how far inside the edge, y, height of the first delivered row, gap behind the gate), metres;
 # the old code missed the straggler in each (ideal camera)
@@ -113,3 +116,40 @@ def test_few_candies_left_beside_a_full_gate_are_all_seen(preset):
     assert found.shape[0] == truth
     check = VisionCheck(workspace=ws, calibration=calibration).check(obs.image)
     assert check.on_table == truth
+
+
+def frame_with_last_candy(preset, inside, y, z, gap):
+    """``frame_with_straggler`` with every other candy delivered: the two rows behind the
+    gate and the rest deep in the box, so the straggler is the only candy on the table."""
+    with HerdingCell(CellConfig(particles=74, camera_preset=preset, physics=STILL)) as cell:
+        cell.reset(seed=1002)
+        ws, r = cell.workspace, cell.workspace.particle_radius_m
+        bodies = [int(b) for b in cell._world.particles]  # noqa: SLF001 - place them by hand
+        spot = (ws.gate_x - inside, y, r)
+        cell.client.resetBasePositionAndOrientation(bodies[0], spot, (0, 0, 0, 1))
+        k = 1
+        for row in range(2):
+            for yy in np.arange(-0.07, 0.0701, 2 * r):
+                p = (ws.gate_x + r + gap + 2 * r * row, float(yy) + r * row, z - 2 * r * row)
+                cell.client.resetBasePositionAndOrientation(bodies[k], p, (0, 0, 0, 1))
+                k += 1
+        for i, b in enumerate(bodies[k:]):  # the rest lie deep in the box, apart
+            p = (ws.gate_x + 0.06 + 0.015 * (i % 6), -0.06 + 0.015 * (i // 6), -0.05)
+            cell.client.resetBasePositionAndOrientation(b, p, (0, 0, 0, 1))
+        obs = cell.observe(render=True)
+        return obs, cell.calibration, ws, np.array(spot[:2])
+
+
+@pytest.mark.parametrize("preset", ["ideal", "realistic"])
+def test_the_last_candy_on_the_gate_edge_beside_a_heaped_box_is_seen(preset):
+    """Test seed 1002 (arms) ended ``done`` with its last candy on the gate's edge by a
+    wall's end (0.1966, -0.0565): with no other candy on the table the typical blob peak
+    came from delivered candies cut by the table's edge (3.0 px, against 5 for a whole
+    disc), so the straggler's whole disc was dropped as "too thick" (a wall). The typical
+    peak is taken on the table, not on the gate's strip beyond its edge."""
+    obs, calibration, ws, spot = frame_with_last_candy(preset, 0.0034, -0.0565, -0.0275, 0.0003)
+    assert int(np.sum(obs.on_table)) == 1
+    found = centres_from_image(obs.image, calibration, ws)
+    assert found.shape[0] == 1 and np.linalg.norm(found[0] - spot) < ws.particle_radius_m
+    check = VisionCheck(workspace=ws, calibration=calibration).check(obs.image)
+    assert check.on_table == 1
