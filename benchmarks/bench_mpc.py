@@ -18,7 +18,9 @@ same run, one after another:
 
 Prints p50/p95/max wall time (ms), the share of ``optimal`` answers (for the baselines:
 ipopt's success that also passes the refiner's independent clearance check) and the ratios
-baseline / ours. The machine is shared: compare the ratios of one run, not absolute times.
+baseline / ours, like against like (cold baselines against the refiner cold, the warm
+"before" against the refiner warm). The machine is shared: compare the ratios of one run,
+not absolute times.
 Run: ``.venv/bin/python benchmarks/bench_mpc.py [--problems FILE] [--limit N]``.
 """
 
@@ -243,11 +245,12 @@ def main() -> None:
         p50, p95, mx = percentiles(times)
         stats[label] = (p50, p95, mx)
         print(f"{label:34s} {p50:8.1f} {p95:8.1f} {mx:8.1f} {share * 100:7.1f}%")
-    ours = stats[rows[0][0]]
-    for label, *_ in rows[1:]:
-        base = stats[label]
-        ratios = " / ".join(f"{b / o:.1f}x" for b, o in zip(base, ours, strict=True))
-        print(f"{label} / refiner warm (p50 / p95 / max): {ratios}")
+    # like against like: a warm baseline against the refiner warm, a cold one against it cold
+    ours = {"warm": rows[0][0], "cold": rows[1][0]}
+    for label, *_ in rows[2:]:
+        mine = ours["warm" if label.endswith("warm") else "cold"]
+        ratios = " / ".join(f"{b / o:.1f}x" for b, o in zip(stats[label], stats[mine], strict=True))
+        print(f"{label} / {mine} (p50 / p95 / max): {ratios}")
     print("targets: in-loop p95 <= 20 ms, max <= 100 ms, >= 95 % optimal, >= 10x a fair cold Opti")
     print(f"machine load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
