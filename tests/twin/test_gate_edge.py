@@ -29,10 +29,13 @@ CASES = [
 ]
 
 
-def frame_with_straggler(preset, inside, y, z, gap, straggler=True):
+def frame_with_straggler(preset, inside, y, z, gap, straggler=True, last=False):
     """The cell's observation, calibration, workspace and the straggler's (x, y); without
-    ``straggler`` that candy joins the delivered ones."""
-    with HerdingCell(CellConfig(particles=74, camera_preset=preset)) as cell:
+    ``straggler`` that candy joins the delivered ones; with ``last`` every other candy is
+    delivered too (the rest deep in the box, apart), so the straggler is the only one on
+    the table."""
+    physics = STILL if last else PhysicsSettings()
+    with HerdingCell(CellConfig(particles=74, camera_preset=preset, physics=physics)) as cell:
         cell.reset(seed=1002)
         ws, r = cell.workspace, cell.workspace.particle_radius_m
         bodies = [int(b) for b in cell._world.particles]  # noqa: SLF001 - place them by hand
@@ -44,6 +47,9 @@ def frame_with_straggler(preset, inside, y, z, gap, straggler=True):
                 p = (ws.gate_x + r + gap + 2 * r * row, float(yy) + r * row, z - 2 * r * row)
                 cell.client.resetBasePositionAndOrientation(bodies[k], p, (0, 0, 0, 1))
                 k += 1
+        for i, b in enumerate(bodies[k:] if last else ()):
+            p = (ws.gate_x + 0.06 + 0.015 * (i % 6), -0.06 + 0.015 * (i // 6), -0.05)
+            cell.client.resetBasePositionAndOrientation(b, p, (0, 0, 0, 1))
         obs = cell.observe(render=True)
         return obs, cell.calibration, ws, np.array(spot[:2])
 
@@ -118,28 +124,6 @@ def test_few_candies_left_beside_a_full_gate_are_all_seen(preset):
     assert check.on_table == truth
 
 
-def frame_with_last_candy(preset, inside, y, z, gap):
-    """``frame_with_straggler`` with every other candy delivered: the two rows behind the
-    gate and the rest deep in the box, so the straggler is the only candy on the table."""
-    with HerdingCell(CellConfig(particles=74, camera_preset=preset, physics=STILL)) as cell:
-        cell.reset(seed=1002)
-        ws, r = cell.workspace, cell.workspace.particle_radius_m
-        bodies = [int(b) for b in cell._world.particles]  # noqa: SLF001 - place them by hand
-        spot = (ws.gate_x - inside, y, r)
-        cell.client.resetBasePositionAndOrientation(bodies[0], spot, (0, 0, 0, 1))
-        k = 1
-        for row in range(2):
-            for yy in np.arange(-0.07, 0.0701, 2 * r):
-                p = (ws.gate_x + r + gap + 2 * r * row, float(yy) + r * row, z - 2 * r * row)
-                cell.client.resetBasePositionAndOrientation(bodies[k], p, (0, 0, 0, 1))
-                k += 1
-        for i, b in enumerate(bodies[k:]):  # the rest lie deep in the box, apart
-            p = (ws.gate_x + 0.06 + 0.015 * (i % 6), -0.06 + 0.015 * (i // 6), -0.05)
-            cell.client.resetBasePositionAndOrientation(b, p, (0, 0, 0, 1))
-        obs = cell.observe(render=True)
-        return obs, cell.calibration, ws, np.array(spot[:2])
-
-
 @pytest.mark.parametrize("preset", ["ideal", "realistic"])
 def test_the_last_candy_on_the_gate_edge_beside_a_heaped_box_is_seen(preset):
     """Test seed 1002 (arms) ended ``done`` with its last candy on the gate's edge by a
@@ -147,7 +131,9 @@ def test_the_last_candy_on_the_gate_edge_beside_a_heaped_box_is_seen(preset):
     came from delivered candies cut by the table's edge (3.0 px, against 5 for a whole
     disc), so the straggler's whole disc was dropped as "too thick" (a wall). The typical
     peak is taken on the table, not on the gate's strip beyond its edge."""
-    obs, calibration, ws, spot = frame_with_last_candy(preset, 0.0034, -0.0565, -0.0275, 0.0003)
+    obs, calibration, ws, spot = frame_with_straggler(
+        preset, 0.0034, -0.0565, -0.0275, 0.0003, last=True
+    )
     assert int(np.sum(obs.on_table)) == 1
     found = centres_from_image(obs.image, calibration, ws)
     assert found.shape[0] == 1 and np.linalg.norm(found[0] - spot) < ws.particle_radius_m
