@@ -71,6 +71,22 @@ def pile(n: int = 140, radius: float = 0.0065, seed: int = 0) -> np.ndarray:
     return hex_pile(n, radius) + rng.normal(scale=1e-5, size=(n, 2)) - [0.05, 0.0]
 
 
+PLAN_GATE = [0.2, 0.0]
+
+
+def plan_body(centre: list[float], n: int = 140, **extra: object) -> dict:
+    """A ``/v1/plan`` request body: a pile of ``n`` particles centred at ``centre`` (metres,
+    table frame), the gate at ``PLAN_GATE`` between ``GATE_WALLS``, plus ``extra`` fields."""
+    pts = pile(n, 0.0065) - pile(n, 0.0065).mean(axis=0) + centre
+    return {
+        "particles": pts.tolist(),
+        "particle_radius": 0.0065,
+        "gate": PLAN_GATE,
+        "walls": GATE_WALLS,
+        **extra,
+    }
+
+
 def disc_image(
     centres_px: np.ndarray, radius_px: float, size: tuple[int, int] = (480, 640)
 ) -> np.ndarray:
@@ -120,6 +136,8 @@ def h() -> SimpleNamespace:
     """The helpers above, for the test modules (importlib mode cannot import conftest)."""
     return SimpleNamespace(
         pile=pile,
+        plan_body=plan_body,
+        PLAN_GATE=PLAN_GATE,
         disc_image=disc_image,
         encode=encode,
         png_bomb=png_bomb,

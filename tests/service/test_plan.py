@@ -9,19 +9,6 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Point
 
-GATE = [0.2, 0.0]
-
-
-def _body(h, centre, n=140, **extra):
-    pts = h.pile(n, 0.0065) - h.pile(n, 0.0065).mean(axis=0) + centre
-    return {
-        "particles": pts.tolist(),
-        "particle_radius": 0.0065,
-        "gate": GATE,
-        "walls": h.GATE_WALLS,
-        **extra,
-    }, pts
-
 
 @pytest.fixture(scope="module")
 def plan_client():
@@ -39,30 +26,32 @@ def plan_client():
 
 
 def test_far_pile_is_herded_near_compact_pile_is_pushed(plan_client, h):
-    body, pts = _body(h, [-0.15, 0.05])
+    body = h.plan_body([-0.15, 0.05])
+    pts = np.asarray(body["particles"])
     r = plan_client.post("/v1/plan", json=body)
     assert r.status_code == 200, r.text
     d = r.json()
-    assert np.linalg.norm(pts.mean(axis=0) - GATE) > 0.3
+    assert np.linalg.norm(pts.mean(axis=0) - h.PLAN_GATE) > 0.3
     assert d["action"] == "herd"
-    body, pts = _body(h, [0.09, 0.0], n=60)
+    body = h.plan_body([0.09, 0.0], n=60)
+    pts = np.asarray(body["particles"])
     r = plan_client.post("/v1/plan", json=body)
     assert r.status_code == 200, r.text
     d = r.json()
-    assert np.linalg.norm(pts.mean(axis=0) - GATE) < 0.15  # the rules' near_gate_m
+    assert np.linalg.norm(pts.mean(axis=0) - h.PLAN_GATE) < 0.15  # the rules' near_gate_m
     assert d["cohesion"]["cohesiveness"] > 0.5  # a hexagonal pile is compact
     assert d["action"] == "push"
 
 
 def test_candidates_end_at_the_gate_and_refinement_clears_walls(plan_client, h):
-    body, pts = _body(h, [-0.1, -0.05], farthest_points=4, horizon=40)
+    body = h.plan_body([-0.1, -0.05], farthest_points=4, horizon=40)
     r = plan_client.post("/v1/plan", json=body)
     assert r.status_code == 200, r.text
     d = r.json()
     assert 1 <= len(d["candidates"]) <= 4
     assert 0 <= d["selected"] < len(d["candidates"])
     for cand in d["candidates"]:
-        np.testing.assert_allclose(cand[-1], GATE, atol=1e-9)
+        np.testing.assert_allclose(cand[-1], h.PLAN_GATE, atol=1e-9)
     ref = d["refined"]
     assert ref["status"] == "optimal"
     assert len(ref["states"]) == 41 and len(ref["controls"]) == 40
@@ -73,7 +62,7 @@ def test_candidates_end_at_the_gate_and_refinement_clears_walls(plan_client, h):
 
 
 def test_start_pose_is_respected(plan_client, h):
-    body, _ = _body(h, [-0.15, 0.0], start=[-0.3, 0.1, 0.0])
+    body = h.plan_body([-0.15, 0.0], start=[-0.3, 0.1, 0.0])
     d = plan_client.post("/v1/plan", json=body).json()
     np.testing.assert_allclose(d["refined"]["states"][0], [-0.3, 0.1, 0.0], atol=1e-6)
 
@@ -94,7 +83,7 @@ def test_plan_from_an_image_needs_a_homography(plan_client, h):
 
 
 def test_plan_bad_requests(plan_client, h):
-    body, _ = _body(h, [-0.1, 0.0])
+    body = h.plan_body([-0.1, 0.0])
     for bad in (
         {**body, "gate": [0.2]},
         {**body, "walls": [[[0, 0], [0, 0], [1, 1]]]},
@@ -122,7 +111,7 @@ def test_motion_past_the_deadline_reports_timeout(make_client, h, monkeypatch):
 
     monkeypatch.setattr(plan_route, "_motion_job", slow)
     client = make_client(solve_deadline_s=1.5)
-    body, _ = _body(h, [-0.1, 0.0], n=30)
+    body = h.plan_body([-0.1, 0.0], n=30)
     r = client.post("/v1/plan", json=body)
     assert r.status_code == 200, r.text
     d = r.json()

@@ -8,19 +8,6 @@ import json
 
 import numpy as np
 
-GATE = [0.2, 0.0]
-
-
-def _body(h, centre, n=60, **extra):
-    pts = h.pile(n, 0.0065) - h.pile(n, 0.0065).mean(axis=0) + centre
-    return {
-        "particles": pts.tolist(),
-        "particle_radius": 0.0065,
-        "gate": GATE,
-        "walls": h.GATE_WALLS,
-        **extra,
-    }
-
 
 def _rules_answer(client, body):
     r = client.post("/v1/plan", json=body)
@@ -30,7 +17,7 @@ def _rules_answer(client, body):
 
 def test_llm_request_without_a_configured_llm_is_422(make_client, h):
     client = make_client(warm_up=False)
-    r = client.post("/v1/plan", json=_body(h, [-0.15, 0.05], planner="llm"))
+    r = client.post("/v1/plan", json=h.plan_body([-0.15, 0.05], n=60, planner="llm"))
     assert r.status_code == 422
     assert "not configured" in h.problem_of(r)["detail"]
 
@@ -38,16 +25,18 @@ def test_llm_request_without_a_configured_llm_is_422(make_client, h):
 def test_client_may_not_name_an_endpoint(make_client, h, fake_chat):
     client = make_client(warm_up=False, llm_url=fake_chat.url)
     for field in ("llm_url", "base_url", "api_key"):
-        r = client.post("/v1/plan", json=_body(h, [-0.15, 0.05], planner="llm", **{field: "x"}))
+        r = client.post(
+            "/v1/plan", json=h.plan_body([-0.15, 0.05], n=60, planner="llm", **{field: "x"})
+        )
         assert r.status_code == 422, field
-    r = client.post("/v1/plan", json=_body(h, [-0.15, 0.05], planner="gpt"))
+    r = client.post("/v1/plan", json=h.plan_body([-0.15, 0.05], n=60, planner="gpt"))
     assert r.status_code == 422
     assert fake_chat.requests == []  # nothing reached the model
 
 
 def test_llm_choice_of_candidate_is_followed(make_client, h, fake_chat):
     client = make_client(warm_up=False, llm_url=fake_chat.url, llm_model="test-model")
-    body = _body(h, [-0.15, 0.05], farthest_points=4)
+    body = h.plan_body([-0.15, 0.05], n=60, farthest_points=4)
     rules = _rules_answer(client, body)
     assert rules["decided_by"] == "rules" and rules["action"] == "herd"
     k = len(rules["candidates"])
@@ -70,7 +59,7 @@ def test_llm_choice_of_candidate_is_followed(make_client, h, fake_chat):
 
 def test_failing_llm_falls_back_to_the_rules(make_client, h, fake_chat):
     client = make_client(warm_up=False, llm_url=fake_chat.url, llm_timeout_s=0.5)
-    body = _body(h, [-0.15, 0.05], farthest_points=4)
+    body = h.plan_body([-0.15, 0.05], n=60, farthest_points=4)
     rules = _rules_answer(client, body)
     fake_chat.status(500)
     fake_chat.content("push it, I think")  # the retry: not JSON
