@@ -30,7 +30,6 @@ from clients.config_reader import (
     Reader,
     band,
     homography_matrix,
-    solver_statuses,
     workspace_table,
 )
 from clients.config_values import (
@@ -42,8 +41,8 @@ from clients.config_values import (
     CellConfig,
     EnvelopeConfig,
     MotionConfig,
+    PlanningConfig,
     SafetyConfig,
-    ServiceConfig,
     TaskPlannerConfig,
     ToolConfig,
     TwinConfig,
@@ -65,7 +64,7 @@ __all__ = [
     "EnvelopeConfig",
     "MotionConfig",
     "SafetyConfig",
-    "ServiceConfig",
+    "PlanningConfig",
     "TaskPlannerConfig",
     "ToolConfig",
     "TwinConfig",
@@ -175,22 +174,15 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
         if not envelope.z[0] <= z <= envelope.z[1]:
             raise ConfigError(f"tool.{name}", f"{z} lies outside envelope.z {envelope.z}")
 
-    v = root.table("service")
-    service = ServiceConfig(
-        url=v.string("url"),
-        api_key=v.string("api_key", default=""),
-        api_key_env=v.string("api_key_env", default=""),
-        timeout_s=v.number("timeout_s", 0.1, 120.0, default=10.0),
-        scene=v.choice("scene", ("image", "particles"), default="image"),
-        horizon=int(v.number("horizon", 5, 200, default=50)),
-        farthest_points=int(v.number("farthest_points", 1, 20, default=5)),
-        accept_status=solver_statuses(v),
-        retries=int(v.number("retries", 0, 5, default=1)),
-    )
-    if service.url != "in-process" and not service.url.startswith(("http://", "https://")):
+    if "service" in set(root.keys()):  # the old HTTP-planning section
         raise ConfigError(
-            "service.url", f"must be http(s)://... or 'in-process', got {service.url!r}"
+            "service",
+            "is no longer read: `sheepdog robot` plans in-process, in the same loop as the "
+            "twin (docs/loop.md); remove [service] and set the step's time budget in "
+            "[planning] timeout_s",
         )
+    v = root.table("planning", optional=True)
+    planning = PlanningConfig(timeout_s=v.number("timeout_s", 0.1, 120.0, default=10.0))
     v.done()
 
     c = root.table("camera")
@@ -227,7 +219,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
     task_planner = _task_planner(root.table("task_planner", optional=True))
     root.done()
     return CellConfig(
-        arms, tool, motion, safety, envelope, service, camera, twin, workspace, task_planner
+        arms, tool, motion, safety, envelope, planning, camera, twin, workspace, task_planner
     )
 
 

@@ -158,17 +158,6 @@ def workspace_table(r: Reader) -> Workspace:
         raise ConfigError(r.key(first) if first in kinds else "workspace", str(exc)) from None
 
 
-def solver_statuses(r: Reader) -> tuple[str, ...]:
-    """``accept_status``: the refiner statuses whose paths may be executed."""
-    value = r.raw("accept_status", default=["optimal"])
-    valid = ("optimal", "timeout")
-    if not isinstance(value, list) or not value or any(x not in valid for x in value):
-        raise ConfigError(
-            r.key("accept_status"), f"must be a non-empty list of {valid}, got {value!r}"
-        )
-    return tuple(value)
-
-
 def homography_matrix(value: Any, key: str) -> np.ndarray:
     """A finite, invertible 3x3 matrix (pixels -> table plane)."""
     try:

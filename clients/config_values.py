@@ -89,24 +89,12 @@ class EnvelopeConfig:
 
 
 @dataclass(frozen=True)
-class ServiceConfig:
-    """Planning service: ``url`` ``"in-process"`` runs the service inside the executor."""
+class PlanningConfig:
+    """The in-process planning step: ``timeout_s`` is how long one step's planning (after
+    its observation, on top of the task planner's own deadline) may take before the
+    watchdog stops the arms."""
 
-    url: str
-    api_key: str
-    api_key_env: str
     timeout_s: float
-    scene: str  # "image" | "particles"
-    horizon: int
-    farthest_points: int
-    accept_status: tuple[str, ...]
-    retries: int
-
-    def resolved_api_key(self, environ: dict[str, str]) -> str:
-        """The key itself, or the value of the ``api_key_env`` variable when that is set."""
-        if self.api_key_env:
-            return environ.get(self.api_key_env, "")
-        return self.api_key
 
 
 @dataclass(frozen=True)
@@ -181,7 +169,7 @@ class CellConfig:
     motion: MotionConfig
     safety: SafetyConfig
     envelope: EnvelopeConfig
-    service: ServiceConfig
+    planning: PlanningConfig
     camera: CameraConfig
     twin: TwinConfig
     workspace: Workspace

@@ -139,7 +139,7 @@ class RobotExecutor:
             frame = self._camera.read()
         if self._wd is not None:  # the loop plans in-process until its next call, its model
             # calls within the task planner's step deadline
-            self._wd.extend(self._cfg.service.timeout_s + self._cfg.task_planner.step_deadline_s)
+            self._wd.extend(self._cfg.planning.timeout_s + self._cfg.task_planner.step_deadline_s)
         truth = getattr(self._backend, "truth", None)
         known: dict[str, Any] = truth() if callable(truth) else {}
         poses = getattr(self._backend, "tool_poses", None)
@@ -155,7 +155,7 @@ class RobotExecutor:
     def _refused(self, why: str) -> ExecutionRefused:
         """The refusal to raise; the loop plans again from the same observation next."""
         if self._wd is not None:
-            self._wd.extend(self._cfg.service.timeout_s)
+            self._wd.extend(self._cfg.planning.timeout_s)
         return ExecutionRefused(why)
 
     def _planned(self) -> None:

@@ -1,4 +1,5 @@
-# Full local rehearsal: the planning service, the executor and a simulated UR3 (URSim).
+# Full local rehearsal: the HTTP planning service, a simulated UR3 (URSim) and the executor,
+# which plans in-process (the same loop as the twin) and drives URSim over RTDE.
 #   export SHEEPDOG_API_KEY=$(openssl rand -hex 16)
 #   docker compose -f docker/compose.yaml up --build
 # URSim's PolyScope is at http://localhost:6080/vnc.html (power the arm on, release brakes).
@@ -35,12 +36,8 @@ services:
       dockerfile: docker/Dockerfile
       target: executor
     depends_on:
-      service:
-        condition: service_healthy
       ursim:
         condition: service_started
-    environment:
-      SHEEPDOG_API_KEY: ${SHEEPDOG_API_KEY:?set SHEEPDOG_API_KEY}
     volumes:
       - ./cell.ursim.toml:/etc/sheepdog/cell.toml:ro
       - ./frames:/data/frames:ro

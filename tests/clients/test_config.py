@@ -21,7 +21,7 @@ def test_example_config_is_complete(example_dict):
     assert set(cfg.arms) == {"left", "right"}
     assert cfg.arms["left"].rate_hz == 125.0  # CB-series UR3
     assert MODEL_RATE_HZ["UR3e"] == 500.0
-    assert cfg.camera.source == "twin" and cfg.service.url == "in-process"
+    assert cfg.camera.source == "twin" and cfg.planning.timeout_s == 20.0
     for arm in ("left", "right"):  # the mounts and racks are the layout's (the twin's)
         mount = default_layout().mount(arm)
         assert "T_base_table" not in example_dict["arms"][arm]
@@ -83,9 +83,8 @@ BAD = [
     ("safety.connect_timeout_s", 0),
     ("envelope.z", [0.1, 0.0]),
     ("envelope.x", [0.0]),
-    ("service.url", "ftp://example"),
-    ("service.scene", "video"),
-    ("service.accept_status", ["infeasible"]),
+    ("planning.timeout_s", 0),
+    ("planning.url", "http://127.0.0.1:8000"),  # the robot plans in-process
     ("camera.source", "webcam"),
     ("camera.H_table_pixel", [[1, 0], [0, 1]]),
     ("twin.particles", 5),
@@ -96,6 +95,17 @@ BAD = [
     ("workspace.table_x", [0.2, -0.3]),
     ("workspace.extra_walls", [1, 2]),
 ]
+
+
+def test_the_old_http_planning_section_is_refused_with_the_way_out(example_dict):
+    """``[service]`` used to send each step to the HTTP service; nothing reads it now, so a
+    config that still has it must fail naming it, not plan in-process without a word."""
+    d = copy.deepcopy(example_dict)
+    d["service"] = {"url": "http://127.0.0.1:8000", "timeout_s": 20.0}
+    with pytest.raises(ConfigError) as exc:
+        parse_config(d)
+    assert exc.value.key == "service"
+    assert "in-process" in str(exc.value) and "[planning] timeout_s" in str(exc.value)
 
 
 @pytest.mark.parametrize("key,value", BAD, ids=[f"{k}={v!r}"[:40] for k, v in BAD])

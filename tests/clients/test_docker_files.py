@@ -28,7 +28,7 @@ def test_compose_has_service_executor_and_ursim():
     assert set(services) == {"service", "executor", "ursim"}
     assert services["ursim"]["image"] == "universalrobots/ursim_cb3"
     assert services["ursim"]["environment"]["ROBOT_MODEL"] == "UR3"
-    assert services["executor"]["depends_on"]["service"]["condition"] == "service_healthy"
+    assert set(services["executor"]["depends_on"]) == {"ursim"}  # it plans in-process
     for vol in services["executor"]["volumes"]:
         assert (DOCKER / vol.split(":")[0]).exists()
 
@@ -39,13 +39,12 @@ def test_rehearsal_config_validates_for_live(capsys):
 
 @pytest.mark.slow
 def test_rehearsal_config_dry_runs_on_the_replayed_frame(tmp_path, capsys):
-    """The rehearsal config with the in-process service: the loop acts on the replayed frame
+    """The rehearsal config: the loop acts on the replayed frame
     (the left arm, the only one, grasps its tool for the planned stroke), then the directory
     is exhausted: a CameraFault latches the stop, the run ends (exit 1, no traceback) and the
     report names the fault."""
     pytest.importorskip("planner.pipeline")
     text = (DOCKER / "cell.ursim.toml").read_text()
-    text = text.replace('url = "http://service:8000"', 'url = "in-process"')
     text = text.replace('"/data/frames"', json.dumps(str(DOCKER / "frames")))
     text = text.replace('latch_file = "/home/sheepdog/stop.json"', 'latch_file = ""')
     cfg = tmp_path / "cell.toml"

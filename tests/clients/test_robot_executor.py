@@ -183,7 +183,7 @@ def test_a_lost_camera_stops_the_cell(example_dict, make_config):
 
 def test_a_stalled_loop_trips_the_watchdog(example_dict, make_config):
     d = copy.deepcopy(example_dict)
-    d["service"]["timeout_s"] = 0.1  # the loop's planning allowance after an observation
+    d["planning"]["timeout_s"] = 0.1  # the loop's planning allowance after an observation
     d["task_planner"]["step_deadline_s"] = 0.1
     cfg = make_config(d)  # watchdog_timeout_s 0.5
     ex, be, latch = make(cfg)

@@ -111,7 +111,7 @@ def test_text_the_pattern_admits_is_json_the_model_accepts(data):
     tool=st.floats(min_value=1e-307, max_value=1e6),
 )
 def test_what_json_dumps_writes_matches_the_pattern(h, tool):
-    """Clients (``clients.planning``) send ``json.dumps`` of floats: ``1.2e-05``,
+    """HTTP clients in Python send ``json.dumps`` of floats: ``1.2e-05``,
     ``0.0012065887698799091``, ``-0.0``; the patterns must admit every such text."""
     assert re.fullmatch(PATTERNS["H_table_pixel"], json.dumps(h)), json.dumps(h)
     assert re.fullmatch(PATTERNS["tool_length"], json.dumps(tool)), json.dumps(tool)
