@@ -37,14 +37,6 @@ class StoppedLatched(ClientError):
     """The cell is in the latched stop state; an operator must reset it before motion."""
 
 
-class ServiceFault(ClientError):
-    """The planning service was unreachable, timed out, erred or sent an invalid plan."""
-
-
-class NothingToPlan(ClientError):
-    """The service found no particles to herd (the task is done or the table is empty)."""
-
-
 class CameraFault(ClientError):
     """The camera gave no frame, a corrupt frame, or could not be opened."""
 
