@@ -286,7 +286,7 @@ def difference_mask(
     image_rgb: np.ndarray,
     model: TableModel,
     floor: float,
-    fractions: tuple[float, float],
+    fractions: tuple[float, float, float],
 ) -> tuple[np.ndarray, np.ndarray]:
     """Pixels that differ from the table: ``(mask, weight)``, uint8 and float32 (H, W).
 
@@ -300,8 +300,12 @@ def difference_mask(
     ``weight`` is that relative contrast over ``fractions[1]``, at most 1: below 1 where
     blur has filled the gap between two touching particles (paler than their cores), so a
     distance transform weighted by it keeps a saddle between their centres, while the
-    milder shading inside one particle (a sphere's darker rim) stays at 1. Both are empty
-    when no cell differs from the table.
+    milder shading inside one particle (a sphere's darker rim) stays at 1. ``weight`` is 0
+    (the distance transform's background) on the mask's inner pixels (all of their 3x3
+    neighbourhood in the mask) in a valley of Delta E, at most ``fractions[2]`` of its
+    closing over ``LOCAL_KERNEL``: the interstice between touching particles, filled when
+    blur spreads their darker rims over it (dark beans on a light table), where no paler
+    gap is left for the weighting. Both are empty when no cell differs from the table.
     """
     h, w = model.shape
     x, y, bw, bh = cv2.boundingRect(model.candidates)
@@ -339,5 +343,12 @@ def difference_mask(
         allowed = model.region[y0:y1, x0:x1]
     cv2.bitwise_and(roi, allowed, dst=roi)
     mask[y0:y1, x0:x1] = roi
-    weight[y0:y1, x0:x1] = cv2.min(relative * np.float32(1.0 / fractions[1]), 1.0)
+    gap = cv2.min(relative * np.float32(1.0 / fractions[1]), 1.0)
+    # a valley of Delta E narrower than the window: below its closing (a step from a pale
+    # particle to a vivid neighbour is no valley; the filled interstice between discs is)
+    closed = cv2.max(cv2.erode(peak, LOCAL_KERNEL), float(np.float32(floor)))
+    low = cv2.compare(delta, closed * np.float32(fractions[2]), cv2.CMP_LE)
+    kept = cv2.subtract(roi, cv2.erode(roi, RECT3))  # the mask's edge pixels ...
+    cv2.bitwise_or(kept, cv2.bitwise_not(low), dst=kept)  # ... and the contrasted ones
+    cv2.bitwise_and(gap, gap, dst=weight[y0:y1, x0:x1], mask=kept)  # 0: filled interstices
     return mask, weight

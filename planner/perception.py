@@ -98,6 +98,16 @@ class SegmentationSettings:
         colour_distance: least CIELab Delta E from the table's colour of a particle pixel.
         contrast_fraction: a particle pixel's Delta E is at least this fraction of the
             largest one within 3 pixels (cuts blurred edges near their middle).
+        split_fraction: the distance transform (not the mask) leaves out the mask's inner
+            pixels (their 3x3 neighbourhood all in the mask) in a valley of Delta E: at most
+            this fraction of its closing over 7 x 7 pixels. That is the interstice between
+            touching particles that blur filled with their darker rims (dark particles on a
+            light table), where no paler gap is left for ``gap_contrast``, so each particle
+            keeps its own peak; a step from a pale particle to a vivid neighbour is no
+            valley. Chosen on development frames (seeds 0..49, checked on 50..149; realistic
+            camera): 0.7 took the dark frames more than 2 % off from 5/50 and 5/100 to 0/50
+            and 0/100 (summed count errors 77 -> 4, 131 -> 8), pale from 1/50 to 0, candy
+            stayed 0 (14 -> 5); ideal counts unchanged. ``contrast_fraction`` turns it off.
         gap_contrast: the distance transform is weighted by min(1, relative contrast /
             gap_contrast) before its peaks are found (relative contrast: Delta E over the
             largest within 3 pixels): a blurred contact between two touching particles is
@@ -118,6 +128,7 @@ class SegmentationSettings:
     colours: tuple[HueRange, ...] | None = None
     colour_distance: float = 12.0
     contrast_fraction: float = 0.5
+    split_fraction: float = 0.7
     gap_contrast: float = 0.85
     table_tolerance: float = 12.0
     particle_radius_px: float | None = None
@@ -138,6 +149,14 @@ class SegmentationSettings:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
                 raise InvalidInput(f"{name} must be in {lo}..{hi}, got {v!r}")
+        if not (
+            isinstance(self.split_fraction, int | float)
+            and self.contrast_fraction <= self.split_fraction <= 0.95
+        ):
+            raise InvalidInput(
+                f"split_fraction must be in contrast_fraction..0.95 "
+                f"({self.contrast_fraction}..0.95), got {self.split_fraction!r}"
+            )
         r = self.particle_radius_px
         if r is not None and not (math.isfinite(r) and r >= self.min_radius_px):
             raise InvalidInput(
@@ -244,7 +263,7 @@ def particle_mask(
         model = tracker.model(image_rgb, region, settings.table_tolerance, rgb_cells)
     else:
         model = estimate_model(image_rgb, region, settings.table_tolerance, rgb_cells)
-    fractions = (settings.contrast_fraction, settings.gap_contrast)
+    fractions = (settings.contrast_fraction, settings.gap_contrast, settings.split_fraction)
     mask, weight = difference_mask(image_rgb, model, settings.colour_distance, fractions)
     if region is None and background is None:
         mask = _drop_border_strips(mask)
@@ -373,9 +392,13 @@ def detect_particles(
     x0, y0 = max(0, x - 1), max(0, y - 1)
     x1, y1 = min(W, x + w + 1), min(H, y + h + 1)
     roi = bounded = mask[y0:y1, x0:x1]
-    dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
-    if core is not None:
-        dt *= core[y0:y1, x0:x1]
+    if core is None:
+        dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
+    else:  # weight 0: the filled interstices (``split_fraction``) are background for it
+        weight = core[y0:y1, x0:x1]
+        inner = cv2.bitwise_and(roi, cv2.compare(weight, np.zeros_like(weight), cv2.CMP_GT))
+        dt = cv2.distanceTransform(inner, cv2.DIST_L2, cv2.DIST_MASK_5)
+        dt *= weight
     maxima = candidate_maxima(dt, 0.5 * settings.min_radius_px)  # both searches' floors are above
     cu, cv = window_maxima(dt, maxima, 1, settings.min_radius_px)
     values = dt[cv, cu]

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import cv2
 import numpy as np
 import pytest
 import shapely
@@ -131,6 +134,9 @@ def test_tiny_specks_are_not_particles():
         {"particle_radius_px": float("nan")},
         {"min_area_fraction": 1.5},
         {"min_radius_px": 0.0},
+        {"split_fraction": 0.4},
+        {"split_fraction": 0.99},
+        {"split_fraction": float("nan")},
     ],
 )
 def test_bad_settings(kwargs):
@@ -183,3 +189,25 @@ def test_every_centre_rounds_to_a_mask_pixel(layout, radius):
             d = detect_particles(image, settings)
             u, v = np.rint(d.centres_px).astype(int).T
             assert np.all(d.mask[v, u] > 0)
+
+
+def test_blurred_touching_dark_discs_each_keep_a_peak():
+    """Dark discs packed hexagonally (every neighbour touching, centres 2 r apart) on a light
+    table, defocused: blur fills each interstice with their rims' darkness, and the split
+    (``split_fraction``) still finds every disc at its centre; without it some are lost."""
+    r = 5.5
+    centres = np.array(
+        [
+            (200 + 2 * r * i + r * (j % 2), 150 + math.sqrt(3) * r * j)
+            for j in range(6)
+            for i in range(7)
+        ]
+    )
+    synthetic = render_discs(centres, r, colours_hsv=[(20, 0.5, 0.18)] * 42, table_grey=150, seed=1)
+    image = cv2.GaussianBlur(synthetic.image, (0, 0), 0.8)
+    found = detect_particles(image).centres_px
+    assert found.shape[0] == 42
+    d = np.linalg.norm(centres[:, None] - found[None, :], axis=2).min(axis=1)
+    assert d.max() < 1.0
+    unsplit = detect_particles(image, SegmentationSettings(split_fraction=0.5)).centres_px
+    assert unsplit.shape[0] < 42
