@@ -33,139 +33,21 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from planner.background import TableModel, cells, difference_mask, estimate_model, reference_model
+from planner.background import TableModel, cells, estimate_model
 from planner.calibration import GATE_STRIP
 from planner.errors import InvalidInput, NoParticlesFound
+from planner.hue import HueRange, colour_mask
+from planner.image_checks import check_exposure, check_image
+from planner.mask_filters import attached_strip, drop_border_strips
 from planner.peaks import candidate_maxima, drop_junctions, median, peaks, window_maxima
+from planner.reference_model import reference_model
+from planner.segmentation_settings import SegmentationSettings
+from planner.table_difference import difference_mask
 from planner.table_tracker import TableTracker
 
 TOO_THICK = 1.6
 """Peaks of the distance transform above this many radii are no particle (the densest
 pile's highest peak, the filled junction of three touching discs, is about 1.15 r)."""
-
-
-@dataclass(frozen=True)
-class HueRange:
-    """One colour class in HSV, with hue in degrees and saturation/value as fractions.
-
-    Attributes:
-        hue_min_deg: start of the hue interval, degrees in [0, 360].
-        hue_max_deg: end of the interval; when smaller than the start the interval wraps
-            through 0 (e.g. 340..20 for red). 0..360 means any hue.
-        saturation_min: minimum HSV saturation, 0..1.
-        value_min: minimum HSV value (brightness), 0..1; keeps dark noise out.
-    """
-
-    hue_min_deg: float = 0.0
-    hue_max_deg: float = 360.0
-    saturation_min: float = 1.0 / 3.0
-    value_min: float = 0.15
-
-    def __post_init__(self) -> None:
-        for name in ("hue_min_deg", "hue_max_deg"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 <= v <= 360.0):
-                raise InvalidInput(f"{name} must be in 0..360 degrees, got {v}")
-        for name in ("saturation_min", "value_min"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
-                raise InvalidInput(f"{name} must be a fraction in 0..1, got {v}")
-
-    def bounds(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """cv2.inRange bounds on OpenCV's 8-bit HSV (hue 0..179), one or two intervals."""
-        s = int(math.ceil(self.saturation_min * 255))
-        v = int(math.ceil(self.value_min * 255))
-        h0, h1 = self.hue_min_deg / 2.0, self.hue_max_deg / 2.0
-        if h1 - h0 >= 179.5 or (h0 == 0 and h1 >= 179.5):
-            spans = [(0, 179)]
-        elif h0 <= h1:
-            spans = [(int(math.floor(h0)), int(math.ceil(h1)))]
-        else:
-            spans = [(int(math.floor(h0)), 179), (0, int(math.ceil(h1)))]
-        return [
-            (np.array([a, s, v], np.uint8), np.array([min(b, 179), 255, 255], np.uint8))
-            for a, b in spans
-        ]
-
-
-@dataclass(frozen=True)
-class SegmentationSettings:
-    """How particles are told from the table.
-
-    Attributes:
-        colours: None (default): any colour that differs from the table; or colour classes
-            (hue ranges, any of them counts) for the older saturated-colour rule.
-        colour_distance: least CIELab Delta E from the table's colour of a particle pixel.
-        contrast_fraction: a particle pixel's Delta E is at least this fraction of the
-            largest one within 3 pixels (cuts blurred edges near their middle).
-        split_fraction: the distance transform (not the mask) leaves out the mask's inner
-            pixels (their 3x3 neighbourhood all in the mask) in a valley of Delta E: at most
-            this fraction of its closing over 7 x 7 pixels. That is the interstice between
-            touching particles that blur filled with their darker rims (dark particles on a
-            light table), where no paler gap is left for ``gap_contrast``, so each particle
-            keeps its own peak; a step from a pale particle to a vivid neighbour is no
-            valley. Chosen on development frames (seeds 0..49, checked on 50..149; realistic
-            camera): 0.7 took the dark frames more than 2 % off from 5/50 and 5/100 to 0/50
-            and 0/100 (summed count errors 77 -> 4, 131 -> 8), pale from 1/50 to 0, candy
-            stayed 0 (14 -> 5); ideal counts unchanged. ``contrast_fraction`` turns it off.
-        gap_contrast: the distance transform is weighted by min(1, relative contrast /
-            gap_contrast) before its peaks are found (relative contrast: Delta E over the
-            largest within 3 pixels): a blurred contact between two touching particles is
-            paler than their cores, so the weighting restores the saddle the filled mask
-            lost, while the milder shading within one particle (above gap_contrast) does
-            not split it.
-        table_tolerance: Delta E within which a coarse cell counts as table when the
-            table's colour field is estimated (``planner.background``).
-        particle_radius_px: particle radius in pixels (e.g. from the calibration); None
-            estimates it from the image.
-        min_area_fraction: connected blobs smaller than this fraction of one particle's
-            area are dropped from the mask (costs a labelling pass, about 1 ms at 640x480;
-            off by default: a speck never becomes a particle anyway, since a centre needs a
-            distance-transform peak of at least r / 2, and a group needs a centre).
-        min_radius_px: smallest particle radius the detector accepts (pixels).
-    """
-
-    colours: tuple[HueRange, ...] | None = None
-    colour_distance: float = 12.0
-    contrast_fraction: float = 0.5
-    split_fraction: float = 0.7
-    gap_contrast: float = 0.85
-    table_tolerance: float = 12.0
-    particle_radius_px: float | None = None
-    min_area_fraction: float = 0.0
-    min_radius_px: float = 2.0
-
-    def __post_init__(self) -> None:
-        if self.colours is not None and (
-            not self.colours or not all(isinstance(c, HueRange) for c in self.colours)
-        ):
-            raise InvalidInput("colours must be None or a non-empty tuple of HueRange")
-        for name, lo, hi in (
-            ("colour_distance", 1.0, 200.0),
-            ("contrast_fraction", 0.0, 0.95),
-            ("gap_contrast", 0.05, 1.0),
-            ("table_tolerance", 1.0, 100.0),
-        ):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
-                raise InvalidInput(f"{name} must be in {lo}..{hi}, got {v!r}")
-        if not (
-            isinstance(self.split_fraction, int | float)
-            and self.contrast_fraction <= self.split_fraction <= 0.95
-        ):
-            raise InvalidInput(
-                f"split_fraction must be in contrast_fraction..0.95 "
-                f"({self.contrast_fraction}..0.95), got {self.split_fraction!r}"
-            )
-        r = self.particle_radius_px
-        if r is not None and not (math.isfinite(r) and r >= self.min_radius_px):
-            raise InvalidInput(
-                f"particle_radius_px must be None or >= {self.min_radius_px}, got {r}"
-            )
-        if not 0.0 <= self.min_area_fraction < 1.0:
-            raise InvalidInput(f"min_area_fraction must be in [0, 1), got {self.min_area_fraction}")
-        if not (math.isfinite(self.min_radius_px) and self.min_radius_px >= 1.0):
-            raise InvalidInput(f"min_radius_px must be >= 1, got {self.min_radius_px}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,33 +71,6 @@ class Detection:
     mask: np.ndarray
     roi: tuple[int, int, int, int] = (0, 0, 0, 0)
     radius_source: str = "estimated"
-
-
-def check_image(image: object) -> np.ndarray:
-    """Validate an RGB image: uint8 numpy array (H, W, 3) with H, W >= 8.
-
-    Raises:
-        InvalidInput: anything else (with what was received).
-    """
-    if not isinstance(image, np.ndarray):
-        raise InvalidInput(f"image must be a numpy array, got {type(image).__name__}")
-    if image.dtype != np.uint8:
-        raise InvalidInput(f"image must be uint8 RGB, got dtype {image.dtype}")
-    if image.ndim != 3 or image.shape[2] != 3:
-        raise InvalidInput(f"image must have shape (H, W, 3) RGB, got {image.shape}")
-    if image.shape[0] < 8 or image.shape[1] < 8:
-        raise InvalidInput(f"image must be at least 8x8 pixels, got {image.shape[:2]}")
-    return image
-
-
-def colour_mask(image_rgb: np.ndarray, settings: SegmentationSettings) -> np.ndarray:
-    """uint8 (H, W) mask, 255 where a pixel is in any of the settings' colour classes."""
-    hsv = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2HSV)
-    spans = [bounds for colour in settings.colours or (HueRange(),) for bounds in colour.bounds()]
-    mask: np.ndarray = cv2.inRange(hsv, *spans[0])
-    for lo, hi in spans[1:]:
-        cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi), dst=mask)
-    return mask
 
 
 def particle_mask(
@@ -247,7 +102,7 @@ def particle_mask(
         raise InvalidInput(f"region must be a uint8 mask of shape {image_rgb.shape[:2]}")
     if settings.colours is not None:
         check_exposure(image_rgb[::8, ::8].astype(np.float32))
-        mask = colour_mask(image_rgb, settings)
+        mask = colour_mask(image_rgb, settings.colours)
         mask = mask if region is None else attached_strip(cv2.bitwise_and(mask, region), region)
         return mask, None
     model: TableModel
@@ -266,88 +121,10 @@ def particle_mask(
     fractions = (settings.contrast_fraction, settings.gap_contrast, settings.split_fraction)
     mask, weight = difference_mask(image_rgb, model, settings.colour_distance, fractions)
     if region is None and background is None:
-        mask = _drop_border_strips(mask)
+        mask = drop_border_strips(mask)
     elif region is not None:
         mask = attached_strip(mask, region)
     return mask, weight
-
-
-def attached_strip(mask: np.ndarray, region: np.ndarray) -> np.ndarray:
-    """The mask where the region is ``GATE_STRIP`` (the gate's opening beyond the table's
-    edge) kept only next to a blob on the table's part of the region (a straggler balanced
-    on the edge: its disc reaches at most a diameter, about 1.5 strip widths, past the
-    table's part), and set to 255 there; the box's floor or delivered candies seen along
-    the strip are dropped (their ridge would outnumber the particles' peaks and set the
-    radius, and the particles on the table would be taken for walls).
-
-    Args:
-        mask: uint8 (H, W), non-zero on particle pixels (modified in place and returned).
-        region: uint8 (H, W), 255 on the table, ``GATE_STRIP`` on the strip, 0 elsewhere.
-    """
-    strip = cv2.compare(region, np.full_like(region, GATE_STRIP), cv2.CMP_EQ)
-    x, y, w, h = cv2.boundingRect(strip)
-    if w == 0:
-        return mask
-    width = cv2.countNonZero(strip) / max(w, h)  # the strip's width across, pixels
-    limit = 1.5 * width
-    pad = int(math.ceil(limit)) + 1
-    H, W = mask.shape
-    x0, y0, x1, y1 = max(0, x - pad), max(0, y - pad), min(W, x + w + pad), min(H, y + h + pad)
-    sub = mask[y0:y1, x0:x1]
-    table_side = (region[y0:y1, x0:x1] == 255) & (sub > 0)
-    in_strip = strip[y0:y1, x0:x1] > 0
-    if not table_side.any():
-        sub[in_strip] = 0
-        return mask
-    far = cv2.distanceTransform(np.where(table_side, 0, 255).astype(np.uint8), cv2.DIST_L2, 3)
-    count, labels = cv2.connectedComponents(np.where(sub > 0, 255, 0).astype(np.uint8))
-    reach = np.zeros(count, bool)
-    reach[labels[table_side]] = True
-    reach[0] = False
-    keep = reach[labels[in_strip]] & (far[in_strip] <= limit)
-    sub[in_strip] = np.where(keep, 255, 0).astype(np.uint8)
-    return mask
-
-
-def _drop_border_strips(mask: np.ndarray) -> np.ndarray:
-    """The mask without blobs along the frame's border that are no particles: blobs that
-    touch the border and span more than a third of the frame's width or height, or cover
-    more than 5 % of it (the floor, a wall or the box around a table that does not fill
-    the frame; without a known table region nothing else tells them from particles)."""
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    h, w = mask.shape
-    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
-    bw, bh = stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]
-    border = (x == 0) | (y == 0) | (x + bw == w) | (y + bh == h)
-    big = (bw > w / 3) | (bh > h / 3) | (stats[:, cv2.CC_STAT_AREA] > 0.05 * h * w)
-    drop = border & big
-    drop[0] = False
-    if not np.any(drop):
-        return mask
-    keep = np.where(drop, 0, 255).astype(np.uint8)
-    keep[0] = 0
-    return keep[labels]
-
-
-def check_exposure(small: np.ndarray) -> None:
-    """Refuse frames that cannot show particles: black, or saturated (overexposed).
-
-    Args:
-        small: float32 (h, w, 3) a reduced copy of the frame (block means or samples).
-
-    Raises:
-        NoParticlesFound: the frame is (nearly) black, or most of it is clipped at 255.
-    """
-    if float(small.max()) <= 8.0:
-        raise NoParticlesFound("the image is black (every level <= 8): no particle can be seen")
-    # the darkest channel of each cell (element-wise: several times a reduction's speed)
-    darkest = np.minimum(np.minimum(small[:, :, 0], small[:, :, 1]), small[:, :, 2])
-    clipped = np.count_nonzero(darkest >= 250)
-    if clipped > 0.5 * small.shape[0] * small.shape[1]:
-        raise NoParticlesFound(
-            f"the image is saturated ({100 * clipped / (small.shape[0] * small.shape[1]):.0f} % "
-            "of it is clipped white): reduce the exposure"
-        )
 
 
 def detect_particles(
@@ -471,3 +248,17 @@ def _drop_small_blobs(mask: np.ndarray, min_area_px: float) -> np.ndarray:
     keep = np.where(small, 0, 255).astype(np.uint8)
     keep[0] = 0
     return keep[labels]
+
+
+__all__ = [
+    "TOO_THICK",
+    "Detection",
+    "HueRange",
+    "SegmentationSettings",
+    "attached_strip",
+    "check_exposure",
+    "check_image",
+    "colour_mask",
+    "detect_particles",
+    "particle_mask",
+]

@@ -26,14 +26,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from planner.background import (
-    TableModel,
-    cells,
-    estimate_model,
-    field_in,
-    lab_distance,
-    to_lab,
-)
+from planner.background import TableModel, cells, estimate_model, lab_distance, to_lab
+from planner.table_difference import field_in
 
 DRIFT_DE = 2.0
 """Largest median CIELab distance of the table's cells from the kept field."""

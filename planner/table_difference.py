@@ -1,0 +1,100 @@
+"""Pixels that differ from the table's colour model: the particle mask and the distance
+transform's weights (``planner.perception``'s default segmentation). (Moved from
+``planner.background``.)
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from planner.background import CELL, LOCAL_KERNEL, ONES, PILE_FRACTION, RECT3, TableModel
+
+
+def field_in(model: TableModel, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+    """float32 (y1 - y0, x1 - x0, 3): the model's RGB field over a pixel rectangle
+    (bilinear between cell centres)."""
+    if model.cell == 1:
+        return model.rgb[y0:y1, x0:x1]
+    if model.full_rgb is not None:
+        return model.full_rgb[y0:y1, x0:x1]
+    c = model.cell
+    cx0, cy0 = max(0, x0 // c - 1), max(0, y0 // c - 1)
+    cx1 = min(model.rgb.shape[1], -(-x1 // c) + 1)
+    cy1 = min(model.rgb.shape[0], -(-y1 // c) + 1)
+    piece = model.rgb[cy0:cy1, cx0:cx1]
+    up = cv2.resize(piece, ((cx1 - cx0) * c, (cy1 - cy0) * c), interpolation=cv2.INTER_LINEAR)
+    ox, oy = x0 - cx0 * c, y0 - cy0 * c
+    return up[oy : oy + (y1 - y0), ox : ox + (x1 - x0)]
+
+
+def difference_mask(
+    image_rgb: np.ndarray,
+    model: TableModel,
+    floor: float,
+    fractions: tuple[float, float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels that differ from the table: ``(mask, weight)``, uint8 and float32 (H, W).
+
+    Only the cells ``model.candidates`` marks (and one cell around them) are examined. A
+    pixel of ``mask`` has a Delta E from the field above ``floor`` (raised to
+    ``PILE_FRACTION`` of the median Delta E above it, the particles' typical contrast) and above
+    ``fractions[0]`` of the largest Delta E within ``LOCAL_HALF`` pixels (each particle's
+    own contrast, so a blurred edge is cut near its middle whatever the colour), keeps to
+    the model's region (no smoothing: a 3x3 median would fill the narrow necks between
+    touching particles; specks never make a centre, which needs a DT peak of r / 2).
+    ``weight`` is that relative contrast over ``fractions[1]``, at most 1: below 1 where
+    blur has filled the gap between two touching particles (paler than their cores), so a
+    distance transform weighted by it keeps a saddle between their centres, while the
+    milder shading inside one particle (a sphere's darker rim) stays at 1. ``weight`` is 0
+    (the distance transform's background) on the mask's inner pixels (all of their 3x3
+    neighbourhood in the mask) in a valley of Delta E, at most ``fractions[2]`` of its
+    closing over ``LOCAL_KERNEL``: the interstice between touching particles, filled when
+    blur spreads their darker rims over it (dark beans on a light table), where no paler
+    gap is left for the weighting. Both are empty when no cell differs from the table.
+    """
+    h, w = model.shape
+    x, y, bw, bh = cv2.boundingRect(model.candidates)
+    mask = np.zeros((h, w), np.uint8)
+    weight = np.zeros((h, w), np.float32)
+    if bw == 0:
+        return mask, weight
+    c = model.cell
+    margin = 1 if c > 1 else CELL
+    x0, y0 = max(0, (x - margin) * c), max(0, (y - margin) * c)
+    x1, y1 = min(w, (x + bw + margin) * c), min(h, (y + bh + margin) * c)
+    diff = cv2.subtract(image_rgb[y0:y1, x0:x1], field_in(model, x0, y0, x1, y1), dtype=cv2.CV_32F)
+    lab_diff = cv2.transform(diff, model.jacobian)
+    delta = cv2.sqrt(cv2.transform(cv2.multiply(lab_diff, lab_diff), ONES))
+    peak = cv2.dilate(delta, LOCAL_KERNEL)
+    sample = delta[::2, ::2]
+    sample = sample[sample > floor]
+    if sample.size:  # far below the particles' typical contrast is table (noise, a stain)
+        floor = max(floor, PILE_FRACTION * float(np.median(sample)))
+    # element-wise, in float32 as before but without where/astype (about 3x faster)
+    sharp = cv2.compare(delta, peak * np.float32(fractions[0]), cv2.CMP_GT)
+    roi = cv2.bitwise_and(
+        sharp, np.greater(delta, np.float32(floor)).view(np.uint8) * np.uint8(255)
+    )
+    relative = cv2.min(cv2.divide(delta, cv2.max(peak, float(np.float32(floor)))), 1.0)
+    if model.pixel_region is not None:
+        allowed = model.pixel_region[y0:y1, x0:x1]
+    elif c > 1:
+        piece = model.region[y0 // c : -(-y1 // c), x0 // c : -(-x1 // c)]
+        allowed = cv2.resize(piece, (piece.shape[1] * c, piece.shape[0] * c),
+                             interpolation=cv2.INTER_NEAREST)  # fmt: skip
+        ox, oy = x0 - (x0 // c) * c, y0 - (y0 // c) * c
+        allowed = allowed[oy : oy + (y1 - y0), ox : ox + (x1 - x0)]
+    else:
+        allowed = model.region[y0:y1, x0:x1]
+    cv2.bitwise_and(roi, allowed, dst=roi)
+    mask[y0:y1, x0:x1] = roi
+    gap = cv2.min(relative * np.float32(1.0 / fractions[1]), 1.0)
+    # a valley of Delta E narrower than the window: below its closing (a step from a pale
+    # particle to a vivid neighbour is no valley; the filled interstice between discs is)
+    closed = cv2.max(cv2.erode(peak, LOCAL_KERNEL), float(np.float32(floor)))
+    low = cv2.compare(delta, closed * np.float32(fractions[2]), cv2.CMP_LE)
+    kept = cv2.subtract(roi, cv2.erode(roi, RECT3))  # the mask's edge pixels ...
+    cv2.bitwise_or(kept, cv2.bitwise_not(low), dst=kept)  # ... and the contrasted ones
+    cv2.bitwise_and(gap, gap, dst=weight[y0:y1, x0:x1], mask=kept)  # 0: filled interstices
+    return mask, weight
