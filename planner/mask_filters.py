@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 from planner.calibration import GATE_STRIP
+from planner.region_info import region_info
 
 
 def attached_strip(mask: np.ndarray, region: np.ndarray) -> np.ndarray:
@@ -25,18 +26,21 @@ def attached_strip(mask: np.ndarray, region: np.ndarray) -> np.ndarray:
         mask: uint8 (H, W), non-zero on particle pixels (modified in place and returned).
         region: uint8 (H, W), 255 on the table, ``GATE_STRIP`` on the strip, 0 elsewhere.
     """
-    strip = cv2.compare(region, np.full_like(region, GATE_STRIP), cv2.CMP_EQ)
-    x, y, w, h = cv2.boundingRect(strip)
+    info = region_info(region)
+    x, y, w, h = info.strip_bbox
     if w == 0:
         return mask
-    width = cv2.countNonZero(strip) / max(w, h)  # the strip's width across, pixels
-    limit = 1.5 * width
+    limit = 1.5 * info.strip_width
     pad = int(math.ceil(limit)) + 1
     H, W = mask.shape
     x0, y0, x1, y1 = max(0, x - pad), max(0, y - pad), min(W, x + w + pad), min(H, y + h + pad)
     sub = mask[y0:y1, x0:x1]
-    table_side = (region[y0:y1, x0:x1] == 255) & (sub > 0)
-    in_strip = strip[y0:y1, x0:x1] > 0
+    piece = region[y0:y1, x0:x1]
+    strip = cv2.compare(piece, np.full_like(piece, GATE_STRIP), cv2.CMP_EQ)
+    if not cv2.countNonZero(cv2.bitwise_and(sub, strip)):
+        return mask  # nothing on the strip
+    table_side = (piece == 255) & (sub > 0)
+    in_strip = strip > 0
     if not table_side.any():
         sub[in_strip] = 0
         return mask

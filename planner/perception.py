@@ -41,6 +41,7 @@ from planner.image_checks import check_exposure, check_image
 from planner.mask_filters import attached_strip, drop_border_strips
 from planner.peaks import candidate_maxima, drop_junctions, median, peaks, window_maxima
 from planner.reference_model import reference_model
+from planner.region_info import region_cells, region_info
 from planner.segmentation_settings import SegmentationSettings
 from planner.table_difference import difference_mask
 from planner.table_tracker import TableTracker
@@ -106,8 +107,11 @@ def particle_mask(
         mask = mask if region is None else attached_strip(cv2.bitwise_and(mask, region), region)
         return mask, None
     model: TableModel
-    rgb_cells = cells(image_rgb)
-    check_exposure(rgb_cells)
+    if region is not None and background is None:  # only the cells meeting the region
+        rgb_cells, inner = region_cells(image_rgb, region_info(region).bbox)
+    else:
+        rgb_cells = inner = cells(image_rgb)
+    check_exposure(inner)
     if background is not None:
         model = reference_model(background, image_rgb, rgb_cells)
         if region is not None:
