@@ -10,6 +10,10 @@ import numpy as np
 
 from planner.background import CELL, LOCAL_KERNEL, ONES, PILE_FRACTION, RECT3, TableModel
 
+BOX_GAP = 4
+"""Cells without a candidate that part two boxes examined on their own (32 pixels: each
+box then has one cell of margin and at least two cells lie between them)."""
+
 
 def field_in(model: TableModel, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
     """float32 (y1 - y0, x1 - x0, 3): the model's RGB field over a pixel rectangle
@@ -36,7 +40,8 @@ def difference_mask(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Pixels that differ from the table: ``(mask, weight)``, uint8 and float32 (H, W).
 
-    Only the cells ``model.candidates`` marks (and one cell around them) are examined. A
+    Only the cells ``model.candidates`` marks (and one cell around them, in the boxes of
+    ``pixel_boxes``) are examined. A
     pixel of ``mask`` has a Delta E from the field above ``floor`` (raised to
     ``PILE_FRACTION`` of the median Delta E above it, the particles' typical contrast) and above
     ``fractions[0]`` of the largest Delta E within ``LOCAL_HALF`` pixels (each particle's
@@ -54,23 +59,80 @@ def difference_mask(
     gap is left for the weighting. Both are empty when no cell differs from the table.
     """
     h, w = model.shape
-    x, y, bw, bh = cv2.boundingRect(model.candidates)
     mask = np.zeros((h, w), np.uint8)
     weight = np.zeros((h, w), np.float32)
-    if bw == 0:
+    boxes = pixel_boxes(model)
+    deltas = []
+    for x0, y0, x1, y1 in boxes:
+        piece = field_in(model, x0, y0, x1, y1)
+        diff = cv2.subtract(image_rgb[y0:y1, x0:x1], piece, dtype=cv2.CV_32F)
+        lab_diff = cv2.transform(diff, model.jacobian)
+        deltas.append(cv2.sqrt(cv2.transform(cv2.multiply(lab_diff, lab_diff), ONES)))
+    if not boxes:
         return mask, weight
-    c = model.cell
-    margin = 1 if c > 1 else CELL
-    x0, y0 = max(0, (x - margin) * c), max(0, (y - margin) * c)
-    x1, y1 = min(w, (x + bw + margin) * c), min(h, (y + bh + margin) * c)
-    diff = cv2.subtract(image_rgb[y0:y1, x0:x1], field_in(model, x0, y0, x1, y1), dtype=cv2.CV_32F)
-    lab_diff = cv2.transform(diff, model.jacobian)
-    delta = cv2.sqrt(cv2.transform(cv2.multiply(lab_diff, lab_diff), ONES))
-    peak = cv2.dilate(delta, LOCAL_KERNEL)
-    sample = delta[::2, ::2]
+    # every other pixel of the frame's even rows and columns
+    samples = [
+        d[y0 % 2 :: 2, x0 % 2 :: 2].ravel() for d, (x0, y0, _, _) in zip(deltas, boxes, strict=True)
+    ]
+    sample = samples[0] if len(samples) == 1 else np.concatenate(samples)
     sample = sample[sample > floor]
     if sample.size:  # far below the particles' typical contrast is table (noise, a stain)
         floor = max(floor, PILE_FRACTION * float(np.median(sample)))
+    for delta, box in zip(deltas, boxes, strict=True):
+        _threshold(delta, box, model, floor, fractions, mask, weight)
+    return mask, weight
+
+
+def pixel_boxes(model: TableModel) -> list[tuple[int, int, int, int]]:
+    """Pixel rectangles (x0, y0, x1, y1) to examine: the candidate cells and one cell around
+    them, split into separate boxes where ``BOX_GAP`` or more cells without a candidate part
+    them (rows, then columns within, then rows within those: a pile's subgroups or strings
+    cost their own area, not their bounding box's); one box for a full-resolution model."""
+    h, w = model.shape
+    c = model.cell
+    if c == 1:
+        x, y, bw, bh = cv2.boundingRect(model.candidates)
+        if bw == 0:
+            return []
+        m = CELL
+        return [(max(0, x - m), max(0, y - m), min(w, x + bw + m), min(h, y + bh + m))]
+    on = model.candidates > 0
+    out = []
+    for r0, r1 in _runs(on.any(axis=1)):
+        band = on[r0:r1]
+        for c0, c1 in _runs(band.any(axis=0)):
+            for s0, s1 in _runs(band[:, c0:c1].any(axis=1)):
+                y0, y1 = r0 + s0, r0 + s1
+                out.append((max(0, (c0 - 1) * c), max(0, (y0 - 1) * c),
+                            min(w, (c1 + 1) * c), min(h, (y1 + 1) * c)))  # fmt: skip
+    return out
+
+
+def _runs(active: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of the runs of ``active`` (1-D bool), runs fewer than ``BOX_GAP``
+    apart joined."""
+    idx = np.flatnonzero(active)
+    if idx.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) >= BOX_GAP + 1)
+    starts = [int(idx[0]), *(int(v) for v in idx[breaks + 1])]
+    ends = [*(int(v) + 1 for v in idx[breaks]), int(idx[-1]) + 1]
+    return list(zip(starts, ends, strict=True))
+
+
+def _threshold(
+    delta: np.ndarray,
+    box: tuple[int, int, int, int],
+    model: TableModel,
+    floor: float,
+    fractions: tuple[float, float, float],
+    mask: np.ndarray,
+    weight: np.ndarray,
+) -> None:
+    """``difference_mask``'s thresholds over one box (writes ``mask`` and ``weight``)."""
+    x0, y0, x1, y1 = box
+    c = model.cell
+    peak = cv2.dilate(delta, LOCAL_KERNEL)
     # element-wise, in float32 as before but without where/astype (about 3x faster)
     sharp = cv2.compare(delta, peak * np.float32(fractions[0]), cv2.CMP_GT)
     roi = cv2.bitwise_and(
@@ -97,4 +159,3 @@ def difference_mask(
     kept = cv2.subtract(roi, cv2.erode(roi, RECT3))  # the mask's edge pixels ...
     cv2.bitwise_or(kept, cv2.bitwise_not(low), dst=kept)  # ... and the contrasted ones
     cv2.bitwise_and(gap, gap, dst=weight[y0:y1, x0:x1], mask=kept)  # 0: filled interstices
-    return mask, weight
