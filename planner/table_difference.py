@@ -133,11 +133,9 @@ def _threshold(
     x0, y0, x1, y1 = box
     c = model.cell
     peak = cv2.dilate(delta, LOCAL_KERNEL)
-    # element-wise, in float32 as before but without where/astype (about 3x faster)
-    sharp = cv2.compare(delta, peak * np.float32(fractions[0]), cv2.CMP_GT)
-    roi = cv2.bitwise_and(
-        sharp, np.greater(delta, np.float32(floor)).view(np.uint8) * np.uint8(255)
-    )
+    # above both bounds is above their maximum (one comparison, the same pixels)
+    bound = cv2.max(peak * np.float32(fractions[0]), float(np.float32(floor)))
+    roi = cv2.compare(delta, bound, cv2.CMP_GT)
     relative = cv2.min(cv2.divide(delta, cv2.max(peak, float(np.float32(floor)))), 1.0)
     if model.pixel_region is not None:
         allowed = model.pixel_region[y0:y1, x0:x1]
