@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.perception import detect_particles
-from planner.synthetic import make_scene_image
+from planner.synthetic import make_scene_image, render_discs
 from planner.table_tracker import TableTracker
 
 
@@ -55,3 +55,15 @@ def test_a_frame_of_another_size_fits_anew():
         detect_particles(half, tracker=tracker).centres_px, detect_particles(half).centres_px
     )
     assert tracker.fits == 2
+
+
+def test_another_table_under_the_same_particles_fits_anew():
+    synthetic = frames(1)[0]
+    tracker = TableTracker()
+    detect_particles(synthetic.image, tracker=tracker)
+    repainted = render_discs(synthetic.centres_px, synthetic.radius_px, table_grey=90, seed=5)
+    fresh = detect_particles(repainted.image)
+    kept = detect_particles(repainted.image, tracker=tracker)
+    assert tracker.fits == 2  # a table 50 levels darker is far past the drift bound
+    np.testing.assert_array_equal(kept.centres_px, fresh.centres_px)
+    assert abs(kept.centres_px.shape[0] - synthetic.centres_px.shape[0]) <= 3
