@@ -177,7 +177,7 @@ def detect_particles(
         dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
     else:  # weight 0: the filled interstices (``split_fraction``) are background for it
         weight = core[y0:y1, x0:x1]
-        inner = cv2.bitwise_and(roi, cv2.compare(weight, np.zeros_like(weight), cv2.CMP_GT))
+        inner = cv2.bitwise_and(roi, roi, mask=np.greater(weight, 0).view(np.uint8))
         dt = cv2.distanceTransform(inner, cv2.DIST_L2, cv2.DIST_MASK_5)
         dt *= weight
     maxima = candidate_maxima(dt, 0.5 * settings.min_radius_px)  # both searches' floors are above
