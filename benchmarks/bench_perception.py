@@ -22,7 +22,13 @@ OpenCV limited to one thread, this prints the median wall time of
   fitted anew), against today's path measured in turn in the same run (the saturated-hue
   detection, the homography, every group's scene at 8 pixels per radius, rebuilt from
   today's functions, so it shares the faster disc rasteriser of this branch), with the
-  paths' counts.
+  paths' counts. "ours" is a later frame of an episode: the tracker warm (its field kept
+  after the drift check, the table's region cached, as in ``twin.rollout``); "first" the
+  episode's first frame, cold (no tracker: the field fitted). Below each row, ours split
+  into its stages (each measured in turn, the differences of nested calls): the particle
+  mask (cells over the region, the tracker's check, the table difference, the gate strip),
+  the distance-transform peaks, the on-table rule with the undistortion and homography,
+  and every group's scene.
 
 Run: ``.venv/bin/python benchmarks/bench_perception.py [--repeats 300] [--particles 140]``.
 """
@@ -133,6 +139,7 @@ def loop_path(repeats: int) -> None:
     except ImportError:
         print("loop path: skipped (pybullet is not installed)")
         return
+    from planner.camera_scene import _cached_region, detect_on_table
     from planner.table_tracker import TableTracker
 
     print(
@@ -140,6 +147,7 @@ def loop_path(repeats: int) -> None:
         "it (table field kept), first = an episode's first frame (field fitted), today = the "
         "saturated-hue path"
     )
+    settings = SegmentationSettings()
     for preset in ("ideal", "realistic"):
         for layout in ("blob", "subgroups", "string"):
             config = CellConfig(particles=140, layout=layout, camera_preset=preset)
@@ -159,7 +167,20 @@ def loop_path(repeats: int) -> None:
             def old(f=frame, H=calibration.H_table_pixel, w=ws):  # noqa: ANN001, ANN202
                 return todays_loop_path(f, H, w)
 
-            (nw, nc), (fw, fc), (ow, oc) = medians_ms([new, first, old], repeats)
+            region = _cached_region(calibration, ws, frame.shape[:2])
+
+            def mask_only(f=frame, r=region, t=tracker):  # noqa: ANN001, ANN202
+                return particle_mask(f, settings, r, None, t)
+
+            def detection(f=frame, r=region, t=tracker):  # noqa: ANN001, ANN202
+                return detect_particles(f, settings, r, None, t)
+
+            def on_table(f=frame, c=calibration, w=ws, t=tracker):  # noqa: ANN001, ANN202
+                return detect_on_table(f, c, w, tracker=t)
+
+            (nw, nc), (fw, fc), (ow, oc), (_, mc), (_, dc), (_, tc) = medians_ms(
+                [new, first, old, mask_only, detection, on_table], repeats
+            )
             seen_new, seen_first = new().centres.shape[0], first().centres.shape[0]
             old_scene = old()
             seen_old = 0 if old_scene is None else old_scene.particle_count
@@ -168,6 +189,9 @@ def loop_path(repeats: int) -> None:
                   f"{oc / nc:4.2f}x, today/first {oc / fc:4.2f}x | found {seen_new} "
                   f"(first {seen_first}, today {seen_old}) of {truth}; field fitted "
                   f"{tracker.fits}x, kept {tracker.reuses}x")  # fmt: skip
+            print(f"  {'':9s} {'':9s} ours' split (cpu, ms): mask (cells, table check, "
+                  f"difference, strip) {mc:5.3f}, peaks {dc - mc:5.3f}, on the table "
+                  f"{tc - dc:5.3f}, groups' scene {nc - tc:5.3f}")  # fmt: skip
 
 
 def main() -> None:

@@ -11,7 +11,8 @@ error, and the median over frames of each frame's median centre error (each true
 to the nearest detection, table frame, millimetres).
 
 Run: ``.venv/bin/python benchmarks/bench_perception_accuracy.py [--seeds 1000:1100]
-[--kinds candy,pale,dark]``. About a second per frame on this machine.
+[--kinds candy,pale,dark] [--misses]`` (``--misses`` lists each frame off target with its
+particle count, layout and drawn camera effects). About a second per frame on this machine.
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="1000:1100", metavar="A:B")
     parser.add_argument("--kinds", default=",".join(KIND_NAMES))
+    parser.add_argument(
+        "--misses", action="store_true", help="list each frame off by more than 2 % or 1 mm"
+    )
     args = parser.parse_args()
     a, b = (int(x) for x in args.seeds.split(":"))
     kinds = args.kinds.split(",")
@@ -68,6 +72,12 @@ def main() -> None:
                 ideal_calibration.H_table_pixel, K, effects.distortion
             )
             results["realistic"].append(frame_errors(seen, calibration, ws, truth))
+            for preset in ("ideal", "realistic"):
+                count, centre = results[preset][-1]
+                if args.misses and (count > 0.02 or centre > 1.0):
+                    print(f"  miss: {kind} {preset} seed {seed} {layout} {truth.shape[0]} "
+                          f"particles: count {100 * count:.1f} % off, centre {centre:.3f} mm; "
+                          f"{effects if preset == 'realistic' else ''}", flush=True)  # fmt: skip
         for preset, rows in results.items():
             counts = [c for c, _ in rows]
             within = sum(c <= 0.02 for c in counts)
