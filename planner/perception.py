@@ -3,7 +3,10 @@
 Default (spec, "Default segmentation"): a particle pixel is any pixel whose colour differs
 from the table's, the table's colour field estimated from the image itself
 (``planner.background``: the mode of the frame's colours, smoothed over vignetting and soft
-shadows) or taken from a reference frame of the empty table (``background``). The distance
+shadows; kept between an episode's frames by ``planner.table_tracker``) or taken from a
+reference frame of the empty table (``planner.reference_model``). The difference
+(``planner.table_difference``) is examined only in boxes around the cells that differ from
+the table, and with a table region only over its cells (``planner.region_info``). The distance
 is CIELab's Delta E linearised at the table's colour; a pixel counts when it is above
 ``colour_distance`` (raised to 0.3 of the particles' typical contrast) and above
 ``contrast_fraction`` of the largest Delta E within 3 pixels, i.e. each particle's edge is
@@ -19,7 +22,9 @@ the 2 r between touching centres (Chebyshev distance >= sqrt(2) r); peaks closer
 1.5 r to two others (the filled junction of three touching discs) are dropped. The split
 needs no crisp edge: with the default rule the distance transform is weighted by the
 relative contrast (``gap_contrast``), so where blur has filled the gap between two
-particles (paler than their cores) the saddle between their peaks remains. The radius, when not
+particles (paler than their cores) the saddle between their peaks remains, and it leaves out
+the filled interstices, valleys of Delta E inside the mask (``split_fraction``), where the
+particles' darker rims left no paler gap (dark beans on a light table). The radius, when not
 configured, is first guessed as the median distance-transform value at the 3x3 peaks (for
 the window) and then set to sqrt(particle pixels / (count * pi)), the disc the particles'
 area shares; ``Detection.radius_source`` says which.
