@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from planner.background import CELL, LOCAL_KERNEL, ONES, PILE_FRACTION, RECT3, TableModel
 
@@ -108,7 +109,7 @@ def pixel_boxes(model: TableModel) -> list[tuple[int, int, int, int]]:
     return out
 
 
-def _runs(active: np.ndarray) -> list[tuple[int, int]]:
+def _runs(active: npt.ArrayLike) -> list[tuple[int, int]]:
     """[start, end) of the runs of ``active`` (1-D bool), runs fewer than ``BOX_GAP``
     apart joined."""
     idx = np.flatnonzero(active)
