@@ -24,13 +24,10 @@ everything static, shadows included, is background.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-
-from planner.errors import InvalidInput
 
 CELL = 8
 MODE_BIN = 4.0
@@ -216,128 +213,3 @@ def estimate_model(
         searched=searched,
         support=fitted,
     )
-
-
-def reference_model(
-    empty_rgb: np.ndarray, image_rgb: np.ndarray, img_cells: np.ndarray | None = None
-) -> TableModel:
-    """The colour field of a frame of the empty table, at the exposure of ``image_rgb``.
-
-    The reference's lightness is scaled by the median ratio of the two frames' cell
-    lightness (the table dominates both), so a change of exposure between the reference
-    and the frame is not taken for particles.
-
-    Raises:
-        InvalidInput: the reference is not uint8 RGB of the frame's size.
-    """
-    if not (isinstance(empty_rgb, np.ndarray) and empty_rgb.dtype == np.uint8):
-        raise InvalidInput("the background (empty-table) frame must be a uint8 RGB image")
-    if empty_rgb.shape != image_rgb.shape:
-        raise InvalidInput(
-            f"the background frame is {empty_rgb.shape[1]}x{empty_rgb.shape[0]} pixels but the "
-            f"image is {image_rgb.shape[1]}x{image_rgb.shape[0]}: they must match"
-        )
-    h, w = image_rgb.shape[:2]
-    blurred = cv2.GaussianBlur(empty_rgb, (0, 0), 1.0)
-    ref_cells = cells(blurred)
-    img_cells = cells(image_rgb) if img_cells is None else img_cells
-    ratio = img_cells.sum(axis=2) / np.maximum(ref_cells.sum(axis=2), 1.0)
-    gain = float(np.median(ratio))
-    if not (math.isfinite(gain) and gain > 0):
-        gain = 1.0
-    rgb = blurred.astype(np.float32) * np.float32(gain)
-    table_rgb = np.median(ref_cells.reshape(-1, 3), axis=0) * gain
-    jac = lab_jacobian(table_rgb)
-    diff = cv2.transform(img_cells - ref_cells * np.float32(gain), jac)
-    candidates = np.where(np.linalg.norm(diff, axis=2) > TABLE_TOLERANCES[-1] / 2, 255, 0)
-    candidates = candidates.astype(np.uint8)
-    size = (candidates.shape[1] * CELL, candidates.shape[0] * CELL)
-    candidates = cv2.resize(candidates, size, interpolation=cv2.INTER_NEAREST)[:h, :w]
-    return TableModel(
-        lab=to_lab(np.clip(rgb, 0, 255)),
-        rgb=rgb,
-        jacobian=jac,
-        cell=1,
-        table=to_lab(table_rgb[None, None, :].astype(np.float32))[0, 0],
-        region=np.full((h, w), 255, np.uint8),
-        candidates=candidates,
-        shape=(h, w),
-    )
-
-
-def field_in(model: TableModel, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
-    """float32 (y1 - y0, x1 - x0, 3): the model's RGB field over a pixel rectangle
-    (bilinear between cell centres)."""
-    if model.cell == 1:
-        return model.rgb[y0:y1, x0:x1]
-    if model.full_rgb is not None:
-        return model.full_rgb[y0:y1, x0:x1]
-    c = model.cell
-    cx0, cy0 = max(0, x0 // c - 1), max(0, y0 // c - 1)
-    cx1 = min(model.rgb.shape[1], -(-x1 // c) + 1)
-    cy1 = min(model.rgb.shape[0], -(-y1 // c) + 1)
-    piece = model.rgb[cy0:cy1, cx0:cx1]
-    up = cv2.resize(piece, ((cx1 - cx0) * c, (cy1 - cy0) * c), interpolation=cv2.INTER_LINEAR)
-    ox, oy = x0 - cx0 * c, y0 - cy0 * c
-    return up[oy : oy + (y1 - y0), ox : ox + (x1 - x0)]
-
-
-def difference_mask(
-    image_rgb: np.ndarray,
-    model: TableModel,
-    floor: float,
-    fractions: tuple[float, float],
-) -> tuple[np.ndarray, np.ndarray]:
-    """Pixels that differ from the table: ``(mask, weight)``, uint8 and float32 (H, W).
-
-    Only the cells ``model.candidates`` marks (and one cell around them) are examined. A
-    pixel of ``mask`` has a Delta E from the field above ``floor`` (raised to
-    ``PILE_FRACTION`` of the median Delta E above it, the particles' typical contrast) and above
-    ``fractions[0]`` of the largest Delta E within ``LOCAL_HALF`` pixels (each particle's
-    own contrast, so a blurred edge is cut near its middle whatever the colour), keeps to
-    the model's region (no smoothing: a 3x3 median would fill the narrow necks between
-    touching particles; specks never make a centre, which needs a DT peak of r / 2).
-    ``weight`` is that relative contrast over ``fractions[1]``, at most 1: below 1 where
-    blur has filled the gap between two touching particles (paler than their cores), so a
-    distance transform weighted by it keeps a saddle between their centres, while the
-    milder shading inside one particle (a sphere's darker rim) stays at 1. Both are empty
-    when no cell differs from the table.
-    """
-    h, w = model.shape
-    x, y, bw, bh = cv2.boundingRect(model.candidates)
-    mask = np.zeros((h, w), np.uint8)
-    weight = np.zeros((h, w), np.float32)
-    if bw == 0:
-        return mask, weight
-    c = model.cell
-    margin = 1 if c > 1 else CELL
-    x0, y0 = max(0, (x - margin) * c), max(0, (y - margin) * c)
-    x1, y1 = min(w, (x + bw + margin) * c), min(h, (y + bh + margin) * c)
-    diff = cv2.subtract(image_rgb[y0:y1, x0:x1], field_in(model, x0, y0, x1, y1), dtype=cv2.CV_32F)
-    lab_diff = cv2.transform(diff, model.jacobian)
-    delta = cv2.sqrt(cv2.transform(cv2.multiply(lab_diff, lab_diff), ONES))
-    peak = cv2.dilate(delta, LOCAL_KERNEL)
-    sample = delta[::2, ::2]
-    sample = sample[sample > floor]
-    if sample.size:  # far below the particles' typical contrast is table (noise, a stain)
-        floor = max(floor, PILE_FRACTION * float(np.median(sample)))
-    # element-wise, in float32 as before but without where/astype (about 3x faster)
-    sharp = cv2.compare(delta, peak * np.float32(fractions[0]), cv2.CMP_GT)
-    roi = cv2.bitwise_and(
-        sharp, np.greater(delta, np.float32(floor)).view(np.uint8) * np.uint8(255)
-    )
-    relative = cv2.min(cv2.divide(delta, cv2.max(peak, float(np.float32(floor)))), 1.0)
-    if model.pixel_region is not None:
-        allowed = model.pixel_region[y0:y1, x0:x1]
-    elif c > 1:
-        piece = model.region[y0 // c : -(-y1 // c), x0 // c : -(-x1 // c)]
-        allowed = cv2.resize(piece, (piece.shape[1] * c, piece.shape[0] * c),
-                             interpolation=cv2.INTER_NEAREST)  # fmt: skip
-        ox, oy = x0 - (x0 // c) * c, y0 - (y0 // c) * c
-        allowed = allowed[oy : oy + (y1 - y0), ox : ox + (x1 - x0)]
-    else:
-        allowed = model.region[y0:y1, x0:x1]
-    cv2.bitwise_and(roi, allowed, dst=roi)
-    mask[y0:y1, x0:x1] = roi
-    weight[y0:y1, x0:x1] = cv2.min(relative * np.float32(1.0 / fractions[1]), 1.0)
-    return mask, weight

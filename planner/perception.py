@@ -3,7 +3,10 @@
 Default (spec, "Default segmentation"): a particle pixel is any pixel whose colour differs
 from the table's, the table's colour field estimated from the image itself
 (``planner.background``: the mode of the frame's colours, smoothed over vignetting and soft
-shadows) or taken from a reference frame of the empty table (``background``). The distance
+shadows; kept between an episode's frames by ``planner.table_tracker``) or taken from a
+reference frame of the empty table (``planner.reference_model``). The difference
+(``planner.table_difference``) is examined only in boxes around the cells that differ from
+the table, and with a table region only over its cells (``planner.region_info``). The distance
 is CIELab's Delta E linearised at the table's colour; a pixel counts when it is above
 ``colour_distance`` (raised to 0.3 of the particles' typical contrast) and above
 ``contrast_fraction`` of the largest Delta E within 3 pixels, i.e. each particle's edge is
@@ -19,7 +22,9 @@ the 2 r between touching centres (Chebyshev distance >= sqrt(2) r); peaks closer
 1.5 r to two others (the filled junction of three touching discs) are dropped. The split
 needs no crisp edge: with the default rule the distance transform is weighted by the
 relative contrast (``gap_contrast``), so where blur has filled the gap between two
-particles (paler than their cores) the saddle between their peaks remains. The radius, when not
+particles (paler than their cores) the saddle between their peaks remains, and it leaves out
+the filled interstices, valleys of Delta E inside the mask (``split_fraction``), where the
+particles' darker rims left no paler gap (dark beans on a light table). The radius, when not
 configured, is first guessed as the median distance-transform value at the 3x3 peaks (for
 the window) and then set to sqrt(particle pixels / (count * pi)), the disc the particles'
 area shares; ``Detection.radius_source`` says which.
@@ -33,120 +38,22 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from planner.background import TableModel, cells, difference_mask, estimate_model, reference_model
+from planner.background import TableModel, cells, estimate_model
 from planner.calibration import GATE_STRIP
 from planner.errors import InvalidInput, NoParticlesFound
+from planner.hue import HueRange, colour_mask
+from planner.image_checks import check_exposure, check_image
+from planner.mask_filters import attached_strip, drop_border_strips
 from planner.peaks import candidate_maxima, drop_junctions, median, peaks, window_maxima
+from planner.reference_model import reference_model
+from planner.region_info import region_cells, region_info
+from planner.segmentation_settings import SegmentationSettings
+from planner.table_difference import difference_mask
 from planner.table_tracker import TableTracker
 
 TOO_THICK = 1.6
 """Peaks of the distance transform above this many radii are no particle (the densest
 pile's highest peak, the filled junction of three touching discs, is about 1.15 r)."""
-
-
-@dataclass(frozen=True)
-class HueRange:
-    """One colour class in HSV, with hue in degrees and saturation/value as fractions.
-
-    Attributes:
-        hue_min_deg: start of the hue interval, degrees in [0, 360].
-        hue_max_deg: end of the interval; when smaller than the start the interval wraps
-            through 0 (e.g. 340..20 for red). 0..360 means any hue.
-        saturation_min: minimum HSV saturation, 0..1.
-        value_min: minimum HSV value (brightness), 0..1; keeps dark noise out.
-    """
-
-    hue_min_deg: float = 0.0
-    hue_max_deg: float = 360.0
-    saturation_min: float = 1.0 / 3.0
-    value_min: float = 0.15
-
-    def __post_init__(self) -> None:
-        for name in ("hue_min_deg", "hue_max_deg"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 <= v <= 360.0):
-                raise InvalidInput(f"{name} must be in 0..360 degrees, got {v}")
-        for name in ("saturation_min", "value_min"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
-                raise InvalidInput(f"{name} must be a fraction in 0..1, got {v}")
-
-    def bounds(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """cv2.inRange bounds on OpenCV's 8-bit HSV (hue 0..179), one or two intervals."""
-        s = int(math.ceil(self.saturation_min * 255))
-        v = int(math.ceil(self.value_min * 255))
-        h0, h1 = self.hue_min_deg / 2.0, self.hue_max_deg / 2.0
-        if h1 - h0 >= 179.5 or (h0 == 0 and h1 >= 179.5):
-            spans = [(0, 179)]
-        elif h0 <= h1:
-            spans = [(int(math.floor(h0)), int(math.ceil(h1)))]
-        else:
-            spans = [(int(math.floor(h0)), 179), (0, int(math.ceil(h1)))]
-        return [
-            (np.array([a, s, v], np.uint8), np.array([min(b, 179), 255, 255], np.uint8))
-            for a, b in spans
-        ]
-
-
-@dataclass(frozen=True)
-class SegmentationSettings:
-    """How particles are told from the table.
-
-    Attributes:
-        colours: None (default): any colour that differs from the table; or colour classes
-            (hue ranges, any of them counts) for the older saturated-colour rule.
-        colour_distance: least CIELab Delta E from the table's colour of a particle pixel.
-        contrast_fraction: a particle pixel's Delta E is at least this fraction of the
-            largest one within 3 pixels (cuts blurred edges near their middle).
-        gap_contrast: the distance transform is weighted by min(1, relative contrast /
-            gap_contrast) before its peaks are found (relative contrast: Delta E over the
-            largest within 3 pixels): a blurred contact between two touching particles is
-            paler than their cores, so the weighting restores the saddle the filled mask
-            lost, while the milder shading within one particle (above gap_contrast) does
-            not split it.
-        table_tolerance: Delta E within which a coarse cell counts as table when the
-            table's colour field is estimated (``planner.background``).
-        particle_radius_px: particle radius in pixels (e.g. from the calibration); None
-            estimates it from the image.
-        min_area_fraction: connected blobs smaller than this fraction of one particle's
-            area are dropped from the mask (costs a labelling pass, about 1 ms at 640x480;
-            off by default: a speck never becomes a particle anyway, since a centre needs a
-            distance-transform peak of at least r / 2, and a group needs a centre).
-        min_radius_px: smallest particle radius the detector accepts (pixels).
-    """
-
-    colours: tuple[HueRange, ...] | None = None
-    colour_distance: float = 12.0
-    contrast_fraction: float = 0.5
-    gap_contrast: float = 0.85
-    table_tolerance: float = 12.0
-    particle_radius_px: float | None = None
-    min_area_fraction: float = 0.0
-    min_radius_px: float = 2.0
-
-    def __post_init__(self) -> None:
-        if self.colours is not None and (
-            not self.colours or not all(isinstance(c, HueRange) for c in self.colours)
-        ):
-            raise InvalidInput("colours must be None or a non-empty tuple of HueRange")
-        for name, lo, hi in (
-            ("colour_distance", 1.0, 200.0),
-            ("contrast_fraction", 0.0, 0.95),
-            ("gap_contrast", 0.05, 1.0),
-            ("table_tolerance", 1.0, 100.0),
-        ):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
-                raise InvalidInput(f"{name} must be in {lo}..{hi}, got {v!r}")
-        r = self.particle_radius_px
-        if r is not None and not (math.isfinite(r) and r >= self.min_radius_px):
-            raise InvalidInput(
-                f"particle_radius_px must be None or >= {self.min_radius_px}, got {r}"
-            )
-        if not 0.0 <= self.min_area_fraction < 1.0:
-            raise InvalidInput(f"min_area_fraction must be in [0, 1), got {self.min_area_fraction}")
-        if not (math.isfinite(self.min_radius_px) and self.min_radius_px >= 1.0):
-            raise InvalidInput(f"min_radius_px must be >= 1, got {self.min_radius_px}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,33 +77,6 @@ class Detection:
     mask: np.ndarray
     roi: tuple[int, int, int, int] = (0, 0, 0, 0)
     radius_source: str = "estimated"
-
-
-def check_image(image: object) -> np.ndarray:
-    """Validate an RGB image: uint8 numpy array (H, W, 3) with H, W >= 8.
-
-    Raises:
-        InvalidInput: anything else (with what was received).
-    """
-    if not isinstance(image, np.ndarray):
-        raise InvalidInput(f"image must be a numpy array, got {type(image).__name__}")
-    if image.dtype != np.uint8:
-        raise InvalidInput(f"image must be uint8 RGB, got dtype {image.dtype}")
-    if image.ndim != 3 or image.shape[2] != 3:
-        raise InvalidInput(f"image must have shape (H, W, 3) RGB, got {image.shape}")
-    if image.shape[0] < 8 or image.shape[1] < 8:
-        raise InvalidInput(f"image must be at least 8x8 pixels, got {image.shape[:2]}")
-    return image
-
-
-def colour_mask(image_rgb: np.ndarray, settings: SegmentationSettings) -> np.ndarray:
-    """uint8 (H, W) mask, 255 where a pixel is in any of the settings' colour classes."""
-    hsv = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2HSV)
-    spans = [bounds for colour in settings.colours or (HueRange(),) for bounds in colour.bounds()]
-    mask: np.ndarray = cv2.inRange(hsv, *spans[0])
-    for lo, hi in spans[1:]:
-        cv2.bitwise_or(mask, cv2.inRange(hsv, lo, hi), dst=mask)
-    return mask
 
 
 def particle_mask(
@@ -228,12 +108,15 @@ def particle_mask(
         raise InvalidInput(f"region must be a uint8 mask of shape {image_rgb.shape[:2]}")
     if settings.colours is not None:
         check_exposure(image_rgb[::8, ::8].astype(np.float32))
-        mask = colour_mask(image_rgb, settings)
+        mask = colour_mask(image_rgb, settings.colours)
         mask = mask if region is None else attached_strip(cv2.bitwise_and(mask, region), region)
         return mask, None
     model: TableModel
-    rgb_cells = cells(image_rgb)
-    check_exposure(rgb_cells)
+    if region is not None and background is None:  # only the cells meeting the region
+        rgb_cells, inner = region_cells(image_rgb, region_info(region).bbox)
+    else:
+        rgb_cells = inner = cells(image_rgb)
+    check_exposure(inner)
     if background is not None:
         model = reference_model(background, image_rgb, rgb_cells)
         if region is not None:
@@ -244,91 +127,13 @@ def particle_mask(
         model = tracker.model(image_rgb, region, settings.table_tolerance, rgb_cells)
     else:
         model = estimate_model(image_rgb, region, settings.table_tolerance, rgb_cells)
-    fractions = (settings.contrast_fraction, settings.gap_contrast)
+    fractions = (settings.contrast_fraction, settings.gap_contrast, settings.split_fraction)
     mask, weight = difference_mask(image_rgb, model, settings.colour_distance, fractions)
     if region is None and background is None:
-        mask = _drop_border_strips(mask)
+        mask = drop_border_strips(mask)
     elif region is not None:
         mask = attached_strip(mask, region)
     return mask, weight
-
-
-def attached_strip(mask: np.ndarray, region: np.ndarray) -> np.ndarray:
-    """The mask where the region is ``GATE_STRIP`` (the gate's opening beyond the table's
-    edge) kept only next to a blob on the table's part of the region (a straggler balanced
-    on the edge: its disc reaches at most a diameter, about 1.5 strip widths, past the
-    table's part), and set to 255 there; the box's floor or delivered candies seen along
-    the strip are dropped (their ridge would outnumber the particles' peaks and set the
-    radius, and the particles on the table would be taken for walls).
-
-    Args:
-        mask: uint8 (H, W), non-zero on particle pixels (modified in place and returned).
-        region: uint8 (H, W), 255 on the table, ``GATE_STRIP`` on the strip, 0 elsewhere.
-    """
-    strip = cv2.compare(region, np.full_like(region, GATE_STRIP), cv2.CMP_EQ)
-    x, y, w, h = cv2.boundingRect(strip)
-    if w == 0:
-        return mask
-    width = cv2.countNonZero(strip) / max(w, h)  # the strip's width across, pixels
-    limit = 1.5 * width
-    pad = int(math.ceil(limit)) + 1
-    H, W = mask.shape
-    x0, y0, x1, y1 = max(0, x - pad), max(0, y - pad), min(W, x + w + pad), min(H, y + h + pad)
-    sub = mask[y0:y1, x0:x1]
-    table_side = (region[y0:y1, x0:x1] == 255) & (sub > 0)
-    in_strip = strip[y0:y1, x0:x1] > 0
-    if not table_side.any():
-        sub[in_strip] = 0
-        return mask
-    far = cv2.distanceTransform(np.where(table_side, 0, 255).astype(np.uint8), cv2.DIST_L2, 3)
-    count, labels = cv2.connectedComponents(np.where(sub > 0, 255, 0).astype(np.uint8))
-    reach = np.zeros(count, bool)
-    reach[labels[table_side]] = True
-    reach[0] = False
-    keep = reach[labels[in_strip]] & (far[in_strip] <= limit)
-    sub[in_strip] = np.where(keep, 255, 0).astype(np.uint8)
-    return mask
-
-
-def _drop_border_strips(mask: np.ndarray) -> np.ndarray:
-    """The mask without blobs along the frame's border that are no particles: blobs that
-    touch the border and span more than a third of the frame's width or height, or cover
-    more than 5 % of it (the floor, a wall or the box around a table that does not fill
-    the frame; without a known table region nothing else tells them from particles)."""
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    h, w = mask.shape
-    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
-    bw, bh = stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]
-    border = (x == 0) | (y == 0) | (x + bw == w) | (y + bh == h)
-    big = (bw > w / 3) | (bh > h / 3) | (stats[:, cv2.CC_STAT_AREA] > 0.05 * h * w)
-    drop = border & big
-    drop[0] = False
-    if not np.any(drop):
-        return mask
-    keep = np.where(drop, 0, 255).astype(np.uint8)
-    keep[0] = 0
-    return keep[labels]
-
-
-def check_exposure(small: np.ndarray) -> None:
-    """Refuse frames that cannot show particles: black, or saturated (overexposed).
-
-    Args:
-        small: float32 (h, w, 3) a reduced copy of the frame (block means or samples).
-
-    Raises:
-        NoParticlesFound: the frame is (nearly) black, or most of it is clipped at 255.
-    """
-    if float(small.max()) <= 8.0:
-        raise NoParticlesFound("the image is black (every level <= 8): no particle can be seen")
-    # the darkest channel of each cell (element-wise: several times a reduction's speed)
-    darkest = np.minimum(np.minimum(small[:, :, 0], small[:, :, 1]), small[:, :, 2])
-    clipped = np.count_nonzero(darkest >= 250)
-    if clipped > 0.5 * small.shape[0] * small.shape[1]:
-        raise NoParticlesFound(
-            f"the image is saturated ({100 * clipped / (small.shape[0] * small.shape[1]):.0f} % "
-            "of it is clipped white): reduce the exposure"
-        )
 
 
 def detect_particles(
@@ -373,9 +178,13 @@ def detect_particles(
     x0, y0 = max(0, x - 1), max(0, y - 1)
     x1, y1 = min(W, x + w + 1), min(H, y + h + 1)
     roi = bounded = mask[y0:y1, x0:x1]
-    dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
-    if core is not None:
-        dt *= core[y0:y1, x0:x1]
+    if core is None:
+        dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
+    else:  # weight 0: the filled interstices (``split_fraction``) are background for it
+        weight = core[y0:y1, x0:x1]
+        inner = cv2.bitwise_and(roi, roi, mask=np.greater(weight, 0).view(np.uint8))
+        dt = cv2.distanceTransform(inner, cv2.DIST_L2, cv2.DIST_MASK_5)
+        dt *= weight
     maxima = candidate_maxima(dt, 0.5 * settings.min_radius_px)  # both searches' floors are above
     cu, cv = window_maxima(dt, maxima, 1, settings.min_radius_px)
     values = dt[cv, cu]
@@ -448,3 +257,17 @@ def _drop_small_blobs(mask: np.ndarray, min_area_px: float) -> np.ndarray:
     keep = np.where(small, 0, 255).astype(np.uint8)
     keep[0] = 0
     return keep[labels]
+
+
+__all__ = [
+    "TOO_THICK",
+    "Detection",
+    "HueRange",
+    "SegmentationSettings",
+    "attached_strip",
+    "check_exposure",
+    "check_image",
+    "colour_mask",
+    "detect_particles",
+    "particle_mask",
+]
