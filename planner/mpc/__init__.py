@@ -11,8 +11,9 @@ Usage::
     out = MPCRefiner(MPCSettings()).refine(waypoints, start=[x, y, theta], walls=ws.walls)
 """
 
+from planner.mpc.distance import min_clearance
 from planner.mpc.inputs import check_walls
-from planner.mpc.reference import min_clearance, reference_speed
+from planner.mpc.reference import reference_speed
 from planner.mpc.refiner import MPCRefiner
 from planner.mpc.settings import MPCSettings, RefinedTrajectory
 from planner.mpc.warm import shift_constraint_duals

@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from planner.geometry import point_segment_distance
+from planner.mpc.distance import clearance_tracks, min_clearance
 from planner.mpc.problem import NZ, MPCProblem, tightened_radii
-from planner.mpc.reference import clearance_tracks, min_clearance
 from planner.mpc.settings import MPCSettings
 
 RAMP_STAGES = 10
@@ -80,7 +80,14 @@ def meets_profile(
     ``min(required[k], required[k + 1])``, within ``tol`` (m)."""
     if walls.shape[0] == 0:
         return True
-    per_state, per_piece = clearance_tracks(states, walls, tool_length_m)
+    return profile_holds(*clearance_tracks(states, walls, tool_length_m), required, tol)
+
+
+def profile_holds(
+    per_state: np.ndarray, per_piece: np.ndarray, required: np.ndarray, tol: float
+) -> bool:
+    """:func:`meets_profile` on tracks already measured by
+    ``planner.mpc.distance.clearance_tracks``."""
     piece_req = np.minimum(required[:-1], required[1:])
     return bool(np.all(per_state >= required - tol) and np.all(per_piece >= piece_req - tol))
 

@@ -6,9 +6,11 @@ smooth formulation the solver sees, so it can be used to verify (and downgrade) 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from planner.geometry import point_segment_distance
+from planner.mpc.distance import points_to_walls, tool_points
 from planner.mpc.settings import MPCSettings
 
 PURSUIT_LEAD = 3
@@ -100,24 +102,41 @@ def initial_guess(
     error.
     """
     ref = reference_states(path, start, horizon + PURSUIT_LEAD, dt_s, speed_mps, "path")
-    states = np.zeros((horizon + 1, 3))
-    controls = np.zeros((horizon, 2))
-    states[0] = start
+    return _pursue(start, ref[:, :2], dt_s, speed_mps, v_bounds, omega_max, straight_steps)
+
+
+def _pursue(
+    start: np.ndarray,
+    ref_xy: np.ndarray,
+    dt_s: float,
+    speed_mps: float,
+    v_bounds: tuple[float, float],
+    omega_max: float,
+    straight_steps: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The pursuit of :func:`initial_guess` along reference points ``ref_xy`` (H + lead, 2),
+    stepped with Python floats (numpy scalars cost ~10x per step)."""
+    horizon = ref_xy.shape[0] - PURSUIT_LEAD
+    tx, ty = ref_xy[:, 0].tolist(), ref_xy[:, 1].tolist()
+    x, y, th = (float(v) for v in start)
+    v_lo, v_hi = float(v_bounds[0]), min(float(v_bounds[1]), max(speed_mps, float(v_bounds[0])))
+    lead_t = PURSUIT_LEAD * dt_s
+    out_s = [(x, y, th)]
+    out_c = []
     for k in range(horizon):
-        x, y, th = states[k]
-        target = ref[k + PURSUIT_LEAD - 1, :2]
-        d = target - (x, y)
-        dist = float(np.hypot(d[0], d[1]))
-        err = float(np.angle(np.exp(1j * (np.arctan2(d[1], d[0]) - th)))) if dist > 1e-9 else 0.0
-        w = float(np.clip(err / (PURSUIT_LEAD * dt_s), -omega_max, omega_max))
-        v = dist / (PURSUIT_LEAD * dt_s) * max(np.cos(err), 0.0)
+        dx, dy = tx[k + PURSUIT_LEAD - 1] - x, ty[k + PURSUIT_LEAD - 1] - y
+        dist = math.hypot(dx, dy)
+        err = math.remainder(math.atan2(dy, dx) - th, 2 * math.pi) if dist > 1e-9 else 0.0
+        w = min(max(err / lead_t, -omega_max), omega_max)
+        v = dist / lead_t * max(math.cos(err), 0.0)
         if k < straight_steps:
             v, w = speed_mps, 0.0
-        v = float(np.clip(v, v_bounds[0], min(v_bounds[1], max(speed_mps, v_bounds[0]))))
+        v = min(max(v, v_lo), v_hi)
         mid = th + 0.5 * dt_s * w
-        states[k + 1] = (x + dt_s * v * np.cos(mid), y + dt_s * v * np.sin(mid), th + dt_s * w)
-        controls[k] = (v, w)
-    return states, controls
+        x, y, th = x + dt_s * v * math.cos(mid), y + dt_s * v * math.sin(mid), th + dt_s * w
+        out_s.append((x, y, th))
+        out_c.append((v, w))
+    return np.array(out_s), np.array(out_c).reshape(horizon, 2)
 
 
 def hold_before_walls(
@@ -136,11 +155,8 @@ def hold_before_walls(
     states, controls = states.copy(), controls.copy()
     if walls.shape[0] == 0:
         return states, controls
-    pts = tool_points(states, tool_length_m)
-    near = np.zeros(states.shape[0], dtype=bool)
-    for a, b in walls:
-        for track in pts:
-            near |= point_segment_distance(track, a, b) < radius_m
+    pts = tool_points(states, tool_length_m).reshape(-1, 2)  # tips, left ends, right ends
+    near = (points_to_walls(pts, walls) < radius_m).reshape(3, -1).any(axis=0)
     near[0] = False  # the start is given
     bad = np.flatnonzero(near)
     if bad.size:
@@ -172,10 +188,11 @@ def cold_guess(
     """
     s = settings
     best: tuple[int, np.ndarray, np.ndarray] | None = None
+    ref = reference_states(path, start, s.horizon + PURSUIT_LEAD, s.dt_s, speed_mps, "path")
     for lead in LEAD_INS:
-        st, co = initial_guess(
-            start, path, s.horizon, s.dt_s, speed_mps, (s.v_min_mps, s.v_max_mps),
-            s.omega_max_rps, straight_steps=lead,
+        st, co = _pursue(
+            start, ref[:, :2], s.dt_s, speed_mps, (s.v_min_mps, s.v_max_mps), s.omega_max_rps,
+            lead,
         )  # fmt: skip
         st, co = hold_before_walls(st, co, walls, s.tool_length_m, radius_m)
         moving = np.flatnonzero(np.any(co != 0.0, axis=1))
@@ -204,83 +221,6 @@ def fallback_states(path: np.ndarray, start: np.ndarray, horizon: int) -> np.nda
     heading = np.arctan2(seg[idx, 1], seg[idx, 0])
     heading[0] = start[2]
     return np.column_stack([xy, heading])
-
-
-def tool_points(states: np.ndarray, tool_length_m: float) -> np.ndarray:
-    """Tooltip and both crossbar ends for each state: (3, n, 2) = tip, left end, right end."""
-    normal = np.column_stack([-np.sin(states[:, 2]), np.cos(states[:, 2])])
-    tip = states[:, :2]
-    half = tool_length_m / 2
-    return np.stack([tip, tip + half * normal, tip - half * normal])
-
-
-def _segments_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance (n,) between segments p0[i]-p1[i] (n, 2) and the segment a-b (2,)."""
-    d = np.minimum.reduce(
-        [
-            point_segment_distance(p0, a, b),
-            point_segment_distance(p1, a, b),
-            _point_to_segments(a, p0, p1),
-            _point_to_segments(b, p0, p1),
-        ]
-    )
-
-    def cross(o: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (
-            v[..., 0] - o[..., 0]
-        )
-
-    d1 = cross(a, b, p0)
-    d2 = cross(a, b, p1)
-    d3 = cross(p0, p1, a)
-    d4 = cross(p0, p1, b)
-    crossing = (d1 * d2 < 0) & (d3 * d4 < 0)
-    return np.where(crossing, 0.0, d)
-
-
-def _point_to_segments(q: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
-    """Distance (n,) from the point q (2,) to each segment p0[i]-p1[i]."""
-    ab = p1 - p0
-    denom = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(denom > 0, np.einsum("ij,ij->i", q - p0, ab) / np.where(denom > 0, denom, 1), 0)
-    t = np.clip(t, 0.0, 1.0)
-    return np.linalg.norm(p0 + t[:, None] * ab - q, axis=1)
-
-
-def clearance_tracks(
-    states: np.ndarray, walls: np.ndarray, tool_length_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Distance (m) from the tool to the nearest wall, per state and per straight piece.
-
-    Returns:
-        per_state: (n,) for the tooltip, both crossbar ends and the whole crossbar segment at
-            each state; per_piece: (n-1,) for the straight chords of the tooltip and of both
-            crossbar ends between consecutive states. ``inf`` without walls.
-    """
-    n = states.shape[0]
-    per_state = np.full(n, np.inf)
-    per_piece = np.full(max(n - 1, 0), np.inf)
-    pts = tool_points(states, tool_length_m)
-    for a, b in walls:
-        for track in pts:
-            per_state = np.minimum(per_state, point_segment_distance(track, a, b))
-            if n > 1:
-                per_piece = np.minimum(per_piece, _segments_distance(track[:-1], track[1:], a, b))
-        per_state = np.minimum(per_state, _segments_distance(pts[1], pts[2], a, b))
-    return per_state, per_piece
-
-
-def min_clearance(states: np.ndarray, walls: np.ndarray, tool_length_m: float) -> float:
-    """Smallest distance (m) from the tool to any wall.
-
-    Checked for the tooltip and both crossbar ends at every state and along the straight chord
-    between consecutive states, and for the whole crossbar segment at every state. ``inf``
-    without walls. The start state counts too.
-    """
-    if walls.shape[0] == 0:
-        return float("inf")
-    per_state, per_piece = clearance_tracks(states, walls, tool_length_m)
-    return float(min(per_state.min(), per_piece.min(initial=np.inf)))
 
 
 def dynamics_residual(states: np.ndarray, controls: np.ndarray, dt_s: float) -> float:

@@ -32,12 +32,13 @@ from planner.mpc.clearance import (
     MIN_START_CLEARANCE_M,
     choose_start_heading,
     inactive_rows,
-    meets_profile,
+    profile_holds,
     reachable_walls,
     stage_radii,
     stage_requirements,
 )
 from planner.mpc.codegen import build_codegen_solver
+from planner.mpc.distance import clearance_tracks, min_clearance
 from planner.mpc.inputs import (
     check_clearance,
     check_reference,
@@ -51,7 +52,6 @@ from planner.mpc.reference import (
     cold_guess,
     dedupe_path,
     fallback_states,
-    min_clearance,
     reference_speed,
     reference_states,
 )
@@ -313,7 +313,8 @@ class MPCRefiner:
                 continue
             w = np.array(sol["x"]).reshape(-1)
             states, controls = prob.unpack(w)
-            if not meets_profile(states, walls, s.tool_length_m, required, CHECK_TOL_M):
+            tracks = clearance_tracks(states, walls, s.tool_length_m)
+            if not profile_holds(*tracks, required, CHECK_TOL_M):
                 _log.info("MPC %s converged but the clearance check failed", name)
                 continue
             self._warm = WarmStart(
@@ -328,7 +329,9 @@ class MPCRefiner:
                 states=states,
                 controls=controls,
                 status="optimal",
-                min_clearance=min_clearance(states, walls, s.tool_length_m),
+                min_clearance=float(
+                    min(tracks[0].min(initial=np.inf), tracks[1].min(initial=np.inf))
+                ),
                 solve_time_s=time.monotonic() - t0,
                 fallback=False,
                 solver=name,
