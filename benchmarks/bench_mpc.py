@@ -42,6 +42,7 @@ from planner.mpc.clearance import (
     stage_radii,
     stage_requirements,
 )
+from planner.mpc.distance import min_clearance
 from planner.mpc.problem import (
     G_SCALE_M,
     NU,
@@ -56,7 +57,6 @@ from planner.mpc.record import RecordedProblem, load_problems, replay_kwargs, se
 from planner.mpc.reference import (
     cold_guess,
     dedupe_path,
-    min_clearance,
     reference_speed,
     reference_states,
 )
@@ -80,6 +80,16 @@ class Prepared:
     guess_controls: np.ndarray
 
 
+_PROBLEMS: dict[MPCSettings, MPCProblem] = {}
+
+
+def _problem(s: MPCSettings) -> MPCProblem:
+    """The refiner's NLP for ``s`` (two wall slots), built once."""
+    if s not in _PROBLEMS:
+        _PROBLEMS[s] = MPCRefiner(s).problem
+    return _PROBLEMS[s]
+
+
 def prepare(rec: RecordedProblem) -> Prepared:
     """The cold problem data as the refiner builds it (the free start heading chosen as the
     refiner chooses it)."""
@@ -94,8 +104,7 @@ def prepare(rec: RecordedProblem) -> Prepared:
     d0 = min_clearance(x0[None], rec.walls, s.tool_length_m)
     speed = reference_speed(path, x0, s)
     ref = reference_states(path, x0, s.horizon, s.dt_s, speed, rec.reference)
-    refiner = MPCRefiner(s)
-    r_tip, r_end = stage_radii(refiner.problem, d0, c)
+    r_tip, r_end = stage_radii(_problem(s), d0, c)
     st, co = cold_guess(x0, path, s, speed, rec.walls, float(np.max(r_end)))
     req = stage_requirements(d0, c, s.horizon)
     return Prepared(rec, x0, rec.u_prev, ref, r_tip, r_end, req, st, co)
@@ -183,40 +192,71 @@ def percentiles(times: list[float]) -> tuple[float, float, float]:
     return float(np.percentile(t, 50)), float(np.percentile(t, 95)), float(t.max())
 
 
-def run_refiner(
-    problems: list[RecordedProblem], warm: bool, **overrides: object
-) -> tuple[list[float], float]:
-    times, ok = [], 0
-    for seq in sequences(problems):
-        refiner = MPCRefiner(dataclasses.replace(seq[0].settings, **overrides))  # type: ignore[arg-type]
-        refiner.warm_up(seq[0].walls.shape[0])
-        for rec in seq:
-            if not warm:
-                refiner.reset()
-            t = time.perf_counter()
-            out = refiner.refine(**replay_kwargs(rec))
-            times.append(time.perf_counter() - t)
-            ok += out.status == "optimal"
-    return times, ok / len(problems)
+class RefinerVariant:
+    """``MPCRefiner`` with setting overrides: one refiner per sequence (episode), calls in
+    their order; ``warm=False`` drops the warm start before every call."""
+
+    def __init__(self, warm: bool, **overrides: object) -> None:
+        self.warm, self.overrides = warm, overrides
+        self.refiner: MPCRefiner | None = None
+
+    def new_sequence(self, rec: RecordedProblem) -> None:
+        s = dataclasses.replace(rec.settings, **self.overrides)  # type: ignore[arg-type]
+        self.refiner = MPCRefiner(s)
+        self.refiner.warm_up(rec.walls.shape[0])
+
+    def solve(self, p: Prepared) -> tuple[float, bool]:
+        assert self.refiner is not None
+        if not self.warm:
+            self.refiner.reset()
+        t = time.perf_counter()
+        out = self.refiner.refine(**replay_kwargs(p.rec))
+        return time.perf_counter() - t, out.status == "optimal"
 
 
-def run_baseline(name: str, prepared: list[Prepared]) -> tuple[list[float], float]:
-    built: dict[tuple, OptiBaseline | NlpsolBaseline] = {}
-    times, ok = [], 0
-    for p in prepared:
+class BaselineVariant:
+    """A cold baseline (``"opti"`` or ``"nlpsol"``), built once per settings and wall count;
+    optimal = the solver's success and the refiner's independent clearance check."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.built: dict[tuple, OptiBaseline | NlpsolBaseline] = {}
+
+    def new_sequence(self, rec: RecordedProblem) -> None:
+        pass
+
+    def solve(self, p: Prepared) -> tuple[float, bool]:
         s = p.rec.settings
         key = (s, p.rec.walls.shape[0])
-        if key not in built:
-            if name == "opti":
-                built[key] = OptiBaseline(s, p.rec.walls.shape[0])
+        if key not in self.built:
+            if self.name == "opti":
+                self.built[key] = OptiBaseline(s, p.rec.walls.shape[0])
             else:
-                built[key] = NlpsolBaseline(MPCRefiner(s).problem)
+                self.built[key] = NlpsolBaseline(MPCRefiner(s).problem)
         t = time.perf_counter()
-        success, states = built[key].solve(p)
-        times.append(time.perf_counter() - t)
+        success, states = self.built[key].solve(p)
+        took = time.perf_counter() - t
         clear = meets_profile(states, p.rec.walls, s.tool_length_m, p.required, CHECK_TOL_M)
-        ok += success and clear
-    return times, ok / len(prepared)
+        return took, bool(success and clear)
+
+
+def run_interleaved(
+    problems: list[RecordedProblem], variants: dict[str, RefinerVariant | BaselineVariant]
+) -> dict[str, tuple[np.ndarray, float]]:
+    """Every variant on every problem, interleaved problem by problem (so a change of the
+    machine's load hits all variants alike): label -> (seconds per problem, optimal share)."""
+    times: dict[str, list[float]] = {k: [] for k in variants}
+    ok = dict.fromkeys(variants, 0)
+    for seq in sequences(problems):
+        for v in variants.values():
+            v.new_sequence(seq[0])
+        for rec in seq:
+            p = prepare(rec)
+            for label, v in variants.items():
+                took, good = v.solve(p)
+                times[label].append(took)
+                ok[label] += good
+    return {k: (np.array(times[k]), ok[k] / len(problems)) for k in variants}
 
 
 def main() -> None:
@@ -227,32 +267,37 @@ def main() -> None:
     problems = load_problems(args.problems)
     if args.limit:
         problems = problems[: args.limit]
-    prepared = [prepare(p) for p in problems]
-    rows = [
-        ("refiner, warm (as in the loop)", *run_refiner(problems, warm=True)),
-        ("refiner, cold", *run_refiner(problems, warm=False)),
-        (
-            "before: qrqp + Gauss-Newton, warm",
-            *run_refiner(problems, warm=True, qpsol="qrqp", hessian="gauss-newton"),
+    warm, cold = "refiner, warm (as in the loop)", "refiner, cold"
+    variants: dict[str, RefinerVariant | BaselineVariant] = {
+        warm: RefinerVariant(warm=True),
+        cold: RefinerVariant(warm=False),
+        "before: qrqp + Gauss-Newton, warm": RefinerVariant(
+            warm=True, qpsol="qrqp", hessian="gauss-newton"
         ),
-        ("Opti + ipopt, expand=True, cold", *run_baseline("opti", prepared)),
-        ("nlpsol ipopt, cold", *run_baseline("nlpsol", prepared)),
-    ]
-    print(f"{len(problems)} recorded MPC problems from {args.problems.name}")
+        "Opti + ipopt, expand=True, cold": BaselineVariant("opti"),
+        "nlpsol ipopt, cold": BaselineVariant("nlpsol"),
+    }
+    load0 = os.getloadavg()[0]
+    results = run_interleaved(problems, variants)
+    print(f"{len(problems)} recorded MPC problems from {args.problems.name}, variants interleaved")
     print(f"{'variant':34s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s} {'optimal':>8s}")
     stats = {}
-    for label, times, share in rows:
-        p50, p95, mx = percentiles(times)
-        stats[label] = (p50, p95, mx)
+    for label, (times, share) in results.items():
+        stats[label] = percentiles(list(times))
+        p50, p95, mx = stats[label]
         print(f"{label:34s} {p50:8.1f} {p95:8.1f} {mx:8.1f} {share * 100:7.1f}%")
     # like against like: a warm baseline against the refiner warm, a cold one against it cold
-    ours = {"warm": rows[0][0], "cold": rows[1][0]}
-    for label, *_ in rows[2:]:
-        mine = ours["warm" if label.endswith("warm") else "cold"]
+    for label in list(results)[2:]:
+        mine = warm if label.endswith("warm") else cold
         ratios = " / ".join(f"{b / o:.1f}x" for b, o in zip(stats[label], stats[mine], strict=True))
-        print(f"{label} / {mine} (p50 / p95 / max): {ratios}")
+        paired = float(np.median(results[label][0] / results[mine][0]))
+        print(f"{label} / {mine} (p50 / p95 / max): {ratios}; per-problem median {paired:.1f}x")
     print("targets: in-loop p95 <= 20 ms, max <= 100 ms, >= 95 % optimal, >= 10x a fair cold Opti")
-    print(f"machine load average now: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    load1 = os.getloadavg()[0]
+    print(
+        f"machine load average {load0:.1f} at the start, {load1:.1f} at the end, "
+        f"{os.cpu_count()} cores"
+    )
 
 
 if __name__ == "__main__":
