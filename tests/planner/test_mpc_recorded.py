@@ -275,3 +275,23 @@ def test_push_from_beside_the_gate_wall_backs_off():
     d = tool_clearance(out.states, WALLS, 0.10)
     assert np.all(d >= 0.007 - TOL)
     assert np.linalg.norm(out.states[-1, :2] - path[-1]) < 0.02
+
+
+def test_recorded_starts_in_a_wall_are_infeasible(recorded):
+    """The fixture's starts whose tool already touches or crosses a wall (shapely distance
+    below MIN_START_CLEARANCE_M; recorded before the loop chose touch-down headings) have no
+    safe refinement: each is reported infeasible with the marked fallback, never optimal.
+    There are 17 of 217, so no honest solver reaches 95 % on this fixture (ceiling 92.2 %)."""
+    touching = []
+    for rec in recorded:
+        s = rec.settings
+        if not rec.free_heading:
+            d0 = tool_clearance(rec.start[None, :], rec.walls, s.tool_length_m)[0]
+            if d0 < MIN_START_CLEARANCE_M:
+                touching.append(rec)
+    assert len(touching) == 17
+    assert 1 - len(touching) / len(recorded) < TARGET_OPTIMAL
+    refiner = MPCRefiner(LOOPLIKE)
+    for rec in touching:
+        out = refiner.refine(**replay_kwargs(rec))
+        assert out.status == "infeasible" and out.fallback and out.iterations == 0
