@@ -17,10 +17,12 @@ same run, one after another:
     defaults, cold (no warm start), same initial guess.
 
 Prints p50/p95/max wall time (ms), the share of ``optimal`` answers (for the baselines:
-ipopt's success that also passes the refiner's independent clearance check) and the ratios
-baseline / ours, like against like (cold baselines against the refiner cold, the warm
-"before" against the refiner warm). The machine is shared: compare the ratios of one run,
-not absolute times.
+ipopt's success that also passes the refiner's independent clearance check; a start whose
+tool touches a wall is infeasible for every variant, as the refiner answers it, without a
+solve) and the ratios baseline / ours, like against like (cold baselines against the refiner
+cold, the warm "before" against the refiner warm), also as the median of per-problem ratios.
+Variants run interleaved problem by problem, so a change of load hits all alike. The machine
+is shared: compare the ratios of one run, not absolute times.
 Run: ``.venv/bin/python benchmarks/bench_mpc.py [--problems FILE] [--limit N]``.
 """
 
@@ -37,6 +39,7 @@ import numpy as np
 
 from planner.mpc import MPCRefiner, MPCSettings
 from planner.mpc.clearance import (
+    MIN_START_CLEARANCE_M,
     choose_start_heading,
     meets_profile,
     stage_radii,
@@ -234,6 +237,11 @@ class BaselineVariant:
             else:
                 self.built[key] = NlpsolBaseline(MPCRefiner(s).problem)
         t = time.perf_counter()
+        if min_clearance(p.x0[None], p.rec.walls, s.tool_length_m) < MIN_START_CLEARANCE_M:
+            # the refiner's own rule, applied alike: a start touching a wall has no safe
+            # refinement (ipopt "solved" 5 of the fixture's 17 by leaving the wall, which the
+            # clearance profile's zero floor for the first states let through)
+            return time.perf_counter() - t, False
         success, states = self.built[key].solve(p)
         took = time.perf_counter() - t
         clear = meets_profile(states, p.rec.walls, s.tool_length_m, p.required, CHECK_TOL_M)
