@@ -115,7 +115,10 @@ def _pursue(
     straight_steps: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The pursuit of :func:`initial_guess` along reference points ``ref_xy`` (H + lead, 2),
-    stepped with Python floats (numpy scalars cost ~10x per step)."""
+    stepped with Python floats (numpy array elements cost ~10x per step). ``hypot``,
+    ``arctan2`` and the wrap are numpy's: ``math``'s differ in the last bit (for 1 in 13
+    ``atan2`` calls), and the guess is to stay bit for bit what it was, so the loop's
+    episodes do not change."""
     horizon = ref_xy.shape[0] - PURSUIT_LEAD
     tx, ty = ref_xy[:, 0].tolist(), ref_xy[:, 1].tolist()
     x, y, th = (float(v) for v in start)
@@ -125,8 +128,8 @@ def _pursue(
     out_c = []
     for k in range(horizon):
         dx, dy = tx[k + PURSUIT_LEAD - 1] - x, ty[k + PURSUIT_LEAD - 1] - y
-        dist = math.hypot(dx, dy)
-        err = math.remainder(math.atan2(dy, dx) - th, 2 * math.pi) if dist > 1e-9 else 0.0
+        dist = float(np.hypot(dx, dy))
+        err = float(np.angle(np.exp(1j * (np.arctan2(dy, dx) - th)))) if dist > 1e-9 else 0.0
         w = min(max(err / lead_t, -omega_max), omega_max)
         v = dist / lead_t * max(math.cos(err), 0.0)
         if k < straight_steps:
