@@ -132,7 +132,9 @@ def test_recorded_problems_meet_a_floor(solved):
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    strict=True, reason="target of issues 15/19 not reached: 0.774 measured (docs/mpc.md)"
+    strict=True,
+    reason="target of issues 15/19 not reached: 0.774 measured; 17 of the 217 starts touch a "
+    "wall, so 0.922 is the ceiling of any honest solver here (docs/mpc.md)",
 )
 def test_recorded_problems_meet_the_target(solved):
     share = np.mean([out.status == "optimal" for _, out in solved])
