@@ -111,15 +111,17 @@ class FourierContour:
         Raises:
             InvalidInput: n is not an integer in 3..MAX_SAMPLES.
         """
-        n = check_samples(n, "n")
+        z = self._sample_complex(check_samples(n, "n"))
+        return np.column_stack([z.real, z.imag])
+
+    def _sample_complex(self, n: int) -> np.ndarray:
+        """``sample`` as complex x + i y (n,) for a checked n."""
         if n > 2 * self.harmonics:  # exact: z_j = n * ifft(c placed at n mod n)
             spectrum = np.zeros(n, dtype=complex)
             spectrum[self.orders % n] = self.coefficients
-            z = np.fft.ifft(spectrum) * n
-        else:
-            tau = np.arange(n) * (2.0 * math.pi / n)
-            z = np.exp(1j * np.outer(tau, self.orders)) @ self.coefficients
-        return np.column_stack([z.real, z.imag])
+            return np.fft.ifft(spectrum) * n
+        tau = np.arange(n) * (2.0 * math.pi / n)
+        return np.exp(1j * np.outer(tau, self.orders)) @ self.coefficients
 
     def sample_uniform(self, n: int = 64) -> np.ndarray:
         """n points (n, 2) equally spaced along the curve's own arc length, from tau = 0, CCW.
@@ -132,8 +134,9 @@ class FourierContour:
             InvalidInput: n is not an integer in 3..MAX_SAMPLES.
         """
         n = check_samples(n, "n")
-        dense = self.sample(max(256, 4 * n, 32 * self.harmonics))
-        return resample_closed(dense, n)
+        dense = self._sample_complex(max(256, 4 * n, 32 * self.harmonics))
+        z = _resample_complex(dense, n)
+        return np.column_stack([z.real, z.imag])
 
     @cached_property
     def area(self) -> float:
@@ -180,15 +183,26 @@ def resample_closed(points: np.ndarray, count: int) -> np.ndarray:
     return np.column_stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])])
 
 
+def _resample_complex(z: np.ndarray, count: int) -> np.ndarray:
+    """``resample_closed`` on a closed curve given as complex x + i y (m,), returning
+    complex: the same steps, lengths and interpolation, bit for bit (the coordinates are
+    interpolated apart: np.interp's complex branch rounds its slopes differently)."""
+    closed = np.append(z, z[:1])
+    step = closed[1:] - closed[:-1]
+    s = np.zeros(closed.size)
+    np.cumsum(np.hypot(step.real, step.imag), out=s[1:])
+    t = np.arange(count) * (s[-1] / count)
+    return np.interp(t, s, closed.real) + 1j * np.interp(t, s, closed.imag)
+
+
 def shoelace_area(pts: np.ndarray) -> float:
     """Signed area of a closed polygon (m, 2), > 0 when CCW (slices, no np.roll copies)."""
     x, y = pts[:, 0], pts[:, 1]
     return 0.5 * float(np.dot(x[:-1], y[1:]) - np.dot(y[:-1], x[1:]) + x[-1] * y[0] - y[-1] * x[0])
 
 
-def _clean_contour(contour: object) -> np.ndarray:
-    """Validated (m, 2) contour without repeated consecutive points, CCW."""
-    pts = as_points(contour, "contour", min_points=3)
+def clean_contour(pts: np.ndarray) -> np.ndarray:
+    """A finite float (m >= 3, 2) contour without repeated consecutive points, CCW."""
     scale = float(max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1])))  # per column: faster, same value
     if scale == 0.0:
         raise DegenerateContour("contour points are all identical")
@@ -220,10 +234,16 @@ def fit_fourier(contour: object, harmonics: int = 5) -> FourierContour:
         DegenerateContour: fewer than 3 distinct points or zero enclosed area.
     """
     n = check_harmonics(harmonics)
-    pts = _clean_contour(contour)
+    return fit_points(clean_contour(as_points(contour, "contour", min_points=3)), n)
+
+
+def fit_points(pts: np.ndarray, harmonics: int) -> FourierContour:
+    """``fit_fourier`` for trusted input: ``pts`` a finite float (m, 2) array already through
+    ``clean_contour`` (or a polygon it would leave unchanged), ``harmonics`` checked."""
+    n = harmonics
     count = max(256, 1 << math.ceil(math.log2(8 * n + 1)))
-    res = resample_closed(pts, count)
-    spectrum = np.fft.fft(res[:, 0] + 1j * res[:, 1]) / count
+    res = _resample_complex(pts[:, 0] + 1j * pts[:, 1], count)
+    spectrum = np.fft.fft(res) / count
     orders = np.arange(-n, n + 1)
     c = spectrum[orders % count]
     c1 = c[n + 1]

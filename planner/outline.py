@@ -82,7 +82,9 @@ def rasterise_discs(
     mask = np.zeros((int(size[1]), int(size[0])), dtype=np.uint8)
     px = (centres - origin) / resolution
     r_px = radius / resolution
-    reach = int(math.ceil(r_px)) + 1
+    # offsets -ceil(r)..ceil(r) hold every pixel centre within r of px (px - base in
+    # [0, 1)); one more on either side would lie at least ceil(r) from px: never inside
+    reach = int(math.ceil(r_px))
     off = np.arange(-reach, reach + 1)
     base = np.floor(px).astype(np.int64)
     # the squared offsets per axis (n, s), summed on the (n, s, s) window: the same sums as
@@ -160,11 +162,14 @@ def _outline_groups(
     before any float arithmetic, so the polygons are those of the whole raster)."""
     pairs = link_pairs(centres_px, radius_px)
     closed = closing_bits(mask, radius_px)  # 0/1; bridges are drawn into it
-    count, labels = cv2.connectedComponents(closed, connectivity=8)
+    count, labels = _components(closed)
     lab = labels_under(labels, np.rint(centres_px).astype(int), radius_px)
     root = bridge(closed, lab, pairs, centres_px, radius_px, count)
     group = root[lab]  # each particle's component after bridging
-    per_label = np.bincount(labels[mask > 0], minlength=count)
+    if count == 2:  # one component: it holds every mask pixel (a closing holds its mask)
+        per_label = np.array([0, cv2.countNonZero(mask)])
+    else:
+        per_label = np.bincount(labels[mask > 0], minlength=count)
     occupied = np.bincount(root, weights=per_label, minlength=count)
     wanted = set(group.tolist()) - {0}
     contours = group_contours(closed, labels, root, wanted)
@@ -187,6 +192,16 @@ def _outline_groups(
     ]
     ranked = rank(np.subtract(hi, lo), occupied_keys, shapes)
     return [outlines[k] for k in ranked.tolist()]
+
+
+def _components(closed: np.ndarray) -> tuple[int, np.ndarray]:
+    """``cv2.connectedComponents(closed, connectivity=8)``: the same algorithm and labels,
+    as uint16 when every possible label fits (an 8-connected raster has at most one
+    component per 2x2 block), which halves the label raster's memory traffic."""
+    h, w = closed.shape
+    if -(-h // 2) * -(-w // 2) < 0xFFFF:
+        return cv2.connectedComponentsWithAlgorithm(closed, 8, cv2.CV_16U, cv2.CCL_DEFAULT)
+    return cv2.connectedComponents(closed, connectivity=8)
 
 
 def check_radius(radius: object, name: str = "radius") -> float:

@@ -34,7 +34,8 @@ from planner.fourier import (
     FourierContour,
     check_harmonics,
     check_samples,
-    fit_fourier,
+    clean_contour,
+    fit_points,
     shoelace_area,
 )
 from planner.geometry import polygon_centroid, signed_area
@@ -124,7 +125,7 @@ def make_group(
     one odd group never fails a whole scene.
     """
     outline = contour if shoelace_area(contour) > 0 else contour[::-1].copy()
-    fc = fit_fourier(outline, harmonics)
+    fc = fit_points(clean_contour(np.asarray(outline, dtype=float)), harmonics)
     try:
         area, centroid = fc.area, fc.centroid
         cohesion = cohesion_from_fourier(fc, occupied_area, samples)
