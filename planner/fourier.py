@@ -94,6 +94,22 @@ class FourierContour:
         object.__setattr__(self, "coefficients", c)
         object.__setattr__(self, "harmonics", n)
 
+    @classmethod
+    def _trusted(cls, coefficients: np.ndarray, harmonics: int) -> FourierContour:
+        """A contour from a fresh complex (2N + 1,) array and a checked N, which it takes
+        over (made read-only) without ``__post_init__``'s copy and shape checks.
+
+        Raises:
+            InvalidInput: NaN or inf among the coefficients (as ``__post_init__``).
+        """
+        if not np.isfinite(coefficients).all():
+            raise InvalidInput("coefficients hold NaN or inf")
+        fc = object.__new__(cls)
+        coefficients.setflags(write=False)
+        object.__setattr__(fc, "coefficients", coefficients)
+        object.__setattr__(fc, "harmonics", harmonics)
+        return fc
+
     @property
     def orders(self) -> np.ndarray:
         """The harmonic orders n = -N..N (int (2N + 1,)), aligned with ``coefficients``."""
@@ -135,8 +151,7 @@ class FourierContour:
         """
         n = check_samples(n, "n")
         dense = self._sample_complex(max(256, 4 * n, 32 * self.harmonics))
-        z = _resample_complex(dense, n)
-        return np.column_stack([z.real, z.imag])
+        return np.column_stack(_resample_parts(dense, n))
 
     @cached_property
     def area(self) -> float:
@@ -187,12 +202,18 @@ def _resample_complex(z: np.ndarray, count: int) -> np.ndarray:
     """``resample_closed`` on a closed curve given as complex x + i y (m,), returning
     complex: the same steps, lengths and interpolation, bit for bit (the coordinates are
     interpolated apart: np.interp's complex branch rounds its slopes differently)."""
+    x, y = _resample_parts(z, count)
+    return x + 1j * y
+
+
+def _resample_parts(z: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """``_resample_complex`` as its x and y coordinates (count,) each."""
     closed = np.append(z, z[:1])
     step = closed[1:] - closed[:-1]
     s = np.zeros(closed.size)
     np.cumsum(np.hypot(step.real, step.imag), out=s[1:])
     t = np.arange(count) * (s[-1] / count)
-    return np.interp(t, s, closed.real) + 1j * np.interp(t, s, closed.imag)
+    return np.interp(t, s, closed.real), np.interp(t, s, closed.imag)
 
 
 def shoelace_area(pts: np.ndarray) -> float:
@@ -249,4 +270,4 @@ def fit_points(pts: np.ndarray, harmonics: int) -> FourierContour:
     c1 = c[n + 1]
     if abs(c1) > 1e-12 * float(np.max(np.abs(c))):
         c = c * np.exp(-1j * orders * np.angle(c1))
-    return FourierContour(c, n)
+    return FourierContour._trusted(c, n)
