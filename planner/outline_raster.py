@@ -178,6 +178,8 @@ def edges(raws: list[np.ndarray], offset: tuple[int, int]) -> list[tuple[np.ndar
     """findContours outputs -> (m, 2) float edges (and float32 copies): shifted by the
     integer ``offset``, positive area, moved half a pixel out onto the region's edge (all
     contours in one vectorised pass)."""
+    if len(raws) == 1 and len(raws[0]) >= 5:
+        return [_edge(raws[0], offset)]
     lengths = np.array([len(raw) for raw in raws])
     ends = np.cumsum(lengths)
     first = ends - lengths
@@ -213,6 +215,22 @@ def edges(raws: list[np.ndarray], offset: tuple[int, int]) -> list[tuple[np.ndar
     moved = np.column_stack([x + ty * scale, y - tx * scale])
     moved32 = moved.astype(np.float32)
     return [(moved[a:b], moved32[a:b]) for a, b in zip(first.tolist(), ends.tolist(), strict=True)]
+
+
+def _edge(raw: np.ndarray, offset: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """``edges`` of one contour of >= 5 points: the same integer and float operations,
+    with shifted copies in place of the index gathers."""
+    pts = raw.reshape(-1, 2) + np.array(offset)
+    x, y = pts[:, 0].astype(np.int64), pts[:, 1].astype(np.int64)
+    twice_area = int(np.sum(x[:-1] * y[1:] - y[:-1] * x[1:])) + int(x[-1] * y[0] - y[-1] * x[0])
+    if twice_area < 0:
+        x, y = x[::-1], y[::-1]
+    tx = (np.concatenate([x[2:], x[:2]]) - np.concatenate([x[-2:], x[:-2]])).astype(float)
+    ty = (np.concatenate([y[2:], y[:2]]) - np.concatenate([y[-2:], y[:-2]])).astype(float)
+    norm = np.sqrt(tx * tx + ty * ty)
+    scale = np.where(norm > 0, 0.5 / np.maximum(norm, 1e-12), 0.0)
+    moved = np.column_stack([x + ty * scale, y - tx * scale])
+    return moved, moved.astype(np.float32)
 
 
 def _simplified(edge: np.ndarray, edge32: np.ndarray, simplify_px: float) -> np.ndarray:
