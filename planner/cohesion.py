@@ -83,7 +83,8 @@ def _clip(value: float, name: str) -> float:
 
 def cohesion_metric(points: np.ndarray, beta: float, alpha: float) -> Cohesion:
     """The metric for trusted inputs: points (n, 2), enclosed area beta > 0, alpha >= 0."""
-    spread = float(np.mean(np.linalg.norm(points - points.mean(axis=0), axis=1)))
+    d = points - points.mean(axis=0)
+    spread = float(np.mean(np.sqrt(np.add.reduce(d * d, axis=1))))  # = norm(d, axis=1), bare
     if not (beta > 0 and spread > 0):
         raise DegenerateContour(f"contour has no area or extent (area {beta:g})")
     density = _clip(alpha / beta, "density")
