@@ -179,6 +179,9 @@ def _outline_groups(
     if not order:  # no centre lies on the mask
         return []
     shapes = outline_polygons(edges([contours[label] for label in order], offset), simplify_px)
+    if len(order) == 1:  # one group: its members are the particles labelled with it
+        members = np.flatnonzero(group == order[0])
+        return [Outline(shapes[0], members, float(occupied[order[0]]))]
     # members of each group, ascending (a stable sort keeps the indices in order)
     by_group = np.argsort(group, kind="stable")
     labels_sorted = group[by_group]
