@@ -21,7 +21,9 @@ outline follows the bridge like the narrow neck the closing itself forms just be
 Speed (the perception chain's budget is a few milliseconds): the closing runs on
 bit-packed rows (``planner.morphology``), only over the mask's bounding box, and the
 per-group bookkeeping (bridges, members, polygons) is done in a few array passes rather
-than a loop per group.
+than a loop per group. The component labels are uint16 where they fit, a one-component
+raster counts its occupied pixels with one countNonZero, and a one-group raster skips the
+per-group sorting and ranking; each shortcut gives the general code's result bit for bit.
 """
 
 from __future__ import annotations
