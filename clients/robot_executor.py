@@ -8,7 +8,8 @@ taught rack moves; before a check (and a rack move) a tool a herding stroke left
 table is parked, out of the camera's view. Any fault (camera lost, arm fault, overrun, a
 refused command) trips the stop latch with its type and message, which stops both arms, and
 is raised to the loop as ``ExecutorStopped``: the loop ends keeping its records. A watchdog
-trips the latch if the loop itself stalls.
+trips the latch if the loop itself stalls. A ``planner.fence.FencedStroke`` is the fence arm's
+lowering, the herding stroke, then ``backend.park`` of the fence arm, each approved first.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from clients.errors import ClientError, RobotFault, SafetyViolation
 from clients.poses import stroke_to_tcp_poses
 from clients.safety import SafetyGuard, StopLatch
 from clients.watchdog import Watchdog
+from planner.fence import FencedStroke
 from planner.loop.protocol import ExecutionRefused, ExecutorStopped, LoopAction, LoopObservation
 from planner.stroke.value import Stroke, StrokeSettings
 from planner.tasks.actions import Check, Grasp, Release
@@ -164,13 +166,18 @@ class RobotExecutor:
 
     def refusal(self, stroke: Stroke) -> str | None:
         self._planned()
-        try:
-            poses = self.tcp_poses(stroke)
-            self._guard.check_poses(stroke.arm, poses)
-        except SafetyViolation as exc:
-            return str(exc)
-        twin = getattr(self._backend, "stroke_refusal", None)
-        return twin(stroke.arm, poses, stroke.times) if callable(twin) else None
+        fence = stroke.fence if isinstance(stroke, FencedStroke) else None
+        for part in (stroke,) if fence is None else (stroke, fence.stroke):
+            try:
+                poses = self.tcp_poses(part)
+                self._guard.check_poses(part.arm, poses)
+            except SafetyViolation as exc:
+                return str(exc)
+            twin = getattr(self._backend, "stroke_refusal", None)
+            why = twin(part.arm, poses, part.times) if callable(twin) else None
+            if why is not None:
+                return why
+        return None
 
     def execute(self, action: LoopAction) -> None:
         with self._stopping():
@@ -195,13 +202,33 @@ class RobotExecutor:
             return
         if not isinstance(action, Stroke):
             raise self._refused(f"not an executable action: {type(action).__name__}")
-        if not self.holding.get(action.arm, False):
-            raise self._refused(f"the {action.arm} arm holds no tool")
+        fence = action.fence if isinstance(action, FencedStroke) else None
+        if fence is None:
+            self._stroke(action, self._approved(action))
+            return
+        # a fence (planner.fence): both arms' commands approved before anything moves; the
+        # fence arm lowers its tool and stands still while the other strokes, then parks
+        herd, down = self._approved(action), self._approved(fence.stroke)
+        self._stroke(fence.stroke, down)
+        self._stroke(action, herd)
+        with self._allow(self._budget_s(self._cfg.safety.motion_timeout_min_s * 2)):
+            self._backend.park(fence.arm, down[-1])
+        self.down.pop(fence.arm, None)
+
+    def _approved(self, stroke: Stroke) -> np.ndarray:
+        """The stroke's TCP poses, approved by the safety guard (refused before anything
+        moves otherwise)."""
+        if not self.holding.get(stroke.arm, False):
+            raise self._refused(f"the {stroke.arm} arm holds no tool")
         try:
-            poses = self.tcp_poses(action)
-            self._guard.check_poses(action.arm, poses)
+            poses = self.tcp_poses(stroke)
+            self._guard.check_poses(stroke.arm, poses)
         except SafetyViolation as exc:
             raise self._refused(str(exc)) from exc
+        return poses
+
+    def _stroke(self, action: Stroke, poses: np.ndarray) -> None:
+        """Stream one approved stroke to its arm."""
         with self._allow(self._budget_s(action.duration_s)):
             self._backend.execute_stroke(action.arm, poses, np.asarray(action.times))
         self.down.pop(action.arm, None)

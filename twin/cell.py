@@ -25,6 +25,7 @@ from pybullet_utils import bullet_client
 from planner.calibration import CameraCalibration
 from planner.cell_layout import CellLayout, default_layout
 from planner.feasibility import StrokeCheck
+from planner.fence import is_fence
 from planner.stroke.value import Stroke
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
@@ -186,6 +187,7 @@ class HerdingCell:
         self.effects = CameraEffects()
         self._camera_seed: list[int] = [0]
         self._frame_count = 0
+        self._fences: set[str] = set()
 
     # -- properties -----------------------------------------------------------------------
     @property
@@ -283,6 +285,7 @@ class HerdingCell:
             self._dormancy.update()
         self._steps = 0
         self._delivered = 0
+        self._fences = set()  # arms whose tool stands as a fence (planner.fence)
         self._frames, self._next_frame_s = [], 0.0
         info = {"particles": int(n), "layout": layout, "seed": seed}
         return self._observe(), info
@@ -300,6 +303,7 @@ class HerdingCell:
         t0 = self._steps
         lag = 0.0
         if isinstance(action, Grasp | Release | Check):
+            self._fences.clear()
             self._lift_all()
         if isinstance(action, Grasp | Release):
             arm = self._arm(action.arm)
@@ -527,19 +531,33 @@ class HerdingCell:
         self._lift_all(keep=None if stroke.lifted else arm)
         rig.check_reachable(arm, poses)
         lag = rig.follow(arm, poses, hold_at=part_ends(stroke, dt))
+        self._fences.discard(arm)
+        if is_fence(stroke):  # held down while the other arm strokes, until park(arm)
+            self._fences.add(arm)
         if not stroke.ends_down:
             rig.park(arm)
         self._settle()
         return lag
 
+    def park(self, arm: str) -> None:
+        """Lift ``arm``'s held tool if it is down on the table (e.g. a fence,
+        ``planner.fence``) and park it out of the camera's view; the particles settle."""
+        self._check_ready()
+        assert self._rig is not None
+        self._fences.discard(self._arm(arm))
+        if self._rig.holding[arm] and self._rig.pose(arm)[2] < self.config.motion.hover_z_m - 0.01:
+            self._rig.park(arm)
+            self._settle()
+
     def _lift_all(self, keep: str | None = None) -> None:
-        """Lift and park every held tool (but ``keep``'s) left down on the table by a
-        herding stroke that ended down (``Stroke.ends_down``)."""
+        """Lift and park every held tool (but ``keep``'s and a fence's) left down on the table
+        by a herding stroke that ended down (``Stroke.ends_down``)."""
         rig = self._rig
         assert rig is not None
         for arm in ARMS:
             if (
                 arm != keep
+                and arm not in self._fences
                 and rig.holding[arm]
                 and rig.pose(arm)[2] < self.config.motion.hover_z_m - 0.01
             ):

@@ -2,7 +2,10 @@
 
 ``TwinExecutor`` runs ``planner.loop``'s actions on a ``HerdingCell``: strokes as they are
 (sampled every physics step), grasp/check/release as the cell's actions; a ``TwinError``
-before anything moved becomes ``ExecutionRefused``.
+before anything moved becomes ``ExecutionRefused``. A ``planner.fence.FencedStroke`` is three
+cell operations: the fence arm's lowering (a stroke that ends down without sliding, which the
+cell holds down while the other arm strokes), the herding stroke, and ``cell.park`` of the
+fence arm (the robot executor sends the same three).
 """
 
 from __future__ import annotations
@@ -11,7 +14,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from planner.feasibility import MIN_CLEARANCE_M
+from planner.fence import Fence, FencedStroke, links_clear
 from planner.loop.protocol import ExecutionRefused, LoopAction, LoopObservation
+from planner.reach import ArmModel
 from planner.stroke.value import Stroke, StrokeSettings
 from twin.cell import HerdingCell, Observation
 from twin.errors import TwinError
@@ -67,7 +73,36 @@ class TwinExecutor:
     def refusal(self, stroke: Stroke) -> str | None:
         if self.cell.config.mode != "arms":
             return None
-        return self.cell.stroke_refusal(stroke)
+        fence = stroke.fence if isinstance(stroke, FencedStroke) else None
+        why = self.cell.stroke_refusal(stroke)
+        if why is not None or fence is None:
+            return why
+        return self._fence_refusal(stroke, fence)
+
+    def _fence_refusal(self, stroke: Stroke, fence: Fence) -> str | None:
+        """Why the fence cannot stand while ``stroke`` runs: the fence arm cannot lower its
+        tool there (reach, joints, links against the cell and the herding arm where it is
+        now), or the herding arm's links along its stroke come within ``MIN_CLEARANCE_M`` of
+        the fence arm's links at the fence (``planner.fence.links_clear``)."""
+        cell = self.cell
+        why = cell.stroke_refusal(fence.stroke)
+        if why is not None:
+            return f"the fence: {why}"
+        try:
+            herd = cell.stroke_checks(stroke, arms=(stroke.arm,))[stroke.arm]
+            down = cell.stroke_checks(fence.stroke, arms=(fence.arm,))[fence.arm]
+        except TwinError as exc:
+            return f"the fence: {exc}"
+        if herd.q is None or down.q is None:
+            return "the fence: no joint plan"
+        layout = cell.config.cell_layout
+        ok, gap = links_clear(
+            ArmModel(layout.mount(stroke.arm), layout), herd.q,
+            ArmModel(layout.mount(fence.arm), layout), down.q[-1], MIN_CLEARANCE_M,
+        )  # fmt: skip
+        if not ok:
+            return f"the {stroke.arm} arm's links pass {gap:.3f} m from the fencing {fence.arm} arm"
+        return None
 
     def score(self, stroke: Stroke) -> float:
         """How well the stroke's arm executes it, 0..1 (``planner.feasibility``; 0: it cannot;
@@ -92,7 +127,17 @@ class TwinExecutor:
             return float("inf")
 
     def execute(self, action: LoopAction) -> None:
+        fence = action.fence if isinstance(action, FencedStroke) else None
         try:
-            self.cell.step(action)
+            if fence is None:
+                self.cell.step(action)
+                return
+            self.cell.step(fence.stroke)
         except TwinError as exc:
             raise ExecutionRefused(str(exc)) from exc
+        try:
+            self.cell.step(action)
+        except TwinError as exc:  # not seen: refusal() checked it with the fence there
+            self.cell.park(fence.arm)
+            raise ExecutionRefused(f"with the fence down: {exc}") from exc
+        self.cell.park(fence.arm)

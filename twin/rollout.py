@@ -21,6 +21,7 @@ import numpy as np
 from planner.camera_scene import perceive, perceive_image
 from planner.errors import InvalidInput
 from planner.loop import Loop, LoopObservation, LoopSettings, Perceived
+from planner.loop.arm_options import ArmOptions
 from planner.loop.loop import MAX_REFUSALS
 from planner.loop.records import ActionRecord, ObservationRecord
 from planner.loop.setup import (
@@ -193,6 +194,7 @@ class EpisodeRunner:
             max_time_s=cfg.max_sim_time_s,
             clearance_m=WALL_CLEARANCE_M,
             record_frames=cfg.record_frames,
+            arm_options=ArmOptions.from_params(cfg.params),
         )
         return Loop(
             executor,

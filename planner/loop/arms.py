@@ -1,4 +1,4 @@
-"""Which arm executes a stroke (one small function the arm-choice work can replace)."""
+"""Which arm executes a stroke, and the idle arm's fence beside it (``fenced``)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from planner.errors import PlannerError
+from planner.fence import FencedStroke, FenceSettings, plan_fence
 from planner.strategies.base import Motion
-from planner.stroke.value import Stroke
+from planner.stroke.value import Stroke, StrokeSettings
+from planner.workspace import Workspace
 
 log = logging.getLogger(__name__)
 
@@ -210,3 +212,32 @@ class ArmChooser:
             except PlannerError:
                 continue
         return chosen, why
+
+
+def fenced(
+    stroke: Stroke,
+    centres: np.ndarray,
+    workspace: Workspace,
+    idle: str,
+    settings: StrokeSettings,
+    refusal: Callable[[Stroke], str | None],
+    fence_settings: FenceSettings | None = None,
+) -> FencedStroke | None:
+    """``stroke`` with the ``idle`` arm's fence (``planner.fence.plan_fence``) when it herds
+    near an open edge, a clear fence position exists and the executor accepts both (its
+    ``refusal`` of a ``FencedStroke`` checks the fence arm's reach and both arms' links);
+    else None (the stroke goes as it is)."""
+    if stroke.kind != "herd" or idle == stroke.arm:
+        return None
+    fence = plan_fence(stroke, centres, workspace, idle, settings, fence_settings)
+    if fence is None:
+        return None
+    candidate = FencedStroke(**{f: getattr(stroke, f) for f in _STROKE_FIELDS}, fence=fence)
+    why = refusal(candidate)
+    if why is not None:
+        log.info("no fence at the %s edge: %s", fence.edge, why)
+        return None
+    return candidate
+
+
+_STROKE_FIELDS = tuple(Stroke.__dataclass_fields__)

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from planner.camera_scene import Perceived
-from planner.loop.arms import ArmChooser
+from planner.loop.arms import ArmChooser, fenced
 from planner.loop.plan_step import StepPlanning
 from planner.loop.protocol import (
     ExecutionRefused,
@@ -32,6 +32,7 @@ from planner.loop.settings import MAX_REFUSALS, LoopResult, LoopSettings
 from planner.scene import Scene
 from planner.strategies.base import Motion, Strategy
 from planner.stroke import Stroke
+from planner.stroke.plan import all_particles
 from planner.tasks.actions import ARMS, Grasp
 from planner.tasks.base import Decision, TaskPlanner
 from planner.tasks.candidates import CandidateSet
@@ -190,16 +191,43 @@ class Loop(StepPlanning):
             self.state.holds,
             getattr(ex, "score", None),
             getattr(ex, "speed_fraction", None),
-            ARMS,
+            self.settings.arm_options.arms,
         )
         chosen, why = chooser.executable(motion, stroke)
-        if chosen.arm == stroke.arm or self.state.holds(chosen.arm):
-            return chosen, obs
-        grasp = Grasp(chosen.arm)
+        if chosen.arm != stroke.arm and not self.state.holds(chosen.arm):
+            reason = f"handing the {stroke.name} to the {chosen.arm} arm: {why}"
+            obs = self._grasp(chosen.arm, reason, obs, records)
+        if self.settings.arm_options.fence:
+            return self._with_fence(chosen, scene, obs, records)
+        return chosen, obs
+
+    def _grasp(
+        self, arm: str, reason: str, obs: LoopObservation, records: list[ActionRecord]
+    ) -> LoopObservation:
+        """Take ``arm``'s tool from its rack (a recorded ``grasp``, source ``rollout``)."""
+        grasp = Grasp(arm)
         after = apply_action(grasp, self.state)  # validates before the cell moves
         before = obs
-        ex.execute(grasp)
+        self.executor.execute(grasp)
         self.state = after
-        reason = f"handing the {stroke.name} to the {chosen.arm} arm: {why}"
-        decision = Decision("grasp", chosen.arm, reason=reason)
-        return chosen, self._observe_after(grasp, decision, before, records, source="rollout")
+        decision = Decision("grasp", arm, reason=reason)
+        return self._observe_after(grasp, decision, before, records, source="rollout")
+
+    def _with_fence(
+        self, stroke: Stroke, scene: Scene | None, obs: LoopObservation,
+        records: list[ActionRecord],
+    ) -> tuple[Stroke, LoopObservation]:  # fmt: skip
+        """``stroke`` with the idle arm's fence when it herds near an open edge and the cell
+        accepts the fence (``planner.loop.arms.fenced``); the idle arm takes its tool first
+        when it holds none (a recorded ``grasp``)."""
+        idle = [a for a in ARMS if a != stroke.arm]
+        if not idle:
+            return stroke, obs
+        ex = self.executor
+        out = fenced(stroke, all_particles(scene), self.workspace, idle[0], ex.settings, ex.refusal)
+        if out is None or out.fence is None:
+            return stroke, obs
+        if not self.state.holds(idle[0]):
+            reason = f"the {idle[0]} arm fences the {out.fence.edge} edge"
+            obs = self._grasp(idle[0], reason, obs, records)
+        return out, obs

@@ -100,13 +100,25 @@ class StepPlanning:
             on_table=int(seen.centres.shape[0]),
             candidates=self.candidates,
         )
-        decision = self.task_planner.decide(graph)
+        decision = self._on_allowed_arm(self.task_planner.decide(graph))
         self.state = graph.state
         if self.session is not None:
             decision = self.session.choose_start(
                 decision, self.candidates, obs.image, int(seen.centres.shape[0])
             )
         return decision
+
+    def _on_allowed_arm(self, decision: Decision) -> Decision:
+        """``decision`` with its arm replaced by the run's one arm when ``arms.only``
+        restricts the run and the planner chose the other (e.g. a model's grasp)."""
+        allowed = self.settings.arm_options.arms
+        if decision.arm is None or decision.arm in allowed:
+            return decision
+        return replace(
+            decision,
+            arm=allowed[0],
+            reason=f"{decision.reason} [the {decision.arm} arm is not used: arms.only]",
+        )
 
     def motion(self, decision: Decision, scene: Scene, obs: LoopObservation) -> Motion:
         """The strategy's motion for a herd/push decision.

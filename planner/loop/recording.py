@@ -93,4 +93,5 @@ def action_record(
         timed_by_mpc=action.timed_by_mpc,
         stroke_poses=np.asarray(action.poses),
         stroke_times=np.asarray(action.times),
+        fence=fence.to_dict() if (fence := getattr(action, "fence", None)) is not None else None,
     )

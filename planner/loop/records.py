@@ -55,7 +55,9 @@ class ActionRecord:
     the stroke's poses (k, 4) ``(x, y, z, yaw)`` and times (k,), table frame;
     ``selected_by`` who chose the candidate followed (``"rules"``, ``"llm"``, ``"vlm"``,
     ``"fallback"``, or ``"strategy"`` when the strategy did not follow the planner's index,
-    e.g. a sweep) and ``rule_choice`` the paper's rule's index among the same candidates.
+    e.g. a sweep) and ``rule_choice`` the paper's rule's index among the same candidates;
+    ``fence`` the idle arm's fence held during the stroke (``planner.fence.Fence.to_dict``),
+    or None.
     """
 
     action: ActionKind
@@ -77,6 +79,7 @@ class ActionRecord:
     stroke_times: np.ndarray | None = None
     selected_by: str | None = None
     rule_choice: int | None = None
+    fence: dict[str, Any] | None = None
 
     @property
     def push_efficiency(self) -> float:
@@ -110,4 +113,6 @@ class ActionRecord:
                 "poses": np.round(self.stroke_poses, 5).tolist(),
                 "times": np.round(self.stroke_times, 4).tolist(),
             }
+        if self.fence is not None:
+            d["fence"] = self.fence  # the idle arm's fence held during the stroke (additive)
         return d

@@ -3,8 +3,9 @@ produced (``LoopResult``) and how many refusals in a row end it."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from planner.loop.arm_options import ArmOptions
 from planner.loop.protocol import LoopObservation
 from planner.loop.records import ActionRecord, ObservationRecord
 
@@ -22,12 +23,15 @@ class LoopSettings:
         max_time_s: the executor's clock budget, seconds.
         clearance_m: crossbar-end clearance from the walls on unrefined paths.
         record_frames: keep each observation's image in its record.
+        arm_options: the arms the loop may use and whether the idle arm fences
+            (``planner.loop.arm_options``; default both arms, no fence).
     """
 
     max_actions: int = 80
     max_time_s: float = 900.0
     clearance_m: float = 0.007
     record_frames: bool = False
+    arm_options: ArmOptions = field(default_factory=ArmOptions)
 
 
 @dataclass(frozen=True)

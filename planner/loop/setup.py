@@ -11,6 +11,7 @@ import numpy as np
 
 from planner.action_tree import TreeSettings
 from planner.errors import InvalidInput
+from planner.loop.arm_options import ArmOptions
 from planner.mpc import MPCRefiner, MPCSettings
 from planner.strategies import make_strategy
 from planner.strategies.base import Strategy, StrategyContext
@@ -73,7 +74,8 @@ def make_planning(
     task_settings: TaskPlannerSettings | None = None,
 ) -> Planning:
     """The planning side for ``workspace``; ``params`` hold strategy parameters, the tree's
-    ``tree_cohesion_threshold`` and ``rules.<field>`` task-planner settings.
+    ``tree_cohesion_threshold``, ``rules.<field>`` task-planner settings and ``arms.<field>``
+    arm options (``planner.loop.arm_options``; ``arms.only`` makes that arm the rules' arm).
 
     Raises:
         InvalidInput: an unknown rule field or a bad value.
@@ -88,7 +90,7 @@ def make_planning(
     refiner = loop_refiner(workspace)
     rng = np.random.default_rng([seed, 11])
     strat = make_strategy(strategy, StrategyContext(workspace, refiner, tree, p, rng))
-    ts = with_rule_params(task_settings or TaskPlannerSettings(), p)
+    ts = with_arm_options(with_rule_params(task_settings or TaskPlannerSettings(), p), p)
     return Planning(tree, refiner, strat, ts, make_task_planner(planner, ts))
 
 
@@ -110,3 +112,21 @@ def with_rule_params(
     if unknown:
         raise InvalidInput(f"unknown rule settings {unknown}; valid: {sorted(fields)}")
     return replace(settings, rules=replace(settings.rules, **changes))
+
+
+def with_arm_options(
+    settings: TaskPlannerSettings, params: Mapping[str, Any]
+) -> TaskPlannerSettings:
+    """``settings`` with the rules' ``default_arm`` set to the one arm ``arms.only`` names
+    (the rules grasp and herd with it; the loop never hands a stroke to the other).
+
+    Raises:
+        InvalidInput: a bad ``arms.`` param, or ``rules.default_arm`` naming the other arm.
+    """
+    only = ArmOptions.from_params(params).only
+    if only is None:
+        return settings
+    current = settings.rules.default_arm
+    if current is not None and current != only:
+        raise InvalidInput(f"rules.default_arm={current!r} contradicts arms.only={only!r}")
+    return replace(settings, rules=replace(settings.rules, default_arm=only))
