@@ -23,6 +23,8 @@ from planner.workspace import Workspace
 
 BAR_HALF_THICKNESS_M = 0.006
 """Half the crossbar's thickness along the heading (``urdf/t_tool``: 12 mm)."""
+FENCE_SLIDE_M = 0.001
+"""The fence's lowering slides this far along its own crossbar (a stroke needs a path)."""
 ON_TABLE_TOL_M = 0.005
 """A stroke's pose this close above the working height counts as on the table (sliding)."""
 
@@ -158,12 +160,16 @@ def segment_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray)
 
 def fence_stroke(arm: str, pose: np.ndarray, settings: StrokeSettings) -> Stroke:
     """The fence arm's stroke: above ``pose`` at hover height, lowered to the working
-    height, held there briefly (no slide); it ends down."""
-    x, y, yaw = float(pose[0]), float(pose[1]), float(pose[3])
+    height ``FENCE_SLIDE_M / 2`` to one side of it along the crossbar, then slid the
+    ``FENCE_SLIDE_M`` along its own length to the other side (a path has nonzero length;
+    sideways the bar pushes nothing); it ends down ``FENCE_SLIDE_M / 2`` from ``pose``."""
+    yaw = float(pose[3])
+    d = np.array([-np.sin(yaw), np.cos(yaw)]) * FENCE_SLIDE_M / 2
+    a, b = np.asarray(pose[:2], dtype=float) - d, np.asarray(pose[:2], dtype=float) + d
     lower_s = (settings.hover_z_m - settings.work_z_m) / settings.lower_speed_mps
     poses = np.array(
-        [[x, y, settings.hover_z_m, yaw], [x, y, settings.work_z_m, yaw],
-         [x, y, settings.work_z_m, yaw]]
+        [[a[0], a[1], settings.hover_z_m, yaw], [a[0], a[1], settings.work_z_m, yaw],
+         [b[0], b[1], settings.work_z_m, yaw]]
     )  # fmt: skip
     return Stroke(
         arm=arm,
@@ -171,18 +177,18 @@ def fence_stroke(arm: str, pose: np.ndarray, settings: StrokeSettings) -> Stroke
         poses=poses,
         times=np.array([0.0, lower_s, lower_s + 0.1]),
         parts=("approach", "lower", "stroke"),
-        path=poses[:, :2],
-        headings=poses[:, 3],
+        path=poses[1:, :2],
+        headings=poses[1:, 3],
         lifted=True,
         ends_down=True,
     )
 
 
 def is_fence(stroke: Stroke) -> bool:
-    """Whether a stroke is a fence's lowering: it ends down without sliding (every pose at
-    one point of the table)."""
+    """Whether a stroke is a fence's lowering: it ends down having moved at most
+    ``FENCE_SLIDE_M`` (plus rounding) over the table (a herding slide is centimetres)."""
     xy = np.asarray(stroke.poses)[:, :2]
-    return bool(stroke.ends_down and np.ptp(xy, axis=0).max() < 1e-6)
+    return bool(stroke.ends_down and np.linalg.norm(np.ptp(xy, axis=0)) <= FENCE_SLIDE_M + 1e-6)
 
 
 def plan_fence(
@@ -250,7 +256,7 @@ def plan_fence(
                 continue  # the fence must stand between the stroke and the edge
             xy = np.asarray(edge.point) + c_along * along + inset * inward
             pose = np.array([xy[0], xy[1], stroke_settings.work_z_m, yaw])
-            a, b = bar_ends(pose, half)
+            a, b = bar_ends(pose, half + FENCE_SLIDE_M / 2)  # the bar and its 1 mm slide
             if len(cs) and point_segment_distance(cs, a, b).min() < candy_gap:
                 continue
             tool_gap = min(segment_distance(a, b, *hb) for hb in herd_bars)

@@ -21,7 +21,7 @@ import numpy as np
 from planner.camera_scene import perceive, perceive_image
 from planner.errors import InvalidInput
 from planner.loop import Loop, LoopObservation, LoopSettings, Perceived
-from planner.loop.arm_options import ArmOptions
+from planner.loop.arm_options import ArmOptions, arm_usage
 from planner.loop.loop import MAX_REFUSALS
 from planner.loop.records import ActionRecord, ObservationRecord
 from planner.loop.setup import (
@@ -255,6 +255,7 @@ class EpisodeRunner:
         on_table = int(result.observations[-1].on_table) if result.observations else 0
         row["particles_on_table"] = on_table
         row["particles_lost"] = total - int(result.last.in_box or 0) - on_table
+        row.update(arm_usage(ArmOptions.from_params(cfg.params), result.actions))  # additive
         row.update(session.report())
         return EpisodeResult(row, result.observations, result.actions, gate, H, tuple(motion))
 

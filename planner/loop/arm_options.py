@@ -8,7 +8,7 @@ static fence between the pile and an open table edge while the other herds near 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -83,3 +83,16 @@ def _flag(value: Any) -> Any:
     if isinstance(value, int) and not isinstance(value, bool) and value in (0, 1):
         return bool(value)
     return value
+
+
+def arm_usage(options: ArmOptions, actions: Sequence[Any]) -> dict[str, Any]:
+    """The report row's additive arm fields for a run's action records
+    (``planner.loop.records.ActionRecord``): ``arms_only`` (the one arm, or None),
+    ``arms_used`` (the arms that executed a herd or push, sorted, as ``"left+right"``; ``""``
+    for none) and ``fences`` (strokes with the idle arm's fence)."""
+    used = sorted({a.arm for a in actions if a.action in ("herd", "push") and a.arm is not None})
+    return {
+        "arms_only": options.only,
+        "arms_used": "+".join(used),
+        "fences": sum(1 for a in actions if getattr(a, "fence", None) is not None),
+    }

@@ -36,8 +36,8 @@ def test_the_fence_is_lowered_held_through_the_stroke_and_parked(example_dict, m
     _, _, down, times = [c for c in be.calls if c[0] == "stroke"][0]
     np.testing.assert_array_equal(times, s.fence.stroke.times)
     xyz = transform_points(invert_transform(cfg.arms["right"].T_base_table), down[:, :3])
-    assert np.ptp(xyz[:, :2], axis=0).max() < 1e-9  # lowered straight down, no slide
-    np.testing.assert_allclose(xyz[-1, :2], s.fence.pose[:2], atol=1e-9)
+    assert np.linalg.norm(np.ptp(xyz[:, :2], axis=0)) <= 0.001 + 1e-9  # lowered, no slide
+    np.testing.assert_allclose(xyz[-1, :2], s.fence.pose[:2], atol=0.0006)
     assert "right" not in ex.down and not latch.tripped
 
 
