@@ -11,6 +11,7 @@ the executor with ``planner.feasibility`` (``links_clear``).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -199,8 +200,21 @@ def plan_fence(
     stroke_settings: StrokeSettings,
     settings: FenceSettings | None = None,
 ) -> Fence | None:
-    """The fence for a herding stroke, or None when it slides nowhere near an open edge or
-    no fence position is clear.
+    """The first of ``fence_candidates`` (the fence for a herding stroke), or None when it
+    slides nowhere near an open edge or no fence position is clear."""
+    return next(iter(fence_candidates(stroke, centres, ws, arm, stroke_settings, settings)), None)
+
+
+def fence_candidates(
+    stroke: Stroke,
+    centres: np.ndarray,
+    ws: Workspace,
+    arm: str,
+    stroke_settings: StrokeSettings,
+    settings: FenceSettings | None = None,
+) -> Iterator[Fence]:
+    """The fence positions for a herding stroke, best first (none when it slides nowhere
+    near an open edge or no position is clear).
 
     The edge is the open edge nearest to the stroke's slide (its poses on the table: tooltip
     and crossbar ends),
@@ -210,7 +224,7 @@ def plan_fence(
     the edge), for each ``shift`` then each ``inset`` in turn;
     the first position whose bar keeps ``candy_clear_m`` from every candy (it is lowered on
     empty table) and ``tool_clear_m`` from the herding crossbar at every pose of the stroke
-    is taken.
+    is given, in that order (an executor may refuse the first, e.g. for the arms' links).
 
     Args:
         stroke: the herding stroke (its arm is the herding arm).
@@ -226,14 +240,14 @@ def plan_fence(
     poses = np.asarray(stroke.poses)
     slide = poses[poses[:, 2] <= stroke_settings.work_z_m + ON_TABLE_TOL_M]  # on the table
     if len(slide) == 0:
-        return None
+        return
     half = ws.tool_length_m / 2
     pts = np.vstack([slide[:, :2], *(bar_ends(p, half) for p in slide)])
     edges = open_edges(ws)
     dists = [float(e.distance(pts).min()) for e in edges]
     k = int(np.argmin(dists))
     if dists[k] > s.near_edge_m:
-        return None
+        return
     edge = edges[k]
     nearest = pts[int(np.argmin(edge.distance(pts)))]
     base = float(edge.coordinate(nearest[None])[0])
@@ -262,8 +276,7 @@ def plan_fence(
             tool_gap = min(segment_distance(a, b, *hb) for hb in herd_bars)
             if tool_gap < s.tool_clear_m + 2 * BAR_HALF_THICKNESS_M:
                 continue
-            return Fence(arm, edge.name, pose, fence_stroke(arm, pose, stroke_settings))
-    return None
+            yield Fence(arm, edge.name, pose, fence_stroke(arm, pose, stroke_settings))
 
 
 def links_clear(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -9,7 +10,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from planner.errors import PlannerError
-from planner.fence import FencedStroke, FenceSettings, plan_fence
+from planner.fence import FencedStroke, FenceSettings, fence_candidates
 from planner.strategies.base import Motion
 from planner.stroke.value import Stroke, StrokeSettings
 from planner.workspace import Workspace
@@ -223,21 +224,24 @@ def fenced(
     refusal: Callable[[Stroke], str | None],
     fence_settings: FenceSettings | None = None,
 ) -> FencedStroke | None:
-    """``stroke`` with the ``idle`` arm's fence (``planner.fence.plan_fence``) when it herds
-    near an open edge, a clear fence position exists and the executor accepts both (its
-    ``refusal`` of a ``FencedStroke`` checks the fence arm's reach and both arms' links);
-    else None (the stroke goes as it is)."""
+    """``stroke`` with the ``idle`` arm's fence when it herds near an open edge, a clear fence
+    position exists (``planner.fence.fence_candidates``) and the executor accepts one of
+    the first ``MAX_FENCE_TRIES`` (its ``refusal`` of a ``FencedStroke`` checks the fence
+    arm's reach and both arms' links); else None (the stroke goes as it is)."""
     if stroke.kind != "herd" or idle == stroke.arm:
         return None
-    fence = plan_fence(stroke, centres, workspace, idle, settings, fence_settings)
-    if fence is None:
-        return None
-    candidate = FencedStroke(**{f: getattr(stroke, f) for f in _STROKE_FIELDS}, fence=fence)
-    why = refusal(candidate)
-    if why is not None:
-        log.info("no fence at the %s edge: %s", fence.edge, why)
-        return None
-    return candidate
+    fields = {f: getattr(stroke, f) for f in _STROKE_FIELDS}
+    tried = fence_candidates(stroke, centres, workspace, idle, settings, fence_settings)
+    for fence in itertools.islice(tried, MAX_FENCE_TRIES):
+        candidate = FencedStroke(**fields, fence=fence)
+        why = refusal(candidate)
+        if why is None:
+            return candidate
+        log.info("no fence at the %s edge at %s: %s", fence.edge, fence.pose[:2].round(3), why)
+    return None
 
 
+MAX_FENCE_TRIES = 6
+"""Fence positions (``planner.fence.fence_candidates``, best first) offered to the executor
+for one stroke before it goes without a fence (each costs the executor's arm checks)."""
 _STROKE_FIELDS = tuple(Stroke.__dataclass_fields__)

@@ -14,6 +14,7 @@ from planner.fence import (
     BAR_HALF_THICKNESS_M,
     FenceSettings,
     bar_ends,
+    fence_candidates,
     is_fence,
     links_clear,
     open_edges,
@@ -136,9 +137,16 @@ def test_any_fence_is_on_the_table_clear_of_candies_and_tool_and_nearer_the_edge
         return
     s = slide(a, b)
     cs = np.asarray(candies, dtype=float).reshape(-1, 2)
-    f = plan_fence(s, cs, WS, "right", SS, FS)
-    if f is None:
-        return
+    every = list(fence_candidates(s, cs, WS, "right", SS, FS))
+    first = plan_fence(s, cs, WS, "right", SS, FS)
+    assert (first is None) == (not every)
+    if first is not None:
+        np.testing.assert_array_equal(first.pose, every[0].pose)
+    for f in every:
+        _check_fence(s, cs, f)
+
+
+def _check_fence(s, cs, f):
     half = WS.tool_length_m / 2
     ends = bar_ends(f.pose, half)
     (x0, x1), (y0, y1) = WS.table_x, WS.table_y
