@@ -10,6 +10,8 @@ fence arm (the robot executor sends the same three).
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import replace
 
 import numpy as np
@@ -98,33 +100,13 @@ class TwinExecutor:
         layout = cell.config.cell_layout
         ok, gap = links_clear(
             ArmModel(layout.mount(stroke.arm), layout), herd.q,
-            ArmModel(layout.mount(fence.arm), layout), down.q[-1], MIN_CLEARANCE_M,
+            ArmModel(layout.mount(fence.arm), layout), down.q[-1], MIN_CLEARANCE_M + LINK_MARGIN_M,
         )  # fmt: skip
         if not ok:
             return f"the {stroke.arm} arm's links pass {gap:.3f} m from the fencing {fence.arm} arm"
-        return None
-
-    def score(self, stroke: Stroke) -> float:
-        """How well the stroke's arm executes it, 0..1 (``planner.feasibility``; 0: it cannot;
-        1 in ``kinematic`` mode)."""
-        if self.cell.config.mode != "arms":
-            return 1.0
-        try:
-            return self.cell.stroke_checks(stroke, arms=(stroke.arm,))[stroke.arm].score
-        except TwinError:
-            return 0.0
-
-    def speed_fraction(self, stroke: Stroke) -> float:
-        """The stroke's arm's peak joint speed over its UR3 limit along the stroke (> 1: too
-        fast; inf when some pose has no joint solution; 0 in ``kinematic`` mode): the factor
-        by which the loop slows a stroke that is refused only for its speed."""
-        if self.cell.config.mode != "arms":
-            return 0.0
-        try:
-            return float(self.cell.stroke_checks(stroke, arms=(stroke.arm,))[stroke.arm]
-                         .peak_speed_fraction)  # fmt: skip
-        except TwinError:
-            return float("inf")
+        with _joints_at(cell, fence.arm, down.q[-1]):  # the stroke's own check, fence down
+            why = cell.stroke_refusal(stroke)
+        return None if why is None else f"with the fence down: {why}"
 
     def execute(self, action: LoopAction) -> None:
         fence = action.fence if isinstance(action, FencedStroke) else None
@@ -137,7 +119,29 @@ class TwinExecutor:
             raise ExecutionRefused(str(exc)) from exc
         try:
             self.cell.step(action)
-        except TwinError as exc:  # not seen: refusal() checked it with the fence there
-            self.cell.park(fence.arm)
-            raise ExecutionRefused(f"with the fence down: {exc}") from exc
+        except TwinError:  # refusal() checked it with the fence down; a small joint difference
+            self.cell.park(fence.arm)  # the stroke goes without its fence
+            try:
+                self.cell.step(action)
+            except TwinError as exc:
+                raise ExecutionRefused(str(exc)) from exc
+            return
         self.cell.park(fence.arm)
+
+
+LINK_MARGIN_M = 0.01
+"""Margin over ``MIN_CLEARANCE_M`` the herding arm's links keep from the fencing arm's in the
+check before the fence goes down (the executed joints differ a little from the checked)."""
+
+
+@contextlib.contextmanager
+def _joints_at(cell: HerdingCell, arm: str, q: np.ndarray) -> Iterator[None]:
+    """The rig's record of ``arm``'s joints set to ``q`` (nothing moves in the simulation),
+    so a check of the other arm's stroke sees ``arm``'s links there."""
+    rig = cell._rig  # the twin's own rig (arms mode)
+    saved = rig.q[arm]
+    rig.q[arm] = np.asarray(q, dtype=float)
+    try:
+        yield
+    finally:
+        rig.q[arm] = saved
