@@ -108,6 +108,28 @@ class TwinExecutor:
             why = cell.stroke_refusal(stroke)
         return None if why is None else f"with the fence down: {why}"
 
+    def score(self, stroke: Stroke) -> float:
+        """How well the stroke's arm executes it, 0..1 (``planner.feasibility``; 0: it cannot;
+        1 in ``kinematic`` mode)."""
+        if self.cell.config.mode != "arms":
+            return 1.0
+        try:
+            return self.cell.stroke_checks(stroke, arms=(stroke.arm,))[stroke.arm].score
+        except TwinError:
+            return 0.0
+
+    def speed_fraction(self, stroke: Stroke) -> float:
+        """The stroke's arm's peak joint speed over its UR3 limit along the stroke (> 1: too
+        fast; inf when some pose has no joint solution; 0 in ``kinematic`` mode): the factor
+        by which the loop slows a stroke that is refused only for its speed."""
+        if self.cell.config.mode != "arms":
+            return 0.0
+        try:
+            return float(self.cell.stroke_checks(stroke, arms=(stroke.arm,))[stroke.arm]
+                         .peak_speed_fraction)  # fmt: skip
+        except TwinError:
+            return float("inf")
+
     def execute(self, action: LoopAction) -> None:
         fence = action.fence if isinstance(action, FencedStroke) else None
         try:

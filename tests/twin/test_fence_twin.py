@@ -60,6 +60,7 @@ def test_a_fence_the_fence_arm_cannot_reach_is_refused_before_anything_moves():
         cell.reset(seed=0, options={"particles": 74, "layout": "blob"})
         ex = TwinExecutor(cell, 74, render=False)
         herd = herd_along(ex)
+        assert 0 < ex.score(herd) <= 1 and 0 < ex.speed_fraction(herd) < 1  # the left arm can
         fence = plan_fence(herd, np.zeros((0, 2)), cell.workspace, "right", ex.settings)
         assert fence is not None and fence.edge == "y_max"
         s = FencedStroke(**{f: getattr(herd, f) for f in _STROKE_FIELDS}, fence=fence)
