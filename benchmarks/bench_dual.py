@@ -14,14 +14,25 @@ Configurations (``sheepdog eval --strategy herd --param mode=arms`` plus):
 
 Each configuration runs as one ``sheepdog eval`` job (``--seeds``, ``--workers``, the
 particle counts eval draws per seed) under ``nice``, or is read from a recorded eval output
-(``--from NAME=PATH``, its ``.json`` or ``.csv``). Printed: per seed and configuration,
-success (every candy in the box), delivered / lost, actions, sim time, herding cohesiveness
-(the report's ``cohesion.mean``), clusters (the report's ``clusters_max``, Table I's
-"clusters (max)"), fences and wall; then medians per configuration (success as a count) and
-the ratios of the medians against the one-arm baseline (``left``, else the first
-configuration), paired on the seeds every configuration has.
+(``--from NAME=PATH``, its ``.json`` or ``.csv``; a NAME given again adds its seeds).
+Printed: per seed and configuration, success (every candy in the box), delivered / lost,
+actions, sim time, herding cohesiveness (the report's ``cohesion.mean``), clusters (the
+report's ``clusters_max``, Table I's "clusters (max)"), fences and wall; then medians per
+configuration (success and lost as totals) and the ratios of the medians against the
+one-arm baseline (``left``, else the first configuration), paired on the seeds every
+configuration has; and the medians over the seeds every configuration succeeded on.
 
-Measured: see the module's figures in the report of the branch that added it (dual).
+Measured (development seeds, arms mode, 1 worker, load 6-9 on 2 cores; see the branch
+report for the commands), seeds 0..19 paired, configurations left / two / fence:
+success 14/20, 18/20, 19/20; candies lost 1, 1, 0 in total; median delivered 96, 110, 110;
+median actions 24, 30, 29; sim 150.2, 183.6, 183.6 s; herding cohesiveness 0.698, 0.703,
+0.707; clusters (max) 3, 3, 3; wall 37.2, 34.9, 40.3 s; 8 fenced strokes in all (seeds 4, 9,
+11). The six one-arm failures end on refusals: the far side is out of the left arm's reach
+(seed 1) or its links would hit the parked right arm (seeds 4, 9, 11, 19), plus one lost
+candy (16). On the 13 seeds all three succeed: actions 25 / 28 / 28, sim 165.8 / 176.6 /
+176.6 s (two arms pay for the hand-over's grasp), cohesiveness 0.700 / 0.702 / 0.702. A
+fenced herd takes 17.2 s sim (median of 8) against 9.1 s unfenced (lowering and parking the
+fence, parking the herding tool first).
 """
 
 from __future__ import annotations
@@ -166,6 +177,15 @@ def report(results: Mapping[str, Mapping[int, Mapping[str, Any]]]) -> str:
                 cells.append(_fmt(v, fmt))
             med[n][m] = v
         lines.append(" | ".join([n, *cells]))
+    won = [s for s in seeds if all(_value(results[n][s], "success") == 1 for n in names)]
+    lines += ["", f"medians over the {len(won)} seeds every configuration succeeded on"]
+    for n in names:
+        cells = []
+        for m, f, fmt in METRICS[3:]:
+            vals = [_value(results[n][s], f) if m != "fences" else results[n][s].get("fences")
+                    for s in won]  # fmt: skip
+            cells.append(f"{m} {_fmt(_median(vals), fmt)}")
+        lines.append(f"{n}: " + ", ".join(cells))
     lines += ["", f"ratios of the medians against {base} (delivered, actions, sim, cohesive, wall)"]
     for n in names:
         if n == base:
@@ -198,14 +218,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         name, sep, path = src.partition("=")
         if not sep or not name or not path:
             ap.error(f"--from must look like NAME=PATH, got {src!r}")
-        results[name] = read_rows(path)
+        results.setdefault(name, {}).update(read_rows(path))  # repeated: seeds merged
     if args.seeds:
         for name in (c.strip() for c in args.configs.split(",") if c.strip()):
             if name not in CONFIGS:
                 ap.error(f"unknown configuration {name!r}; valid: {sorted(CONFIGS)}")
             if name not in results:
                 path = run_config(name, args.seeds, args.workers, Path(args.out))
-                results[name] = read_rows(path)
+                results.setdefault(name, {}).update(read_rows(path))  # repeated: seeds merged
     if not results:
         ap.error("give --seeds (run) or --from NAME=PATH (recorded)")
     print(report(results))
