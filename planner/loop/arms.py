@@ -1,7 +1,8 @@
-"""Which arm executes a stroke (one small function the arm-choice work can replace)."""
+"""Which arm executes a stroke, and the idle arm's fence beside it (``fenced``)."""
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -9,8 +10,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from planner.errors import PlannerError
+from planner.fence import FencedStroke, FenceSettings, fence_candidates
 from planner.strategies.base import Motion
-from planner.stroke.value import Stroke
+from planner.stroke.value import Stroke, StrokeSettings
+from planner.workspace import Workspace
 
 log = logging.getLogger(__name__)
 
@@ -210,3 +213,35 @@ class ArmChooser:
             except PlannerError:
                 continue
         return chosen, why
+
+
+def fenced(
+    stroke: Stroke,
+    centres: np.ndarray,
+    workspace: Workspace,
+    idle: str,
+    settings: StrokeSettings,
+    refusal: Callable[[Stroke], str | None],
+    fence_settings: FenceSettings | None = None,
+) -> FencedStroke | None:
+    """``stroke`` with the ``idle`` arm's fence when it herds near an open edge, a clear fence
+    position exists (``planner.fence.fence_candidates``) and the executor accepts one of
+    the first ``MAX_FENCE_TRIES`` (its ``refusal`` of a ``FencedStroke`` checks the fence
+    arm's reach and both arms' links); else None (the stroke goes as it is)."""
+    if stroke.kind != "herd" or idle == stroke.arm:
+        return None
+    fields = {f: getattr(stroke, f) for f in _STROKE_FIELDS}
+    tried = fence_candidates(stroke, centres, workspace, idle, settings, fence_settings)
+    for fence in itertools.islice(tried, MAX_FENCE_TRIES):
+        candidate = FencedStroke(**fields, fence=fence)
+        why = refusal(candidate)
+        if why is None:
+            return candidate
+        log.info("no fence at the %s edge at %s: %s", fence.edge, fence.pose[:2].round(3), why)
+    return None
+
+
+MAX_FENCE_TRIES = 6
+"""Fence positions (``planner.fence.fence_candidates``, best first) offered to the executor
+for one stroke before it goes without a fence (each costs the executor's arm checks)."""
+_STROKE_FIELDS = tuple(Stroke.__dataclass_fields__)
