@@ -25,6 +25,15 @@ whole heap there. This module puts particles to rest one by one instead: every
   can reach it again (delivered candies cannot come back over the gate), and a candy dropping
   in lands on it as on a heap.
 
+With ``dormant_pairs_filtered`` (the default) a frozen particle is also taken out of the
+pair search against every other static body (the table, the walls, the other frozen
+particles: collision group ``FROZEN_GROUP``, which their masks exclude) and put to sleep:
+Bullet keeps testing, and reporting contacts of, pairs of two static bodies, which cost a
+frozen 1000-candy pile 1.7 ms a step (1028 contacts) and 0.06-0.1 ms without them (28
+contacts). Moving bodies (awake particles, tools) still meet it; when woken it gets the
+default group and mask of a dynamic body back, and its contacts with the table are found
+again in the next step (from scratch: their warm-start impulse is not kept).
+
 "Near" is tested on a grid of 5 mm cells: a particle counts as near when its cell lies
 within the clearance plus one cell diagonal of a cell that holds something moving, which
 includes every point within the clearance (and some up to 1.4 cm farther: it wakes a few too
@@ -49,6 +58,14 @@ GRID_CELL_M = 0.005
 TOOL_NEAR_TABLE_M = 0.05
 """A tool or arm link whose bounding box starts lower than this above the table can touch
 candies (a candy is 13 mm tall, a heap a few candies): it keeps the candies near it awake."""
+
+
+FROZEN_GROUP = 2
+"""Collision group of a frozen particle: Bullet's ``StaticFilter``, the group of the table,
+walls and box (fixed bodies); its mask excludes that group, so no pair with them is made."""
+FROZEN_MASK = -1 ^ FROZEN_GROUP
+AWAKE_GROUP, AWAKE_MASK = 1, -1
+"""Bullet's ``DefaultFilter`` and ``AllFilter``: what PyBullet gives a dynamic body."""
 
 
 class Dormancy:
@@ -102,6 +119,8 @@ class Dormancy:
         dx, dy = np.mgrid[-k : k + 1, -k : k + 1]
         self._kernel = (dx * dx + dy * dy <= r * r).astype(np.uint8)
         self._aabb = client.getAABB
+        self._filtered = physics.dormant_pairs_filtered
+        self._k = k
 
     @property
     def awake(self) -> np.ndarray:
@@ -177,16 +196,21 @@ class Dormancy:
                 if (box[1] >= 0).all() and (box[0] <= top).all():
                     a, b = np.clip(box[0], 0, top), np.clip(box[1], 0, top)
                     grid[a[0] : b[0] + 1, a[1] : b[1] + 1] = 1
-        return cv2.dilate(grid, self._kernel).astype(bool)
+        return _dilate_marked(grid, self._kernel, self._k)
 
     def _freeze(self, i: int) -> None:
         b = self._ids[i]
         self._c.resetBaseVelocity(b, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
         self._c.changeDynamics(b, -1, mass=0.0)
+        if self._filtered:
+            self._c.setCollisionFilterGroupMask(b, -1, FROZEN_GROUP, FROZEN_MASK)
+            self._c.changeDynamics(b, -1, activationState=self._c.ACTIVATION_STATE_SLEEP)
         self.frozen[i] = True
 
     def _wake(self, i: int) -> None:
         b = self._ids[i]
+        if self._filtered:
+            self._c.setCollisionFilterGroupMask(b, -1, AWAKE_GROUP, AWAKE_MASK)
         self._c.changeDynamics(
             b,
             -1,
@@ -196,3 +220,19 @@ class Dormancy:
         )
         self._c.resetBaseVelocity(b, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
         self.frozen[i] = False
+
+
+def _dilate_marked(grid: np.ndarray, kernel: np.ndarray, k: int) -> np.ndarray:
+    """``cv2.dilate(grid, kernel)`` as bool, computed on the bounding box of the marked
+    cells grown by the kernel's half-width ``k`` (the rest stays 0): the same result,
+    without dilating the mostly empty grid."""
+    rows = np.flatnonzero(grid.any(axis=1))
+    out = np.zeros(grid.shape, dtype=bool)
+    if len(rows) == 0:
+        return out
+    cols = np.flatnonzero(grid.any(axis=0))
+    r0, r1 = max(rows[0] - k, 0), min(rows[-1] + k + 1, grid.shape[0])
+    c0, c1 = max(cols[0] - k, 0), min(cols[-1] + k + 1, grid.shape[1])
+    roi = np.ascontiguousarray(grid[r0:r1, c0:c1])
+    out[r0:r1, c0:c1] = cv2.dilate(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    return out

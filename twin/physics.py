@@ -130,6 +130,9 @@ class PhysicsSettings:
         dormancy_check_steps: physics steps between two dormancy updates.
         dormant_wake_force_n: a particle in a contact pressed harder than this counts as
             moving (dormancy); about 3.4 candy weights.
+        dormant_pairs_filtered: a frozen particle is also left out of the pair search
+            against the other static bodies (table, walls, frozen particles) and put to
+            sleep (``twin.dormancy``); False keeps those pairs, as before.
     """
 
     time_step_s: float = 1.0 / 180.0
@@ -162,6 +165,7 @@ class PhysicsSettings:
     dormant_clearance_m: float = 0.03
     dormancy_check_steps: int = 6
     dormant_wake_force_n: float = 0.05
+    dormant_pairs_filtered: bool = True
 
     def __post_init__(self) -> None:
         positive = (

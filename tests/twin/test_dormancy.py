@@ -8,12 +8,16 @@ from __future__ import annotations
 
 import re
 
+import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.errors import InvalidInput
 from planner.tasks.actions import Grasp, Push
 from twin.assets import urdf_path
+from twin.dormancy import _dilate_marked
 from twin.episode import EpisodeConfig
 from twin.errors import InvalidConfig
 from twin.physics import PhysicsSettings
@@ -21,6 +25,7 @@ from twin.rollout import EpisodeRunner
 
 ON = PhysicsSettings()
 OFF = PhysicsSettings(dormancy=False)
+PAIRS_KEPT = PhysicsSettings(dormant_pairs_filtered=False)
 
 
 def _urdf_mass() -> float:
@@ -95,14 +100,15 @@ def _push_a_row(cell, jitter_m: float = 0.0) -> np.ndarray:
     return obs.particles[:12, 0].copy()
 
 
-def test_a_push_moves_a_frozen_row_as_without_dormancy(make_cell):
+@pytest.mark.parametrize("physics", [ON, PAIRS_KEPT], ids=["pairs filtered", "pairs kept"])
+def test_a_push_moves_a_frozen_row_as_without_dormancy(make_cell, physics):
     """Every frozen candy of the row is woken before the push reaches it: the row's front
     ends where it ends with dormancy off. The row buckles chaotically (moving one candy by
     10 um moves the front by 7 mm), so the reference is the spread of three runs with dormancy
     off, the candy moved by 0, 10 um and 100 um."""
     r = 0.0065
     off = [_push_a_row(make_cell(physics=OFF), j) for j in (0.0, 1e-5, 1e-4)]
-    on = _push_a_row(make_cell(physics=ON))
+    on = _push_a_row(make_cell(physics=physics))
     fronts = [x.max() for x in off]
     assert min(fronts) > -0.20 + 11 * 2.02 * r + 0.05  # the row was pushed (a sanity check)
     assert min(fronts) - r / 2 <= on.max() <= max(fronts) + r / 2
@@ -171,3 +177,70 @@ def test_settling_ends_when_nothing_travels(make_cell, push_through_gate):
     cell._step_physics(every)
     moved = np.linalg.norm(cell.observe().particles - before, axis=1)
     assert moved.max() / (every * ph.time_step_s) < 2 * ph.settle_speed_mps
+
+
+def _particle_contacts(cell) -> int:
+    ids = {int(b) for b in cell._world.particles}
+    return sum(1 for cp in cell.client.getContactPoints() if cp[1] in ids or cp[2] in ids)
+
+
+def test_frozen_particles_leave_the_static_pairs(make_cell, state_of):
+    """A frozen pile has no contacts left (Bullet kept testing and reporting those of two
+    static bodies: one per candy on the table and more between candies) and lies still."""
+    kept = make_cell(physics=PAIRS_KEPT)
+    kept.reset(seed=3, options={"particles": 120, "layout": "blob"})
+    assert kept._dormancy.frozen.all() and _particle_contacts(kept) >= 120
+    cell = make_cell(physics=ON)
+    cell.reset(seed=3, options={"particles": 120, "layout": "blob"})
+    np.testing.assert_array_equal(state_of(cell), state_of(kept))
+    assert cell._dormancy.frozen.all() and _particle_contacts(cell) == 0
+    before = state_of(cell)
+    cell._step_physics(60)
+    np.testing.assert_array_equal(state_of(cell), before)
+
+
+def test_a_woken_particle_rests_on_the_table_again(make_cell):
+    """Woken, a frozen candy gets its pairs back: it stays on the table (centre one radius
+    above it, within the solver's 0.5 mm) instead of falling through, and touches it."""
+    cell = make_cell(physics=ON)
+    cell.reset(seed=3, options={"particles": 120, "layout": "blob"})
+    d = cell._dormancy
+    for i in range(len(d.frozen)):
+        d._wake(i)
+    d._every = 10**6  # no dormancy update: every candy stays awake
+    cell._step_physics(90)
+    z = cell.observe().particles[:, 2]
+    r = cell.workspace.particle_radius_m
+    assert not d.frozen.any()
+    np.testing.assert_allclose(z[z < 2 * r], r, atol=5e-4)  # the bottom layer
+    assert z.min() > r - 5e-4
+    assert _particle_contacts(cell) >= 120
+
+
+def test_same_seed_same_run_with_dormancy(make_cell, state_of, push_through_gate):
+    """Two cells, one seed, the same push: every state equal (freezing and waking included)."""
+    states = []
+    for _ in range(2):
+        cell = make_cell(physics=ON)
+        obs, _ = cell.reset(seed=4, options={"particles": 100, "layout": "blob"})
+        cell.step(Grasp("right"))
+        cell.step(Push("right", push_through_gate(obs)))
+        states.append((state_of(cell), cell._dormancy.frozen.copy()))
+    np.testing.assert_array_equal(states[0][0], states[1][0])
+    np.testing.assert_array_equal(states[0][1], states[1][1])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    shape=st.tuples(st.integers(1, 40), st.integers(1, 40)),
+    marks=st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), max_size=6),
+    k=st.integers(0, 6),
+)
+def test_dilating_the_marked_region_equals_dilating_the_grid(shape, marks, k):
+    grid = np.zeros(shape, dtype=np.uint8)
+    for u, v in marks:
+        grid[min(int(u * shape[0]), shape[0] - 1), min(int(v * shape[1]), shape[1] - 1)] = 1
+    dx, dy = np.mgrid[-k : k + 1, -k : k + 1]
+    kernel = (dx * dx + dy * dy <= (k + 0.4) ** 2).astype(np.uint8)
+    expected = cv2.dilate(grid, kernel).astype(bool)
+    np.testing.assert_array_equal(_dilate_marked(grid, kernel, k), expected)
