@@ -1,6 +1,6 @@
 """Arms mode against kinematic mode on the same seeds: wall time, sim time and where it goes.
 
-Usage: python benchmarks/bench_arms.py [--seeds 1000:1002] [--particles N] [--rtf-repeats 3]
+Usage: python benchmarks/bench_arms.py [--seeds 0:3] [--particles N] [--rtf-repeats 3]
 
 Per seed, both modes run the same closed-loop episode (herd strategy, camera perception,
 the particle count ``sheepdog eval`` draws for that seed unless ``--particles`` is given)
@@ -9,18 +9,16 @@ delivered, link touches and the stop reason, and the ratios arms / kinematic (ta
 <= 1.5x). The split (CPU seconds of the episode's thread, exclusive: a part excludes the
 timed parts it calls) shows where each mode spends its time:
 
-- ``physics``: ``HerdingCell._step_physics`` (every ``stepSimulation``);
-- ``arm planning``: ``ArmRig.stroke_check``/``transit_joints``/``_vertical``/``park_joints``
-  (IK and the feasibility checks of ``planner.feasibility``);
-- ``arm play``: ``ArmRig._set_q`` and ``ArmRig._count_touches`` (per-step overhead);
-- ``render``/``perception``: ``TopDownCamera.render``, detection and the vision check;
-- ``MPC``: ``MPCRefiner.refine``; ``other``: the rest.
+the parts of ``episode_split.PATCHES`` (physics, dormancy, settling, tool motion, arm
+planning: IK and ``planner.feasibility``; arm play: joint resets and the air moves' checks;
+clear view; render, perception, planning, MPC; other: the rest).
 
 Then the arms cell's real-time factor at 140 particles on a grasp and four herd strokes
 (``rtf``): stepped simulated seconds over the CPU seconds of the physics steps alone
-(``physics RTF``, target >= 3), all simulated seconds (with the air moves' skipped steps)
-over the same, and over the whole actions (IK, planning and touch counting included), for
-both modes in the same run (kinematic is the baseline, in its default configuration).
+(``physics RTF``, target >= 3; physics here: the steps, settling and dormancy), all
+simulated seconds (with the air moves' skipped steps) over the same, and over the whole
+actions (IK, planning and touch counting included), for both modes in the same run
+(kinematic is the baseline, in its default configuration).
 Seeds 1000.. are test seeds, 0..49 development seeds. Times are CPU time of this thread
 where said (robust to other jobs on the shared machine); wall is printed too.
 
@@ -37,17 +35,13 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from collections import defaultdict
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
+from episode_split import SplitTimer, patched
 
-from planner.mpc import MPCRefiner
-from planner.tasks import vision
 from planner.tasks.actions import Grasp, Herd
-from twin import arms, camera, cell, rollout
+from twin import cell
 from twin.batch.spec import JobSpec
 from twin.episode import EpisodeConfig
 from twin.rollout import EpisodeRunner
@@ -55,71 +49,15 @@ from twin.rollout import EpisodeRunner
 MODES = ("kinematic", "arms")
 
 
-class Split:
-    """Exclusive CPU seconds (this thread) per named part."""
-
-    def __init__(self) -> None:
-        self.totals: dict[str, float] = defaultdict(float)
-        self._stack: list[float] = []
-
-    def wrap(self, part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            self._stack.append(0.0)
-            t0 = time.thread_time()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                dt = time.thread_time() - t0
-                inner = self._stack.pop()
-                self.totals[part] += dt - inner
-                if self._stack:
-                    self._stack[-1] += dt
-
-        return timed
-
-
-PATCHES: list[tuple[str, Any, str]] = [
-    ("physics", cell.HerdingCell, "_step_physics"),
-    ("arm planning", arms.ArmRig, "stroke_check"),
-    ("arm planning", arms.ArmRig, "transit_joints"),
-    ("arm planning", arms.ArmRig, "_vertical"),
-    ("arm planning", arms.ArmKinematics, "park_joints"),
-    ("arm play", arms.ArmRig, "_set_q"),
-    ("arm play", arms.ArmRig, "_count_touches"),
-    ("render", camera.TopDownCamera, "render"),
-    ("perception", rollout, "perceive_image"),
-    ("perception", rollout, "perceive"),
-    ("perception", vision.VisionCheck, "check"),
-    ("MPC", MPCRefiner, "refine"),
-]
-
-
-@contextmanager
-def patched(split: Split) -> Iterator[None]:
-    saved = []
-    for part, owner, name in PATCHES:
-        if name not in owner.__dict__:
-            continue
-        original = owner.__dict__[name]
-        saved.append((owner, name, original))
-        setattr(owner, name, split.wrap(part, original))
-    try:
-        yield
-    finally:
-        for owner, name, original in reversed(saved):
-            setattr(owner, name, original)
-
-
 def episode(seed: int, mode: str, particles: int) -> tuple[dict[str, Any], dict[str, float]]:
     """One episode: (report row, split with ``cpu``, ``wall`` and ``other``)."""
-    split = Split()
+    split = SplitTimer()
     config = EpisodeConfig(seed=seed, strategy="herd", particles=particles, mode=mode)
     with patched(split):
         t0, w0 = time.thread_time(), time.perf_counter()
         row = EpisodeRunner(config).run().row
         cpu, wall = time.thread_time() - t0, time.perf_counter() - w0
-    out = dict(split.totals)
-    out["other"] = cpu - sum(out.values())
+    out = split.split(cpu)
     out["cpu"], out["wall"] = cpu, wall
     return row, out
 
@@ -130,7 +68,7 @@ def rtf(mode: str, particles: int = 140, seed: int = 0) -> tuple[float, float, f
     all simulated seconds (those the arms' moves through the air skip too) per CPU second
     of the physics steps; and all simulated seconds per CPU second of the whole ``step``
     calls (IK, planning and touch counting included)."""
-    split = Split()
+    split = SplitTimer()
     with patched(split), cell.HerdingCell(cell.CellConfig(mode=mode, particles=particles)) as c:
         c.reset(seed=seed)
         split.totals.clear()
@@ -145,13 +83,13 @@ def rtf(mode: str, particles: int = 140, seed: int = 0) -> tuple[float, float, f
             cpu += time.thread_time() - t0
             sim += info["sim_time_s"]
         skipped = getattr(c._rig, "skipped_steps", 0) * c.config.physics.time_step_s
-    phys = split.totals["physics"]
+    phys = sum(v for k, v in split.totals.items() if k.startswith("physics") or k == "dormancy")
     return (sim - skipped) / phys, sim / phys, sim / cpu
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="1000:1002")
+    ap.add_argument("--seeds", default="0:3", help="A:B, development seeds 0..49")
     ap.add_argument("--particles", type=int, default=None, help="default: as sheepdog eval")
     ap.add_argument("--rtf-repeats", type=int, default=3)
     ap.add_argument("--no-episodes", action="store_true", help="only the RTF")

@@ -1,27 +1,18 @@
 """Benchmark of one closed-loop episode's wall time, split by what it is spent on.
 
 Runs ``twin.rollout.EpisodeRunner`` episodes (herd strategy, 140 candies by default,
-kinematic mode, perception from the image) in two configurations on the same seeds in the
-same run, alternating: with ``--compare physics`` (the default) ``before`` (the tuned physics
-as it was: no dormant particles, settling on velocities; ``PhysicsSettings(dormancy=False,
-settle_on_displacement=False)``) and ``after`` (the tuned physics, ``twin.dormancy``); with
-``--compare renderer`` the renderer ``tiny`` (PyBullet's TinyRenderer) and ``raster``
-(``twin.raster``). Timers wrap the loop's parts from outside
-(nothing in the twin is changed) and are exclusive: a part's time excludes the parts it
-calls, so the split adds up to the episode's wall time:
-
-- ``physics``: ``HerdingCell._step_physics`` (every ``stepSimulation`` of a stroke, a grasp
-  and the settling waits);
-- ``reset``: building the world and its settling steps (``HerdingCell.reset``);
-- ``settle checks``: ``twin.world.particle_max_speed``; ``state reads``:
-  ``twin.world.particle_positions``;
-- ``tool motion``: the rigs' ``follow``/``check_reachable``/``park`` (targets, constraints, IK);
-- ``render``: ``TopDownCamera.render``; ``perception``: detection, homography and scene
-  (``perceive_image``, ``perceive``, ``VisionCheck.check``);
-- ``task planning``: knowledge graph and task planner (``TaskSession.decide``);
-  ``strategy``: the strategy's ``plan`` without the MPC; ``MPC``: ``MPCRefiner.refine``;
-  ``stroke planning``: ``planner.stroke.plan_stroke`` (the timed stroke the loop executes);
-- ``other``: the rest (bookkeeping, records, Python).
+``--mode`` arms by default, perception from the image) in two configurations on the same
+seeds in the same run, alternating: with ``--compare pairs`` (the default) ``before`` (the
+tuned physics as on main at 22d3a55: frozen particles keep their pairs with the table and
+each other, ``PhysicsSettings(dormant_pairs_filtered=False)``) and ``after`` (the tuned
+physics: frozen particles out of the static pairs, ``twin.dormancy``); with ``--compare
+physics`` ``before`` without dormant particles and settling on velocities
+(``PhysicsSettings(dormancy=False, settle_on_displacement=False)``) and ``after`` the tuned
+physics; with ``--compare renderer`` the renderer ``tiny`` (PyBullet's TinyRenderer) and
+``raster`` (``twin.raster``). The split's parts, timed from outside and exclusive (they add
+up to the episode's time), are those of ``episode_split.PATCHES`` (physics, dormancy,
+settling, tool motion, arm planning and play, clear view, render, perception, planning,
+MPC, other).
 
 It also checks whether the two configurations' report rows agree apart from wall times (and
 says where they differ: dormancy changes the chaotic granular flow a little, and the
@@ -34,7 +25,7 @@ time (all threads) / 2 workers (NOTES.md: two processes on the 2 cores give 1.56
 so the real wall is up to ~25 % longer).
 
 Run: ``.venv/bin/python benchmarks/bench_episode.py [--seeds 0,1] [--particles 140]
-[--compare physics|renderer]``.
+[--mode arms|kinematic] [--compare pairs|physics|renderer]``.
 """
 
 from __future__ import annotations
@@ -42,16 +33,11 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from collections import defaultdict
-from collections.abc import Callable
-from contextlib import contextmanager
 from typing import Any
 
-from planner.loop import plan_step as one_loop
-from planner.mpc import MPCRefiner
-from planner.tasks import vision
-from planner.tasks.session import TaskSession
-from twin import arms, camera, cell, rollout, tools, world
+from episode_split import SplitTimer, patched
+
+from twin import cell
 from twin.episode import EpisodeConfig
 from twin.physics import PhysicsSettings
 from twin.rollout import EpisodeRunner
@@ -59,6 +45,10 @@ from twin.rollout import EpisodeRunner
 TABLE1_EPISODES = 320
 
 VARIANTS: dict[str, dict[str, cell.CellConfig]] = {
+    "pairs": {
+        "before": cell.CellConfig(physics=PhysicsSettings(dormant_pairs_filtered=False)),
+        "after": cell.CellConfig(),
+    },
     "physics": {
         "before": cell.CellConfig(
             physics=PhysicsSettings(dormancy=False, settle_on_displacement=False)
@@ -68,108 +58,6 @@ VARIANTS: dict[str, dict[str, cell.CellConfig]] = {
     "renderer": {"tiny": cell.CellConfig(renderer="tiny"), "raster": cell.CellConfig()},
 }
 """The configurations each ``--compare`` runs side by side (baseline first)."""
-
-
-class SplitTimer:
-    """Exclusive CPU time per part: a part's own time, minus the timed parts it calls.
-
-    CPU time of the episode's thread (``time.thread_time``), not wall: the machine is
-    shared, and wall time charges other jobs' load to whichever part happened to be running;
-    not the process's either, whose spinning BLAS/OpenCV worker threads would be charged to
-    whatever runs next (their time is printed as ``other threads``). Physics
-    inside ``HerdingCell._settle`` is booked as ``physics, settling``.
-    """
-
-    def __init__(self) -> None:
-        self.totals: dict[str, float] = defaultdict(float)
-        self.calls = 0
-        self._stack: list[list[float]] = []
-        self._settling = 0
-        self.overhead_s = 0.0
-        self.overhead_s = self._calibrate()
-
-    def _calibrate(self, n: int = 20000) -> float:
-        """CPU seconds one timed call costs its caller outside the callee's own window (the
-        clock reads and bookkeeping): charged to ``timer overhead``, not to the caller."""
-        inner = self.wrap("_inner", lambda: None)
-
-        def outer() -> None:
-            for _ in range(n):
-                inner()
-
-        self.wrap("_outer", outer)()
-        per_call = max(0.0, self.totals["_outer"] / n)
-        self.totals.clear()
-        self.calls = 0
-        return per_call
-
-    def wrap(self, part: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            self._stack.append([0.0])
-            t0 = time.thread_time()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                dt = time.thread_time() - t0
-                inner = self._stack.pop()[0]
-                name = "physics, settling" if part == "physics" and self._settling else part
-                self.totals[name] += dt - inner
-                self.calls += 1
-                if self._stack:
-                    self._stack[-1][0] += dt + self.overhead_s
-
-        return timed
-
-    def settling(self, fn: Callable[..., Any]) -> Callable[..., Any]:
-        def marked(*args: Any, **kwargs: Any) -> Any:
-            self._settling += 1
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                self._settling -= 1
-
-        return marked
-
-
-PATCHES: list[tuple[str, Any, str]] = [
-    ("physics", cell.HerdingCell, "_step_physics"),
-    ("reset", cell.HerdingCell, "reset"),
-    ("settle checks", world, "particle_max_speed"),
-    ("state reads", world, "particle_positions"),
-    ("tool motion", tools.KinematicRig, "follow"),
-    ("tool motion", tools.KinematicRig, "park"),
-    ("tool motion", tools.KinematicRig, "check_reachable"),
-    ("tool motion", arms.ArmRig, "follow"),
-    ("tool motion", arms.ArmRig, "park"),
-    ("tool motion", arms.ArmRig, "check_reachable"),
-    ("render", camera.TopDownCamera, "render"),
-    ("perception", rollout, "perceive_image"),
-    ("perception", rollout, "perceive"),
-    ("perception", vision.VisionCheck, "check"),
-    ("perception", TaskSession, "check"),
-    ("task planning", one_loop, "observe"),
-    ("task planning", TaskSession, "decide"),
-    ("stroke planning", one_loop, "plan_stroke"),
-    ("MPC", MPCRefiner, "refine"),
-]
-
-
-@contextmanager
-def patched(timer: SplitTimer):
-    """Wrap every part in ``PATCHES`` with ``timer`` for the duration."""
-    saved = []
-    for part, owner, name in PATCHES:
-        original = owner.__dict__[name]
-        saved.append((owner, name, original))
-        setattr(owner, name, timer.wrap(part, original))
-    original = cell.HerdingCell.__dict__["_settle"]
-    saved.append((cell.HerdingCell, "_settle", original))
-    cell.HerdingCell._settle = timer.settling(original)  # type: ignore[method-assign]
-    try:
-        yield
-    finally:
-        for owner, name, original in reversed(saved):
-            setattr(owner, name, original)
 
 
 def run(
@@ -188,9 +76,7 @@ def run(
         row = runner.run().row
         total = time.thread_time() - t0
         process, wall = time.process_time() - p0, time.perf_counter() - w0
-    split = dict(timer.totals)
-    split["timer overhead"] = timer.calls * timer.overhead_s
-    split["other"] = total - sum(split.values())
+    split = timer.split(total)
     split["total"] = total
     split["other threads"] = process - total
     split["wall"] = wall
@@ -210,14 +96,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--particles", type=int, default=140)
-    ap.add_argument("--mode", default="kinematic", choices=("kinematic", "arms"))
+    ap.add_argument("--mode", default="arms", choices=("kinematic", "arms"))
     ap.add_argument("--max-actions", type=int, default=80)
     ap.add_argument(
         "--compare",
-        default="physics",
-        choices=("physics", "renderer"),
-        help="physics: without vs with dormant particles (raster renderer); renderer: tiny vs "
-        "raster (tuned physics)",
+        default="pairs",
+        choices=tuple(VARIANTS),
+        help="pairs: frozen particles with vs without their static pairs; physics: without vs "
+        "with dormant particles; renderer: tiny vs raster (tuned physics)",
     )
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
