@@ -190,6 +190,8 @@ class ArmRig:
             pybullet.resetJointStatesMultiDof, physicsClientId=client._client
         )  # one call per step for the six joints (6 resetJointState calls cost 8x more)
         self._step = step
+        self._pose = client.getBasePositionAndOrientation  # bound once: hot loops
+        self._velocity = client.getBaseVelocity
         self._idle = idle
         self._recording = recording or (lambda: False)
         self._settle_speed = config.physics.settle_speed_mps
@@ -489,13 +491,19 @@ class ArmRig:
     def _at_rest(self) -> bool:
         """Whether every particle still in the cell (not fallen below the box floor) moves
         slower than the settling speed."""
-        c = self._c
+        velocity, pose = self._velocity, self._pose
+        limit = self._settle_speed**2
         for body in self._particles:
-            v = c.getBaseVelocity(body)[0]
-            fast = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > self._settle_speed**2
-            if fast and c.getBasePositionAndOrientation(body)[0][2] > -0.2:
+            v = velocity(body)[0]
+            fast = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > limit
+            if fast and pose(body)[0][2] > -0.2:
                 return False
         return True
+
+    def _particle_top(self) -> float:
+        """Height of the highest particle centre (table frame, metres; 0 without particles)."""
+        pose = self._pose
+        return max((pose(b)[0][2] for b in self._particles), default=0.0)
 
     def _near_particles(self, arm: str, traj: np.ndarray) -> np.ndarray:
         """(k,) whether a link of ``arm`` comes within ``TOUCH_MARGIN_M`` of the height of
@@ -503,8 +511,7 @@ class ArmRig:
         only there are touches counted (``_count_touches``)."""
         if len(traj) == 0:
             return np.zeros(0, dtype=bool)
-        c = self._c
-        top = max((c.getBasePositionAndOrientation(b)[0][2] for b in self._particles), default=0.0)
+        top = self._particle_top()
         frames = self.kin[arm].model.frames_many(traj)
         low = np.minimum(frames[:, :-1, 2], frames[:, 1:, 2]) - np.asarray(LINK_RADII_M)
         return np.min(low, axis=1) < top + self._pr + TOUCH_MARGIN_M
@@ -513,8 +520,7 @@ class ArmRig:
         """Whether the tooltip and every link capsule of ``arm`` along ``traj`` (and of the
         other arms where they are) stay ``FREE_MARGIN_M`` above the highest particle and the
         walls (then no particle can be touched by them)."""
-        c = self._c
-        top = max((c.getBasePositionAndOrientation(b)[0][2] for b in self._particles), default=0.0)
+        top = self._particle_top()
         floor = max(self._clear_z, top + self._pr + FREE_MARGIN_M)
         model = self.kin[arm].model
         frames = model.frames_many(traj)  # (k, 7, 3)

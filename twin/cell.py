@@ -474,8 +474,9 @@ class HerdingCell:
 
     def _step_physics(self, n: int = 1) -> None:
         dormancy = self._dormancy
+        step = self._client.stepSimulation
         for _ in range(n):
-            self._client.stepSimulation()
+            step()
             if dormancy is not None:
                 dormancy.tick()
         self._advance_clock(n)

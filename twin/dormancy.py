@@ -89,7 +89,7 @@ class Dormancy:
     ) -> None:
         self._c = client
         self._ids = [int(b) for b in particles]
-        self._movers = list(movers)
+        self._links = [(int(b), int(link)) for b, links in movers for link in links]
         self._ws = ws
         self._speed = physics.dormant_speed_mps
         self._every = physics.dormancy_check_steps
@@ -139,8 +139,8 @@ class Dormancy:
         awake = self.awake
         pose, ids = self._pose, self._ids
         before = self._pos[awake]
-        for i in awake:
-            self._pos[i] = pose(ids[i])[0]
+        if len(awake):
+            self._pos[awake] = [pose(ids[i])[0] for i in awake]
         step = np.linalg.norm(self._pos[awake] - before, axis=1)
         moving = self._loaded()
         moving[awake] |= step >= self._speed * self._dt * self._since
@@ -186,15 +186,16 @@ class Dormancy:
         grid = np.zeros(self._shape, dtype=np.uint8)
         cells, inside = self._cells(self._pos[moving])
         grid[cells[inside, 0], cells[inside, 1]] = 1
-        top = np.array(self._shape) - 1
-        for body, links in self._movers:
-            for link in links:
-                lo, hi = self._aabb(body, link)
-                if lo[2] > TOOL_NEAR_TABLE_M:
-                    continue
-                box, _ = self._cells(np.array([lo[:2], hi[:2]]))
-                if (box[1] >= 0).all() and (box[0] <= top).all():
-                    a, b = np.clip(box[0], 0, top), np.clip(box[1], 0, top)
+        aabb = self._aabb
+        boxes = [aabb(b, link) for b, link in self._links]
+        low = [(lo[0], lo[1], hi[0], hi[1]) for lo, hi in boxes if lo[2] <= TOOL_NEAR_TABLE_M]
+        if low:
+            corners = np.array(low).reshape(-1, 2)  # (lo, hi) of each box, one after the other
+            cells = np.floor((corners - self._lo) / self._cell).astype(int).reshape(-1, 2, 2)
+            top = np.array(self._shape) - 1
+            for a, b in cells:
+                if (b >= 0).all() and (a <= top).all():
+                    a, b = np.clip(a, 0, top), np.clip(b, 0, top)
                     grid[a[0] : b[0] + 1, a[1] : b[1] + 1] = 1
         return _dilate_marked(grid, self._kernel, self._k)
 
