@@ -704,13 +704,12 @@ class ArmRig:
     def keeps_clear(self, arm: str, traj: np.ndarray, z_min: float = 0.06) -> bool:
         """Whether the tooltip stays above ``z_min`` wherever it is over the table or the
         box (3 cm margin) along the joint trajectory ``traj``."""
-        model = self.kin[arm].model
-        for q in traj[:: max(1, len(traj) // 40)]:
-            p = model.tooltip(q)[:3, 3]
-            over = -0.39 < p[0] < 0.39 and -0.31 < p[1] < 0.31
-            if over and p[2] < z_min:
-                return False
-        return True
+        qs = np.asarray(traj, dtype=float)[:: max(1, len(traj) // 40)]
+        if len(qs) == 0:
+            return True
+        p = self._tips(arm, qs)  # (k, 4): FK of every sampled row at once
+        over = (p[:, 0] > -0.39) & (p[:, 0] < 0.39) & (p[:, 1] > -0.31) & (p[:, 1] < 0.31)
+        return not bool(np.any(over & (p[:, 2] < z_min)))
 
     def _vertical_poses(self, at: np.ndarray, z1: float, z0: float = TRANSIT_Z_M) -> np.ndarray:
         """Tool poses (k, 4), one per physics step, moving vertically at the lowering speed

@@ -464,3 +464,32 @@ def test_a_herd_that_ends_down_is_not_observed_through_the_arm(make_cell):
     assert _hidden_px(cell) == 0
     found = centres_from_image(seen.image, cell.calibration, WS)
     assert abs(len(found) - seen.on_table) <= 2 and seen.on_table > 80
+
+
+@pytest.mark.parametrize("arm", ["left", "right"])
+def test_keeps_clear_is_the_tooltip_rule_at_every_sampled_row(make_cell, arm):
+    """``keeps_clear`` (FK of the sampled rows at once) answers as the rule read row by row
+    with the single-pose FK: no tooltip over the table or box (3 cm margin) below z_min.
+    Joint moves between random IK branches of random poses, high and low, both verdicts."""
+    cell = make_cell(mode="arms")
+    cell.reset(seed=0)
+    rig = cell._rig
+    model = rig.kin[arm].model
+    rng = np.random.default_rng(7)
+    verdicts = set()
+    for _ in range(40):
+        pose = np.array([rng.uniform(-0.3, 0.2), rng.uniform(-0.25, 0.25), 0.0, 0.0])
+        pose[2], pose[3] = rng.uniform(0.0, 0.2), rng.uniform(-np.pi, np.pi)
+        sols = model.solutions(pose)
+        if len(sols) == 0:
+            continue
+        traj = joint_move(rig.q[arm], sols[rng.integers(len(sols))], 1 / 180)
+        z_min = rng.uniform(0.02, 0.1)
+        expected = True
+        for q in traj[:: max(1, len(traj) // 40)]:
+            p = model.tooltip(q)[:3, 3]
+            if -0.39 < p[0] < 0.39 and -0.31 < p[1] < 0.31 and p[2] < z_min:
+                expected = False
+        assert rig.keeps_clear(arm, traj, z_min) is expected
+        verdicts.add(expected)
+    assert verdicts == {True, False}
