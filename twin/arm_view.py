@@ -10,7 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pybullet
 
-from twin.visual_scene import _quat_matrix
+from twin.arm_kinematics import JOINTS, TRANSIT_Z_M, joint_move
+from twin.visual_scene import _link_frames, _quat_matrix
+
+VIEW_MARGIN_M = 0.01
+"""A shape's projection within this of the work area counts as hiding it (``hides_view``)."""
+SIDE_OUT_M = 0.035
+"""How far beyond the table's side edge the tool waits between strokes (out of the view)."""
 
 
 def shades_area(
@@ -93,3 +99,61 @@ def arm_pixels_over_work_area(client, camera, robots: dict[str, int], ws) -> int
         & (xy[:, 1] <= ws.table_y[1])
     )
     return int(np.sum(over))
+
+
+class ArmViewing:
+    """The camera-view methods of ``ArmRig`` (a mixin, moved from ``twin.arms``): whether an
+    arm hides part of the work area, and moving the arms out of the view."""
+
+    def clear_view(self) -> bool:
+        """Move every arm that may hide part of the table or the box (``hides_view``) out
+        of the view (``park``; an arm without its tool straight to its park joints), so the
+        next image hides nothing; whether any arm moved. After every action the arms are
+        already out of the view, so this normally moves nothing."""
+        moved = False
+        for arm in self.robots:
+            if not self.hides_view(arm, self.q[arm]):
+                continue
+            moved = True
+            if self.holding[arm]:
+                self.park(arm)
+            else:
+                self._play(arm, joint_move(self.q[arm], self.park_q[arm], self._dt), free=True)
+        return moved
+
+    def side_pose(self, arm: str) -> np.ndarray:
+        """The tool pose (4,) out of the view nearest the tool: at transit height,
+        ``SIDE_OUT_M`` beyond the table's side edge on the arm's own side, the crossbar
+        turned along that edge (heading +-pi/2, the one nearer the tool's)."""
+        x, _, _, yaw = self._tips(arm, self.q[arm][None])[0]  # where the flange holds it
+        sign = 1.0 if self.layout.mount(arm).base_xyz[1] > 0 else -1.0
+        edge = self._area[3] if sign > 0 else -self._area[2]
+        heading = min((np.pi / 2, -np.pi / 2), key=lambda h: abs(np.angle(np.exp(1j * (h - yaw)))))
+        x = float(np.clip(x, *self._side_x))
+        return np.array([x, sign * (edge + SIDE_OUT_M), TRANSIT_Z_M, heading])
+
+    def hides_view(self, arm: str, q: np.ndarray) -> bool:
+        """Whether ``arm`` at joints q, with its tool if it holds it, may hide part of the
+        table or the box from the camera. The URDF's visual shapes of the arm's links (at q)
+        and of the tool (where the flange holds it) are sampled on their surfaces (every
+        ~5 mm along, 24 points around) and projected from the camera's optical centre onto
+        the table plane; any point within 1 cm of the work area (table and box) counts.
+        Nothing in the simulation changes (the joints are put back)."""
+        rid, cid = self.robots[arm], self._c._client
+        self._reset_joints(rid, JOINTS, [[v] for v in np.asarray(q, float).tolist()])
+        try:
+            frames = _link_frames(cid, rid)
+        finally:
+            self._reset_joints(rid, JOINTS, [[v] for v in self.q[arm].tolist()])
+        if arm not in self._shapes:
+            self._shapes[arm] = (
+                pybullet.getVisualShapeData(rid, physicsClientId=cid),
+                pybullet.getVisualShapeData(self._world.tools[arm], physicsClientId=cid),
+            )
+        pts = [surface_points(sh, *frames[sh[1]]) for sh in self._shapes[arm][0]]
+        if self.holding[arm]:
+            tip = self._tips(arm, np.asarray(q, float)[None])[0]
+            c, s_ = np.cos(tip[3]), np.sin(tip[3])
+            R = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+            pts += [surface_points(sh, R, tip[:3]) for sh in self._shapes[arm][1]]
+        return shades_area(np.vstack(pts), self._eye, self._area, VIEW_MARGIN_M)

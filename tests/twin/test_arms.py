@@ -247,7 +247,7 @@ def test_a_stroke_only_the_coarse_pass_accepts_is_refused_not_a_crash(make_cell,
     other arm or another candidate)."""
     from dataclasses import replace
 
-    import twin.arms as arms_module
+    import twin.arm_planning as arms_module  # where ArmRig.stroke_check looks it up
 
     path = np.array([[-0.2, 0.1], [-0.1, 0.1]])
     plain = make_cell(mode="arms")
