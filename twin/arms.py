@@ -263,11 +263,15 @@ class ArmRig(ArmPlanning, ArmViewing):
         on the flange at the end, where its constraint holds it."""
         tips = self._tips(arm, traj) if self.holding[arm] else [None] * len(traj)
         near = self._near_particles(arm, traj)
+        lowest: np.ndarray | None = None  # (k,) lowest point from each row on (suffix minima)
         for i, q in enumerate(traj):
             check = free and self._idle is not None and i % self._settle_every == 0
-            if check and self._at_rest() and self._clears(arm, traj[i:]):
-                self._fast_forward(arm, traj[i:])
-                return
+            if check and self._at_rest():
+                if lowest is None:  # FK of the whole move once, not of its rest every check
+                    lowest = np.minimum.accumulate(self._lowest(arm, traj)[::-1])[::-1]
+                if self._above_floor(float(lowest[i])):
+                    self._fast_forward(arm, traj[i:])
+                    return
             self._set_q(arm, q, tips[i])
             self._step(1)
             if i % TOUCH_CHECK_STEPS == 0 and near[i]:
@@ -305,13 +309,21 @@ class ArmRig(ArmPlanning, ArmViewing):
         """Whether the tooltip and every link capsule of ``arm`` along ``traj`` (and of the
         other arms where they are) stay ``FREE_MARGIN_M`` above the highest particle and the
         walls (then no particle can be touched by them)."""
-        top = self._particle_top()
-        floor = max(self._clear_z, top + self._pr + FREE_MARGIN_M)
+        return self._above_floor(float(np.min(self._lowest(arm, traj))))
+
+    def _lowest(self, arm: str, traj: np.ndarray) -> np.ndarray:
+        """(k,) height of the lowest point of ``arm``'s link capsules (beyond the base) and
+        tooltip at each row of ``traj`` (table frame, metres)."""
         model = self.kin[arm].model
         frames = model.frames_many(traj)  # (k, 7, 3)
         low = np.minimum(frames[:, 1:-1, 2], frames[:, 2:, 2]) - np.asarray(LINK_RADII_M[1:])
-        tip = model.tooltips_z(traj)
-        return bool(np.min(low) > floor and np.min(tip) > floor)
+        return np.minimum(np.min(low, axis=1), model.tooltips_z(traj))
+
+    def _above_floor(self, z: float) -> bool:
+        """Whether height z is ``FREE_MARGIN_M`` above the highest particle's top and the
+        walls (``_clears``)."""
+        top = self._particle_top()
+        return z > max(self._clear_z, top + self._pr + FREE_MARGIN_M)
 
     def _fast_forward(self, arm: str, traj: np.ndarray) -> None:
         """Advance the clock over ``traj`` without physics steps (see ``_play``)."""
