@@ -2,7 +2,9 @@
 
 For 74, 140, 500 and 1000 particles (a compact blob), one ``Push`` runs from behind the pile
 through it to the gate in ``kinematic`` mode, with the project's tuned ``PhysicsSettings``,
-with the previous tuned settings (the same without dormant particles, ``dormancy=False``:
+with the previous tuned settings (``--previous pairs``, the default: frozen particles keep
+their pairs with the table and each other, ``dormant_pairs_filtered=False``, as on main at
+22d3a55; ``--previous dormancy``: no dormant particles and settling on velocities,
 ``twin.dormancy``) and with PyBullet's defaults (``PhysicsSettings.pybullet_defaults()``:
 1/240 s, 50 solver iterations, reduced coordinates, no sleeping) on the same scene in the same
 run, alternating, ``--repeats`` times (a third of them above 200 particles); medians are
@@ -111,13 +113,20 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--counts", default="74,140,500,1000")
     ap.add_argument("--baseline-max", type=int, default=500, help="no default-physics run above")
+    ap.add_argument("--previous", default="pairs", choices=("pairs", "dormancy"))
+    ap.add_argument("--no-render", action="store_true", help="skip the render timings")
     ap.add_argument("--arms", action="store_true", help="also time arms mode at 140")
     ap.add_argument("--shapes", action="store_true", help="also time disc particles at 140")
     args = ap.parse_args()
     tuned, default = PhysicsSettings(), PhysicsSettings.pybullet_defaults()
-    previous = tuned.with_changes(dormancy=False, settle_on_displacement=False)
-    print(f"tuned:    {tuned}")
-    print("previous: the same without dormancy and with velocity settling (main before)")
+    if args.previous == "pairs":
+        previous = tuned.with_changes(dormant_pairs_filtered=False)
+        print(f"tuned:    {tuned}")
+        print("previous: the same with the frozen particles' static pairs kept (main 22d3a55)")
+    else:
+        previous = tuned.with_changes(dormancy=False, settle_on_displacement=False)
+        print(f"tuned:    {tuned}")
+        print("previous: the same without dormancy and with velocity settling")
     print(f"defaults: {default}")
     print(
         f"{'n':>4} {'tuned RTF':>10} {'prev RTF':>9} {'t/p':>5} {'default RTF':>12} "
@@ -161,7 +170,9 @@ def main() -> None:
             f"{statistics.median(b for _, b in pairs):.2f}, sphere/disc "
             f"{statistics.median(a / b for a, b in pairs):.2f}"
         )
-    for n, mode in ((140, "kinematic"), (500, "kinematic"), (140, "arms")):
+    for n, mode in (
+        () if args.no_render else ((140, "kinematic"), (500, "kinematic"), (140, "arms"))
+    ):
         t = render_times(n, 7, mode)
         print(
             f"render 640x480, {n} particles, {mode}: TinyRenderer {1000 * t['tiny']:.1f} ms, "
