@@ -51,6 +51,19 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   first actions, recorded without): 500 candies, 25 actions: RTF 1.24 -> 2.44, in the box 268
   / 275, off the table 20 / 16; 1000 candies, 8 actions: RTF 0.44 -> 0.83, off the table
   58 / 59 (herd pushes candies off the table's sides at these sizes with or without).
+- frozen particles out of the static pairs (``dormant_pairs_filtered``, ``twin.dormancy``):
+  Bullet kept testing, and reporting contacts of, the pairs of two static bodies (a frozen
+  candy and the table, two frozen candies): a frozen 1000-candy pile cost 1.7-2.4 ms a step
+  with 1028 contacts, all read by every dormancy update; in the table's collision group
+  (which the masks exclude) and asleep, 0.03-0.06 ms and 28 contacts. Measured on a loaded
+  machine (load 7-10 on 2 cores), CPU time, same runs: one push through a 1000-candy blob
+  (``bench_twin.py --counts 1000``, seeds 0, 1) RTF 0.79 against 0.65 with the pairs kept
+  (1.22x), in the box 144 / 136, largest overlap 6.67 / 6.62 mm; at 140 candies the push
+  moves almost all of them (per seed 0.77-1.07x, deliveries within the chaotic scatter);
+  closed-loop arms herd episodes at 140 (``bench_episode.py --compare pairs``, development
+  seeds 3, 4): physics 12.7 -> 7.3 s CPU, dormancy updates 7.5 -> 3.3 s, the episode 1.11x
+  and 1.68x faster (median 1.39x); the granular flow differs a little, so the loop took
+  other paths: seed 3 140/140 both, seed 4 137/140 -> 140/140 (both at the action budget).
 - settling: the settle check reads the particles' displacement between two checks instead
   of their velocity (``settle_on_displacement``): candies pressed by a tool left down jitter
   at 1-3 cm/s without going anywhere, and kept every settle at 1000 candies at its 1.5 s cap.
