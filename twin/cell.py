@@ -15,7 +15,6 @@ same strokes (``twin.motion.stroke``).
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -23,32 +22,24 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from planner.calibration import CameraCalibration
-from planner.feasibility import StrokeCheck
 from planner.stroke.value import Stroke
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
 from planner.workspace import Workspace
 from twin import world
-from twin.arms import TRANSIT_Z_M, ArmRig, arm_pixels_over_work_area, arms_reaching
+from twin.arms import ArmRig, arm_pixels_over_work_area
 from twin.camera import TopDownCamera
 from twin.camera_effects import CameraEffects, apply_effects, draw_effects
 from twin.cell_config import MODES, CellConfig, CellFrame, Observation, _check_count
+from twin.cell_strokes import CellStrokes
 from twin.dormancy import Dormancy
 from twin.errors import (
     InvalidConfig,
     InvalidOption,
     NotReset,
-    TwinError,
     UnknownAction,
     UnknownArm,
 )
 from twin.kinds import particle_kind
-from twin.motion import (
-    action_stroke,
-    densify,
-    part_ends,
-    stroke_poses,
-    validate_path,
-)
 from twin.scenarios import LAYOUTS, make_layout
 from twin.tools import KinematicRig
 
@@ -57,7 +48,7 @@ log = logging.getLogger(__name__)
 __all__ = ["MODES", "CellConfig", "CellFrame", "HerdingCell", "Observation"]
 
 
-class HerdingCell:
+class HerdingCell(CellStrokes):
     """The twin. Use as a context manager or call ``close()``.
 
     Args:
@@ -224,41 +215,6 @@ class HerdingCell:
         }
         return obs, reward, terminated, False, info
 
-    def reachable_arms(self, path: object, headings: object = None) -> tuple[str, ...]:
-        """The arms whose UR3 can follow ``path`` (m, 2) with the tool down, at working and
-        transit heights (the check ``arms`` mode applies; ``kinematic`` mode does not
-        restrict arms). Raises ``InvalidPath``/``PathOutsideTable`` like ``step``."""
-        cfg = self.config
-        pts, _ = validate_path(path, headings, cfg.workspace, cfg.motion)
-        return arms_reaching(
-            densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M), cfg.cell_layout
-        )
-
-    def stroke_refusal(self, action: Herd | Push | Stroke) -> str | None:
-        """Why ``step`` would refuse the herd/push ``action``, or None when it would run.
-
-        Checks the arm and the path and, in ``arms`` mode, plans the arm's whole stroke
-        (reach, joint limits and speeds) without moving anything; whether the arm holds its
-        tool is not checked, so a motion can be planned for the arm that is to take its tool
-        next.
-
-        Raises:
-            UnknownAction: ``action`` is not a ``Herd`` or ``Push``.
-            NotReset: before ``reset`` or after ``close``.
-        """
-        self._check_ready()
-        assert self._rig is not None
-        if not isinstance(action, Herd | Push | Stroke):
-            raise UnknownAction(
-                f"stroke_refusal takes a Herd or Push (or a Stroke), got {type(action).__name__}"
-            )
-        try:
-            arm, poses = self._stroke_poses(action)
-            self._rig.check_reachable(arm, poses)
-        except TwinError as exc:
-            return str(exc)
-        return None
-
     def record_frames(self, every_s: float | None) -> None:
         """Record a camera frame every ``every_s`` of physics time while actions run (the
         motion of the tool and arms, for videos); None turns it off (the default). Frames
@@ -299,25 +255,6 @@ class HerdingCell:
         self._frame_count += 1
         rng = np.random.default_rng([*self._camera_seed, self._frame_count])
         return apply_effects(image, self.effects, self.camera.spec.K, rng)
-
-    def stroke_checks(
-        self, action: Herd | Push | Stroke, arms: tuple[str, ...] = ARMS
-    ) -> dict[str, StrokeCheck]:
-        """The ``planner.feasibility`` verdict of each of ``arms`` on the stroke of ``action``
-        (its ``arm`` field is ignored). In ``kinematic`` mode every arm can (score 1).
-
-        Raises:
-            UnknownAction: ``action`` is not a ``Herd`` or ``Push``.
-            InvalidPath, PathOutsideTable: like ``step``.
-            NotReset: before ``reset`` or after ``close``.
-        """
-        self._check_ready()
-        if not isinstance(action, Herd | Push | Stroke):
-            raise UnknownAction(f"stroke_checks takes a Herd or Push, got {type(action).__name__}")
-        _, poses = self._stroke_poses(replace(action, arm=ARMS[0]))
-        if self.config.mode != "arms":
-            return {arm: StrokeCheck(arm, True, None, None, 0.0, score=1.0) for arm in arms}
-        return {self._arm(arm): self._rig.stroke_check(arm, poses) for arm in arms}
 
     def arm_pixels_in_view(self) -> int:
         """Pixels of the camera image in which an arm's link hides the table or the box now
@@ -394,55 +331,6 @@ class HerdingCell:
                     {arm: np.array(q) for arm, q in getattr(rig, "q", {}).items()},
                 )
             )
-
-    def _stroke_poses(self, action: Herd | Push | Stroke) -> tuple[str, np.ndarray]:
-        """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``."""
-        arm, stroke = self._timed(action)
-        return arm, stroke_poses(stroke, self.config.physics.time_step_s)
-
-    def _timed(self, action: Herd | Push | Stroke) -> tuple[str, Stroke]:
-        """(arm, the stroke to execute). A planner ``Stroke`` is executed as it is (its poses
-        are checked against the allowed region first); a ``Herd``/``Push`` value is timed here
-        at the physics settings' tool speed (``twin.motion.action_stroke``)."""
-        cfg = self.config
-        arm = self._arm(action.arm)
-        ph = cfg.physics
-        if isinstance(action, Stroke):
-            validate_path(action.poses[:, :2], action.poses[:, 3], cfg.workspace, cfg.motion)
-            return arm, action
-        path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
-        settings = replace(
-            cfg.motion, tool_speed_mps=ph.tool_speed_mps, lower_speed_mps=ph.lower_speed_mps
-        )
-        return arm, action_stroke(path, headings, settings)
-
-    def _stroke(self, action: Herd | Push | Stroke) -> float:
-        rig = self._rig
-        assert rig is not None
-        arm, stroke = self._timed(action)
-        dt = self.config.physics.time_step_s
-        poses = stroke_poses(stroke, dt)
-        rig.require_tool(arm)
-        self._lift_all(keep=None if stroke.lifted else arm)
-        rig.check_reachable(arm, poses)
-        lag = rig.follow(arm, poses, hold_at=part_ends(stroke, dt))
-        if not stroke.ends_down:
-            rig.park(arm)
-        self._settle()
-        return lag
-
-    def _lift_all(self, keep: str | None = None) -> None:
-        """Lift and park every held tool (but ``keep``'s) left down on the table by a
-        herding stroke that ended down (``Stroke.ends_down``)."""
-        rig = self._rig
-        assert rig is not None
-        for arm in ARMS:
-            if (
-                arm != keep
-                and rig.holding[arm]
-                and rig.pose(arm)[2] < self.config.motion.hover_z_m - 0.01
-            ):
-                rig.park(arm)
 
     def _settle(self) -> None:
         """Step until the particles are at rest (or ``settle_max_s``): every check, the
