@@ -154,8 +154,17 @@ PATCHES: list[tuple[str, Any, str]] = [
     ("stroke planning", one_loop, "plan_stroke"),
     ("MPC", MPCRefiner, "refine"),
 ]
-"""(part, owner, attribute) of every timed function; an attribute the owner does not define
-itself (renamed or removed) is skipped."""
+"""(part, class or module, attribute) of every timed function; a method is patched on the
+class of the MRO that defines it (``ArmRig``'s planning methods live in the ``ArmPlanning``
+mixin); an attribute nothing defines (renamed or removed) is skipped."""
+
+
+def _definer(owner: Any, name: str) -> Any:
+    """The class in ``owner``'s MRO (or the module ``owner``) that defines ``name``, or None."""
+    for candidate in getattr(owner, "__mro__", (owner,)):
+        if name in vars(candidate):
+            return candidate
+    return None
 
 
 @contextmanager
@@ -163,8 +172,9 @@ def patched(timer: SplitTimer) -> Iterator[None]:
     """Wrap every part in ``PATCHES`` with ``timer`` (and mark ``HerdingCell._settle`` as
     settling) for the duration; the originals are put back after."""
     saved = []
-    for part, owner, name in PATCHES:
-        if name not in owner.__dict__:
+    for part, cls_or_module, name in PATCHES:
+        owner = _definer(cls_or_module, name)
+        if owner is None:
             continue
         original = owner.__dict__[name]
         saved.append((owner, name, original))
