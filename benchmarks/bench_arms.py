@@ -28,6 +28,14 @@ main at 1dd37a8: arms / kinematic CPU 5.20x and 2.44x (seeds 1000, 1001), sim 3.
 1.55x / 1.26x / 1.14x (median 1.26x), wall 1.08x median, sim 2.29x / 1.99x / 1.90x, arm
 planning 2.0 s, physics 15.7 s (kinematic 13.5 s); physics RTF at 140: arms 7.97 (stepped
 seconds), 10.9 with the skipped air moves, whole actions 9.5 (kinematic 8.25 / 7.87).
+
+Measured 2026-12-24 (development seeds 3..5, load 7-10 on 2 cores, branch phys3: frozen
+particles out of the static pairs, the arms' checks batched): arms / kinematic CPU 1.68x /
+1.84x / 1.73x (median 1.73x), wall median 1.63x, sim 1.80x / 2.01x / 2.53x; every candy in
+the box in both modes on all three. Split on seeds 3, 4 (median, CPU s, kinematic / arms):
+physics 4.38 / 6.00, dormancy 2.20 / 2.84, arm planning 0 / 3.96, arm play 0 / 1.54, MPC
+1.12 / 1.16. Physics RTF at 140: arms 7.92 (stepped seconds), 10.86 with the skipped air
+moves, whole actions 9.20 (kinematic 6.79 / 6.37).
 """
 
 from __future__ import annotations
