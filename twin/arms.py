@@ -120,6 +120,10 @@ class ArmRig(ArmPlanning, ArmViewing):
         }
         self.link_touches: dict[str, set[int]] = {arm: set() for arm in world.tools}
         self._particles = {int(b) for b in world.particles}
+        self._particle_ids = np.asarray(world.particles, dtype=int)
+        self.frozen: np.ndarray | None = None
+        """(n,) the cell's dormant particles (``Dormancy.frozen``, shared), or None: a frozen
+        particle is static with zero velocity, so ``_at_rest`` does not read it."""
         self._check_cache: dict[tuple, tuple[StrokeCheck, np.ndarray | None, int]] = {}
         self._last_plan: dict[str, tuple[StrokeCheck, np.ndarray | None, int]] = {}
         self.robots: dict[str, int] = {}
@@ -282,7 +286,8 @@ class ArmRig(ArmPlanning, ArmViewing):
         slower than the settling speed."""
         velocity, pose = self._velocity, self._pose
         limit = self._settle_speed**2
-        for body in self._particles:
+        ids = self._particle_ids if self.frozen is None else self._particle_ids[~self.frozen]
+        for body in ids.tolist():
             v = velocity(body)[0]
             fast = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > limit
             if fast and pose(body)[0][2] > -0.2:

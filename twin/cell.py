@@ -170,6 +170,8 @@ class HerdingCell(CellStrokes):
                 movers.append((rid, tuple(range(-1, c.getNumJoints(rid)))))
             self._dormancy = Dormancy(c, particles, movers, cfg.workspace, cfg.physics)
             self._dormancy.update()
+            if isinstance(self._rig, ArmRig):
+                self._rig.frozen = self._dormancy.frozen
         self._steps = 0
         self._delivered = 0
         self._frames, self._next_frame_s = [], 0.0

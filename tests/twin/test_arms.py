@@ -493,3 +493,35 @@ def test_keeps_clear_is_the_tooltip_rule_at_every_sampled_row(make_cell, arm):
         assert rig.keeps_clear(arm, traj, z_min) is expected
         verdicts.add(expected)
     assert verdicts == {True, False}
+
+
+def test_frozen_particles_are_at_rest_so_the_rest_check_skips_them(make_cell, push_through_gate):
+    """A dormant (frozen) particle's velocity is exactly zero, so ``_at_rest`` reading only
+    the awake ones answers as reading all of them, during a push and after it."""
+    cell = make_cell(mode="arms", particles=100)
+    obs, _ = cell.reset(seed=4)
+    rig = cell._rig
+    assert rig.frozen is cell._dormancy.frozen
+    answers = []
+    inner = cell._step_physics
+
+    def stepping(n: int = 1) -> None:
+        inner(n)
+        if cell.sim_time_s * 180 % 30 < n:  # every 30 steps
+            frozen = cell._dormancy.frozen
+            ids = cell._world.particles[frozen]
+            speeds = [np.abs(cell.client.getBaseVelocity(int(b))[0]).max() for b in ids]
+            assert max(speeds, default=0.0) == 0.0
+            fast = rig._at_rest()
+            rig.frozen = None
+            answers.append((fast, rig._at_rest()))
+            rig.frozen = frozen
+
+    cell._step_physics = stepping
+    rig._step = stepping
+    path = push_through_gate(obs)
+    arm = cell.reachable_arms(path)[0]
+    cell.step(Grasp(arm))
+    cell.step(Push(arm, path))
+    assert len(answers) > 20 and all(a == b for a, b in answers)
+    assert {a for a, _ in answers} == {True, False}
