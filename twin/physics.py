@@ -58,7 +58,12 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   (which the masks exclude) and asleep, 0.03-0.06 ms and 28 contacts. Measured on a loaded
   machine (load 7-10 on 2 cores), CPU time, same runs: one push through a 1000-candy blob
   (``bench_twin.py --counts 1000``, seeds 0, 1) RTF 0.79 against 0.65 with the pairs kept
-  (1.22x), in the box 144 / 136, largest overlap 6.67 / 6.62 mm; at 140 candies the push
+  (1.22x), in the box 144 / 136, largest overlap 6.67 / 6.62 mm; on a quieter machine (load
+  2-4) 1.11 against 0.82 (seed 0) and, in another run, 0.85 against 0.92 (seeds 0, 1): a
+  push through the blob keeps most candies near the plough awake, so at 1000 the gain of a
+  push is within the machine's drift (500 candies, seeds 0, 1: 2.43 against 1.83, 1.33x);
+  waking and freezing cost 17-19 us a candy instead of 7-8 us (the body is re-added to the
+  broadphase); at 140 candies the push
   moves almost all of them (per seed 0.77-1.07x, deliveries within the chaotic scatter);
   closed-loop arms herd episodes at 140 (``bench_episode.py --compare pairs``, development
   seeds 3, 4): physics 12.7 -> 7.3 s CPU, dormancy updates 7.5 -> 3.3 s, the episode 1.11x
