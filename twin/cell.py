@@ -15,7 +15,6 @@ same strokes (``twin.motion.stroke``).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,144 +22,33 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from planner.calibration import CameraCalibration
-from planner.cell_layout import CellLayout, default_layout
-from planner.feasibility import StrokeCheck
-from planner.fence import is_fence
 from planner.stroke.value import Stroke
 from planner.tasks.actions import ARMS, Check, Grasp, Herd, Push, Release
-from planner.workspace import PARTICLE_RANGE, Workspace, default_workspace
+from planner.workspace import Workspace
 from twin import world
-from twin.arms import TRANSIT_Z_M, ArmRig, arm_pixels_over_work_area, arms_reaching
-from twin.camera import RENDERERS, CameraSpec, TopDownCamera
-from twin.camera_effects import CAMERA_PRESETS, CameraEffects, apply_effects, draw_effects
+from twin.arms import ArmRig, arm_pixels_over_work_area
+from twin.camera import TopDownCamera
+from twin.camera_effects import CameraEffects, apply_effects, draw_effects
+from twin.cell_config import MODES, CellConfig, CellFrame, Observation, _check_count
+from twin.cell_strokes import CellStrokes
 from twin.dormancy import Dormancy
 from twin.errors import (
     InvalidConfig,
     InvalidOption,
     NotReset,
-    TwinError,
     UnknownAction,
     UnknownArm,
 )
 from twin.kinds import particle_kind
-from twin.motion import (
-    MotionSettings,
-    action_stroke,
-    densify,
-    part_ends,
-    stroke_poses,
-    validate_path,
-)
-from twin.physics import PhysicsSettings
 from twin.scenarios import LAYOUTS, make_layout
 from twin.tools import KinematicRig
 
 log = logging.getLogger(__name__)
 
-MODES = ("kinematic", "arms")
+__all__ = ["MODES", "CellConfig", "CellFrame", "HerdingCell", "Observation"]
 
 
-@dataclass(frozen=True)
-class CellConfig:
-    """Everything that defines one cell.
-
-    Attributes:
-        workspace: geometry (must be the geometry ``urdf/`` models).
-        mode: ``"kinematic"`` or ``"arms"``.
-        physics: solver and material settings.
-        camera: the top-down camera's intrinsics and mounting.
-        motion: heights and clearances of a stroke.
-        render_observations: put an RGB image in every ``Observation``.
-        renderer: ``"raster"`` (``twin.raster``, fast) or ``"tiny"`` (PyBullet's
-            TinyRenderer, the reference).
-        particles: default particle count for ``reset``.
-        layout: default layout for ``reset``.
-        reset_settle_s: physics time the particles settle for in ``reset``.
-        camera_preset: ``"ideal"`` or ``"realistic"`` (``twin.camera_effects``); a realistic
-            camera is drawn per ``reset`` from the seed, noise per frame.
-        particle_kind: ``"candy"``, ``"pale"`` or ``"dark"`` (``twin.kinds``).
-        cell_layout: arm mounts, racks and park points (``planner.cell_layout``).
-    """
-
-    workspace: Workspace = field(default_factory=default_workspace)
-    mode: str = "kinematic"
-    physics: PhysicsSettings = field(default_factory=PhysicsSettings)
-    camera: CameraSpec = field(default_factory=CameraSpec)
-    motion: MotionSettings = field(default_factory=MotionSettings)
-    render_observations: bool = False
-    renderer: str = "raster"
-    particles: int = 140
-    layout: str = "blob"
-    reset_settle_s: float = 0.25
-    camera_preset: str = "ideal"
-    particle_kind: str = "candy"
-    cell_layout: CellLayout = field(default_factory=default_layout)
-
-    def __post_init__(self) -> None:
-        if self.camera_preset not in CAMERA_PRESETS:
-            raise InvalidConfig(
-                f"camera_preset must be one of {CAMERA_PRESETS}, got {self.camera_preset!r}"
-            )
-        particle_kind(self.particle_kind)
-        if self.mode not in MODES:
-            raise InvalidConfig(f"mode must be one of {MODES}, got {self.mode!r}")
-        world.check_geometry(self.workspace)
-        if self.renderer not in RENDERERS:
-            raise InvalidConfig(f"renderer must be one of {RENDERERS}, got {self.renderer!r}")
-        _check_count(self.particles, InvalidConfig)
-        if self.layout not in LAYOUTS:
-            raise InvalidConfig(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
-        if not 0 <= self.reset_settle_s <= 5:
-            raise InvalidConfig(f"reset_settle_s must be in [0, 5] s, got {self.reset_settle_s}")
-
-
-def _check_count(n: object, exc: type[Exception]) -> None:
-    lo, hi = PARTICLE_RANGE
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or not lo <= n <= hi:
-        raise exc(f"particle count must be an int in {lo}..{hi}, got {n!r}")
-
-
-@dataclass(frozen=True)
-class Observation:
-    """True state (and optionally the camera image) after ``reset`` or ``step``.
-
-    Attributes:
-        particles: (n, 3) particle centres, table frame, metres.
-        in_box: (n,) delivered: inside the box footprint and below the table top.
-        on_table: (n,) resting over the table top (neither delivered nor fallen off).
-        sim_time_s: physics time since ``reset``.
-        holding: {arm: whether it holds its tool}.
-        tool_poses: {arm: (4,) tooltip ``(x, y, z, yaw)``, table frame}.
-        image: (480, 640, 3) uint8 RGB top-down image, or None.
-    """
-
-    particles: np.ndarray
-    in_box: np.ndarray
-    on_table: np.ndarray
-    sim_time_s: float
-    holding: dict[str, bool]
-    tool_poses: dict[str, np.ndarray]
-    image: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class CellFrame:
-    """One frame recorded while an action ran (:meth:`HerdingCell.record_frames`).
-
-    Attributes:
-        sim_time_s: physics time since ``reset``.
-        image: (h, w, 3) uint8 RGB top-down camera image.
-        tool_poses: {arm: (4,) tooltip ``(x, y, z, yaw)``, table frame}.
-        joints: {arm: (6,) UR3 joint angles, rad} in ``arms`` mode, else empty.
-    """
-
-    sim_time_s: float
-    image: np.ndarray
-    tool_poses: dict[str, np.ndarray]
-    joints: dict[str, np.ndarray]
-
-
-class HerdingCell:
+class HerdingCell(CellStrokes):
     """The twin. Use as a context manager or call ``close()``.
 
     Args:
@@ -283,6 +171,8 @@ class HerdingCell:
                 movers.append((rid, tuple(range(-1, c.getNumJoints(rid)))))
             self._dormancy = Dormancy(c, particles, movers, cfg.workspace, cfg.physics)
             self._dormancy.update()
+            if isinstance(self._rig, ArmRig):
+                self._rig.frozen = self._dormancy.frozen
         self._steps = 0
         self._delivered = 0
         self._fences = set()  # arms whose tool stands as a fence (planner.fence)
@@ -330,41 +220,6 @@ class HerdingCell:
         }
         return obs, reward, terminated, False, info
 
-    def reachable_arms(self, path: object, headings: object = None) -> tuple[str, ...]:
-        """The arms whose UR3 can follow ``path`` (m, 2) with the tool down, at working and
-        transit heights (the check ``arms`` mode applies; ``kinematic`` mode does not
-        restrict arms). Raises ``InvalidPath``/``PathOutsideTable`` like ``step``."""
-        cfg = self.config
-        pts, _ = validate_path(path, headings, cfg.workspace, cfg.motion)
-        return arms_reaching(
-            densify(pts, 0.01), (cfg.motion.work_z_m, TRANSIT_Z_M), cfg.cell_layout
-        )
-
-    def stroke_refusal(self, action: Herd | Push | Stroke) -> str | None:
-        """Why ``step`` would refuse the herd/push ``action``, or None when it would run.
-
-        Checks the arm and the path and, in ``arms`` mode, plans the arm's whole stroke
-        (reach, joint limits and speeds) without moving anything; whether the arm holds its
-        tool is not checked, so a motion can be planned for the arm that is to take its tool
-        next.
-
-        Raises:
-            UnknownAction: ``action`` is not a ``Herd`` or ``Push``.
-            NotReset: before ``reset`` or after ``close``.
-        """
-        self._check_ready()
-        assert self._rig is not None
-        if not isinstance(action, Herd | Push | Stroke):
-            raise UnknownAction(
-                f"stroke_refusal takes a Herd or Push (or a Stroke), got {type(action).__name__}"
-            )
-        try:
-            arm, poses = self._stroke_poses(action)
-            self._rig.check_reachable(arm, poses)
-        except TwinError as exc:
-            return str(exc)
-        return None
-
     def record_frames(self, every_s: float | None) -> None:
         """Record a camera frame every ``every_s`` of physics time while actions run (the
         motion of the tool and arms, for videos); None turns it off (the default). Frames
@@ -405,25 +260,6 @@ class HerdingCell:
         self._frame_count += 1
         rng = np.random.default_rng([*self._camera_seed, self._frame_count])
         return apply_effects(image, self.effects, self.camera.spec.K, rng)
-
-    def stroke_checks(
-        self, action: Herd | Push | Stroke, arms: tuple[str, ...] = ARMS
-    ) -> dict[str, StrokeCheck]:
-        """The ``planner.feasibility`` verdict of each of ``arms`` on the stroke of ``action``
-        (its ``arm`` field is ignored). In ``kinematic`` mode every arm can (score 1).
-
-        Raises:
-            UnknownAction: ``action`` is not a ``Herd`` or ``Push``.
-            InvalidPath, PathOutsideTable: like ``step``.
-            NotReset: before ``reset`` or after ``close``.
-        """
-        self._check_ready()
-        if not isinstance(action, Herd | Push | Stroke):
-            raise UnknownAction(f"stroke_checks takes a Herd or Push, got {type(action).__name__}")
-        _, poses = self._stroke_poses(replace(action, arm=ARMS[0]))
-        if self.config.mode != "arms":
-            return {arm: StrokeCheck(arm, True, None, None, 0.0, score=1.0) for arm in arms}
-        return {self._arm(arm): self._rig.stroke_check(arm, poses) for arm in arms}
 
     def arm_pixels_in_view(self) -> int:
         """Pixels of the camera image in which an arm's link hides the table or the box now
@@ -478,8 +314,9 @@ class HerdingCell:
 
     def _step_physics(self, n: int = 1) -> None:
         dormancy = self._dormancy
+        step = self._client.stepSimulation
         for _ in range(n):
-            self._client.stepSimulation()
+            step()
             if dormancy is not None:
                 dormancy.tick()
         self._advance_clock(n)
@@ -499,69 +336,6 @@ class HerdingCell:
                     {arm: np.array(q) for arm, q in getattr(rig, "q", {}).items()},
                 )
             )
-
-    def _stroke_poses(self, action: Herd | Push | Stroke) -> tuple[str, np.ndarray]:
-        """(arm, per-step tool poses) of a herd/push stroke; raises like ``step``."""
-        arm, stroke = self._timed(action)
-        return arm, stroke_poses(stroke, self.config.physics.time_step_s)
-
-    def _timed(self, action: Herd | Push | Stroke) -> tuple[str, Stroke]:
-        """(arm, the stroke to execute). A planner ``Stroke`` is executed as it is (its poses
-        are checked against the allowed region first); a ``Herd``/``Push`` value is timed here
-        at the physics settings' tool speed (``twin.motion.action_stroke``)."""
-        cfg = self.config
-        arm = self._arm(action.arm)
-        ph = cfg.physics
-        if isinstance(action, Stroke):
-            validate_path(action.poses[:, :2], action.poses[:, 3], cfg.workspace, cfg.motion)
-            return arm, action
-        path, headings = validate_path(action.path, action.headings, cfg.workspace, cfg.motion)
-        settings = replace(
-            cfg.motion, tool_speed_mps=ph.tool_speed_mps, lower_speed_mps=ph.lower_speed_mps
-        )
-        return arm, action_stroke(path, headings, settings)
-
-    def _stroke(self, action: Herd | Push | Stroke) -> float:
-        rig = self._rig
-        assert rig is not None
-        arm, stroke = self._timed(action)
-        dt = self.config.physics.time_step_s
-        poses = stroke_poses(stroke, dt)
-        rig.require_tool(arm)
-        self._lift_all(keep=None if stroke.lifted else arm)
-        rig.check_reachable(arm, poses)
-        lag = rig.follow(arm, poses, hold_at=part_ends(stroke, dt))
-        self._fences.discard(arm)
-        if is_fence(stroke):  # held down while the other arm strokes, until park(arm)
-            self._fences.add(arm)
-        if not stroke.ends_down:
-            rig.park(arm)
-        self._settle()
-        return lag
-
-    def park(self, arm: str) -> None:
-        """Lift ``arm``'s held tool if it is down on the table (e.g. a fence,
-        ``planner.fence``) and park it out of the camera's view; the particles settle."""
-        self._check_ready()
-        assert self._rig is not None
-        self._fences.discard(self._arm(arm))
-        if self._rig.holding[arm] and self._rig.pose(arm)[2] < self.config.motion.hover_z_m - 0.01:
-            self._rig.park(arm)
-            self._settle()
-
-    def _lift_all(self, keep: str | None = None) -> None:
-        """Lift and park every held tool (but ``keep``'s and a fence's) left down on the table
-        by a herding stroke that ended down (``Stroke.ends_down``)."""
-        rig = self._rig
-        assert rig is not None
-        for arm in ARMS:
-            if (
-                arm != keep
-                and arm not in self._fences
-                and rig.holding[arm]
-                and rig.pose(arm)[2] < self.config.motion.hover_z_m - 0.01
-            ):
-                rig.park(arm)
 
     def _settle(self) -> None:
         """Step until the particles are at rest (or ``settle_max_s``): every check, the

@@ -247,7 +247,7 @@ def test_a_stroke_only_the_coarse_pass_accepts_is_refused_not_a_crash(make_cell,
     other arm or another candidate)."""
     from dataclasses import replace
 
-    import twin.arms as arms_module
+    import twin.arm_planning as arms_module  # where ArmRig.stroke_check looks it up
 
     path = np.array([[-0.2, 0.1], [-0.1, 0.1]])
     plain = make_cell(mode="arms")
@@ -464,3 +464,64 @@ def test_a_herd_that_ends_down_is_not_observed_through_the_arm(make_cell):
     assert _hidden_px(cell) == 0
     found = centres_from_image(seen.image, cell.calibration, WS)
     assert abs(len(found) - seen.on_table) <= 2 and seen.on_table > 80
+
+
+@pytest.mark.parametrize("arm", ["left", "right"])
+def test_keeps_clear_is_the_tooltip_rule_at_every_sampled_row(make_cell, arm):
+    """``keeps_clear`` (FK of the sampled rows at once) answers as the rule read row by row
+    with the single-pose FK: no tooltip over the table or box (3 cm margin) below z_min.
+    Joint moves between random IK branches of random poses, high and low, both verdicts."""
+    cell = make_cell(mode="arms")
+    cell.reset(seed=0)
+    rig = cell._rig
+    model = rig.kin[arm].model
+    rng = np.random.default_rng(7)
+    verdicts = set()
+    for _ in range(40):
+        pose = np.array([rng.uniform(-0.3, 0.2), rng.uniform(-0.25, 0.25), 0.0, 0.0])
+        pose[2], pose[3] = rng.uniform(0.0, 0.2), rng.uniform(-np.pi, np.pi)
+        sols = model.solutions(pose)
+        if len(sols) == 0:
+            continue
+        traj = joint_move(rig.q[arm], sols[rng.integers(len(sols))], 1 / 180)
+        z_min = rng.uniform(0.02, 0.1)
+        expected = True
+        for q in traj[:: max(1, len(traj) // 40)]:
+            p = model.tooltip(q)[:3, 3]
+            if -0.39 < p[0] < 0.39 and -0.31 < p[1] < 0.31 and p[2] < z_min:
+                expected = False
+        assert rig.keeps_clear(arm, traj, z_min) is expected
+        verdicts.add(expected)
+    assert verdicts == {True, False}
+
+
+def test_frozen_particles_are_at_rest_so_the_rest_check_skips_them(make_cell, push_through_gate):
+    """A dormant (frozen) particle's velocity is exactly zero, so ``_at_rest`` reading only
+    the awake ones answers as reading all of them, during a push and after it."""
+    cell = make_cell(mode="arms", particles=100)
+    obs, _ = cell.reset(seed=4)
+    rig = cell._rig
+    assert rig.frozen is cell._dormancy.frozen
+    answers = []
+    inner = cell._step_physics
+
+    def stepping(n: int = 1) -> None:
+        inner(n)
+        if cell.sim_time_s * 180 % 30 < n:  # every 30 steps
+            frozen = cell._dormancy.frozen
+            ids = cell._world.particles[frozen]
+            speeds = [np.abs(cell.client.getBaseVelocity(int(b))[0]).max() for b in ids]
+            assert max(speeds, default=0.0) == 0.0
+            fast = rig._at_rest()
+            rig.frozen = None
+            answers.append((fast, rig._at_rest()))
+            rig.frozen = frozen
+
+    cell._step_physics = stepping
+    rig._step = stepping
+    path = push_through_gate(obs)
+    arm = cell.reachable_arms(path)[0]
+    cell.step(Grasp(arm))
+    cell.step(Push(arm, path))
+    assert len(answers) > 20 and all(a == b for a, b in answers)
+    assert {a for a, _ in answers} == {True, False}
