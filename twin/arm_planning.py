@@ -1,3 +1,5 @@
+# mypy: disable-error-code="attr-defined"
+# (a mixin: the state its methods read is set in ArmRig (twin.arms)'s __init__)
 """The trajectory planning half of ``twin.arms.ArmRig``: stroke checks, transits, parks.
 
 ``ArmPlanning`` is a mixin of ``ArmRig`` (moved from ``twin.arms``): it plans joint

@@ -1,3 +1,5 @@
+# mypy: disable-error-code="attr-defined"
+# (a mixin: the state its methods read is set in ArmRig (twin.arms)'s __init__)
 """What the top-down camera cannot see because of an arm: the known shapes of its links (and
 of the tool it holds) projected from the camera's optical centre onto the table plane, and
 the segmentation-render count of hidden work-area pixels the tests check that against. A

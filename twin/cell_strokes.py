@@ -1,3 +1,5 @@
+# mypy: disable-error-code="attr-defined"
+# (a mixin: the state its methods read is set in HerdingCell (twin.cell)'s __init__)
 """Stroke execution of ``twin.cell.HerdingCell``: timing a herd/push, checking it against
 the arms, running it (``CellStrokes``, a mixin moved from ``twin.cell``)."""
 

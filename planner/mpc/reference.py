@@ -159,9 +159,8 @@ def hold_before_walls(
     if walls.shape[0] == 0:
         return states, controls
     pts = tool_points(states, tool_length_m).reshape(-1, 2)  # tips, left ends, right ends
-    near = (points_to_walls(pts, walls) < radius_m).reshape(3, -1).any(axis=0)
-    near[0] = False  # the start is given
-    bad = np.flatnonzero(near)
+    near = np.asarray((points_to_walls(pts, walls) < radius_m).reshape(3, -1).any(axis=0))
+    bad = np.flatnonzero(near[1:]) + 1  # the start (row 0) is given
     if bad.size:
         k = int(bad[0])
         states[k:] = states[k - 1]
