@@ -10,6 +10,14 @@ A group whose outline encloses the gate (spread along both gate walls) has no tr
 swept straight at the gate from behind its outermost particle (``paths.sweep_to_gate``).
 A group whose particles all hug one gate wall (in its shadow, where a square push cannot
 reach them) is swept along the wall to the opening (``paths.along_wall``).
+
+A herd whose segment would end at the gate point (a group with one farthest point, whose
+candidate is the straight run to the gate) is planned as a push (``herd_to_gate`` param,
+default ``"push"``; ``"herd"`` keeps the old stroke): a herd stops its crossbar at the gate
+plane and leaves its candies on the lip of the opening, where a candy can come to rest
+beyond the table's edge and above the box, neither on the table nor delivered
+(development seed 9, arms: the last of 137 candies so, ``particles_lost`` 1); the push
+carries them through the opening.
 """
 
 from __future__ import annotations
@@ -18,9 +26,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from planner.errors import GateInsideGroup
+from planner.action_tree import select_farthest_points
+from planner.errors import GateInsideGroup, PlannerError
 from planner.pipeline import plan_motion
-from planner.strategies.base import Motion, MotionRequest, Strategy
+from planner.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
 from planner.strategies.paths import along_wall, make_motion, motion_from_plan, sweep_to_gate
 
 
@@ -32,6 +41,12 @@ class HerdStrategy(Strategy):
     def plan(self, request: MotionRequest) -> Motion:
         kind = request.kind
         ws, tree, refiner = self.ctx.workspace, self.ctx.tree, self.ctx.refiner
+        if (
+            kind == "herd"
+            and self._herd_to_gate() == "push"
+            and herd_ends_at_gate(request, self.ctx)
+        ):
+            kind = "push"  # a herd would stop at the gate's lip: carry through the opening
         sweep = along_wall(np.asarray(request.group.particles), ws)
         if sweep is not None:  # particles in a gate wall's shadow: slide them out along it
             return make_motion("push", request.arm, sweep[0], headings=sweep[1], touchdown=True)
@@ -50,3 +65,27 @@ class HerdStrategy(Strategy):
         except GateInsideGroup:
             return sweep_to_gate(request.group, self.ctx, request.arm)
         return motion_from_plan(plan, kind, request.arm)
+
+    def _herd_to_gate(self) -> str:
+        """The ``herd_to_gate`` param: ``"push"`` (default) or ``"herd"``.
+
+        Raises:
+            PlannerError: any other value.
+        """
+        v = self.ctx.params.get("herd_to_gate", "push")
+        if v not in ("push", "herd"):
+            raise PlannerError(f"herd_to_gate must be 'push' or 'herd', got {v!r}")
+        return str(v)
+
+
+def herd_ends_at_gate(request: MotionRequest, ctx: StrategyContext) -> bool:
+    """Whether the herd segment of ``request``'s group ends at the gate point: the action
+    tree chooses a single farthest point (the group's particles lie farther apart than the
+    spacing, or it holds one), so every candidate is the straight run to the gate."""
+    try:
+        points = select_farthest_points(
+            request.group, ctx.workspace.gate, ctx.tree, ctx.workspace.tool_length_m
+        )
+    except PlannerError:
+        return False  # no tree (e.g. the gate inside the group): the plan decides
+    return points.shape[0] == 1
