@@ -18,10 +18,16 @@ plane and leaves its candies on the lip of the opening, where a candy can come t
 beyond the table's edge and above the box, neither on the table nor delivered
 (development seed 9, arms: the last of 137 candies so, ``particles_lost`` 1); the push
 carries them through the opening.
+
+Every herd segment is shifted along its crossbar so the crossbar's ends keep
+``edge_margin_m`` (param, default ``edges.EDGE_MARGIN_M``; 0 turns it off) inside the
+table's free edges (``edges.keep_off_edges``), the push direction kept and the farthest
+particle still under the bar.
 """
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 import numpy as np
@@ -30,6 +36,7 @@ from planner.action_tree import select_farthest_points
 from planner.errors import GateInsideGroup, PlannerError
 from planner.pipeline import plan_motion
 from planner.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
+from planner.strategies.edges import EDGE_MARGIN_M, keep_off_edges
 from planner.strategies.paths import along_wall, make_motion, motion_from_plan, sweep_to_gate
 
 
@@ -53,6 +60,7 @@ class HerdStrategy(Strategy):
         try:
             # the tool down near the path's start: refine from its measured pose
             start = lambda path: request.run_on_start(np.asarray(path[0]))  # noqa: E731
+            margin = self._edge_margin()
             plan = plan_motion(
                 request.group,
                 ws,
@@ -61,10 +69,26 @@ class HerdStrategy(Strategy):
                 refiner,
                 start=start,
                 selected=request.trajectory_index,
+                herd_rule=(lambda p: keep_off_edges(p, ws, margin)) if margin > 0 else None,
             )
         except GateInsideGroup:
             return sweep_to_gate(request.group, self.ctx, request.arm)
         return motion_from_plan(plan, kind, request.arm)
+
+    def _edge_margin(self) -> float:
+        """The ``edge_margin_m`` param (metres, >= 0; 0 = no keep-off).
+
+        Raises:
+            PlannerError: not a finite length >= 0.
+        """
+        v = self.ctx.params.get("edge_margin_m", EDGE_MARGIN_M)
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, int | float)
+            or not (math.isfinite(v) and v >= 0)
+        ):
+            raise PlannerError(f"edge_margin_m must be a finite length >= 0 m, got {v!r}")
+        return float(v)
 
     def _herd_to_gate(self) -> str:
         """The ``herd_to_gate`` param: ``"push"`` (default) or ``"herd"``.

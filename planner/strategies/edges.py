@@ -1,0 +1,114 @@
+"""Edge keep-off: a herd's crossbar kept a margin inside the table's free edges (table frame,
+metres, radians).
+
+The table has three free edges, with nothing to stop a candy: the back (``x = table_x[0]``)
+and the two sides (``y = table_y[0]``, ``y = table_y[1]``); the gate side is walled but for
+the opening. A crossbar whose end runs at or over a free edge squeezes the pile's candies
+sideways over it: the pile in front of the bar yields toward the free side and the candies
+that flow round the bar's end drop off (development seed 0 at 500 candies, arms: 18 lost in
+21 actions, every one from the left edge during a herd whose crossbar end reached y 0.286,
+beyond the edge at 0.28).
+
+:func:`keep_off_edges` shifts a herd segment sideways (along the crossbar, so the push
+direction is kept) by the least amount that keeps both crossbar ends ``margin_m`` inside every
+free edge, but never so far that the segment's first point (the farthest particle the herd
+is for, behind which the path starts) leaves the crossbar's span less a particle radius: a
+candy nearer the edge than the margin is still pushed, with the bar's end as little past it
+as that allows. A crossbar square to an edge (pushing straight at or away from it) cannot be
+shifted along that edge's normal and is left as it is.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.errors import InvalidInput
+from planner.workspace import Workspace
+
+EDGE_MARGIN_M = 0.025
+"""Default keep-off margin of the crossbar's ends from the free edges (about two candy
+diameters)."""
+PARALLEL_EPS = 1e-6
+"""Below this |crossbar . edge normal| a shift along the crossbar cannot move its ends
+toward or away from that edge."""
+
+
+def free_edges(ws: Workspace) -> tuple[tuple[np.ndarray, float], ...]:
+    """The free edges as half-planes ``u . x >= c`` of the table top: (inward unit normal u
+    (2,), offset c), back, right side (y min), left side (y max)."""
+    return (
+        (np.array([1.0, 0.0]), ws.table_x[0]),
+        (np.array([0.0, 1.0]), ws.table_y[0]),
+        (np.array([0.0, -1.0]), -ws.table_y[1]),
+    )
+
+
+def crossbar_edge_clearance(point: np.ndarray, heading: float, ws: Workspace) -> float:
+    """Least distance (m) from the crossbar's ends at ``point`` (2,) and ``heading`` to the
+    free edges, inward positive (negative: an end is beyond an edge)."""
+    n = np.array([-math.sin(heading), math.cos(heading)]) * ws.tool_length_m / 2
+    ends = np.array([point + n, point - n])
+    return min(float((ends @ u).min() - c) for u, c in free_edges(ws))
+
+
+def _constraints(points: np.ndarray, heading: float, ws: Workspace, margin_m: float):
+    """(un, b) per point and free edge: the bar at ``point + s n`` keeps both ends
+    ``margin_m`` inside that edge iff ``s * un >= b``; edges square to the bar left out."""
+    n = np.array([-math.sin(heading), math.cos(heading)])
+    half = ws.tool_length_m / 2
+    out = []
+    for u, c in free_edges(ws):
+        un = float(u @ n)
+        if abs(un) < PARALLEL_EPS:
+            continue  # the bar is square to this edge: no shift along it moves its ends
+        for q in points:
+            out.append((un, margin_m + c + half * abs(un) - float(u @ q)))
+    return out
+
+
+def edge_shift(
+    points: np.ndarray, heading: float, ws: Workspace, margin_m: float, reach_m: float
+) -> float:
+    """The shift s (m) along the crossbar direction n = (-sin h, cos h) that keeps both ends
+    of the crossbar at every ``points + s n`` (k, 2) ``margin_m`` inside every free edge,
+    nearest 0 within ``[-reach_m, reach_m]``; where none in that range does, the one there
+    with the least summed shortfall (ties: nearest 0, on a 0.5 mm grid)."""
+    lo, hi = -reach_m, reach_m
+    cons = _constraints(np.atleast_2d(points), heading, ws, margin_m)
+    for un, b in cons:
+        if un > 0:
+            lo = max(lo, b / un)
+        else:
+            hi = min(hi, b / un)
+    if lo <= hi:
+        return float(min(max(0.0, lo), hi))
+    grid = np.linspace(-reach_m, reach_m, 2 * int(math.ceil(reach_m / 0.0005)) + 1)
+    short = sum(np.maximum(0.0, b - grid * un) for un, b in cons)
+    best = np.lexsort((np.abs(grid), np.round(short, 9)))[0]
+    return float(grid[best])
+
+
+def keep_off_edges(path: np.ndarray, ws: Workspace, margin_m: float = EDGE_MARGIN_M) -> np.ndarray:
+    """A herd segment (m, 2), straight (one heading, from its first point to its last),
+    shifted along its crossbar so the crossbar keeps ``margin_m`` from the free edges at
+    every point (module doc); the shift is at most the crossbar's half length less a
+    particle radius, so the first point stays under the bar. A path shorter than 1 mm is
+    returned as it is.
+
+    Raises:
+        InvalidInput: a path that is not finite (m, 2) with m >= 2, or a negative margin.
+    """
+    p = np.asarray(path, dtype=float)
+    if p.ndim != 2 or p.shape[0] < 2 or p.shape[1] != 2 or not np.all(np.isfinite(p)):
+        raise InvalidInput(f"a herd segment must be finite (m, 2), m >= 2, got {p.shape}")
+    if not (math.isfinite(margin_m) and margin_m >= 0):
+        raise InvalidInput(f"edge margin must be a finite length >= 0, got {margin_m!r}")
+    d = p[-1] - p[0]
+    if float(np.linalg.norm(d)) < 1e-3:
+        return p
+    h = math.atan2(d[1], d[0])
+    reach = max(ws.tool_length_m / 2 - ws.particle_radius_m, 0.0)
+    n = np.array([-math.sin(h), math.cos(h)])
+    return p + edge_shift(p, h, ws, margin_m, reach) * n

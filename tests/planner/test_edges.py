@@ -1,0 +1,106 @@
+"""Edge keep-off of the herd segments (planner.strategies.edges), against closed-form
+geometry and a brute-force search over shifts."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.errors import InvalidInput
+from planner.strategies.edges import (
+    EDGE_MARGIN_M,
+    crossbar_edge_clearance,
+    free_edges,
+    keep_off_edges,
+)
+from planner.workspace import default_workspace
+
+WS = default_workspace()
+HALF = WS.tool_length_m / 2
+REACH = HALF - WS.particle_radius_m
+YMAX = WS.table_y[1]
+
+
+def ends(point, heading):
+    n = np.array([-math.sin(heading), math.cos(heading)]) * HALF
+    return point + n, point - n
+
+
+def clearance(point, heading):
+    """Independent: distance of the bar's two ends to the back and side edges."""
+    return min(
+        min(e[0] - WS.table_x[0], e[1] - WS.table_y[0], YMAX - e[1]) for e in ends(point, heading)
+    )
+
+
+def test_free_edges_are_back_and_sides():
+    inside = np.array([0.0, 0.0])
+    assert all(u @ inside > c for u, c in free_edges(WS))
+    assert {round(c, 6) for _, c in free_edges(WS)} == {-0.36, -0.28}
+
+
+@pytest.mark.parametrize(("y", "shift"), [(0.24, -0.035), (0.205, 0.0), (0.25, -REACH)])
+def test_run_along_the_left_edge_is_shifted_in_closed_form(y, shift):
+    # heading +x: the bar lies along y, its left end at y + 0.05; kept at ymax - 0.025 when
+    # the reach (half the bar less a radius) allows
+    path = np.array([[-0.2, y], [-0.1, y]])
+    out = keep_off_edges(path, WS)
+    assert out[:, 0] == pytest.approx(path[:, 0])
+    assert out[:, 1] == pytest.approx(path[:, 1] + shift, abs=1e-9)
+
+
+def test_bar_square_to_the_edge_is_left_alone():
+    # heading -y at the left edge: the bar is parallel to it, pushing away from it
+    path = np.array([[0.141, 0.275], [0.141, 0.171]])
+    assert np.array_equal(keep_off_edges(path, WS), path)
+
+
+def test_recorded_500_candy_herd_is_kept_off_the_left_edge():
+    # development seed 0, 500 candies, arms, action 5 on main: this herd's bar end reached
+    # y 0.286 (beyond the edge at 0.28) and three candies went over the left edge
+    path = np.array([[-0.198, 0.242], [-0.053, 0.163]])
+    h = math.atan2(*(path[1] - path[0])[::-1])
+    assert clearance(path[0], h) < 0
+    out = keep_off_edges(path, WS)
+    assert min(clearance(q, h) for q in out) == pytest.approx(EDGE_MARGIN_M, abs=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    x=st.floats(-0.35, 0.19),
+    y=st.floats(-0.275, 0.275),
+    heading=st.floats(-math.pi, math.pi),
+    length=st.floats(0.01, 0.15),
+    margin=st.floats(0.0, 0.04),
+)
+def test_keep_off_edges_properties(x, y, heading, length, margin):
+    a = np.array([x, y])
+    path = np.array([a, a + length * np.array([math.cos(heading), math.sin(heading)])])
+    out = keep_off_edges(path, WS, margin)
+    moved = out - path
+    n = np.array([-math.sin(heading), math.cos(heading)])
+    s = float(moved[0] @ n)
+    assert np.allclose(moved, s * n, atol=1e-12)  # one shift, along the crossbar only
+    assert abs(s) <= REACH + 1e-12  # the first point stays under the bar
+    before = min(clearance(q, heading) for q in path)
+    after = min(clearance(q, heading) for q in out)
+    assert after == pytest.approx(min(crossbar_edge_clearance(q, heading, WS) for q in out))
+    if before >= margin:
+        assert s == 0.0  # a clear segment stays put
+    elif after < margin - 1e-9:
+        # no shift within reach keeps the margin (brute force), and it did not get worse
+        grid = np.linspace(-REACH, REACH, 401)
+        best = max(min(clearance(q + g * n, heading) for q in path) for g in grid)
+        assert best < margin + 1e-3
+        assert after >= before - 1e-9
+
+
+def test_bad_input():
+    with pytest.raises(InvalidInput):
+        keep_off_edges(np.array([[0.0, 0.0]]), WS)
+    with pytest.raises(InvalidInput):
+        keep_off_edges(np.array([[0.0, 0.0], [0.1, np.nan]]), WS)
+    with pytest.raises(InvalidInput):
+        keep_off_edges(np.array([[0.0, 0.0], [0.1, 0.0]]), WS, -0.01)
