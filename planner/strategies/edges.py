@@ -14,8 +14,8 @@ direction is kept) by the least amount that keeps both crossbar ends ``margin_m`
 free edge, but never so far that the segment's first point (the farthest particle the herd
 is for, behind which the path starts) leaves the crossbar's span less a particle radius: a
 candy nearer the edge than the margin is still pushed, with the bar's end as little past it
-as that allows. A crossbar square to an edge (pushing straight at or away from it) cannot be
-shifted along that edge's normal and is left as it is.
+as that allows. A crossbar within 15 degrees of square to an edge (pushing at or away from
+it: the fetch of a candy from the edge side) is not shifted for that edge (``SQUARE_SIN``).
 """
 
 from __future__ import annotations
@@ -30,9 +30,10 @@ from planner.workspace import Workspace
 EDGE_MARGIN_M = 0.025
 """Default keep-off margin of the crossbar's ends from the free edges (about two candy
 diameters)."""
-PARALLEL_EPS = 1e-6
-"""Below this |crossbar . edge normal| a shift along the crossbar cannot move its ends
-toward or away from that edge."""
+SQUARE_SIN = math.sin(math.radians(15.0))
+"""A crossbar within 15 degrees of square to an edge (|crossbar direction . edge normal|
+below this) pushes at or away from that edge: a shift along the bar, at most its reach,
+would move its ends less than 11 mm toward or away from it, so that edge is left out."""
 
 
 def free_edges(ws: Workspace) -> tuple[tuple[np.ndarray, float], ...]:
@@ -61,8 +62,8 @@ def _constraints(points: np.ndarray, heading: float, ws: Workspace, margin_m: fl
     out = []
     for u, c in free_edges(ws):
         un = float(u @ n)
-        if abs(un) < PARALLEL_EPS:
-            continue  # the bar is square to this edge: no shift along it moves its ends
+        if abs(un) < SQUARE_SIN:
+            continue  # the bar is (nearly) square to this edge: left out
         for q in points:
             out.append((un, margin_m + c + half * abs(un) - float(u @ q)))
     return out

@@ -28,11 +28,21 @@ def ends(point, heading):
     return point + n, point - n
 
 
-def clearance(point, heading):
-    """Independent: distance of the bar's two ends to the back and side edges."""
-    return min(
-        min(e[0] - WS.table_x[0], e[1] - WS.table_y[0], YMAX - e[1]) for e in ends(point, heading)
-    )
+def clearance(point, heading, square_too=True):
+    """Independent: distance of the bar's two ends to the back and side edges (without
+    ``square_too``, only the edges the bar is not within 15 degrees of square to)."""
+    c, s = abs(math.cos(heading)), abs(math.sin(heading))
+    lim = math.sin(math.radians(15.0))
+    # the bar runs along (-sin h, cos h): its y-extent is cos h, its x-extent sin h
+    back = square_too or s >= lim
+    sides = square_too or c >= lim
+    vals = [np.inf]
+    for e in ends(point, heading):
+        if back:
+            vals.append(e[0] - WS.table_x[0])
+        if sides:
+            vals.extend([e[1] - WS.table_y[0], YMAX - e[1]])
+    return min(vals)
 
 
 def test_free_edges_are_back_and_sides():
@@ -51,9 +61,20 @@ def test_run_along_the_left_edge_is_shifted_in_closed_form(y, shift):
     assert out[:, 1] == pytest.approx(path[:, 1] + shift, abs=1e-9)
 
 
-def test_bar_square_to_the_edge_is_left_alone():
-    # heading -y at the left edge: the bar is parallel to it, pushing away from it
-    path = np.array([[0.141, 0.275], [0.141, 0.171]])
+@pytest.mark.parametrize("tilt_deg", [0.0, 14.0])
+def test_bar_square_to_the_edge_is_left_alone(tilt_deg):
+    # heading -y (and within 15 degrees of it) at the left edge: the bar lies along it,
+    # pushing away from it (a candy fetched from the edge side)
+    h = -math.pi / 2 + math.radians(tilt_deg)
+    a = np.array([0.0, 0.275])
+    path = np.array([a, a + 0.1 * np.array([math.cos(h), math.sin(h)])])
+    assert np.array_equal(keep_off_edges(path, WS), path)
+
+
+def test_back_edge_run_is_not_shifted_for_a_slight_tilt():
+    # recorded: a herd from the back edge heading +x (0.02 rad) was shifted the bar's whole
+    # reach sideways for a 1 mm gain before the square rule
+    path = np.array([[-0.353, 0.0], [-0.158, 0.004]])
     assert np.array_equal(keep_off_edges(path, WS), path)
 
 
@@ -84,15 +105,17 @@ def test_keep_off_edges_properties(x, y, heading, length, margin):
     s = float(moved[0] @ n)
     assert np.allclose(moved, s * n, atol=1e-12)  # one shift, along the crossbar only
     assert abs(s) <= REACH + 1e-12  # the first point stays under the bar
-    before = min(clearance(q, heading) for q in path)
-    after = min(clearance(q, heading) for q in out)
-    assert after == pytest.approx(min(crossbar_edge_clearance(q, heading, WS) for q in out))
+    assert min(clearance(q, heading) for q in out) == pytest.approx(
+        min(crossbar_edge_clearance(q, heading, WS) for q in out)
+    )
+    before = min(clearance(q, heading, False) for q in path)
+    after = min(clearance(q, heading, False) for q in out)
     if before >= margin:
         assert s == 0.0  # a clear segment stays put
     elif after < margin - 1e-9:
         # no shift within reach keeps the margin (brute force), and it did not get worse
         grid = np.linspace(-REACH, REACH, 401)
-        best = max(min(clearance(q + g * n, heading) for q in path) for g in grid)
+        best = max(min(clearance(q + g * n, heading, False) for q in path) for g in grid)
         assert best < margin + 1e-3
         assert after >= before - 1e-9
 
