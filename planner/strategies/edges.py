@@ -75,7 +75,8 @@ def edge_shift(
     """The shift s (m) along the crossbar direction n = (-sin h, cos h) that keeps both ends
     of the crossbar at every ``points + s n`` (k, 2) ``margin_m`` inside every free edge,
     nearest 0 within ``[-reach_m, reach_m]``; where none in that range does, the one there
-    with the least summed shortfall (ties: nearest 0, on a 0.5 mm grid)."""
+    with the largest least clearance (ties: nearest 0, on a 0.5 mm grid), so a shift never
+    brings the bar nearer an edge than no shift."""
     lo, hi = -reach_m, reach_m
     cons = _constraints(np.atleast_2d(points), heading, ws, margin_m)
     for un, b in cons:
@@ -86,8 +87,8 @@ def edge_shift(
     if lo <= hi:
         return float(min(max(0.0, lo), hi))
     grid = np.linspace(-reach_m, reach_m, 2 * int(math.ceil(reach_m / 0.0005)) + 1)
-    short = sum(np.maximum(0.0, b - grid * un) for un, b in cons)
-    best = np.lexsort((np.abs(grid), np.round(short, 9)))[0]
+    worst = np.min([grid * un - b for un, b in cons], axis=0)  # least clearance - margin
+    best = np.lexsort((np.abs(grid), -np.round(worst, 9)))[0]
     return float(grid[best])
 
 

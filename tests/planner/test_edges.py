@@ -127,3 +127,44 @@ def test_bad_input():
         keep_off_edges(np.array([[0.0, 0.0], [0.1, np.nan]]), WS)
     with pytest.raises(InvalidInput):
         keep_off_edges(np.array([[0.0, 0.0], [0.1, 0.0]]), WS, -0.01)
+
+
+def hex_pile(cx, cy, radius, gap=0.0135):
+    """Touching candies on a hexagonal lattice within ``radius`` of (cx, cy), metres."""
+    pts = [
+        (cx + gap * (i + 0.5 * (j % 2)), cy + gap * j * math.sqrt(3) / 2)
+        for i in range(-20, 21)
+        for j in range(-20, 21)
+    ]
+    pts = np.array(pts)
+    return pts[np.linalg.norm(pts - [cx, cy], axis=1) <= radius]
+
+
+@pytest.fixture(scope="module")
+def refiner():
+    from planner.mpc import MPCRefiner, MPCSettings
+
+    return MPCRefiner(MPCSettings(deadline_s=30.0))  # generous: the machine is shared
+
+
+@pytest.mark.parametrize("margin", [0.0, EDGE_MARGIN_M])
+def test_herd_of_a_pile_by_the_left_edge(refiner, margin):
+    # 37 candies 2.5 cm from the left edge: the paper's herd from the farthest point runs the
+    # crossbar's end over the edge (the 500-candy losses); with the keep-off it stays inside
+    from planner.action_tree import TreeSettings
+    from planner.scene import scene_from_particles
+    from planner.strategies.base import MotionRequest, StrategyContext
+    from planner.strategies.herd import HerdStrategy
+
+    scene = scene_from_particles(hex_pile(-0.15, 0.21, 0.045), WS.particle_radius_m)
+    group = max(scene.groups, key=lambda g: g.particles.shape[0])
+    ctx = StrategyContext(WS, refiner, TreeSettings(max_spacing_m=0.1), {"edge_margin_m": margin})
+    motion = HerdStrategy(ctx).plan(MotionRequest("herd", "left", scene, group))
+    assert motion.kind == "herd" and motion.refined.status == "optimal"
+    worst = min(
+        clearance(p, h) for p, h in zip(np.asarray(motion.path), motion.headings, strict=True)
+    )
+    if margin == 0:
+        assert worst < 0  # over the edge
+    else:
+        assert worst > margin - 0.005  # the MPC tracks the shifted segment within 5 mm
