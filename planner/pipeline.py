@@ -127,7 +127,7 @@ def plan_motion(
     clearance_m: float | None = None,
     gate_align_m: float = 0.05,
     selected: int | None = None,
-    herd_rule: Any = None,
+    path_rule: Any = None,
 ) -> MotionPlan:
     """Plan one herd or push move for ``group`` in ``workspace``.
 
@@ -151,7 +151,7 @@ def plan_motion(
         gate_align_m: length of the push's final straight run along the gate direction.
         selected: the candidate to follow (the task planner's ``trajectory_index``); None =
             :func:`select_candidate`'s choice.
-        herd_rule: a callable taking a herd's path (p, 2), after the stand-off, and
+        path_rule: a callable taking the herd or push path (p, 2), after the stand-off, and
             returning the path to refine (e.g. ``planner.strategies.edges.keep_off_edges``);
             None = the path as it is.
 
@@ -198,8 +198,8 @@ def plan_motion(
         )
     if action == "push" or herd_step == 0:
         path = _with_standoff(path, standoff)
-    if action == "herd" and herd_rule is not None:
-        path = np.asarray(herd_rule(path), dtype=float)
+    if path_rule is not None:
+        path = np.asarray(path_rule(path), dtype=float)
     if callable(start):  # chosen from the path (e.g. the tool's pose when it runs on)
         start = start(path)
     if start is None:

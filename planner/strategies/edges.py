@@ -5,17 +5,18 @@ The table has three free edges, with nothing to stop a candy: the back (``x = ta
 and the two sides (``y = table_y[0]``, ``y = table_y[1]``); the gate side is walled but for
 the opening. A crossbar whose end runs at or over a free edge squeezes the pile's candies
 sideways over it: the pile in front of the bar yields toward the free side and the candies
-that flow round the bar's end drop off (development seed 0 at 500 candies, arms: 18 lost in
-21 actions, every one from the left edge during a herd whose crossbar end reached y 0.286,
-beyond the edge at 0.28).
+that flow round the bar's end drop off (development seed 0 at 500 candies, arms, on main:
+18 lost in 21 actions, every one off the left edge during one of three herds and a push
+whose crossbar end overhung it, reaching y 0.286-0.313 with the edge at 0.28).
 
-:func:`keep_off_edges` shifts a herd segment sideways (along the crossbar, so the push
-direction is kept) by the least amount that keeps both crossbar ends ``margin_m`` inside every
-free edge, but never so far that the segment's first point (the farthest particle the herd
-is for, behind which the path starts) leaves the crossbar's span less a particle radius: a
-candy nearer the edge than the margin is still pushed, with the bar's end as little past it
-as that allows. A crossbar within 15 degrees of square to an edge (pushing at or away from
-it: the fetch of a candy from the edge side) is not shifted for that edge (``SQUARE_SIN``).
+:func:`keep_off_edges` shifts a herd segment (and each point of a push path) sideways
+(along the crossbar, so the push direction is kept) by the least amount that keeps both
+crossbar ends ``margin_m`` inside every free edge, but never so far that the path's first point (the
+farthest particle the stroke is for, behind which it starts) leaves the crossbar's span less
+a particle radius: a candy nearer the edge than the margin is still pushed, with the bar's
+end as little past it as that allows. A crossbar within 15 degrees of square to an edge
+(pushing at or away from it: the fetch of a candy from the edge side) is not shifted for
+that edge (``SQUARE_SIN``).
 """
 
 from __future__ import annotations
@@ -93,24 +94,36 @@ def edge_shift(
 
 
 def keep_off_edges(path: np.ndarray, ws: Workspace, margin_m: float = EDGE_MARGIN_M) -> np.ndarray:
-    """A herd segment (m, 2), straight (one heading, from its first point to its last),
-    shifted along its crossbar so the crossbar keeps ``margin_m`` from the free edges at
-    every point (module doc); the shift is at most the crossbar's half length less a
-    particle radius, so the first point stays under the bar. A path shorter than 1 mm is
-    returned as it is.
+    """A herd or push path (m, 2) shifted along its crossbar so the crossbar keeps
+    ``margin_m`` from the free edges (module doc). A straight path (a herd segment) moves as
+    one, by the shift its two ends need at the segment's heading; a longer path (a push)
+    moves each point by the shift it needs at the heading of the segment it starts (the last
+    at the heading it arrives with), so the run to the gate, which needs none, stays on the
+    gate's axis. Every shift is at most the crossbar's half length less a particle radius,
+    so the first point stays under the bar. Segments shorter than 1 mm are not moved.
 
     Raises:
         InvalidInput: a path that is not finite (m, 2) with m >= 2, or a negative margin.
     """
     p = np.asarray(path, dtype=float)
     if p.ndim != 2 or p.shape[0] < 2 or p.shape[1] != 2 or not np.all(np.isfinite(p)):
-        raise InvalidInput(f"a herd segment must be finite (m, 2), m >= 2, got {p.shape}")
+        raise InvalidInput(f"a stroke path must be finite (m, 2), m >= 2, got {p.shape}")
     if not (math.isfinite(margin_m) and margin_m >= 0):
         raise InvalidInput(f"edge margin must be a finite length >= 0, got {margin_m!r}")
-    d = p[-1] - p[0]
-    if float(np.linalg.norm(d)) < 1e-3:
-        return p
-    h = math.atan2(d[1], d[0])
     reach = max(ws.tool_length_m / 2 - ws.particle_radius_m, 0.0)
-    n = np.array([-math.sin(h), math.cos(h)])
-    return p + edge_shift(p, h, ws, margin_m, reach) * n
+    d = np.diff(p, axis=0)
+    long = np.linalg.norm(d, axis=1) >= 1e-3
+    h = np.arctan2(d[:, 1], d[:, 0])
+    if p.shape[0] == 2:
+        if not long[0]:
+            return p
+        n = np.array([-math.sin(h[0]), math.cos(h[0])])
+        return p + edge_shift(p, float(h[0]), ws, margin_m, reach) * n
+    out = p.copy()
+    for i in range(p.shape[0]):
+        k = min(i, p.shape[0] - 2)  # the segment the point starts, the last the one it ends
+        if not long[k]:
+            continue
+        n = np.array([-math.sin(h[k]), math.cos(h[k])])
+        out[i] = p[i] + edge_shift(p[i : i + 1], float(h[k]), ws, margin_m, reach) * n
+    return out

@@ -19,7 +19,7 @@ beyond the table's edge and above the box, neither on the table nor delivered
 (development seed 9, arms: the last of 137 candies so, ``particles_lost`` 1); the push
 carries them through the opening.
 
-Every herd segment is shifted along its crossbar so the crossbar's ends keep
+Every herd segment and push path is shifted along its crossbar so the crossbar's ends keep
 ``edge_margin_m`` (param, default ``edges.EDGE_MARGIN_M``; 0 turns it off) inside the
 table's free edges (``edges.keep_off_edges``), the push direction kept and the farthest
 particle still under the bar.
@@ -69,7 +69,7 @@ class HerdStrategy(Strategy):
                 refiner,
                 start=start,
                 selected=request.trajectory_index,
-                herd_rule=(lambda p: keep_off_edges(p, ws, margin)) if margin > 0 else None,
+                path_rule=(lambda p: keep_off_edges(p, ws, margin)) if margin > 0 else None,
             )
         except GateInsideGroup:
             return sweep_to_gate(request.group, self.ctx, request.arm)

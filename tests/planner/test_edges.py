@@ -168,3 +168,16 @@ def test_herd_of_a_pile_by_the_left_edge(refiner, margin):
         assert worst < 0  # over the edge
     else:
         assert worst > margin - 0.005  # the MPC tracks the shifted segment within 5 mm
+
+
+def test_push_path_moves_its_start_and_keeps_the_gate_run():
+    # recorded: development seed 0, 500 candies, action 15 on main: a push from a candy at
+    # the left edge, its bar's end at y 0.30; three candies went over the left edge
+    gate = WS.gate
+    path = np.array([[0.045, 0.275], [0.12, 0.02], gate - [0.05, 0.0], gate, gate + [0.025, 0.0]])
+    out = keep_off_edges(path, WS)
+    assert np.array_equal(out[2:], path[2:])  # the run through the opening stays on the axis
+    h0 = math.atan2(*(path[1] - path[0])[::-1])
+    assert clearance(path[0], h0) < 0 < clearance(out[0], h0)
+    n0 = np.array([-math.sin(h0), math.cos(h0)])
+    assert abs(float((out[0] - path[0]) @ n0)) == pytest.approx(REACH)  # as far as allowed
