@@ -98,6 +98,8 @@ class Motion:
         clear_walls: the path is unrefined: the stroke planner shifts the crossbar off walls.
         timed: ``path`` is the MPC's own trajectory, so its speeds time the stroke.
         touchdown: the stroke planner moves the touch-down point off the particles.
+        edge_margin_m: the touch-down may not move the crossbar nearer the table's free
+            edges than this (metres; 0 = no limit; ``planner.stroke.rules.clear_touchdown``).
     """
 
     kind: StrokeKind
@@ -110,6 +112,7 @@ class Motion:
     clear_walls: bool = False
     timed: bool = False
     touchdown: bool = False
+    edge_margin_m: float = 0.0
 
 
 class Strategy(ABC):

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from planner.errors import InvalidInput
+from planner.stroke.rules import free_edge_clearance
 from planner.workspace import Workspace
 
 EDGE_MARGIN_M = 0.025
@@ -49,10 +50,9 @@ def free_edges(ws: Workspace) -> tuple[tuple[np.ndarray, float], ...]:
 
 def crossbar_edge_clearance(point: np.ndarray, heading: float, ws: Workspace) -> float:
     """Least distance (m) from the crossbar's ends at ``point`` (2,) and ``heading`` to the
-    free edges, inward positive (negative: an end is beyond an edge)."""
-    n = np.array([-math.sin(heading), math.cos(heading)]) * ws.tool_length_m / 2
-    ends = np.array([point + n, point - n])
-    return min(float((ends @ u).min() - c) for u, c in free_edges(ws))
+    free edges, inward positive (negative: an end is beyond an edge); the stroke rules'
+    ``free_edge_clearance``."""
+    return free_edge_clearance(np.asarray(point, dtype=float), heading, ws)
 
 
 def _constraints(points: np.ndarray, heading: float, ws: Workspace, margin_m: float):

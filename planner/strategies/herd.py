@@ -22,12 +22,14 @@ carries them through the opening.
 Every herd segment and push path is shifted along its crossbar so the crossbar's ends keep
 ``edge_margin_m`` (param, default ``edges.EDGE_MARGIN_M``; 0 turns it off) inside the
 table's free edges (``edges.keep_off_edges``), the push direction kept and the farthest
-particle still under the bar.
+particle still under the bar; the stroke planner's touch-down retreat stops at the same
+margin (``Motion.edge_margin_m``).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
@@ -46,6 +48,11 @@ class HerdStrategy(Strategy):
     name: ClassVar[str] = "herd"
 
     def plan(self, request: MotionRequest) -> Motion:
+        motion = self._plan(request)
+        margin = self._edge_margin()
+        return replace(motion, edge_margin_m=margin) if margin > 0 else motion
+
+    def _plan(self, request: MotionRequest) -> Motion:
         kind = request.kind
         ws, tree, refiner = self.ctx.workspace, self.ctx.tree, self.ctx.refiner
         if (

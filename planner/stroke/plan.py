@@ -80,7 +80,8 @@ def rule_path(
         headings = np.array([h, h])
     path = clip_to_reach(path, ws)
     if touchdown and particles.shape[0]:
-        path, headings = clear_touchdown(path, headings, particles, ws, s.back_off_m)
+        margin = float(getattr(motion, "edge_margin_m", 0.0))
+        path, headings = clear_touchdown(path, headings, particles, ws, s.back_off_m, margin)
     bad = ~allowed_region(densify(path, s.check_step_m), ws, s.gate_entry_m)
     if np.any(bad):
         raise InvalidInput("the stroke path leaves the region the tool may visit")

@@ -151,19 +151,40 @@ def keep_sweep_clear(
     return path, headings
 
 
+def free_edge_clearance(point: np.ndarray, heading: float, ws: Workspace) -> float:
+    """Least distance (m) from the crossbar's two ends at ``point`` (2,) / ``heading`` to the
+    table's free edges (the back, ``x = table_x[0]``, and the sides, ``y = table_y[0]`` and
+    ``y = table_y[1]``; the gate side is walled), inward positive: negative when an end
+    overhangs an edge."""
+    n = np.array([-np.sin(heading), np.cos(heading)]) * ws.tool_length_m / 2
+    ends = np.array([point + n, point - n])
+    return float(
+        min(
+            (ends[:, 0] - ws.table_x[0]).min(),
+            (ends[:, 1] - ws.table_y[0]).min(),
+            (ws.table_y[1] - ends[:, 1]).min(),
+        )
+    )
+
+
 def clear_touchdown(
     path: np.ndarray,
     headings: np.ndarray,
     particles: np.ndarray,
     ws: Workspace,
     back_off_m: float,
+    edge_margin_m: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Prepend a touch-down point so the tool is lowered where its crossbar covers no particle.
 
     The stroke lowers the tool ``back_off_m`` behind ``path[0]``; lowering the crossbar onto
     particles squeezes them out sideways (in the twin they roll off the table), so the start is
     moved back along the first heading, 5 mm at a time, until the crossbar is a particle
-    radius plus a margin clear of every particle centre, or the table edge is reached.
+    radius plus a margin clear of every particle centre, or the table edge is reached. With
+    ``edge_margin_m`` > 0 the retreat also stops before the crossbar lowered there would
+    come nearer a free edge than that margin (or than it is at ``path[0]``, when already
+    nearer): a retreat toward an edge lowers the bar's end over it (development seed 2 at
+    500 candies: pushes whose touch-down retreated toward the right edge lost 5 candies).
     """
     if particles.shape[0] == 0:
         return path, headings
@@ -175,9 +196,12 @@ def clear_touchdown(
     lo = np.array([ws.table_x[0], ws.table_y[0]]) + EDGE_M + back_off_m
     hi = np.array([ws.gate_x, ws.table_y[1]]) - EDGE_M - back_off_m
     best = path[0]
+    keep = min(edge_margin_m, free_edge_clearance(path[0] + back_off_m * back, h, ws))
     for k in range(int(MAX_RETREAT_M / 0.005) + 1):
         start = path[0] + k * 0.005 * back
         if np.any(start < lo) or np.any(start > hi):
+            break
+        if k and edge_margin_m > 0 and free_edge_clearance(start + back_off_m * back, h, ws) < keep:
             break
         best = start
         touch = start + back_off_m * back + bar

@@ -181,3 +181,38 @@ def test_push_path_moves_its_start_and_keeps_the_gate_run():
     assert clearance(path[0], h0) < 0 < clearance(out[0], h0)
     n0 = np.array([-math.sin(h0), math.cos(h0)])
     assert abs(float((out[0] - path[0]) @ n0)) == pytest.approx(REACH)  # as far as allowed
+
+
+def _blocked_retreat(path, h):
+    """Particles on the retreat line behind ``path[0]`` every 5 mm: no touch-down clears."""
+    back = -np.array([math.cos(h), math.sin(h)])
+    return np.array([path[0] + k * 0.005 * back for k in range(0, 30)])
+
+
+def test_touchdown_retreat_stops_at_the_edge_margin():
+    from planner.stroke.rules import clear_touchdown, free_edge_clearance
+
+    h = -math.pi / 4  # moving +x -y: the retreat goes -x +y, toward the left edge
+    path = np.array([[0.0, 0.2], [0.05, 0.15]])
+    heads = np.array([h, h])
+    parts = _blocked_retreat(path, h)
+    back = -np.array([math.cos(h), math.sin(h)])
+    free, _ = clear_touchdown(path, heads, parts, WS, 0.015)
+    kept, _ = clear_touchdown(path, heads, parts, WS, 0.015, EDGE_MARGIN_M)
+    # closed form: the bar lowered 15 mm behind the start has its end at the edge's margin
+    # after 0.0196 / sin(45 deg) - 0.015 = 12.7 mm of retreat: two 5 mm steps
+    assert kept[0] == pytest.approx(path[0] + 0.010 * back)
+    assert free_edge_clearance(kept[0] + 0.015 * back, h, WS) >= EDGE_MARGIN_M
+    assert free_edge_clearance(free[0] + 0.015 * back, h, WS) < EDGE_MARGIN_M  # main's
+
+
+@pytest.mark.parametrize("h", [0.0, math.pi / 4])
+def test_touchdown_retreat_along_or_away_from_the_edge_is_unchanged(h):
+    from planner.stroke.rules import clear_touchdown
+
+    path = np.array([[0.0, 0.2], [0.0, 0.2]]) + [[0, 0], [0.05 * math.cos(h), 0.05 * math.sin(h)]]
+    heads = np.array([h, h])
+    parts = _blocked_retreat(path, h)
+    free, _ = clear_touchdown(path, heads, parts, WS, 0.015)
+    kept, _ = clear_touchdown(path, heads, parts, WS, 0.015, EDGE_MARGIN_M)
+    assert np.array_equal(free, kept)
