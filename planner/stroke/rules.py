@@ -183,8 +183,9 @@ def clear_touchdown(
     radius plus a margin clear of every particle centre, or the table edge is reached. With
     ``edge_margin_m`` > 0 the retreat also stops before the crossbar lowered there would
     come nearer a free edge than that margin (or than it is at ``path[0]``, when already
-    nearer): a retreat toward an edge lowers the bar's end over it (development seed 2 at
-    500 candies: pushes whose touch-down retreated toward the right edge lost 5 candies).
+    nearer): a retreat toward an edge would lower the bar's end over it. (Development seed 2
+    at 500 candies ran the same with it as without: its 5 losses come from pushes that start
+    at candies already at the edge, beyond what the keep-off shift can reach.)
     """
     if particles.shape[0] == 0:
         return path, headings
