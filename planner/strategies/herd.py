@@ -10,17 +10,35 @@ A group whose outline encloses the gate (spread along both gate walls) has no tr
 swept straight at the gate from behind its outermost particle (``paths.sweep_to_gate``).
 A group whose particles all hug one gate wall (in its shadow, where a square push cannot
 reach them) is swept along the wall to the opening (``paths.along_wall``).
+
+A herd whose segment would end at the gate point (a group with one farthest point, whose
+candidate is the straight run to the gate) is planned as a push (``herd_to_gate`` param,
+default ``"push"``; ``"herd"`` keeps the old stroke): a herd stops its crossbar at the gate
+plane and leaves its candies on the lip of the opening, where a candy can come to rest
+beyond the table's edge and above the box, neither on the table nor delivered
+(development seed 9, arms: the last of 137 candies so, ``particles_lost`` 1); the push
+carries them through the opening.
+
+Every herd segment and push path is shifted along its crossbar so the crossbar's ends keep
+``edge_margin_m`` (param, default ``edges.EDGE_MARGIN_M``; 0 turns it off) inside the
+table's free edges (``edges.keep_off_edges``), the push direction kept and the farthest
+particle still under the bar; the stroke planner's touch-down retreat stops at the same
+margin (``Motion.edge_margin_m``).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
 
-from planner.errors import GateInsideGroup
+from planner.action_tree import select_farthest_points
+from planner.errors import GateInsideGroup, PlannerError
 from planner.pipeline import plan_motion
-from planner.strategies.base import Motion, MotionRequest, Strategy
+from planner.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
+from planner.strategies.edges import EDGE_MARGIN_M, keep_off_edges
 from planner.strategies.paths import along_wall, make_motion, motion_from_plan, sweep_to_gate
 
 
@@ -30,14 +48,26 @@ class HerdStrategy(Strategy):
     name: ClassVar[str] = "herd"
 
     def plan(self, request: MotionRequest) -> Motion:
+        motion = self._plan(request)
+        margin = self._edge_margin()
+        return replace(motion, edge_margin_m=margin) if margin > 0 else motion
+
+    def _plan(self, request: MotionRequest) -> Motion:
         kind = request.kind
         ws, tree, refiner = self.ctx.workspace, self.ctx.tree, self.ctx.refiner
+        if (
+            kind == "herd"
+            and self._herd_to_gate() == "push"
+            and herd_ends_at_gate(request, self.ctx)
+        ):
+            kind = "push"  # a herd would stop at the gate's lip: carry through the opening
         sweep = along_wall(np.asarray(request.group.particles), ws)
         if sweep is not None:  # particles in a gate wall's shadow: slide them out along it
             return make_motion("push", request.arm, sweep[0], headings=sweep[1], touchdown=True)
         try:
             # the tool down near the path's start: refine from its measured pose
             start = lambda path: request.run_on_start(np.asarray(path[0]))  # noqa: E731
+            margin = self._edge_margin()
             plan = plan_motion(
                 request.group,
                 ws,
@@ -46,7 +76,47 @@ class HerdStrategy(Strategy):
                 refiner,
                 start=start,
                 selected=request.trajectory_index,
+                path_rule=(lambda p: keep_off_edges(p, ws, margin)) if margin > 0 else None,
             )
         except GateInsideGroup:
             return sweep_to_gate(request.group, self.ctx, request.arm)
         return motion_from_plan(plan, kind, request.arm)
+
+    def _edge_margin(self) -> float:
+        """The ``edge_margin_m`` param (metres, >= 0; 0 = no keep-off).
+
+        Raises:
+            PlannerError: not a finite length >= 0.
+        """
+        v = self.ctx.params.get("edge_margin_m", EDGE_MARGIN_M)
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, int | float)
+            or not (math.isfinite(v) and v >= 0)
+        ):
+            raise PlannerError(f"edge_margin_m must be a finite length >= 0 m, got {v!r}")
+        return float(v)
+
+    def _herd_to_gate(self) -> str:
+        """The ``herd_to_gate`` param: ``"push"`` (default) or ``"herd"``.
+
+        Raises:
+            PlannerError: any other value.
+        """
+        v = self.ctx.params.get("herd_to_gate", "push")
+        if v not in ("push", "herd"):
+            raise PlannerError(f"herd_to_gate must be 'push' or 'herd', got {v!r}")
+        return str(v)
+
+
+def herd_ends_at_gate(request: MotionRequest, ctx: StrategyContext) -> bool:
+    """Whether the herd segment of ``request``'s group ends at the gate point: the action
+    tree chooses a single farthest point (the group's particles lie farther apart than the
+    spacing, or it holds one), so every candidate is the straight run to the gate."""
+    try:
+        points = select_farthest_points(
+            request.group, ctx.workspace.gate, ctx.tree, ctx.workspace.tool_length_m
+        )
+    except PlannerError:
+        return False  # no tree (e.g. the gate inside the group): the plan decides
+    return points.shape[0] == 1
