@@ -26,7 +26,6 @@ import math
 import numpy as np
 
 from planner.errors import InvalidInput
-from planner.stroke.rules import free_edge_clearance
 from planner.workspace import Workspace
 
 EDGE_MARGIN_M = 0.025
@@ -46,13 +45,6 @@ def free_edges(ws: Workspace) -> tuple[tuple[np.ndarray, float], ...]:
         (np.array([0.0, 1.0]), ws.table_y[0]),
         (np.array([0.0, -1.0]), -ws.table_y[1]),
     )
-
-
-def crossbar_edge_clearance(point: np.ndarray, heading: float, ws: Workspace) -> float:
-    """Least distance (m) from the crossbar's ends at ``point`` (2,) and ``heading`` to the
-    free edges, inward positive (negative: an end is beyond an edge); the stroke rules'
-    ``free_edge_clearance``."""
-    return free_edge_clearance(np.asarray(point, dtype=float), heading, ws)
 
 
 def _constraints(points: np.ndarray, heading: float, ws: Workspace, margin_m: float):

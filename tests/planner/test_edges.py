@@ -11,10 +11,10 @@ from hypothesis import strategies as st
 from planner.errors import InvalidInput
 from planner.strategies.edges import (
     EDGE_MARGIN_M,
-    crossbar_edge_clearance,
     free_edges,
     keep_off_edges,
 )
+from planner.stroke.rules import free_edge_clearance
 from planner.workspace import default_workspace
 
 WS = default_workspace()
@@ -106,7 +106,7 @@ def test_keep_off_edges_properties(x, y, heading, length, margin):
     assert np.allclose(moved, s * n, atol=1e-12)  # one shift, along the crossbar only
     assert abs(s) <= REACH + 1e-12  # the first point stays under the bar
     assert min(clearance(q, heading) for q in out) == pytest.approx(
-        min(crossbar_edge_clearance(q, heading, WS) for q in out)
+        min(free_edge_clearance(q, heading, WS) for q in out)
     )
     before = min(clearance(q, heading, False) for q in path)
     after = min(clearance(q, heading, False) for q in out)
