@@ -207,7 +207,7 @@ def parse_config(data: dict[str, Any]) -> CellConfig:
 
     w = root.table("twin", optional=True)
     twin = TwinConfig(
-        mode=w.choice("mode", ("kinematic", "arms"), default="kinematic"),
+        mode=w.choice("mode", ("kinematic", "arms"), default="arms"),
         # the twin's particle range and layouts (planner.workspace.PARTICLE_RANGE, twin.scenarios)
         particles=int(w.number("particles", *PARTICLE_RANGE, default=74)),
         seed=int(w.number("seed", 0, 2**31 - 1, default=0)),

@@ -112,6 +112,17 @@ def invert_transform(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def raised_to(pose_base: np.ndarray, T_base_table: np.ndarray, z_table_m: float) -> np.ndarray:
+    """A TCP pose (6,) (base frame, UR pose vector) moved along the table's up axis until its
+    table-frame height is ``z_table_m`` (metres); one already higher is returned as it is.
+    The orientation is kept."""
+    p = np.array(pose_base, dtype=float)
+    T = np.asarray(T_base_table, dtype=float)
+    z = float(transform_points(invert_transform(T), p[None, :3])[0, 2])
+    p[:3] += T[:3, 2] * max(0.0, z_table_m - z)
+    return p
+
+
 def unwrap_headings(headings: np.ndarray) -> np.ndarray:
     """Headings (n,) shifted by multiples of pi to turn the wrist as little as possible.
 

@@ -137,6 +137,7 @@ class RobotExecutor:
 
     def _observe(self) -> LoopObservation:
         self._latch.check()
+        self._park_down_tools()  # as the twin: no image with an arm over the table (issue 16)
         with self._allow(self._cfg.camera.timeout_s + 1.0):
             frame = self._camera.read()
         if self._wd is not None:  # the loop plans in-process until its next call, its model
@@ -234,6 +235,9 @@ class RobotExecutor:
         self.down.pop(action.arm, None)
         if action.ends_down:
             self.down[action.arm] = poses[-1]
+        else:  # lifted at its end: out of the camera's view at once, as the twin does
+            with self._allow(self._budget_s(self._cfg.safety.motion_timeout_min_s * 2)):
+                self._backend.park(action.arm, poses[-1])
         log.info("%s by the %s arm: %.2f s", action.kind, action.arm, action.duration_s)
 
     def _park_down_tools(self) -> None:

@@ -173,12 +173,18 @@ class TwinBackend:
         }
 
     def park(self, arm: str, pose_base: np.ndarray) -> None:
-        """Lift and park the held tools the twin has down on the table (its own park, as
-        ``HerdingCell`` does before a check: the twin's step of a ``Check``)."""
+        """Lift and park ``arm``'s tool when the twin has it down on the table (its own park,
+        as ``HerdingCell`` parks an arm that hides the table before an image: the twin's
+        step of a ``Check``, which parks every tool left down); nothing when the twin
+        already parked it (a stroke that ends lifted parks its arm)."""
         from planner.tasks.actions import Check
 
         self._latch.check()
         self._guard.check_poses(arm, np.asarray(pose_base, dtype=float)[None])
+        obs = self.last_observation
+        hover_z = self.cell.config.motion.hover_z_m
+        if obs is not None and float(obs.tool_poses[arm][2]) >= hover_z - 0.01:
+            return
         self._step(Check(), f"{arm} park")
 
     def move_rack(self, arm: str, grasp: bool) -> None:

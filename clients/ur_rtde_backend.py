@@ -25,6 +25,7 @@ from clients.backend import ArmStatus
 from clients.config import CellConfig
 from clients.deadline import CallWorker
 from clients.errors import ClientError, DeadlineExceeded, RobotFault
+from clients.poses import raised_to, rotvec_to_matrix
 from clients.safety import SafetyGuard, StopLatch
 from clients.ur_jobs import ArmLink, make_kicker, movel_job, servo_job
 from clients.ur_motion import (
@@ -35,6 +36,19 @@ from clients.ur_motion import (
 )
 
 log = logging.getLogger(__name__)
+
+AT_POSE_M = 0.005
+"""A TCP within this distance (m) of a pose and ``AT_POSE_RAD`` of its orientation is at it."""
+AT_POSE_RAD = 0.05
+
+
+def at_pose(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether UR pose vectors ``a`` and ``b`` (6,) (base frame) are the same pose within
+    ``AT_POSE_M`` and ``AT_POSE_RAD`` (the angle of the rotation between them)."""
+    R = rotvec_to_matrix(a[3:]).T @ rotvec_to_matrix(b[3:])
+    angle = float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+    return bool(np.linalg.norm(a[:3] - b[:3]) <= AT_POSE_M and angle <= AT_POSE_RAD)
+
 
 Factory = Callable[[str, float], Any]
 
@@ -268,15 +282,60 @@ class UrRtdeBackend:
     def execute_stroke(self, arm: str, poses_base: np.ndarray, times_s: np.ndarray) -> None:
         """Approve, stream (servoL at the controller rate, at the stroke's own times) and
         supervise one planned stroke: (k, 6) base-frame TCP poses with times (k,) seconds,
-        its approach, lower and lift included (``planner.stroke``)."""
+        its approach, lower and lift included (``planner.stroke``). When the arm's TCP is
+        not at the stroke's first pose it goes there first (``_transit``), so servoL never
+        starts away from the arm."""
         self._latch.check()
         poses = np.asarray(poses_base, dtype=float)
         times = np.asarray(times_s, dtype=float)
         self._guard.check_speed(max_speed_mps(poses, times), self._cfg.motion.accel_mps2)
         self._guard.check_poses(arm, poses)
+        transit = self._transit(arm, poses[0])
         dt = 1.0 / self._cfg.arms[arm].rate_hz
         samples = timed_samples(poses, times, dt)
+        if transit is not None:
+            m = self._cfg.motion
+            self._run_motion(arm, transit, m.speed_mps, m.accel_mps2, "transit")
         self._run_motion(arm, samples, 0.0, 0.0, "stroke", servo_dt_s=dt)
+
+    def _transit(self, arm: str, first: np.ndarray) -> np.ndarray | None:
+        """The approved moveL path (n, 6) that brings ``arm``'s TCP from where it is to the
+        stroke's first pose ``first`` (6,), base frame, or None when it is there already
+        (within ``AT_POSE_M`` / ``AT_POSE_RAD``). The twin's transit: up to the transit
+        height (``tool.height_m + tool.lift_m`` above the table), in a straight line at
+        that height to above ``first``, and down onto it; from the park pose above the rack
+        (where grasps and parks leave the tool) the line starts there.
+
+        Raises:
+            SafetyViolation: a pose of the path is outside the envelope or reach (nothing
+                moved).
+            RobotFault: the arm's TCP cannot be read.
+        """
+        a = self._arms[arm]
+        if a.receive is None:
+            raise RobotFault(f"{arm} arm is not connected")
+        now = np.asarray(
+            a.worker.call(
+                lambda: list(a.receive.getActualTCPPose()),
+                self._cfg.safety.call_timeout_s,
+                "read TCP pose",
+            ),
+            dtype=float,
+        )
+        if now.shape != (6,) or not np.all(np.isfinite(now)):
+            raise RobotFault(f"{arm} arm reported TCP pose {now.tolist()}")
+        if at_pose(now, first):
+            return None
+        T = self._cfg.arms[arm].T_base_table
+        z = self._cfg.tool.height_m + self._cfg.tool.lift_m
+        above = raised_to(first, T, z)
+        path = np.stack([above, first])
+        self._guard.check_poses(arm, path)
+        if not at_pose(now, self._guard.rack_poses(arm)[0]):
+            up = raised_to(now, T, z)
+            self._guard.check_poses(arm, np.vstack([up[None], path]))
+            path = np.vstack([up[None], path])
+        return path
 
     def move_rack(self, arm: str, grasp: bool) -> None:
         """Go above the rack, down onto it, and back up (taught base-frame poses only)."""
@@ -288,12 +347,13 @@ class UrRtdeBackend:
         self._run_motion(arm, poses, m.speed_mps, m.accel_mps2, "grasp" if grasp else "release")
 
     def park(self, arm: str, pose_base: np.ndarray) -> None:
-        """Lift the held tool from ``pose_base`` (6,) (where a stroke left it on the table)
-        ``tool.lift_m`` along the table's normal, then go to the taught approach pose above
-        the rack, out of the camera's view (one blended ``moveL`` path)."""
+        """Lift the held tool from ``pose_base`` (6,) (where a stroke left it: on the table, or
+        lifted at its end) along the table's normal to the transit height
+        (``tool.height_m + tool.lift_m``), then go to the taught approach pose above the
+        rack, out of the camera's view (one blended ``moveL`` path)."""
         self._latch.check()
-        up = np.asarray(pose_base, dtype=float).copy()
-        up[:3] += self._cfg.arms[arm].T_base_table[:3, 2] * self._cfg.tool.lift_m
+        tool = self._cfg.tool
+        up = raised_to(pose_base, self._cfg.arms[arm].T_base_table, tool.height_m + tool.lift_m)
         self._guard.check_poses(arm, up[None])
         above = self._guard.rack_poses(arm)[:1]
         self._guard.check_rack(arm, above)

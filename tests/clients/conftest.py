@@ -127,6 +127,7 @@ class FakeRobot:
         self.program_stopped = False
         self.stuck = False  # async operations never finish
         self.path: list = []
+        self.tcp: list[float] | None = None  # the TCP pose the arm reports (set by a test)
         self.index = -1
         self.last_end = -1
         self.release = threading.Event()
@@ -197,6 +198,7 @@ class FakeControl:
         ok = self._cmd("moveL", [list(p) for p in path], asynchronous)
         if ok:
             self.r.path, self.r.index = list(path), 0
+            self.r.tcp = list(path[-1][:6])
         return ok
 
     def getAsyncOperationProgress(self):
@@ -223,7 +225,10 @@ class FakeControl:
         if r.fault_after_polls and r.polls >= r.fault_after_polls[0]:
             r.inject(r.fault_after_polls[1])
             r.fault_after_polls = None
-        return self._cmd("servoL", list(pose), t, lookahead, gain)
+        ok = self._cmd("servoL", list(pose), t, lookahead, gain)
+        if ok:
+            r.tcp = list(pose)
+        return ok
 
     def servoStop(self, a=10.0):
         self.r.record("servoStop", a)
@@ -262,6 +267,11 @@ class FakeReceive:
 
     def getSafetyMode(self):
         return self.r.safety_mode
+
+    def getActualTCPPose(self):
+        if self.r.tcp is None:
+            raise RuntimeError(f"{self.r.host}: the test put the arm nowhere (set FakeRobot.tcp)")
+        return list(self.r.tcp)
 
     def isProtectiveStopped(self):
         return self.r.protective

@@ -120,8 +120,9 @@ def test_resume_needs_the_operators_reset_then_reconnects_and_observes_first(rig
     assert [e[1] for e in reconnects] == [LEFT]  # only the arm that lost its script or link
     set_tcp = after(fake_cell, t_reset, {"setTcp"}, LEFT)
     strokes = after(fake_cell, t_reset, {"servoL"}, LEFT)
-    racks = after(fake_cell, t_reset, {"moveL"}, LEFT)
-    assert strokes and len(racks) == 1
+    moves = after(fake_cell, t_reset, {"moveL"}, LEFT)
+    # the push ends lifted: its tool is parked out of the view, then the release's rack move
+    assert strokes and len(moves) == 2 and moves[0][0] > strokes[-1][0]
     # a fresh observation, taken after the reconnect and before the stroke
     fresh = [t for t in cam.reads if t > t_reset]
     assert fresh and set_tcp[0][0] < fresh[0] < strokes[0][0]

@@ -225,11 +225,9 @@ def test_a_protective_stop_mid_stroke_over_fake_rtde_stops_the_cell(
     assert [e[2] for e in fake_cell.log if e[2] in ("stopL", "servoStop", "stopScript")]
 
 
-def test_a_tool_a_herd_left_down_is_parked_before_a_check_and_a_rack_move(
-    example_dict, make_config
-):
-    """As the twin does: a check sees the whole table, and a grasp of the other tool does not
-    leave this one where it stopped."""
+def test_a_tool_is_parked_before_every_image_and_rack_move(example_dict, make_config):
+    """As the twin does: every image (a check's too) sees the whole table, and a grasp of the
+    other tool does not leave this one where it stopped."""
     cfg = make_config(example_dict)
     ex, be, latch = make(cfg)
     ex.execute(Grasp("left"))
@@ -245,9 +243,13 @@ def test_a_tool_a_herd_left_down_is_parked_before_a_check_and_a_rack_move(
     ex.execute(herd)
     ex.execute(Grasp("right"))
     assert [c[0] for c in be.calls if c[0] in ("park", "grasp")][-2:] == ["park", "grasp"]
-    ex.execute(stroke())  # a push ends lifted: nothing to park
+    ex.execute(stroke())  # a push ends lifted: parked at once, out of the camera's view
+    assert [c[0] for c in be.calls][-2:] == ["stroke", "park"]
     ex.execute(Check())
-    assert len([c for c in be.calls if c[0] == "park"]) == 2
+    assert len([c for c in be.calls if c[0] == "park"]) == 3
+    ex.execute(herd)  # ends down: parked before the next image, as the twin parks an arm
+    ex.observe()  # that hides the table before it renders one
+    assert [c[0] for c in be.calls][-2:] == ["stroke", "park"]
 
 
 def test_park_over_fake_rtde_lifts_then_goes_above_the_rack(example_dict, fake_cell, make_config):

@@ -32,7 +32,8 @@ def test_the_fence_is_lowered_held_through_the_stroke_and_parked(example_dict, m
     assert ex.refusal(s) is None
     ex.execute(s)
     calls = [c[:2] for c in be.calls if c[0] in ("stroke", "park")]
-    assert calls == [("stroke", "right"), ("stroke", "left"), ("park", "right")]
+    # the herding push ends lifted: its arm parks at once, then the fence arm parks
+    assert calls == [("stroke", "right"), ("stroke", "left"), ("park", "left"), ("park", "right")]
     _, _, down, times = [c for c in be.calls if c[0] == "stroke"][0]
     np.testing.assert_array_equal(times, s.fence.stroke.times)
     xyz = transform_points(invert_transform(cfg.arms["right"].T_base_table), down[:, :3])

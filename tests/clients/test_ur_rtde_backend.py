@@ -53,6 +53,10 @@ def timed(poses, speed_mps):
 
 
 def stroke(be, arm, poses, speed_mps=0.05):
+    """Stream ``poses`` with the arm standing at their start (no transit)."""
+    receive = be._arms[arm].receive  # the fake's interface (None before connecting)
+    if receive is not None:
+        receive.r.tcp = list(poses[0])
     be.execute_stroke(arm, poses, timed(poses, speed_mps))
 
 
@@ -73,6 +77,7 @@ def test_a_stroke_streams_servol_at_its_own_times_then_servostop(
     be, latch = make(cfg, fake_cell)
     poses = line(cfg, n=3)
     times = timed(poses, 0.2)  # 0.2 m at 0.2 m/s: 1 s
+    fake_cell.robots[LEFT].tcp = list(poses[0])  # the arm stands at the stroke's start
     with be:
         be.execute_stroke("left", poses, times)
     servo = fake_cell.calls(LEFT, {"servoL"})
@@ -278,3 +283,78 @@ def test_a_motion_that_never_ends_hits_our_deadline(example_dict, fake_cell, mak
     assert latch.tripped
     assert fake_cell.calls(LEFT, {"stopL"}) and fake_cell.calls(RIGHT, {"stopL"})
     be.close()
+
+
+def table_xyz(cfg, arm, poses):
+    """Table-frame positions (n, 3) of base-frame TCP poses (n, 6), by the inverse matrix."""
+    T = np.linalg.inv(cfg.arms[arm].T_base_table)
+    return np.atleast_2d(poses)[:, :3] @ T[:3, :3].T + T[:3, 3]
+
+
+def table_z(cfg, arm, poses):
+    return table_xyz(cfg, arm, poses)[:, 2]
+
+
+def test_a_stroke_from_the_park_pose_goes_over_at_transit_height_first(
+    example_dict, fake_cell, make_config
+):
+    cfg = make_config(example_dict)
+    be, latch = make(cfg, fake_cell)
+    poses = line(cfg, n=3)
+    park = SafetyGuard(cfg).rack_poses("left")[0]
+    fake_cell.robots[LEFT].tcp = list(park)  # where a grasp or a park leaves the tool
+    with be:
+        be.execute_stroke("left", poses, timed(poses, 0.2))
+    (move,) = fake_cell.calls(LEFT, {"moveL"})
+    path = np.array(move[3][0])[:, :6]
+    # above the stroke's start at the tool's transit height, then down onto it
+    z = cfg.tool.height_m + cfg.tool.lift_m
+    np.testing.assert_allclose(table_z(cfg, "left", path), [z, cfg.tool.height_m], atol=1e-9)
+    np.testing.assert_allclose(path[-1], poses[0], atol=1e-12)
+    np.testing.assert_allclose(path[0, 3:], poses[0, 3:], atol=1e-12)
+    servo = fake_cell.calls(LEFT, {"servoL"})
+    assert servo and servo[0][0] > move[0]
+    np.testing.assert_allclose(servo[0][3][0], poses[0], atol=1e-12)
+    assert not latch.tripped
+
+
+def test_a_stroke_from_elsewhere_lifts_first_and_one_at_its_start_goes_at_once(
+    example_dict, fake_cell, make_config
+):
+    cfg = make_config(example_dict)
+    be, latch = make(cfg, fake_cell)
+    poses = line(cfg, n=3)
+    mid = base_poses(cfg, "left", [(-0.10, 0.0, cfg.tool.height_m)])[0]  # a stop mid-stroke
+    fake_cell.robots[LEFT].tcp = list(mid)
+    with be:
+        be.execute_stroke("left", poses, timed(poses, 0.2))
+        (move,) = fake_cell.calls(LEFT, {"moveL"})
+        path = np.array(move[3][0])[:, :6]
+        z = cfg.tool.height_m + cfg.tool.lift_m
+        np.testing.assert_allclose(table_z(cfg, "left", path), [z, z, cfg.tool.height_m], atol=1e-9)
+        # straight up from where it stopped, over to above the start
+        up, mid_t = table_xyz(cfg, "left", path[0]), table_xyz(cfg, "left", mid)
+        np.testing.assert_allclose(up[0, :2], mid_t[0, :2], atol=1e-9)
+        np.testing.assert_allclose(
+            table_xyz(cfg, "left", path[1])[0, :2],
+            table_xyz(cfg, "left", poses[0])[0, :2],
+            atol=1e-9,
+        )
+        fake_cell.robots[LEFT].tcp = list(poses[0] + [0.002, 0, 0, 0, 0, 0])  # within 5 mm
+        t0 = fake_cell.log[-1][0]
+        be.execute_stroke("left", poses, timed(poses, 0.2))
+        assert [e[2] for e in moves_after(fake_cell, t0)][0] == "servoL"
+    assert not latch.tripped
+
+
+def test_a_transit_out_of_the_envelope_is_refused_before_anything_moves(
+    example_dict, fake_cell, make_config
+):
+    cfg = make_config(example_dict)
+    be, latch = make(cfg, fake_cell)
+    poses = line(cfg, n=3)
+    far = base_poses(cfg, "left", [(0.60, 0.0, 0.05)])[0]  # beyond the table, not the park
+    fake_cell.robots[LEFT].tcp = list(far)
+    with be, pytest.raises(SafetyViolation, match="envelope"):
+        be.execute_stroke("left", poses, timed(poses, 0.2))
+    assert not fake_cell.calls(LEFT, {"moveL", "servoL"})
