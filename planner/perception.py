@@ -48,7 +48,7 @@ from planner.peaks import candidate_maxima, drop_junctions, median, peaks, windo
 from planner.reference_model import reference_model
 from planner.region_info import region_cells, region_info
 from planner.segmentation_settings import SegmentationSettings
-from planner.table_difference import difference_mask
+from planner.table_difference import difference_boxed
 from planner.table_tracker import TableTracker
 
 TOO_THICK = 1.6
@@ -100,6 +100,23 @@ def particle_mask(
     Raises:
         InvalidInput: a region or background of the wrong shape or type.
     """
+    mask, weight, (x, y) = _mask_and_weight(image_rgb, settings, region, background, tracker)
+    if weight is None or weight.shape == mask.shape:
+        return mask, weight
+    full = np.zeros(mask.shape, np.float32)
+    full[y : y + weight.shape[0], x : x + weight.shape[1]] = weight
+    return mask, full
+
+
+def _mask_and_weight(
+    image_rgb: np.ndarray,
+    settings: SegmentationSettings,
+    region: np.ndarray | None,
+    background: np.ndarray | None,
+    tracker: TableTracker | None,
+) -> tuple[np.ndarray, np.ndarray | None, tuple[int, int]]:
+    """``particle_mask`` with the weight over a box only (``difference_boxed``): ``(mask,
+    weight, (x, y))``, the weight's top-left pixel at (x, y), 0 outside it."""
     if region is not None and not (
         isinstance(region, np.ndarray)
         and region.dtype == np.uint8
@@ -110,7 +127,7 @@ def particle_mask(
         check_exposure(image_rgb[::8, ::8].astype(np.float32))
         mask = colour_mask(image_rgb, settings.colours)
         mask = mask if region is None else attached_strip(cv2.bitwise_and(mask, region), region)
-        return mask, None
+        return mask, None, (0, 0)
     model: TableModel
     if region is not None and background is None:  # only the cells meeting the region
         rgb_cells, inner = region_cells(image_rgb, region_info(region).bbox)
@@ -128,12 +145,12 @@ def particle_mask(
     else:
         model = estimate_model(image_rgb, region, settings.table_tolerance, rgb_cells)
     fractions = (settings.contrast_fraction, settings.gap_contrast, settings.split_fraction)
-    mask, weight = difference_mask(image_rgb, model, settings.colour_distance, fractions)
+    mask, weight, origin = difference_boxed(image_rgb, model, settings.colour_distance, fractions)
     if region is None and background is None:
         mask = drop_border_strips(mask)
     elif region is not None:
         mask = attached_strip(mask, region)
-    return mask, weight
+    return mask, weight, origin
 
 
 def detect_particles(
@@ -166,7 +183,7 @@ def detect_particles(
     if not isinstance(settings, SegmentationSettings):
         raise InvalidInput(f"settings must be SegmentationSettings, got {type(settings).__name__}")
     image = check_image(image_rgb)
-    mask, core = particle_mask(image, settings, region, background, tracker)
+    mask, core, (ox, oy) = _mask_and_weight(image, settings, region, background, tracker)
     x, y, w, h = cv2.boundingRect(mask)
     if w == 0:  # no particle pixel at all
         raise NoParticlesFound(
@@ -181,7 +198,7 @@ def detect_particles(
     if core is None:
         dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
     else:  # weight 0: the filled interstices (``split_fraction``) are background for it
-        weight = core[y0:y1, x0:x1]
+        weight = _weight_over(core, (ox, oy), (x0, y0, x1, y1))
         inner = cv2.bitwise_and(roi, roi, mask=np.greater(weight, 0).view(np.uint8))
         dt = cv2.distanceTransform(inner, cv2.DIST_L2, cv2.DIST_MASK_5)
         dt *= weight
@@ -233,6 +250,27 @@ def detect_particles(
         roi=(rx0, ry0, rx1 - rx0, ry1 - ry0),
         radius_source="estimated" if settings.particle_radius_px is None else "configured",
     )
+
+
+def _weight_over(
+    weight: np.ndarray, origin: tuple[int, int], rect: tuple[int, int, int, int]
+) -> np.ndarray:
+    """The weight (top-left pixel at ``origin``, 0 outside it) over the frame's rectangle
+    ``rect`` (x0, y0, x1, y1): a view when the weight's box holds the rectangle (the mask's
+    pixels always lie in it), else a zero-padded copy."""
+    ox, oy = origin
+    x0, y0, x1, y1 = rect
+    h, w = weight.shape
+    if ox <= x0 and oy <= y0 and x1 <= ox + w and y1 <= oy + h:
+        return weight[y0 - oy : y1 - oy, x0 - ox : x1 - ox]
+    out = np.zeros((y1 - y0, x1 - x0), np.float32)
+    ix0, iy0 = max(x0, ox), max(y0, oy)
+    ix1, iy1 = min(x1, ox + w), min(y1, oy + h)
+    if ix0 < ix1 and iy0 < iy1:
+        out[iy0 - y0 : iy1 - y0, ix0 - x0 : ix1 - x0] = weight[
+            iy0 - oy : iy1 - oy, ix0 - ox : ix1 - ox
+        ]
+    return out
 
 
 def _typical(values: np.ndarray) -> float:

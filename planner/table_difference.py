@@ -59,18 +59,36 @@ def difference_mask(
     blur spreads their darker rims over it (dark beans on a light table), where no paler
     gap is left for the weighting. Both are empty when no cell differs from the table.
     """
+    mask, weight, (x, y) = difference_boxed(image_rgb, model, floor, fractions)
+    if weight.shape == mask.shape:
+        return mask, weight
+    full = np.zeros(mask.shape, np.float32)
+    full[y : y + weight.shape[0], x : x + weight.shape[1]] = weight
+    return mask, full
+
+
+def difference_boxed(
+    image_rgb: np.ndarray,
+    model: TableModel,
+    floor: float,
+    fractions: tuple[float, float, float],
+) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """``difference_mask`` with the weight only over the examined boxes' bounding box (one
+    pixel more on each side, within the frame; 0 outside it): ``(mask, weight, (x, y))``,
+    ``weight`` (h, w) float32 with its top-left pixel at (x, y) of the frame. The mask is
+    (H, W). A frame's weight is most of a megabyte of zeros that the distance transform never
+    reads; allocating and faulting it in cost more than the thresholds themselves."""
     h, w = model.shape
     mask = np.zeros((h, w), np.uint8)
-    weight = np.zeros((h, w), np.float32)
     boxes = pixel_boxes(model)
-    deltas = []
-    for x0, y0, x1, y1 in boxes:
-        piece = field_in(model, x0, y0, x1, y1)
-        diff = cv2.subtract(image_rgb[y0:y1, x0:x1], piece, dtype=cv2.CV_32F)
-        lab_diff = cv2.transform(diff, model.jacobian)
-        deltas.append(cv2.sqrt(cv2.transform(cv2.multiply(lab_diff, lab_diff), ONES)))
     if not boxes:
-        return mask, weight
+        return mask, np.zeros((0, 0), np.float32), (0, 0)
+    bx0 = max(0, min(b[0] for b in boxes) - 1)
+    by0 = max(0, min(b[1] for b in boxes) - 1)
+    bx1 = min(w, max(b[2] for b in boxes) + 1)
+    by1 = min(h, max(b[3] for b in boxes) + 1)
+    weight = np.zeros((by1 - by0, bx1 - bx0), np.float32)
+    deltas = [_delta(image_rgb, model, box) for box in boxes]
     # every other pixel of the frame's even rows and columns
     samples = [
         d[y0 % 2 :: 2, x0 % 2 :: 2].ravel() for d, (x0, y0, _, _) in zip(deltas, boxes, strict=True)
@@ -80,8 +98,20 @@ def difference_mask(
     if sample.size:  # far below the particles' typical contrast is table (noise, a stain)
         floor = max(floor, PILE_FRACTION * float(np.median(sample)))
     for delta, box in zip(deltas, boxes, strict=True):
-        _threshold(delta, box, model, floor, fractions, mask, weight)
-    return mask, weight
+        _threshold(delta, box, model, floor, fractions, mask, weight, (bx0, by0))
+    return mask, weight, (bx0, by0)
+
+
+def _delta(image_rgb: np.ndarray, model: TableModel, box: tuple[int, int, int, int]) -> np.ndarray:
+    """float32 Delta E from the field over one box: |jacobian @ (pixel - field)|, the
+    products written over the difference (in place: one 3-channel buffer, not four)."""
+    x0, y0, x1, y1 = box
+    piece = field_in(model, x0, y0, x1, y1)
+    diff = cv2.subtract(image_rgb[y0:y1, x0:x1], piece, dtype=cv2.CV_32F)
+    cv2.transform(diff, model.jacobian, dst=diff)
+    cv2.multiply(diff, diff, dst=diff)
+    delta = cv2.transform(diff, ONES)
+    return cv2.sqrt(delta, dst=delta)
 
 
 def pixel_boxes(model: TableModel) -> list[tuple[int, int, int, int]]:
@@ -129,15 +159,22 @@ def _threshold(
     fractions: tuple[float, float, float],
     mask: np.ndarray,
     weight: np.ndarray,
+    origin: tuple[int, int] = (0, 0),
 ) -> None:
-    """``difference_mask``'s thresholds over one box (writes ``mask`` and ``weight``)."""
+    """``difference_mask``'s thresholds over one box (writes ``mask`` and ``weight``, whose
+    top-left pixel is ``origin`` of the frame). The same operations as a chain of fresh
+    arrays, written into three scratch buffers (the same values, bit for bit)."""
     x0, y0, x1, y1 = box
     c = model.cell
+    low_floor = float(np.float32(floor))
     peak = cv2.dilate(delta, LOCAL_KERNEL)
     # above both bounds is above their maximum (one comparison, the same pixels)
-    bound = cv2.max(peak * np.float32(fractions[0]), float(np.float32(floor)))
-    roi = cv2.compare(delta, bound, cv2.CMP_GT)
-    relative = cv2.min(cv2.divide(delta, cv2.max(peak, float(np.float32(floor)))), 1.0)
+    scratch = np.multiply(peak, np.float32(fractions[0]))
+    cv2.max(scratch, low_floor, dst=scratch)
+    roi = cv2.compare(delta, scratch, cv2.CMP_GT)
+    gap = cv2.max(peak, low_floor)
+    cv2.divide(delta, gap, dst=gap)
+    cv2.min(gap, 1.0, dst=gap)  # the relative contrast
     if model.pixel_region is not None:
         allowed = model.pixel_region[y0:y1, x0:x1]
     elif c > 1:
@@ -150,11 +187,17 @@ def _threshold(
         allowed = model.region[y0:y1, x0:x1]
     cv2.bitwise_and(roi, allowed, dst=roi)
     mask[y0:y1, x0:x1] = roi
-    gap = cv2.min(relative * np.float32(1.0 / fractions[1]), 1.0)
+    np.multiply(gap, np.float32(1.0 / fractions[1]), out=gap)
+    cv2.min(gap, 1.0, dst=gap)
     # a valley of Delta E narrower than the window: below its closing (a step from a pale
     # particle to a vivid neighbour is no valley; the filled interstice between discs is)
-    closed = cv2.max(cv2.erode(peak, LOCAL_KERNEL), float(np.float32(floor)))
-    low = cv2.compare(delta, closed * np.float32(fractions[2]), cv2.CMP_LE)
+    closed = cv2.erode(peak, LOCAL_KERNEL, dst=scratch)
+    cv2.max(closed, low_floor, dst=closed)
+    np.multiply(closed, np.float32(fractions[2]), out=closed)
+    low = cv2.compare(delta, closed, cv2.CMP_LE)
     kept = cv2.subtract(roi, cv2.erode(roi, RECT3))  # the mask's edge pixels ...
-    cv2.bitwise_or(kept, cv2.bitwise_not(low), dst=kept)  # ... and the contrasted ones
-    cv2.bitwise_and(gap, gap, dst=weight[y0:y1, x0:x1], mask=kept)  # 0: filled interstices
+    cv2.bitwise_or(kept, cv2.bitwise_not(low, dst=low), dst=kept)  # ... and the contrasted ones
+    wx, wy = x0 - origin[0], y0 - origin[1]
+    cv2.bitwise_and(
+        gap, gap, dst=weight[wy : wy + (y1 - y0), wx : wx + (x1 - x0)], mask=kept
+    )  # 0: filled interstices

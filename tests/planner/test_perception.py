@@ -211,3 +211,40 @@ def test_blurred_touching_dark_discs_each_keep_a_peak():
     assert d.max() < 1.0
     unsplit = detect_particles(image, SegmentationSettings(split_fraction=0.5)).centres_px
     assert unsplit.shape[0] < 42
+
+
+def test_weight_over_a_rectangle_is_the_full_frames_slice():
+    """The boxed weight read over any rectangle equals the slice of the full-frame weight it
+    stands for (zeros outside its box), views and padded copies alike."""
+    from planner.perception import _weight_over
+
+    rng = np.random.default_rng(3)
+    full = np.zeros((40, 50), np.float32)
+    box = rng.random((12, 17)).astype(np.float32) + 0.5
+    full[9:21, 14:31] = box
+    for _ in range(200):
+        x0, x1 = sorted(rng.integers(0, 51, 2))
+        y0, y1 = sorted(rng.integers(0, 41, 2))
+        if x0 == x1 or y0 == y1:
+            continue
+        got = _weight_over(box, (14, 9), (int(x0), int(y0), int(x1), int(y1)))
+        np.testing.assert_array_equal(got, full[y0:y1, x0:x1])
+
+
+def test_particle_mask_weight_is_zero_outside_the_examined_boxes():
+    """The default rule's full-frame weight (rebuilt from its box) lies in [0, 1], is set
+    on the mask, and is 0 outside the boxes the table difference examines."""
+    from planner.background import cells, estimate_model
+    from planner.perception import particle_mask
+    from planner.table_difference import pixel_boxes
+
+    img = make_scene_image(60, seed=5, layout="pile").image
+    mask, weight = particle_mask(img, SegmentationSettings())
+    assert weight.shape == mask.shape and weight.dtype == np.float32
+    assert weight.min() >= 0.0 and weight.max() <= 1.0
+    assert np.count_nonzero(weight[mask > 0]) > 0.5 * np.count_nonzero(mask)
+    outside = np.ones(mask.shape, bool)
+    model = estimate_model(img, None, SegmentationSettings().table_tolerance, cells(img))
+    for x0, y0, x1, y1 in pixel_boxes(model):
+        outside[y0:y1, x0:x1] = False
+    assert outside.any() and not np.any(weight[outside])
