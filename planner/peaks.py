@@ -157,8 +157,13 @@ def drop_junctions(centres: np.ndarray, values: np.ndarray, radius: float) -> np
     Distinct particles' centres are at least 2 r apart, so two peaks closer than 1.5 r
     cannot both be centres. The common impostor is the junction of three mutually touching
     discs, whose filled interstice makes a DT peak about 1.15 r from each of the three
-    centres: a peak with two or more such close neighbours is dropped first; of any pair
-    still too close, the lower peak goes.
+    centres: peaks with two or more such close neighbours are dropped first, one at a time,
+    the most crowded first (then the lower, then the later), each drop lowering its
+    neighbours' counts (``_drop_crowded``); of any pair still too close, the lower peak goes.
+    One at a time, because a junction's neighbours may be crowded only through it: three
+    touching particles whose filled junction pulled their peaks together (dark particles
+    in a dim corner) are each close to the junction's peak and to one another, and dropping
+    every crowded peak at once dropped all of them.
     """
     if centres.shape[0] < 2:
         return centres
@@ -184,13 +189,44 @@ def drop_junctions(centres: np.ndarray, values: np.ndarray, radius: float) -> np
     i, j = i[near], j[near]  # close pairs, both ways round
     if i.size == 0:
         return centres
-    keep = np.bincount(i, minlength=n) < 2
+    keep = _drop_crowded(i, j, values, n)
     both = keep[i] & keep[j]
     i, j = i[both], j[both]
     vi, vj = values[i], values[j]
     loses = (vi < vj) | ((vi == vj) & (i < j))  # of a close pair the lower peak goes
     keep[i[loses]] = False
     return centres[keep]
+
+
+def _drop_crowded(i: np.ndarray, j: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """bool (n,) kept peaks after dropping, one at a time, the peak with the most close
+    neighbours while some peak has two or more: the most crowded first, ties to the lower
+    peak, then the later index. ``(i, j)``: the close pairs, both ways round."""
+    count = np.bincount(i, minlength=n)
+    keep = np.ones(n, bool)
+    crowded = np.flatnonzero(count >= 2)
+    if crowded.size == 0:
+        return keep
+    if crowded.size == 1:  # one junction: nothing else changes
+        keep[crowded] = False
+        return keep
+    involved = np.isin(i, crowded) | np.isin(j, crowded)
+    i, j = i[involved], j[involved]
+    neighbours: dict[int, list[int]] = {}
+    for a, b in zip(i.tolist(), j.tolist(), strict=True):
+        neighbours.setdefault(a, []).append(b)
+    counts = {k: int(count[k]) for k in neighbours}
+    value = {k: float(values[k]) for k in neighbours}
+    while True:
+        top = max(counts.values(), default=0)
+        if top < 2:
+            return keep
+        drop = max((k for k, c in counts.items() if c == top), key=lambda k: (-value[k], k))
+        keep[drop] = False
+        del counts[drop]
+        for b in neighbours[drop]:
+            if b in counts:
+                counts[b] -= 1
 
 
 def median(values: np.ndarray) -> float:

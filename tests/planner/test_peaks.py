@@ -67,3 +67,53 @@ def test_plateaus_give_one_peak():
     maxima = candidate_maxima(dt, 1.0)
     u, v = window_maxima(dt, maxima, 3, 1.0)
     assert len(u) == len(dense_window_maxima(dt, 3, 1.0)) >= 1
+
+
+def _ring(n: int, distance: float, start: float = 0.0) -> np.ndarray:
+    a = start + 2 * np.pi * np.arange(n) / n
+    return distance * np.column_stack([np.cos(a), np.sin(a)])
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.3, 1.1])
+def test_drop_junctions_drops_the_filled_junction_of_three_touching_discs(angle):
+    """Three touching discs (centres 2 r apart, 2 r / sqrt(3) from their centroid) and the
+    junction's peak at the centroid: the centres stay, the junction goes."""
+    from planner.peaks import drop_junctions
+
+    r = 5.0
+    centres = np.vstack([_ring(3, 2 * r / np.sqrt(3), angle), [[0.0, 0.0]]]) + [40.0, 30.0]
+    values = np.array([5.0, 5.1, 4.9, 4.0])
+    kept = drop_junctions(centres, values, r)
+    np.testing.assert_array_equal(kept, centres[:3])
+
+
+def test_drop_junctions_keeps_both_sides_of_two_junctions():
+    """Four touching discs in a rhombus (two triangles sharing an edge) with a peak on each
+    filled junction: the two junctions are 2 r / sqrt(3) apart, so the shared edge's two
+    centres are crowded only through them; dropping the junctions one at a time keeps all
+    four centres (dropping every crowded peak at once lost the shared edge's two)."""
+    from planner.peaks import drop_junctions
+
+    r = 5.0
+    h = np.sqrt(3) * r
+    discs = np.array([[0.0, -h], [-r, 0.0], [r, 0.0], [0.0, h]])
+    junctions = np.array([[0.0, -h / 3], [0.0, h / 3]])
+    centres = np.vstack([discs, junctions]) + [50.0, 50.0]
+    values = np.array([5.0, 5.0, 5.0, 5.0, 4.2, 4.1])
+    np.testing.assert_array_equal(drop_junctions(centres, values, r), centres[:4])
+
+
+def test_drop_junctions_keeps_two_of_three_touching_peaks_pulled_together():
+    """The peaks a realistic camera gave three touching dark candies in a dim corner (dev
+    frame, seed 35; r = 5 px): the filled junction pulled them within 1.5 r of one another
+    and of a junction peak, so every peak had two or more close neighbours and all four were
+    dropped. One at a time: the first two peaks have three close neighbours each and the
+    lower goes; then the second has two (the last pair's) and goes; the last two are 7.6 px
+    apart, above 7.5, and stay."""
+    from planner.peaks import drop_junctions
+
+    centres = np.array([[107.8, 311.1], [112.0, 314.0], [114.5, 314.4], [107.1, 315.9]])
+    values = np.array([5.79, 6.2, 6.2, 5.39])
+    d = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    assert (np.sum(d < 7.5, axis=1) - 1).tolist() == [3, 3, 2, 2]  # the geometry as stated
+    np.testing.assert_array_equal(drop_junctions(centres, values, 5.0), centres[2:])
