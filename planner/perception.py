@@ -39,6 +39,7 @@ import cv2
 import numpy as np
 
 from planner.background import TableModel, cells, estimate_model
+from planner.box_dt import apart, candidate_maxima_in, mask_rects, weighted_dt
 from planner.calibration import GATE_STRIP
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.hue import HueRange, colour_mask
@@ -100,7 +101,7 @@ def particle_mask(
     Raises:
         InvalidInput: a region or background of the wrong shape or type.
     """
-    mask, weight, (x, y) = _mask_and_weight(image_rgb, settings, region, background, tracker)
+    mask, weight, (x, y), _ = _mask_and_weight(image_rgb, settings, region, background, tracker)
     if weight is None or weight.shape == mask.shape:
         return mask, weight
     full = np.zeros(mask.shape, np.float32)
@@ -114,9 +115,10 @@ def _mask_and_weight(
     region: np.ndarray | None,
     background: np.ndarray | None,
     tracker: TableTracker | None,
-) -> tuple[np.ndarray, np.ndarray | None, tuple[int, int]]:
+) -> tuple[np.ndarray, np.ndarray | None, tuple[int, int], list[tuple[int, int, int, int]]]:
     """``particle_mask`` with the weight over a box only (``difference_boxed``): ``(mask,
-    weight, (x, y))``, the weight's top-left pixel at (x, y), 0 outside it."""
+    weight, (x, y), boxes)``, the weight's top-left pixel at (x, y), 0 outside it, and the
+    frame boxes (x0, y0, x1, y1) that hold every mask pixel (empty: unknown)."""
     if region is not None and not (
         isinstance(region, np.ndarray)
         and region.dtype == np.uint8
@@ -127,7 +129,7 @@ def _mask_and_weight(
         check_exposure(image_rgb[::8, ::8].astype(np.float32))
         mask = colour_mask(image_rgb, settings.colours)
         mask = mask if region is None else attached_strip(cv2.bitwise_and(mask, region), region)
-        return mask, None, (0, 0)
+        return mask, None, (0, 0), []
     model: TableModel
     if region is not None and background is None:  # only the cells meeting the region
         rgb_cells, inner = region_cells(image_rgb, region_info(region).bbox)
@@ -145,12 +147,14 @@ def _mask_and_weight(
     else:
         model = estimate_model(image_rgb, region, settings.table_tolerance, rgb_cells)
     fractions = (settings.contrast_fraction, settings.gap_contrast, settings.split_fraction)
-    mask, weight, origin = difference_boxed(image_rgb, model, settings.colour_distance, fractions)
+    mask, weight, origin, boxes = difference_boxed(
+        image_rgb, model, settings.colour_distance, fractions
+    )
     if region is None and background is None:
         mask = drop_border_strips(mask)
     elif region is not None:
         mask = attached_strip(mask, region)
-    return mask, weight, origin
+    return mask, weight, origin, boxes
 
 
 def detect_particles(
@@ -183,7 +187,7 @@ def detect_particles(
     if not isinstance(settings, SegmentationSettings):
         raise InvalidInput(f"settings must be SegmentationSettings, got {type(settings).__name__}")
     image = check_image(image_rgb)
-    mask, core, (ox, oy) = _mask_and_weight(image, settings, region, background, tracker)
+    mask, core, (ox, oy), boxes = _mask_and_weight(image, settings, region, background, tracker)
     x, y, w, h = cv2.boundingRect(mask)
     if w == 0:  # no particle pixel at all
         raise NoParticlesFound(
@@ -195,14 +199,21 @@ def detect_particles(
     x0, y0 = max(0, x - 1), max(0, y - 1)
     x1, y1 = min(W, x + w + 1), min(H, y + h + 1)
     roi = bounded = mask[y0:y1, x0:x1]
+    rects: list[tuple[int, int, int, int]] = []
     if core is None:
         dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
     else:  # weight 0: the filled interstices (``split_fraction``) are background for it
         weight = _weight_over(core, (ox, oy), (x0, y0, x1, y1))
-        inner = cv2.bitwise_and(roi, roi, mask=np.greater(weight, 0).view(np.uint8))
-        dt = cv2.distanceTransform(inner, cv2.DIST_L2, cv2.DIST_MASK_5)
-        dt *= weight
-    maxima = candidate_maxima(dt, 0.5 * settings.min_radius_px)  # both searches' floors are above
+        rects = mask_rects(roi, boxes, (x0, y0)) if len(boxes) > 1 else []
+        if len(rects) > 1 and apart(rects):  # a pile's subgroups: only their own boxes
+            dt = weighted_dt(roi, weight, rects)
+        else:
+            rects = []
+            inner = cv2.bitwise_and(roi, roi, mask=np.greater(weight, 0).view(np.uint8))
+            dt = cv2.distanceTransform(inner, cv2.DIST_L2, cv2.DIST_MASK_5)
+            dt *= weight
+    floor = 0.5 * settings.min_radius_px  # both searches' floors are above
+    maxima = candidate_maxima_in(dt, floor, rects) if rects else candidate_maxima(dt, floor)
     cu, cv = window_maxima(dt, maxima, 1, settings.min_radius_px)
     values = dt[cv, cu]
     if values.size == 0:

@@ -59,7 +59,7 @@ def difference_mask(
     blur spreads their darker rims over it (dark beans on a light table), where no paler
     gap is left for the weighting. Both are empty when no cell differs from the table.
     """
-    mask, weight, (x, y) = difference_boxed(image_rgb, model, floor, fractions)
+    mask, weight, (x, y), _ = difference_boxed(image_rgb, model, floor, fractions)
     if weight.shape == mask.shape:
         return mask, weight
     full = np.zeros(mask.shape, np.float32)
@@ -72,17 +72,18 @@ def difference_boxed(
     model: TableModel,
     floor: float,
     fractions: tuple[float, float, float],
-) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+) -> tuple[np.ndarray, np.ndarray, tuple[int, int], list[tuple[int, int, int, int]]]:
     """``difference_mask`` with the weight only over the examined boxes' bounding box (one
-    pixel more on each side, within the frame; 0 outside it): ``(mask, weight, (x, y))``,
-    ``weight`` (h, w) float32 with its top-left pixel at (x, y) of the frame. The mask is
-    (H, W). A frame's weight is most of a megabyte of zeros that the distance transform never
+    pixel more on each side, within the frame; 0 outside it): ``(mask, weight, (x, y),
+    boxes)``, ``weight`` (h, w) float32 with its top-left pixel at (x, y) of the frame, and
+    the examined boxes (x0, y0, x1, y1), which hold every mask pixel. The mask is (H, W).
+    A frame's full weight is most of a megabyte of zeros that the distance transform never
     reads; allocating and faulting it in cost more than the thresholds themselves."""
     h, w = model.shape
     mask = np.zeros((h, w), np.uint8)
     boxes = pixel_boxes(model)
     if not boxes:
-        return mask, np.zeros((0, 0), np.float32), (0, 0)
+        return mask, np.zeros((0, 0), np.float32), (0, 0), []
     bx0 = max(0, min(b[0] for b in boxes) - 1)
     by0 = max(0, min(b[1] for b in boxes) - 1)
     bx1 = min(w, max(b[2] for b in boxes) + 1)
@@ -99,7 +100,7 @@ def difference_boxed(
         floor = max(floor, PILE_FRACTION * float(np.median(sample)))
     for delta, box in zip(deltas, boxes, strict=True):
         _threshold(delta, box, model, floor, fractions, mask, weight, (bx0, by0))
-    return mask, weight, (bx0, by0)
+    return mask, weight, (bx0, by0), boxes
 
 
 def _delta(image_rgb: np.ndarray, model: TableModel, box: tuple[int, int, int, int]) -> np.ndarray:
