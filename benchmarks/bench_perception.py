@@ -30,7 +30,13 @@ OpenCV limited to one thread, this prints the median wall time of
   the distance-transform peaks, the on-table rule with the undistortion and homography,
   and every group's scene.
 
-Run: ``.venv/bin/python benchmarks/bench_perception.py [--repeats 300] [--particles 140]``.
+With ``--baseline REV`` (e.g. ``main``) each loop-path row is also timed against that git
+revision's loop path (its ``planner`` package extracted beside today's,
+``bench_perception_baseline``), in turn in the same run, with the ratio and whether both
+found the same centres; ``--loop-only`` prints only the loop-path rows.
+
+Run: ``.venv/bin/python benchmarks/bench_perception.py [--repeats 300] [--particles 140]
+[--baseline main] [--loop-only]``.
 """
 
 from __future__ import annotations
@@ -131,8 +137,9 @@ def todays_loop_path(image: np.ndarray, H: np.ndarray, ws) -> object:  # noqa: A
     return scene_from_particles(xy, ws.particle_radius_m, 5, 64, min_particles=1)
 
 
-def loop_path(repeats: int) -> None:
-    """The loop's perception path on twin frames, ideal and realistic camera, vs today's."""
+def loop_path(repeats: int, baseline: str | None = None) -> None:
+    """The loop's perception path on twin frames, ideal and realistic camera, vs today's
+    (and vs revision ``baseline``'s loop path, measured in turn, when given)."""
     try:
         from twin.cell import CellConfig, HerdingCell
         from twin.perceive import centres_from_image, perceive
@@ -141,6 +148,12 @@ def loop_path(repeats: int) -> None:
         return
     from planner.camera_scene import _cached_region, detect_on_table
     from planner.table_tracker import TableTracker
+
+    pbase = None
+    if baseline is not None:
+        from bench_perception_baseline import baseline_package, loop_path_of
+
+        pbase = baseline_package(baseline)
 
     print(
         "loop path, 140 candies, rows measured in turn (median, ms): ours = as the loop runs "
@@ -178,9 +191,11 @@ def loop_path(repeats: int) -> None:
             def on_table(f=frame, c=calibration, w=ws, t=tracker):  # noqa: ANN001, ANN202
                 return detect_on_table(f, c, w, tracker=t)
 
-            (nw, nc), (fw, fc), (ow, oc), (_, mc), (_, dc), (_, tc) = medians_ms(
-                [new, first, old, mask_only, detection, on_table], repeats
-            )
+            fns = [new, first, old, mask_only, detection, on_table]
+            if pbase is not None:
+                fns.append(loop_path_of(pbase, frame, calibration, ws))
+            timed = medians_ms(fns, repeats)
+            (nw, nc), (fw, fc), (ow, oc), (_, mc), (_, dc), (_, tc) = timed[:6]
             seen_new, seen_first = new().centres.shape[0], first().centres.shape[0]
             old_scene = old()
             seen_old = 0 if old_scene is None else old_scene.particle_count
@@ -192,6 +207,11 @@ def loop_path(repeats: int) -> None:
             print(f"  {'':9s} {'':9s} ours' split (cpu, ms): mask (cells, table check, "
                   f"difference, strip) {mc:5.3f}, peaks {dc - mc:5.3f}, on the table "
                   f"{tc - dc:5.3f}, groups' scene {nc - tc:5.3f}")  # fmt: skip
+            if pbase is not None:
+                (bw, bc), base = timed[6], fns[6]()
+                same = np.array_equal(base.centres, new().centres)  # type: ignore[attr-defined]
+                print(f"  {'':9s} {'':9s} baseline {baseline}: {bw:6.3f} wall {bc:6.3f} cpu, "
+                      f"ours/baseline cpu {nc / bc:5.3f}; same centres: {same}")  # fmt: skip
 
 
 def main() -> None:
@@ -199,8 +219,24 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=300)
     parser.add_argument("--particles", type=int, default=140)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--baseline",
+        default=None,
+        metavar="REV",
+        help="also time this git revision's loop path in turn (e.g. main), with the ratio",
+    )
+    parser.add_argument(
+        "--loop-only", action="store_true", help="only the loop path rows (the twin frames)"
+    )
     args = parser.parse_args()
     cv2.setNumThreads(1)
+    if args.loop_only:
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        print(f"OpenCV threads 1, {args.repeats} repeats, load average {load:.1f}")
+        loop_path(args.repeats, args.baseline)
+        end_load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        print(f"load average at the end {end_load:.1f}")
+        return
     synthetic = make_scene_image(args.particles, seed=args.seed, layout="pile")
     image = synthetic.image
     estimated = SegmentationSettings()
@@ -269,7 +305,7 @@ def main() -> None:
         f"IoU of the two reconstructions {iou(fc.sample(400), efd, shape):.4f}"
     )
     twin_frames(estimated, r)
-    loop_path(r)
+    loop_path(r, args.baseline)
     end_load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average at the end {end_load:.1f}")
 
