@@ -102,7 +102,12 @@ def rasterise_discs(
 
 
 def outline_groups(
-    mask: np.ndarray, centres_px: np.ndarray, radius_px: float, simplify_px: float = 0.25
+    mask: np.ndarray,
+    centres_px: np.ndarray,
+    radius_px: float,
+    simplify_px: float = 0.25,
+    *,
+    occupied: bool = True,
 ) -> list[Outline]:
     """Split particles into groups and outline each one (largest group first).
 
@@ -111,6 +116,10 @@ def outline_groups(
         centres_px: (n, 2) particle centres in raster coordinates (u, v), n >= 1.
         radius_px: particle radius in raster pixels (>= 1).
         simplify_px: Douglas-Peucker tolerance for the returned polygons (0 keeps all).
+        occupied: False: the caller does not read ``occupied_px`` (the sim-state path,
+            whose occupied area is its particle count): it is counted only where the ranking
+            needs it (groups of equal particle counts) and is NaN otherwise; the groups,
+            polygons and order are the same.
 
     Returns:
         One Outline per group, sorted by particle count then occupied pixels, descending.
@@ -124,9 +133,10 @@ def outline_groups(
         raise InvalidInput(f"radius_px must be at least 1 pixel, got {radius_px}")
     x0, y0, x1, y1 = _crop(mask, centres_px, radius_px)
     if (x0, y0, x1, y1) == (0, 0, mask.shape[1], mask.shape[0]):
-        return _outline_groups(mask, centres_px, radius_px, simplify_px, (0, 0))
+        return _outline_groups(mask, centres_px, radius_px, simplify_px, (0, 0), occupied)
     crop = mask[y0:y1, x0:x1]
-    return _outline_groups(crop, centres_px - [x0, y0], radius_px, simplify_px, (x0, y0))
+    offset = (x0, y0)
+    return _outline_groups(crop, centres_px - [x0, y0], radius_px, simplify_px, offset, occupied)
 
 
 def _crop(mask: np.ndarray, centres_px: np.ndarray, radius_px: float) -> tuple[int, int, int, int]:
@@ -158,21 +168,19 @@ def _outline_groups(
     radius_px: float,
     simplify_px: float,
     offset: tuple[int, int],
+    need_occupied: bool = True,
 ) -> list[Outline]:
     """``outline_groups`` on a raster that holds everything (trusted inputs); ``offset``
     is the raster's corner in the caller's raster, added to the contours (as integers,
-    before any float arithmetic, so the polygons are those of the whole raster)."""
+    before any float arithmetic, so the polygons are those of the whole raster);
+    ``need_occupied``: ``outline_groups``'s ``occupied``."""
     pairs = link_pairs(centres_px, radius_px)
     closed = closing_bits(mask, radius_px)  # 0/1; bridges are drawn into it
     count, labels = _components(closed)
     lab = labels_under(labels, np.rint(centres_px).astype(int), radius_px)
     root = bridge(closed, lab, pairs, centres_px, radius_px, count)
     group = root[lab]  # each particle's component after bridging
-    if count == 2:  # one component: it holds every mask pixel (a closing holds its mask)
-        per_label = np.array([0, cv2.countNonZero(mask)])
-    else:
-        per_label = np.bincount(labels[mask > 0], minlength=count)
-    occupied = np.bincount(root, weights=per_label, minlength=count)
+    occupied = _occupied(mask, labels, root, count) if need_occupied else None
     wanted = set(group.tolist()) - {0}
     contours = group_contours(closed, labels, root, wanted)
     for label in wanted - contours.keys():  # a group inside another group's hole
@@ -183,20 +191,34 @@ def _outline_groups(
     shapes = outline_polygons(edges([contours[label] for label in order], offset), simplify_px)
     if len(order) == 1:  # one group: its members are the particles labelled with it
         members = np.flatnonzero(group == order[0])
-        return [Outline(shapes[0], members, float(occupied[order[0]]))]
+        area = math.nan if occupied is None else float(occupied[order[0]])
+        return [Outline(shapes[0], members, area)]
     # members of each group, ascending (a stable sort keeps the indices in order)
     by_group = np.argsort(group, kind="stable")
     labels_sorted = group[by_group]
     keys = np.array(order)
     lo = np.searchsorted(labels_sorted, keys, side="left").tolist()
     hi = np.searchsorted(labels_sorted, keys, side="right").tolist()
-    occupied_keys = occupied[keys]
+    sizes = np.subtract(hi, lo)
+    if occupied is None and np.unique(sizes).size < sizes.size:  # ties: ranked by area
+        occupied = _occupied(mask, labels, root, count)
+    # without ties the ranking never reads the areas (the sizes order every group)
+    occupied_keys = np.full(keys.size, math.nan) if occupied is None else occupied[keys]
     outlines = [
         Outline(contour=polygon, members=by_group[a:b], occupied_px=area)
         for polygon, a, b, area in zip(shapes, lo, hi, occupied_keys.tolist(), strict=True)
     ]
-    ranked = rank(np.subtract(hi, lo), occupied_keys, shapes)
+    ranked = rank(sizes, occupied_keys, shapes)
     return [outlines[k] for k in ranked.tolist()]
+
+
+def _occupied(mask: np.ndarray, labels: np.ndarray, root: np.ndarray, count: int) -> np.ndarray:
+    """float (count,) mask pixels per group (indexed by root label) after bridging."""
+    if count == 2:  # one component: it holds every mask pixel (a closing holds its mask)
+        per_label = np.array([0, cv2.countNonZero(mask)])
+    else:
+        per_label = np.bincount(labels[mask > 0], minlength=count)
+    return np.bincount(root, weights=per_label, minlength=count)
 
 
 def _components(closed: np.ndarray) -> tuple[int, np.ndarray]:
@@ -263,5 +285,7 @@ def outlines_from_particles(
     extent = float(np.max(np.ptp(centres, axis=0))) + 8.0 * radius
     resolution = max(radius / pixels_per_radius, extent / 4096.0)
     mask, origin = rasterise_discs(centres, radius, resolution)
-    outlines = outline_groups(mask, (centres - origin) / resolution, radius / resolution)
+    outlines = outline_groups(
+        mask, (centres - origin) / resolution, radius / resolution, occupied=False
+    )
     return [(origin + o.contour * resolution, o.members) for o in outlines]

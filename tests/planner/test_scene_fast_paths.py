@@ -110,3 +110,32 @@ def test_spread_is_the_mean_norm(seed, n):
     got = cohesion_metric(points, beta, 0.5 * beta)
     assert got.regularity == np.sqrt(beta / np.pi) / spread
     assert got.density == 0.5
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 40),
+    spread=st.floats(2.0, 60.0),
+    twins=st.booleans(),
+)
+def test_outlines_without_occupied_areas_are_the_same_outlines(seed, n, spread, twins):
+    """``occupied=False`` (the sim-state path) gives the same polygons, members and order;
+    its areas are the general ones where groups tie in size (then they rank), else NaN.
+    ``twins`` adds a far copy of the pile, so every group has a same-sized twin."""
+    mask, centres, r = _pile(seed, n, spread)
+    if twins:
+        shift = mask.shape[1] + 12
+        wide = np.zeros((mask.shape[0], 2 * mask.shape[1] + 12), np.uint8)
+        wide[:, : mask.shape[1]] = mask
+        wide[:, shift:] = mask
+        mask, centres = wide, np.vstack([centres, centres + [shift, 0.0]])
+    full = outline_groups(mask, centres, r)
+    lean = outline_groups(mask, centres, r, occupied=False)
+    assert len(full) == len(lean)
+    sizes = [o.members.size for o in full]
+    tied = len(set(sizes)) < len(sizes)
+    for a, b in zip(full, lean, strict=True):
+        assert np.array_equal(a.contour, b.contour)
+        assert np.array_equal(a.members, b.members)
+        assert b.occupied_px == a.occupied_px if tied else np.isnan(b.occupied_px)
