@@ -19,7 +19,10 @@ mask's distance transform (each disc's centre is the point farthest from the bac
 at distance r; two touching discs are separated by a saddle of depth r), found by
 non-maximum suppression over a square window of half-width 0.6 r, which spans less than
 the 2 r between touching centres (Chebyshev distance >= sqrt(2) r); peaks closer than
-1.5 r to two others (the filled junction of three touching discs) are dropped. The split
+1.5 r to two others (the filled junction of three touching discs) are dropped one at a
+time, the most crowded first (``planner.peaks.drop_junctions``), and of a close pair the
+lower goes. When the subgroups of a pile lie apart, the distance transform and its
+candidate peaks are computed over each one's box only (``planner.box_dt``). The split
 needs no crisp edge: with the default rule the distance transform is weighted by the
 relative contrast (``gap_contrast``), so where blur has filled the gap between two
 particles (paler than their cores) the saddle between their peaks remains, and it leaves out
