@@ -100,3 +100,24 @@ def candidate_maxima_in(
     order = np.lexsort((u, v))  # row-major, as findNonZero over the whole raster
     u, v = u[order], v[order]
     return Maxima(u, v, dt[v, u])
+
+
+def weight_over(
+    weight: np.ndarray, origin: tuple[int, int], rect: tuple[int, int, int, int]
+) -> np.ndarray:
+    """The weight (top-left pixel at ``origin``, 0 outside it) over the frame's rectangle
+    ``rect`` (x0, y0, x1, y1): a view when the weight's box holds the rectangle (the mask's
+    pixels always lie in it), else a zero-padded copy."""
+    ox, oy = origin
+    x0, y0, x1, y1 = rect
+    h, w = weight.shape
+    if ox <= x0 and oy <= y0 and x1 <= ox + w and y1 <= oy + h:
+        return weight[y0 - oy : y1 - oy, x0 - ox : x1 - ox]
+    out = np.zeros((y1 - y0, x1 - x0), np.float32)
+    ix0, iy0 = max(x0, ox), max(y0, oy)
+    ix1, iy1 = min(x1, ox + w), min(y1, oy + h)
+    if ix0 < ix1 and iy0 < iy1:
+        out[iy0 - y0 : iy1 - y0, ix0 - x0 : ix1 - x0] = weight[
+            iy0 - oy : iy1 - oy, ix0 - ox : ix1 - ox
+        ]
+    return out

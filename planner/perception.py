@@ -42,7 +42,7 @@ import cv2
 import numpy as np
 
 from planner.background import TableModel, cells, estimate_model
-from planner.box_dt import apart, candidate_maxima_in, mask_rects, weighted_dt
+from planner.box_dt import apart, candidate_maxima_in, mask_rects, weight_over, weighted_dt
 from planner.calibration import GATE_STRIP
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.hue import HueRange, colour_mask
@@ -206,7 +206,7 @@ def detect_particles(
     if core is None:
         dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
     else:  # weight 0: the filled interstices (``split_fraction``) are background for it
-        weight = _weight_over(core, (ox, oy), (x0, y0, x1, y1))
+        weight = weight_over(core, (ox, oy), (x0, y0, x1, y1))
         rects = mask_rects(roi, boxes, (x0, y0)) if len(boxes) > 1 else []
         if len(rects) > 1 and apart(rects):  # a pile's subgroups: only their own boxes
             dt = weighted_dt(roi, weight, rects)
@@ -264,27 +264,6 @@ def detect_particles(
         roi=(rx0, ry0, rx1 - rx0, ry1 - ry0),
         radius_source="estimated" if settings.particle_radius_px is None else "configured",
     )
-
-
-def _weight_over(
-    weight: np.ndarray, origin: tuple[int, int], rect: tuple[int, int, int, int]
-) -> np.ndarray:
-    """The weight (top-left pixel at ``origin``, 0 outside it) over the frame's rectangle
-    ``rect`` (x0, y0, x1, y1): a view when the weight's box holds the rectangle (the mask's
-    pixels always lie in it), else a zero-padded copy."""
-    ox, oy = origin
-    x0, y0, x1, y1 = rect
-    h, w = weight.shape
-    if ox <= x0 and oy <= y0 and x1 <= ox + w and y1 <= oy + h:
-        return weight[y0 - oy : y1 - oy, x0 - ox : x1 - ox]
-    out = np.zeros((y1 - y0, x1 - x0), np.float32)
-    ix0, iy0 = max(x0, ox), max(y0, oy)
-    ix1, iy1 = min(x1, ox + w), min(y1, oy + h)
-    if ix0 < ix1 and iy0 < iy1:
-        out[iy0 - y0 : iy1 - y0, ix0 - x0 : ix1 - x0] = weight[
-            iy0 - oy : iy1 - oy, ix0 - ox : ix1 - ox
-        ]
-    return out
 
 
 def _typical(values: np.ndarray) -> float:

@@ -216,7 +216,7 @@ def test_blurred_touching_dark_discs_each_keep_a_peak():
 def test_weight_over_a_rectangle_is_the_full_frames_slice():
     """The boxed weight read over any rectangle equals the slice of the full-frame weight it
     stands for (zeros outside its box), views and padded copies alike."""
-    from planner.perception import _weight_over
+    from planner.box_dt import weight_over
 
     rng = np.random.default_rng(3)
     full = np.zeros((40, 50), np.float32)
@@ -227,7 +227,7 @@ def test_weight_over_a_rectangle_is_the_full_frames_slice():
         y0, y1 = sorted(rng.integers(0, 41, 2))
         if x0 == x1 or y0 == y1:
             continue
-        got = _weight_over(box, (14, 9), (int(x0), int(y0), int(x1), int(y1)))
+        got = weight_over(box, (14, 9), (int(x0), int(y0), int(x1), int(y1)))
         np.testing.assert_array_equal(got, full[y0:y1, x0:x1])
 
 
