@@ -8,6 +8,7 @@ can be a window maximum (``candidate_maxima``, about two per particle) are exami
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -216,17 +217,24 @@ def _drop_crowded(i: np.ndarray, j: np.ndarray, values: np.ndarray, n: int) -> n
     for a, b in zip(i.tolist(), j.tolist(), strict=True):
         neighbours.setdefault(a, []).append(b)
     counts = {k: int(count[k]) for k in neighbours}
-    value = {k: float(values[k]) for k in neighbours}
-    while True:
-        top = max(counts.values(), default=0)
-        if top < 2:
-            return keep
-        drop = max((k for k, c in counts.items() if c == top), key=lambda k: (-value[k], k))
-        keep[drop] = False
-        del counts[drop]
-        for b in neighbours[drop]:
+    value = values.tolist()
+    # a heap of (-count, value, -index), stale entries skipped: the same order as taking
+    # the maximum anew after each drop, in O(k log k) for a long ridge of crowded peaks
+    heap = [(-c, value[k], -k) for k, c in counts.items() if c >= 2]
+    heapq.heapify(heap)
+    while heap:
+        c, _, k = heapq.heappop(heap)
+        k = -k
+        if counts.get(k) != -c:
+            continue  # dropped already, or its count fell since
+        keep[k] = False
+        del counts[k]
+        for b in neighbours[k]:
             if b in counts:
                 counts[b] -= 1
+                if counts[b] >= 2:
+                    heapq.heappush(heap, (-counts[b], value[b], -b))
+    return keep
 
 
 def median(values: np.ndarray) -> float:

@@ -117,3 +117,44 @@ def test_drop_junctions_keeps_two_of_three_touching_peaks_pulled_together():
     d = np.linalg.norm(centres[:, None] - centres[None], axis=2)
     assert (np.sum(d < 7.5, axis=1) - 1).tolist() == [3, 3, 2, 2]  # the geometry as stated
     np.testing.assert_array_equal(drop_junctions(centres, values, 5.0), centres[2:])
+
+
+def _drop_crowded_reference(centres: np.ndarray, values: np.ndarray, radius: float) -> np.ndarray:
+    """The one-at-a-time rule written plainly: while some kept peak has two or more kept
+    peaks within 1.5 r, drop the one with the most (then the lower, then the later)."""
+    n = centres.shape[0]
+    d = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    close = (d * d < (1.5 * radius) ** 2) & ~np.eye(n, dtype=bool)
+    keep = np.ones(n, bool)
+    while True:
+        count = (close & keep[None, :]).sum(axis=1)
+        count[~keep] = -1
+        top = count.max(initial=-1)
+        if top < 2:
+            return keep
+        ties = np.flatnonzero(count == top)
+        low = ties[values[ties] == values[ties].min()]
+        keep[low.max()] = False
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(2, 60),
+    spacing=st.floats(0.5, 2.5),
+    levels=st.integers(1, 4),
+)
+def test_drop_crowded_is_the_plain_one_at_a_time_rule(seed, n, spacing, levels):
+    """The heap's order equals re-taking the most crowded peak after each drop (peaks on a
+    jittered chain and scatter, few distinct values so that ties happen)."""
+    from planner.peaks import _drop_crowded
+
+    rng = np.random.default_rng(seed)
+    r = 5.0
+    chain = np.cumsum(rng.normal(0.0, 1.0, (n, 2)), axis=0) * spacing * r / 2
+    values = rng.integers(0, levels, n).astype(np.float32) + 4.0
+    n = chain.shape[0]
+    d2 = ((chain[:, None] - chain[None]) ** 2).sum(axis=2)
+    i, j = np.nonzero((d2 < (1.5 * r) ** 2) & ~np.eye(n, dtype=bool))
+    got = _drop_crowded(i, j, values, n)
+    np.testing.assert_array_equal(got, _drop_crowded_reference(chain, values, r))
