@@ -19,7 +19,10 @@ mask's distance transform (each disc's centre is the point farthest from the bac
 at distance r; two touching discs are separated by a saddle of depth r), found by
 non-maximum suppression over a square window of half-width 0.6 r, which spans less than
 the 2 r between touching centres (Chebyshev distance >= sqrt(2) r); peaks closer than
-1.5 r to two others (the filled junction of three touching discs) are dropped. The split
+1.5 r to two others (the filled junction of three touching discs) are dropped one at a
+time, the most crowded first (``planner.peaks.drop_junctions``), and of a close pair the
+lower goes. When the subgroups of a pile lie apart, the distance transform and its
+candidate peaks are computed over each one's box only (``planner.box_dt``). The split
 needs no crisp edge: with the default rule the distance transform is weighted by the
 relative contrast (``gap_contrast``), so where blur has filled the gap between two
 particles (paler than their cores) the saddle between their peaks remains, and it leaves out
@@ -39,6 +42,7 @@ import cv2
 import numpy as np
 
 from planner.background import TableModel, cells, estimate_model
+from planner.box_dt import apart, candidate_maxima_in, mask_rects, weight_over, weighted_dt
 from planner.calibration import GATE_STRIP
 from planner.errors import InvalidInput, NoParticlesFound
 from planner.hue import HueRange, colour_mask
@@ -48,7 +52,7 @@ from planner.peaks import candidate_maxima, drop_junctions, median, peaks, windo
 from planner.reference_model import reference_model
 from planner.region_info import region_cells, region_info
 from planner.segmentation_settings import SegmentationSettings
-from planner.table_difference import difference_mask
+from planner.table_difference import difference_boxed
 from planner.table_tracker import TableTracker
 
 TOO_THICK = 1.6
@@ -100,6 +104,24 @@ def particle_mask(
     Raises:
         InvalidInput: a region or background of the wrong shape or type.
     """
+    mask, weight, (x, y), _ = _mask_and_weight(image_rgb, settings, region, background, tracker)
+    if weight is None or weight.shape == mask.shape:
+        return mask, weight
+    full = np.zeros(mask.shape, np.float32)
+    full[y : y + weight.shape[0], x : x + weight.shape[1]] = weight
+    return mask, full
+
+
+def _mask_and_weight(
+    image_rgb: np.ndarray,
+    settings: SegmentationSettings,
+    region: np.ndarray | None,
+    background: np.ndarray | None,
+    tracker: TableTracker | None,
+) -> tuple[np.ndarray, np.ndarray | None, tuple[int, int], list[tuple[int, int, int, int]]]:
+    """``particle_mask`` with the weight over a box only (``difference_boxed``): ``(mask,
+    weight, (x, y), boxes)``, the weight's top-left pixel at (x, y), 0 outside it, and the
+    frame boxes (x0, y0, x1, y1) that hold every mask pixel (empty: unknown)."""
     if region is not None and not (
         isinstance(region, np.ndarray)
         and region.dtype == np.uint8
@@ -110,7 +132,7 @@ def particle_mask(
         check_exposure(image_rgb[::8, ::8].astype(np.float32))
         mask = colour_mask(image_rgb, settings.colours)
         mask = mask if region is None else attached_strip(cv2.bitwise_and(mask, region), region)
-        return mask, None
+        return mask, None, (0, 0), []
     model: TableModel
     if region is not None and background is None:  # only the cells meeting the region
         rgb_cells, inner = region_cells(image_rgb, region_info(region).bbox)
@@ -128,12 +150,14 @@ def particle_mask(
     else:
         model = estimate_model(image_rgb, region, settings.table_tolerance, rgb_cells)
     fractions = (settings.contrast_fraction, settings.gap_contrast, settings.split_fraction)
-    mask, weight = difference_mask(image_rgb, model, settings.colour_distance, fractions)
+    mask, weight, origin, boxes = difference_boxed(
+        image_rgb, model, settings.colour_distance, fractions
+    )
     if region is None and background is None:
         mask = drop_border_strips(mask)
     elif region is not None:
         mask = attached_strip(mask, region)
-    return mask, weight
+    return mask, weight, origin, boxes
 
 
 def detect_particles(
@@ -166,7 +190,7 @@ def detect_particles(
     if not isinstance(settings, SegmentationSettings):
         raise InvalidInput(f"settings must be SegmentationSettings, got {type(settings).__name__}")
     image = check_image(image_rgb)
-    mask, core = particle_mask(image, settings, region, background, tracker)
+    mask, core, (ox, oy), boxes = _mask_and_weight(image, settings, region, background, tracker)
     x, y, w, h = cv2.boundingRect(mask)
     if w == 0:  # no particle pixel at all
         raise NoParticlesFound(
@@ -178,14 +202,21 @@ def detect_particles(
     x0, y0 = max(0, x - 1), max(0, y - 1)
     x1, y1 = min(W, x + w + 1), min(H, y + h + 1)
     roi = bounded = mask[y0:y1, x0:x1]
+    rects: list[tuple[int, int, int, int]] = []
     if core is None:
         dt = cv2.distanceTransform(roi, cv2.DIST_L2, cv2.DIST_MASK_5)
     else:  # weight 0: the filled interstices (``split_fraction``) are background for it
-        weight = core[y0:y1, x0:x1]
-        inner = cv2.bitwise_and(roi, roi, mask=np.greater(weight, 0).view(np.uint8))
-        dt = cv2.distanceTransform(inner, cv2.DIST_L2, cv2.DIST_MASK_5)
-        dt *= weight
-    maxima = candidate_maxima(dt, 0.5 * settings.min_radius_px)  # both searches' floors are above
+        weight = weight_over(core, (ox, oy), (x0, y0, x1, y1))
+        rects = mask_rects(roi, boxes, (x0, y0)) if len(boxes) > 1 else []
+        if len(rects) > 1 and apart(rects):  # a pile's subgroups: only their own boxes
+            dt = weighted_dt(roi, weight, rects)
+        else:
+            rects = []
+            inner = cv2.bitwise_and(roi, roi, mask=np.greater(weight, 0).view(np.uint8))
+            dt = cv2.distanceTransform(inner, cv2.DIST_L2, cv2.DIST_MASK_5)
+            dt *= weight
+    floor = 0.5 * settings.min_radius_px  # both searches' floors are above
+    maxima = candidate_maxima_in(dt, floor, rects) if rects else candidate_maxima(dt, floor)
     cu, cv = window_maxima(dt, maxima, 1, settings.min_radius_px)
     values = dt[cv, cu]
     if values.size == 0:
