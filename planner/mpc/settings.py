@@ -50,7 +50,11 @@ class MPCSettings:
         codegen: evaluate sqpmethod's NLP functions from C compiled with gcc, cached on disk
             (``planner.mpc.codegen``); the first use of a new problem shape compiles for a
             minute or so. ipopt/fatrop stay uncompiled.
-        tol_du: sqpmethod's stationarity tolerance (cost units per decision unit).
+        tol_du: sqpmethod's stationarity tolerance (cost units per decision unit). 1e-3
+            (CasADi's default 1e-4 before 2026-12-25): on the 217 recorded problems the
+            solutions both tolerances accept differ by at most 0.03 mm, and 4 more problems
+            converge within ``max_iter`` (77.4 % -> 79.3 %, 8 % fewer iterations;
+            ``docs/mpc.md``).
         qpsol: sqpmethod's QP solver: ``"hpipm"`` (Riccati-based interior point that uses
             the stage structure, default) or ``"qrqp"`` (CasADi's sparse active set).
         hessian: sqpmethod's Hessian: ``"dynamics"`` (exact curvature of the cost and of the
@@ -84,7 +88,7 @@ class MPCSettings:
     deadline_s: float = 1.0
     codegen: bool = False
     merge_wall_rows: bool = True
-    tol_du: float = 1e-4
+    tol_du: float = 1e-3
     hessian_reg: float = 0.0
     qpsol: str = "hpipm"
     hessian: str = "dynamics"
