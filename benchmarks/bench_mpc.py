@@ -56,7 +56,13 @@ from planner.mpc.problem import (
     step,
     wall_margins,
 )
-from planner.mpc.record import RecordedProblem, load_problems, replay_kwargs, sequences
+from planner.mpc.record import (
+    RecordedProblem,
+    current_solver,
+    load_problems,
+    replay_kwargs,
+    sequences,
+)
 from planner.mpc.reference import (
     cold_guess,
     dedupe_path,
@@ -202,9 +208,12 @@ class RefinerVariant:
     def __init__(self, warm: bool, **overrides: object) -> None:
         self.warm, self.overrides = warm, overrides
         self.refiner: MPCRefiner | None = None
+        self.warm_starts = 0  # calls that started from a shifted solution, all sequences
 
     def new_sequence(self, rec: RecordedProblem) -> None:
-        s = dataclasses.replace(rec.settings, **self.overrides)  # type: ignore[arg-type]
+        if self.refiner is not None:
+            self.warm_starts += self.refiner.warm_starts
+        s = dataclasses.replace(current_solver(rec.settings), **self.overrides)  # type: ignore[arg-type]
         self.refiner = MPCRefiner(s)
         self.refiner.warm_up(rec.walls.shape[0])
 
@@ -280,13 +289,16 @@ def main() -> None:
         warm: RefinerVariant(warm=True),
         cold: RefinerVariant(warm=False),
         "before: qrqp + Gauss-Newton, warm": RefinerVariant(
-            warm=True, qpsol="qrqp", hessian="gauss-newton"
+            warm=True, qpsol="qrqp", hessian="gauss-newton", tol_du=1e-4
         ),
         "Opti + ipopt, expand=True, cold": BaselineVariant("opti"),
         "nlpsol ipopt, cold": BaselineVariant("nlpsol"),
     }
     load0 = os.getloadavg()[0]
     results = run_interleaved(problems, variants)
+    refiner_warm = variants[warm]
+    assert isinstance(refiner_warm, RefinerVariant) and refiner_warm.refiner is not None
+    used = refiner_warm.warm_starts + refiner_warm.refiner.warm_starts
     print(f"{len(problems)} recorded MPC problems from {args.problems.name}, variants interleaved")
     print(f"{'variant':34s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s} {'optimal':>8s}")
     stats = {}
@@ -300,6 +312,10 @@ def main() -> None:
         ratios = " / ".join(f"{b / o:.1f}x" for b, o in zip(stats[label], stats[mine], strict=True))
         paired = float(np.median(results[label][0] / results[mine][0]))
         print(f"{label} / {mine} (p50 / p95 / max): {ratios}; per-problem median {paired:.1f}x")
+    print(
+        f"warm starts the loop could use (start on the last solution): {used} of "
+        f"{len(problems)} calls"
+    )
     print("targets: in-loop p95 <= 20 ms, max <= 100 ms, >= 95 % optimal, >= 10x a fair cold Opti")
     load1 = os.getloadavg()[0]
     print(

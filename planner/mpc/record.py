@@ -20,7 +20,7 @@ import json
 import math
 import os
 import threading
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -184,6 +184,20 @@ def sequences(problems: list[RecordedProblem]) -> list[list[RecordedProblem]]:
     for p in problems:
         groups.setdefault(p.sequence, []).append(p)
     return [sorted(g, key=lambda p: p.index) for g in groups.values()]
+
+
+SOLVER_FIELDS = ("solver", "qpsol", "hessian", "max_iter", "tol_du", "hessian_reg", "codegen")
+"""Settings fields that configure the solver rather than pose the problem."""
+
+
+def current_solver(settings: MPCSettings) -> MPCSettings:
+    """``settings`` (a recorded call's) with today's solver configuration: the problem
+    (horizon, model, weights, limits, clearance, tool) and the caller's ``fallback_solver``
+    and ``deadline_s`` as recorded, the ``SOLVER_FIELDS`` from ``MPCSettings()``. A recorded
+    problem replayed this way measures the refiner as the code now builds it, not as it was
+    when the call was recorded."""
+    today = MPCSettings()
+    return replace(settings, **{name: getattr(today, name) for name in SOLVER_FIELDS})
 
 
 def replay_kwargs(problem: RecordedProblem) -> dict[str, Any]:

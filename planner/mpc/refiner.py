@@ -97,6 +97,7 @@ class MPCRefiner:
         self.recorder = recorder if recorder is not None else recorder_from_env()
         self._sequence = self.recorder.new_sequence() if self.recorder is not None else ""
         self._calls = 0
+        self.warm_starts = 0  # calls so far started from the last solution shifted
         self._built: dict[int, _Built] = {}
         self._warm: WarmStart | None = None
         self._lock = threading.Lock()
@@ -383,6 +384,7 @@ class MPCRefiner:
                 w, lam_g, lam_x = shifted_start(prob, warm, shift)
                 lb, _ = prob.bounds(x0, u_prev)
                 w[:NZ] = lb[:NZ]
+                self.warm_starts += 1
                 return w, lam_g, lam_x
         states, controls = cold_guess(x0, path, s, speed, walls, float(np.max(r_end)))
         return prob.pack(states, controls, u_prev), None, None

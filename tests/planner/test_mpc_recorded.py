@@ -24,8 +24,10 @@ from planner.errors import InvalidInput
 from planner.mpc import MPCRefiner, MPCSettings
 from planner.mpc.clearance import MIN_START_CLEARANCE_M, RAMP_STAGES
 from planner.mpc.record import (
+    SOLVER_FIELDS,
     ProblemRecorder,
     RecordedProblem,
+    current_solver,
     load_problems,
     replay_kwargs,
     sequences,
@@ -68,7 +70,7 @@ def solved(recorded):
     """Every recorded problem solved as the loop runs it: one refiner per sequence, in order."""
     out = []
     for seq in sequences(recorded):
-        refiner = MPCRefiner(replace(seq[0].settings, deadline_s=30.0))
+        refiner = MPCRefiner(replace(current_solver(seq[0].settings), deadline_s=30.0))
         for rec in seq:
             out.append((rec, refiner.refine(**replay_kwargs(rec))))
     return out
@@ -151,10 +153,26 @@ def test_warm_and_cold_agree():
     for _ in range(3):
         start, u_prev = out.states[1].copy(), out.controls[0].copy()
         out = warm.refine(path, start, WALLS, reference="path", u_prev=u_prev)
-        cold = MPCRefiner(LOOPLIKE).refine(path, start, WALLS, reference="path", u_prev=u_prev)
+        fresh = MPCRefiner(LOOPLIKE)
+        cold = fresh.refine(path, start, WALLS, reference="path", u_prev=u_prev)
         assert out.status == cold.status == "optimal"
+        assert fresh.warm_starts == 0
         assert np.max(np.abs(out.states[:, :2] - cold.states[:, :2])) < 1e-3
         assert np.max(np.abs(out.states[:, 2] - cold.states[:, 2])) < 1e-2
+    assert warm.warm_starts == 3  # every step after the first started on the shifted one
+
+
+def test_current_solver_keeps_the_recorded_problem(recorded):
+    """A replay takes today's solver configuration and keeps everything that poses the
+    problem (and the caller's fallback and deadline) as recorded."""
+    old = replace(recorded[0].settings, tol_du=1e-6, max_iter=7, qpsol="qrqp", horizon=30)
+    now = current_solver(old)
+    today = MPCSettings()
+    for name in SOLVER_FIELDS:
+        assert getattr(now, name) == getattr(today, name)
+    assert now.horizon == 30 and now.clearance_m == old.clearance_m
+    assert now.fallback_solver == old.fallback_solver and now.deadline_s == old.deadline_s
+    assert replace(now, **{n: getattr(old, n) for n in SOLVER_FIELDS}) == old
 
 
 def test_start_heading_across_the_path():
