@@ -39,8 +39,9 @@ WALLS = default_workspace().walls
 TOL = 1e-4
 SETTINGS = MPCSettings(deadline_s=30.0)  # generous: the machine is shared (a safety net only)
 LOOPLIKE = MPCSettings(fallback_solver=None, deadline_s=30.0)
+SQP_TOL_PR = 1e-6  # sqpmethod's default primal tolerance (the refiner does not change it)
 TARGET_OPTIMAL = 0.95
-FLOOR_OPTIMAL = 0.72  # measured 0.774 on this fixture (HPIPM + dynamics Hessian, 2026-12-16)
+FLOOR_OPTIMAL = 0.72  # measured 0.793 on this fixture (HPIPM + dynamics Hessian, tol_du 1e-3)
 
 
 def tool_clearance(states: np.ndarray, walls: np.ndarray, tool_length: float) -> np.ndarray:
@@ -108,7 +109,9 @@ def test_recorded_outputs_keep_their_clearance(solved):
 def test_recorded_outputs_keep_the_speed_limits(solved):
     """Every optimal answer moves the tooltip no faster than v_max and turns no faster than
     omega_max, measured from the states alone (chord length / dt, heading change / dt), and
-    starts at the tool's start pose."""
+    starts at the tool's start pose. The states meet the dynamics to sqpmethod's primal
+    tolerance (its default ``tol_pr`` 1e-6: metres, radians), so a rate measured from them
+    may exceed its bound by that over dt."""
     checked = 0
     for rec, out in solved:
         if out.status != "optimal":
@@ -117,8 +120,9 @@ def test_recorded_outputs_keep_the_speed_limits(solved):
         st = out.states
         speed = np.linalg.norm(np.diff(st[:, :2], axis=0), axis=1) / s.dt_s
         turn = np.abs(np.diff(st[:, 2])) / s.dt_s
-        assert speed.max() <= s.v_max_mps + 1e-6
-        assert turn.max() <= s.omega_max_rps + 1e-6
+        slack = SQP_TOL_PR / s.dt_s
+        assert speed.max() <= s.v_max_mps + slack
+        assert turn.max() <= s.omega_max_rps + slack
         assert np.allclose(st[0, :2], rec.start[:2], atol=1e-9)
         if not rec.free_heading:
             assert abs(math.remainder(st[0, 2] - rec.start[2], 2 * math.pi)) < 1e-9
@@ -135,7 +139,7 @@ def test_recorded_problems_meet_a_floor(solved):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="target of issues 15/19 not reached: 0.774 measured; 17 of the 217 starts touch a "
+    reason="target of issues 15/19 not reached: 0.793 measured; 17 of the 217 starts touch a "
     "wall, so 0.922 is the ceiling of any honest solver here (docs/mpc.md)",
 )
 def test_recorded_problems_meet_the_target(solved):
