@@ -14,7 +14,8 @@ same run, one after another:
     per-stage radii) as a ``casadi.Opti`` problem built once per wall count, solved cold per
     problem from the refiner's cold initial guess (ipopt defaults, quiet);
   * ``nlpsol ipopt, cold``: the refiner's own NLP through ``nlpsol("ipopt")`` with ipopt's
-    defaults, cold (no warm start), same initial guess.
+    defaults, cold (no warm start), same initial guess; and with ``IPOPT_TUNED`` (``tol``
+    1e-6, ``acceptable_tol`` 1e-4), the fastest ipopt options found for these problems.
 
 Prints p50/p95/max wall time (ms), the share of ``optimal`` answers (for the baselines:
 ipopt's success that also passes the refiner's independent clearance check; a start whose
@@ -173,12 +174,18 @@ class OptiBaseline:
             return False, p.guess_states
 
 
-class NlpsolBaseline:
-    """The refiner's own NLP through ``nlpsol("ipopt")`` with ipopt's defaults, cold."""
+IPOPT_TUNED = {"ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4}
+"""ipopt's best options found for these problems (of defaults, ``mu_strategy`` adaptive and
+these tolerances, first 80 problems: p50 139 / 143 / 125 ms, the same share solved)."""
 
-    def __init__(self, problem: MPCProblem) -> None:
+
+class NlpsolBaseline:
+    """The refiner's own NLP through ``nlpsol("ipopt")``, cold: ipopt's defaults, or with
+    ``extra`` options."""
+
+    def __init__(self, problem: MPCProblem, extra: dict | None = None) -> None:
         self.problem = problem
-        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
+        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", **(extra or {})}
         self.solver = ca.nlpsol("bench_ipopt", "ipopt", problem.nlp, opts)
 
     def solve(self, p: Prepared) -> tuple[bool, np.ndarray]:
@@ -244,7 +251,8 @@ class BaselineVariant:
             if self.name == "opti":
                 self.built[key] = OptiBaseline(s, p.rec.walls.shape[0])
             else:
-                self.built[key] = NlpsolBaseline(MPCRefiner(s).problem)
+                extra = IPOPT_TUNED if self.name == "nlpsol-tuned" else None
+                self.built[key] = NlpsolBaseline(MPCRefiner(s).problem, extra)
         t = time.perf_counter()
         if min_clearance(p.x0[None], p.rec.walls, s.tool_length_m) < MIN_START_CLEARANCE_M:
             # the refiner's own rule, applied alike: a start touching a wall has no safe
@@ -293,6 +301,7 @@ def main() -> None:
         ),
         "Opti + ipopt, expand=True, cold": BaselineVariant("opti"),
         "nlpsol ipopt, cold": BaselineVariant("nlpsol"),
+        "nlpsol ipopt tol 1e-6, cold": BaselineVariant("nlpsol-tuned"),
     }
     load0 = os.getloadavg()[0]
     results = run_interleaved(problems, variants)
