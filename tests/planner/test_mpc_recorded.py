@@ -24,8 +24,10 @@ from planner.errors import InvalidInput
 from planner.mpc import MPCRefiner, MPCSettings
 from planner.mpc.clearance import MIN_START_CLEARANCE_M, RAMP_STAGES
 from planner.mpc.record import (
+    SOLVER_FIELDS,
     ProblemRecorder,
     RecordedProblem,
+    current_solver,
     load_problems,
     replay_kwargs,
     sequences,
@@ -37,8 +39,9 @@ WALLS = default_workspace().walls
 TOL = 1e-4
 SETTINGS = MPCSettings(deadline_s=30.0)  # generous: the machine is shared (a safety net only)
 LOOPLIKE = MPCSettings(fallback_solver=None, deadline_s=30.0)
+SQP_TOL_PR = 1e-6  # sqpmethod's default primal tolerance (the refiner does not change it)
 TARGET_OPTIMAL = 0.95
-FLOOR_OPTIMAL = 0.72  # measured 0.774 on this fixture (HPIPM + dynamics Hessian, 2026-12-16)
+FLOOR_OPTIMAL = 0.72  # measured 0.793 on this fixture (HPIPM + dynamics Hessian, tol_du 1e-3)
 
 
 def tool_clearance(states: np.ndarray, walls: np.ndarray, tool_length: float) -> np.ndarray:
@@ -68,7 +71,7 @@ def solved(recorded):
     """Every recorded problem solved as the loop runs it: one refiner per sequence, in order."""
     out = []
     for seq in sequences(recorded):
-        refiner = MPCRefiner(replace(seq[0].settings, deadline_s=30.0))
+        refiner = MPCRefiner(replace(current_solver(seq[0].settings), deadline_s=30.0))
         for rec in seq:
             out.append((rec, refiner.refine(**replay_kwargs(rec))))
     return out
@@ -106,7 +109,9 @@ def test_recorded_outputs_keep_their_clearance(solved):
 def test_recorded_outputs_keep_the_speed_limits(solved):
     """Every optimal answer moves the tooltip no faster than v_max and turns no faster than
     omega_max, measured from the states alone (chord length / dt, heading change / dt), and
-    starts at the tool's start pose."""
+    starts at the tool's start pose. The states meet the dynamics to sqpmethod's primal
+    tolerance (its default ``tol_pr`` 1e-6: metres, radians), so a rate measured from them
+    may exceed its bound by that over dt."""
     checked = 0
     for rec, out in solved:
         if out.status != "optimal":
@@ -115,8 +120,9 @@ def test_recorded_outputs_keep_the_speed_limits(solved):
         st = out.states
         speed = np.linalg.norm(np.diff(st[:, :2], axis=0), axis=1) / s.dt_s
         turn = np.abs(np.diff(st[:, 2])) / s.dt_s
-        assert speed.max() <= s.v_max_mps + 1e-6
-        assert turn.max() <= s.omega_max_rps + 1e-6
+        slack = SQP_TOL_PR / s.dt_s
+        assert speed.max() <= s.v_max_mps + slack
+        assert turn.max() <= s.omega_max_rps + slack
         assert np.allclose(st[0, :2], rec.start[:2], atol=1e-9)
         if not rec.free_heading:
             assert abs(math.remainder(st[0, 2] - rec.start[2], 2 * math.pi)) < 1e-9
@@ -133,7 +139,7 @@ def test_recorded_problems_meet_a_floor(solved):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="target of issues 15/19 not reached: 0.774 measured; 17 of the 217 starts touch a "
+    reason="target of issues 15/19 not reached: 0.793 measured; 17 of the 217 starts touch a "
     "wall, so 0.922 is the ceiling of any honest solver here (docs/mpc.md)",
 )
 def test_recorded_problems_meet_the_target(solved):
@@ -151,10 +157,26 @@ def test_warm_and_cold_agree():
     for _ in range(3):
         start, u_prev = out.states[1].copy(), out.controls[0].copy()
         out = warm.refine(path, start, WALLS, reference="path", u_prev=u_prev)
-        cold = MPCRefiner(LOOPLIKE).refine(path, start, WALLS, reference="path", u_prev=u_prev)
+        fresh = MPCRefiner(LOOPLIKE)
+        cold = fresh.refine(path, start, WALLS, reference="path", u_prev=u_prev)
         assert out.status == cold.status == "optimal"
+        assert fresh.warm_starts == 0
         assert np.max(np.abs(out.states[:, :2] - cold.states[:, :2])) < 1e-3
         assert np.max(np.abs(out.states[:, 2] - cold.states[:, 2])) < 1e-2
+    assert warm.warm_starts == 3  # every step after the first started on the shifted one
+
+
+def test_current_solver_keeps_the_recorded_problem(recorded):
+    """A replay takes today's solver configuration and keeps everything that poses the
+    problem (and the caller's fallback and deadline) as recorded."""
+    old = replace(recorded[0].settings, tol_du=1e-6, max_iter=7, qpsol="qrqp", horizon=30)
+    now = current_solver(old)
+    today = MPCSettings()
+    for name in SOLVER_FIELDS:
+        assert getattr(now, name) == getattr(today, name)
+    assert now.horizon == 30 and now.clearance_m == old.clearance_m
+    assert now.fallback_solver == old.fallback_solver and now.deadline_s == old.deadline_s
+    assert replace(now, **{n: getattr(old, n) for n in SOLVER_FIELDS}) == old
 
 
 def test_start_heading_across_the_path():
