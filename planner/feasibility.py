@@ -25,7 +25,7 @@ import numpy as np
 
 from planner.cell_layout import CellLayout
 from planner.errors import InvalidInput
-from planner.kinematics import VELOCITY_LIMIT_RADPS
+from planner.kinematics import JOINT_LIMIT_RAD, VELOCITY_LIMIT_RADPS, nearest_chain
 from planner.reach import ArmModel, Margins
 from planner.workspace import Workspace
 
@@ -129,48 +129,79 @@ def clearance_many(
     """:func:`clearance` of many joint solutions (k, 6) at once: distances (k,) and what each
     is to (the same values and names, first minimum first, in the same order)."""
     qs = np.asarray(qs, dtype=float).reshape(-1, 6)
+    if not len(qs):
+        return np.zeros(0), []
     f = model.frames_many(qs)  # (k, 7, 3)
     seg_a, seg_b = f[:, :-1], f[:, 1:]
     lengths = np.linalg.norm(seg_b[0] - seg_a[0], axis=1)  # rigid links: the same for every q
-    pts, rad = [], []
-    for j, r in enumerate(np.asarray(model.capsules(qs[0])[1]) if len(qs) else ()):
-        n = max(2, int(np.ceil(lengths[j] / SAMPLE_M)) + 1)
-        t = np.linspace(0, 1, n)[None, :, None]
-        pts.append(seg_a[:, j, None] + t * (seg_b[:, j] - seg_a[:, j])[:, None])
-        rad.append(np.full(n, r))
-    if not pts:
-        return np.zeros(0), []
-    P, R = np.concatenate(pts, axis=1), np.concatenate(rad)  # (k, p, 3), (p,)
+    link, t, R = _samples(tuple(int(np.ceil(v / SAMPLE_M)) for v in lengths), model)
+    P = seg_a[:, link] + t * (seg_b - seg_a)[:, link]  # (k, p, 3): a + t (b - a) per point
     cols, names = [], []
-    for box in boxes:
-        lo, hi = np.asarray(box.lo), np.asarray(box.hi)
-        d = np.maximum(np.maximum(lo - P, 0), np.maximum(P - hi, 0))
-        outside = np.linalg.norm(d, axis=2)
-        inside = np.min(np.minimum(P - lo, hi - P), axis=2)
-        dist = np.where(np.all((lo <= P) & (hi >= P), axis=2), -inside, outside)
-        cols.append(np.min(dist - R, axis=1))
-        names.append(box.name)
+    if boxes:
+        lo = np.array([box.lo for box in boxes], dtype=float)  # (b, 3)
+        hi = np.array([box.hi for box in boxes], dtype=float)
+        Q = P[:, :, None, :]  # (k, p, 1, 3) against every box at once
+        d = np.maximum(np.maximum(lo - Q, 0), np.maximum(Q - hi, 0))
+        outside = np.linalg.norm(d, axis=3)
+        inside = np.min(np.minimum(Q - lo, hi - Q), axis=3)
+        dist = np.where(np.all((lo <= Q) & (hi >= Q), axis=3), -inside, outside)
+        cols.append(np.min(dist - R[:, None], axis=1))  # (k, b)
+        names.extend(box.name for box in boxes)
     if other is not None:
         for (a, b), r in zip(*other, strict=True):
             ab = b - a
-            t = np.clip(((P - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
-            dist = np.linalg.norm(P - (a + t[..., None] * ab), axis=2)
-            cols.append(np.min(dist - R - r, axis=1))
+            u = np.clip(((P - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
+            dist = np.linalg.norm(P - (a + u[..., None] * ab), axis=2)
+            cols.append(np.min(dist - R - r, axis=1)[:, None])
             names.append("the other arm")
     if not cols:
         return np.full(len(qs), np.inf), [""] * len(qs)
-    M = np.column_stack(cols)
+    M = np.concatenate(cols, axis=1)
     j = np.argmin(M, axis=1)
     return M[np.arange(len(qs)), j], [names[i] for i in j]
 
 
+_SAMPLES: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _samples(counts: tuple[int, ...], model: ArmModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where :func:`clearance_many` samples the links: per point its link (p,), its place
+    along the link ``t`` (p, 1) in [0, 1] and its capsule radius (p,), for links of
+    ``ceil(length / SAMPLE_M)`` (``counts``) sampling steps (memoised)."""
+    radii = tuple(float(r) for r in model.capsules(np.zeros(6))[1])
+    key = (counts, radii)
+    if key not in _SAMPLES:
+        ns = [max(2, c + 1) for c in counts]
+        link = np.concatenate([np.full(n, j) for j, n in enumerate(ns)])
+        t = np.concatenate([np.linspace(0, 1, n) for n in ns])[:, None]
+        R = np.concatenate([np.full(n, r) for n, r in zip(ns, radii, strict=True)])
+        _SAMPLES[key] = (link, t, R)
+    return _SAMPLES[key]
+
+
+PathSolutions = dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]
+"""A memo of one path's IK per stride: stride -> (pose indices, solutions, validity) (the
+IK of the poses does not depend on the start joints: ``ArmModel.solutions_many``)."""
+
+
 def joint_trajectory(
-    model: ArmModel, poses: np.ndarray, q0: np.ndarray, stride: int = 4
+    model: ArmModel,
+    poses: np.ndarray,
+    q0: np.ndarray,
+    stride: int = 4,
+    solved: PathSolutions | None = None,
 ) -> tuple[np.ndarray | None, int]:
     """Joints (n, 6) through ``poses`` continued from q0 (IK every ``stride`` poses, joints
-    interpolated between), or (None, index of the first pose without a solution)."""
-    idx = np.unique(np.r_[np.arange(0, len(poses), stride), len(poses) - 1])
-    arr, bad = model.nearest_path(poses[idx], np.asarray(q0, dtype=float))
+    interpolated between), or (None, index of the first pose without a solution). ``solved``
+    memoises the poses' IK for further calls on the same ``model`` and ``poses``."""
+    if solved is not None and stride in solved:
+        idx, sols, valid = solved[stride]
+    else:
+        idx = np.unique(np.r_[np.arange(0, len(poses), stride), len(poses) - 1])
+        sols, valid = model.solutions_many(poses[idx])
+        if solved is not None:
+            solved[stride] = (idx, sols, valid)
+    arr, bad = nearest_chain(sols, valid, np.asarray(q0, dtype=float), JOINT_LIMIT_RAD)
     if arr is None:
         return None, int(idx[bad])
     out = np.empty((len(poses), 6))
@@ -187,8 +218,16 @@ def check_stroke(
     boxes: tuple[Box, ...] = (),
     other: tuple[np.ndarray, np.ndarray] | None = None,
     stride: int = 4,
+    solved: PathSolutions | None = None,
+    detail: bool = True,
 ) -> StrokeCheck:
-    """``model``'s verdict on the timed trajectory (module docstring).
+    """``model``'s verdict on the timed trajectory (module docstring). ``solved``: a memo
+    of the poses' IK shared by checks of the same ``model`` and ``poses`` from several start
+    joints (``joint_trajectory``; the verdicts are the same without it). Without ``detail``
+    only the verdict and the score are computed (``feasible``, ``reason``, ``q``, ``score``,
+    ``peak_speed_fraction`` and ``margins`` as with it): ``min_manipulability`` is NaN, and
+    so is ``min_clearance_m`` when the speeds or the margins already refuse the stroke (e.g.
+    to rank IK branches by score).
 
     Raises:
         InvalidInput: shapes disagree, values are not finite, or times do not increase.
@@ -204,7 +243,7 @@ def check_stroke(
     if len(times_s) > 1 and np.any(np.diff(times_s) <= 0):
         raise InvalidInput("times_s must increase strictly")
     arm = model.arm
-    q, bad = joint_trajectory(model, poses, q0, stride)
+    q, bad = joint_trajectory(model, poses, q0, stride, solved)
     if q is None:
         p = poses[bad]
         return StrokeCheck(
@@ -223,10 +262,15 @@ def check_stroke(
     checked = np.unique(np.r_[np.arange(0, len(q), stride), len(q) - 1])
     ms = model.margins_many(q[checked]).min(axis=0)
     worst = Margins(float(ms[0]), float(ms[1]), float(ms[2]))
-    manip = float(np.min(model.manipulability_many(q[checked[:: max(1, len(checked) // 16)]])))
-    dists, whats = clearance_many(model, q[checked[:: max(1, len(checked) // 24)]], boxes, other)
-    first = int(np.argmin(dists))
-    clear, what = float(dists[first]), whats[first]
+    manip = clear = float("nan")
+    if detail:
+        manip = float(np.min(model.manipulability_many(q[checked[:: max(1, len(checked) // 16)]])))
+    what = ""
+    if detail or (peak <= 1.0001 and worst.ok()):
+        samples = q[checked[:: max(1, len(checked) // 24)]]
+        dists, whats = clearance_many(model, samples, boxes, other)
+        first = int(np.argmin(dists))
+        clear, what = float(dists[first]), whats[first]
     reason = None
     if peak > 1.0001:
         j = int(np.argmax(frac))

@@ -277,24 +277,102 @@ def nearest_chain(
     :meth:`UR3Kinematics.ik_nearest`, starting from ``q0``), or (None, index of the first
     set with no solution within ``limit``).
 
+    The same joints, to the bit, as choosing set by set (``_nearest_each``), at a fraction
+    of its cost: which solution each set takes depends on the previous choice only modulo
+    2 pi (the rule compares wrapped angle differences), so the choices are found for every
+    set at once against the previous set's raw solution, sweep after sweep until none
+    changes (a path on one IK branch needs two or three); the chosen angles are then
+    unwrapped set by set in plain floats with ``ik_nearest``'s own operations; one sweep
+    against those exact previous joints confirms every choice. Where it does not (a choice
+    that the joint limits' shift changed), the chain goes on set by set from there.
+
     Args:
         sols, valid: (n, k, 6) and (n, k), e.g. from :func:`ik_batch`.
         q0: (6,) the joints before the first set.
         limit: joint limit (rad) every chosen solution respects.
     """
-    w = np.array([3, 3, 2, 1, 1, 1.0])
-    out = np.empty((sols.shape[0], 6))
-    q_ref = np.asarray(q0, dtype=float)
-    for i in range(sols.shape[0]):
-        cand = sols[i][valid[i]]
-        if cand.shape[0] == 0:
-            return None, i
-        shifted = q_ref + (cand - q_ref + np.pi) % (2 * np.pi) - np.pi
+    q0 = np.asarray(q0, dtype=float)
+    n = sols.shape[0]
+    empty = ~np.any(valid, axis=1)
+    e = int(np.argmax(empty)) if bool(np.any(empty)) else n  # first set without a solution
+    out = np.empty((n, 6))
+    if e > 0:
+        S, V = sols[:e], valid[:e]
+        rows = np.arange(e)
+        j = _choice(S, V, np.broadcast_to(q0, (e, 6)))
+        for _ in range(MAX_SWEEPS):
+            j_new = _choice(S, V, np.vstack([q0[None], S[rows[:-1], j[:-1]]]))
+            if np.array_equal(j_new, j):
+                break
+            j = j_new
+        out[:e] = _unwrap(q0, S[rows, j])
+        prev = np.vstack([q0[None], out[: e - 1]])
+        j_exact = _choice(S, V, prev)
+        wrong = j_exact != j
+        if bool(np.any(wrong)):  # exact up to the first wrong choice: set by set from there
+            first = int(np.argmax(wrong))
+            ref = q0 if first == 0 else out[first - 1]
+            out[first:e] = _nearest_each(S[first:], V[first:], ref)
+        over = np.any(np.abs(out[:e]) > limit, axis=1)
+        if bool(np.any(over)):
+            return None, int(np.argmax(over))
+    if e < n:
+        return None, e
+    return out, -1
+
+
+MAX_SWEEPS = 8
+"""Sweeps of :func:`nearest_chain`'s choices before it unwraps and checks them."""
+_CHAIN_WEIGHTS = np.array([3, 3, 2, 1, 1, 1.0])
+_PI = float(np.pi)
+_TWO_PI = 2 * _PI
+
+
+def _shifted(S: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """``ik_nearest``'s rule: each angle of the solutions ``S`` (m, k, 6) shifted by
+    multiples of 2 pi to be nearest ``ref`` (m, 1, 6) within +-2 pi."""
+    shifted = ref + (S - ref + np.pi) % (2 * np.pi) - np.pi
+    over = np.abs(shifted) > JOINT_LIMIT_RAD
+    return np.where(over, shifted - np.sign(shifted) * 2 * np.pi, shifted)
+
+
+def _choice(S: np.ndarray, V: np.ndarray, prev: np.ndarray) -> np.ndarray:
+    """Per set i the index (m,) of the valid solution of ``S[i]`` (k, 6) nearest
+    ``prev[i]`` (6,) (``ik_nearest``'s weighted cost; ties go to the first), for ``S``
+    (m, k, 6), ``V`` (m, k) and ``prev`` (m, 6)."""
+    ref = prev[:, None, :]
+    cost = np.sum((_shifted(S, ref) - ref) ** 2 * _CHAIN_WEIGHTS, axis=2)
+    return np.argmin(np.where(V, cost, np.inf), axis=1)
+
+
+def _unwrap(q0: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """The chosen solutions (m, 6) shifted by ``_shifted``'s rule each against the previous
+    result (the first against ``q0``): the same float operations, one set after another."""
+    ref = q0.tolist()
+    out = []
+    for row in chosen.tolist():
+        now = []
+        for c, r in zip(row, ref, strict=True):
+            s = r + (c - r + _PI) % _TWO_PI - _PI
+            if abs(s) > JOINT_LIMIT_RAD:
+                s = s - _TWO_PI if s > 0 else s + _TWO_PI
+            now.append(s)
+        out.append(now)
+        ref = now
+    return np.array(out).reshape(-1, 6)
+
+
+def _nearest_each(S: np.ndarray, V: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """The chain of nearest valid solutions (m, 6) through ``S`` (m, k, 6), ``V`` (m, k) from
+    ``q0``, one set at a time (every set has a valid solution)."""
+    out = np.empty((len(S), 6))
+    ref = np.asarray(q0, dtype=float)
+    for i in range(len(S)):
+        cand = S[i][V[i]]
+        shifted = ref + (cand - ref + np.pi) % (2 * np.pi) - np.pi
         over = np.abs(shifted) > JOINT_LIMIT_RAD
         shifted = np.where(over, shifted - np.sign(shifted) * 2 * np.pi, shifted)
-        q = shifted[int(np.argmin(np.sum((shifted - q_ref) ** 2 * w, axis=1)))]
-        if np.any(np.abs(q) > limit):
-            return None, i
-        out[i] = q
-        q_ref = q
-    return out, -1
+        ref = out[i] = shifted[
+            int(np.argmin(np.sum((shifted - ref) ** 2 * _CHAIN_WEIGHTS, axis=1)))
+        ]
+    return out

@@ -101,14 +101,20 @@ class ArmModel:
         """:meth:`nearest` along tool poses (n, 4), each from the previous solution (the
         first from ``q0``), solved at once (``planner.kinematics.ik_batch``): joints (n, 6),
         or (None, index of the first pose without a solution within the joint limits)."""
+        sols, valid = self.solutions_many(poses)
+        return nearest_chain(sols, valid, q0, JOINT_LIMIT_RAD)
+
+    def solutions_many(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every joint solution of tool poses (n, 4) at once (``planner.kinematics.ik_batch``):
+        solutions (n, k, 6) and whether each is one (n, k); what :meth:`nearest_path` chains
+        (the same for any start joints, so checks of one path from several may share it)."""
         poses = np.asarray(poses, dtype=float).reshape(-1, 4)
         c, s = np.cos(poses[:, 3]), np.sin(poses[:, 3])
         T = np.zeros((len(poses), 4, 4))
         T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
         T[:, 2, 2] = T[:, 3, 3] = 1.0
         T[:, :3, 3] = poses[:, :3]
-        sols, valid = ik_batch(self.kin, self.T_base_table @ T @ self.T_tip_flange)
-        return nearest_chain(sols, valid, q0, JOINT_LIMIT_RAD)
+        return ik_batch(self.kin, self.T_base_table @ T @ self.T_tip_flange)
 
     def tooltip(self, q: np.ndarray) -> np.ndarray:
         """``T_table_tip`` (4, 4) for joints q, by FK."""

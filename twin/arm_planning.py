@@ -14,11 +14,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from planner.feasibility import StrokeCheck, check_stroke
+from planner.feasibility import PathSolutions, StrokeCheck, check_stroke
 from planner.kinematics import VELOCITY_LIMIT_RADPS
 from planner.reach import good_solutions
 from twin.arm_kinematics import TRANSIT_Z_M, check_speed, joint_move
 from twin.errors import UnreachablePose
+
+CHECK_CACHE_SIZE = 32
+"""Stroke checks ``ArmPlanning.stroke_check`` keeps (a dropped one is planned again)."""
 
 
 class ArmPlanning:
@@ -112,13 +115,25 @@ class ArmPlanning:
         start = poses[0]
         model = self.kin[arm].model
         other = self.other_capsules(arm)
+        near = other[0].tobytes() if other else b""
         if np.linalg.norm(self.kin[arm].tooltip(self.q[arm])[:3] - start[:3]) < 2e-3:
             # the tool is already there (a stroke that runs on from the last): no transit
-            times = np.arange(len(poses)) * self._dt
-            check = check_stroke(model, poses, times, self.q[arm], self.boxes, other)
-            self._last_plan[arm] = (check, np.zeros((0, 6)), 0)
-            return check
+            key = (arm, b"on", poses.tobytes(), self.q[arm].tobytes(), near)
+            if key not in self._check_cache:
+                times = np.arange(len(poses)) * self._dt
+                check = check_stroke(model, poses, times, self.q[arm], self.boxes, other)
+                self._remember(key, (check, np.zeros((0, 6)), 0))
+            self._last_plan[arm] = self._check_cache[key]
+            return self._last_plan[arm][0]
         above = np.array([start[0], start[1], TRANSIT_Z_M, start[3]])
+        drop = self._vertical_poses(start, start[2])
+        lift = self._vertical_poses(poses[-1], TRANSIT_Z_M, z0=poses[-1][2])
+        path = np.vstack([drop, poses, lift])
+        times = np.arange(len(path)) * self._dt
+        key = (arm, path.tobytes(), self.q[arm].tobytes(), near)
+        if key in self._check_cache:  # the same check (e.g. scored, then executed)
+            self._last_plan[arm] = self._check_cache[key]
+            return self._check_cache[key][0]
         starts = good_solutions(model, above)
         if len(starts) == 0:
             return StrokeCheck(
@@ -128,14 +143,6 @@ class ArmPlanning:
                 f"z={above[2]:.3f} m (tool down, clear of singularities)",
                 None,
             )
-        drop = self._vertical_poses(start, start[2])
-        lift = self._vertical_poses(poses[-1], TRANSIT_Z_M, z0=poses[-1][2])
-        path = np.vstack([drop, poses, lift])
-        times = np.arange(len(path)) * self._dt
-        key = (arm, path.tobytes(), self.q[arm].tobytes(), other[0].tobytes() if other else b"")
-        if key in self._check_cache:
-            self._last_plan[arm] = self._check_cache[key]
-            return self._check_cache[key][0]
         transits: list[np.ndarray] = []
         line = self.transit_joints(arm, above)
         if line is not None:
@@ -149,8 +156,19 @@ class ArmPlanning:
         coarse = max(4, len(path) // 16)
         ranked: list[tuple[float, int]] = []
         first: StrokeCheck | None = None
+        solved: PathSolutions = {}  # the path's IK, the same from every branch's start
         for i, transit in enumerate(transits):  # rank the branches on a coarse pass
-            rough = check_stroke(model, path, times, transit[-1], self.boxes, other, stride=coarse)
+            rough = check_stroke(  # only the first's details are ever read (``best``)
+                model,
+                path,
+                times,
+                transit[-1],
+                self.boxes,
+                other,
+                stride=coarse,
+                solved=solved,
+                detail=i == 0,
+            )
             first = first or rough
             if rough.q is not None:
                 ranked.append((rough.score if rough.feasible else -1.0, i))
@@ -159,7 +177,9 @@ class ArmPlanning:
         )
         best_transit = None
         for _, i in sorted(ranked, key=lambda t: -t[0])[:3]:
-            check = check_stroke(model, path, times, transits[i][-1], self.boxes, other)
+            check = check_stroke(
+                model, path, times, transits[i][-1], self.boxes, other, solved=solved
+            )
             if check.feasible or best.q is None:
                 best, best_transit = check, transits[i]
             if check.feasible:
@@ -173,10 +193,18 @@ class ArmPlanning:
                 reason=f"the {arm} arm has no joint branch that passes the full stroke check",
                 score=0.0,
             )
-        if len(self._check_cache) > 8:
-            self._check_cache.clear()
-        self._check_cache[key] = self._last_plan[arm] = (best, best_transit, len(drop))
+        self._remember(key, (best, best_transit, len(drop)))
+        self._last_plan[arm] = self._check_cache[key]
         return best
+
+    def _remember(self, key: tuple, plan: tuple[StrokeCheck, np.ndarray | None, int]) -> None:
+        """Keep a stroke check's plan for ``key`` (arm, path, its joints and the other arm's
+        at the check), the oldest of ``CHECK_CACHE_SIZE`` dropped: a check depends on nothing
+        else, so the same key gets the same plan (the loop scores both arms' strokes, then
+        the cell checks the chosen one again before it moves)."""
+        while len(self._check_cache) >= CHECK_CACHE_SIZE:
+            del self._check_cache[next(iter(self._check_cache))]
+        self._check_cache[key] = plan
 
     def transit_joints(
         self, arm: str, target: np.ndarray, q0: np.ndarray | None = None

@@ -133,3 +133,61 @@ def test_batched_nearest_path_equals_pose_by_pose_ik_nearest():
     far[200:, 0] = 1.5  # out of reach from pose 200 on
     none, bad = model.nearest_path(far, q0)
     assert none is None and bad == 200
+
+
+def _chain_one_by_one(sols, valid, q0, limit):
+    """The chain as ``ik_nearest`` builds it, set after set (the reference)."""
+    w = np.array([3, 3, 2, 1, 1, 1.0])
+    out, q_ref = [], np.asarray(q0, dtype=float)
+    for i in range(sols.shape[0]):
+        cand = sols[i][valid[i]]
+        if cand.shape[0] == 0:
+            return None, i
+        shifted = q_ref + (cand - q_ref + np.pi) % (2 * np.pi) - np.pi
+        over = np.abs(shifted) > 2 * np.pi
+        shifted = np.where(over, shifted - np.sign(shifted) * 2 * np.pi, shifted)
+        q = shifted[int(np.argmin(np.sum((shifted - q_ref) ** 2 * w, axis=1)))]
+        if np.any(np.abs(q) > limit):
+            return None, i
+        out.append(q)
+        q_ref = q
+    return np.array(out).reshape(-1, 6), -1
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(1, 60),
+    st.integers(1, 8),
+    st.floats(0.0, 0.6),
+    st.floats(-8.0, 8.0),
+    st.integers(0, 2**31 - 1),
+    st.sampled_from([2 * np.pi, 3.5]),
+)
+def test_nearest_chain_equals_the_set_by_set_chain_to_the_bit(n, k, drop, spin, seed, limit):
+    """Solution sets along a winding path (joint 6 turning up to +-8 rad, so the chain
+    unwraps past +-pi and meets the +-2 pi shift; other branches jumping about; some sets
+    missing solutions or empty): the batched chain gives the set-by-set chain's joints to
+    the bit, or the same index of the first set without a solution within the limit."""
+    from planner.kinematics import nearest_chain
+
+    rng = np.random.default_rng(seed)
+    base = np.linspace(0, 1, n)[:, None] * np.r_[0.4, -0.3, 0.2, 0.5, 0.1, spin] + rng.normal(
+        0, 0.05, 6
+    )
+    sols = (rng.uniform(-np.pi, np.pi, (n, k, 6)) + np.pi) % (2 * np.pi) - np.pi
+    sols[:, 0] = (base + rng.normal(0, 0.01, (n, 6)) + np.pi) % (2 * np.pi) - np.pi
+    sols = sols[:, rng.permutation(k)]
+    valid = rng.random((n, k)) >= drop
+    if rng.random() < 0.3:
+        valid[int(rng.integers(0, n))] = False
+    order = np.argsort(~valid, axis=1, kind="stable")  # valid first, as ik_batch gives them
+    sols = np.take_along_axis(sols, order[:, :, None], axis=1)
+    valid = np.take_along_axis(valid, order, axis=1)
+    sols[~valid] = np.nan
+    q0 = base[0] + rng.choice([0.0, 2 * np.pi, -2 * np.pi], 6)
+    got, bad = nearest_chain(sols, valid, q0, limit)
+    ref, ref_bad = _chain_one_by_one(sols, valid, q0, limit)
+    assert bad == ref_bad
+    assert (got is None) == (ref is None)
+    if ref is not None:
+        assert got is not None and got.tobytes() == ref.tobytes()

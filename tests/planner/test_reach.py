@@ -219,3 +219,47 @@ def test_batched_clearance_margins_and_manipulability_equal_the_per_solution_one
     np.testing.assert_allclose(
         model.tooltips_z(qs[:5]), [model.tooltip(q)[2, 3] for q in qs[:5]], atol=1e-12
     )
+
+
+def test_check_stroke_without_detail_and_with_shared_ik_gives_the_same_verdict():
+    """The branch-ranking form of ``check_stroke`` (``detail=False``: no manipulability, no
+    clearance once refused) and a memo of the path's IK shared between start joints give
+    the same verdict, score, joints, speed and margins as the full check, for feasible and
+    refused strokes alike (start joints on several IK branches)."""
+    model = MODELS["left"]
+    n = 400
+    poses = np.column_stack(
+        [np.linspace(-0.25, 0.10, n), np.linspace(-0.10, 0.12, n), np.full(n, 0.002),
+         np.linspace(0.0, 1.5, n)]
+    )  # fmt: skip
+    times = np.arange(n) / 180.0
+    boxes = cell_boxes(WS, LAYOUT)
+    from twin.arm_kinematics import ArmKinematics
+
+    right = LAYOUT.mount("right")
+    parked = ArmKinematics("right").park_joints(
+        np.r_[right.park_xy, LAYOUT.park_z_m, 0.0], np.r_[right.rack_xy, 0.0, 0.0]
+    )
+    other = MODELS["right"].capsules(parked)  # some branches pass it, some hit it
+    solved: dict = {}
+    seen = set()
+    for q0 in good_solutions(model, poses[0]):
+        for stride in (4, 25):
+            full = check_stroke(model, poses, times, q0, boxes, other, stride)
+            fast = check_stroke(model, poses, times, q0, boxes, other, stride, solved, False)
+            seen.add(full.feasible)
+            assert (fast.feasible, fast.reason, fast.score) == (
+                full.feasible,
+                full.reason,
+                full.score,
+            )
+            assert fast.peak_speed_fraction == full.peak_speed_fraction
+            assert fast.margins == full.margins
+            assert (fast.q is None) == (full.q is None)
+            if full.q is not None:
+                assert fast.q.tobytes() == full.q.tobytes()
+                assert np.isnan(fast.min_manipulability)
+            if fast.feasible:
+                assert fast.min_clearance_m == full.min_clearance_m
+    assert set(solved) == {4, 25}
+    assert seen == {True, False}
