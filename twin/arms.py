@@ -67,6 +67,12 @@ __all__ = [
     "check_speed",
     "joint_move",
 ]
+FLOOR_TOLERANCE_M = 1e-4
+"""How far below its floor (``ArmRig._floor``) a free move may still count as clear (FK
+rounding of a tooltip put exactly at the margin, e.g. hovering 2 cm above a wall's top)."""
+RACK_CLEAR_M = 0.02
+"""A move at the rack skips its steps once the particles rest only if every particle lies
+this far beyond the tool's reach (half its length) from the rack, horizontally."""
 TOUCH_MARGIN_M = 0.05
 """Touches are counted only while a link's capsule comes this close to the highest particle's
 top (a particle moves far less than this during one motion)."""
@@ -235,19 +241,19 @@ class ArmRig(ArmPlanning, ArmViewing):
             raise ToolStateError(f"the {arm} arm already holds its tool")
         above, down = self._rack_legs(arm)
         self._play(arm, above, free=True)
-        self._play(arm, down)
+        self._play(arm, down, at_rack=True)
         self.holding[arm] = True
-        self._play(arm, down[::-1])
+        self._play(arm, down[::-1], at_rack=True)
 
     def release(self, arm: str) -> None:
         """Put ``arm``'s tool back on its rack and return above it."""
         self.require_tool(arm)
         above, down = self._rack_legs(arm)
         self._play(arm, above, free=True)
-        self._play(arm, down)
+        self._play(arm, down, at_rack=True)
         self.holding[arm] = False
         self.tools.place(arm, self.rack_pose[arm])
-        self._play(arm, down[::-1])
+        self._play(arm, down[::-1], at_rack=True)
 
     # -- internals --------------------------------------------------------------------------
     def _set_q(self, arm: str, q: np.ndarray, tip: np.ndarray | None = None) -> None:
@@ -259,27 +265,67 @@ class ArmRig(ArmPlanning, ArmViewing):
             self.tools.command(arm, self._tips(arm, q[None])[0] if tip is None else tip)
         self.q[arm] = np.array(q, dtype=float)
 
-    def _play(self, arm: str, traj: np.ndarray, free: bool = False) -> None:
+    def _play(self, arm: str, traj: np.ndarray, free: bool = False, at_rack: bool = False) -> None:
         """Play a joint trajectory, one row per physics step. A ``free`` move (through the
-        air) is simulated until the particles are at rest; its remaining steps then only
-        advance the clock (nothing on the table can move: no particle moves, and the tool and
-        links stay ``FREE_MARGIN_M`` above every particle and wall), and the held tool is put
-        on the flange at the end, where its constraint holds it."""
+        air) is simulated until the particles are at rest (``_resting``); its remaining steps
+        then only advance the clock (nothing on the table can move: no particle moves, and
+        the tool and links stay ``FREE_MARGIN_M`` above every particle and wall), and the
+        held tool is put on the flange at the end, where its constraint holds it. A move
+        ``at_rack`` (down to the arm's rack and up, beside the table) is treated so once the
+        particles rest if none lies within ``RACK_CLEAR_M`` (plus the tool's half length
+        and a particle's radius) of the rack, horizontally: the tool and the links there
+        cannot touch one (the links are 15 cm and more above the table)."""
         tips = self._tips(arm, traj) if self.holding[arm] else [None] * len(traj)
         near = self._near_particles(arm, traj)
         lowest: np.ndarray | None = None  # (k,) lowest point from each row on (suffix minima)
+        before: np.ndarray | None = None  # particle centres at the last rest check
         for i, q in enumerate(traj):
-            check = free and self._idle is not None and i % self._settle_every == 0
-            if check and self._at_rest():
-                if lowest is None:  # FK of the whole move once, not of its rest every check
-                    lowest = np.minimum.accumulate(self._lowest(arm, traj)[::-1])[::-1]
-                if self._above_floor(float(lowest[i])):
-                    self._fast_forward(arm, traj[i:])
-                    return
+            check = (free or at_rack) and self._idle is not None and i % self._settle_every == 0
+            if check:
+                rest, before = self._resting(before)
+                if rest and at_rack:
+                    if self._rack_clear(arm, before):
+                        self._fast_forward(arm, traj[i:])
+                        return
+                elif rest:
+                    if lowest is None:  # FK of the whole move once, not of its rest every check
+                        gap = self._lowest(arm, traj) - self._floor(arm, traj)
+                        lowest = np.minimum.accumulate(gap[::-1])[::-1]
+                    if lowest[i] > -FLOOR_TOLERANCE_M:
+                        self._fast_forward(arm, traj[i:])
+                        return
             self._set_q(arm, q, tips[i])
             self._step(1)
             if i % TOUCH_CHECK_STEPS == 0 and near[i]:
                 self._count_touches(arm)
+
+    def _resting(self, before: np.ndarray | None) -> tuple[bool, np.ndarray]:
+        """(whether the particles rest, their centres now (n, 3)) at a check of ``_play``,
+        ``before`` the centres at its previous check (None at the first). At the first, by
+        velocity (``_at_rest``); at the next, as ``HerdingCell._settle`` tells rest: every
+        particle still in the cell (above the box floor) that is not frozen moved slower
+        than the settling speed since the previous check, so solver jitter of a candy
+        pressed by the lowered tool does not count."""
+        if before is None:
+            pose = self._pose
+            return self._at_rest(), np.array([pose(b)[0] for b in self._particle_ids.tolist()])
+        awake = slice(None) if self.frozen is None else ~self.frozen
+        ids = self._particle_ids[awake]
+        pose = self._pose
+        now = np.array([pose(b)[0] for b in ids.tolist()]).reshape(-1, 3)
+        moved = np.linalg.norm(now - before[awake], axis=1)[now[:, 2] > -0.2]
+        before = before.copy()
+        before[awake] = now
+        speed = float(moved.max(initial=0.0)) / (self._settle_every * self._dt)
+        return speed < self._settle_speed, before
+
+    def _rack_clear(self, arm: str, centres: np.ndarray) -> bool:
+        """Whether no particle centre (n, 3) lies within ``RACK_CLEAR_M`` plus the tool's
+        half length and a particle's radius of ``arm``'s rack, horizontally."""
+        if len(centres) == 0:
+            return True
+        gap = np.linalg.norm(centres[:, :2] - self.rack_pose[arm][:2], axis=1)
+        return bool(np.min(gap) > RACK_CLEAR_M + self._tool_len / 2 + self._pr)
 
     def _at_rest(self) -> bool:
         """Whether every particle still in the cell (not fallen below the box floor) moves
@@ -329,6 +375,24 @@ class ArmRig(ArmPlanning, ArmViewing):
         walls (``_clears``)."""
         top = self._particle_top()
         return z > max(self._clear_z, top + self._pr + FREE_MARGIN_M)
+
+    def _floor(self, arm: str, traj: np.ndarray) -> np.ndarray:
+        """(k,) the height the lowest point of ``arm``'s tool and links must clear at each row
+        of ``traj`` for a free move to skip its steps: ``FREE_MARGIN_M`` above the highest
+        particle's top, and above the gate walls' tops too where the tooltip comes within
+        the tool's half length plus ``FREE_MARGIN_M`` of a wall, horizontally (the links,
+        15 cm and more above the tooltip, pass high over the walls)."""
+        tips = self._tips(arm, traj)[:, :2]
+        floor = np.full(len(tips), self._particle_top() + self._pr + FREE_MARGIN_M)
+        reach = self._tool_len / 2 + FREE_MARGIN_M
+        for box in self.boxes:
+            if box.name != "a gate wall":
+                continue
+            lo, hi = np.asarray(box.lo[:2]), np.asarray(box.hi[:2])
+            off = np.maximum(np.maximum(lo - tips, 0.0), np.maximum(tips - hi, 0.0))
+            near = np.linalg.norm(off, axis=1) < reach
+            floor = np.where(near, np.maximum(floor, self._clear_z), floor)
+        return floor
 
     def _fast_forward(self, arm: str, traj: np.ndarray) -> None:
         """Advance the clock over ``traj`` without physics steps (see ``_play``)."""

@@ -525,3 +525,44 @@ def test_frozen_particles_are_at_rest_so_the_rest_check_skips_them(make_cell, pu
     cell.step(Push(arm, path))
     assert len(answers) > 20 and all(a == b for a, b in answers)
     assert {a for a, _ in answers} == {True, False}
+
+
+def test_rack_moves_skip_their_steps_only_with_every_candy_beyond_the_tools_reach(make_cell):
+    """Down to the rack and up (a grasp) the steps are skipped once the candies rest: none
+    lies within the tool's half length plus ``RACK_CLEAR_M`` and a candy's radius of the rack,
+    horizontally (the closed-form disc around the rack centre)."""
+    from twin.arms import RACK_CLEAR_M
+
+    cell = make_cell(mode="arms")
+    cell.reset(seed=4)
+    rig = cell._rig
+    reach = RACK_CLEAR_M + WS.tool_length_m / 2 + WS.particle_radius_m
+    rack = rig.rack_pose["left"][:2]
+    for gap, clear in ((reach - 1e-3, False), (reach + 1e-3, True)):
+        for angle in (0.0, 1.0, 2.5):
+            centre = np.r_[rack + gap * np.array([np.cos(angle), np.sin(angle)]), 0.006]
+            far = np.array([[0.0, 0.0, 0.006], centre])
+            assert rig._rack_clear("left", far) is clear
+    above, down = rig._rack_legs("left")
+    skipped = rig.skipped_steps
+    cell.step(Grasp("left"))
+    every = rig._settle_every
+    assert rig.skipped_steps - skipped >= 2 * (len(down) - every)
+
+
+def test_free_moves_clear_the_walls_only_near_them(make_cell):
+    """The floor a free move's tool and links must clear to skip steps: 2 cm above the
+    highest candy's top over the open table, 2 cm above the gate walls' tops where the
+    tooltip comes within the tool's half length (plus 2 cm) of a wall."""
+    from twin.arms import FREE_MARGIN_M
+
+    cell = make_cell(mode="arms")
+    cell.reset(seed=4)
+    rig = cell._rig
+    kin = rig.kin["left"]
+    q_open = kin.solve(np.array([-0.15, 0.0, 0.05, 0.0]), rig.q["left"])
+    wall_y = (WS.gate_opening_m / 2 + WS.table_y[1]) / 2
+    q_wall = kin.solve(np.array([WS.gate_x - 0.06, wall_y, 0.05, 0.0]), q_open)
+    floor = rig._floor("left", np.array([q_open, q_wall]))
+    assert floor[0] == pytest.approx(rig._particle_top() + WS.particle_radius_m + FREE_MARGIN_M)
+    assert floor[1] == pytest.approx(WS.wall_height_m + FREE_MARGIN_M)
