@@ -57,6 +57,8 @@ def choose_arm(
     return stroke, why
 
 
+MAX_SCORE = 1.0
+"""The highest score an arm can have on a stroke (``planner.feasibility``'s scores are 0..1)."""
 HANDOVER_GAIN = 0.25
 """Score margin by which an arm without its tool must beat one holding its tool to be handed
 the stroke (fetching the tool from the rack costs ~10 s of cell time)."""
@@ -72,7 +74,20 @@ def best_scored(
 ) -> tuple[Stroke, str | None]:
     """``choose_arm`` by score: each arm's stroke scored; the best of the arms holding a tool
     unless an arm without one scores ``HANDOVER_GAIN`` more; a stroke no arm can execute
-    stays with the planned arm (and its refusal) for the executor to refuse."""
+    stays with the planned arm (and its refusal) for the executor to refuse.
+
+    The planned arm's stroke is scored first: when that arm alone holds its tool and scores
+    within ``HANDOVER_GAIN`` of ``MAX_SCORE``, no other arm can win it, so the others are
+    neither planned nor scored (the same choice, without their arm checks)."""
+    first = float(score(stroke))
+    others = [a for a in arms if a != stroke.arm]
+    if (
+        first > 0
+        and holds(stroke.arm)
+        and not any(holds(a) for a in others)
+        and first + HANDOVER_GAIN >= MAX_SCORE
+    ):
+        return stroke, None
     strokes = {stroke.arm: stroke}
     for arm in arms:
         if arm != stroke.arm:
@@ -80,7 +95,7 @@ def best_scored(
                 strokes[arm] = replan(arm)
             except PlannerError:
                 continue
-    scores = {arm: float(score(s)) for arm, s in strokes.items()}
+    scores = {arm: first if arm == stroke.arm else float(score(s)) for arm, s in strokes.items()}
     able = {arm: v for arm, v in scores.items() if v > 0}
     if not able:
         return stroke, refusal(stroke) or "no arm can execute the stroke"

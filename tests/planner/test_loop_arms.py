@@ -132,3 +132,52 @@ def test_slowed_stretches_times_and_rejects_a_speed_up():
     for bad in (0.5, float("nan"), True):
         with pytest.raises(InvalidInput):
             s.slowed(bad)
+
+
+def _full_rule(scores: dict[str, float], planned: str, held: set[str]) -> str:
+    """The scored choice with every arm scored (the rule as stated, the reference)."""
+    able = {a: v for a, v in scores.items() if v > 0}
+    if not able:
+        return planned
+    top = max(able, key=lambda a: (able[a], a == planned))
+    holding = {a: v for a, v in able.items() if a in held}
+    if holding:
+        top_held = max(holding, key=lambda a: (holding[a], a == planned))
+        if able[top] <= holding[top_held] + HANDOVER_GAIN:
+            top = top_held
+    return top
+
+
+def test_the_other_arm_is_not_scored_when_it_cannot_win_and_the_choice_is_the_same():
+    """With the planned arm alone holding its tool and scoring >= 1 - HANDOVER_GAIN, the
+    other arm (without its tool) cannot win: it is neither planned nor scored. Over a grid
+    of scores and holdings the choice equals the rule with every arm scored."""
+    calls: list[str] = []
+
+    def run(scores, planned, held):
+        def score(s):
+            calls.append(s.arm)
+            return scores[s.arm]
+
+        def replan(arm):
+            calls.append(f"plan {arm}")
+            return FakeStroke(arm)
+
+        return choose_arm(
+            FakeStroke(planned), replan, lambda s: None, ("left", "right"), held.__contains__,
+            score,
+        )  # fmt: skip
+
+    calls.clear()
+    assert run({"left": 1 - HANDOVER_GAIN, "right": 1.0}, "left", {"left"})[0].arm == "left"
+    assert calls == ["left"]
+    calls.clear()
+    assert run({"left": 0.7, "right": 1.0}, "left", {"left"})[0].arm == "right"
+    assert calls == ["left", "plan right", "right"]
+    grid = (0.0, 0.3, 0.5, 0.74, 0.75, 0.76, 0.9, 1.0)
+    for sl in grid:
+        for sr in grid:
+            for held in (set(), {"left"}, {"right"}, {"left", "right"}):
+                for planned in ("left", "right"):
+                    scores = {"left": sl, "right": sr}
+                    assert run(scores, planned, held)[0].arm == _full_rule(scores, planned, held)
