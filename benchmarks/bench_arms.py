@@ -36,6 +36,19 @@ the box in both modes on all three. Split on seeds 3, 4 (median, CPU s, kinemati
 physics 4.38 / 6.00, dormancy 2.20 / 2.84, arm planning 0 / 3.96, arm play 0 / 1.54, MPC
 1.12 / 1.16. Physics RTF at 140: arms 7.92 (stepped seconds), 10.86 with the skipped air
 moves, whole actions 9.20 (kinematic 6.79 / 6.37).
+
+Measured 2026-12-25 (development seeds 3..5, ``--rtf-repeats 1``, main at 9c9b565 and branch
+armwall run back to back twice, A B A B, load 3.5-6.6 on 2 cores): wall median arms /
+kinematic main 1.85x then 1.60x, this branch 1.46x then 1.31x (per seed 1.15 / 1.46 / 1.51x
+and 1.18 / 1.81 / 1.31x; CPU 1.49x and 1.34x against main's 1.81x and 1.67x). Arms split
+(CPU s, median, main -> branch in the first pair): arm planning 2.88 -> 1.27 (batched IK
+chains, the path's IK shared by the branches' checks, coarse checks without unused detail,
+the scored check kept for execution), physics 6.13 -> 5.04 and dormancy 2.02 -> 1.74 (air
+moves skip their steps by the settling rule and near the walls only, rack legs skipped; the
+arms episodes now step fewer times than kinematic ones, seed 5 13901 against 15905 steps,
+but each costs more: a settled 140-candy cell steps in 43 us with the two UR3 multibodies,
+16 us without them). Kinematic rows are unchanged. Seed 4 stays the slowest (65 arms
+actions against 57, 408 simulated seconds against 178).
 """
 
 from __future__ import annotations

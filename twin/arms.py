@@ -14,8 +14,10 @@ constraint between the flange link and the tool left the tool tilted by ~1.4 mra
 0.5-0.7 mm off the flange's pose: the solver's error between a 1 g link and the 250 g tool.)
 The arm links do not collide with anything (the planner keeps them clear of the cell and of
 each other); a particle a link touches is detected geometrically and counted in
-``ArmRig.link_touches``. Moves through the air skip their physics steps once nothing on the
-table can move (``ArmRig._play``).
+``ArmRig.link_touches``. Moves through the air, and the legs down to a rack and up, skip their
+physics steps once nothing on the table can move (``ArmRig._play``): the candies rest (by the
+settling rule of ``HerdingCell._settle``) and the tool and links stay clear of them and of the
+walls (at a rack: no candy within the tool's reach).
 """
 
 from __future__ import annotations
