@@ -129,54 +129,39 @@ def clearance_many(
     """:func:`clearance` of many joint solutions (k, 6) at once: distances (k,) and what each
     is to (the same values and names, first minimum first, in the same order)."""
     qs = np.asarray(qs, dtype=float).reshape(-1, 6)
-    if not len(qs):
-        return np.zeros(0), []
     f = model.frames_many(qs)  # (k, 7, 3)
     seg_a, seg_b = f[:, :-1], f[:, 1:]
     lengths = np.linalg.norm(seg_b[0] - seg_a[0], axis=1)  # rigid links: the same for every q
-    link, t, R = _samples(tuple(int(np.ceil(v / SAMPLE_M)) for v in lengths), model)
-    P = seg_a[:, link] + t * (seg_b - seg_a)[:, link]  # (k, p, 3): a + t (b - a) per point
+    pts, rad = [], []
+    for j, r in enumerate(np.asarray(model.capsules(qs[0])[1]) if len(qs) else ()):
+        n = max(2, int(np.ceil(lengths[j] / SAMPLE_M)) + 1)
+        t = np.linspace(0, 1, n)[None, :, None]
+        pts.append(seg_a[:, j, None] + t * (seg_b[:, j] - seg_a[:, j])[:, None])
+        rad.append(np.full(n, r))
+    if not pts:
+        return np.zeros(0), []
+    P, R = np.concatenate(pts, axis=1), np.concatenate(rad)  # (k, p, 3), (p,)
     cols, names = [], []
-    if boxes:
-        lo = np.array([box.lo for box in boxes], dtype=float)  # (b, 3)
-        hi = np.array([box.hi for box in boxes], dtype=float)
-        Q = P[:, :, None, :]  # (k, p, 1, 3) against every box at once
-        d = np.maximum(np.maximum(lo - Q, 0), np.maximum(Q - hi, 0))
-        outside = np.linalg.norm(d, axis=3)
-        inside = np.min(np.minimum(Q - lo, hi - Q), axis=3)
-        dist = np.where(np.all((lo <= Q) & (hi >= Q), axis=3), -inside, outside)
-        cols.append(np.min(dist - R[:, None], axis=1))  # (k, b)
-        names.extend(box.name for box in boxes)
+    for box in boxes:
+        lo, hi = np.asarray(box.lo), np.asarray(box.hi)
+        d = np.maximum(np.maximum(lo - P, 0), np.maximum(P - hi, 0))
+        outside = np.linalg.norm(d, axis=2)
+        inside = np.min(np.minimum(P - lo, hi - P), axis=2)
+        dist = np.where(np.all((lo <= P) & (hi >= P), axis=2), -inside, outside)
+        cols.append(np.min(dist - R, axis=1))
+        names.append(box.name)
     if other is not None:
         for (a, b), r in zip(*other, strict=True):
             ab = b - a
-            u = np.clip(((P - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
-            dist = np.linalg.norm(P - (a + u[..., None] * ab), axis=2)
-            cols.append(np.min(dist - R - r, axis=1)[:, None])
+            t = np.clip(((P - a) @ ab) / max(float(ab @ ab), 1e-12), 0, 1)
+            dist = np.linalg.norm(P - (a + t[..., None] * ab), axis=2)
+            cols.append(np.min(dist - R - r, axis=1))
             names.append("the other arm")
     if not cols:
         return np.full(len(qs), np.inf), [""] * len(qs)
-    M = np.concatenate(cols, axis=1)
+    M = np.column_stack(cols)
     j = np.argmin(M, axis=1)
     return M[np.arange(len(qs)), j], [names[i] for i in j]
-
-
-_SAMPLES: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-
-def _samples(counts: tuple[int, ...], model: ArmModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where :func:`clearance_many` samples the links: per point its link (p,), its place
-    along the link ``t`` (p, 1) in [0, 1] and its capsule radius (p,), for links of
-    ``ceil(length / SAMPLE_M)`` (``counts``) sampling steps (memoised)."""
-    radii = tuple(float(r) for r in model.capsules(np.zeros(6))[1])
-    key = (counts, radii)
-    if key not in _SAMPLES:
-        ns = [max(2, c + 1) for c in counts]
-        link = np.concatenate([np.full(n, j) for j, n in enumerate(ns)])
-        t = np.concatenate([np.linspace(0, 1, n) for n in ns])[:, None]
-        R = np.concatenate([np.full(n, r) for n, r in zip(ns, radii, strict=True)])
-        _SAMPLES[key] = (link, t, R)
-    return _SAMPLES[key]
 
 
 PathSolutions = dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]
