@@ -25,7 +25,7 @@ import numpy as np
 
 from planner.cell_layout import CellLayout
 from planner.errors import InvalidInput
-from planner.kinematics import VELOCITY_LIMIT_RADPS
+from planner.kinematics import JOINT_LIMIT_RAD, VELOCITY_LIMIT_RADPS, nearest_chain
 from planner.reach import ArmModel, Margins
 from planner.workspace import Workspace
 
@@ -164,13 +164,29 @@ def clearance_many(
     return M[np.arange(len(qs)), j], [names[i] for i in j]
 
 
+PathSolutions = dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]
+"""A memo of one path's IK per stride: stride -> (pose indices, solutions, validity) (the
+IK of the poses does not depend on the start joints: ``ArmModel.solutions_many``)."""
+
+
 def joint_trajectory(
-    model: ArmModel, poses: np.ndarray, q0: np.ndarray, stride: int = 4
+    model: ArmModel,
+    poses: np.ndarray,
+    q0: np.ndarray,
+    stride: int = 4,
+    solved: PathSolutions | None = None,
 ) -> tuple[np.ndarray | None, int]:
     """Joints (n, 6) through ``poses`` continued from q0 (IK every ``stride`` poses, joints
-    interpolated between), or (None, index of the first pose without a solution)."""
-    idx = np.unique(np.r_[np.arange(0, len(poses), stride), len(poses) - 1])
-    arr, bad = model.nearest_path(poses[idx], np.asarray(q0, dtype=float))
+    interpolated between), or (None, index of the first pose without a solution). ``solved``
+    memoises the poses' IK for further calls on the same ``model`` and ``poses``."""
+    if solved is not None and stride in solved:
+        idx, sols, valid = solved[stride]
+    else:
+        idx = np.unique(np.r_[np.arange(0, len(poses), stride), len(poses) - 1])
+        sols, valid = model.solutions_many(poses[idx])
+        if solved is not None:
+            solved[stride] = (idx, sols, valid)
+    arr, bad = nearest_chain(sols, valid, np.asarray(q0, dtype=float), JOINT_LIMIT_RAD)
     if arr is None:
         return None, int(idx[bad])
     out = np.empty((len(poses), 6))
@@ -187,8 +203,16 @@ def check_stroke(
     boxes: tuple[Box, ...] = (),
     other: tuple[np.ndarray, np.ndarray] | None = None,
     stride: int = 4,
+    solved: PathSolutions | None = None,
+    detail: bool = True,
 ) -> StrokeCheck:
-    """``model``'s verdict on the timed trajectory (module docstring).
+    """``model``'s verdict on the timed trajectory (module docstring). ``solved``: a memo
+    of the poses' IK shared by checks of the same ``model`` and ``poses`` from several start
+    joints (``joint_trajectory``; the verdicts are the same without it). Without ``detail``
+    only the verdict and the score are computed (``feasible``, ``reason``, ``q``, ``score``,
+    ``peak_speed_fraction`` and ``margins`` as with it): ``min_manipulability`` is NaN, and
+    so is ``min_clearance_m`` when the speeds or the margins already refuse the stroke (e.g.
+    to rank IK branches by score).
 
     Raises:
         InvalidInput: shapes disagree, values are not finite, or times do not increase.
@@ -204,7 +228,7 @@ def check_stroke(
     if len(times_s) > 1 and np.any(np.diff(times_s) <= 0):
         raise InvalidInput("times_s must increase strictly")
     arm = model.arm
-    q, bad = joint_trajectory(model, poses, q0, stride)
+    q, bad = joint_trajectory(model, poses, q0, stride, solved)
     if q is None:
         p = poses[bad]
         return StrokeCheck(
@@ -223,10 +247,15 @@ def check_stroke(
     checked = np.unique(np.r_[np.arange(0, len(q), stride), len(q) - 1])
     ms = model.margins_many(q[checked]).min(axis=0)
     worst = Margins(float(ms[0]), float(ms[1]), float(ms[2]))
-    manip = float(np.min(model.manipulability_many(q[checked[:: max(1, len(checked) // 16)]])))
-    dists, whats = clearance_many(model, q[checked[:: max(1, len(checked) // 24)]], boxes, other)
-    first = int(np.argmin(dists))
-    clear, what = float(dists[first]), whats[first]
+    manip = clear = float("nan")
+    if detail:
+        manip = float(np.min(model.manipulability_many(q[checked[:: max(1, len(checked) // 16)]])))
+    what = ""
+    if detail or (peak <= 1.0001 and worst.ok()):
+        samples = q[checked[:: max(1, len(checked) // 24)]]
+        dists, whats = clearance_many(model, samples, boxes, other)
+        first = int(np.argmin(dists))
+        clear, what = float(dists[first]), whats[first]
     reason = None
     if peak > 1.0001:
         j = int(np.argmax(frac))
