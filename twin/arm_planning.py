@@ -118,7 +118,7 @@ class ArmPlanning:
         near = other[0].tobytes() if other else b""
         if np.linalg.norm(self.kin[arm].tooltip(self.q[arm])[:3] - start[:3]) < 2e-3:
             # the tool is already there (a stroke that runs on from the last): no transit
-            key = (arm, b"on", poses.tobytes(), self.q[arm].tobytes(), near)
+            key: tuple[object, ...] = (arm, b"on", poses.tobytes(), self.q[arm].tobytes(), near)
             if key not in self._check_cache:
                 times = np.arange(len(poses)) * self._dt
                 check = check_stroke(model, poses, times, self.q[arm], self.boxes, other)
