@@ -34,10 +34,15 @@ from typing import ClassVar
 
 import numpy as np
 
-from planner.action_tree import select_farthest_points
+from planner.action_tree import (
+    build_action_tree,
+    candidate_trajectories,
+    select_farthest_points,
+)
 from planner.errors import GateInsideGroup, PlannerError
-from planner.pipeline import plan_motion
+from planner.pipeline import plan_motion, select_candidate
 from planner.strategies.base import Motion, MotionRequest, Strategy, StrategyContext
+from planner.strategies.cohesive_pick import PathRule, pick_by_cohesion
 from planner.strategies.edges import EDGE_MARGIN_M, keep_off_edges
 from planner.strategies.paths import along_wall, make_motion, motion_from_plan, sweep_to_gate
 
@@ -64,10 +69,14 @@ class HerdStrategy(Strategy):
         sweep = along_wall(np.asarray(request.group.particles), ws)
         if sweep is not None:  # particles in a gate wall's shadow: slide them out along it
             return make_motion("push", request.arm, sweep[0], headings=sweep[1], touchdown=True)
+        margin = self._edge_margin()
+        path_rule = (lambda p: keep_off_edges(p, ws, margin)) if margin > 0 else None
+        selected = request.trajectory_index
         try:
+            if kind == "herd" and self._herd_select() == "cohesion":
+                selected = self._pick_by_cohesion(request, path_rule)
             # the tool down near the path's start: refine from its measured pose
             start = lambda path: request.run_on_start(np.asarray(path[0]))  # noqa: E731
-            margin = self._edge_margin()
             plan = plan_motion(
                 request.group,
                 ws,
@@ -75,12 +84,63 @@ class HerdStrategy(Strategy):
                 tree,
                 refiner,
                 start=start,
-                selected=request.trajectory_index,
-                path_rule=(lambda p: keep_off_edges(p, ws, margin)) if margin > 0 else None,
+                selected=selected,
+                path_rule=path_rule,
             )
         except GateInsideGroup:
             return sweep_to_gate(request.group, self.ctx, request.arm)
         return motion_from_plan(plan, kind, request.arm)
+
+    def _pick_by_cohesion(self, request: MotionRequest, path_rule: PathRule | None) -> int:
+        """The candidate whose herd segment leaves the most cohesive pile (predicted over
+        every particle of the scene; ``cohesive_pick``), the rule's kept within
+        ``herd_select_margin`` (param, default 0).
+
+        Raises:
+            GateInsideGroup: the group encloses the gate (no tree).
+        """
+        ws, ts = self.ctx.workspace, self.ctx.tree
+        points = select_farthest_points(request.group, ws.gate, ts, ws.tool_length_m)
+        tree = build_action_tree(points, ws.gate)
+        candidates = candidate_trajectories(tree)
+        rule = request.trajectory_index
+        if rule is None or not 0 <= rule < len(candidates):
+            rule = select_candidate(tree, request.group, ws.gate, ts)
+        if len(candidates) == 1:
+            return rule
+        particles = np.vstack([np.asarray(g.particles) for g in request.scene.groups])
+        choice, _ = pick_by_cohesion(
+            candidates,
+            rule,
+            particles,
+            ws,
+            margin=self._fraction("herd_select_margin", 0.0),
+            path_rule=path_rule,
+        )
+        return choice
+
+    def _herd_select(self) -> str:
+        """The ``herd_select`` param: ``"rule"`` (default, the paper's candidate) or
+        ``"cohesion"`` (``cohesive_pick``).
+
+        Raises:
+            PlannerError: any other value.
+        """
+        v = self.ctx.params.get("herd_select", "rule")
+        if v not in ("rule", "cohesion"):
+            raise PlannerError(f"herd_select must be 'rule' or 'cohesion', got {v!r}")
+        return str(v)
+
+    def _fraction(self, name: str, default: float) -> float:
+        """A param in [0, 1].
+
+        Raises:
+            PlannerError: not a number in [0, 1].
+        """
+        v = self.ctx.params.get(name, default)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v <= 1:
+            raise PlannerError(f"{name} must be a number in [0, 1], got {v!r}")
+        return float(v)
 
     def _edge_margin(self) -> float:
         """The ``edge_margin_m`` param (metres, >= 0; 0 = no keep-off).

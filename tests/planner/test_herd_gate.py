@@ -88,3 +88,24 @@ def test_a_herd_to_a_centroid_stays_a_herd(refiner):
 def test_bad_herd_to_gate_is_a_planner_error(refiner):
     with pytest.raises(PlannerError, match="herd_to_gate"):
         HerdStrategy(ctx(refiner, herd_to_gate="fly")).plan(request(SEED9_LAST_TWO))
+
+
+def test_herd_select_params_are_checked(refiner):
+    req = request(patch(5))
+    for params in (
+        {"herd_select": "best"},
+        {"herd_select": "cohesion", "herd_select_margin": -0.1},
+    ):
+        with pytest.raises(PlannerError):
+            HerdStrategy(ctx(refiner, **params)).plan(req)
+
+
+def test_herd_select_cohesion_follows_the_prediction(refiner):
+    from planner.strategies.cohesive_pick import pick_by_cohesion
+
+    req = request(patch(5))
+    motion = HerdStrategy(ctx(refiner, herd_select="cohesion", edge_margin_m=0)).plan(req)
+    cands = list(motion.candidates)
+    rule = HerdStrategy(ctx(refiner, edge_margin_m=0)).plan(req).selected
+    want, _ = pick_by_cohesion(cands, rule, np.asarray(req.group.particles), WS, path_rule=None)
+    assert motion.selected == want
