@@ -24,6 +24,13 @@ Every herd segment and push path is shifted along its crossbar so the crossbar's
 table's free edges (``edges.keep_off_edges``), the push direction kept and the farthest
 particle still under the bar; the stroke planner's touch-down retreat stops at the same
 margin (``Motion.edge_margin_m``).
+
+With ``herd_select="cohesion"`` (param; default ``"rule"``, the paper's candidate) a herd
+follows the candidate whose segment the snowplough model of ``planner.cohesion_predict``
+predicts to leave the most cohesive pile (``cohesive_pick``; ``herd_select_margin``, default
+0, is the lead another candidate needs over the rule's). Not the default: on development
+seeds 20..39 (arms) it moved the herding-phase cohesiveness by +0.001 (0.6946 -> 0.6955,
+paired sd 0.021, 10 of 20 seeds better) for 3.7 more actions per episode.
 """
 
 from __future__ import annotations
