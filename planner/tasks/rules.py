@@ -56,6 +56,9 @@ class RuleSettings:
         clear_residue_first: push a smaller group that is near the gate and compact before
             working on the others (rule 6). Off: on four twin seeds (dt 1/180 s) it left the
             clusters unchanged and moved the mean cohesiveness by -0.012..+0.014.
+        defer_below: while a group of this many particles or more is on the table, smaller
+            groups are left for later (rule 6 chooses among the large ones; the stragglers
+            are gathered, outlying first, once none is left); 0 = off.
     """
 
     near_gate_m: float = 0.15
@@ -66,6 +69,7 @@ class RuleSettings:
     default_arm: str | None = None
     max_shaping_herds: int = 6
     clear_residue_first: bool = False
+    defer_below: int = 0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.near_gate_m) and self.near_gate_m > 0):
@@ -79,6 +83,7 @@ class RuleSettings:
             "few_particles",
             "check_every_herds",
             "max_shaping_herds",
+            "defer_below",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -113,6 +118,9 @@ def target_group(groups: tuple[GroupNode, ...], settings: RuleSettings) -> Group
     big = [g for g in groups if g.particle_count >= settings.min_group_particles]
     if not big:
         return groups[0]
+    large = [g for g in big if g.particle_count >= settings.defer_below]
+    if settings.defer_below and large:
+        big = large
     if settings.clear_residue_first:
         largest = max(g.particle_count for g in big)
         residues = [g for g in big if g.particle_count < largest and _ready(g, settings)]

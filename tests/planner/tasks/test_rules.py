@@ -196,3 +196,26 @@ def test_residue_beside_the_gate_is_pushed_before_the_main_group(cell):
 def test_clear_residue_first_must_be_a_bool():
     with pytest.raises(InvalidInput, match="clear_residue_first"):
         RuleSettings(clear_residue_first=1)  # type: ignore[arg-type]
+
+
+def test_defer_below_leaves_small_groups_while_a_large_one_remains(cell):
+    """``defer_below``: groups under it wait while one at or over it is on the table; then
+    the stragglers go outlying first (groups of 3 or more, as rule 6)."""
+    both = TaskState(holding=("left", "right"))
+    main = cell.group(60, (-0.05, 0.0), 0.7)  # 0.25 m from the gate
+    mid = cell.group(12, (-0.05, 0.12), 0.5)  # 0.275 m, at the threshold: counts as large
+    small = cell.group(8, (-0.30, -0.20), 0.5)  # 0.539 m, the farthest, but small
+    tiny = cell.group(4, (-0.20, 0.20), 0.5)  # 0.447 m
+    rules = RulePlanner(RuleSettings(defer_below=12))
+    assert rules.decide(cell.graph([main, mid, small, tiny], both)).group_index == 1
+    assert rules.decide(cell.graph([main, small, tiny], both)).group_index == 0
+    # no large group left: the outlying straggler group first, not the largest
+    assert rules.decide(cell.graph([small, tiny], both)).group_index == 0
+    assert rules.decide(cell.graph([tiny, small], both)).group_index == 1
+    # off by default: the farthest group of 3 or more, as before
+    assert RulePlanner().decide(cell.graph([main, mid, small, tiny], both)).group_index == 2
+
+
+def test_defer_below_must_be_a_count():
+    with pytest.raises(InvalidInput, match="defer_below"):
+        RuleSettings(defer_below=-1)
