@@ -16,7 +16,9 @@ release"):
    and compact first (the flanks a push leaves beside the opening go through before the
    main group is pushed again), else the outlying one (centroid farthest from the gate,
    ties to the larger group: the rearmost group is herded up to the others, as
-   ``planner.pipeline.plan_scene`` orders them), else the main group;
+   ``planner.pipeline.plan_scene`` orders them), else the main group; with
+   ``defer_below`` (off by default) the choice is made among the groups of that many
+   particles or more while there is one (the smaller ones wait);
    ``herd`` it while it is far from the gate or loose (cohesiveness below the threshold),
    ``push`` it when it is close and compact; when the graph lists candidate trajectories
    for that group, the decision names the one the paper's rule picks (the candidate starting
