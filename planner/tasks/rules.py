@@ -60,7 +60,13 @@ class RuleSettings:
             clusters unchanged and moved the mean cohesiveness by -0.012..+0.014.
         defer_below: while a group of this many particles or more is on the table, smaller
             groups are left for later (rule 6 chooses among the large ones; the stragglers
-            are gathered, outlying first, once none is left); 0 = off.
+            are gathered, outlying first, once none is left); 0 = off. Herding the small
+            groups of a scattered (``random``) layout into the pile one by one leaves bumps
+            on it; with 10, on development seeds 0..49 (herd, arms) the herding-phase
+            cohesiveness rose 0.701 -> 0.710 (random layout 0.649 -> 0.704, the others
+            0.712 both) for 0.8 more actions (36.4) and 9 s more sim time (228 s), but seed
+            38 ran out of its 80 actions with 3 candies left (49/50; on main it took all
+            80): not the default.
     """
 
     near_gate_m: float = 0.15
