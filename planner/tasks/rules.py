@@ -66,7 +66,9 @@ class RuleSettings:
             cohesiveness rose 0.701 -> 0.710 (random layout 0.649 -> 0.704, the others
             0.712 both) for 0.8 more actions (36.4) and 9 s more sim time (228 s), but seed
             38 ran out of its 80 actions with 3 candies left (49/50; on main it took all
-            80): not the default.
+            80): not the default. On seen test seeds 1000..1039: 0.698 -> 0.708, 40/40,
+            38.6 actions (37.3). With 6: 0.712 on 0..49 but 48/50 (seeds 38, 39 out of
+            actions).
     """
 
     near_gate_m: float = 0.15
