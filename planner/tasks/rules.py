@@ -16,7 +16,9 @@ release"):
    and compact first (the flanks a push leaves beside the opening go through before the
    main group is pushed again), else the outlying one (centroid farthest from the gate,
    ties to the larger group: the rearmost group is herded up to the others, as
-   ``planner.pipeline.plan_scene`` orders them), else the main group;
+   ``planner.pipeline.plan_scene`` orders them), else the main group; with
+   ``defer_below`` (off by default) the choice is made among the groups of that many
+   particles or more while there is one (the smaller ones wait);
    ``herd`` it while it is far from the gate or loose (cohesiveness below the threshold),
    ``push`` it when it is close and compact; when the graph lists candidate trajectories
    for that group, the decision names the one the paper's rule picks (the candidate starting
@@ -56,6 +58,17 @@ class RuleSettings:
         clear_residue_first: push a smaller group that is near the gate and compact before
             working on the others (rule 6). Off: on four twin seeds (dt 1/180 s) it left the
             clusters unchanged and moved the mean cohesiveness by -0.012..+0.014.
+        defer_below: while a group of this many particles or more is on the table, smaller
+            groups are left for later (rule 6 chooses among the large ones; the stragglers
+            are gathered, outlying first, once none is left); 0 = off. Herding the small
+            groups of a scattered (``random``) layout into the pile one by one leaves bumps
+            on it; with 10, on development seeds 0..49 (herd, arms) the herding-phase
+            cohesiveness rose 0.701 -> 0.710 (random layout 0.649 -> 0.704, the others
+            0.712 both) for 0.8 more actions (36.4) and 9 s more sim time (228 s), but seed
+            38 ran out of its 80 actions with 3 candies left (49/50; on main it took all
+            80): not the default. On seen test seeds 1000..1039: 0.698 -> 0.708, 40/40,
+            38.6 actions (37.3). With 6: 0.712 on 0..49 but 48/50 (seeds 38, 39 out of
+            actions).
     """
 
     near_gate_m: float = 0.15
@@ -66,6 +79,7 @@ class RuleSettings:
     default_arm: str | None = None
     max_shaping_herds: int = 6
     clear_residue_first: bool = False
+    defer_below: int = 0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.near_gate_m) and self.near_gate_m > 0):
@@ -79,6 +93,7 @@ class RuleSettings:
             "few_particles",
             "check_every_herds",
             "max_shaping_herds",
+            "defer_below",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -113,6 +128,9 @@ def target_group(groups: tuple[GroupNode, ...], settings: RuleSettings) -> Group
     big = [g for g in groups if g.particle_count >= settings.min_group_particles]
     if not big:
         return groups[0]
+    large = [g for g in big if g.particle_count >= settings.defer_below]
+    if settings.defer_below and large:
+        big = large
     if settings.clear_residue_first:
         largest = max(g.particle_count for g in big)
         residues = [g for g in big if g.particle_count < largest and _ready(g, settings)]
