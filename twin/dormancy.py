@@ -44,10 +44,12 @@ as before.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 import cv2
 import numpy as np
+import pybullet
 
 from planner.workspace import Workspace
 from twin.physics import PhysicsSettings
@@ -77,6 +79,13 @@ class Dormancy:
         movers: (body id, link indices) of everything that moves on its own (tools, arms).
         ws: the cell geometry (table and box extents, metres).
         physics: the settings (``dormant_*``, ``dormancy_check_steps``, ``time_step_s``).
+
+    An update runs every few physics steps, so its own cost counts: PyBullet is called
+    directly with the client id (not through ``BulletClient``, which builds a new partial
+    at every attribute access), the grid is built and dilated only over the marked cells'
+    region, and the tools' and links' boxes are gridded in plain floats. The decisions are
+    those of the straightforward version (the same floating-point operations on the same
+    values; tested against it).
     """
 
     def __init__(
@@ -88,6 +97,8 @@ class Dormancy:
         physics: PhysicsSettings,
     ) -> None:
         self._c = client
+        cid = client._client
+        self._cid = cid
         self._ids = [int(b) for b in particles]
         self._links = [(int(b), int(link)) for b, links in movers for link in links]
         self._ws = ws
@@ -96,20 +107,21 @@ class Dormancy:
         self._count = 0
         self._since = 1  # physics steps since the positions were read
         self._dt = physics.time_step_s
-        self._pose = client.getBasePositionAndOrientation
-        self._contacts = client.getContactPoints
         n = len(self._ids)
-        info = [client.getDynamicsInfo(b, -1) for b in self._ids]
+        info = [pybullet.getDynamicsInfo(b, -1, cid) for b in self._ids]
         self._mass = [float(i[0]) for i in info]
         self._inertia = [list(i[2]) for i in info]
         self.frozen = np.zeros(n, dtype=bool)
-        self._pos = np.array([self._c.getBasePositionAndOrientation(b)[0] for b in self._ids])
+        self._pos = np.array(
+            [pybullet.getBasePositionAndOrientation(b, cid)[0] for b in self._ids]
+        ).reshape(n, 3)
         self._force = physics.dormant_wake_force_n
         self._index = np.full(max(self._ids, default=0) + 1, -1)  # body id -> particle
         self._index[self._ids] = np.arange(n)
         clearance = physics.dormant_clearance_m
         self._cell = GRID_CELL_M
         self._lo = np.array([ws.table_x[0], min(ws.table_y[0], ws.box_y[0])]) - clearance
+        self._lo_xy = (float(self._lo[0]), float(self._lo[1]))
         hi = np.array([ws.box_x[1], max(ws.table_y[1], ws.box_y[1])]) + clearance
         self._shape = tuple(int(k) for k in np.ceil((hi - self._lo) / self._cell).astype(int) + 1)
         # two points within the clearance lie in cells whose centres are at most
@@ -118,7 +130,6 @@ class Dormancy:
         k = int(np.ceil(r))
         dx, dy = np.mgrid[-k : k + 1, -k : k + 1]
         self._kernel = (dx * dx + dy * dy <= r * r).astype(np.uint8)
-        self._aabb = client.getAABB
         self._filtered = physics.dormant_pairs_filtered
         self._k = k
 
@@ -136,23 +147,23 @@ class Dormancy:
 
     def update(self) -> None:
         """Freeze the resting particles far from motion; wake the frozen ones near it."""
-        awake = self.awake
-        pose, ids = self._pose, self._ids
-        before = self._pos[awake]
-        if len(awake):
-            self._pos[awake] = [pose(ids[i])[0] for i in awake]
-        step = np.linalg.norm(self._pos[awake] - before, axis=1)
+        pos, frozen = self._pos, self.frozen
+        awake = np.flatnonzero(~frozen)
         moving = self._loaded()
-        moving[awake] |= step >= self._speed * self._dt * self._since
-        near = self._near(moving)
-        cells, inside = self._cells(self._pos)
-        is_near = np.ones(len(self._ids), dtype=bool)  # off the grid: never frozen
-        is_near[inside] = near[cells[inside, 0], cells[inside, 1]]
-        delivered = self._ws.in_box(self._pos[:, :2]) & (self._pos[:, 2] < 0.0)
-        for i in np.flatnonzero(self.frozen & (is_near | moving) & ~delivered):
-            self._wake(int(i))
-        for i in np.flatnonzero(~self.frozen & ~moving & ~is_near):
-            self._freeze(int(i))
+        if len(awake):
+            before = pos[awake]
+            pose, ids, cid = pybullet.getBasePositionAndOrientation, self._ids, self._cid
+            pos[awake] = [pose(ids[i], cid)[0] for i in awake.tolist()]
+            step = np.linalg.norm(pos[awake] - before, axis=1)
+            moving[awake] |= step >= self._speed * self._dt * self._since
+        cells, inside = self._cells(pos)
+        is_near = ~inside  # off the grid: never frozen
+        self._mark_near(cells, inside, moving, is_near)
+        delivered = self._ws.in_box(pos[:, :2]) & (pos[:, 2] < 0.0)
+        for i in np.flatnonzero(frozen & (is_near | moving) & ~delivered).tolist():
+            self._wake(i)
+        for i in np.flatnonzero(~frozen & ~moving & ~is_near).tolist():
+            self._freeze(i)
 
     # -- internals ------------------------------------------------------------------------
     def _loaded(self) -> np.ndarray:
@@ -160,8 +171,9 @@ class Dormancy:
         squeezed or pressed by something, whether or not they move (a frozen one is then
         pressed by an awake body: static pairs have no contacts)."""
         out = np.zeros(len(self._ids), dtype=bool)
-        contacts = self._contacts()
-        pairs = [(cp[1], cp[2]) for cp in contacts if cp[9] > self._force]
+        force = self._force
+        contacts = pybullet.getContactPoints(-1, -1, -2, -2, self._cid)
+        pairs = [(cp[1], cp[2]) for cp in contacts if cp[9] > force]
         if pairs:
             bodies = np.array(pairs, dtype=int).ravel()
             bodies = bodies[(bodies >= 0) & (bodies < len(self._index))]
@@ -180,46 +192,82 @@ class Dormancy:
         )
         return cells, inside
 
-    def _near(self, moving: np.ndarray) -> np.ndarray:
-        """Grid of the cells within the clearance of a moving particle or of the bounding box
-        of a low tool or arm link (a superset: see the module docstring)."""
-        grid = np.zeros(self._shape, dtype=np.uint8)
-        cells, inside = self._cells(self._pos[moving])
-        grid[cells[inside, 0], cells[inside, 1]] = 1
-        aabb = self._aabb
-        boxes = [aabb(b, link) for b, link in self._links]
-        low = [(lo[0], lo[1], hi[0], hi[1]) for lo, hi in boxes if lo[2] <= TOOL_NEAR_TABLE_M]
-        if low:
-            corners = np.array(low).reshape(-1, 2)  # (lo, hi) of each box, one after the other
-            cells = np.floor((corners - self._lo) / self._cell).astype(int).reshape(-1, 2, 2)
-            top = np.array(self._shape) - 1
-            for a, b in cells:
-                if (b >= 0).all() and (a <= top).all():
-                    a, b = np.clip(a, 0, top), np.clip(b, 0, top)
-                    grid[a[0] : b[0] + 1, a[1] : b[1] + 1] = 1
-        return _dilate_marked(grid, self._kernel, self._k)
+    def _low_boxes(self) -> list[tuple[int, int, int, int]]:
+        """Grid cell ranges (row0, row1, col0, col1), inclusive and clipped to the grid, of
+        the bounding boxes of the tools and arm links low enough to touch candies (those
+        that overlap the grid)."""
+        aabb, cid = pybullet.getAABB, self._cid
+        x0, y0 = self._lo_xy
+        cell = self._cell
+        top0, top1 = self._shape[0] - 1, self._shape[1] - 1
+        out = []
+        for b, link in self._links:
+            lo, hi = aabb(b, link, cid)
+            if lo[2] > TOOL_NEAR_TABLE_M:
+                continue
+            a0, a1 = math.floor((lo[0] - x0) / cell), math.floor((lo[1] - y0) / cell)
+            b0, b1 = math.floor((hi[0] - x0) / cell), math.floor((hi[1] - y0) / cell)
+            if b0 >= 0 and b1 >= 0 and a0 <= top0 and a1 <= top1:
+                out.append((max(a0, 0), min(b0, top0), max(a1, 0), min(b1, top1)))
+        return out
+
+    def _mark_near(
+        self, cells: np.ndarray, inside: np.ndarray, moving: np.ndarray, out: np.ndarray
+    ) -> None:
+        """Set ``out`` (n,) for the particles on the grid whose cell lies within the
+        clearance of a moving particle's cell or of a low tool's or arm link's bounding box
+        (a superset: see the module docstring); the grid is built and dilated only over the
+        marked cells' region grown by the kernel (``_dilate_marked``: the same cells)."""
+        marked = cells[moving & inside]
+        boxes = self._low_boxes()
+        if len(marked) == 0 and not boxes:
+            return
+        rows = [int(marked[:, 0].min()), int(marked[:, 0].max())] if len(marked) else []
+        cols = [int(marked[:, 1].min()), int(marked[:, 1].max())] if len(marked) else []
+        for a0, b0, a1, b1 in boxes:
+            rows += (a0, b0)
+            cols += (a1, b1)
+        k = self._k
+        r0, r1 = max(min(rows) - k, 0), min(max(rows) + k + 1, self._shape[0])
+        c0, c1 = max(min(cols) - k, 0), min(max(cols) + k + 1, self._shape[1])
+        grid = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
+        grid[marked[:, 0] - r0, marked[:, 1] - c0] = 1
+        for a0, b0, a1, b1 in boxes:
+            grid[a0 - r0 : b0 - r0 + 1, a1 - c0 : b1 - c0 + 1] = 1
+        near = cv2.dilate(grid, self._kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        q = np.flatnonzero(
+            inside
+            & (cells[:, 0] >= r0)
+            & (cells[:, 0] < r1)
+            & (cells[:, 1] >= c0)
+            & (cells[:, 1] < c1)
+        )
+        out[q] = near[cells[q, 0] - r0, cells[q, 1] - c0] > 0
 
     def _freeze(self, i: int) -> None:
-        b = self._ids[i]
-        self._c.resetBaseVelocity(b, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
-        self._c.changeDynamics(b, -1, mass=0.0)
+        b, cid = self._ids[i], self._cid
+        pybullet.resetBaseVelocity(b, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid)
+        pybullet.changeDynamics(b, -1, mass=0.0, physicsClientId=cid)
         if self._filtered:
-            self._c.setCollisionFilterGroupMask(b, -1, FROZEN_GROUP, FROZEN_MASK)
-            self._c.changeDynamics(b, -1, activationState=self._c.ACTIVATION_STATE_SLEEP)
+            pybullet.setCollisionFilterGroupMask(b, -1, FROZEN_GROUP, FROZEN_MASK, cid)
+            pybullet.changeDynamics(
+                b, -1, activationState=pybullet.ACTIVATION_STATE_SLEEP, physicsClientId=cid
+            )
         self.frozen[i] = True
 
     def _wake(self, i: int) -> None:
-        b = self._ids[i]
+        b, cid = self._ids[i], self._cid
         if self._filtered:
-            self._c.setCollisionFilterGroupMask(b, -1, AWAKE_GROUP, AWAKE_MASK)
-        self._c.changeDynamics(
+            pybullet.setCollisionFilterGroupMask(b, -1, AWAKE_GROUP, AWAKE_MASK, cid)
+        pybullet.changeDynamics(
             b,
             -1,
             mass=self._mass[i],
             localInertiaDiagonal=self._inertia[i],
-            activationState=self._c.ACTIVATION_STATE_WAKE_UP,
+            activationState=pybullet.ACTIVATION_STATE_WAKE_UP,
+            physicsClientId=cid,
         )
-        self._c.resetBaseVelocity(b, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+        pybullet.resetBaseVelocity(b, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid)
         self.frozen[i] = False
 
 
