@@ -158,7 +158,7 @@ class Dormancy:
             moving[awake] |= step >= self._speed * self._dt * self._since
         cells, inside = self._cells(pos)
         is_near = ~inside  # off the grid: never frozen
-        self._mark_near(cells, inside, moving, is_near)
+        self._mark_near(cells, inside, moving, self._low_boxes(), is_near)
         delivered = self._ws.in_box(pos[:, :2]) & (pos[:, 2] < 0.0)
         for i in np.flatnonzero(frozen & (is_near | moving) & ~delivered).tolist():
             self._wake(i)
@@ -193,16 +193,19 @@ class Dormancy:
         return cells, inside
 
     def _low_boxes(self) -> list[tuple[int, int, int, int]]:
-        """Grid cell ranges (row0, row1, col0, col1), inclusive and clipped to the grid, of
-        the bounding boxes of the tools and arm links low enough to touch candies (those
-        that overlap the grid)."""
+        """``_box_cells`` of the bounding boxes of every tool and arm link now."""
         aabb, cid = pybullet.getAABB, self._cid
+        return self._box_cells([aabb(b, link, cid) for b, link in self._links])
+
+    def _box_cells(self, boxes: Iterable[tuple]) -> list[tuple[int, int, int, int]]:
+        """Grid cell ranges (row0, row1, col0, col1), inclusive and clipped to the grid, of
+        the bounding boxes ((lo xyz), (hi xyz)), table frame, metres, low enough to touch
+        candies (``TOOL_NEAR_TABLE_M``) that overlap the grid."""
         x0, y0 = self._lo_xy
         cell = self._cell
         top0, top1 = self._shape[0] - 1, self._shape[1] - 1
         out = []
-        for b, link in self._links:
-            lo, hi = aabb(b, link, cid)
+        for lo, hi in boxes:
             if lo[2] > TOOL_NEAR_TABLE_M:
                 continue
             a0, a1 = math.floor((lo[0] - x0) / cell), math.floor((lo[1] - y0) / cell)
@@ -212,14 +215,19 @@ class Dormancy:
         return out
 
     def _mark_near(
-        self, cells: np.ndarray, inside: np.ndarray, moving: np.ndarray, out: np.ndarray
+        self,
+        cells: np.ndarray,
+        inside: np.ndarray,
+        moving: np.ndarray,
+        boxes: list[tuple[int, int, int, int]],
+        out: np.ndarray,
     ) -> None:
-        """Set ``out`` (n,) for the particles on the grid whose cell lies within the
-        clearance of a moving particle's cell or of a low tool's or arm link's bounding box
-        (a superset: see the module docstring); the grid is built and dilated only over the
-        marked cells' region grown by the kernel (``_dilate_marked``: the same cells)."""
+        """Set ``out`` (n,) for the particles on the grid (``cells``, ``inside``:
+        ``_cells``) whose cell lies within the clearance of a moving particle's cell or of
+        one of the cell ranges ``boxes`` (``_box_cells``; a superset: see the module
+        docstring). The grid is built and dilated only over the marked cells' region grown
+        by the kernel's half-width: the cells of the whole grid's dilation (tested)."""
         marked = cells[moving & inside]
-        boxes = self._low_boxes()
         if len(marked) == 0 and not boxes:
             return
         rows = [int(marked[:, 0].min()), int(marked[:, 0].max())] if len(marked) else []
@@ -269,19 +277,3 @@ class Dormancy:
         )
         pybullet.resetBaseVelocity(b, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid)
         self.frozen[i] = False
-
-
-def _dilate_marked(grid: np.ndarray, kernel: np.ndarray, k: int) -> np.ndarray:
-    """``cv2.dilate(grid, kernel)`` as bool, computed on the bounding box of the marked
-    cells grown by the kernel's half-width ``k`` (the rest stays 0): the same result,
-    without dilating the mostly empty grid."""
-    rows = np.flatnonzero(grid.any(axis=1))
-    out = np.zeros(grid.shape, dtype=bool)
-    if len(rows) == 0:
-        return out
-    cols = np.flatnonzero(grid.any(axis=0))
-    r0, r1 = max(rows[0] - k, 0), min(rows[-1] + k + 1, grid.shape[0])
-    c0, c1 = max(cols[0] - k, 0), min(cols[-1] + k + 1, grid.shape[1])
-    roi = np.ascontiguousarray(grid[r0:r1, c0:c1])
-    out[r0:r1, c0:c1] = cv2.dilate(roi, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
-    return out

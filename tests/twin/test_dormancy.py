@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 from planner.errors import InvalidInput
 from planner.tasks.actions import Grasp, Push
 from twin.assets import urdf_path
-from twin.dormancy import _dilate_marked
+from twin.cell import CellConfig, HerdingCell
+from twin.dormancy import TOOL_NEAR_TABLE_M, Dormancy
 from twin.episode import EpisodeConfig
 from twin.errors import InvalidConfig
 from twin.physics import PhysicsSettings
@@ -230,17 +231,84 @@ def test_same_seed_same_run_with_dormancy(make_cell, state_of, push_through_gate
     np.testing.assert_array_equal(states[0][1], states[1][1])
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    shape=st.tuples(st.integers(1, 40), st.integers(1, 40)),
-    marks=st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), max_size=6),
-    k=st.integers(0, 6),
-)
-def test_dilating_the_marked_region_equals_dilating_the_grid(shape, marks, k):
+@pytest.fixture(scope="module")
+def dormancy() -> Dormancy:
+    """The dormancy of a built 74-candy cell (its grid, kernel and settings)."""
+    with HerdingCell(CellConfig(particles=74)) as cell:
+        cell.reset(seed=0)
+        yield cell._dormancy
+
+
+def _near_on_the_whole_grid(d: Dormancy, xy, moving, boxes) -> np.ndarray:
+    """The rule of the module docstring computed plainly: mark the cells of the moving
+    particles and of the low boxes on the whole grid, dilate it by the kernel, read each
+    particle's cell (off the grid: near)."""
+    cell, lo, shape = d._cell, d._lo, d._shape
     grid = np.zeros(shape, dtype=np.uint8)
-    for u, v in marks:
-        grid[min(int(u * shape[0]), shape[0] - 1), min(int(v * shape[1]), shape[1] - 1)] = 1
-    dx, dy = np.mgrid[-k : k + 1, -k : k + 1]
-    kernel = (dx * dx + dy * dy <= (k + 0.4) ** 2).astype(np.uint8)
-    expected = cv2.dilate(grid, kernel).astype(bool)
-    np.testing.assert_array_equal(_dilate_marked(grid, kernel, k), expected)
+    ij = np.floor((xy - lo) / cell).astype(int)
+    on = (ij >= 0).all(axis=1) & (ij < np.array(shape)).all(axis=1)
+    grid[ij[moving & on, 0], ij[moving & on, 1]] = 1
+    for (x0, y0, z0), (x1, y1, _) in boxes:
+        if z0 > TOOL_NEAR_TABLE_M:
+            continue
+        a = np.floor((np.array([x0, y0]) - lo) / cell).astype(int)
+        b = np.floor((np.array([x1, y1]) - lo) / cell).astype(int)
+        if (b >= 0).all() and (a < np.array(shape)).all():
+            a, b = np.clip(a, 0, np.array(shape) - 1), np.clip(b, 0, np.array(shape) - 1)
+            grid[a[0] : b[0] + 1, a[1] : b[1] + 1] = 1
+    near = cv2.dilate(grid, d._kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    out = np.ones(len(xy), dtype=bool)
+    out[on] = near[ij[on, 0], ij[on, 1]]
+    return out
+
+
+_offset = st.floats(-0.07, 0.07, allow_nan=False)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    centre=st.tuples(st.floats(-0.5, 0.5), st.floats(-0.4, 0.4)),
+    points=st.lists(st.tuples(_offset, _offset, st.booleans()), min_size=1, max_size=60),
+    boxes=st.lists(
+        st.tuples(
+            _offset,
+            _offset,
+            st.one_of(
+                st.sampled_from([TOOL_NEAR_TABLE_M, TOOL_NEAR_TABLE_M + 1e-3]), st.floats(0, 0.1)
+            ),
+            st.floats(0, 0.05),
+            st.floats(0, 0.05),
+        ),
+        max_size=3,
+    ),
+)
+def test_the_near_test_on_the_marked_region_equals_the_whole_grid(dormancy, centre, points, boxes):
+    """``Dormancy._mark_near`` (grid built and dilated only around the marks, boxes gridded
+    in floats) flags exactly the particles the plain whole-grid rule flags, for particles and
+    boxes around any point on and off the grid (near its edges too), high and low."""
+    d = dormancy
+    xy = np.array([(centre[0] + x, centre[1] + y) for x, y, _ in points])
+    moving = np.array([m for *_, m in points])
+    cx, cy = centre
+    aabbs = [((cx + x, cy + y, z), (cx + x + w, cy + y + h, z + 0.05)) for x, y, z, w, h in boxes]
+    cells, inside = d._cells(xy)
+    out = ~inside
+    d._mark_near(cells, inside, moving, d._box_cells(aabbs), out)
+    np.testing.assert_array_equal(out, _near_on_the_whole_grid(d, xy, moving, aabbs))
+
+
+def test_near_means_within_the_clearance_plus_a_cell_diagonal_in_cells(dormancy):
+    """Around one moving particle, a particle counts as near exactly when its grid cell lies
+    within clearance / cell + sqrt(2) cells of the mover's (the closed form of the module
+    docstring), on every side of it."""
+    d = dormancy
+    r = 0.03 / d._cell + np.sqrt(2.0)
+    i, j = np.mgrid[-10:11, -10:11]
+    centre = d._lo + d._cell * (np.array([60, 50]) + 0.5)
+    xy = np.vstack([centre, centre + d._cell * np.column_stack([i.ravel(), j.ravel()])])
+    moving = np.zeros(len(xy), dtype=bool)
+    moving[0] = True
+    cells, inside = d._cells(xy)
+    out = ~inside
+    d._mark_near(cells, inside, moving, [], out)
+    np.testing.assert_array_equal(out[1:], (i * i + j * j <= r * r).ravel())
