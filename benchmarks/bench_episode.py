@@ -24,15 +24,23 @@ episodes (the paper's strategies x 50 seeds at the current mode) x the median ep
 time (all threads) / 2 workers (NOTES.md: two processes on the 2 cores give 1.56-1.87x one,
 so the real wall is up to ~25 % longer).
 
+With ``--against DIR`` the two configurations are instead the checkout at ``DIR`` (its
+``.venv`` and ``benchmarks/``, in a subprocess, its default ``CellConfig``) and this one
+(default ``CellConfig``): the comparison for code changes that no setting reproduces (e.g.
+``--against /path/to/main``).
+
 Run: ``.venv/bin/python benchmarks/bench_episode.py [--seeds 0,1] [--particles 140]
-[--mode arms|kinematic] [--compare pairs|physics|renderer]``.
+[--mode arms|kinematic] [--compare pairs|physics|renderer] [--against DIR]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
+import subprocess
 import time
+from pathlib import Path
 from typing import Any
 
 from episode_split import SplitTimer, patched
@@ -83,6 +91,25 @@ def run(
     return row, split
 
 
+def run_in(
+    checkout: Path, seed: int, particles: int, mode: str, max_actions: int = 80
+) -> tuple[dict[str, Any], dict]:
+    """``run`` with the default ``CellConfig`` in the checkout at ``checkout`` (its ``.venv``
+    and ``benchmarks/bench_episode.py``), in a subprocess: (report row, split)."""
+    code = (
+        "import json, sys; sys.path.insert(0, 'benchmarks'); import bench_episode; "
+        "from twin import cell; "
+        f"row, split = bench_episode.run({seed}, {particles}, cell.CellConfig(), {mode!r}, "
+        f"{max_actions}); print(json.dumps([row, split], default=str))"
+    )
+    python = checkout / ".venv" / "bin" / "python"
+    done = subprocess.run(
+        [str(python), "-c", code], cwd=checkout, capture_output=True, text=True, check=True
+    )
+    row, split = json.loads(done.stdout.strip().splitlines()[-1])
+    return row, split
+
+
 def strip_wall(row: dict[str, Any]) -> dict[str, Any]:
     """The row without wall-clock fields (what must not depend on speed)."""
     out = {k: v for k, v in row.items() if k != "wall_time_s"}
@@ -105,15 +132,21 @@ def main() -> None:
         help="pairs: frozen particles with vs without their static pairs; physics: without vs "
         "with dormant particles; renderer: tiny vs raster (tuned physics)",
     )
+    ap.add_argument("--against", type=Path, help="compare with the checkout at this path")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
-    variants = VARIANTS[args.compare]
+    variants: dict[str, Any] = VARIANTS[args.compare]
+    if args.against:
+        variants = {"against": args.against, "this": cell.CellConfig()}
     splits: dict[str, list[dict]] = {name: [] for name in variants}
     for seed in seeds:
         rows = {}
         for name, config in variants.items():
-            row, split = run(seed, args.particles, config, args.mode, args.max_actions)
-            rows[name] = row
+            if isinstance(config, Path):
+                row, split = run_in(config, seed, args.particles, args.mode, args.max_actions)
+            else:
+                row, split = run(seed, args.particles, config, args.mode, args.max_actions)
+            rows[name] = json.loads(json.dumps(row, default=str))  # as run_in's rows
             splits[name].append(split)
             print(
                 f"seed {seed} {name:>6}: {split['total']:6.1f} s CPU ({split['wall']:.1f} s "

@@ -19,14 +19,24 @@ prints the CPU time to render one 640x480 frame at 140 and 500 particles with Py
 TinyRenderer (the baseline) and ``twin.raster`` (alternating, same scene) and their ratio and,
 with ``--arms``, the RTF of the same push in ``arms`` mode.
 
-Run: ``.venv/bin/python benchmarks/bench_twin.py [--repeats 3] [--counts 74,140,500,1000]``.
+With ``--against DIR`` the same pushes (tuned settings) also run in the checkout at ``DIR``
+(with its own ``.venv``, in a subprocess, alternating with this checkout's on the same
+seeds): the figure to compare code changes that no setting reproduces (e.g. ``--against
+/path/to/main``); its RTF and the median ratio this/DIR are printed per count, and
+``--no-previous`` skips the previous settings to save time.
+
+Run: ``.venv/bin/python benchmarks/bench_twin.py [--repeats 3] [--counts 74,140,500,1000]
+[--against DIR]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
+import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -64,6 +74,21 @@ def plough(physics: PhysicsSettings, n: int, seed: int, mode: str = "kinematic")
             info["sim_time_s"] / wall,
             overlap.max_mm,
         )
+
+
+def plough_in(checkout: Path, n: int, seed: int, mode: str = "kinematic") -> tuple:
+    """``plough(PhysicsSettings(), n, seed, mode)`` run by the checkout at ``checkout``
+    (its ``.venv`` and its ``benchmarks/bench_twin.py``) in a subprocess: the same tuple."""
+    code = (
+        "import json, sys; sys.path.insert(0, 'benchmarks'); import bench_twin; "
+        "from twin.physics import PhysicsSettings; "
+        f"print(json.dumps(bench_twin.plough(PhysicsSettings(), {n}, {seed}, mode={mode!r})))"
+    )
+    python = checkout / ".venv" / "bin" / "python"
+    done = subprocess.run(
+        [str(python), "-c", code], cwd=checkout, capture_output=True, text=True, check=True
+    )
+    return tuple(json.loads(done.stdout.strip().splitlines()[-1]))
 
 
 class OverlapProbe:
@@ -117,6 +142,8 @@ def main() -> None:
     ap.add_argument("--no-render", action="store_true", help="skip the render timings")
     ap.add_argument("--arms", action="store_true", help="also time arms mode at 140")
     ap.add_argument("--shapes", action="store_true", help="also time disc particles at 140")
+    ap.add_argument("--against", type=Path, help="also run the tuned pushes in this checkout")
+    ap.add_argument("--no-previous", action="store_true", help="skip the previous settings")
     args = ap.parse_args()
     tuned, default = PhysicsSettings(), PhysicsSettings.pybullet_defaults()
     if args.previous == "pairs":
@@ -132,14 +159,18 @@ def main() -> None:
         f"{'n':>4} {'tuned RTF':>10} {'prev RTF':>9} {'t/p':>5} {'default RTF':>12} "
         f"{'t/d':>6} {'tuned steps/s':>14} {'in box t/p/d':>15} {'wall RTF t/p':>13} "
         f"{'overlap mm t/p/d':>17}"
+        + (f" {'against RTF':>12} {'t/a':>5} {'in box a':>8}" if args.against else "")
     )
     for n in (int(x) for x in args.counts.split(",")):
         reps = args.repeats if n <= 200 else max(1, args.repeats // 3)
-        rows: dict[str, list] = {"t": [], "p": [], "d": []}
+        rows: dict[str, list] = {"t": [], "p": [], "d": [], "a": []}
         for k in range(reps):  # alternate the settings on the same seeds
             rows["t"].append(plough(tuned, n, seed=k))
-            rows["p"].append(plough(previous, n, seed=k))
-            if n <= args.baseline_max:
+            if args.against:
+                rows["a"].append(plough_in(args.against, n, seed=k))
+            if not args.no_previous:
+                rows["p"].append(plough(previous, n, seed=k))
+            if n <= args.baseline_max and not args.no_previous:
                 rows["d"].append(plough(default, n, seed=k))
 
         def med(key: str, i: int, rows: dict[str, list] = rows) -> float:
@@ -156,6 +187,11 @@ def main() -> None:
             f"{med('t', 2):>5.0f}/{med('p', 2):<4.0f}/{med('d', 2):<4.0f} "
             f"{med('t', 3):>6.2f}/{med('p', 3):<6.2f} "
             f"{med('t', 4):>5.2f}/{med('p', 4):<5.2f}/{med('d', 4):<5.2f}"
+            + (
+                f" {med('a', 1):>12.2f} {ratio('t', 'a'):>5.2f} {med('a', 2):>8.0f}"
+                if args.against
+                else ""
+            )
         )
     if args.arms:
         arm_rtf = [plough(tuned, 140, seed=k, mode="arms")[1] for k in range(args.repeats)]
