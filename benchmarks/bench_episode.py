@@ -2,7 +2,9 @@
 
 Runs ``twin.rollout.EpisodeRunner`` episodes (herd strategy, 140 candies by default,
 ``--mode`` arms by default, perception from the image) in two configurations on the same
-seeds in the same run, alternating: with ``--compare pairs`` (the default) ``before`` (the
+seeds in the same run, alternating: with ``--compare clearance`` ``before`` (a dormant
+clearance of 3 cm, as on main at 9c9b565) and ``after`` (2 cm); with ``--compare pairs``
+(the default) ``before`` (the
 tuned physics as on main at 22d3a55: frozen particles keep their pairs with the table and
 each other, ``PhysicsSettings(dormant_pairs_filtered=False)``) and ``after`` (the tuned
 physics: frozen particles out of the static pairs, ``twin.dormancy``); with ``--compare
@@ -53,6 +55,10 @@ from twin.rollout import EpisodeRunner
 TABLE1_EPISODES = 320
 
 VARIANTS: dict[str, dict[str, cell.CellConfig]] = {
+    "clearance": {
+        "before": cell.CellConfig(physics=PhysicsSettings(dormant_clearance_m=0.03)),
+        "after": cell.CellConfig(),
+    },
     "pairs": {
         "before": cell.CellConfig(physics=PhysicsSettings(dormant_pairs_filtered=False)),
         "after": cell.CellConfig(),
@@ -129,7 +135,8 @@ def main() -> None:
         "--compare",
         default="pairs",
         choices=tuple(VARIANTS),
-        help="pairs: frozen particles with vs without their static pairs; physics: without vs "
+        help="clearance: dormant clearance 3 vs 2 cm; pairs: frozen particles with vs without "
+        "their static pairs; physics: without vs "
         "with dormant particles; renderer: tiny vs raster (tuned physics)",
     )
     ap.add_argument("--against", type=Path, help="compare with the checkout at this path")

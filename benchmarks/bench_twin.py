@@ -2,7 +2,8 @@
 
 For 74, 140, 500 and 1000 particles (a compact blob), one ``Push`` runs from behind the pile
 through it to the gate in ``kinematic`` mode, with the project's tuned ``PhysicsSettings``,
-with the previous tuned settings (``--previous pairs``, the default: frozen particles keep
+with the previous tuned settings (``--previous clearance``, the default: a dormant clearance
+of 3 cm, as on main at 9c9b565; ``--previous pairs``: frozen particles keep
 their pairs with the table and each other, ``dormant_pairs_filtered=False``, as on main at
 22d3a55; ``--previous dormancy``: no dormant particles and settling on velocities,
 ``twin.dormancy``) and with PyBullet's defaults (``PhysicsSettings.pybullet_defaults()``:
@@ -138,7 +139,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--counts", default="74,140,500,1000")
     ap.add_argument("--baseline-max", type=int, default=500, help="no default-physics run above")
-    ap.add_argument("--previous", default="pairs", choices=("pairs", "dormancy"))
+    ap.add_argument("--previous", default="clearance", choices=("clearance", "pairs", "dormancy"))
     ap.add_argument("--no-render", action="store_true", help="skip the render timings")
     ap.add_argument("--arms", action="store_true", help="also time arms mode at 140")
     ap.add_argument("--shapes", action="store_true", help="also time disc particles at 140")
@@ -146,7 +147,11 @@ def main() -> None:
     ap.add_argument("--no-previous", action="store_true", help="skip the previous settings")
     args = ap.parse_args()
     tuned, default = PhysicsSettings(), PhysicsSettings.pybullet_defaults()
-    if args.previous == "pairs":
+    if args.previous == "clearance":
+        previous = tuned.with_changes(dormant_clearance_m=0.03)
+        print(f"tuned:    {tuned}")
+        print("previous: the same with main's 3 cm dormant clearance (main 9c9b565)")
+    elif args.previous == "pairs":
         previous = tuned.with_changes(dormant_pairs_filtered=False)
         print(f"tuned:    {tuned}")
         print("previous: the same with the frozen particles' static pairs kept (main 22d3a55)")

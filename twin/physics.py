@@ -69,6 +69,24 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   seeds 3, 4): physics 12.7 -> 7.3 s CPU, dormancy updates 7.5 -> 3.3 s, the episode 1.11x
   and 1.68x faster (median 1.39x); the granular flow differs a little, so the loop took
   other paths: seed 3 140/140 both, seed 4 137/140 -> 140/140 (both at the action budget).
+- dormant clearance 2 cm instead of 3 cm (``dormant_clearance_m``): the near test wakes
+  every candy within the clearance plus up to 1.4 cm of grid slack of anything moving, and
+  half the awake candies of a push through 1000 were awake only for that (300 of 600).
+  In one check interval (6 / 180 s) a candy at 0.6 m/s travels 2 cm; the fastest candy on
+  the table moved 0.06-0.09 m/s between two checks in pushes through 140 (seeds 0-2).
+  Measured on a loaded machine (load 3-8 on 2 cores), CPU time, same run: one push through
+  1000 candies (``bench_twin.py``, seeds 0, 1) RTF 1.13 against 0.97 (1.17x), in the box
+  125 / 121 and 177 / 167; development seeds 0..9, arms, herd (``eval --param
+  physics.dormant_clearance_m=0.03`` being main's): 10/10 every candy in the box as before,
+  cohesiveness 0.710 against 0.703 (per seed -0.034..+0.091, median -0.001), median actions
+  32 against 33, median sim time 203 against 185 s (mean 211 both), none lost.
+  Checking every 12 steps as well (``dormancy_check_steps=12``, an option for large piles:
+  measuring a candy's displacement over twice the time stops counting solver jitter as
+  motion) made that push 1.56x main's (RTF 1.46 against 0.96 median, seeds 0, 1), but
+  lowered cohesiveness on 8 of those 10 seeds (0.691, mean -0.011; with a 3 mm
+  contact-breaking threshold too 0.695, 9 of 10 lower): not the default. The 3 mm
+  contact-breaking threshold alone: 1.11x at 1000 (seeds 0, 1), 0.98x at 140 (arms, seeds
+  0-2).
 - settling: the settle check reads the particles' displacement between two checks instead
   of their velocity (``settle_on_displacement``): candies pressed by a tool left down jitter
   at 1-3 cm/s without going anywhere, and kept every settle at 1000 candies at its 1.5 s cap.
@@ -180,7 +198,7 @@ class PhysicsSettings:
     settle_on_displacement: bool = True
     dormancy: bool = True
     dormant_speed_mps: float = 0.01
-    dormant_clearance_m: float = 0.03
+    dormant_clearance_m: float = 0.02
     dormancy_check_steps: int = 6
     dormant_wake_force_n: float = 0.05
     dormant_pairs_filtered: bool = True

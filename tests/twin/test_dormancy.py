@@ -302,7 +302,7 @@ def test_near_means_within_the_clearance_plus_a_cell_diagonal_in_cells(dormancy)
     within clearance / cell + sqrt(2) cells of the mover's (the closed form of the module
     docstring), on every side of it."""
     d = dormancy
-    r = 0.03 / d._cell + np.sqrt(2.0)
+    r = ON.dormant_clearance_m / d._cell + np.sqrt(2.0)  # the fixture's settings
     i, j = np.mgrid[-10:11, -10:11]
     centre = d._lo + d._cell * (np.array([60, 50]) + 0.5)
     xy = np.vstack([centre, centre + d._cell * np.column_stack([i.ravel(), j.ravel()])])
