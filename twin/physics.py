@@ -75,18 +75,20 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   In one check interval (6 / 180 s) a candy at 0.6 m/s travels 2 cm; the fastest candy on
   the table moved 0.06-0.09 m/s between two checks in pushes through 140 (seeds 0-2).
   Measured on a loaded machine (load 3-8 on 2 cores), CPU time, same run: one push through
-  1000 candies (``bench_twin.py``, seeds 0, 1) RTF 1.13 against 0.97 (1.17x), in the box
-  125 / 121 and 177 / 167; development seeds 0..9, arms, herd (``eval --param
+  1000 candies (``bench_twin.py --counts 1000 --repeats 9 --against main``, seeds 0-2) RTF
+  0.90 against 0.75 with 3 cm (1.29x) and 0.83 for main's code and settings (1.30x; the
+  rest is ``twin.dormancy``'s cheaper update), in the box 125 / 121 / 121; on a quiet
+  machine (load 0.5-1, same command with ``--no-previous``) 0.98 against main's 0.78
+  (1.17x); in another run (seeds 0, 1) 1.13 against 0.97 with 3 cm; development seeds
+  0..9, arms, herd (``eval --param
   physics.dormant_clearance_m=0.03`` being main's): 10/10 every candy in the box as before,
   cohesiveness 0.710 against 0.703 (per seed -0.034..+0.091, median -0.001), median actions
   32 against 33, median sim time 203 against 185 s (mean 211 both), none lost.
-  Checking every 12 steps as well (``dormancy_check_steps=12``, an option for large piles:
-  measuring a candy's displacement over twice the time stops counting solver jitter as
-  motion) made that push 1.56x main's (RTF 1.46 against 0.96 median, seeds 0, 1), but
-  lowered cohesiveness on 8 of those 10 seeds (0.691, mean -0.011; with a 3 mm
-  contact-breaking threshold too 0.695, 9 of 10 lower): not the default. The 3 mm
-  contact-breaking threshold alone: 1.11x at 1000 (seeds 0, 1), 0.98x at 140 (arms, seeds
-  0-2).
+  Rejected: checking every 12 steps as well (``dormancy_check_steps=12``) looked 1.56x in
+  one loaded run (seeds 0, 1) but was 0.99x on the quiet machine (seeds 0-2, RTF 1.19 both:
+  the drift), and lowered cohesiveness on 8 of those 10 seeds (0.691, mean -0.011; with a
+  3 mm contact-breaking threshold too 0.695, 9 of 10 lower); the 3 mm contact-breaking
+  threshold alone: 1.11x at 1000 (seeds 0, 1, loaded), 0.98x at 140 (arms, seeds 0-2).
 - settling: the settle check reads the particles' displacement between two checks instead
   of their velocity (``settle_on_displacement``): candies pressed by a tool left down jitter
   at 1-3 cm/s without going anywhere, and kept every settle at 1000 candies at its 1.5 s cap.
