@@ -19,8 +19,9 @@ whole heap there. This module puts particles to rest one by one instead: every
   chains while barely moving;
 - a frozen particle that comes within that clearance of something moving, or is pressed by
   an awake body, gets its mass and inertia back and is woken, before anything can reach it:
-  in one check interval (``6 / 180 s``) a candy at 0.6 m/s travels the 2 cm clearance
-  (candies pushed over the table move below 0.1 m/s: ``twin.physics``), the tool 1.7 mm,
+  in one check interval (``6 / 180 s``) a candy at 0.9 m/s travels the 3 cm clearance
+  (0.6 m/s with the 2 cm option; candies pushed over the table move below 0.1 m/s:
+  ``twin.physics``), the tool 1.7 mm,
   and a force chain wakes a frozen candy it reaches at the next check;
 - a frozen particle inside the box below the table plane stays frozen: nothing on the table
   can reach it again (delivered candies cannot come back over the gate), and a candy dropping

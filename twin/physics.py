@@ -69,7 +69,9 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   seeds 3, 4): physics 12.7 -> 7.3 s CPU, dormancy updates 7.5 -> 3.3 s, the episode 1.11x
   and 1.68x faster (median 1.39x); the granular flow differs a little, so the loop took
   other paths: seed 3 140/140 both, seed 4 137/140 -> 140/140 (both at the action budget).
-- dormant clearance 2 cm instead of 3 cm (``dormant_clearance_m``): the near test wakes
+- dormant clearance 2 cm instead of 3 cm (``dormant_clearance_m=0.02``, an option; the
+  default stays 3 cm: at 140 candies it changed the episodes' paths, not their cost, and it
+  lowers the wake guarantee, so it pays only for piles of 500-1000): the near test wakes
   every candy within the clearance plus up to 1.4 cm of grid slack of anything moving, and
   half the awake candies of a push through 1000 were awake only for that (300 of 600).
   In one check interval (6 / 180 s) a candy at 0.6 m/s travels 2 cm; the fastest candy on
@@ -200,7 +202,7 @@ class PhysicsSettings:
     settle_on_displacement: bool = True
     dormancy: bool = True
     dormant_speed_mps: float = 0.01
-    dormant_clearance_m: float = 0.02
+    dormant_clearance_m: float = 0.03
     dormancy_check_steps: int = 6
     dormant_wake_force_n: float = 0.05
     dormant_pairs_filtered: bool = True

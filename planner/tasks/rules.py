@@ -17,7 +17,7 @@ release"):
    main group is pushed again), else the outlying one (centroid farthest from the gate,
    ties to the larger group: the rearmost group is herded up to the others, as
    ``planner.pipeline.plan_scene`` orders them), else the main group; with
-   ``defer_below`` (off by default) the choice is made among the groups of that many
+   ``defer_below`` (10 by default) the choice is made among the groups of that many
    particles or more while there is one (the smaller ones wait);
    ``herd`` it while it is far from the gate or loose (cohesiveness below the threshold),
    ``push`` it when it is close and compact; when the graph lists candidate trajectories
@@ -65,10 +65,12 @@ class RuleSettings:
             on it; with 10, on development seeds 0..49 (herd, arms) the herding-phase
             cohesiveness rose 0.701 -> 0.710 (random layout 0.649 -> 0.704, the others
             0.712 both) for 0.8 more actions (36.4) and 9 s more sim time (228 s), but seed
-            38 ran out of its 80 actions with 3 candies left (49/50; on main it took all
-            80): not the default. On seen test seeds 1000..1039: 0.698 -> 0.708, 40/40,
+            38 ran out of its 80 actions with 3 candies left (49/50, the issue's 98 %; on
+            main it took all 80). On seen test seeds 1000..1039: 0.698 -> 0.708, 40/40,
             38.6 actions (37.3). With 6: 0.712 on 0..49 but 48/50 (seeds 38, 39 out of
-            actions).
+            actions). The default since the seventh session: with the other changes merged
+            (arms planning, perception) development seeds 0..49 give 49/50 (seed 38 at the
+            budget), cohesiveness 0.710 +- 0.024, 38.9 actions.
     """
 
     near_gate_m: float = 0.15
@@ -79,7 +81,7 @@ class RuleSettings:
     default_arm: str | None = None
     max_shaping_herds: int = 6
     clear_residue_first: bool = False
-    defer_below: int = 0
+    defer_below: int = 10
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.near_gate_m) and self.near_gate_m > 0):
@@ -119,10 +121,11 @@ def _ready(group: GroupNode, settings: RuleSettings) -> bool:
 
 
 def target_group(groups: tuple[GroupNode, ...], settings: RuleSettings) -> GroupNode | None:
-    """The group to work on: among the groups of ``min_group_particles`` or more, a residue
-    (a group other than the largest that is ready to push; the smallest, then the nearest
-    the gate) when ``clear_residue_first``, else the one farthest from the gate (ties: more
-    particles, then lower index); the main group when no group is that large."""
+    """The group to work on: among the groups of ``min_group_particles`` or more (only those
+    of ``defer_below`` or more while there is one), a residue (a group other than the
+    largest that is ready to push; the smallest, then the nearest the gate) when
+    ``clear_residue_first``, else the one farthest from the gate (ties: more particles,
+    then lower index); the main group when no group is that large."""
     if not groups:
         return None
     big = [g for g in groups if g.particle_count >= settings.min_group_particles]

@@ -66,20 +66,22 @@ def test_threshold_edges_follow_the_settings(cell):
 
 
 def test_outlying_group_first(cell):
-    """Among groups of 3 or more, the one farthest from the gate (0.20, 0); stragglers wait."""
+    """The paper's rule 6 (``defer_below`` off): among groups of 3 or more, the one farthest
+    from the gate (0.20, 0); stragglers wait."""
+    paper = RuleSettings(defer_below=0)
     main = cell.group(60, (-0.05, 0.0), 0.7)  # 0.25 m from the gate
     near_sub = cell.group(8, (-0.05, 0.10), 0.5)  # 0.269 m
     far_sub = cell.group(5, (-0.30, -0.20), 0.5)  # 0.539 m
     straggler = cell.group(2, (-0.34, 0.26), 0.5)  # 0.599 m, but too small to count
     both = TaskState(holding=("left", "right"))
-    d = RulePlanner().decide(cell.graph([main, near_sub, far_sub, straggler], both))
+    d = RulePlanner(paper).decide(cell.graph([main, near_sub, far_sub, straggler], both))
     assert (d.action, d.group_index) == ("herd", 2)
     assert d.arm == "right"  # both arms hold a tool: the one on the target's side (y < 0)
     rear_main = cell.group(60, (-0.30, 0.05), 0.7)  # 0.502 m: the main group is the rearmost
-    d = RulePlanner().decide(cell.graph([rear_main, near_sub], both))
+    d = RulePlanner(paper).decide(cell.graph([rear_main, near_sub], both))
     assert (d.action, d.group_index, d.arm) == ("herd", 0, "left")
     only_stragglers = [cell.group(2, (0.0, 0.0), 0.5), cell.group(1, (-0.3, 0.0), 0.5)]
-    d = RulePlanner().decide(cell.graph(only_stragglers, both))
+    d = RulePlanner(paper).decide(cell.graph(only_stragglers, both))
     assert d.group_index == 0
 
 
@@ -183,7 +185,7 @@ def test_residue_beside_the_gate_is_pushed_before_the_main_group(cell):
     flank = cell.group(6, GATE + (-0.04, 0.07), 0.8)  # 0.081 m, near and compact
     other = cell.group(4, GATE + (-0.05, -0.06), 0.9)  # 0.078 m, smaller still
     loose = cell.group(5, GATE + (-0.03, 0.06), 0.3)  # near but loose: not ready
-    rules = RulePlanner(RuleSettings(clear_residue_first=True))
+    rules = RulePlanner(RuleSettings(clear_residue_first=True, defer_below=0))  # no deferral
     d = rules.decide(cell.graph([main, flank, other], both))
     assert (d.action, d.group_index, d.arm) == ("push", 2, "right")
     d = rules.decide(cell.graph([main, flank], both))
@@ -212,8 +214,11 @@ def test_defer_below_leaves_small_groups_while_a_large_one_remains(cell):
     # no large group left: the outlying straggler group first, not the largest
     assert rules.decide(cell.graph([small, tiny], both)).group_index == 0
     assert rules.decide(cell.graph([tiny, small], both)).group_index == 1
-    # off by default: the farthest group of 3 or more, as before
-    assert RulePlanner().decide(cell.graph([main, mid, small, tiny], both)).group_index == 2
+    # off: the farthest group of 3 or more (the paper's rule 6); the default defers below 10
+    off = RulePlanner(RuleSettings(defer_below=0))
+    assert off.decide(cell.graph([main, mid, small, tiny], both)).group_index == 2
+    assert RuleSettings().defer_below == 10
+    assert RulePlanner().decide(cell.graph([main, mid, small, tiny], both)).group_index == 1
 
 
 def test_defer_below_must_be_a_count():
