@@ -3,7 +3,7 @@ RTDE would get) follows the demo's episode for the same scenario in arms mode, a
 example config as shipped the full task ends with every particle in the box and the tools
 released. Both park a tool before every image (the twin: an arm that hides the table; the
 robot: every tool left down, and every tool a stroke lifted at its end), so the first
-actions are the same stroke for stroke (seed 0: the grasp and three herds); after that the
+actions are the same stroke for stroke (seed 0: the grasp and two herds); after that the
 two twins drift apart by the last bits of the poses' round trip through the base frames
 (about 1e-16 m), which the herds' contacts amplify."""
 
@@ -35,7 +35,7 @@ def test_the_example_dry_run_ends_in_the_box_with_the_demo_action_trace(example_
     assert demo_row["stop_reason"] == "done" and demo_row["particles_in_box"] == 74
     a, b = demo_row["action_trace"][:SAME], robot["action_trace"][:SAME]
     assert [(x["action"], x["arm"]) for x in a] == [(x["action"], x["arm"]) for x in b]
-    assert [x["action"] for x in a] == ["grasp", "herd", "herd", "herd"]
+    assert [x["action"] for x in a] == ["grasp", "herd", "herd"]
     for x, y in zip(a, b, strict=True):
         assert x["sim_time_s"] == pytest.approx(y["sim_time_s"], abs=1e-6)  # parks included
         if "stroke" in x:
@@ -48,5 +48,8 @@ def test_the_example_dry_run_ends_in_the_box_with_the_demo_action_trace(example_
         assert robot[key][:SAME] == demo_row[key][:SAME]
 
 
-SAME = 4
-"""Actions of seed 0 the dry run and the demo run stroke for stroke alike (see above)."""
+SAME = 3
+"""Actions of seed 0 the dry run and the demo run stroke for stroke alike (see above). Before
+the robot parked as the twin does, the first herd already took 2.1 s less in the dry run and
+the second was planned 5.6 mm away; the third herd's stroke is still the same, but its
+settling can already end a few physics steps apart."""
