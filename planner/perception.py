@@ -52,7 +52,7 @@ from planner.peaks import candidate_maxima, drop_junctions, median, peaks, windo
 from planner.reference_model import reference_model
 from planner.region_info import region_cells, region_info
 from planner.segmentation_settings import SegmentationSettings
-from planner.table_difference import difference_boxed
+from planner.table_difference import difference_boxed, full_frame
 from planner.table_tracker import TableTracker
 
 TOO_THICK = 1.6
@@ -104,12 +104,8 @@ def particle_mask(
     Raises:
         InvalidInput: a region or background of the wrong shape or type.
     """
-    mask, weight, (x, y), _ = _mask_and_weight(image_rgb, settings, region, background, tracker)
-    if weight is None or weight.shape == mask.shape:
-        return mask, weight
-    full = np.zeros(mask.shape, np.float32)
-    full[y : y + weight.shape[0], x : x + weight.shape[1]] = weight
-    return mask, full
+    mask, weight, origin, _ = _mask_and_weight(image_rgb, settings, region, background, tracker)
+    return mask, None if weight is None else full_frame(weight, origin, mask.shape)
 
 
 def _mask_and_weight(

@@ -59,12 +59,19 @@ def difference_mask(
     blur spreads their darker rims over it (dark beans on a light table), where no paler
     gap is left for the weighting. Both are empty when no cell differs from the table.
     """
-    mask, weight, (x, y), _ = difference_boxed(image_rgb, model, floor, fractions)
-    if weight.shape == mask.shape:
-        return mask, weight
-    full = np.zeros(mask.shape, np.float32)
+    mask, weight, origin, _ = difference_boxed(image_rgb, model, floor, fractions)
+    return mask, full_frame(weight, origin, mask.shape)
+
+
+def full_frame(weight: np.ndarray, origin: tuple[int, int], shape: tuple[int, ...]) -> np.ndarray:
+    """A boxed float32 weight (h, w) whose top-left pixel is ``origin`` = (x, y) placed in a
+    zero frame of ``shape`` (H, W); the weight itself when it already is the whole frame."""
+    if weight.shape == shape:
+        return weight
+    x, y = origin
+    full = np.zeros(shape, np.float32)
     full[y : y + weight.shape[0], x : x + weight.shape[1]] = weight
-    return mask, full
+    return full
 
 
 def difference_boxed(

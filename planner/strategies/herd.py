@@ -69,7 +69,7 @@ class HerdStrategy(Strategy):
         ws, tree, refiner = self.ctx.workspace, self.ctx.tree, self.ctx.refiner
         if (
             kind == "herd"
-            and self._herd_to_gate() == "push"
+            and self._choice("herd_to_gate", ("push", "herd")) == "push"
             and herd_ends_at_gate(request, self.ctx)
         ):
             kind = "push"  # a herd would stop at the gate's lip: carry through the opening
@@ -80,7 +80,7 @@ class HerdStrategy(Strategy):
         path_rule = (lambda p: keep_off_edges(p, ws, margin)) if margin > 0 else None
         selected = request.trajectory_index
         try:
-            if kind == "herd" and self._herd_select() == "cohesion":
+            if kind == "herd" and self._choice("herd_select", ("rule", "cohesion")) == "cohesion":
                 selected = self._pick_by_cohesion(request, path_rule)
             # the tool down near the path's start: refine from its measured pose
             start = lambda path: request.run_on_start(np.asarray(path[0]))  # noqa: E731
@@ -126,16 +126,17 @@ class HerdStrategy(Strategy):
         )
         return choice
 
-    def _herd_select(self) -> str:
-        """The ``herd_select`` param: ``"rule"`` (default, the paper's candidate) or
-        ``"cohesion"`` (``cohesive_pick``).
+    def _choice(self, name: str, options: tuple[str, ...]) -> str:
+        """A param that names one of ``options`` (the first is the default): ``herd_select``
+        (``"rule"``, the paper's candidate, or ``"cohesion"``, ``cohesive_pick``) and
+        ``herd_to_gate`` (``"push"`` or ``"herd"``).
 
         Raises:
             PlannerError: any other value.
         """
-        v = self.ctx.params.get("herd_select", "rule")
-        if v not in ("rule", "cohesion"):
-            raise PlannerError(f"herd_select must be 'rule' or 'cohesion', got {v!r}")
+        v = self.ctx.params.get(name, options[0])
+        if v not in options:
+            raise PlannerError(f"{name} must be {' or '.join(map(repr, options))}, got {v!r}")
         return str(v)
 
     def _fraction(self, name: str, default: float) -> float:
@@ -163,17 +164,6 @@ class HerdStrategy(Strategy):
         ):
             raise PlannerError(f"edge_margin_m must be a finite length >= 0 m, got {v!r}")
         return float(v)
-
-    def _herd_to_gate(self) -> str:
-        """The ``herd_to_gate`` param: ``"push"`` (default) or ``"herd"``.
-
-        Raises:
-            PlannerError: any other value.
-        """
-        v = self.ctx.params.get("herd_to_gate", "push")
-        if v not in ("push", "herd"):
-            raise PlannerError(f"herd_to_gate must be 'push' or 'herd', got {v!r}")
-        return str(v)
 
 
 def herd_ends_at_gate(request: MotionRequest, ctx: StrategyContext) -> bool:
