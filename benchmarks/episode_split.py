@@ -141,6 +141,7 @@ PATCHES: list[tuple[str, Any, str]] = [
     ("arm play", arms.ArmRig, "_set_q"),
     ("arm play", arms.ArmRig, "_count_touches"),
     ("arm play", arms.ArmRig, "_at_rest"),
+    ("arm play", arms.ArmRig, "_resting"),
     ("arm play", arms.ArmRig, "_clears"),
     ("arm play", arms.ArmRig, "_near_particles"),
     ("clear view", arms.ArmRig, "hides_view"),

@@ -358,3 +358,16 @@ def test_a_transit_out_of_the_envelope_is_refused_before_anything_moves(
     with be, pytest.raises(SafetyViolation, match="envelope"):
         be.execute_stroke("left", poses, timed(poses, 0.2))
     assert not fake_cell.calls(LEFT, {"moveL", "servoL"})
+
+
+@pytest.mark.parametrize("reported", [[float("nan")] * 6, [0.1, 0.2, 0.3], []])
+def test_a_tcp_pose_that_makes_no_sense_refuses_the_stroke_before_anything_moves(
+    example_dict, fake_cell, make_config, reported
+):
+    cfg = make_config(example_dict)
+    be, latch = make(cfg, fake_cell)
+    poses = line(cfg, n=3)
+    fake_cell.robots[LEFT].tcp = reported  # a broken or half-read RTDE answer
+    with be, pytest.raises(RobotFault, match="reported TCP pose"):
+        be.execute_stroke("left", poses, timed(poses, 0.2))
+    assert not fake_cell.calls(LEFT, {"moveL", "servoL"})
