@@ -1,10 +1,12 @@
 """Per-client cap on queued evaluation rollouts (429 with ``Retry-After`` past it).
 
 A client is named by its network address (one API key may be shared by every client of a
-cell). The service remembers which jobs each client submitted, in memory; a job's
-outstanding rollouts (neither done nor failed) are read from the engine's store on every
-check, so finished and cancelled work frees the quota at once. After a restart the
-service forgets whose jobs were whose and every client starts with an empty quota.
+cell). Which client submitted which job is kept in the engine's job store
+(:meth:`~twin.batch.store.JobStore.set_owner`), so a restarted service still counts the
+jobs a client queued before; a job's outstanding rollouts (neither done nor failed) are read
+from the store on every check, so finished and cancelled work frees the quota at once. The
+check and the submit are serialised by a lock inside one service process; two processes
+sharing one store can each admit a job at the same moment.
 """
 
 from __future__ import annotations
@@ -35,24 +37,17 @@ class RolloutQuota:
     def __init__(self, limit: int, retry_after_s: int) -> None:
         self.limit = limit
         self.retry_after_s = retry_after_s
-        self._jobs: dict[str, dict[str, str | None]] = {}
         self._lock = threading.Lock()
 
     def outstanding(self, client: str, engine: Any) -> tuple[int, list[float]]:
-        """The client's outstanding rollouts and the ETAs (s) of its unfinished jobs.
-
-        Forgets jobs that finished or that the store no longer knows.
-        """
-        jobs = self._jobs.get(client, {})
+        """The client's outstanding rollouts and the ETAs (s) of its unfinished jobs."""
         total, etas = 0, []
-        for job_id in list(jobs):
+        for job_id in engine.store.open_jobs_of(client):
             try:
                 st = engine.status(job_id, with_results=False)
             except Exception:  # noqa: BLE001 - a job the store lost holds no work
-                jobs.pop(job_id)
                 continue
             if st.status in TERMINAL:
-                jobs.pop(job_id)
                 continue
             total += max(int(st.total) - int(st.done) - int(st.failed), 0)
             if st.eta_s is not None and math.isfinite(st.eta_s):
@@ -78,8 +73,7 @@ class RolloutQuota:
                 ETA of the client's jobs (or ``retry_after_s``), clamped to 1..3600 s.
         """
         with self._lock:
-            jobs = self._jobs.setdefault(client, {})
-            retry = idempotency_key is not None and idempotency_key in jobs.values()
+            retry = idempotency_key is not None and engine.store.owns_key(client, idempotency_key)
             if not retry:
                 queued, etas = self.outstanding(client, engine)
                 if queued + rollouts > self.limit:
@@ -92,5 +86,5 @@ class RolloutQuota:
                         retry_after_s=min(max(math.ceil(wait), lo), hi),
                     )
             result = submit()
-            jobs[job_id_of(result)] = idempotency_key
+            engine.store.set_owner(job_id_of(result), client)
             return result

@@ -215,15 +215,69 @@ def test_each_clients_queued_rollouts_are_capped_with_retry_after(make_client, t
     assert r.status_code == 202, r.text
 
 
+def test_a_restarted_service_still_counts_the_clients_queued_rollouts(make_client, tmp_path, h):
+    settings = dict(
+        evaluations=True,
+        evaluations_db=str(tmp_path / "jobs.sqlite"),
+        evaluation_workers=1,
+        evaluation_task="twin.batch.testing:sleepy_rollout",  # 0.3 s each: the job stays queued
+        max_queued_rollouts_per_client=500,
+    )
+    first = make_client(**settings)
+    r = first.post("/v1/evaluations", json={"seeds": [0, 400], "idempotency_key": "k1"})
+    assert r.status_code == 202, r.text
+    job = r.json()["id"]
+    again = make_client(**settings)  # a new app (and quota) on the same store
+    r = again.post("/v1/evaluations", json={"seeds": [0, 400], "particles": [141, 141]})
+    assert r.status_code == 429, r.text
+    assert "at most 500" in h.problem_of(r)["detail"]
+    # its earlier idempotency key is still known as the client's: the same job, no 429
+    r = again.post("/v1/evaluations", json={"seeds": [0, 400], "idempotency_key": "k1"})
+    assert r.status_code == 202 and r.json()["id"] == job, r.text
+
+
+def test_store_keeps_each_jobs_first_owner_and_forgets_finished_jobs(tmp_path):
+    from twin.batch.spec import JobSpec, expand
+    from twin.batch.store import JobStore
+
+    store = JobStore(tmp_path / "jobs.sqlite")
+    specs = [JobSpec(seeds=(0, 2), idempotency_key=k, task=FAKE) for k in ("a", "b")]
+    for i, spec in enumerate(specs):
+        store.create_job(f"j{i}", spec, expand(spec))
+    store.set_owner("j0", "10.0.0.1")
+    store.set_owner("j0", "10.0.0.2")  # a second claim does not take the job over
+    store.set_owner("j1", "10.0.0.2")
+    assert store.open_jobs_of("10.0.0.1") == ["j0"]
+    assert store.open_jobs_of("10.0.0.2") == ["j1"]
+    assert store.owns_key("10.0.0.1", "a") and not store.owns_key("10.0.0.1", "b")
+    store.cancel("j0")
+    assert store.open_jobs_of("10.0.0.1") == []
+    assert store.owns_key("10.0.0.1", "a")  # a finished job's key still names its owner
+
+
 def test_quota_retry_after_comes_from_the_soonest_eta():
     from types import SimpleNamespace
 
     from service.errors import TooManyRequestsError
     from service.quotas import RolloutQuota
 
+    class Owners:  # the store's owner ledger, kept in a dict
+        def __init__(self):
+            self.owner = {}
+
+        def set_owner(self, job_id, client):
+            self.owner.setdefault(job_id, client)
+
+        def open_jobs_of(self, client):
+            return [j for j, c in self.owner.items() if c == client]
+
+        def owns_key(self, client, key):
+            return False
+
     class Engine:
         def __init__(self):
             self.jobs = {}
+            self.store = Owners()
 
         def submit(self, total, eta):
             job_id = f"j{len(self.jobs)}"

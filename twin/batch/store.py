@@ -43,6 +43,8 @@ CREATE INDEX IF NOT EXISTS tasks_by_state ON tasks(state, job_id, ord);
 CREATE TABLE IF NOT EXISTS results(
   job_id TEXT NOT NULL, task_id TEXT NOT NULL, row TEXT NOT NULL, attempt INTEGER NOT NULL,
   finished REAL NOT NULL, PRIMARY KEY(job_id, task_id));
+CREATE TABLE IF NOT EXISTS owners(job_id TEXT PRIMARY KEY, client TEXT NOT NULL);
+CREATE INDEX IF NOT EXISTS owners_by_client ON owners(client);
 """
 _OPEN = ("queued", "leased")
 
@@ -195,6 +197,32 @@ class JobStore:
                     "UPDATE jobs SET cancelled=1, finished=COALESCE(finished, ?) WHERE id=?",
                     (now, job_id),
                 )
+
+    # ---- owners (the service's per-client quota) ---------------------------------------
+    def set_owner(self, job_id: str, client: str) -> None:
+        """Record which client submitted the job (the first owner stays)."""
+        with self._tx() as db:
+            db.execute("INSERT OR IGNORE INTO owners VALUES(?, ?)", (job_id, client))
+
+    def open_jobs_of(self, client: str) -> list[str]:
+        """The client's jobs that have not finished, oldest first."""
+        with self._tx(write=False) as db:
+            rows = db.execute(
+                "SELECT j.id FROM owners o JOIN jobs j ON j.id=o.job_id WHERE o.client=? AND "
+                "j.finished IS NULL ORDER BY j.rowid",
+                (client,),
+            ).fetchall()
+        return [r[0] for r in rows]
+
+    def owns_key(self, client: str, idempotency_key: str) -> bool:
+        """Whether one of the client's jobs (finished or not) was created with the key."""
+        with self._tx(write=False) as db:
+            row = db.execute(
+                "SELECT 1 FROM owners o JOIN jobs j ON j.id=o.job_id WHERE o.client=? AND "
+                "j.idempotency_key=?",
+                (client, idempotency_key),
+            ).fetchone()
+        return row is not None
 
     # ---- leases -----------------------------------------------------------------------
     def claim(
