@@ -105,6 +105,13 @@ def initial_guess(
     return _pursue(start, ref[:, :2], dt_s, speed_mps, v_bounds, omega_max, straight_steps)
 
 
+def _wrap(angle: float) -> float:
+    """``angle`` (rad) wrapped to [-pi, pi], bit for bit ``np.angle(np.exp(1j * angle))``
+    (numpy's complex exp of an imaginary number is libm's cos and sin, and ``np.angle`` is
+    ``np.arctan2`` of them) at half its cost: one numpy call instead of two and a complex."""
+    return float(np.arctan2(math.sin(angle), math.cos(angle)))
+
+
 def _pursue(
     start: np.ndarray,
     ref_xy: np.ndarray,
@@ -116,9 +123,9 @@ def _pursue(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The pursuit of :func:`initial_guess` along reference points ``ref_xy`` (H + lead, 2),
     stepped with Python floats (numpy array elements cost ~10x per step). ``hypot``,
-    ``arctan2`` and the wrap are numpy's: ``math``'s differ in the last bit (for 1 in 13
-    ``atan2`` calls), and the guess is to stay bit for bit what it was, so the loop's
-    episodes do not change."""
+    ``arctan2`` are numpy's: ``math``'s differ in the last bit (for 1 in 13 ``atan2`` calls,
+    1 in 170 ``hypot`` calls), and the guess is to stay bit for bit what it was, so the
+    loop's episodes do not change (the wrap: :func:`_wrap`)."""
     horizon = ref_xy.shape[0] - PURSUIT_LEAD
     tx, ty = ref_xy[:, 0].tolist(), ref_xy[:, 1].tolist()
     x, y, th = (float(v) for v in start)
@@ -129,7 +136,7 @@ def _pursue(
     for k in range(horizon):
         dx, dy = tx[k + PURSUIT_LEAD - 1] - x, ty[k + PURSUIT_LEAD - 1] - y
         dist = float(np.hypot(dx, dy))
-        err = float(np.angle(np.exp(1j * (np.arctan2(dy, dx) - th)))) if dist > 1e-9 else 0.0
+        err = _wrap(float(np.arctan2(dy, dx)) - th) if dist > 1e-9 else 0.0
         w = min(max(err / lead_t, -omega_max), omega_max)
         v = dist / lead_t * max(math.cos(err), 0.0)
         if k < straight_steps:

@@ -194,15 +194,17 @@ class MPCRefiner:
                 raise InvalidInput("waypoints coincide with the start: nothing to refine")
             path = np.vstack([x0[:2], path])
         active = wl[reachable_walls(s, x0, wl, c)]  # far walls need no slot in the NLP
+        d0 = min_clearance(x0[None, :], wl, s.tool_length_m)  # the start's, measured once
         with self._lock:
-            if min_clearance(x0[None, :], wl, s.tool_length_m) < MIN_START_CLEARANCE_M:
+            if d0 < MIN_START_CLEARANCE_M:
                 # infeasible at once: answer before building a problem size for it
-                _log.debug("MPC start touches a wall")
+                _log.debug("MPC start touches a wall (clearance %.5f m)", d0)
                 out = self._fallback(path, x0, wl, time.monotonic(), False, 0)
                 self._record(pts, x_in, wl, clearance_m, c, mode, up, free_heading, out)
                 return out
             built = self._get(self.wall_slots(active.shape[0]))
-            out = self._refine_locked(built, path, x0, wl, active, c, mode, up, time.monotonic())
+            t0 = time.monotonic()
+            out = self._refine_locked(built, path, x0, d0, wl, active, c, mode, up, t0)
             self._record(pts, x_in, wl, clearance_m, c, mode, up, free_heading, out)
             return out
 
@@ -257,6 +259,7 @@ class MPCRefiner:
         built: _Built,
         path: np.ndarray,
         x0: np.ndarray,
+        d0: float,
         walls: np.ndarray,
         active: np.ndarray,
         clearance: float,
@@ -264,15 +267,13 @@ class MPCRefiner:
         u_prev: np.ndarray,
         t0: float,
     ) -> RefinedTrajectory:
-        """One solve; ``active``: the walls the NLP carries (``reachable_walls``), ``walls``:
-        all of them (the start check, the independent verification and the reports)."""
+        """One solve from a start that does not touch a wall; ``d0``: the start's clearance
+        (m, ``min_clearance`` of ``x0`` to ``walls``, at least ``MIN_START_CLEARANCE_M``);
+        ``active``: the walls the NLP carries (``reachable_walls``), ``walls``: all of them
+        (the independent verification and the reports)."""
         s = self.settings
         prob = built.problem
         H = s.horizon
-        d0 = min_clearance(x0[None, :], walls, s.tool_length_m)
-        if d0 < MIN_START_CLEARANCE_M:
-            _log.debug("MPC start touches a wall (clearance %.5f m)", d0)
-            return self._fallback(path, x0, walls, t0, timed_out=False, iterations=0)
         required = stage_requirements(d0, clearance, H)
         r_tip, r_end = stage_radii(prob, d0, clearance)
         speed = reference_speed(path, x0, s)

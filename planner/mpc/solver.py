@@ -63,6 +63,10 @@ QP_MAX_ITER = 100
 HPIPM_INF = 1e3
 """Stand-in for an infinite bound in HPIPM's QPs (metres, radians, or centimetres of wall
 margin: never reached on the table)."""
+HPIPM_MU0 = 1.0
+"""HPIPM's initial barrier parameter. CasADi's default (larger) cost 5-7 % more QP time on
+the 217 recorded problems, and 1.0 solves one more of them within ``max_iter`` (172 -> 173,
+none lost; solutions of the problems both solve agree to 4e-6; ``docs/mpc.md``)."""
 CONVEXIFY_MARGIN = 1e-7
 """Smallest eigenvalue the convexified Hessian blocks keep (sqpmethod ``eigen-clip``)."""
 
@@ -116,6 +120,7 @@ def qp_options(problem: MPCProblem) -> dict[str, Any]:
     ``planner.mpc.problem``. Its infinite bounds are replaced by ``HPIPM_INF``: far beyond any
     value a state (m, rad) or a wall row (cm) takes on the table, so no such bound is ever
     active, while a true ``inf`` stalled HPIPM's interior point (100 iterations, no answer).
+    Its interior point starts from the barrier parameter ``HPIPM_MU0``.
     """
     s = problem.settings
     if s.qpsol == "hpipm":
@@ -127,7 +132,7 @@ def qp_options(problem: MPCProblem) -> dict[str, Any]:
             "ng": [0] + [problem.n_path] * H,
             "inf": HPIPM_INF,
             "error_on_fail": False,
-            "hpipm": {"mode": "speed", "iter_max": QP_MAX_ITER},
+            "hpipm": {"mode": "speed", "iter_max": QP_MAX_ITER, "mu0": HPIPM_MU0},
         }
     return {
         "print_iter": False,
