@@ -12,7 +12,8 @@ same run, one after another:
     cost+dynamics Hessian (``MPCSettings(qpsol="qrqp", hessian="gauss-newton")``), warm;
   * ``Opti + ipopt, expand=True``: the same NLP (cost, model, merged smooth wall rows, the same
     per-stage radii) as a ``casadi.Opti`` problem built once per wall count, solved cold per
-    problem from the refiner's cold initial guess (ipopt defaults, quiet);
+    problem from the refiner's cold initial guess (ipopt defaults, quiet); and the same Opti
+    with ``IPOPT_TUNED``, its best configuration found;
   * ``nlpsol ipopt, cold``: the refiner's own NLP through ``nlpsol("ipopt")`` with ipopt's
     defaults, cold (no warm start), same initial guess; and with ``IPOPT_TUNED`` (``tol``
     1e-6, ``acceptable_tol`` 1e-4), the fastest ipopt options found for these problems.
@@ -123,7 +124,7 @@ def prepare(rec: RecordedProblem) -> Prepared:
 class OptiBaseline:
     """The refiner's NLP as a ``casadi.Opti`` problem, built once, solved cold (expand=True)."""
 
-    def __init__(self, s: MPCSettings, n_walls: int) -> None:
+    def __init__(self, s: MPCSettings, n_walls: int, extra: dict | None = None) -> None:
         H = s.horizon
         opti = ca.Opti()
         X = opti.variable(NX, H + 1)
@@ -154,7 +155,8 @@ class OptiBaseline:
                     opti.subject_to(ca.vertcat(*m) >= 0)
         opti.subject_to(opti.bounded(s.v_min_mps, U[0, :], s.v_max_mps))
         opti.subject_to(opti.bounded(-s.omega_max_rps, U[1, :], s.omega_max_rps))
-        opti.solver("ipopt", {"expand": True, "print_time": False}, {"print_level": 0, "sb": "yes"})
+        ipopt = {"print_level": 0, "sb": "yes", **(extra or {})}
+        opti.solver("ipopt", {"expand": True, "print_time": False}, ipopt)
         self.opti, self.X, self.U = opti, X, U
 
     def solve(self, p: Prepared) -> tuple[bool, np.ndarray]:
@@ -174,9 +176,10 @@ class OptiBaseline:
             return False, p.guess_states
 
 
-IPOPT_TUNED = {"ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4}
+IPOPT_TUNED = {"tol": 1e-6, "acceptable_tol": 1e-4}
 """ipopt's best options found for these problems (of defaults, ``mu_strategy`` adaptive and
-these tolerances, first 80 problems: p50 139 / 143 / 125 ms, the same share solved)."""
+these tolerances, first 80 problems: p50 139 / 143 / 125 ms, the same share solved); given
+to both tuned baselines (Opti's ipopt options, and nlpsol's as ``ipopt.*``)."""
 
 
 class NlpsolBaseline:
@@ -185,7 +188,8 @@ class NlpsolBaseline:
 
     def __init__(self, problem: MPCProblem, extra: dict | None = None) -> None:
         self.problem = problem
-        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", **(extra or {})}
+        tuned = {f"ipopt.{k}": v for k, v in (extra or {}).items()}
+        opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", **tuned}
         self.solver = ca.nlpsol("bench_ipopt", "ipopt", problem.nlp, opts)
 
     def solve(self, p: Prepared) -> tuple[bool, np.ndarray]:
@@ -248,8 +252,9 @@ class BaselineVariant:
         s = p.rec.settings
         key = (s, p.rec.walls.shape[0])
         if key not in self.built:
-            if self.name == "opti":
-                self.built[key] = OptiBaseline(s, p.rec.walls.shape[0])
+            if self.name.startswith("opti"):
+                extra = IPOPT_TUNED if self.name == "opti-tuned" else None
+                self.built[key] = OptiBaseline(s, p.rec.walls.shape[0], extra)
             else:
                 extra = IPOPT_TUNED if self.name == "nlpsol-tuned" else None
                 self.built[key] = NlpsolBaseline(MPCRefiner(s).problem, extra)
@@ -300,6 +305,7 @@ def main() -> None:
             warm=True, qpsol="qrqp", hessian="gauss-newton", tol_du=1e-4
         ),
         "Opti + ipopt, expand=True, cold": BaselineVariant("opti"),
+        "Opti + ipopt tol 1e-6, cold": BaselineVariant("opti-tuned"),
         "nlpsol ipopt, cold": BaselineVariant("nlpsol"),
         "nlpsol ipopt tol 1e-6, cold": BaselineVariant("nlpsol-tuned"),
     }
