@@ -41,7 +41,7 @@ SETTINGS = MPCSettings(deadline_s=30.0)  # generous: the machine is shared (a sa
 LOOPLIKE = MPCSettings(fallback_solver=None, deadline_s=30.0)
 SQP_TOL_PR = 1e-6  # sqpmethod's default primal tolerance (the refiner does not change it)
 TARGET_OPTIMAL = 0.95
-FLOOR_OPTIMAL = 0.72  # measured 0.793 on this fixture (HPIPM + dynamics Hessian, tol_du 1e-3)
+FLOOR_OPTIMAL = 0.72  # measured 0.797 on this fixture (HPIPM mu0 1, dynamics Hessian, tol_du 1e-3)
 
 
 def tool_clearance(states: np.ndarray, walls: np.ndarray, tool_length: float) -> np.ndarray:
@@ -139,7 +139,7 @@ def test_recorded_problems_meet_a_floor(solved):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="target of issues 15/19 not reached: 0.793 measured; 17 of the 217 starts touch a "
+    reason="target of issues 15/19 not reached: 0.797 measured; 17 of the 217 starts touch a "
     "wall, so 0.922 is the ceiling of any honest solver here (docs/mpc.md)",
 )
 def test_recorded_problems_meet_the_target(solved):
