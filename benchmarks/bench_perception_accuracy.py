@@ -11,8 +11,10 @@ error, and the median over frames of each frame's median centre error (each true
 to the nearest detection, table frame, millimetres).
 
 Run: ``.venv/bin/python benchmarks/bench_perception_accuracy.py [--seeds 1000:1100]
-[--kinds candy,pale,dark] [--misses]`` (``--misses`` lists each frame off target with its
-particle count, layout and drawn camera effects). About a second per frame on this machine.
+[--kinds candy,pale,dark] [--layout near_wall] [--misses]`` (``--misses`` lists each frame off
+target with its particle count, layout and drawn camera effects; ``--layout`` fixes the
+layout of every frame). Development frames are seeds below 1000; 1050 and above are the
+lead's held-out frames. About a second per frame on this machine.
 """
 
 from __future__ import annotations
@@ -44,6 +46,12 @@ def main() -> None:
     parser.add_argument("--seeds", default="1000:1100", metavar="A:B")
     parser.add_argument("--kinds", default=",".join(KIND_NAMES))
     parser.add_argument(
+        "--layout",
+        default=None,
+        choices=LAYOUTS,
+        help="one layout for every frame (default: drawn)",
+    )
+    parser.add_argument(
         "--misses", action="store_true", help="list each frame off by more than 2 % or 1 mm"
     )
     args = parser.parse_args()
@@ -58,6 +66,7 @@ def main() -> None:
             rng = np.random.default_rng([seed, 99])
             n = int(rng.integers(74, 501))
             layout = LAYOUTS[int(rng.integers(len(LAYOUTS)))]
+            layout = args.layout or layout  # the draw above keeps the seeds' other draws
             config = CellConfig(particles=n, layout=layout, particle_kind=kind)
             with HerdingCell(config) as cell:
                 obs, _ = cell.reset(seed=seed)

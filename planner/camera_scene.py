@@ -21,7 +21,7 @@ import numpy as np
 from planner.calibration import CameraCalibration, table_region
 from planner.errors import NoParticlesFound
 from planner.on_table import centres_on_table
-from planner.perception import SegmentationSettings, detect_particles
+from planner.perception import Detection, SegmentationSettings, detect_particles
 from planner.scene import Scene, scene_from_particles
 from planner.table_tracker import TableTracker
 from planner.workspace import Workspace
@@ -88,23 +88,40 @@ def detect_on_table(
     ``tracker`` keeps the table's colour model between the frames of one episode
     (``planner.table_tracker``). Which detections are on the table: ``planner.on_table``."""
     calibration = _calibration(calibration)
+    found = _detect(image, calibration, workspace, settings, background, tracker)
+    if found is None:
+        return TableDetection(np.zeros((0, 2)), None)
+    xy, det = found
+    c = det.centres_px.mean(axis=0)
+    r = det.radius_px
+    ends = calibration.to_table(np.array([c - (r, 0), c + (r, 0), c - (0, r), c + (0, r)]))
+    radius = float(np.linalg.norm(ends[1] - ends[0]) + np.linalg.norm(ends[3] - ends[2])) / 4
+    return TableDetection(xy, radius)
+
+
+def _detect(
+    image: np.ndarray,
+    calibration: CameraCalibration,
+    workspace: Workspace,
+    settings: SegmentationSettings | None,
+    background: np.ndarray | None,
+    tracker: TableTracker | None,
+) -> tuple[np.ndarray, Detection] | None:
+    """``(xy, detection)``: the centres on the table (n, 2), metres, and the image's
+    detection; None when nothing was detected."""
     region = _cached_region(calibration, workspace, image.shape[:2])
     try:
         det = detect_particles(
             image, settings or SegmentationSettings(), region, background, tracker
         )
     except NoParticlesFound:
-        return TableDetection(np.zeros((0, 2)), None)
+        return None
     if det.centres_px.shape[0] == 0:
-        return TableDetection(np.zeros((0, 2)), None)
+        return None
     xy, _ = centres_on_table(
         det.centres_px, det.mask, calibration, workspace, -TABLE_MARGIN_M, det.radius_px
     )
-    c = det.centres_px.mean(axis=0)
-    r = det.radius_px
-    ends = calibration.to_table(np.array([c - (r, 0), c + (r, 0), c - (0, r), c + (0, r)]))
-    radius = float(np.linalg.norm(ends[1] - ends[0]) + np.linalg.norm(ends[3] - ends[2])) / 4
-    return TableDetection(xy, radius)
+    return xy, det
 
 
 def centres_from_image(
@@ -118,9 +135,11 @@ def centres_from_image(
     """Particle centres (n, 2) seen on the table in a top-down image, table frame, metres.
 
     ``calibration`` may be a bare ``H_table_pixel`` (an ideal lens); ``tracker``: as in
-    ``detect_on_table``.
+    ``detect_on_table``. (``detect_on_table``'s centres, without its radius: the loop
+    groups with the cell's own.)
     """
-    return detect_on_table(image, calibration, workspace, settings, background, tracker).centres
+    found = _detect(image, _calibration(calibration), workspace, settings, background, tracker)
+    return np.zeros((0, 2)) if found is None else found[0]
 
 
 def perceive(
