@@ -147,6 +147,7 @@ def loop_path(repeats: int, baseline: str | None = None) -> None:
         print("loop path: skipped (pybullet is not installed)")
         return
     from planner.camera_scene import _cached_region, detect_on_table
+    from planner.perception import _mask_and_weight
     from planner.table_tracker import TableTracker
 
     pbase = None
@@ -183,7 +184,9 @@ def loop_path(repeats: int, baseline: str | None = None) -> None:
             region = _cached_region(calibration, ws, frame.shape[:2])
 
             def mask_only(f=frame, r=region, t=tracker):  # noqa: ANN001, ANN202
-                return particle_mask(f, settings, r, None, t)
+                # what detect_particles itself calls: the weight over its box only
+                # (particle_mask pastes it into a full frame, which the loop never pays)
+                return _mask_and_weight(f, settings, r, None, t)
 
             def detection(f=frame, r=region, t=tracker):  # noqa: ANN001, ANN202
                 return detect_particles(f, settings, r, None, t)
