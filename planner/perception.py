@@ -21,8 +21,10 @@ non-maximum suppression over a square window of half-width 0.6 r, which spans le
 the 2 r between touching centres (Chebyshev distance >= sqrt(2) r); peaks closer than
 1.5 r to two others (the filled junction of three touching discs) are dropped one at a
 time, the most crowded first (``planner.peaks.drop_junctions``), and of a close pair the
-lower goes. When the subgroups of a pile lie apart, the distance transform and its
-candidate peaks are computed over each one's box only (``planner.box_dt``). The split
+lower goes; before that, a peak too thick for one particle (touching particles that blur
+merged into one blob) is split where its ridges run (``planner.thick_peaks``). When the
+subgroups of a pile lie apart, the distance transform and its candidate peaks are computed
+over each one's box only (``planner.box_dt``). The split
 needs no crisp edge: with the default rule the distance transform is weighted by the
 relative contrast (``gap_contrast``), so where blur has filled the gap between two
 particles (paler than their cores) the saddle between their peaks remains, and it leaves out
@@ -54,6 +56,7 @@ from planner.region_info import region_cells, region_info
 from planner.segmentation_settings import SegmentationSettings
 from planner.table_difference import difference_boxed, full_frame
 from planner.table_tracker import TableTracker
+from planner.thick_peaks import split_thick
 
 TOO_THICK = 1.6
 """Peaks of the distance transform above this many radii are no particle (the densest
@@ -233,6 +236,7 @@ def detect_particles(
     thick = values > TOO_THICK * core_radius  # no particle: a wall, the floor, a tool
     if np.any(thick):
         centres, values = centres[~thick], values[~thick]
+    centres, values = split_thick(centres, values, dt, core_radius)  # blur-merged particles
     centres = drop_junctions(centres, values, core_radius)
     # peaks of dropped noise blobs go too; without dropped blobs every centre is on the
     # mask when the peak floor exceeds 1.4 (a background pixel next to a peak would cap its

@@ -191,10 +191,12 @@ def test_every_centre_rounds_to_a_mask_pixel(layout, radius):
             assert np.all(d.mask[v, u] > 0)
 
 
-def test_blurred_touching_dark_discs_each_keep_a_peak():
+def test_blurred_touching_dark_discs_each_keep_a_peak(monkeypatch):
     """Dark discs packed hexagonally (every neighbour touching, centres 2 r apart) on a light
     table, defocused: blur fills each interstice with their rims' darkness, and the split
-    (``split_fraction``) still finds every disc at its centre; without it some are lost."""
+    (``split_fraction``) still finds every disc at its centre; without it some are lost,
+    unless the thick peaks they leave are split at their ridges (``planner.thick_peaks``),
+    which finds each disc within a pixel too."""
     r = 5.5
     centres = np.array(
         [
@@ -210,7 +212,14 @@ def test_blurred_touching_dark_discs_each_keep_a_peak():
     d = np.linalg.norm(centres[:, None] - found[None, :], axis=2).min(axis=1)
     assert d.max() < 1.0
     unsplit = detect_particles(image, SegmentationSettings(split_fraction=0.5)).centres_px
-    assert unsplit.shape[0] < 42
+    assert unsplit.shape[0] == 42
+    d = np.linalg.norm(centres[:, None] - unsplit[None, :], axis=2).min(axis=1)
+    assert d.max() < 1.0
+    import planner.perception
+
+    monkeypatch.setattr(planner.perception, "split_thick", lambda c, v, dt, core: (c, v))
+    neither = detect_particles(image, SegmentationSettings(split_fraction=0.5)).centres_px
+    assert neither.shape[0] < 42
 
 
 def test_weight_over_a_rectangle_is_the_full_frames_slice():
