@@ -1,6 +1,7 @@
 """Arms mode against kinematic mode on the same seeds: wall time, sim time and where it goes.
 
 Usage: python benchmarks/bench_arms.py [--seeds 0:3] [--particles N] [--rtf-repeats 3]
+[--against DIR]
 
 Per seed, both modes run the same closed-loop episode (herd strategy, camera perception,
 the particle count ``sheepdog eval`` draws for that seed unless ``--particles`` is given)
@@ -12,6 +13,12 @@ timed parts it calls) shows where each mode spends its time:
 the parts of ``episode_split.PATCHES`` (physics, dormancy, settling, tool motion, arm
 planning: IK and ``planner.feasibility``; arm play: joint resets and the air moves' checks;
 clear view; render, perception, planning, MPC; other: the rest).
+
+With ``--against DIR`` each seed's two episodes also run in the checkout at ``DIR`` (its
+``.venv`` and its ``benchmarks/bench_arms.py``, in a subprocess, right after this checkout's):
+printed are that checkout's rows and ratio too, this checkout's arms wall over that one's,
+and whether the two checkouts' report rows agree field by field (wall and CPU fields aside:
+a bit-identical change gives ``same``).
 
 Then the arms cell's real-time factor at 140 particles on a grasp and four herd strokes
 (``rtf``): stepped simulated seconds over the CPU seconds of the physics steps alone
@@ -54,8 +61,11 @@ actions against 57, 408 simulated seconds against 178).
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
+import subprocess
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -68,6 +78,10 @@ from twin.episode import EpisodeConfig
 from twin.rollout import EpisodeRunner
 
 MODES = ("kinematic", "arms")
+TIMING_FIELDS = ("wall_time_s",)
+ACTION_TIMING_FIELDS = ("mpc_solve_s",)
+"""Report fields, and fields of the ``action_trace`` entries, that measure the run rather
+than the episode (left out by ``report_differences``)."""
 
 
 def episode(seed: int, mode: str, particles: int) -> tuple[dict[str, Any], dict[str, float]]:
@@ -81,6 +95,41 @@ def episode(seed: int, mode: str, particles: int) -> tuple[dict[str, Any], dict[
     out = split.split(cpu)
     out["cpu"], out["wall"] = cpu, wall
     return row, out
+
+
+def episode_in(checkout: Path, seed: int, mode: str, particles: int) -> tuple[dict, dict]:
+    """``episode(seed, mode, particles)`` run by the checkout at ``checkout`` (its ``.venv``
+    and its ``benchmarks/bench_arms.py``) in a subprocess: the same pair, through JSON."""
+    code = (
+        "import json, sys; sys.path.insert(0, 'benchmarks'); import bench_arms; "
+        f"print(json.dumps(bench_arms.episode({seed}, {mode!r}, {particles}), default=str))"
+    )
+    python = checkout / ".venv" / "bin" / "python"
+    done = subprocess.run(
+        [str(python), "-c", code], cwd=checkout, capture_output=True, text=True, check=True
+    )
+    row, split = json.loads(done.stdout.strip().splitlines()[-1])
+    return row, split
+
+
+def report_differences(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    """The report fields in which rows ``a`` and ``b`` differ, compared as JSON text (a row
+    read back from a subprocess compares equal to the one it was made from), the fields
+    that time the run left out (``TIMING_FIELDS``, ``ACTION_TIMING_FIELDS``)."""
+
+    def text(row: dict[str, Any], key: str) -> str:
+        value = row.get(key)
+        if key == "action_trace" and isinstance(value, list):
+            value = [
+                {k: v for k, v in e.items() if k not in ACTION_TIMING_FIELDS}
+                if isinstance(e, dict)
+                else e
+                for e in value
+            ]
+        return json.dumps(value, default=str, sort_keys=True)
+
+    keys = sorted((set(a) | set(b)) - set(TIMING_FIELDS))
+    return [k for k in keys if text(a, k) != text(b, k)]
 
 
 def rtf(mode: str, particles: int = 140, seed: int = 0) -> tuple[float, float, float]:
@@ -114,10 +163,12 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=None, help="default: as sheepdog eval")
     ap.add_argument("--rtf-repeats", type=int, default=3)
     ap.add_argument("--no-episodes", action="store_true", help="only the RTF")
+    ap.add_argument("--against", type=Path, help="also run each seed in this checkout")
     args = ap.parse_args()
     a, b = (int(v) for v in args.seeds.split(":"))
     spec = JobSpec(seeds=(a, b))
     ratios: dict[str, list[float]] = {"wall": [], "cpu": [], "sim": []}
+    against: dict[str, list[float]] = {"wall": [], "arms/against": []}
     splits: dict[str, list[dict[str, float]]] = {m: [] for m in MODES}
     for seed in [] if args.no_episodes else range(a, b):
         n = args.particles or spec.particle_count(seed)
@@ -146,12 +197,36 @@ def main() -> None:
             f"sim {r['sim']:.2f}x",
             flush=True,
         )
+        if args.against:
+            other = {m: episode_in(args.against, seed, m, n) for m in MODES}
+            for mode in MODES:
+                row, split = other[mode]
+                diff = report_differences(rows[mode][0], row)
+                print(
+                    f"seed {seed} {mode:9s} against: wall {split['wall']:6.1f} s  cpu "
+                    f"{split['cpu']:6.1f} s  sim {row['sim_time_s']:6.1f} s  report "
+                    + ("same" if not diff else "differs in " + ", ".join(diff)),
+                    flush=True,
+                )
+            ok, oa = other["kinematic"][1], other["arms"][1]
+            against["wall"].append(oa["wall"] / ok["wall"])
+            against["arms/against"].append(sa["wall"] / oa["wall"])
+            print(
+                f"seed {seed} against arms / kinematic: wall {against['wall'][-1]:.2f}x;  "
+                f"arms wall here / against {against['arms/against'][-1]:.2f}x",
+                flush=True,
+            )
     if ratios["wall"]:
         print(
             "median arms / kinematic: "
             + "  ".join(f"{k} {statistics.median(v):.2f}x" for k, v in ratios.items())
             + "  (target: wall <= 1.5x)"
         )
+        if against["wall"]:
+            print(
+                f"median against arms / kinematic: wall {statistics.median(against['wall']):.2f}x"
+                f"  arms wall here / against {statistics.median(against['arms/against']):.2f}x"
+            )
         parts = sorted({p for m in MODES for s in splits[m] for p in s} - {"cpu", "wall"})
         parts.sort(key=lambda p: -statistics.median(s.get(p, 0.0) for s in splits["arms"]))
         print("per-episode split, median over seeds (CPU seconds of the episode's thread)")
