@@ -80,6 +80,8 @@ TOUCH_MARGIN_M = 0.05
 top (a particle moves far less than this during one motion)."""
 TOUCH_CHECK_STEPS = 8
 """Physics steps between two checks for particles touched by an arm's links (every 33 ms)."""
+ARM_ASLEEP = pybullet.ACTIVATION_STATE_ENABLE_SLEEPING | pybullet.ACTIVATION_STATE_SLEEP
+"""Activation state of each UR3 multibody: it may sleep, and sleeps now (``ArmRig``)."""
 
 
 class ArmRig(ArmPlanning, ArmViewing):
@@ -149,6 +151,11 @@ class ArmRig(ArmPlanning, ArmViewing):
             )
             self.robots[arm] = rid
             self.tools.place(arm, self.rack_pose[arm])
+            # Asleep for good: Bullet then skips the multibody's dynamics, its joint motors
+            # and its links' bounding-box updates (a settled 140-candy cell steps in ~17 us
+            # against ~38 us with both arms awake); the arm only ever moves by joint resets,
+            # which still place its links (poses, AABBs, closest points) exactly.
+            client.changeDynamics(rid, -1, activationState=ARM_ASLEEP)
         self.park_q = {
             arm: self.kin[arm].park_joints(self.park_pose[arm], self.rack_pose[arm])
             for arm in self.robots
