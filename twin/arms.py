@@ -13,11 +13,13 @@ so it meets the particles through real contacts and trails by the same few steps
 constraint between the flange link and the tool left the tool tilted by ~1.4 mrad, its tip
 0.5-0.7 mm off the flange's pose: the solver's error between a 1 g link and the 250 g tool.)
 The arm links do not collide with anything (the planner keeps them clear of the cell and of
-each other); a particle a link touches is detected geometrically and counted in
-``ArmRig.link_touches``. Moves through the air, and the legs down to a rack and up, skip their
-physics steps once nothing on the table can move (``ArmRig._play``): the candies rest (by the
-settling rule of ``HerdingCell._settle``) and the tool and links stay clear of them and of the
-walls (at a rack: no candy within the tool's reach).
+each other) and each UR3 multibody sleeps in Bullet (``ARM_ASLEEP``: no dynamics, motors or
+bounding-box updates per step; a joint reset still places its links); a particle a link
+touches is detected geometrically and counted in ``ArmRig.link_touches``. Moves through the
+air, and the legs down to a rack and up, skip their physics steps once nothing on the table
+can move (``ArmRig._play``): the candies rest (by the settling rule of
+``HerdingCell._settle``) and the tool and links stay clear of them and of the walls (at a
+rack: no candy within the tool's reach).
 """
 
 from __future__ import annotations
@@ -146,7 +148,7 @@ class ArmRig(ArmPlanning, ArmViewing):
             )
             for link in range(-1, client.getNumJoints(rid)):
                 client.setCollisionFilterGroupMask(rid, link, 0, 0)
-            client.setJointMotorControlArray(  # hold still between two joint resets
+            client.setJointMotorControlArray(  # hold still until asleep (the first step)
                 rid, JOINTS, client.VELOCITY_CONTROL, targetVelocities=[0.0] * 6, forces=[500.0] * 6
             )
             self.robots[arm] = rid
