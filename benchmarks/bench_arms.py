@@ -61,7 +61,7 @@ Measured 2026-12-25 (branch armcost: the UR3 multibodies asleep in Bullet, the c
 boxes batched; ``--against /work/main``, development seeds 3..5, ``--rtf-repeats 1``, load
 7-10 on 2 cores, so wall is noise): arms / kinematic here wall 1.14 / 1.89 / 1.27x (median
 1.27x), CPU 1.19 / 1.75 / 1.31x (median 1.31x); main in the same run wall 1.01 / 1.53 /
-1.04x. Kinematic reports identical to main's; arms reports differ (the arms' sleep changes
+1.04x. Kinematic reports identical to main's; arms reports differ (the arms' sleep probably changes
 the solver's batches, so the episodes part: seed 4 69 actions and 406 s against main's 61
 and 366 s). Paired by physics alone (``rtf("arms")``, main and this branch alternated three
 times, load 5-6): physics RTF 9.88 / 9.76 / 8.60 on main against 10.62 / 11.17 / 10.97
