@@ -60,15 +60,17 @@ actions against 57, 408 simulated seconds against 178).
 Measured 2026-12-25 (branch armcost: the UR3 multibodies asleep in Bullet, the clearance's
 boxes batched; ``--against /work/main``, development seeds 3..5, ``--rtf-repeats 1``, load
 7-10 on 2 cores, so wall is noise): arms / kinematic here wall 1.14 / 1.89 / 1.27x (median
-1.27x), CPU 1.19 / 1.75 / 1.31x (median 1.31x); main in the same run wall 1.01 / 1.53 /
-1.04x. Kinematic reports identical to main's; arms reports differ (the arms' sleep probably changes
+1.27x), CPU 1.19 / 1.75 / 1.31x (median 1.31x); main in the same run wall 1.77 / 1.53 /
+1.04x (median 1.53x), CPU 1.22 / 1.75 / 1.25x; an earlier run of the sleep alone gave here
+wall median 1.72x, main 1.16x: at this load the episode ratios are noise either way.
+Kinematic reports identical to main's; arms reports differ (the arms' sleep probably changes
 the solver's batches, so the episodes part: seed 4 69 actions and 406 s against main's 61
 and 366 s). Paired by physics alone (``rtf("arms")``, main and this branch alternated three
-times, load 5-6): physics RTF 9.88 / 9.76 / 8.60 on main against 10.62 / 11.17 / 10.97
-here, whole actions 12.8 / 12.8 / 11.1 against 13.7 / 14.6 / 14.3; a settled 140-candy
-cell's step 41-67 us on main against 18-26 us here. The simulated seconds arms add are air
-moves (transit, drop, lift, park beside the table: ~6 s a stroke, teleports in kinematic
-mode), mostly skipped by ``ArmRig._play``; what costs wall is the number of actions.
+times, load 5-6): physics RTF 9.88 / 9.76 / 8.60 on main against 10.62 / 11.17 / 10.97 here,
+whole actions 12.8 / 12.8 / 11.1 against 13.7 / 14.6 / 14.3; a settled 140-candy cell's step
+41-67 us on main against 18-26 us here. The simulated seconds arms add are air moves
+(transit, drop, lift, park beside the table: ~6 s a stroke, teleports in kinematic mode),
+mostly skipped by ``ArmRig._play``; what costs wall is the number of actions.
 """
 
 from __future__ import annotations
