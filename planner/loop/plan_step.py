@@ -68,7 +68,7 @@ class StepPlanning:
         if scene is None or not scene.groups:
             return None
         probe = observe(scene, self.workspace, self.state)
-        target = target_group(probe.groups, self._rule_settings())
+        target = target_group(probe.groups, self._rule_settings(), probe.gate)
         if target is None:
             return None
         try:

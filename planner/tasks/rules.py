@@ -9,7 +9,9 @@ release"):
 3. no tool held -> ``grasp`` with the configured arm, else the arm on the target group's side;
 4. a push since the last check, ``check_every_herds`` herds since it, or (vision check,
    paper's "group size smaller than a certain size") few particles left after a motion ->
-   ``check``;
+   ``check``; with ``skip_checks_below`` (off by default) not in the end phase while the
+   observation shows a group (the image already shows what is left: the motion follows at
+   once, the check comes when no group is seen);
 5. no group visible -> ``check`` (re-observe; the check's sensitive pass finds stragglers);
 6. target: with several groups of ``min_group_particles`` or more, with
    ``clear_residue_first`` (off by default) a smaller group that is already near the gate
@@ -18,7 +20,10 @@ release"):
    ties to the larger group: the rearmost group is herded up to the others, as
    ``planner.pipeline.plan_scene`` orders them), else the main group; with
    ``defer_below`` (10 by default) the choice is made among the groups of that many
-   particles or more while there is one (the smaller ones wait);
+   particles or more while there is one (the smaller ones wait); with no group of
+   ``min_group_particles`` or more, the main group, or with ``sweep_stragglers`` (off by
+   default) the straggler whose straight push to the gate sweeps the most particles
+   (:func:`sweep_cover`);
    ``herd`` it while it is far from the gate or loose (cohesiveness below the threshold),
    ``push`` it when it is close and compact; when the graph lists candidate trajectories
    for that group, the decision names the one the paper's rule picks (the candidate starting
@@ -34,6 +39,7 @@ import numpy as np
 from planner.errors import InvalidInput
 from planner.tasks.actions import ARMS
 from planner.tasks.base import Decision
+from planner.tasks.endgame import in_end_phase, sweep_cover
 from planner.tasks.knowledge_graph import GroupNode, SceneGraph
 from planner.tasks.state import DONE, TaskState
 
@@ -71,6 +77,24 @@ class RuleSettings:
             actions). The default since the seventh session: with the other changes merged
             (arms planning, perception) development seeds 0..49 give 49/50 (seed 38 at the
             budget), cohesiveness 0.710 +- 0.024, 38.9 actions.
+        skip_checks_below: the end phase, as a fraction of the first observation's count:
+            once the table holds at most this fraction of it, a push (or, with few
+            particles, a motion) is not followed by a check while the observation shows a
+            group to work on; the check comes when no group is seen (rule 5), and ``done``
+            still needs a check that counts none. In the straggler phase every push
+            delivers one to three candies and was followed by a check that changes nothing
+            the next push needs (development seed 38, arms: the last 20 candies took 40
+            actions). 0 = off: a check after every push (the paper's sequence).
+        sweep_stragglers: with no group of ``min_group_particles`` or more left, work on
+            the straggler whose straight run to the gate passes over the most particles
+            (its own and those of the groups whose centroids lie in its corridor, ahead of
+            it), ties to the one farthest from the gate; off: the main group.
+        sweep_half_width_m: half the width of that corridor (metres, table frame): the
+            crossbar's half length (0.05 m) less a particle radius and some room for the
+            MPC's path leaving the straight line.
+        push_small_below: in the end phase (``skip_checks_below``), a compact group of
+            fewer than this many particles is pushed to the gate and through it wherever it
+            is, not herded there segment by segment; 0 = off.
     """
 
     near_gate_m: float = 0.15
@@ -82,6 +106,10 @@ class RuleSettings:
     max_shaping_herds: int = 6
     clear_residue_first: bool = False
     defer_below: int = 10
+    skip_checks_below: float = 0.0
+    sweep_stragglers: bool = False
+    sweep_half_width_m: float = 0.035
+    push_small_below: int = 0
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.near_gate_m) and self.near_gate_m > 0):
@@ -96,10 +124,21 @@ class RuleSettings:
             "check_every_herds",
             "max_shaping_herds",
             "defer_below",
+            "push_small_below",
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise InvalidInput(f"{name} must be an integer >= 0, got {v!r}")
+        f = self.skip_checks_below
+        if isinstance(f, bool) or not isinstance(f, int | float) or not 0.0 <= f <= 1.0:
+            raise InvalidInput(f"skip_checks_below must be a fraction in [0, 1], got {f!r}")
+        w = self.sweep_half_width_m
+        if isinstance(w, bool) or not isinstance(w, int | float) or not (np.isfinite(w) and w > 0):
+            raise InvalidInput(f"sweep_half_width_m must be > 0 metres, got {w!r}")
+        if not isinstance(self.sweep_stragglers, bool):
+            raise InvalidInput(
+                f"sweep_stragglers must be true or false, got {self.sweep_stragglers!r}"
+            )
         if self.min_group_particles < 1:
             raise InvalidInput("min_group_particles must be >= 1")
         if not isinstance(self.clear_residue_first, bool):
@@ -120,17 +159,27 @@ def _ready(group: GroupNode, settings: RuleSettings) -> bool:
     )
 
 
-def target_group(groups: tuple[GroupNode, ...], settings: RuleSettings) -> GroupNode | None:
+def target_group(
+    groups: tuple[GroupNode, ...], settings: RuleSettings, gate: np.ndarray | None = None
+) -> GroupNode | None:
     """The group to work on: among the groups of ``min_group_particles`` or more (only those
     of ``defer_below`` or more while there is one), a residue (a group other than the
     largest that is ready to push; the smallest, then the nearest the gate) when
     ``clear_residue_first``, else the one farthest from the gate (ties: more particles,
-    then lower index); the main group when no group is that large."""
+    then lower index); when no group is that large, the main group, or with
+    ``sweep_stragglers`` and the ``gate`` (2,) given the one whose push sweeps the most
+    particles (:func:`sweep_cover`; ties: farther from the gate, then lower index)."""
     if not groups:
         return None
     big = [g for g in groups if g.particle_count >= settings.min_group_particles]
     if not big:
-        return groups[0]
+        if not settings.sweep_stragglers or gate is None:
+            return groups[0]
+        w = settings.sweep_half_width_m
+        return min(
+            groups,
+            key=lambda g: (-sweep_cover(g, groups, gate, w), -g.distance_to_gate_m, g.index),
+        )
     large = [g for g in big if g.particle_count >= settings.defer_below]
     if settings.defer_below and large:
         big = large
@@ -140,6 +189,13 @@ def target_group(groups: tuple[GroupNode, ...], settings: RuleSettings) -> Group
         if residues:
             return min(residues, key=lambda g: (g.particle_count, g.distance_to_gate_m, g.index))
     return min(big, key=lambda g: (-g.distance_to_gate_m, -g.particle_count, g.index))
+
+
+def end_phase(graph: SceneGraph, settings: RuleSettings) -> bool:
+    """Whether ``graph`` is in the end phase of ``settings.skip_checks_below``
+    (:func:`planner.tasks.endgame.in_end_phase`)."""
+    return in_end_phase(graph.particles_on_table, graph.state.seen_initial,
+                        settings.skip_checks_below)  # fmt: skip
 
 
 def _arm_for(group: GroupNode | None, state: TaskState, settings: RuleSettings) -> str:
@@ -168,13 +224,16 @@ class RulePlanner:
             if state.holding:
                 return Decision("release", state.holding[0], reason="check found no particle left")
             return Decision(DONE, reason="no particle left and every tool is back")
-        target = target_group(groups, opts)
+        target = target_group(groups, opts, graph.gate)
         if not state.holding:
             if not groups and state.checked_on_table is None:
                 return Decision("check", reason="no group visible: count what is left")
             arm = _arm_for(target, state, opts)
             return Decision("grasp", arm, reason=f"no tool held: grasp the {arm} tool")
-        unchecked = state.checked_on_table is None
+        # in the end phase a visible group is the result a check would report
+        unchecked = state.checked_on_table is None and not (
+            target is not None and end_phase(graph, opts)
+        )
         if unchecked and state.last_action == "push":
             return Decision("check", reason="check the progress after a push")
         if (
@@ -196,6 +255,17 @@ class RulePlanner:
         which = "main group" if target.index == 0 else f"outlying group {target.index}"
         stalled = near and state.herds_since_check >= opts.max_shaping_herds
         trajectory = graph.rule_trajectory if graph.trajectories_group == target.index else None
+        small = target.particle_count < opts.push_small_below and end_phase(graph, opts)
+        if small and compact and not near:
+            return Decision(
+                "push",
+                arm,
+                group_index=target.index,
+                trajectory_index=trajectory,
+                reason=f"{which} is small ({target.particle_count} particles) and compact in "
+                f"the end phase ({target.distance_to_gate_m:.2f} m, cohesiveness "
+                f"{target.cohesiveness:.2f}): one push to the gate",
+            )
         if near and (compact or stalled):
             how = "compact" if compact else f"still loose after {state.herds_since_check} herds"
             return Decision(
