@@ -9,7 +9,8 @@ release"):
 3. no tool held -> ``grasp`` with the configured arm, else the arm on the target group's side;
 4. a push since the last check, ``check_every_herds`` herds since it, or (vision check,
    paper's "group size smaller than a certain size") few particles left after a motion ->
-   ``check``; with ``skip_checks_below`` (off by default) not in the end phase while the
+   ``check``; with ``skip_checks_below`` (half the first count by default) not in the end
+   phase while the
    observation shows a group (the image already shows what is left: the motion follows at
    once, the check comes when no group is seen);
 5. no group visible -> ``check`` (re-observe; the check's sensitive pass finds stragglers);
@@ -84,7 +85,12 @@ class RuleSettings:
             still needs a check that counts none. In the straggler phase every push
             delivers one to three candies and was followed by a check that changes nothing
             the next push needs (development seed 38, arms: the last 20 candies took 40
-            actions). 0 = off: a check after every push (the paper's sequence).
+            actions). 0 = off: a check after every push (the paper's sequence). 0.5 by
+            default, the herding phase's own bound (the cohesion figures are taken while at
+            least half is on the table, so they cannot change): on development seeds 0..49
+            (herd, arms) 50/50 in the box (49/50 with 0: seed 38 out of its 80 actions),
+            28.9 actions (38.9), the slowest 67 (81), cohesiveness 0.710 +- 0.024 (the
+            same on every seed), none lost, no link touches, sim time 243 s (242 s).
         sweep_stragglers: with no group of ``min_group_particles`` or more left, work on
             the straggler whose straight run to the gate passes over the most particles
             (its own and those of the groups whose centroids lie in its corridor, ahead of
@@ -106,7 +112,7 @@ class RuleSettings:
     max_shaping_herds: int = 6
     clear_residue_first: bool = False
     defer_below: int = 10
-    skip_checks_below: float = 0.0
+    skip_checks_below: float = 0.5
     sweep_stragglers: bool = False
     sweep_half_width_m: float = 0.035
     push_small_below: int = 0

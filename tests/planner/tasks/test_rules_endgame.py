@@ -31,11 +31,13 @@ def node(index, count, centroid, gate=GATE):
 
 
 # -- skip_checks_below ------------------------------------------------------------------------
-def test_a_push_is_followed_by_a_check_by_default(cell):
+def test_off_a_push_is_followed_by_a_check(cell):
+    """The paper's sequence (``skip_checks_below=0``); the default skips it from half on."""
     straggler = cell.group(2, (-0.20, 0.10), 0.95)
-    d = RulePlanner().decide(cell.graph([straggler], after_push()))
-    assert d.action == "check"
-    assert RuleSettings().skip_checks_below == 0.0
+    off = RulePlanner(RuleSettings(skip_checks_below=0.0))
+    assert off.decide(cell.graph([straggler], after_push())).action == "check"
+    assert RuleSettings().skip_checks_below == 0.5
+    assert RulePlanner().decide(cell.graph([straggler], after_push())).action == "herd"
 
 
 def test_in_the_end_phase_a_visible_group_is_pushed_without_a_check(cell):
@@ -58,7 +60,8 @@ def test_few_particles_skip_the_vision_check_too_but_not_with_nothing_seen(cell)
     rules = RulePlanner(RuleSettings(skip_checks_below=0.5, few_particles=10))
     after_herd = TaskState(holding=("left",), seen_initial=100, last_action="herd", herds=4)
     grp = cell.group(3, GATE - (0.40, 0.0), 0.9)
-    assert RulePlanner().decide(cell.graph([grp], after_herd)).action == "check"
+    off = RulePlanner(RuleSettings(skip_checks_below=0.0))
+    assert off.decide(cell.graph([grp], after_herd)).action == "check"
     assert rules.decide(cell.graph([grp], after_herd)).action == "herd"
     # no group seen but 2 counted: the check (its sensitive pass) comes first
     assert rules.decide(cell.graph([], after_push(), on_table=2)).action == "check"
@@ -72,7 +75,8 @@ def test_end_phase_needs_a_first_count_and_the_setting(cell):
     grp = cell.group(25, GATE - (0.3, 0.0), 0.8)
     assert end_phase(cell.graph([grp], TaskState(seen_initial=100)), on)
     assert not end_phase(cell.graph([grp], TaskState(seen_initial=99)), on)
-    assert not end_phase(cell.graph([grp], TaskState(seen_initial=100)), RuleSettings())
+    off = RuleSettings(skip_checks_below=0.0)
+    assert not end_phase(cell.graph([grp], TaskState(seen_initial=100)), off)
     # the first observation sets seen_initial to its own count: 25 of 25 is not <= 25 %
     assert not end_phase(cell.graph([grp], TaskState()), on)
 
