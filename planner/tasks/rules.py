@@ -10,9 +10,8 @@ release"):
 4. a push since the last check, ``check_every_herds`` herds since it, or (vision check,
    paper's "group size smaller than a certain size") few particles left after a motion ->
    ``check``; with ``skip_checks_below`` (half the first count by default) not in the end
-   phase while the
-   observation shows a group (the image already shows what is left: the motion follows at
-   once, the check comes when no group is seen);
+   phase while the observation shows a group (the image already shows what is left: the
+   motion follows at once, the check comes when no group is seen);
 5. no group visible -> ``check`` (re-observe; the check's sensitive pass finds stragglers);
 6. target: with several groups of ``min_group_particles`` or more, with
    ``clear_residue_first`` (off by default) a smaller group that is already near the gate
@@ -22,13 +21,14 @@ release"):
    ``planner.pipeline.plan_scene`` orders them), else the main group; with
    ``defer_below`` (10 by default) the choice is made among the groups of that many
    particles or more while there is one (the smaller ones wait); with no group of
-   ``min_group_particles`` or more, the main group, or with ``sweep_stragglers`` (off by
-   default) the straggler whose straight push to the gate sweeps the most particles
-   (:func:`sweep_cover`);
+   ``min_group_particles`` or more, with ``sweep_stragglers`` (on by default) the
+   straggler whose straight push to the gate sweeps the most particles
+   (:func:`planner.tasks.endgame.sweep_cover`), else the main group;
    ``herd`` it while it is far from the gate or loose (cohesiveness below the threshold),
-   ``push`` it when it is close and compact; when the graph lists candidate trajectories
-   for that group, the decision names the one the paper's rule picks (the candidate starting
-   at the most outlying farthest point).
+   ``push`` it when it is close and compact, or in the end phase when it is compact and
+   smaller than ``push_small_below`` (10 by default) wherever it is; when the graph lists
+   candidate trajectories for that group, the decision names the one the paper's rule picks
+   (the candidate starting at the most outlying farthest point).
 """
 
 from __future__ import annotations
@@ -94,13 +94,21 @@ class RuleSettings:
         sweep_stragglers: with no group of ``min_group_particles`` or more left, work on
             the straggler whose straight run to the gate passes over the most particles
             (its own and those of the groups whose centroids lie in its corridor, ahead of
-            it), ties to the one farthest from the gate; off: the main group.
+            it), ties to the one farthest from the gate; off: the main group. On by default
+            with ``push_small_below`` 10 (below).
         sweep_half_width_m: half the width of that corridor (metres, table frame): the
             crossbar's half length (0.05 m) less a particle radius and some room for the
             MPC's path leaving the straight line.
         push_small_below: in the end phase (``skip_checks_below``), a compact group of
             fewer than this many particles is pushed to the gate and through it wherever it
-            is, not herded there segment by segment; 0 = off.
+            is, not herded there segment by segment; 0 = off. 10 by default, with
+            ``sweep_stragglers``: on development seeds 0..49 (herd, arms) 50/50, 24.9
+            actions against 28.9 with the checks skipped alone (38.9 on the seventh
+            session's main), the slowest 42 (67), cohesiveness 0.711 +- 0.024 (one seed
+            apart, 45: 0.712 against 0.704, run-to-run), none lost, no link touches, sim
+            time 208 s (243 s). On the four slowest seeds 36..39 sweep alone gave 39.0
+            actions (50.2), with both 34.2; an end-phase push carries 3.2-4.1 candies
+            (2.3-2.9 before).
     """
 
     near_gate_m: float = 0.15
@@ -113,9 +121,9 @@ class RuleSettings:
     clear_residue_first: bool = False
     defer_below: int = 10
     skip_checks_below: float = 0.5
-    sweep_stragglers: bool = False
+    sweep_stragglers: bool = True
     sweep_half_width_m: float = 0.035
-    push_small_below: int = 0
+    push_small_below: int = 10
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.near_gate_m) and self.near_gate_m > 0):

@@ -66,9 +66,9 @@ def test_threshold_edges_follow_the_settings(cell):
 
 
 def test_outlying_group_first(cell):
-    """The paper's rule 6 (``defer_below`` off): among groups of 3 or more, the one farthest
-    from the gate (0.20, 0); stragglers wait."""
-    paper = RuleSettings(defer_below=0)
+    """The paper's rule 6 (``defer_below`` and ``sweep_stragglers`` off): among groups of 3
+    or more, the one farthest from the gate (0.20, 0); stragglers wait, then the main one."""
+    paper = RuleSettings(defer_below=0, sweep_stragglers=False)
     main = cell.group(60, (-0.05, 0.0), 0.7)  # 0.25 m from the gate
     near_sub = cell.group(8, (-0.05, 0.10), 0.5)  # 0.269 m
     far_sub = cell.group(5, (-0.30, -0.20), 0.5)  # 0.539 m

@@ -37,11 +37,12 @@ def test_off_a_push_is_followed_by_a_check(cell):
     off = RulePlanner(RuleSettings(skip_checks_below=0.0))
     assert off.decide(cell.graph([straggler], after_push())).action == "check"
     assert RuleSettings().skip_checks_below == 0.5
-    assert RulePlanner().decide(cell.graph([straggler], after_push())).action == "herd"
+    on = RulePlanner(RuleSettings(push_small_below=0))
+    assert on.decide(cell.graph([straggler], after_push())).action == "herd"
 
 
 def test_in_the_end_phase_a_visible_group_is_pushed_without_a_check(cell):
-    rules = RulePlanner(RuleSettings(skip_checks_below=0.5))
+    rules = RulePlanner(RuleSettings(skip_checks_below=0.5, push_small_below=0))
     near = cell.group(2, GATE - (0.10, 0.0), 0.95)  # near and compact: push
     far = cell.group(2, GATE - (0.45, 0.0), 0.95)  # far: herd
     for grp, kind in ((near, "push"), (far, "herd")):
@@ -57,7 +58,7 @@ def test_in_the_end_phase_a_visible_group_is_pushed_without_a_check(cell):
 
 
 def test_few_particles_skip_the_vision_check_too_but_not_with_nothing_seen(cell):
-    rules = RulePlanner(RuleSettings(skip_checks_below=0.5, few_particles=10))
+    rules = RulePlanner(RuleSettings(skip_checks_below=0.5, few_particles=10, push_small_below=0))
     after_herd = TaskState(holding=("left",), seen_initial=100, last_action="herd", herds=4)
     grp = cell.group(3, GATE - (0.40, 0.0), 0.9)
     off = RulePlanner(RuleSettings(skip_checks_below=0.0))
@@ -110,7 +111,8 @@ def test_one_stroke_covers_two_stragglers_on_a_line_to_the_gate(cell):
     rear = cell.group(1, (-0.30, 0.01), 0.95)  # 0.25 m behind, 1 cm off the line
     aside = cell.group(1, (-0.10, 0.20), 0.95)
     graph = cell.graph([front, rear, aside], BOTH)
-    assert RulePlanner().decide(graph).group_index == 0
+    assert RulePlanner(RuleSettings(sweep_stragglers=False)).decide(graph).group_index == 0
+    assert RuleSettings().sweep_stragglers
     sweep = RulePlanner(RuleSettings(sweep_stragglers=True))
     d = sweep.decide(graph)
     assert d.group_index == 1 and d.action == "herd"  # 0.50 m from the gate: far
@@ -127,6 +129,12 @@ def test_sweep_ties_go_to_the_straggler_farthest_from_the_gate(cell):
     b = cell.group(1, (-0.20, -0.25), 0.95)  # 0.47 m, nothing ahead of either
     sweep = RulePlanner(RuleSettings(sweep_stragglers=True))
     assert sweep.decide(cell.graph([a, b], BOTH)).group_index == 1
+    assert (
+        RulePlanner(RuleSettings(sweep_stragglers=False))
+        .decide(cell.graph([a, b], BOTH))
+        .group_index
+        == 0
+    )
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.01, float("inf"), True])
@@ -182,8 +190,11 @@ def test_a_small_compact_group_far_away_is_pushed_in_the_end_phase(cell):
     d = RulePlanner(RuleSettings(**opts)).decide(graph)
     assert (d.action, d.group_index) == ("push", 0), d.reason
     assert decision_violations(d, graph) == ()
+    assert RuleSettings().push_small_below == 10
+    assert RulePlanner().decide(graph).action == "push"
     # off, or at the threshold, or loose, or before the end phase: herded as the rules say
-    assert RulePlanner(RuleSettings(skip_checks_below=0.5)).decide(graph).action == "herd"
+    off = RuleSettings(skip_checks_below=0.5, push_small_below=0)
+    assert RulePlanner(off).decide(graph).action == "herd"
     ten = cell.graph([cell.group(10, GATE - (0.45, 0.0), 0.8)], after_push())
     assert RulePlanner(RuleSettings(**opts)).decide(ten).action == "herd"
     loose = cell.graph([cell.group(6, GATE - (0.45, 0.0), 0.3)], after_push())
