@@ -11,7 +11,7 @@ from planner.tasks.factory import TaskPlannerSettings, make_task_planner
 from planner.tasks.llm import LLMPlanner
 from planner.tasks.prompt import PROMPT_VERSION, build_messages
 from planner.tasks.recorder import Recorder, RecorderSettings
-from planner.tasks.rules import RulePlanner
+from planner.tasks.rules import RulePlanner, RuleSettings
 from planner.tasks.state import TaskState
 from planner.tasks.validation import decision_violations
 
@@ -263,14 +263,19 @@ def test_settings_from_the_environment():
 
 
 def test_few_shot_examples_agree_with_the_rules():
-    """Each example's answer is what the rules decide for the example cell, and it is valid."""
+    """Each example's answer is what the rules decide for the example cell, and it is valid.
+
+    The prompt teaches the paper's sequence (a check after every push, the main straggler
+    first): the rules with their end-phase options off (``skip_checks_below``,
+    ``sweep_stragglers``, ``push_small_below``; on by default for the rule planner)."""
     from planner.tasks.prompt import examples
 
+    paper = RuleSettings(skip_checks_below=0.0, sweep_stragglers=False, push_small_below=0)
     pairs = examples()
     assert len(pairs) >= 4
     kinds = set()
     for graph, answer in pairs:
-        d = RulePlanner().decide(graph)
+        d = RulePlanner(paper).decide(graph)
         assert (d.action, d.arm, d.group_index, d.trajectory_index) == (
             answer["action"],
             answer["arm"],
