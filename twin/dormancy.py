@@ -72,6 +72,11 @@ AWAKE_GROUP, AWAKE_MASK = 1, -1
 """Bullet's ``DefaultFilter`` and ``AllFilter``: what PyBullet gives a dynamic body."""
 
 
+EXACT_CHUNK = 256
+"""Candidates per block of the exact distance test (a block's distance array is this many
+times the movers, kept small)."""
+
+
 class Dormancy:
     """Freezes and wakes the particles of one built world.
 
@@ -133,6 +138,8 @@ class Dormancy:
         dx, dy = np.mgrid[-k : k + 1, -k : k + 1]
         self._kernel = (dx * dx + dy * dy <= r * r).astype(np.uint8)
         self._filtered = physics.dormant_pairs_filtered
+        self._exact = physics.dormant_near_exact
+        self._clearance = clearance
         self._k = k
 
     @property
@@ -160,7 +167,10 @@ class Dormancy:
             moving[awake] |= step >= self._speed * self._dt * self._since
         cells, inside = self._cells(pos)
         is_near = ~inside  # off the grid: never frozen
-        self._mark_near(cells, inside, moving, self._low_boxes(), is_near)
+        boxes = self._low_aabbs()
+        self._mark_near(cells, inside, moving, self._box_cells(boxes), is_near)
+        if self._exact:
+            self._keep_within(pos, inside, moving, boxes, is_near)
         delivered = self._ws.in_box(pos[:, :2]) & (pos[:, 2] < 0.0)
         for i in np.flatnonzero(frozen & (is_near | moving) & ~delivered).tolist():
             self._wake(i)
@@ -194,10 +204,43 @@ class Dormancy:
         )
         return cells, inside
 
-    def _low_boxes(self) -> list[tuple[int, int, int, int]]:
-        """``_box_cells`` of the bounding boxes of every tool and arm link now."""
+    def _low_aabbs(self) -> list[tuple]:
+        """Bounding boxes ((lo xyz), (hi xyz)), table frame, metres, of the tools and arm
+        links low enough to touch candies now (``TOOL_NEAR_TABLE_M``)."""
         aabb, cid = pybullet.getAABB, self._cid
-        return self._box_cells([aabb(b, link, cid) for b, link in self._links])
+        boxes = [aabb(b, link, cid) for b, link in self._links]
+        return [(lo, hi) for lo, hi in boxes if lo[2] <= TOOL_NEAR_TABLE_M]
+
+    def _keep_within(
+        self,
+        pos: np.ndarray,
+        inside: np.ndarray,
+        moving: np.ndarray,
+        boxes: list[tuple],
+        near: np.ndarray,
+    ) -> None:
+        """Clear ``near`` (n,) for the resting particles on the grid that the grid test
+        flagged but that lie farther (horizontally) than the clearance from every moving
+        particle on the grid and every box of ``boxes`` (``_low_aabbs``): the exact rule, of
+        which the grid test is the cheap superset. ``pos``: (n, 3) positions, metres."""
+        q = np.flatnonzero(near & inside & ~moving)
+        if len(q) == 0:
+            return
+        xy = pos[q, :2]
+        c2 = self._clearance * self._clearance
+        hit = np.zeros(len(q), dtype=bool)
+        for lo, hi in boxes:
+            dx = np.maximum(np.maximum(lo[0] - xy[:, 0], xy[:, 0] - hi[0]), 0.0)
+            dy = np.maximum(np.maximum(lo[1] - xy[:, 1], xy[:, 1] - hi[1]), 0.0)
+            hit |= dx * dx + dy * dy <= c2
+        movers = pos[moving & inside, :2]
+        rest = np.flatnonzero(~hit)
+        if len(movers) and len(rest):
+            for k in range(0, len(rest), EXACT_CHUNK):
+                part = rest[k : k + EXACT_CHUNK]
+                d = xy[part, None, :] - movers[None, :, :]
+                hit[part] = (np.einsum("ijk,ijk->ij", d, d) <= c2).any(axis=1)
+        near[q] = hit
 
     def _box_cells(self, boxes: Iterable[tuple]) -> list[tuple[int, int, int, int]]:
         """Grid cell ranges (row0, row1, col0, col1), inclusive and clipped to the grid, of

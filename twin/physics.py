@@ -206,6 +206,7 @@ class PhysicsSettings:
     dormancy_check_steps: int = 6
     dormant_wake_force_n: float = 0.05
     dormant_pairs_filtered: bool = True
+    dormant_near_exact: bool = True
 
     def __post_init__(self) -> None:
         positive = (
