@@ -2,10 +2,11 @@
 
 For 74, 140, 500 and 1000 particles (a compact blob), one ``Push`` runs from behind the pile
 through it to the gate in ``kinematic`` mode, with the project's tuned ``PhysicsSettings``,
-with the previous tuned settings (``--previous clearance``, the default: a dormant clearance
-of 3 cm, as on main at 9c9b565; ``--previous pairs``: frozen particles keep
-their pairs with the table and each other, ``dormant_pairs_filtered=False``, as on main at
-22d3a55; ``--previous dormancy``: no dormant particles and settling on velocities,
+with the previous tuned settings (``--previous grid``, the default: the near test of the
+dormant particles on the 5 mm grid alone, ``dormant_near_exact=False``, as on main at 706fba1;
+``--previous clearance``: the 2 cm dormant clearance option; ``--previous pairs``: frozen
+particles keep their pairs with the table and each other, ``dormant_pairs_filtered=False``,
+as on main at 22d3a55; ``--previous dormancy``: no dormant particles and settling on velocities,
 ``twin.dormancy``) and with PyBullet's defaults (``PhysicsSettings.pybullet_defaults()``:
 1/240 s, 50 solver iterations, reduced coordinates, no sleeping) on the same scene in the same
 run, alternating, ``--repeats`` times (a third of them above 200 particles); medians are
@@ -139,7 +140,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--counts", default="74,140,500,1000")
     ap.add_argument("--baseline-max", type=int, default=500, help="no default-physics run above")
-    ap.add_argument("--previous", default="clearance", choices=("clearance", "pairs", "dormancy"))
+    ap.add_argument(
+        "--previous", default="grid", choices=("grid", "clearance", "pairs", "dormancy")
+    )
     ap.add_argument("--no-render", action="store_true", help="skip the render timings")
     ap.add_argument("--arms", action="store_true", help="also time arms mode at 140")
     ap.add_argument("--shapes", action="store_true", help="also time disc particles at 140")
@@ -147,10 +150,14 @@ def main() -> None:
     ap.add_argument("--no-previous", action="store_true", help="skip the previous settings")
     args = ap.parse_args()
     tuned, default = PhysicsSettings(), PhysicsSettings.pybullet_defaults()
-    if args.previous == "clearance":
-        previous = tuned.with_changes(dormant_clearance_m=0.03)
+    if args.previous == "grid":
+        previous = tuned.with_changes(dormant_near_exact=False)
         print(f"tuned:    {tuned}")
-        print("previous: the same with main's 3 cm dormant clearance (main 9c9b565)")
+        print("previous: the same with the grid near test alone (main 706fba1)")
+    elif args.previous == "clearance":
+        previous = tuned.with_changes(dormant_clearance_m=0.02)
+        print(f"tuned:    {tuned}")
+        print("previous: the same with the 2 cm dormant clearance option")
     elif args.previous == "pairs":
         previous = tuned.with_changes(dormant_pairs_filtered=False)
         print(f"tuned:    {tuned}")

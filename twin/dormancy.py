@@ -36,10 +36,13 @@ contacts). Moving bodies (awake particles, tools) still meet it; when woken it g
 default group and mask of a dynamic body back, and its contacts with the table are found
 again in the next step (from scratch: their warm-start impulse is not kept).
 
-"Near" is tested on a grid of 5 mm cells: a particle counts as near when its cell lies
+"Near" is tested on a grid of 5 mm cells first: a particle counts as near when its cell lies
 within the clearance plus one cell diagonal of a cell that holds something moving, which
-includes every point within the clearance (and some up to 1.4 cm farther: it wakes a few too
-many, never too few).
+includes every point within the clearance (and some up to 1.4 cm farther: a few too many,
+never too few). With ``dormant_near_exact`` (the default) the resting particles that test
+flags are then kept near only when the exact horizontal distance to a moving particle's
+centre or to a low tool or link bounding box is at most the clearance: the grid's slack
+kept half the awake candies of a push through 1000 awake for nothing (``twin.physics``).
 The frozen particles' poses are those Bullet keeps, so observations and rendering read them
 as before.
 """
