@@ -3,7 +3,7 @@
 For 74, 140, 500 and 1000 particles (a compact blob), one ``Push`` runs from behind the pile
 through it to the gate in ``kinematic`` mode, with the project's tuned ``PhysicsSettings``,
 with the previous tuned settings (``--previous grid``, the default: the near test of the
-dormant particles on the 5 mm grid alone, ``dormant_near_exact=False``, as on main at 706fba1;
+dormant particles on the 5 mm grid alone at every size, as on main at 706fba1;
 ``--previous clearance``: the 2 cm dormant clearance option; ``--previous pairs``: frozen
 particles keep their pairs with the table and each other, ``dormant_pairs_filtered=False``,
 as on main at 22d3a55; ``--previous dormancy``: no dormant particles and settling on velocities,
@@ -151,7 +151,7 @@ def main() -> None:
     args = ap.parse_args()
     tuned, default = PhysicsSettings(), PhysicsSettings.pybullet_defaults()
     if args.previous == "grid":
-        previous = tuned.with_changes(dormant_near_exact=False)
+        previous = tuned.with_changes(dormant_exact_min_particles=10**6)
         print(f"tuned:    {tuned}")
         print("previous: the same with the grid near test alone (main 706fba1)")
     elif args.previous == "clearance":

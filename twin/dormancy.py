@@ -39,10 +39,11 @@ again in the next step (from scratch: their warm-start impulse is not kept).
 "Near" is tested on a grid of 5 mm cells first: a particle counts as near when its cell lies
 within the clearance plus one cell diagonal of a cell that holds something moving, which
 includes every point within the clearance (and some up to 1.4 cm farther: a few too many,
-never too few). With ``dormant_near_exact`` (the default) the resting particles that test
-flags are then kept near only when the exact horizontal distance to a moving particle's
-centre or to a low tool or link bounding box is at most the clearance: the grid's slack
-kept half the awake candies of a push through 1000 awake for nothing (``twin.physics``).
+never too few). In a world of at least ``dormant_exact_min_particles`` (300 by default) the
+resting particles that test flags are then kept near only when the exact horizontal distance
+to a moving particle's centre or to a low tool or link bounding box is at most the
+clearance: the grid's slack kept many awake candies of a push through 1000 awake for
+nothing, while at 140 a push moves almost all of them anyway (``twin.physics``).
 The frozen particles' poses are those Bullet keeps, so observations and rendering read them
 as before.
 """
@@ -141,7 +142,7 @@ class Dormancy:
         dx, dy = np.mgrid[-k : k + 1, -k : k + 1]
         self._kernel = (dx * dx + dy * dy <= r * r).astype(np.uint8)
         self._filtered = physics.dormant_pairs_filtered
-        self._exact = physics.dormant_near_exact
+        self._exact = n >= physics.dormant_exact_min_particles
         self._clearance = clearance
         self._k = k
 

@@ -91,6 +91,18 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   the drift), and lowered cohesiveness on 8 of those 10 seeds (0.691, mean -0.011; with a
   3 mm contact-breaking threshold too 0.695, 9 of 10 lower); the 3 mm contact-breaking
   threshold alone: 1.11x at 1000 (seeds 0, 1, loaded), 0.98x at 140 (arms, seeds 0-2).
+- the exact near test above 300 candies (``dormant_exact_min_particles``, ``twin.dormancy``):
+  the 5 mm grid test also wakes candies up to 1.4 cm beyond the 3 cm clearance; from 300
+  candies up, the resting candies it flags stay near only within the exact clearance of a
+  moving centre or a low tool/link box (the wake guarantee stays 0.9 m/s). Measured, CPU
+  time, same runs: one push through 1000 candies (``bench_twin.py --counts 1000 --repeats 9
+  --baseline-max 0 --against main``, seeds 0-2, load 5-9 on 2 cores) RTF 0.92 against 0.83
+  with the grid alone (1.20x) and main's 0.81 (1.12x), in the box 127 / 121 / 121; in an
+  earlier run (seeds 0-2, load ~6) 1.01 against main's 0.69 (1.46x). Not below 300: at 140
+  candies the closed loop took more actions with it (development seeds 0..4, arms, herd,
+  same run: 5/5 every candy in the box both, actions 39/28/28/38/65 against 27/27/24/36/61,
+  cohesiveness 0.695 against 0.698, wall time not lower), a push through 140 moving almost
+  every candy anyway.
 - settling: the settle check reads the particles' displacement between two checks instead
   of their velocity (``settle_on_displacement``): candies pressed by a tool left down jitter
   at 1-3 cm/s without going anywhere, and kept every settle at 1000 candies at its 1.5 s cap.
@@ -206,7 +218,7 @@ class PhysicsSettings:
     dormancy_check_steps: int = 6
     dormant_wake_force_n: float = 0.05
     dormant_pairs_filtered: bool = True
-    dormant_near_exact: bool = True
+    dormant_exact_min_particles: int = 300
 
     def __post_init__(self) -> None:
         positive = (
@@ -251,6 +263,15 @@ class PhysicsSettings:
         ):
             raise InvalidConfig(
                 f"dormancy_check_steps must be an int in 1..100, got {self.dormancy_check_steps!r}"
+            )
+        if not (
+            isinstance(self.dormant_exact_min_particles, int)
+            and not isinstance(self.dormant_exact_min_particles, bool)
+            and self.dormant_exact_min_particles >= 0
+        ):
+            raise InvalidConfig(
+                "dormant_exact_min_particles must be an int >= 0, got "
+                f"{self.dormant_exact_min_particles!r}"
             )
         if self.particle_shape not in ("sphere", "cylinder"):
             raise InvalidConfig(

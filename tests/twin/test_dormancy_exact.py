@@ -1,4 +1,4 @@
-"""The exact near test of ``twin.dormancy`` (``PhysicsSettings.dormant_near_exact``).
+"""The exact near test of ``twin.dormancy`` (``PhysicsSettings.dormant_exact_min_particles``).
 
 A resting particle on the grid counts as near exactly when it lies within the clearance
 (horizontally) of a moving particle's centre or of a low tool/link bounding box; the expected
@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from twin.cell import CellConfig, HerdingCell
 from twin.dormancy import TOOL_NEAR_TABLE_M, Dormancy
+from twin.errors import InvalidConfig
 from twin.physics import PhysicsSettings
 
 CLEARANCE = PhysicsSettings().dormant_clearance_m
@@ -21,7 +22,8 @@ CLEARANCE = PhysicsSettings().dormant_clearance_m
 
 @pytest.fixture(scope="module")
 def dormancy() -> Dormancy:
-    """The dormancy of a built 74-candy cell (default settings: the exact test on)."""
+    """The dormancy of a built 74-candy cell (its grid, kernel and clearance; the tests call
+    the exact refinement directly)."""
     with HerdingCell(CellConfig(particles=74)) as cell:
         cell.reset(seed=0)
         yield cell._dormancy
@@ -114,3 +116,19 @@ def test_a_tool_box_wakes_within_the_clearance_of_its_sides(dormancy):
     box = [((-0.15, -0.005, 0.0), (-0.05, 0.005, 0.04))]
     exact, _ = _near(dormancy, xy, np.zeros(3, dtype=bool), box, exact=True)
     assert exact.tolist() == [True, False, True]
+
+
+@pytest.mark.parametrize(("minimum", "exact"), [(0, True), (74, True), (75, False), (300, False)])
+def test_the_exact_test_runs_from_its_pile_size(minimum, exact):
+    """A 74-candy world uses the exact test iff the threshold is at most 74 (the default 300
+    keeps the grid alone at 74..140 candies, as before)."""
+    physics = PhysicsSettings(dormant_exact_min_particles=minimum)
+    with HerdingCell(CellConfig(particles=74, physics=physics)) as cell:
+        cell.reset(seed=0)
+        assert cell._dormancy._exact is exact
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True, "300", None])
+def test_a_bad_threshold_is_rejected(bad):
+    with pytest.raises(InvalidConfig, match="dormant_exact_min_particles"):
+        PhysicsSettings(dormant_exact_min_particles=bad)
