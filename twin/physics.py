@@ -98,7 +98,9 @@ particles, one push through a blob, 4-6 seeds, CPU time) on the 2-core project m
   time, same runs: one push through 1000 candies (``bench_twin.py --counts 1000 --repeats 9
   --baseline-max 0 --against main``, seeds 0-2, load 5-9 on 2 cores) RTF 0.92 against 0.83
   with the grid alone (1.20x) and main's 0.81 (1.12x), in the box 127 / 121 / 121; in an
-  earlier run (seeds 0-2, load ~6) 1.01 against main's 0.69 (1.46x). Not below 300: at 140
+  earlier run (seeds 0-2, load ~6) 1.01 against main's 0.69 (1.46x); in a third (load ~8,
+  ``--previous clearance``) 0.81, and 1.01 with the 2 cm clearance option (1.30x, in the box
+  127 / 131): RTF 1 at 1000 on this loaded machine only with the option. Not below 300: at 140
   candies the closed loop took more actions with it (development seeds 0..4, arms, herd,
   same run: 5/5 every candy in the box both, actions 39/28/28/38/65 against 27/27/24/36/61,
   cohesiveness 0.695 against 0.698, wall time not lower), a push through 140 moving almost
