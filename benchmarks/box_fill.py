@@ -8,7 +8,8 @@ counts only candies below it: ``twin.cell``) and those off each free edge of the
 delivered heap is profiled along x (count and highest centre per 2 cm bin from the gate).
 
 Measured (arms, herd, 160-action budget, development seeds): every 500-candy episode ended
-``done`` with nothing on the table and 480-485 delivered (seeds 0, 1, 10-13); at seed 1 13 of
+``done`` with nothing on the table and 475-486 delivered (seeds 0, 1 and 10..29, where seed 28
+alone ran out of actions with 3 on the table); at seed 1 13 of
 the 17 undelivered lay on the heap at x 0.22-0.26 (z 0-0.013), the box full to the table plane
 from the gate to x 0.28 and nearly empty beyond 0.30 (pushes end 2.5 cm past the gate plane),
 4 off the right edge.
