@@ -157,6 +157,13 @@ def touchdown_point(
     gate wall's centre line (lowered onto a wall's top, the tool sticks there and the stroke
     runs blocked); failing that, shifted sideways along the crossbar (5 mm steps, up to
     ``TOUCHDOWN_SHIFT_M``), and failing that the allowed point with the most clearance.
+
+    The crossbar must also stay clear while it slides from the touch-down point to
+    ``start`` (its clearance along that slide at least the smaller of ``clearance_m`` and its
+    clearance at ``start``): a point shifted sideways past a wall's end would otherwise drag
+    the crossbar through the wall, and a candy caught there is flung off the table
+    (development seed 49, arms: a touch-down 4.5 cm sideways, beyond the gate, threw the last
+    candy 0.5 m).
     """
     start = np.asarray(start, dtype=float)
     back = -np.array([np.cos(heading), np.sin(heading)])
@@ -164,20 +171,43 @@ def touchdown_point(
     backs = [max(float(b), 0.0) for b in np.arange(s.back_off_m, -1e-9, -0.001)]
     steps = np.arange(0.0, TOUCHDOWN_SHIFT_M + 1e-9, 0.005)
     shifts = [0.0] + [float(v) for d in steps[1:] for v in (d, -d)]
+    if ws is None:
+        return start + backs[0] * back
+    at_start = crossbar_clearance(start, heading, ws.walls, ws.tool_length_m)
+    need_slide = min(clearance_m, at_start)
     best, best_gap = start, -np.inf
     for shift in shifts:
         for b in backs:
             p = start + b * back + shift * side
-            if ws is None:
-                return p
             if not allowed_region(p[None], ws, s.gate_entry_m)[0]:
                 continue
             gap = crossbar_clearance(p, heading, ws.walls, ws.tool_length_m)
-            if gap >= clearance_m:
+            if gap <= best_gap and gap < clearance_m:
+                continue  # neither acceptable nor better than the best so far
+            slide = slide_clearance(p, start, heading, ws)
+            if gap >= clearance_m and slide >= need_slide:
                 return p
-            if gap > best_gap:
-                best, best_gap = p, gap
+            if min(gap, slide) > best_gap:
+                best, best_gap = p, min(gap, slide)
     return best
+
+
+SLIDE_STEP_M = 0.002
+"""Spacing of the crossbar poses at which ``slide_clearance`` measures a slide."""
+
+
+def slide_clearance(p: np.ndarray, start: np.ndarray, heading: float, ws: Workspace) -> float:
+    """Smallest clearance (m) from the gate walls of the crossbar (at ``heading``) sliding in
+    a straight line from ``p`` to ``start`` (table frame, metres), ``start`` excluded; inf
+    when the two are the same point."""
+    length = float(np.linalg.norm(start - p))
+    k = int(np.ceil(length / SLIDE_STEP_M))
+    if k == 0:
+        return np.inf
+    return min(
+        crossbar_clearance(p + (start - p) * (i / k), heading, ws.walls, ws.tool_length_m)
+        for i in range(k)
+    )
 
 
 def assemble_stroke(

@@ -161,6 +161,21 @@ def test_touchdown_never_lowers_the_crossbar_onto_a_gate_wall():
     assert np.linalg.norm(p - start) <= s.back_off_m + 0.05 + 1e-9
 
 
+def test_the_slide_from_the_touchdown_never_drags_the_crossbar_through_a_gate_wall():
+    """Seen in arms mode (development seed 49, 131 candies): the last candy lay against the
+    left gate wall's end; the touch-down was shifted 4.5 cm sideways, beyond the gate, where
+    the crossbar was clear of the walls, but the slide from there to the stroke's start
+    swept the crossbar's end through the wall and threw the candy 0.5 m off the table."""
+    ws, s = default_workspace(), StrokeSettings()
+    start, heading = np.array([0.1951, 0.07248]), -2.65102
+    here_gap = _bar_gap_to_walls(start, heading, ws)
+    p = touchdown_point(start, heading, s, ws, clearance_m=0.007)
+    slide = [p + (start - p) * t for t in np.linspace(0.0, 1.0, 201)]
+    worst = min(_bar_gap_to_walls(q, heading, ws) for q in slide)
+    assert worst >= min(0.007, here_gap) - 5e-4  # the dense check, not the planner's samples
+    assert worst > ws.wall_thickness_m / 2  # never inside a wall
+
+
 def test_touchdown_far_from_walls_keeps_the_full_back_off():
     ws, s = default_workspace(), StrokeSettings()
     start, heading = np.array([-0.1, 0.05]), 0.3
