@@ -52,7 +52,7 @@ def main() -> None:
         help="one layout for every frame (default: drawn)",
     )
     parser.add_argument(
-        "--misses", action="store_true", help="list each frame off by more than 2 % or 1 mm"
+        "--misses", action="store_true", help="list each frame off by more than 2 %% or 1 mm"
     )
     args = parser.parse_args()
     a, b = (int(x) for x in args.seeds.split(":"))
