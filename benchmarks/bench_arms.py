@@ -78,13 +78,12 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from episode_split import SplitTimer, patched
+from episode_split import SplitTimer, json_from_checkout, patched
 
 from planner.tasks.actions import Grasp, Herd
 from twin import cell
@@ -116,14 +115,10 @@ def episode_in(checkout: Path, seed: int, mode: str, particles: int) -> tuple[di
     """``episode(seed, mode, particles)`` run by the checkout at ``checkout`` (its ``.venv``
     and its ``benchmarks/bench_arms.py``) in a subprocess: the same pair, through JSON."""
     code = (
-        "import json, sys; sys.path.insert(0, 'benchmarks'); import bench_arms; "
+        "import json, bench_arms; "
         f"print(json.dumps(bench_arms.episode({seed}, {mode!r}, {particles}), default=str))"
     )
-    python = checkout / ".venv" / "bin" / "python"
-    done = subprocess.run(
-        [str(python), "-c", code], cwd=checkout, capture_output=True, text=True, check=True
-    )
-    row, split = json.loads(done.stdout.strip().splitlines()[-1])
+    row, split = json_from_checkout(checkout, code)
     return row, split
 
 

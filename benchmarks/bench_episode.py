@@ -40,12 +40,11 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
 
-from episode_split import SplitTimer, patched
+from episode_split import SplitTimer, json_from_checkout, patched
 
 from twin import cell
 from twin.episode import EpisodeConfig
@@ -103,16 +102,11 @@ def run_in(
     """``run`` with the default ``CellConfig`` in the checkout at ``checkout`` (its ``.venv``
     and ``benchmarks/bench_episode.py``), in a subprocess: (report row, split)."""
     code = (
-        "import json, sys; sys.path.insert(0, 'benchmarks'); import bench_episode; "
-        "from twin import cell; "
+        "import json, bench_episode; from twin import cell; "
         f"row, split = bench_episode.run({seed}, {particles}, cell.CellConfig(), {mode!r}, "
         f"{max_actions}); print(json.dumps([row, split], default=str))"
     )
-    python = checkout / ".venv" / "bin" / "python"
-    done = subprocess.run(
-        [str(python), "-c", code], cwd=checkout, capture_output=True, text=True, check=True
-    )
-    row, split = json.loads(done.stdout.strip().splitlines()[-1])
+    row, split = json_from_checkout(checkout, code)
     return row, split
 
 

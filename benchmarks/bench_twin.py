@@ -34,13 +34,12 @@ Run: ``.venv/bin/python benchmarks/bench_twin.py [--repeats 3] [--counts 74,140,
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
-import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
+from episode_split import json_from_checkout
 
 from planner.tasks.actions import Grasp, Push
 from twin.cell import CellConfig, HerdingCell
@@ -82,15 +81,10 @@ def plough_in(checkout: Path, n: int, seed: int, mode: str = "kinematic") -> tup
     """``plough(PhysicsSettings(), n, seed, mode)`` run by the checkout at ``checkout``
     (its ``.venv`` and its ``benchmarks/bench_twin.py``) in a subprocess: the same tuple."""
     code = (
-        "import json, sys; sys.path.insert(0, 'benchmarks'); import bench_twin; "
-        "from twin.physics import PhysicsSettings; "
+        "import json, bench_twin; from twin.physics import PhysicsSettings; "
         f"print(json.dumps(bench_twin.plough(PhysicsSettings(), {n}, {seed}, mode={mode!r})))"
     )
-    python = checkout / ".venv" / "bin" / "python"
-    done = subprocess.run(
-        [str(python), "-c", code], cwd=checkout, capture_output=True, text=True, check=True
-    )
-    return tuple(json.loads(done.stdout.strip().splitlines()[-1]))
+    return tuple(json_from_checkout(checkout, code))
 
 
 class OverlapProbe:

@@ -34,10 +34,13 @@ jobs on a shared machine.
 
 from __future__ import annotations
 
+import json
+import subprocess
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from planner.loop import plan_step as one_loop
@@ -188,3 +191,18 @@ def patched(timer: SplitTimer) -> Iterator[None]:
     finally:
         for owner, name, original in reversed(saved):
             setattr(owner, name, original)
+
+
+def json_from_checkout(checkout: Path, code: str) -> Any:
+    """Run Python ``code`` (which prints one JSON value on its last line) in another checkout
+    of the project, with that checkout's ``.venv`` and ``benchmarks/`` on its path, in a
+    subprocess: the value, decoded. The benchmarks' ``--against DIR`` runs."""
+    python = Path(checkout) / ".venv" / "bin" / "python"
+    done = subprocess.run(
+        [str(python), "-c", "import sys; sys.path.insert(0, 'benchmarks'); " + code],
+        cwd=checkout,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
